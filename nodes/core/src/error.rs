@@ -1,0 +1,32 @@
+use thiserror::Error;
+
+/// A params or description file that cannot be used, located precisely.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{file}:{line}:{column}: {field}: {message}")]
+pub struct ParamsError {
+    pub file: String,
+    pub line: usize,
+    pub column: usize,
+    /// Dotted path of the offending field, e.g. `cables[2].pulley.radius`.
+    pub field: String,
+    pub message: String,
+}
+
+/// Errors of the core maths: every message carries the data that explains it.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error("expected {expected} {what}, got {got}")]
+    WrongSize { what: &'static str, expected: usize, got: usize },
+    #[error("{what} is not finite ({value})")]
+    NotFinite { what: String, value: f64 },
+    #[error("cable {cable}: anchor is inside the pulley (distance {distance:.6} m to the pulley centre, radius {radius} m)")]
+    InsidePulley { cable: u32, distance: f64, radius: f64 },
+    #[error("structure matrix is rank deficient (smallest pivot {pivot:.3e})")]
+    Singular { pivot: f64 },
+    #[error("{problem} did not converge in {iterations} iterations (residual norm {residual:.3e})")]
+    NoConvergence { problem: &'static str, iterations: usize, residual: f64 },
+    #[error("QP solver failed: {0}")]
+    Qp(String),
+}

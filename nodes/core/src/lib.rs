@@ -1,0 +1,15 @@
+//! taut_core: the pure, deterministic maths of taut. No DDS, no files, no
+//! clocks, no threads: every function maps inputs to outputs, so the same
+//! code runs in tests, benchmarks, the in-process fleet and the ROS nodes.
+//!
+//! - [`model`]: robot description, pulley-aware kinematics, statics.
+//! - [`tda`]: tension distribution (closed form, exact bounded, QP).
+//! - [`solve`]: small nonlinear least squares used by the statics.
+
+pub mod error;
+pub mod model;
+pub mod solve;
+pub mod tda;
+mod yaml;
+
+pub use error::{Error, ParamsError};

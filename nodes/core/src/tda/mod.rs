@@ -1,0 +1,307 @@
+//! Tension distribution for redundant robots (n cables > 6 DoF): find cable
+//! tensions f with W f + w = 0 and t_min <= f <= t_max, as close as possible
+//! to f_ref = (t_min + t_max) / 2 (HTLCA paper Eq. 9).
+//!
+//! Three methods:
+//! - `ClosedForm`: HTLCA paper Eqs. 8-11, f = -W^+ w + (I - W^+ W) f_ref,
+//!   the unconstrained minimiser; it ignores the bounds and only reports them.
+//! - `Exact`: the bounded minimiser. Writing f = f_cf + N lambda (N an
+//!   orthonormal basis of ker W, and f_cf - f_ref orthogonal to it), the cost
+//!   is |lambda|^2 + const, so the problem is the point of the polytope
+//!   {lo <= N lambda <= hi} nearest the origin: an interval for one degree
+//!   of redundancy, a convex polygon for two (Gouttefarde et al. 2015; here
+//!   clipped exactly in microseconds), and a least-distance program solved by
+//!   NNLS (Lawson & Hanson 1974, ch. 23) for more.
+//! - `Qp`: the same problem through clarabel, as reference and fallback.
+
+mod exact;
+mod nnls;
+mod qp;
+
+use nalgebra::{Cholesky, Matrix6, Matrix6xX, U6, Vector6};
+
+use crate::error::Error;
+
+pub use nnls::nnls;
+pub use qp::QpTda;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    ClosedForm,
+    Exact,
+    Qp,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ClosedForm => "closed-form",
+            Self::Exact => "exact",
+            Self::Qp => "qp",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        [Self::ClosedForm, Self::Exact, Self::Qp].into_iter().find(|m| m.name() == s)
+    }
+}
+
+/// One tension distribution problem. `wrench` is the external wrench on the
+/// EE about P (gravity included), balanced by the cables: W f + wrench = 0.
+#[derive(Debug, Clone, Copy)]
+pub struct Problem<'a> {
+    pub structure: &'a Matrix6xX<f64>,
+    pub wrench: &'a Vector6<f64>,
+    pub t_min: &'a [f64],
+    pub t_max: &'a [f64],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bound {
+    Min,
+    Max,
+}
+
+/// A cable tension outside its bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Violation {
+    pub cable: usize,
+    pub bound: Bound,
+    pub tension: f64,
+    pub limit: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    pub tensions: Vec<f64>,
+    pub feasible: bool,
+    /// For the closed form: the bounds its tensions break. For the bounded
+    /// methods when infeasible: the bounds that the reference-nearest
+    /// equilibrium (the closed form) breaks, as the diagnostic to act on.
+    pub violated: Vec<Violation>,
+    pub method: Method,
+}
+
+impl Solution {
+    fn empty(method: Method) -> Self {
+        Self { tensions: Vec::new(), feasible: false, violated: Vec::new(), method }
+    }
+}
+
+/// Relative tolerance on the bounds (tensions are compared with
+/// `bound +- BOUND_TOL * max(1, |bound|)`).
+pub const BOUND_TOL: f64 = 1e-9;
+
+fn bound_slack(limit: f64) -> f64 {
+    BOUND_TOL * limit.abs().max(1.0)
+}
+
+/// Reusable solver: owns its workspaces (and clarabel's, for `Qp`) so that
+/// solving allocates nothing once sized.
+#[derive(Default)]
+pub struct TdaSolver {
+    f_ref: Vec<f64>,
+    f_cf: Vec<f64>,
+    /// G^-1 W, columns (6 x n), for the kernel projector.
+    ginv_w: Vec<Vector6<f64>>,
+    /// Columns of the kernel projector, then of the Gram-Schmidt remainder.
+    proj: Vec<f64>,
+    scratch: Vec<f64>,
+    basis: Vec<f64>,
+    lambda: Vec<f64>,
+    qp: Option<QpTda>,
+}
+
+impl TdaSolver {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn solve(&mut self, problem: &Problem, method: Method) -> Result<Solution, Error> {
+        let mut out = Solution::empty(method);
+        self.solve_into(problem, method, &mut out)?;
+        Ok(out)
+    }
+
+    pub fn solve_into(&mut self, problem: &Problem, method: Method, out: &mut Solution) -> Result<(), Error> {
+        check(problem)?;
+        out.method = method;
+        out.violated.clear();
+        match method {
+            Method::ClosedForm => {
+                self.closed_form(problem)?;
+                out.tensions.clear();
+                out.tensions.extend_from_slice(&self.f_cf);
+                violations(&out.tensions, problem, &mut out.violated);
+                out.feasible = out.violated.is_empty();
+            }
+            Method::Exact => {
+                let chol = self.closed_form(problem)?;
+                out.tensions.clear();
+                out.tensions.extend_from_slice(&self.f_cf);
+                violations(&self.f_cf, problem, &mut out.violated);
+                if out.violated.is_empty() {
+                    out.feasible = true;
+                } else {
+                    self.kernel_basis(problem.structure, &chol);
+                    let found = self.nearest_in_polytope(problem);
+                    out.feasible = found;
+                    if found {
+                        let n = self.f_cf.len();
+                        let r = self.basis.len() / n;
+                        for (c, t) in out.tensions.iter_mut().enumerate() {
+                            *t += (0..r).map(|q| self.basis[q * n + c] * self.lambda[q]).sum::<f64>();
+                        }
+                        out.violated.clear();
+                    }
+                }
+            }
+            Method::Qp => {
+                let n = problem.t_min.len();
+                if self.qp.as_ref().is_none_or(|q| q.cables() != n) {
+                    self.qp = Some(QpTda::new(n)?);
+                }
+                let qp = self.qp.as_mut().expect("just built");
+                out.feasible = qp.solve(problem, &mut out.tensions)?;
+                if !out.feasible {
+                    self.closed_form(problem)?;
+                    violations(&self.f_cf, problem, &mut out.violated);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// f_cf = f_ref + W^T G^-1 (-w - W f_ref), G = W W^T (HTLCA Eq. 11).
+    fn closed_form(&mut self, p: &Problem) -> Result<Cholesky<f64, U6>, Error> {
+        let w = p.structure;
+        let n = w.ncols();
+        let mut gram = Matrix6::zeros();
+        for c in 0..n {
+            let col = w.fixed_view::<6, 1>(0, c);
+            gram += col * col.transpose();
+        }
+        let chol = gram.cholesky().ok_or(Error::Singular { pivot: gram.diagonal().min() })?;
+        self.f_ref.clear();
+        self.f_ref.extend(p.t_min.iter().zip(p.t_max).map(|(lo, hi)| 0.5 * (lo + hi)));
+        let mut rhs = -p.wrench;
+        for c in 0..n {
+            rhs -= w.fixed_view::<6, 1>(0, c) * self.f_ref[c];
+        }
+        let y = chol.solve(&rhs);
+        self.f_cf.clear();
+        self.f_cf.extend((0..n).map(|c| self.f_ref[c] + w.fixed_view::<6, 1>(0, c).dot(&y)));
+        Ok(chol)
+    }
+
+    /// Orthonormal basis of ker W (n x r, column-major in `basis`), from the
+    /// columns of the projector I - W^T G^-1 W by pivoted Gram-Schmidt.
+    fn kernel_basis(&mut self, w: &Matrix6xX<f64>, chol: &Cholesky<f64, U6>) {
+        let n = w.ncols();
+        let r = n.saturating_sub(6);
+        self.ginv_w.clear();
+        self.ginv_w.extend((0..n).map(|c| chol.solve(&w.fixed_view::<6, 1>(0, c).into_owned())));
+        // Candidate columns of the projector.
+        let cols = &mut self.proj;
+        cols.clear();
+        for c in 0..n {
+            for a in 0..n {
+                let delta = if a == c { 1.0 } else { 0.0 };
+                cols.push(delta - w.fixed_view::<6, 1>(0, a).dot(&self.ginv_w[c]));
+            }
+        }
+        self.basis.clear();
+        for _ in 0..r {
+            // Pick the candidate with the largest remainder, orthogonalise twice.
+            let (mut best, mut best_norm) = (0, -1.0);
+            for c in 0..n {
+                let norm: f64 = cols[c * n..(c + 1) * n].iter().map(|v| v * v).sum();
+                if norm > best_norm {
+                    (best, best_norm) = (c, norm);
+                }
+            }
+            let v = &mut self.scratch;
+            v.clear();
+            v.extend_from_slice(&cols[best * n..(best + 1) * n]);
+            for _ in 0..2 {
+                for q in 0..self.basis.len() / n {
+                    let b = &self.basis[q * n..(q + 1) * n];
+                    let d: f64 = b.iter().zip(v.iter()).map(|(x, y)| x * y).sum();
+                    v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+                }
+            }
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            v.iter_mut().for_each(|x| *x /= norm);
+            // Remove the new direction from every candidate.
+            for c in 0..n {
+                let col = &mut cols[c * n..(c + 1) * n];
+                let d: f64 = col.iter().zip(v.iter()).map(|(x, y)| x * y).sum();
+                col.iter_mut().zip(v.iter()).for_each(|(x, y)| *x -= d * y);
+            }
+            self.basis.extend_from_slice(v);
+        }
+    }
+
+    /// lambda = the point of {lo <= N lambda <= hi} nearest the origin, with
+    /// lo = t_min - f_cf, hi = t_max - f_cf. False when the set is empty.
+    fn nearest_in_polytope(&mut self, p: &Problem) -> bool {
+        let n = self.f_cf.len();
+        let r = self.basis.len() / n;
+        self.lambda.clear();
+        self.lambda.resize(r, 0.0);
+        let lo = |c: usize| p.t_min[c] - self.f_cf[c] - bound_slack(p.t_min[c]);
+        let hi = |c: usize| p.t_max[c] - self.f_cf[c] + bound_slack(p.t_max[c]);
+        match r {
+            0 => false, // unique solution, already known to break a bound
+            1 => exact::nearest_in_interval(&self.basis, lo, hi).map(|l| self.lambda[0] = l).is_some(),
+            2 => exact::nearest_in_polygon(&self.basis, lo, hi)
+                .map(|l| self.lambda.copy_from_slice(&l))
+                .is_some(),
+            _ => exact::least_distance(&self.basis, r, lo, hi)
+                .map(|l| self.lambda.copy_from_slice(&l))
+                .is_some(),
+        }
+    }
+}
+
+fn check(p: &Problem) -> Result<(), Error> {
+    let n = p.structure.ncols();
+    for (what, len) in [("t_min entries", p.t_min.len()), ("t_max entries", p.t_max.len())] {
+        if len != n {
+            return Err(Error::WrongSize { what, expected: n, got: len });
+        }
+    }
+    if n < 6 {
+        return Err(Error::WrongSize { what: "cables for a 6-DoF tension distribution (at least)", expected: 6, got: n });
+    }
+    for (i, v) in p.structure.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(Error::NotFinite { what: format!("structure matrix entry ({}, {})", i % 6, i / 6), value: *v });
+        }
+    }
+    for (i, v) in p.wrench.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(Error::NotFinite { what: format!("wrench component {i}"), value: *v });
+        }
+    }
+    for c in 0..n {
+        if !(p.t_min[c].is_finite() && p.t_max[c].is_finite()) || p.t_min[c] > p.t_max[c] {
+            return Err(Error::NotFinite { what: format!("tension bounds of cable {c} ([{}, {}])", p.t_min[c], p.t_max[c]), value: p.t_min[c] });
+        }
+    }
+    Ok(())
+}
+
+fn violations(f: &[f64], p: &Problem, out: &mut Vec<Violation>) {
+    out.clear();
+    for (c, &t) in f.iter().enumerate() {
+        if t < p.t_min[c] - bound_slack(p.t_min[c]) {
+            out.push(Violation { cable: c, bound: Bound::Min, tension: t, limit: p.t_min[c] });
+        } else if t > p.t_max[c] + bound_slack(p.t_max[c]) {
+            out.push(Violation { cable: c, bound: Bound::Max, tension: t, limit: p.t_max[c] });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,38 @@
+# MCDPR of the HTLCA paper's kind (papers/mcdpr-hybrid-tension-length-control.txt):
+# 4 mobile bases, 2 winches each (an upper and a lower exit), 8 cables to a
+# 6-DoF EE. The paper gives no dimensions, so sizes are chosen for a table-top
+# fleet of small mobile robots with Dynamixel winches, and the tension range
+# is taken from its measurements: Table 1 reports mean targets of a few
+# hundred gf and peaks of 249-613 gf, so bounds 0.5-5 N (51-510 gf) and
+# f_ref = 2.75 N (280 gf, Eq. 9).
+name: mcdpr_4base_8cable
+gravity: 9.81
+platform:
+  # A 3D-printed 10 cm cube with a small payload.
+  mass: 0.3
+  com: [0.0, 0.0, 0.0]
+  inertia: [0.0005, 0.0005, 0.0005]
+tension: {min: 0.5, max: 5.0}
+bases:
+  # Parked on the corners of a 1.6 m square, facing its centre (yaw toward the
+  # origin). Mass and footprint of a small differential-drive robot with a
+  # 1 m mast (TurtleBot-class): 4 kg, 0.30 m x 0.26 m.
+  - {id: 1, pose: [0.8, -0.8, 2.356194490192345], mass: 4.0, footprint: [0.15, 0.13]}
+  - {id: 2, pose: [0.8, 0.8, -2.356194490192345], mass: 4.0, footprint: [0.15, 0.13]}
+  - {id: 3, pose: [-0.8, 0.8, -0.7853981633974483], mass: 4.0, footprint: [0.15, 0.13]}
+  - {id: 4, pose: [-0.8, -0.8, 0.7853981633974483], mass: 4.0, footprint: [0.15, 0.13]}
+# Pulleys in the base frame (x toward the square's centre, z up): the upper
+# exit on the mast at 1.0 m, the lower at 0.1 m, both 5 cm ahead of the
+# base centre and 6 cm apart sideways; 15 mm swivel pulleys whose swivel axis
+# is the mast (the cable runs up or down it from the winch).
+# Upper cables hold the lower EE corners, lower cables the upper ones, and
+# each pair crosses to the neighbouring side for rotational stiffness.
+cables:
+  - {id: 1, base: 1, anchor: [0.05, -0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 2, base: 1, anchor: [0.05, 0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 3, base: 2, anchor: [0.05, 0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 4, base: 2, anchor: [-0.05, 0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 5, base: 3, anchor: [-0.05, 0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 6, base: 3, anchor: [-0.05, -0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 7, base: 4, anchor: [-0.05, -0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 8, base: 4, anchor: [0.05, -0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
