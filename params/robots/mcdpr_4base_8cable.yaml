@@ -22,17 +22,19 @@ bases:
   - {id: 3, pose: [-0.8, 0.8, -0.7853981633974483], mass: 4.0, footprint: [0.15, 0.13]}
   - {id: 4, pose: [-0.8, -0.8, 0.7853981633974483], mass: 4.0, footprint: [0.15, 0.13]}
 # Pulleys in the base frame (x toward the square's centre, z up): the upper
-# exit on the mast at 1.0 m, the lower at 0.1 m, both 5 cm ahead of the
-# base centre and 6 cm apart sideways; 15 mm swivel pulleys whose swivel axis
-# is the mast (the cable runs up or down it from the winch).
-# Upper cables hold the lower EE corners, lower cables the upper ones, and
-# each pair crosses to the neighbouring side for rotational stiffness.
+# exit on a mast at 1.0 m, the lower at 0.1 m, 12 cm either side of the base
+# centre line (upper left on bases 1 and 3, right on 2 and 4); 15 mm swivel
+# pulleys whose swivel axis is the mast (the cable runs up or down it from the
+# winch). Both cables of a base hold the EE corner on its side, the upper one
+# the bottom corner and the lower one the top corner, so each pair crosses
+# (stiffness in roll and pitch), and the alternating sideways offsets twist
+# the EE both ways (stiffness in yaw).
 cables:
-  - {id: 1, base: 1, anchor: [0.05, -0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
-  - {id: 2, base: 1, anchor: [0.05, 0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
-  - {id: 3, base: 2, anchor: [0.05, 0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
-  - {id: 4, base: 2, anchor: [-0.05, 0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
-  - {id: 5, base: 3, anchor: [-0.05, 0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
-  - {id: 6, base: 3, anchor: [-0.05, -0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
-  - {id: 7, base: 4, anchor: [-0.05, -0.05, -0.05], pulley: {d: [0.05, 0.03, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
-  - {id: 8, base: 4, anchor: [0.05, -0.05, 0.05], pulley: {d: [0.05, -0.03, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 1, base: 1, anchor: [0.05, -0.05, -0.05], pulley: {d: [0.05, 0.12, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 2, base: 1, anchor: [0.05, -0.05, 0.05], pulley: {d: [0.05, -0.12, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 3, base: 2, anchor: [0.05, 0.05, -0.05], pulley: {d: [0.05, -0.12, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 4, base: 2, anchor: [0.05, 0.05, 0.05], pulley: {d: [0.05, 0.12, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 5, base: 3, anchor: [-0.05, 0.05, -0.05], pulley: {d: [0.05, 0.12, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 6, base: 3, anchor: [-0.05, 0.05, 0.05], pulley: {d: [0.05, -0.12, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}
+  - {id: 7, base: 4, anchor: [-0.05, -0.05, -0.05], pulley: {d: [0.05, -0.12, 1.0], i: [1, 0, 0], j: [0, 1, 0], k: [0, 0, 1], radius: 0.015}}
+  - {id: 8, base: 4, anchor: [-0.05, -0.05, 0.05], pulley: {d: [0.05, 0.12, 0.1], i: [1, 0, 0], j: [0, -1, 0], k: [0, 0, -1], radius: 0.015}}

@@ -147,27 +147,39 @@ pub fn direct_geometrico_static(
     if lengths.len() != n {
         return Err(Error::WrongSize { what: "cable lengths", expected: n, got: lengths.len() });
     }
+    // Unknowns [zeta; tau] (6 + n) and as many equations: l(zeta) = l* and
+    // W tau + w_g = 0 (scaled by the weight). The square system has a wider
+    // basin of convergence than eliminating tau by least squares.
+    let scale = 1.0 / (robot.platform.mass * robot.gravity);
     let mut cables = Vec::with_capacity(n);
-    let mut residual = |z: &DVector<f64>| -> Option<DVector<f64>> {
-        let pose = Pose::from_zeta(&[z[0], z[1], z[2], z[3], z[4], z[5]], conv);
+    let mut residual = |x: &DVector<f64>| -> Option<DVector<f64>> {
+        let pose = Pose::from_zeta(&[x[0], x[1], x[2], x[3], x[4], x[5]], conv);
         geometry.inverse_kinematics_into(&pose, &mut cables).ok()?;
-        let (_, imbalance) = equilibrium_tensions(robot, &cables, &pose)?;
+        let tau = x.rows(6, n);
+        let wrench = structure_matrix(&cables) * tau + gravity_wrench(robot, &pose.rotation);
         let mut r = DVector::zeros(n + 6);
         for (c, s) in cables.iter().enumerate() {
             r[c] = s.length - lengths[c];
         }
-        // Scale forces to metres-ish so both blocks weigh alike.
-        let scale = 1.0 / (robot.platform.mass * robot.gravity);
         for q in 0..6 {
-            r[n + q] = imbalance[q] * scale;
+            r[n + q] = wrench[q] * scale;
         }
         Some(r)
     };
-    let sol = levenberg_marquardt("direct geometrico-static", &mut residual, DVector::from_column_slice(guess), LmOptions::default())?;
+    // Start the tensions at the least-squares equilibrium of the guess.
+    let guess_pose = Pose::from_zeta(guess, conv);
+    let guess_cables = geometry.inverse_kinematics(&guess_pose)?;
+    let (tau0, _) = equilibrium_tensions(robot, &guess_cables, &guess_pose).ok_or(Error::Singular { pivot: 0.0 })?;
+    let x0 = DVector::from_iterator(6 + n, guess.iter().copied().chain(tau0.iter().copied()));
+    let sol = levenberg_marquardt("direct geometrico-static", &mut residual, x0, LmOptions::default())?;
     if sol.residual_norm > 1e-8 {
         return Err(Error::NoConvergence { problem: "direct geometrico-static", iterations: sol.iterations, residual: sol.residual_norm });
     }
-    finish_static_pose(robot, geometry, &sol.x, conv, sol.residual_norm)
+    let z = sol.x.rows(0, 6);
+    let pose = Pose::from_zeta(&[z[0], z[1], z[2], z[3], z[4], z[5]], conv);
+    let tensions = sol.x.rows(6, n).into_owned();
+    let within_bounds = robot.cables.iter().zip(tensions.iter()).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
+    Ok(StaticPose { pose, euler: Vector3::new(z[3], z[4], z[5]), tensions, residual: sol.residual_norm, within_bounds })
 }
 
 /// Direct static problem (Section 3.3): the pose at which given cable
@@ -200,12 +212,4 @@ pub fn direct_static(
     let euler = Vector3::new(sol.x[3], sol.x[4], sol.x[5]);
     let within_bounds = robot.cables.iter().zip(tensions).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
     Ok(StaticPose { pose, euler, tensions: tau, residual: sol.residual_norm, within_bounds })
-}
-
-fn finish_static_pose(robot: &Robot, geometry: &Geometry, z: &DVector<f64>, conv: EulerConvention, residual: f64) -> Result<StaticPose, Error> {
-    let pose = Pose::from_zeta(&[z[0], z[1], z[2], z[3], z[4], z[5]], conv);
-    let cables = geometry.inverse_kinematics(&pose)?;
-    let (tensions, _) = equilibrium_tensions(robot, &cables, &pose).ok_or(Error::Singular { pivot: 0.0 })?;
-    let within_bounds = robot.cables.iter().zip(tensions.iter()).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
-    Ok(StaticPose { pose, euler: Vector3::new(z[3], z[4], z[5]), tensions, residual, within_bounds })
 }

@@ -81,6 +81,8 @@ pub struct Solution {
     pub violated: Vec<Violation>,
     pub method: Method,
 }
+// When infeasible, every method reports the closed-form tensions, so that
+// `tensions` and `violated` always describe the same vector.
 
 impl Solution {
     fn empty(method: Method) -> Self {
@@ -164,7 +166,11 @@ impl TdaSolver {
                 let qp = self.qp.as_mut().expect("just built");
                 out.feasible = qp.solve(problem, &mut out.tensions)?;
                 if !out.feasible {
+                    // Same report as the exact method: the reference-nearest
+                    // equilibrium and the bounds it breaks.
                     self.closed_form(problem)?;
+                    out.tensions.clear();
+                    out.tensions.extend_from_slice(&self.f_cf);
                     violations(&self.f_cf, problem, &mut out.violated);
                 }
             }
@@ -304,4 +310,53 @@ fn violations(f: &[f64], p: &Problem, out: &mut Vec<Violation>) {
 }
 
 #[cfg(test)]
-mod tests;
+mod tests {
+    use super::exact::{least_distance, nearest_in_polygon};
+
+    #[test]
+    fn polygon_clipping_agrees_with_the_least_distance_program() {
+        // Random 2-D polytopes {lo <= N lambda <= hi}, N with orthonormal columns.
+        let mut state = 0x9E3779B97F4A7C15u64;
+        let mut rand = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut empty, mut inside, mut boundary) = (0, 0, 0);
+        for _ in 0..2000 {
+            let n = 8;
+            let mut basis = vec![0.0; 2 * n];
+            for v in basis.iter_mut() {
+                *v = rand() - 0.5;
+            }
+            // Gram-Schmidt on the two columns.
+            let norm0 = basis[..n].iter().map(|x| x * x).sum::<f64>().sqrt();
+            basis[..n].iter_mut().for_each(|x| *x /= norm0);
+            let d: f64 = (0..n).map(|c| basis[c] * basis[n + c]).sum();
+            for c in 0..n {
+                basis[n + c] -= d * basis[c];
+            }
+            let norm1 = basis[n..].iter().map(|x| x * x).sum::<f64>().sqrt();
+            basis[n..].iter_mut().for_each(|x| *x /= norm1);
+            // Slabs around a random point, jittered so that some sets are empty.
+            let scale = rand();
+            let l0 = [scale * (2.0 * rand() - 1.0), scale * (2.0 * rand() - 1.0)];
+            let centre: Vec<f64> =
+                (0..n).map(|c| basis[c] * l0[0] + basis[n + c] * l0[1] + 0.2 * (rand() - 0.5)).collect();
+            let lo: Vec<f64> = centre.iter().map(|c| c - 0.3 * rand()).collect();
+            let hi: Vec<f64> = centre.iter().map(|c| c + 0.3 * rand()).collect();
+            let poly = nearest_in_polygon(&basis, |c| lo[c], |c| hi[c]);
+            let ldp = least_distance(&basis, 2, |c| lo[c], |c| hi[c]);
+            match (poly, ldp) {
+                (None, None) => empty += 1,
+                (Some(p), Some(l)) => {
+                    assert!((p[0] - l[0]).abs() < 1e-7 && (p[1] - l[1]).abs() < 1e-7, "{p:?} vs {l:?}");
+                    if p == [0.0, 0.0] { inside += 1 } else { boundary += 1 }
+                }
+                other => panic!("feasibility disagrees: {other:?}"),
+            }
+        }
+        assert!(empty > 50 && inside > 20 && boundary > 50, "coverage: {empty} empty, {inside} inside, {boundary} boundary");
+    }
+}
