@@ -10,7 +10,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "taut", version, about = "ROS 2 stack for cable-driven parallel robots")]
+#[command(
+    name = "taut",
+    version,
+    about = "ROS 2 stack for cable-driven parallel robots"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -8,8 +8,8 @@ use nalgebra::{Vector3, Vector6};
 use serde_json::{Value, json};
 use taut_core::model::statics::{self, gravity_wrench};
 use taut_core::model::{
-    CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, euler_rate_matrix, jacobians_into, parse_robot,
-    structure_matrix,
+    CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, euler_rate_matrix,
+    jacobians_into, parse_robot, structure_matrix,
 };
 use taut_core::tda::{self, Bound, TdaSolver};
 
@@ -106,20 +106,29 @@ pub struct EquilibriumArgs {
 
 fn parse_list<const N: usize>(s: &str) -> Result<[f64; N], String> {
     let v = parse_floats(s)?;
-    v.try_into().map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+    v.try_into()
+        .map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
 fn parse_floats(s: &str) -> Result<Vec<f64>, String> {
     s.split(',')
         .map(|t| {
-            let x: f64 = t.trim().parse().map_err(|_| format!("`{}` is not a number", t.trim()))?;
-            if x.is_finite() { Ok(x) } else { Err(format!("`{}` is not finite", t.trim())) }
+            let x: f64 = t
+                .trim()
+                .parse()
+                .map_err(|_| format!("`{}` is not a number", t.trim()))?;
+            if x.is_finite() {
+                Ok(x)
+            } else {
+                Err(format!("`{}` is not finite", t.trim()))
+            }
         })
         .collect()
 }
 
 pub fn load_robot(path: &Path) -> Result<Robot, Failure> {
-    let text = std::fs::read_to_string(path).map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
     parse_robot(&text, &path.display().to_string()).map_err(|e| Failure::Input(e.to_string()))
 }
 
@@ -140,20 +149,33 @@ fn load(args: &RobotArgs) -> Result<Loaded, Failure> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| Failure::Input(format!("--base-poses: {e}")))?,
     };
-    let geometry = Geometry::new(&robot, &bases).map_err(|e| Failure::Input(format!("--base-poses: {e}")))?;
-    Ok(Loaded { robot, geometry, conv: args.euler.into(), json: args.json })
+    let geometry =
+        Geometry::new(&robot, &bases).map_err(|e| Failure::Input(format!("--base-poses: {e}")))?;
+    Ok(Loaded {
+        robot,
+        geometry,
+        conv: args.euler.into(),
+        json: args.json,
+    })
 }
 
 fn kinematics(l: &Loaded, zeta: &[f64; 6]) -> Result<(Pose, Vec<CableState>), Failure> {
     let pose = Pose::from_zeta(zeta, l.conv);
-    let cables = l.geometry.inverse_kinematics(&pose).map_err(|e| Failure::Input(format!("--pose: {e}")))?;
+    let cables = l
+        .geometry
+        .inverse_kinematics(&pose)
+        .map_err(|e| Failure::Input(format!("--pose: {e}")))?;
     Ok((pose, cables))
 }
 
 fn matrix_rows<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::storage::Storage<f64, R, C>>(
     m: &nalgebra::Matrix<f64, R, C, S>,
 ) -> Value {
-    json!((0..m.nrows()).map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>())
+    json!(
+        (0..m.nrows())
+            .map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    )
 }
 
 fn print(json: bool, value: Value, text: impl FnOnce() -> String) {
@@ -167,7 +189,11 @@ fn print(json: bool, value: Value, text: impl FnOnce() -> String) {
 pub fn run(cmd: ModelCommand) -> Result<(), Failure> {
     match cmd {
         ModelCommand::Ik(args) => ik(&args),
-        ModelCommand::Tda { pose, wrench, method } => tda_cmd(&pose, wrench, method),
+        ModelCommand::Tda {
+            pose,
+            wrench,
+            method,
+        } => tda_cmd(&pose, wrench, method),
         ModelCommand::Statics(args) => statics_cmd(&args),
         ModelCommand::Equilibrium(args) => equilibrium(&args),
     }
@@ -178,7 +204,12 @@ fn ik(args: &PoseArgs) -> Result<(), Failure> {
     let (_, cables) = kinematics(&l, &args.pose)?;
     let euler = Vector3::new(args.pose[3], args.pose[4], args.pose[5]);
     let (mut dl, mut ds) = Default::default();
-    jacobians_into(&cables, &euler_rate_matrix(&euler, l.conv), &mut dl, &mut ds);
+    jacobians_into(
+        &cables,
+        &euler_rate_matrix(&euler, l.conv),
+        &mut dl,
+        &mut ds,
+    );
     let w = structure_matrix(&cables);
     let value = json!({
         "robot": l.robot.name,
@@ -192,9 +223,17 @@ fn ik(args: &PoseArgs) -> Result<(), Failure> {
         "dsigma_dzeta": matrix_rows(&ds),
     });
     print(l.json, value, || {
-        let mut s = format!("{} at {:?} ({})\ncable  length [m]  swivel [rad]  tangency [rad]\n", l.robot.name, args.pose, l.conv.name());
+        let mut s = format!(
+            "{} at {:?} ({})\ncable  length [m]  swivel [rad]  tangency [rad]\n",
+            l.robot.name,
+            args.pose,
+            l.conv.name()
+        );
         for (c, st) in l.robot.cables.iter().zip(&cables) {
-            s += &format!("{:>5}  {:>10.6}  {:>12.6}  {:>14.6}\n", c.id, st.length, st.sigma, st.psi);
+            s += &format!(
+                "{:>5}  {:>10.6}  {:>12.6}  {:>14.6}\n",
+                c.id, st.length, st.sigma, st.psi
+            );
         }
         s
     });
@@ -205,15 +244,23 @@ fn tda_cmd(args: &PoseArgs, extra: Option<[f64; 6]>, method: TdaMethod) -> Resul
     let l = load(&args.robot)?;
     let (pose, cables) = kinematics(&l, &args.pose)?;
     let w = structure_matrix(&cables);
-    let wrench = gravity_wrench(&l.robot, &pose.rotation) + Vector6::from(extra.unwrap_or([0.0; 6]));
+    let wrench =
+        gravity_wrench(&l.robot, &pose.rotation) + Vector6::from(extra.unwrap_or([0.0; 6]));
     let (t_min, t_max) = (l.robot.tension_min(), l.robot.tension_max());
-    let problem = tda::Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max };
+    let problem = tda::Problem {
+        structure: &w,
+        wrench: &wrench,
+        t_min: &t_min,
+        t_max: &t_max,
+    };
     let method = match method {
         TdaMethod::ClosedForm => tda::Method::ClosedForm,
         TdaMethod::Exact => tda::Method::Exact,
         TdaMethod::Qp => tda::Method::Qp,
     };
-    let sol = TdaSolver::new().solve(&problem, method).map_err(|e| Failure::Input(e.to_string()))?;
+    let sol = TdaSolver::new()
+        .solve(&problem, method)
+        .map_err(|e| Failure::Input(e.to_string()))?;
     let violated: Vec<Value> = sol
         .violated
         .iter()
@@ -233,12 +280,26 @@ fn tda_cmd(args: &PoseArgs, extra: Option<[f64; 6]>, method: TdaMethod) -> Resul
         "method": sol.method.name(),
     });
     print(l.json, value, || {
-        let mut s = format!("{} tension distribution: {}\n", sol.method.name(), if sol.feasible { "feasible" } else { "INFEASIBLE" });
+        let mut s = format!(
+            "{} tension distribution: {}\n",
+            sol.method.name(),
+            if sol.feasible {
+                "feasible"
+            } else {
+                "INFEASIBLE"
+            }
+        );
         for (c, t) in l.robot.cables.iter().zip(&sol.tensions) {
-            s += &format!("cable {:>3}: {:>10.4} N   [{}, {}]\n", c.id, t, c.tension_min, c.tension_max);
+            s += &format!(
+                "cable {:>3}: {:>10.4} N   [{}, {}]\n",
+                c.id, t, c.tension_min, c.tension_max
+            );
         }
         for v in &sol.violated {
-            s += &format!("violated: cable {} {:?} bound {} (tension {:.4})\n", l.robot.cables[v.cable].id, v.bound, v.limit, v.tension);
+            s += &format!(
+                "violated: cable {} {:?} bound {} (tension {:.4})\n",
+                l.robot.cables[v.cable].id, v.bound, v.limit, v.tension
+            );
         }
         s
     });
@@ -256,38 +317,71 @@ fn statics_cmd(args: &PoseArgs) -> Result<(), Failure> {
     }
     let (_, cables) = kinematics(&l, &args.pose)?;
     let euler = Vector3::new(args.pose[3], args.pose[4], args.pose[5]);
-    let tau = statics::model_tensions(&l.robot, &cables, &euler, l.conv).map_err(|e| Failure::Compute(e.to_string()))?;
+    let tau = statics::model_tensions(&l.robot, &cables, &euler, l.conv)
+        .map_err(|e| Failure::Compute(e.to_string()))?;
     let value = json!({
         "tensions": tau.iter().collect::<Vec<_>>(),
         "controlled": l.robot.controlled.iter().map(|c| c.name()).collect::<Vec<_>>(),
         "euler": l.conv.name(),
     });
     print(l.json, value, || {
-        l.robot.cables.iter().zip(tau.iter()).map(|(c, t)| format!("cable {:>3}: {:>10.4} N\n", c.id, t)).collect()
+        l.robot
+            .cables
+            .iter()
+            .zip(tau.iter())
+            .map(|(c, t)| format!("cable {:>3}: {:>10.4} N\n", c.id, t))
+            .collect()
     });
     Ok(())
 }
 
 fn equilibrium(args: &EquilibriumArgs) -> Result<(), Failure> {
     let l = load(&args.robot)?;
-    let centre = l.geometry.pulleys.iter().map(|p| p.d).sum::<Vector3<f64>>() / l.geometry.len() as f64;
-    let guess = args.guess.unwrap_or([centre.x, centre.y, 0.5 * centre.z, 0.0, 0.0, 0.0]);
+    let centre =
+        l.geometry.pulleys.iter().map(|p| p.d).sum::<Vector3<f64>>() / l.geometry.len() as f64;
+    let guess = args
+        .guess
+        .unwrap_or([centre.x, centre.y, 0.5 * centre.z, 0.0, 0.0, 0.0]);
     let n = l.geometry.len();
     let values = |s: &str, what: &str| -> Result<Vec<f64>, Failure> {
         let v = parse_floats(s).map_err(|e| Failure::Input(format!("--{what}: {e}")))?;
         if v.len() != n {
-            return Err(Failure::Input(format!("--{what}: expected {n} values (one per cable), got {}", v.len())));
+            return Err(Failure::Input(format!(
+                "--{what}: expected {n} values (one per cable), got {}",
+                v.len()
+            )));
         }
         Ok(v)
     };
     let result = if let Some(p) = args.position {
-        statics::inverse_geometrico_static(&l.robot, &l.geometry, Vector3::from(p), l.conv, Vector3::new(guess[3], guess[4], guess[5]), None)
+        statics::inverse_geometrico_static(
+            &l.robot,
+            &l.geometry,
+            Vector3::from(p),
+            l.conv,
+            Vector3::new(guess[3], guess[4], guess[5]),
+            None,
+        )
     } else if let Some(s) = &args.lengths {
-        statics::direct_geometrico_static(&l.robot, &l.geometry, &values(s, "lengths")?, l.conv, &guess)
+        statics::direct_geometrico_static(
+            &l.robot,
+            &l.geometry,
+            &values(s, "lengths")?,
+            l.conv,
+            &guess,
+        )
     } else if let Some(s) = &args.tensions {
-        statics::direct_static(&l.robot, &l.geometry, &values(s, "tensions")?, l.conv, &guess)
+        statics::direct_static(
+            &l.robot,
+            &l.geometry,
+            &values(s, "tensions")?,
+            l.conv,
+            &guess,
+        )
     } else {
-        return Err(Failure::Input("give one of --position, --lengths or --tensions".into()));
+        return Err(Failure::Input(
+            "give one of --position, --lengths or --tensions".into(),
+        ));
     };
     let sol = result.map_err(|e| Failure::Compute(e.to_string()))?;
     let zeta = sol.pose.zeta(l.conv);

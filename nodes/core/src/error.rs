@@ -18,15 +18,29 @@ pub enum Error {
     #[error(transparent)]
     Params(#[from] ParamsError),
     #[error("expected {expected} {what}, got {got}")]
-    WrongSize { what: &'static str, expected: usize, got: usize },
+    WrongSize {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("{what} is not finite ({value})")]
     NotFinite { what: String, value: f64 },
-    #[error("cable {cable}: anchor is inside the pulley (distance {distance:.6} m to the pulley centre, radius {radius} m)")]
-    InsidePulley { cable: u32, distance: f64, radius: f64 },
+    #[error(
+        "cable {cable}: anchor is inside the pulley (distance {distance:.6} m to the pulley centre, radius {radius} m)"
+    )]
+    InsidePulley {
+        cable: u32,
+        distance: f64,
+        radius: f64,
+    },
     #[error("structure matrix is rank deficient (smallest pivot {pivot:.3e})")]
     Singular { pivot: f64 },
     #[error("{problem} did not converge in {iterations} iterations (residual norm {residual:.3e})")]
-    NoConvergence { problem: &'static str, iterations: usize, residual: f64 },
+    NoConvergence {
+        problem: &'static str,
+        iterations: usize,
+        residual: f64,
+    },
     #[error("QP solver failed: {0}")]
     Qp(String),
 }

@@ -20,7 +20,12 @@ pub struct LmOptions {
 
 impl Default for LmOptions {
     fn default() -> Self {
-        Self { max_iterations: 200, residual_tol: 1e-12, step_tol: 1e-14, fd_step: 1e-7 }
+        Self {
+            max_iterations: 200,
+            residual_tol: 1e-12,
+            step_tol: 1e-14,
+            fd_step: 1e-7,
+        }
     }
 }
 
@@ -43,7 +48,11 @@ where
     F: FnMut(&DVector<f64>) -> Option<DVector<f64>>,
 {
     let mut x = x0;
-    let mut r = f(&x).ok_or(Error::NoConvergence { problem, iterations: 0, residual: f64::INFINITY })?;
+    let mut r = f(&x).ok_or(Error::NoConvergence {
+        problem,
+        iterations: 0,
+        residual: f64::INFINITY,
+    })?;
     let n = x.len();
     let mut mu = 1e-3;
     let mut nu = 2.0;
@@ -51,7 +60,11 @@ where
     for it in 0..opts.max_iterations {
         let norm = r.norm();
         if norm < opts.residual_tol {
-            return Ok(LmSolution { x, residual_norm: norm, iterations: it });
+            return Ok(LmSolution {
+                x,
+                residual_norm: norm,
+                iterations: it,
+            });
         }
         for c in 0..n {
             let h = opts.fd_step * (1.0 + x[c].abs());
@@ -61,7 +74,13 @@ where
             xm[c] -= h;
             match (f(&xp), f(&xm)) {
                 (Some(rp), Some(rm)) => jac.set_column(c, &((rp - rm) / (2.0 * h))),
-                _ => return Err(Error::NoConvergence { problem, iterations: it, residual: norm }),
+                _ => {
+                    return Err(Error::NoConvergence {
+                        problem,
+                        iterations: it,
+                        residual: norm,
+                    });
+                }
             }
         }
         let jtj = jac.transpose() * &jac;
@@ -81,7 +100,11 @@ where
             };
             let step = -chol.solve(&g);
             if step.norm() <= opts.step_tol * (x.norm() + opts.step_tol) {
-                return Ok(LmSolution { x, residual_norm: norm, iterations: it });
+                return Ok(LmSolution {
+                    x,
+                    residual_norm: norm,
+                    iterations: it,
+                });
             }
             let x_new = &x + &step;
             let accepted = f(&x_new).filter(|r_new| r_new.norm() < norm);
@@ -89,7 +112,11 @@ where
                 // Gain ratio of Nielsen (1999): shrink mu on good steps.
                 let predicted = -(step.dot(&g) + 0.5 * step.dot(&(&jtj * &step)));
                 let actual = 0.5 * (norm * norm - r_new.norm_squared());
-                let rho = if predicted > 0.0 { actual / predicted } else { 0.0 };
+                let rho = if predicted > 0.0 {
+                    actual / predicted
+                } else {
+                    0.0
+                };
                 mu *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
                 nu = 2.0;
                 x = x_new;
@@ -99,15 +126,27 @@ where
             mu *= nu;
             nu *= 2.0;
             if !mu.is_finite() || mu > 1e20 {
-                return Err(Error::NoConvergence { problem, iterations: it, residual: norm });
+                return Err(Error::NoConvergence {
+                    problem,
+                    iterations: it,
+                    residual: norm,
+                });
             }
         }
     }
     let residual = r.norm();
     if residual < opts.residual_tol.sqrt() {
-        return Ok(LmSolution { x, residual_norm: residual, iterations: opts.max_iterations });
+        return Ok(LmSolution {
+            x,
+            residual_norm: residual,
+            iterations: opts.max_iterations,
+        });
     }
-    Err(Error::NoConvergence { problem, iterations: opts.max_iterations, residual })
+    Err(Error::NoConvergence {
+        problem,
+        iterations: opts.max_iterations,
+        residual,
+    })
 }
 
 #[cfg(test)]
@@ -116,24 +155,49 @@ mod tests {
 
     #[test]
     fn solves_rosenbrock_as_least_squares() {
-        let f = |x: &DVector<f64>| Some(DVector::from_vec(vec![10.0 * (x[1] - x[0] * x[0]), 1.0 - x[0]]));
-        let sol = levenberg_marquardt("rosenbrock", f, DVector::from_vec(vec![-1.2, 1.0]), LmOptions::default())
-            .unwrap();
-        assert!((sol.x[0] - 1.0).abs() < 1e-9 && (sol.x[1] - 1.0).abs() < 1e-9, "{:?}", sol.x);
+        let f = |x: &DVector<f64>| {
+            Some(DVector::from_vec(vec![
+                10.0 * (x[1] - x[0] * x[0]),
+                1.0 - x[0],
+            ]))
+        };
+        let sol = levenberg_marquardt(
+            "rosenbrock",
+            f,
+            DVector::from_vec(vec![-1.2, 1.0]),
+            LmOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            (sol.x[0] - 1.0).abs() < 1e-9 && (sol.x[1] - 1.0).abs() < 1e-9,
+            "{:?}",
+            sol.x
+        );
     }
 
     #[test]
     fn inconsistent_system_stops_at_the_least_squares_point() {
         // x = 1 and x = 2 at once: the minimum is x = 1.5 with |r| = sqrt(0.5).
         let f = |x: &DVector<f64>| Some(DVector::from_vec(vec![x[0] - 1.0, x[0] - 2.0]));
-        let sol = levenberg_marquardt("inconsistent", f, DVector::from_vec(vec![0.0]), LmOptions::default()).unwrap();
+        let sol = levenberg_marquardt(
+            "inconsistent",
+            f,
+            DVector::from_vec(vec![0.0]),
+            LmOptions::default(),
+        )
+        .unwrap();
         assert!((sol.x[0] - 1.5).abs() < 1e-9);
         assert!((sol.residual_norm - 0.5f64.sqrt()).abs() < 1e-9);
     }
 
     #[test]
     fn undefined_start_is_an_error() {
-        let e = levenberg_marquardt("undefined", |_| None, DVector::from_vec(vec![0.0]), LmOptions::default());
+        let e = levenberg_marquardt(
+            "undefined",
+            |_| None,
+            DVector::from_vec(vec![0.0]),
+            LmOptions::default(),
+        );
         assert!(matches!(e, Err(Error::NoConvergence { .. })), "{e:?}");
     }
 }

@@ -35,11 +35,18 @@ impl Document {
                 message: "the file is empty".into(),
             });
         }
-        Ok(Self { origin: origin.to_string(), root: docs.swap_remove(0) })
+        Ok(Self {
+            origin: origin.to_string(),
+            root: docs.swap_remove(0),
+        })
     }
 
     pub fn root(&self) -> Node<'_> {
-        Node { origin: &self.origin, yaml: &self.root, path: String::new() }
+        Node {
+            origin: &self.origin,
+            yaml: &self.root,
+            path: String::new(),
+        }
     }
 }
 
@@ -113,7 +120,10 @@ impl<'a> Node<'a> {
             YamlDataOwned::Value(ScalarOwned::Integer(i)) if *i >= 0 && *i <= u32::MAX as i64 => {
                 Ok(*i as u32)
             }
-            _ => Err(self.error(format!("expected a non-negative integer, found {}", self.kind()))),
+            _ => Err(self.error(format!(
+                "expected a non-negative integer, found {}",
+                self.kind()
+            ))),
         }
     }
 
@@ -129,7 +139,11 @@ impl<'a> Node<'a> {
             YamlDataOwned::Sequence(items) => Ok(items
                 .iter()
                 .enumerate()
-                .map(|(i, y)| Node { origin: self.origin, yaml: y, path: format!("{}[{i}]", self.path) })
+                .map(|(i, y)| Node {
+                    origin: self.origin,
+                    yaml: y,
+                    path: format!("{}[{i}]", self.path),
+                })
                 .collect()),
             _ => Err(self.error(format!("expected a list, found {}", self.kind()))),
         }
@@ -154,7 +168,10 @@ impl<'a> Node<'a> {
 
     pub fn map(&self) -> Result<Map<'a>, ParamsError> {
         match &self.yaml.data {
-            YamlDataOwned::Mapping(_) => Ok(Map { node: self.clone(), used: RefCell::new(HashSet::new()) }),
+            YamlDataOwned::Mapping(_) => Ok(Map {
+                node: self.clone(),
+                used: RefCell::new(HashSet::new()),
+            }),
             _ => Err(self.error(format!("expected a mapping, found {}", self.kind()))),
         }
     }
@@ -181,8 +198,16 @@ impl<'a> Map<'a> {
     }
 
     fn child(&self, key: &str, yaml: &'a MarkedYamlOwned) -> Node<'a> {
-        let path = if self.node.path.is_empty() { key.to_string() } else { format!("{}.{key}", self.node.path) };
-        Node { origin: self.node.origin, yaml, path }
+        let path = if self.node.path.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}.{key}", self.node.path)
+        };
+        Node {
+            origin: self.node.origin,
+            yaml,
+            path,
+        }
     }
 
     pub fn opt(&self, key: &str) -> Option<Node<'a>> {
@@ -195,7 +220,11 @@ impl<'a> Map<'a> {
     pub fn req(&self, key: &str) -> Result<Node<'a>, ParamsError> {
         self.opt(key).ok_or_else(|| {
             let mut e = self.node.error(format!("missing field `{key}`"));
-            e.field = if e.field.is_empty() { key.to_string() } else { format!("{}.{key}", e.field) };
+            e.field = if e.field.is_empty() {
+                key.to_string()
+            } else {
+                format!("{}.{key}", e.field)
+            };
             e
         })
     }
@@ -212,7 +241,10 @@ impl<'a> Map<'a> {
             };
             if !used.contains(&name) {
                 let key_node = self.child(&name, k);
-                return Err(key_node.error(format!("unknown key `{name}` (expected one of: {})", expected.join(", "))));
+                return Err(key_node.error(format!(
+                    "unknown key `{name}` (expected one of: {})",
+                    expected.join(", ")
+                )));
             }
         }
         Ok(())

@@ -15,7 +15,17 @@ fn fixture() -> Option<Value> {
 }
 
 fn rows(v: &Value) -> Vec<Vec<f64>> {
-    v.as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
 }
 
 #[test]
@@ -29,13 +39,24 @@ fn kinematics_and_model_tensions_match_the_fixture() {
     let mut worst = [0.0f64; 5];
     for conv in [EulerConvention::Xyz, EulerConvention::Zyx] {
         let reference = &fx[conv.name()];
-        let (lengths, sigmas, psis, taus) =
-            (rows(&reference["length"]), rows(&reference["sigma"]), rows(&reference["psi"]), rows(&reference["tau_model"]));
-        let jac: Vec<Vec<Vec<f64>>> = reference["dl_dzeta"].as_array().unwrap().iter().map(rows).collect();
+        let (lengths, sigmas, psis, taus) = (
+            rows(&reference["length"]),
+            rows(&reference["sigma"]),
+            rows(&reference["psi"]),
+            rows(&reference["tau_model"]),
+        );
+        let jac: Vec<Vec<Vec<f64>>> = reference["dl_dzeta"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(rows)
+            .collect();
         for (k, z) in poses.iter().enumerate() {
             let zeta = [z[0], z[1], z[2], z[3], z[4], z[5]];
             let euler = Vector3::new(z[3], z[4], z[5]);
-            let cables = geometry.inverse_kinematics(&Pose::from_zeta(&zeta, conv)).unwrap();
+            let cables = geometry
+                .inverse_kinematics(&Pose::from_zeta(&zeta, conv))
+                .unwrap();
             jacobians_into(&cables, &euler_rate_matrix(&euler, conv), &mut dl, &mut ds);
             let tau = model_tensions(&robot, &cables, &euler, conv).unwrap();
             for (i, c) in cables.iter().enumerate() {
@@ -44,7 +65,9 @@ fn kinematics_and_model_tensions_match_the_fixture() {
                     (c.sigma - sigmas[k][i]).abs(),
                     (c.psi - psis[k][i]).abs(),
                     (tau[i] - taus[k][i]).abs(),
-                    (0..6).map(|q| (dl[(i, q)] - jac[k][i][q]).abs()).fold(0.0, f64::max),
+                    (0..6)
+                        .map(|q| (dl[(i, q)] - jac[k][i][q]).abs())
+                        .fold(0.0, f64::max),
                 ];
                 for (w, e) in worst.iter_mut().zip(errs) {
                     *w = w.max(e);
@@ -52,7 +75,10 @@ fn kinematics_and_model_tensions_match_the_fixture() {
             }
         }
     }
-    eprintln!("worst |error|: length {:.2e} m, sigma {:.2e} rad, psi {:.2e} rad, tau {:.2e} N, dl/dzeta {:.2e}", worst[0], worst[1], worst[2], worst[3], worst[4]);
+    eprintln!(
+        "worst |error|: length {:.2e} m, sigma {:.2e} rad, psi {:.2e} rad, tau {:.2e} N, dl/dzeta {:.2e}",
+        worst[0], worst[1], worst[2], worst[3], worst[4]
+    );
     assert!(worst[0] < 1e-9, "length error {:e} m", worst[0]);
     assert!(worst[1] < 1e-9, "sigma error {:e} rad", worst[1]);
     assert!(worst[2] < 1e-9, "psi error {:e} rad", worst[2]);

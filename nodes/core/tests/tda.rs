@@ -30,10 +30,18 @@ struct Coverage {
 fn check_solution(sol: &Solution, p: &Problem) {
     let f = nalgebra::DVector::from_column_slice(&sol.tensions);
     let residual = (p.structure * &f + p.wrench).norm();
-    assert!(residual < 1e-6 * (1.0 + p.wrench.norm()), "{:?}: wrench residual {residual:e}", sol.method);
+    assert!(
+        residual < 1e-6 * (1.0 + p.wrench.norm()),
+        "{:?}: wrench residual {residual:e}",
+        sol.method
+    );
     for (c, &t) in sol.tensions.iter().enumerate() {
         let slack = 1e-6 * p.t_max[c];
-        assert!(t >= p.t_min[c] - slack && t <= p.t_max[c] + slack, "{:?}: cable {c} tension {t} outside bounds", sol.method);
+        assert!(
+            t >= p.t_min[c] - slack && t <= p.t_max[c] + slack,
+            "{:?}: cable {c} tension {t} outside bounds",
+            sol.method
+        );
     }
 }
 
@@ -41,7 +49,10 @@ fn compare(solver: &mut TdaSolver, p: &Problem, cov: &mut Coverage) {
     let cf = solver.solve(p, Method::ClosedForm).unwrap();
     let ex = solver.solve(p, Method::Exact).unwrap();
     let qp = solver.solve(p, Method::Qp).unwrap();
-    assert_eq!(ex.feasible, qp.feasible, "exact and QP disagree on feasibility\nexact {ex:?}\nqp {qp:?}");
+    assert_eq!(
+        ex.feasible, qp.feasible,
+        "exact and QP disagree on feasibility\nexact {ex:?}\nqp {qp:?}"
+    );
     let scale = p.t_max.iter().cloned().fold(0.0, f64::max);
     if cf.feasible {
         cov.closed_form_feasible += 1;
@@ -53,32 +64,55 @@ fn compare(solver: &mut TdaSolver, p: &Problem, cov: &mut Coverage) {
         cov.only_bounded_feasible += 1;
     } else {
         cov.infeasible += 1;
-        assert!(!ex.violated.is_empty(), "an infeasible answer names the violated bounds");
+        assert!(
+            !ex.violated.is_empty(),
+            "an infeasible answer names the violated bounds"
+        );
         assert_eq!(ex.violated, qp.violated);
     }
     if ex.feasible {
         check_solution(&ex, p);
         check_solution(&qp, p);
         for (a, b) in ex.tensions.iter().zip(&qp.tensions) {
-            assert!((a - b).abs() < 1e-5 * scale, "exact {a} vs QP {b}\nexact {:?}\nqp {:?}", ex.tensions, qp.tensions);
+            assert!(
+                (a - b).abs() < 1e-5 * scale,
+                "exact {a} vs QP {b}\nexact {:?}\nqp {:?}",
+                ex.tensions,
+                qp.tensions
+            );
         }
     }
 }
 
-fn random_poses(robot: &Robot, centre: Vector3<f64>, half: [f64; 6], seed: u64, wrench_scale: f64) -> Coverage {
+fn random_poses(
+    robot: &Robot,
+    centre: Vector3<f64>,
+    half: [f64; 6],
+    seed: u64,
+    wrench_scale: f64,
+) -> Coverage {
     let geometry = Geometry::nominal(robot);
     let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
     let mut rng = Rng(seed);
     let mut solver = TdaSolver::new();
     let mut cov = Coverage::default();
     for _ in 0..600 {
-        let zeta: [f64; 6] = std::array::from_fn(|q| if q < 3 { centre[q] } else { 0.0 } + rng.uniform(-half[q], half[q]));
+        let zeta: [f64; 6] = std::array::from_fn(
+            |q| if q < 3 { centre[q] } else { 0.0 } + rng.uniform(-half[q], half[q]),
+        );
         let pose = Pose::from_zeta(&zeta, EulerConvention::Xyz);
         let cables = geometry.inverse_kinematics(&pose).unwrap();
         let w = structure_matrix(&cables);
-        let extra = Vector6::from_fn(|q, _| rng.uniform(-wrench_scale, wrench_scale) * if q < 3 { 1.0 } else { 0.1 });
+        let extra = Vector6::from_fn(|q, _| {
+            rng.uniform(-wrench_scale, wrench_scale) * if q < 3 { 1.0 } else { 0.1 }
+        });
         let wrench = gravity_wrench(robot, &pose.rotation) + extra;
-        let p = Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max };
+        let p = Problem {
+            structure: &w,
+            wrench: &wrench,
+            t_min: &t_min,
+            t_max: &t_max,
+        };
         compare(&mut solver, &p, &mut cov);
     }
     cov
@@ -87,17 +121,35 @@ fn random_poses(robot: &Robot, centre: Vector3<f64>, half: [f64; 6], seed: u64, 
 #[test]
 fn fixed_frame_robot_over_random_poses_and_wrenches() {
     let robot = common::robot("cdpr_8cable_fixed");
-    let cov = random_poses(&robot, Vector3::new(0.0, 0.0, 1.0), [0.5, 0.5, 0.5, 0.3, 0.3, 0.4], 7, 200.0);
+    let cov = random_poses(
+        &robot,
+        Vector3::new(0.0, 0.0, 1.0),
+        [0.5, 0.5, 0.5, 0.3, 0.3, 0.4],
+        7,
+        200.0,
+    );
     eprintln!("{cov:?}");
-    assert!(cov.closed_form_feasible > 30 && cov.only_bounded_feasible > 30 && cov.infeasible > 30, "{cov:?}");
+    assert!(
+        cov.closed_form_feasible > 30 && cov.only_bounded_feasible > 30 && cov.infeasible > 30,
+        "{cov:?}"
+    );
 }
 
 #[test]
 fn mobile_robot_over_random_poses_and_wrenches() {
     let robot = common::robot("mcdpr_4base_8cable");
-    let cov = random_poses(&robot, Vector3::new(0.0, 0.0, 0.5), [0.25, 0.25, 0.15, 0.15, 0.15, 0.15], 11, 1.5);
+    let cov = random_poses(
+        &robot,
+        Vector3::new(0.0, 0.0, 0.5),
+        [0.25, 0.25, 0.15, 0.15, 0.15, 0.15],
+        11,
+        1.5,
+    );
     eprintln!("{cov:?}");
-    assert!(cov.closed_form_feasible > 30 && cov.only_bounded_feasible > 30 && cov.infeasible > 30, "{cov:?}");
+    assert!(
+        cov.closed_form_feasible > 30 && cov.only_bounded_feasible > 30 && cov.infeasible > 30,
+        "{cov:?}"
+    );
 }
 
 /// Structure matrices with n != 8 exercise the interval (n = 7) and the
@@ -113,34 +165,63 @@ fn other_redundancies_against_the_qp() {
             let w = Matrix6xX::from_fn(n, |_, _| rng.uniform(-1.0, 1.0));
             // A wrench the mid tensions nearly balance, so some cases are feasible.
             let f_mid = nalgebra::DVector::from_fn(n, |_, _| rng.uniform(2.0, 9.0));
-            let wrench: Vector6<f64> = -(&w * f_mid) + Vector6::from_fn(|_, _| rng.uniform(-1.0, 1.0) * (n as f64 - 4.0));
-            let p = Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max };
+            let wrench: Vector6<f64> =
+                -(&w * f_mid) + Vector6::from_fn(|_, _| rng.uniform(-1.0, 1.0) * (n as f64 - 4.0));
+            let p = Problem {
+                structure: &w,
+                wrench: &wrench,
+                t_min: &t_min,
+                t_max: &t_max,
+            };
             compare(&mut solver, &p, &mut cov);
         }
         eprintln!("n = {n}: {cov:?}");
-        assert!(cov.only_bounded_feasible > 5 && cov.infeasible > 5, "n = {n}: {cov:?}");
+        assert!(
+            cov.only_bounded_feasible > 5 && cov.infeasible > 5,
+            "n = {n}: {cov:?}"
+        );
     }
 }
 
 #[test]
 fn bad_input_is_rejected_with_the_data() {
     let robot = common::robot("cdpr_8cable_fixed");
-    let cables = Geometry::nominal(&robot).inverse_kinematics(&Pose::identity()).unwrap();
+    let cables = Geometry::nominal(&robot)
+        .inverse_kinematics(&Pose::identity())
+        .unwrap();
     let mut w = structure_matrix(&cables);
     let wrench = Vector6::new(0.0, 0.0, -49.05, 0.0, 0.0, f64::NAN);
     let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
-    let p = Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max };
+    let p = Problem {
+        structure: &w,
+        wrench: &wrench,
+        t_min: &t_min,
+        t_max: &t_max,
+    };
     let e = TdaSolver::new().solve(&p, Method::Exact).unwrap_err();
     assert!(e.to_string().contains("wrench component 5"), "{e}");
     let short = vec![1.0; 7];
     let wrench = Vector6::zeros();
-    let p = Problem { structure: &w, wrench: &wrench, t_min: &short, t_max: &t_max };
+    let p = Problem {
+        structure: &w,
+        wrench: &wrench,
+        t_min: &short,
+        t_max: &t_max,
+    };
     let e = TdaSolver::new().solve(&p, Method::ClosedForm).unwrap_err();
-    assert!(e.to_string().contains("expected 8 t_min entries, got 7"), "{e}");
+    assert!(
+        e.to_string().contains("expected 8 t_min entries, got 7"),
+        "{e}"
+    );
     w.set_column(0, &Vector6::zeros());
     w.set_column(1, &Vector6::zeros());
     w.set_column(2, &Vector6::zeros());
-    let p = Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max };
+    let p = Problem {
+        structure: &w,
+        wrench: &wrench,
+        t_min: &t_min,
+        t_max: &t_max,
+    };
     let e = TdaSolver::new().solve(&p, Method::Exact).unwrap_err();
     assert!(e.to_string().contains("rank deficient"), "{e}");
 }

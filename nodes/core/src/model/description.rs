@@ -62,7 +62,10 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
     for node in cables_node.seq()? {
         let cable = parse_cable(&node, default_bounds, &base_index)?;
         if let Some(first) = seen.insert(cable.id, node.line()) {
-            return Err(node.error(format!("duplicate cable id {} (first used on line {first})", cable.id)));
+            return Err(node.error(format!(
+                "duplicate cable id {} (first used on line {first})",
+                cable.id
+            )));
         }
         cables.push(cable);
     }
@@ -75,8 +78,11 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
             let mut out = Vec::new();
             for item in node.seq()? {
                 let s = item.str()?;
-                let c = Coordinate::parse(s)
-                    .ok_or_else(|| item.error(format!("unknown coordinate `{s}` (x, y, z, roll, pitch, yaw)")))?;
+                let c = Coordinate::parse(s).ok_or_else(|| {
+                    item.error(format!(
+                        "unknown coordinate `{s}` (x, y, z, roll, pitch, yaw)"
+                    ))
+                })?;
                 if out.contains(&c) {
                     return Err(item.error(format!("coordinate `{s}` listed twice")));
                 }
@@ -102,7 +108,14 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
     };
     root.finish()?;
 
-    Ok(Robot { name, gravity, platform, cables, bases, controlled })
+    Ok(Robot {
+        name,
+        gravity,
+        platform,
+        cables,
+        bases,
+        controlled,
+    })
 }
 
 fn parse_platform(node: &Node) -> Result<Platform, ParamsError> {
@@ -156,7 +169,12 @@ fn parse_base(node: &Node) -> Result<Base, ParamsError> {
         return Err(fp_node.error(format!("half extents must be positive (got {footprint:?})")));
     }
     m.finish()?;
-    Ok(Base { id, pose: PlanarPose::new(x, y, yaw), mass, footprint })
+    Ok(Base {
+        id,
+        pose: PlanarPose::new(x, y, yaw),
+        mass,
+        footprint,
+    })
 }
 
 fn parse_cable(
@@ -171,18 +189,31 @@ fn parse_cable(
     let base = match m.opt("base") {
         Some(b) => {
             let bid = b.u32()?;
-            Some(*base_index.get(&bid).ok_or_else(|| b.error(format!("no base with id {bid}")))?)
+            Some(
+                *base_index
+                    .get(&bid)
+                    .ok_or_else(|| b.error(format!("no base with id {bid}")))?,
+            )
         }
         None => None,
     };
     let (tension_min, tension_max) = match m.opt("tension") {
         Some(t) => parse_bounds(&t)?,
         None => default_bounds.ok_or_else(|| {
-            node.error(format!("cable {id}: no `tension` bounds, and the file has no top-level `tension` default"))
+            node.error(format!(
+                "cable {id}: no `tension` bounds, and the file has no top-level `tension` default"
+            ))
         })?,
     };
     m.finish()?;
-    Ok(Cable { id, anchor, pulley, base, tension_min, tension_max })
+    Ok(Cable {
+        id,
+        anchor,
+        pulley,
+        base,
+        tension_min,
+        tension_max,
+    })
 }
 
 fn parse_pulley(parent: &Map, key: &str) -> Result<Pulley, ParamsError> {
@@ -202,7 +233,9 @@ fn parse_pulley(parent: &Map, key: &str) -> Result<Pulley, ParamsError> {
     for (a, b, name) in [(i, j, "i.j"), (j, k, "j.k"), (i, k, "i.k")] {
         let dot = a.dot(&b);
         if dot.abs() > FRAME_TOL {
-            return Err(node.error(format!("pulley frame is not orthonormal: {name} = {dot:.6}")));
+            return Err(node.error(format!(
+                "pulley frame is not orthonormal: {name} = {dot:.6}"
+            )));
         }
     }
     if (i.cross(&j) - k).norm() > FRAME_TOL {
@@ -246,21 +279,36 @@ cables:
         assert_eq!(r.cables.len(), 3);
         assert_eq!(r.cables[2].pulley.radius, 0.0);
         assert_eq!(r.cables[0].tension_max, 100.0);
-        assert_eq!(r.controlled, vec![Coordinate::X, Coordinate::Y, Coordinate::Z]);
+        assert_eq!(
+            r.controlled,
+            vec![Coordinate::X, Coordinate::Y, Coordinate::Z]
+        );
     }
 
     #[test]
     fn negative_radius_names_line_and_field() {
         let e = err(&GOOD.replace("radius: 0.0}", "radius: -0.03}"));
-        assert_eq!((e.line, e.field.as_str()), (16, "cables[2].pulley.radius"), "{e}");
+        assert_eq!(
+            (e.line, e.field.as_str()),
+            (16, "cables[2].pulley.radius"),
+            "{e}"
+        );
         assert!(e.message.contains("-0.03"), "{e}");
         assert!(e.to_string().starts_with("robot.yaml:16:"), "{e}");
     }
 
     #[test]
     fn non_orthonormal_frame() {
-        let e = err(&GOOD.replacen("k: [1, 0, 0], radius: 0.02", "k: [0.93, 0, 0], radius: 0.02", 1));
-        assert_eq!((e.line, e.field.as_str()), (10, "cables[0].pulley.k"), "{e}");
+        let e = err(&GOOD.replacen(
+            "k: [1, 0, 0], radius: 0.02",
+            "k: [0.93, 0, 0], radius: 0.02",
+            1,
+        ));
+        assert_eq!(
+            (e.line, e.field.as_str()),
+            (10, "cables[0].pulley.k"),
+            "{e}"
+        );
         assert!(e.message.contains("norm 0.93"), "{e}");
         let e = err(&GOOD.replacen("j: [0, 1, 0]", "j: [0, 0, 1]", 1));
         assert!(e.message.contains("orthonormal"), "{e}");
@@ -285,7 +333,11 @@ cables:
     fn duplicate_ids() {
         let e = err(&GOOD.replace("id: 3", "id: 1"));
         assert_eq!(e.line, 14, "{e}");
-        assert!(e.message.contains("duplicate cable id 1 (first used on line 8)"), "{e}");
+        assert!(
+            e.message
+                .contains("duplicate cable id 1 (first used on line 8)"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -300,7 +352,10 @@ cables:
         let e = err(&GOOD.replace("com: [0, 0, 0.1]", "com: [0, 0]"));
         assert!(e.message.contains("expected 3 numbers, found 2"), "{e}");
         let e = err(&GOOD.replace("mass: 2.0", "mass: heavy"));
-        assert!(e.message.contains("expected a number, found a string"), "{e}");
+        assert!(
+            e.message.contains("expected a number, found a string"),
+            "{e}"
+        );
         let e = err("name: [unclosed\n");
         assert!(e.message.starts_with("YAML syntax"), "{e}");
     }
@@ -317,7 +372,11 @@ cables:
     fn bounds_and_bases() {
         let e = err(&GOOD.replace("tension: {min: 1, max: 100}", "tension: {min: 10, max: 5}"));
         assert!(e.message.contains("must exceed min"), "{e}");
-        let e = err(&GOOD.replacen("    anchor: [0.1, 0, 0]\n", "    anchor: [0.1, 0, 0]\n    base: 7\n", 1));
+        let e = err(&GOOD.replacen(
+            "    anchor: [0.1, 0, 0]\n",
+            "    anchor: [0.1, 0, 0]\n    base: 7\n",
+            1,
+        ));
         assert!(e.message.contains("no base with id 7"), "{e}");
     }
 }

@@ -36,8 +36,19 @@ pub struct CableState {
 
 /// Inverse kinematics of one cable whose anchor is at `a` (inertial frame).
 /// `arm` = a - p is stored for the statics.
-pub fn cable_state(id: u32, pulley: &Pulley, a: Vector3<f64>, arm: Vector3<f64>) -> Result<CableState, Error> {
-    let Pulley { d, i, j, k, radius: r } = *pulley;
+pub fn cable_state(
+    id: u32,
+    pulley: &Pulley,
+    a: Vector3<f64>,
+    arm: Vector3<f64>,
+) -> Result<CableState, Error> {
+    let Pulley {
+        d,
+        i,
+        j,
+        k,
+        radius: r,
+    } = *pulley;
     let varrho = a - d; // D_i -> A_i
     let (vi, vj) = (i.dot(&varrho), j.dot(&varrho));
     let sigma = vj.atan2(vi); // Eq. 2
@@ -50,7 +61,11 @@ pub fn cable_state(id: u32, pulley: &Pulley, a: Vector3<f64>, arm: Vector3<f64>)
     let cu = rho_u - r;
     let dist_c = cu.hypot(rho_k);
     if dist_c <= r {
-        return Err(Error::InsidePulley { cable: id, distance: dist_c, radius: r });
+        return Err(Error::InsidePulley {
+            cable: id,
+            distance: dist_c,
+            radius: r,
+        });
     }
     let psi = rho_k.atan2(cu) + (r / dist_c).acos();
     let (sp, cp) = psi.sin_cos();
@@ -60,8 +75,20 @@ pub fn cable_state(id: u32, pulley: &Pulley, a: Vector3<f64>, arm: Vector3<f64>)
     let straight = (dist_c * dist_c - r * r).sqrt(); // |rho_i|, rho = a - b (Eq. 3)
     let length = straight + r * (PI - psi); // Eq. 5
     let q = vi * vi + vj * vj;
-    let dsigma_da = if q > 0.0 { (j * vi - i * vj) / q } else { Vector3::zeros() };
-    Ok(CableState { length, sigma, psi, unit: -t, arm, exit, dsigma_da })
+    let dsigma_da = if q > 0.0 {
+        (j * vi - i * vj) / q
+    } else {
+        Vector3::zeros()
+    };
+    Ok(CableState {
+        length,
+        sigma,
+        psi,
+        unit: -t,
+        arm,
+        exit,
+        dsigma_da,
+    })
 }
 
 /// Inverse kinematics of every cable, reusing `out` (no allocation once it
@@ -74,7 +101,8 @@ pub fn inverse_kinematics_into(
     out: &mut Vec<CableState>,
 ) -> Result<(), Error> {
     out.resize(pulleys.len(), CableState::default());
-    for (idx, ((p, a_local), state)) in pulleys.iter().zip(anchors).zip(out.iter_mut()).enumerate() {
+    for (idx, ((p, a_local), state)) in pulleys.iter().zip(anchors).zip(out.iter_mut()).enumerate()
+    {
         let arm = pose.rotation * a_local;
         *state = cable_state(ids(idx), p, pose.position + arm, arm)?;
     }
@@ -105,7 +133,12 @@ pub fn structure_matrix(cables: &[CableState]) -> Matrix6xX<f64> {
 /// dl_i = t_i . da_i (the wrapped arc changes cancel the motion of B_i), and
 /// da_i = dp + omega x arm_i, so dl/dzeta = [t^T, (arm x t)^T H]; likewise
 /// for sigma with its gradient g_i = d sigma / d a_i.
-pub fn jacobians_into(cables: &[CableState], h: &Matrix3<f64>, dl: &mut MatrixXx6<f64>, dsigma: &mut MatrixXx6<f64>) {
+pub fn jacobians_into(
+    cables: &[CableState],
+    h: &Matrix3<f64>,
+    dl: &mut MatrixXx6<f64>,
+    dsigma: &mut MatrixXx6<f64>,
+) {
     let n = cables.len();
     if dl.nrows() != n {
         *dl = MatrixXx6::zeros(n);

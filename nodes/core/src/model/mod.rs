@@ -10,8 +10,12 @@ pub mod statics;
 use nalgebra::Vector3;
 
 pub use description::parse_robot;
-pub use kinematics::{CableState, cable_state, jacobians_into, structure_matrix, structure_matrix_into};
-pub use pose::{EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_to_matrix, matrix_to_euler};
+pub use kinematics::{
+    CableState, cable_state, jacobians_into, structure_matrix, structure_matrix_into,
+};
+pub use pose::{
+    EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_to_matrix, matrix_to_euler,
+};
 pub use robot::{Base, Cable, Coordinate, Platform, Pulley, Robot};
 
 use crate::error::Error;
@@ -29,7 +33,11 @@ pub struct Geometry {
 impl Geometry {
     pub fn new(robot: &Robot, base_poses: &[PlanarPose]) -> Result<Self, Error> {
         if base_poses.len() != robot.bases.len() {
-            return Err(Error::WrongSize { what: "base poses", expected: robot.bases.len(), got: base_poses.len() });
+            return Err(Error::WrongSize {
+                what: "base poses",
+                expected: robot.bases.len(),
+                got: base_poses.len(),
+            });
         }
         Ok(Self {
             pulleys: robot.world_pulleys(base_poses),
@@ -51,8 +59,18 @@ impl Geometry {
         self.pulleys.is_empty()
     }
 
-    pub fn inverse_kinematics_into(&self, pose: &Pose, out: &mut Vec<CableState>) -> Result<(), Error> {
-        kinematics::inverse_kinematics_into(&self.pulleys, &self.anchors, |i| self.ids[i], pose, out)
+    pub fn inverse_kinematics_into(
+        &self,
+        pose: &Pose,
+        out: &mut Vec<CableState>,
+    ) -> Result<(), Error> {
+        kinematics::inverse_kinematics_into(
+            &self.pulleys,
+            &self.anchors,
+            |i| self.ids[i],
+            pose,
+            out,
+        )
     }
 
     pub fn inverse_kinematics(&self, pose: &Pose) -> Result<Vec<CableState>, Error> {

@@ -94,11 +94,17 @@ pub struct Pose {
 
 impl Pose {
     pub fn identity() -> Self {
-        Self { position: Vector3::zeros(), rotation: Matrix3::identity() }
+        Self {
+            position: Vector3::zeros(),
+            rotation: Matrix3::identity(),
+        }
     }
 
     pub fn from_euler(position: Vector3<f64>, angles: Vector3<f64>, conv: EulerConvention) -> Self {
-        Self { position, rotation: euler_to_matrix(&angles, conv) }
+        Self {
+            position,
+            rotation: euler_to_matrix(&angles, conv),
+        }
     }
 
     /// From generalized coordinates zeta = [x, y, z, phi, theta, chi].
@@ -111,7 +117,10 @@ impl Pose {
     }
 
     pub fn from_quaternion(position: Vector3<f64>, q: &UnitQuaternion<f64>) -> Self {
-        Self { position, rotation: q.to_rotation_matrix().into_inner() }
+        Self {
+            position,
+            rotation: q.to_rotation_matrix().into_inner(),
+        }
     }
 
     pub fn quaternion(&self) -> UnitQuaternion<f64> {
@@ -124,7 +133,14 @@ impl Pose {
 
     pub fn zeta(&self, conv: EulerConvention) -> [f64; 6] {
         let e = self.euler(conv);
-        [self.position.x, self.position.y, self.position.z, e.x, e.y, e.z]
+        [
+            self.position.x,
+            self.position.y,
+            self.position.z,
+            e.x,
+            e.y,
+            e.z,
+        ]
     }
 
     /// Applies the pose to a point given in the EE frame.
@@ -196,13 +212,20 @@ mod tests {
             let w = rdot * euler_to_matrix(&e, conv).transpose();
             let omega = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
             let analytic = euler_rate_matrix(&e, conv) * de;
-            assert!((omega - analytic).norm() < 1e-8, "{conv:?}: {omega} vs {analytic}");
+            assert!(
+                (omega - analytic).norm() < 1e-8,
+                "{conv:?}: {omega} vs {analytic}"
+            );
         }
     }
 
     #[test]
     fn quaternion_round_trip() {
-        let p = Pose::from_euler(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.1, 0.2, 0.3), EulerConvention::Xyz);
+        let p = Pose::from_euler(
+            Vector3::new(1.0, 2.0, 3.0),
+            Vector3::new(0.1, 0.2, 0.3),
+            EulerConvention::Xyz,
+        );
         let q = p.quaternion();
         let back = Pose::from_quaternion(p.position, &q);
         assert!((back.rotation - p.rotation).norm() < 1e-12);

@@ -76,7 +76,14 @@ pub enum Coordinate {
 }
 
 impl Coordinate {
-    pub const ALL: [Coordinate; 6] = [Self::X, Self::Y, Self::Z, Self::Roll, Self::Pitch, Self::Yaw];
+    pub const ALL: [Coordinate; 6] = [
+        Self::X,
+        Self::Y,
+        Self::Z,
+        Self::Roll,
+        Self::Pitch,
+        Self::Yaw,
+    ];
 
     pub fn index(self) -> usize {
         self as usize

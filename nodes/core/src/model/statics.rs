@@ -3,10 +3,10 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
 
+use super::Geometry;
 use super::kinematics::{CableState, structure_matrix};
 use super::pose::{EulerConvention, Pose, euler_rate_matrix, euler_to_matrix};
 use super::robot::Robot;
-use super::Geometry;
 use crate::error::Error;
 use crate::solve::{LmOptions, levenberg_marquardt};
 
@@ -20,7 +20,8 @@ pub fn gravity_wrench(robot: &Robot, rotation: &Matrix3<f64>) -> Vector6<f64> {
 /// D = blkdiag(I, H(euler)): maps zeta rates to the EE twist [v; omega].
 fn twist_map(euler: &Vector3<f64>, conv: EulerConvention) -> Matrix6<f64> {
     let mut d = Matrix6::identity();
-    d.fixed_view_mut::<3, 3>(3, 3).copy_from(&euler_rate_matrix(euler, conv));
+    d.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&euler_rate_matrix(euler, conv));
     d
 }
 
@@ -38,7 +39,11 @@ pub fn model_tensions(
 ) -> Result<DVector<f64>, Error> {
     let n = cables.len();
     if robot.controlled.len() != n {
-        return Err(Error::WrongSize { what: "controlled coordinates (one per cable)", expected: n, got: robot.controlled.len() });
+        return Err(Error::WrongSize {
+            what: "controlled coordinates (one per cable)",
+            expected: n,
+            got: robot.controlled.len(),
+        });
     }
     let dt = twist_map(euler, conv).transpose();
     let rotation = euler_to_matrix(euler, conv);
@@ -51,7 +56,11 @@ pub fn model_tensions(
         b[row] = rhs_full[c.index()];
     }
     let lu = a.full_piv_lu();
-    let pivot = lu.u().diagonal().iter().fold(f64::INFINITY, |m, v| m.min(v.abs()));
+    let pivot = lu
+        .u()
+        .diagonal()
+        .iter()
+        .fold(f64::INFINITY, |m, v| m.min(v.abs()));
     if pivot < 1e-12 {
         return Err(Error::Singular { pivot });
     }
@@ -61,7 +70,11 @@ pub fn model_tensions(
 /// Tensions that balance the force rows exactly and are nearest to `t_ref`:
 /// tau = t_ref + W_F^T (W_F W_F^T)^-1 (-f_g - W_F t_ref). Appendix A's
 /// Eq. A2 with the "closest to a reference" choice of lambda.
-fn force_balanced_tensions(cables: &[CableState], f_grav: &Vector3<f64>, t_ref: &DVector<f64>) -> Option<DVector<f64>> {
+fn force_balanced_tensions(
+    cables: &[CableState],
+    f_grav: &Vector3<f64>,
+    t_ref: &DVector<f64>,
+) -> Option<DVector<f64>> {
     let n = cables.len();
     let mut wf = DMatrix::zeros(3, n);
     for (c, s) in cables.iter().enumerate() {
@@ -99,9 +112,19 @@ pub fn inverse_geometrico_static(
 ) -> Result<StaticPose, Error> {
     let n = geometry.len();
     if n < 4 {
-        return Err(Error::WrongSize { what: "cables for the inverse geometrico-static problem (at least)", expected: 4, got: n });
+        return Err(Error::WrongSize {
+            what: "cables for the inverse geometrico-static problem (at least)",
+            expected: 4,
+            got: n,
+        });
     }
-    let mid = DVector::from_iterator(n, robot.cables.iter().map(|c| 0.5 * (c.tension_min + c.tension_max)));
+    let mid = DVector::from_iterator(
+        n,
+        robot
+            .cables
+            .iter()
+            .map(|c| 0.5 * (c.tension_min + c.tension_max)),
+    );
     let t_ref = t_ref.cloned().unwrap_or(mid);
     let f_grav = Vector3::new(0.0, 0.0, -robot.platform.mass * robot.gravity);
     let mut cables = Vec::with_capacity(n);
@@ -111,24 +134,52 @@ pub fn inverse_geometrico_static(
         geometry.inverse_kinematics_into(&pose, &mut cables).ok()?;
         let tau = force_balanced_tensions(&cables, &f_grav, &t_ref)?;
         let wrench = structure_matrix(&cables) * &tau + gravity_wrench(robot, &pose.rotation);
-        Some((DVector::from_iterator(3, wrench.iter().skip(3).copied()), tau))
+        Some((
+            DVector::from_iterator(3, wrench.iter().skip(3).copied()),
+            tau,
+        ))
     };
     let x0 = DVector::from_vec(vec![euler_guess.x, euler_guess.y, euler_guess.z]);
-    let sol = levenberg_marquardt("inverse geometrico-static", |e| evaluate(e).map(|r| r.0), x0, LmOptions::default())?;
+    let sol = levenberg_marquardt(
+        "inverse geometrico-static",
+        |e| evaluate(e).map(|r| r.0),
+        x0,
+        LmOptions::default(),
+    )?;
     let (moment, tensions) = evaluate(&sol.x).expect("evaluated at the solution before");
     if moment.norm() > 1e-8 {
-        return Err(Error::NoConvergence { problem: "inverse geometrico-static", iterations: sol.iterations, residual: moment.norm() });
+        return Err(Error::NoConvergence {
+            problem: "inverse geometrico-static",
+            iterations: sol.iterations,
+            residual: moment.norm(),
+        });
     }
     let euler = Vector3::new(sol.x[0], sol.x[1], sol.x[2]);
-    let within_bounds = robot.cables.iter().zip(tensions.iter()).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
-    Ok(StaticPose { pose: Pose::from_euler(position, euler, conv), euler, tensions, residual: moment.norm(), within_bounds })
+    let within_bounds = robot
+        .cables
+        .iter()
+        .zip(tensions.iter())
+        .all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
+    Ok(StaticPose {
+        pose: Pose::from_euler(position, euler, conv),
+        euler,
+        tensions,
+        residual: moment.norm(),
+        within_bounds,
+    })
 }
 
 /// Least-squares tensions for a pose, and the wrench they leave unbalanced.
-fn equilibrium_tensions(robot: &Robot, cables: &[CableState], pose: &Pose) -> Option<(DVector<f64>, Vector6<f64>)> {
+fn equilibrium_tensions(
+    robot: &Robot,
+    cables: &[CableState],
+    pose: &Pose,
+) -> Option<(DVector<f64>, Vector6<f64>)> {
     let w = structure_matrix(cables);
     let wg = gravity_wrench(robot, &pose.rotation);
-    let tau = (w.transpose() * &w).cholesky()?.solve(&(-(w.transpose() * wg)));
+    let tau = (w.transpose() * &w)
+        .cholesky()?
+        .solve(&(-(w.transpose() * wg)));
     let imbalance = &w * &tau + wg;
     Some((tau, imbalance))
 }
@@ -145,7 +196,11 @@ pub fn direct_geometrico_static(
 ) -> Result<StaticPose, Error> {
     let n = geometry.len();
     if lengths.len() != n {
-        return Err(Error::WrongSize { what: "cable lengths", expected: n, got: lengths.len() });
+        return Err(Error::WrongSize {
+            what: "cable lengths",
+            expected: n,
+            got: lengths.len(),
+        });
     }
     // Unknowns [zeta; tau] (6 + n) and as many equations: l(zeta) = l* and
     // W tau + w_g = 0 (scaled by the weight). The square system has a wider
@@ -169,17 +224,37 @@ pub fn direct_geometrico_static(
     // Start the tensions at the least-squares equilibrium of the guess.
     let guess_pose = Pose::from_zeta(guess, conv);
     let guess_cables = geometry.inverse_kinematics(&guess_pose)?;
-    let (tau0, _) = equilibrium_tensions(robot, &guess_cables, &guess_pose).ok_or(Error::Singular { pivot: 0.0 })?;
+    let (tau0, _) = equilibrium_tensions(robot, &guess_cables, &guess_pose)
+        .ok_or(Error::Singular { pivot: 0.0 })?;
     let x0 = DVector::from_iterator(6 + n, guess.iter().copied().chain(tau0.iter().copied()));
-    let sol = levenberg_marquardt("direct geometrico-static", &mut residual, x0, LmOptions::default())?;
+    let sol = levenberg_marquardt(
+        "direct geometrico-static",
+        &mut residual,
+        x0,
+        LmOptions::default(),
+    )?;
     if sol.residual_norm > 1e-8 {
-        return Err(Error::NoConvergence { problem: "direct geometrico-static", iterations: sol.iterations, residual: sol.residual_norm });
+        return Err(Error::NoConvergence {
+            problem: "direct geometrico-static",
+            iterations: sol.iterations,
+            residual: sol.residual_norm,
+        });
     }
     let z = sol.x.rows(0, 6);
     let pose = Pose::from_zeta(&[z[0], z[1], z[2], z[3], z[4], z[5]], conv);
     let tensions = sol.x.rows(6, n).into_owned();
-    let within_bounds = robot.cables.iter().zip(tensions.iter()).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
-    Ok(StaticPose { pose, euler: Vector3::new(z[3], z[4], z[5]), tensions, residual: sol.residual_norm, within_bounds })
+    let within_bounds = robot
+        .cables
+        .iter()
+        .zip(tensions.iter())
+        .all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
+    Ok(StaticPose {
+        pose,
+        euler: Vector3::new(z[3], z[4], z[5]),
+        tensions,
+        residual: sol.residual_norm,
+        within_bounds,
+    })
 }
 
 /// Direct static problem (Section 3.3): the pose at which given cable
@@ -193,7 +268,11 @@ pub fn direct_static(
 ) -> Result<StaticPose, Error> {
     let n = geometry.len();
     if tensions.len() != n {
-        return Err(Error::WrongSize { what: "tensions", expected: n, got: tensions.len() });
+        return Err(Error::WrongSize {
+            what: "tensions",
+            expected: n,
+            got: tensions.len(),
+        });
     }
     let tau = DVector::from_column_slice(tensions);
     let mut cables = Vec::with_capacity(n);
@@ -204,12 +283,34 @@ pub fn direct_static(
         let wrench = structure_matrix(&cables) * &tau + gravity_wrench(robot, &pose.rotation);
         Some(DVector::from_iterator(6, wrench.iter().map(|v| v * scale)))
     };
-    let sol = levenberg_marquardt("direct static", &mut residual, DVector::from_column_slice(guess), LmOptions::default())?;
+    let sol = levenberg_marquardt(
+        "direct static",
+        &mut residual,
+        DVector::from_column_slice(guess),
+        LmOptions::default(),
+    )?;
     if sol.residual_norm > 1e-8 {
-        return Err(Error::NoConvergence { problem: "direct static", iterations: sol.iterations, residual: sol.residual_norm });
+        return Err(Error::NoConvergence {
+            problem: "direct static",
+            iterations: sol.iterations,
+            residual: sol.residual_norm,
+        });
     }
-    let pose = Pose::from_zeta(&[sol.x[0], sol.x[1], sol.x[2], sol.x[3], sol.x[4], sol.x[5]], conv);
+    let pose = Pose::from_zeta(
+        &[sol.x[0], sol.x[1], sol.x[2], sol.x[3], sol.x[4], sol.x[5]],
+        conv,
+    );
     let euler = Vector3::new(sol.x[3], sol.x[4], sol.x[5]);
-    let within_bounds = robot.cables.iter().zip(tensions).all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
-    Ok(StaticPose { pose, euler, tensions: tau, residual: sol.residual_norm, within_bounds })
+    let within_bounds = robot
+        .cables
+        .iter()
+        .zip(tensions)
+        .all(|(c, &t)| t >= c.tension_min && t <= c.tension_max);
+    Ok(StaticPose {
+        pose,
+        euler,
+        tensions: tau,
+        residual: sol.residual_norm,
+        within_bounds,
+    })
 }

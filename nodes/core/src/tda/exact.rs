@@ -11,7 +11,11 @@ const ZERO_ROW: f64 = 1e-12;
 const MAX_VERTICES: usize = 64;
 
 /// One degree of redundancy: intersect the intervals, clamp 0 into them.
-pub fn nearest_in_interval(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn(usize) -> f64) -> Option<f64> {
+pub fn nearest_in_interval(
+    basis: &[f64],
+    lo: impl Fn(usize) -> f64,
+    hi: impl Fn(usize) -> f64,
+) -> Option<f64> {
     let (mut low, mut high) = (f64::NEG_INFINITY, f64::INFINITY);
     for (c, &a) in basis.iter().enumerate() {
         let (l, h) = (lo(c), hi(c));
@@ -21,7 +25,11 @@ pub fn nearest_in_interval(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn
             }
             continue;
         }
-        let (a0, a1) = if a > 0.0 { (l / a, h / a) } else { (h / a, l / a) };
+        let (a0, a1) = if a > 0.0 {
+            (l / a, h / a)
+        } else {
+            (h / a, l / a)
+        };
         low = low.max(a0);
         high = high.min(a1);
     }
@@ -31,16 +39,29 @@ pub fn nearest_in_interval(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn
 /// Two degrees of redundancy: clip a bounding square by the 2n half-planes
 /// (Sutherland-Hodgman on a convex polygon, exact up to rounding), then take
 /// the nearest point of the polygon to the origin.
-pub fn nearest_in_polygon(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn(usize) -> f64) -> Option<[f64; 2]> {
+pub fn nearest_in_polygon(
+    basis: &[f64],
+    lo: impl Fn(usize) -> f64,
+    hi: impl Fn(usize) -> f64,
+) -> Option<[f64; 2]> {
     let n = basis.len() / 2;
     if 4 + 2 * n > MAX_VERTICES {
         return least_distance(basis, 2, lo, hi).map(|v| [v[0], v[1]]);
     }
     // |lambda| = |N lambda| <= |(max(|lo_c|, |hi_c|))_c|: the square holds the set.
-    let radius = (0..n).map(|c| lo(c).abs().max(hi(c).abs()).powi(2)).sum::<f64>().sqrt() + 1.0;
+    let radius = (0..n)
+        .map(|c| lo(c).abs().max(hi(c).abs()).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        + 1.0;
     let mut poly = [[0.0f64; 2]; MAX_VERTICES];
     let mut next = [[0.0f64; 2]; MAX_VERTICES];
-    poly[..4].copy_from_slice(&[[-radius, -radius], [radius, -radius], [radius, radius], [-radius, radius]]);
+    poly[..4].copy_from_slice(&[
+        [-radius, -radius],
+        [radius, -radius],
+        [radius, radius],
+        [-radius, radius],
+    ]);
     let mut len = 4;
     for c in 0..n {
         let a = [basis[c], basis[n + c]];
@@ -87,7 +108,11 @@ pub fn nearest_in_polygon(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn(
         let q = poly[(v + 1) % len];
         let e = [q[0] - p[0], q[1] - p[1]];
         let ee = e[0] * e[0] + e[1] * e[1];
-        let s = if ee > 0.0 { (-(p[0] * e[0] + p[1] * e[1]) / ee).clamp(0.0, 1.0) } else { 0.0 };
+        let s = if ee > 0.0 {
+            (-(p[0] * e[0] + p[1] * e[1]) / ee).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let x = [p[0] + s * e[0], p[1] + s * e[1]];
         let d = x[0] * x[0] + x[1] * x[1];
         if d < best_d {
@@ -102,7 +127,12 @@ pub fn nearest_in_polygon(basis: &[f64], lo: impl Fn(usize) -> f64, hi: impl Fn(
 /// E = [G^T; g^T] and e = (0, .., 0, 1), u = argmin_{u >= 0} |E u - e|,
 /// residual rr = E u - e; the set is empty iff rr = 0, else
 /// lambda = -rr[..r] / rr[r].
-pub fn least_distance(basis: &[f64], r: usize, lo: impl Fn(usize) -> f64, hi: impl Fn(usize) -> f64) -> Option<Vec<f64>> {
+pub fn least_distance(
+    basis: &[f64],
+    r: usize,
+    lo: impl Fn(usize) -> f64,
+    hi: impl Fn(usize) -> f64,
+) -> Option<Vec<f64>> {
     let n = basis.len() / r;
     let m = 2 * n;
     let mut e = DMatrix::zeros(r + 1, m);

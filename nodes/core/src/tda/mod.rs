@@ -42,7 +42,9 @@ impl Method {
     }
 
     pub fn parse(s: &str) -> Option<Self> {
-        [Self::ClosedForm, Self::Exact, Self::Qp].into_iter().find(|m| m.name() == s)
+        [Self::ClosedForm, Self::Exact, Self::Qp]
+            .into_iter()
+            .find(|m| m.name() == s)
     }
 }
 
@@ -86,7 +88,12 @@ pub struct Solution {
 
 impl Solution {
     fn empty(method: Method) -> Self {
-        Self { tensions: Vec::new(), feasible: false, violated: Vec::new(), method }
+        Self {
+            tensions: Vec::new(),
+            feasible: false,
+            violated: Vec::new(),
+            method,
+        }
     }
 }
 
@@ -125,7 +132,12 @@ impl TdaSolver {
         Ok(out)
     }
 
-    pub fn solve_into(&mut self, problem: &Problem, method: Method, out: &mut Solution) -> Result<(), Error> {
+    pub fn solve_into(
+        &mut self,
+        problem: &Problem,
+        method: Method,
+        out: &mut Solution,
+    ) -> Result<(), Error> {
         check(problem)?;
         out.method = method;
         out.violated.clear();
@@ -152,7 +164,9 @@ impl TdaSolver {
                         let n = self.f_cf.len();
                         let r = self.basis.len() / n;
                         for (c, t) in out.tensions.iter_mut().enumerate() {
-                            *t += (0..r).map(|q| self.basis[q * n + c] * self.lambda[q]).sum::<f64>();
+                            *t += (0..r)
+                                .map(|q| self.basis[q * n + c] * self.lambda[q])
+                                .sum::<f64>();
                         }
                         out.violated.clear();
                     }
@@ -187,16 +201,20 @@ impl TdaSolver {
             let col = w.fixed_view::<6, 1>(0, c);
             gram += col * col.transpose();
         }
-        let chol = gram.cholesky().ok_or(Error::Singular { pivot: gram.diagonal().min() })?;
+        let chol = gram.cholesky().ok_or(Error::Singular {
+            pivot: gram.diagonal().min(),
+        })?;
         self.f_ref.clear();
-        self.f_ref.extend(p.t_min.iter().zip(p.t_max).map(|(lo, hi)| 0.5 * (lo + hi)));
+        self.f_ref
+            .extend(p.t_min.iter().zip(p.t_max).map(|(lo, hi)| 0.5 * (lo + hi)));
         let mut rhs = -p.wrench;
         for c in 0..n {
             rhs -= w.fixed_view::<6, 1>(0, c) * self.f_ref[c];
         }
         let y = chol.solve(&rhs);
         self.f_cf.clear();
-        self.f_cf.extend((0..n).map(|c| self.f_ref[c] + w.fixed_view::<6, 1>(0, c).dot(&y)));
+        self.f_cf
+            .extend((0..n).map(|c| self.f_ref[c] + w.fixed_view::<6, 1>(0, c).dot(&y)));
         Ok(chol)
     }
 
@@ -206,7 +224,8 @@ impl TdaSolver {
         let n = w.ncols();
         let r = n.saturating_sub(6);
         self.ginv_w.clear();
-        self.ginv_w.extend((0..n).map(|c| chol.solve(&w.fixed_view::<6, 1>(0, c).into_owned())));
+        self.ginv_w
+            .extend((0..n).map(|c| chol.solve(&w.fixed_view::<6, 1>(0, c).into_owned())));
         // Candidate columns of the projector.
         let cols = &mut self.proj;
         cols.clear();
@@ -259,7 +278,9 @@ impl TdaSolver {
         let hi = |c: usize| p.t_max[c] - self.f_cf[c] + bound_slack(p.t_max[c]);
         match r {
             0 => false, // unique solution, already known to break a bound
-            1 => exact::nearest_in_interval(&self.basis, lo, hi).map(|l| self.lambda[0] = l).is_some(),
+            1 => exact::nearest_in_interval(&self.basis, lo, hi)
+                .map(|l| self.lambda[0] = l)
+                .is_some(),
             2 => exact::nearest_in_polygon(&self.basis, lo, hi)
                 .map(|l| self.lambda.copy_from_slice(&l))
                 .is_some(),
@@ -272,27 +293,50 @@ impl TdaSolver {
 
 fn check(p: &Problem) -> Result<(), Error> {
     let n = p.structure.ncols();
-    for (what, len) in [("t_min entries", p.t_min.len()), ("t_max entries", p.t_max.len())] {
+    for (what, len) in [
+        ("t_min entries", p.t_min.len()),
+        ("t_max entries", p.t_max.len()),
+    ] {
         if len != n {
-            return Err(Error::WrongSize { what, expected: n, got: len });
+            return Err(Error::WrongSize {
+                what,
+                expected: n,
+                got: len,
+            });
         }
     }
     if n < 6 {
-        return Err(Error::WrongSize { what: "cables for a 6-DoF tension distribution (at least)", expected: 6, got: n });
+        return Err(Error::WrongSize {
+            what: "cables for a 6-DoF tension distribution (at least)",
+            expected: 6,
+            got: n,
+        });
     }
     for (i, v) in p.structure.iter().enumerate() {
         if !v.is_finite() {
-            return Err(Error::NotFinite { what: format!("structure matrix entry ({}, {})", i % 6, i / 6), value: *v });
+            return Err(Error::NotFinite {
+                what: format!("structure matrix entry ({}, {})", i % 6, i / 6),
+                value: *v,
+            });
         }
     }
     for (i, v) in p.wrench.iter().enumerate() {
         if !v.is_finite() {
-            return Err(Error::NotFinite { what: format!("wrench component {i}"), value: *v });
+            return Err(Error::NotFinite {
+                what: format!("wrench component {i}"),
+                value: *v,
+            });
         }
     }
     for c in 0..n {
         if !(p.t_min[c].is_finite() && p.t_max[c].is_finite()) || p.t_min[c] > p.t_max[c] {
-            return Err(Error::NotFinite { what: format!("tension bounds of cable {c} ([{}, {}])", p.t_min[c], p.t_max[c]), value: p.t_min[c] });
+            return Err(Error::NotFinite {
+                what: format!(
+                    "tension bounds of cable {c} ([{}, {}])",
+                    p.t_min[c], p.t_max[c]
+                ),
+                value: p.t_min[c],
+            });
         }
     }
     Ok(())
@@ -302,9 +346,19 @@ fn violations(f: &[f64], p: &Problem, out: &mut Vec<Violation>) {
     out.clear();
     for (c, &t) in f.iter().enumerate() {
         if t < p.t_min[c] - bound_slack(p.t_min[c]) {
-            out.push(Violation { cable: c, bound: Bound::Min, tension: t, limit: p.t_min[c] });
+            out.push(Violation {
+                cable: c,
+                bound: Bound::Min,
+                tension: t,
+                limit: p.t_min[c],
+            });
         } else if t > p.t_max[c] + bound_slack(p.t_max[c]) {
-            out.push(Violation { cable: c, bound: Bound::Max, tension: t, limit: p.t_max[c] });
+            out.push(Violation {
+                cable: c,
+                bound: Bound::Max,
+                tension: t,
+                limit: p.t_max[c],
+            });
         }
     }
 }
@@ -342,8 +396,9 @@ mod tests {
             // Slabs around a random point, jittered so that some sets are empty.
             let scale = rand();
             let l0 = [scale * (2.0 * rand() - 1.0), scale * (2.0 * rand() - 1.0)];
-            let centre: Vec<f64> =
-                (0..n).map(|c| basis[c] * l0[0] + basis[n + c] * l0[1] + 0.2 * (rand() - 0.5)).collect();
+            let centre: Vec<f64> = (0..n)
+                .map(|c| basis[c] * l0[0] + basis[n + c] * l0[1] + 0.2 * (rand() - 0.5))
+                .collect();
             let lo: Vec<f64> = centre.iter().map(|c| c - 0.3 * rand()).collect();
             let hi: Vec<f64> = centre.iter().map(|c| c + 0.3 * rand()).collect();
             let poly = nearest_in_polygon(&basis, |c| lo[c], |c| hi[c]);
@@ -351,12 +406,22 @@ mod tests {
             match (poly, ldp) {
                 (None, None) => empty += 1,
                 (Some(p), Some(l)) => {
-                    assert!((p[0] - l[0]).abs() < 1e-7 && (p[1] - l[1]).abs() < 1e-7, "{p:?} vs {l:?}");
-                    if p == [0.0, 0.0] { inside += 1 } else { boundary += 1 }
+                    assert!(
+                        (p[0] - l[0]).abs() < 1e-7 && (p[1] - l[1]).abs() < 1e-7,
+                        "{p:?} vs {l:?}"
+                    );
+                    if p == [0.0, 0.0] {
+                        inside += 1
+                    } else {
+                        boundary += 1
+                    }
                 }
                 other => panic!("feasibility disagrees: {other:?}"),
             }
         }
-        assert!(empty > 50 && inside > 20 && boundary > 50, "coverage: {empty} empty, {inside} inside, {boundary} boundary");
+        assert!(
+            empty > 50 && inside > 20 && boundary > 50,
+            "coverage: {empty} empty, {inside} inside, {boundary} boundary"
+        );
     }
 }

@@ -11,7 +11,11 @@ pub fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
     let tol = 1e-12 * a.norm().max(1.0) * b.norm().max(1.0);
     for _outer in 0..3 * n + 3 {
         let w = a.transpose() * (b - a * &x);
-        let Some((t, &wt)) = w.iter().enumerate().filter(|(j, _)| !passive[*j]).max_by(|p, q| p.1.total_cmp(q.1))
+        let Some((t, &wt)) = w
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| !passive[*j])
+            .max_by(|p, q| p.1.total_cmp(q.1))
         else {
             break;
         };
@@ -46,7 +50,10 @@ pub fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
 fn passive_least_squares(a: &DMatrix<f64>, b: &DVector<f64>, passive: &[bool]) -> DVector<f64> {
     let cols: Vec<usize> = (0..passive.len()).filter(|&j| passive[j]).collect();
     let sub = a.select_columns(&cols);
-    let sol = sub.svd(true, true).solve(b, 1e-13).expect("SVD was computed with U and V");
+    let sol = sub
+        .svd(true, true)
+        .solve(b, 1e-13)
+        .expect("SVD was computed with U and V");
     let mut z = DVector::zeros(passive.len());
     for (k, &j) in cols.iter().enumerate() {
         z[j] = sol[k];
