@@ -8,6 +8,7 @@
 
 pub mod error;
 pub mod model;
+pub mod sim;
 pub mod solve;
 pub mod tda;
 mod yaml;

@@ -127,6 +127,13 @@ impl<'a> Node<'a> {
         }
     }
 
+    pub fn bool(&self) -> Result<bool, ParamsError> {
+        match &self.yaml.data {
+            YamlDataOwned::Value(ScalarOwned::Boolean(b)) => Ok(*b),
+            _ => Err(self.error(format!("expected true or false, found {}", self.kind()))),
+        }
+    }
+
     pub fn str(&self) -> Result<&'a str, ParamsError> {
         match &self.yaml.data {
             YamlDataOwned::Value(ScalarOwned::String(s)) => Ok(s.as_str()),
