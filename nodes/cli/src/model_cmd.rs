@@ -260,7 +260,10 @@ fn tda_cmd(args: &PoseArgs, extra: Option<[f64; 6]>, method: TdaMethod) -> Resul
     };
     let sol = TdaSolver::new()
         .solve(&problem, method)
-        .map_err(|e| Failure::Input(e.to_string()))?;
+        .map_err(|e| match e {
+            taut_core::Error::Singular { .. } => Failure::Compute(e.to_string()),
+            _ => Failure::Input(e.to_string()),
+        })?;
     let violated: Vec<Value> = sol
         .violated
         .iter()
@@ -384,7 +387,9 @@ fn equilibrium(args: &EquilibriumArgs) -> Result<(), Failure> {
         ));
     };
     let sol = result.map_err(|e| Failure::Compute(e.to_string()))?;
-    let zeta = sol.pose.zeta(l.conv);
+    // The angles solved for (not re-derived from the matrix, which could wrap).
+    let p = sol.pose.position;
+    let zeta = [p.x, p.y, p.z, sol.euler.x, sol.euler.y, sol.euler.z];
     let value = json!({
         "pose": zeta,
         "euler": l.conv.name(),

@@ -33,8 +33,12 @@ pub enum Error {
         distance: f64,
         radius: f64,
     },
-    #[error("structure matrix is rank deficient (smallest pivot {pivot:.3e})")]
-    Singular { pivot: f64 },
+    #[error(
+        "matrix is rank deficient or ill-conditioned (reciprocal condition estimate {rcond:.3e})"
+    )]
+    Singular { rcond: f64 },
+    #[error("cable {cable}: tension bounds [{min}, {max}] are not finite or min exceeds max")]
+    BadBounds { cable: usize, min: f64, max: f64 },
     #[error("{problem} did not converge in {iterations} iterations (residual norm {residual:.3e})")]
     NoConvergence {
         problem: &'static str,

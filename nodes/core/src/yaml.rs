@@ -173,6 +173,27 @@ impl<'a> Node<'a> {
         Ok(Vector3::from(self.f64_array::<3>()?))
     }
 
+    /// A mapping whose keys must all be among `known`: checked before any
+    /// field is read, so a misspelt required key is reported as unknown (with
+    /// the expected names), not as missing.
+    pub fn map_of(&self, known: &[&str]) -> Result<Map<'a>, ParamsError> {
+        let m = self.map()?;
+        for (k, _) in m.entries() {
+            let name = match &k.data {
+                YamlDataOwned::Value(ScalarOwned::String(s)) => s.as_str(),
+                _ => "<non-string key>",
+            };
+            if !known.contains(&name) {
+                let key_node = m.child(name, k);
+                return Err(key_node.error(format!(
+                    "unknown key `{name}` (expected one of: {})",
+                    known.join(", ")
+                )));
+            }
+        }
+        Ok(m)
+    }
+
     pub fn map(&self) -> Result<Map<'a>, ParamsError> {
         match &self.yaml.data {
             YamlDataOwned::Mapping(_) => Ok(Map {

@@ -4,9 +4,9 @@
 mod common;
 
 use nalgebra::Vector3;
+use taut_core::model::statics::gravity_wrench;
 use taut_core::model::statics::{direct_static, inverse_geometrico_static};
 use taut_core::model::{EulerConvention, Geometry, structure_matrix};
-use taut_core::model::statics::gravity_wrench;
 use taut_core::sim::params::{SimParams, WinchMode};
 use taut_core::sim::{Initial, SimError, Simulator, Start, WinchCommand};
 use taut_core::tda::{Method, Problem, TdaSolver};
@@ -32,14 +32,28 @@ fn a_free_body_falls_ballistically() {
     let t = sim.time();
     let p = sim.pose().position;
     let expected = p0 - Vector3::new(0.0, 0.0, 0.5 * robot.gravity * t * t);
-    assert!((p - expected).norm() < 1e-9, "fell to {p} instead of {expected}");
+    assert!(
+        (p - expected).norm() < 1e-9,
+        "fell to {p} instead of {expected}"
+    );
     assert!(sim.tensions().iter().all(|&t| t == 0.0));
     assert!((sim.pose().rotation - nalgebra::Matrix3::identity()).norm() < 1e-12);
 }
 
 /// L0 that makes the cables carry `tensions` at `pose`: tau = EA (l - L0) / L0.
-fn stretched_lengths(geometry: &Geometry, pose: &taut_core::model::Pose, tensions: &[f64], ea: f64) -> Vec<f64> {
-    geometry.inverse_kinematics(pose).unwrap().iter().zip(tensions).map(|(c, t)| ea * c.length / (ea + t)).collect()
+fn stretched_lengths(
+    geometry: &Geometry,
+    pose: &taut_core::model::Pose,
+    tensions: &[f64],
+    ea: f64,
+) -> Vec<f64> {
+    geometry
+        .inverse_kinematics(pose)
+        .unwrap()
+        .iter()
+        .zip(tensions)
+        .map(|(c, t)| ea * c.length / (ea + t))
+        .collect()
 }
 
 #[test]
@@ -47,10 +61,16 @@ fn position_controlled_irma_settles_at_the_inverse_geometrico_static_pose() {
     let robot = common::robot("uacdpr_irma4u");
     let params = SimParams::ideal();
     let ea = params.cable.ea;
-    let mut sim = Simulator::new(&robot, params, &Initial::at_rest([0.0, 0.0, 0.8, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium)).unwrap();
+    let mut sim = Simulator::new(
+        &robot,
+        params,
+        &Initial::at_rest([0.0, 0.0, 0.8, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium),
+    )
+    .unwrap();
     let geometry = Geometry::nominal(&robot);
     let target = Vector3::new(0.25, -0.15, 0.75);
-    let eq = inverse_geometrico_static(&robot, &geometry, target, XYZ, Vector3::zeros(), None).unwrap();
+    let eq =
+        inverse_geometrico_static(&robot, &geometry, target, XYZ, Vector3::zeros(), None).unwrap();
     let l0 = stretched_lengths(&geometry, &eq.pose, eq.tensions.as_slice(), ea);
     for (i, l) in l0.iter().enumerate() {
         sim.command_winch(i, WinchCommand::Length(*l)).unwrap();
@@ -67,14 +87,27 @@ fn position_controlled_irma_settles_at_the_inverse_geometrico_static_pose() {
     }
 
     // Without compensating the stretch, the EE sags by what elasticity explains.
-    let nominal: Vec<f64> = geometry.inverse_kinematics(&eq.pose).unwrap().iter().map(|c| c.length).collect();
+    let nominal: Vec<f64> = geometry
+        .inverse_kinematics(&eq.pose)
+        .unwrap()
+        .iter()
+        .map(|c| c.length)
+        .collect();
     for (i, l) in nominal.iter().enumerate() {
         sim.command_winch(i, WinchCommand::Length(*l)).unwrap();
     }
     run(&mut sim, 25.0);
-    let stretch_max = eq.tensions.iter().zip(&nominal).map(|(t, l)| t * l / ea).fold(0.0, f64::max);
+    let stretch_max = eq
+        .tensions
+        .iter()
+        .zip(&nominal)
+        .map(|(t, l)| t * l / ea)
+        .fold(0.0, f64::max);
     let sag = (sim.pose().position - eq.pose.position).norm();
-    assert!(sag > 0.1 * stretch_max && sag < 5.0 * stretch_max, "sag {sag:e} m vs cable stretch {stretch_max:e} m");
+    assert!(
+        sag > 0.1 * stretch_max && sag < 5.0 * stretch_max,
+        "sag {sag:e} m vs cable stretch {stretch_max:e} m"
+    );
 }
 
 #[test]
@@ -84,14 +117,34 @@ fn force_controlled_irma_goes_where_the_tensions_say() {
     let robot = common::robot("uacdpr_irma4u");
     let mut params = SimParams::ideal();
     params.winch.mode = WinchMode::Force;
-    let mut sim = Simulator::new(&robot, params, &Initial::at_rest([0.0, 0.0, 0.8, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium)).unwrap();
+    let mut sim = Simulator::new(
+        &robot,
+        params,
+        &Initial::at_rest([0.0, 0.0, 0.8, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium),
+    )
+    .unwrap();
     let geometry = Geometry::nominal(&robot);
-    let eq = inverse_geometrico_static(&robot, &geometry, Vector3::new(-0.2, 0.3, 0.9), XYZ, Vector3::zeros(), None).unwrap();
+    let eq = inverse_geometrico_static(
+        &robot,
+        &geometry,
+        Vector3::new(-0.2, 0.3, 0.9),
+        XYZ,
+        Vector3::zeros(),
+        None,
+    )
+    .unwrap();
     for (i, t) in eq.tensions.iter().enumerate() {
         sim.command_winch(i, WinchCommand::Tension(*t)).unwrap();
     }
     run(&mut sim, 25.0);
-    let ds = direct_static(&robot, &geometry, eq.tensions.as_slice(), XYZ, &sim.pose().zeta(XYZ)).unwrap();
+    let ds = direct_static(
+        &robot,
+        &geometry,
+        eq.tensions.as_slice(),
+        XYZ,
+        &sim.pose().zeta(XYZ),
+    )
+    .unwrap();
     let dp = (sim.pose().position - ds.pose.position).norm();
     assert!(dp < 1e-4, "settled {dp:e} m from the direct static pose");
     assert!((sim.pose().position - eq.pose.position).norm() < 1e-4);
@@ -106,20 +159,41 @@ fn mobile_robot_holds_the_tda_tensions_under_exact_geometry() {
     params.cable.ea = 2.0e4;
     params.cable.damping = 50.0;
     let pose = [0.1, 0.05, 0.45, 0.05, 0.0, 0.05];
-    let mut sim = Simulator::new(&robot, params, &Initial::at_rest(pose, XYZ, Start::Equilibrium)).unwrap();
+    let mut sim = Simulator::new(
+        &robot,
+        params,
+        &Initial::at_rest(pose, XYZ, Start::Equilibrium),
+    )
+    .unwrap();
     let geometry = Geometry::nominal(&robot);
     let p = taut_core::model::Pose::from_zeta(&pose, XYZ);
     let w = structure_matrix(&geometry.inverse_kinematics(&p).unwrap());
     let wrench = gravity_wrench(&robot, &p.rotation);
     let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
-    let tda = TdaSolver::new().solve(&Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max }, Method::Exact).unwrap();
+    let tda = TdaSolver::new()
+        .solve(
+            &Problem {
+                structure: &w,
+                wrench: &wrench,
+                t_min: &t_min,
+                t_max: &t_max,
+            },
+            Method::Exact,
+        )
+        .unwrap();
     assert!(tda.feasible);
     run(&mut sim, 2.0);
     for (t, want) in sim.tensions().iter().zip(&tda.tensions) {
         assert!((t - want).abs() < 1e-3, "tension {t} vs TDA {want}");
     }
     assert!((sim.pose().position - p.position).norm() < 1e-6);
-    assert!(sim.bases().iter().all(|b| b.tipping_margin > 0.0 && b.normal_force > 0.0), "{:?}", sim.bases());
+    assert!(
+        sim.bases()
+            .iter()
+            .all(|b| b.tipping_margin > 0.0 && b.normal_force > 0.0),
+        "{:?}",
+        sim.bases()
+    );
 }
 
 #[test]
@@ -128,7 +202,12 @@ fn energy_does_not_grow_in_a_free_undamped_run() {
     let mut params = SimParams::ideal();
     params.cable.damping = 0.0;
     params.cable.drag_time = 0.0;
-    let init = Initial { pose: [0.1, 0.1, 0.8, 0.0, 0.0, 0.0], euler: XYZ, start: Start::Equilibrium, twist: [0.05, -0.03, 0.02, 0.1, 0.05, -0.1] };
+    let init = Initial {
+        pose: [0.1, 0.1, 0.8, 0.0, 0.0, 0.0],
+        euler: XYZ,
+        start: Start::Equilibrium,
+        twist: [0.05, -0.03, 0.02, 0.1, 0.05, -0.1],
+    };
     let mut sim = Simulator::new(&robot, params, &init).unwrap();
     let e0 = sim.energy();
     let mut max_dev: f64 = 0.0;
@@ -141,11 +220,18 @@ fn energy_does_not_grow_in_a_free_undamped_run() {
             late.push(de);
         }
     }
-    let kinetic0 = 0.5 * robot.platform.mass * (0.05f64.powi(2) + 0.03f64.powi(2) + 0.02f64.powi(2));
+    let kinetic0 =
+        0.5 * robot.platform.mass * (0.05f64.powi(2) + 0.03f64.powi(2) + 0.02f64.powi(2));
     eprintln!("energy: e0 {e0:.6} J, max |dE| {max_dev:.3e} J (initial kinetic ~{kinetic0:.3e} J)");
-    assert!(max_dev < 1e-2 * kinetic0.max(1e-3), "energy deviates by {max_dev:e} J");
+    assert!(
+        max_dev < 1e-2 * kinetic0.max(1e-3),
+        "energy deviates by {max_dev:e} J"
+    );
     let mean_late = late.iter().sum::<f64>() / late.len() as f64;
-    assert!(mean_late < 1e-3 * kinetic0.max(1e-3), "energy grows: {mean_late:e} J after 18 s");
+    assert!(
+        mean_late < 1e-3 * kinetic0.max(1e-3),
+        "energy grows: {mean_late:e} J after 18 s"
+    );
 }
 
 #[test]
@@ -157,14 +243,18 @@ fn encoders_quantize_and_start_from_a_random_zero() {
     let mut sim = Simulator::new(&robot, params.clone(), &init).unwrap();
     let zero = sim.readings().encoder_counts.value.clone();
     let l0 = sim.paid_out();
-    sim.command_winch(0, WinchCommand::Length(l0[0] + 0.01)).unwrap();
+    sim.command_winch(0, WinchCommand::Length(l0[0] + 0.01))
+        .unwrap();
     run(&mut sim, 2.0);
     let counts = sim.readings().encoder_counts.value.clone();
     let moved = sim.paid_out()[0] - l0[0];
     assert!((moved - 0.01).abs() < 1e-6, "{moved}");
     assert_eq!(counts[0] - zero[0], (moved * cpm).round() as i64);
     for i in 1..4 {
-        assert_eq!(counts[i] - zero[i], ((sim.paid_out()[i] - l0[i]) * cpm).round() as i64);
+        assert_eq!(
+            counts[i] - zero[i],
+            ((sim.paid_out()[i] - l0[i]) * cpm).round() as i64
+        );
     }
     // The power-on zero is arbitrary and depends on the seed.
     let mut other = params;
@@ -214,8 +304,18 @@ fn unstable_time_steps_are_refused_with_the_limit() {
     params.cable.ea = 3.0e5;
     params.substeps = Some(1);
     let init = Initial::at_rest([0.0, 0.0, 0.5, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium);
-    let err = Simulator::new(&robot, params.clone(), &init).err().expect("refused");
-    let SimError::Unstable { step, limit, needed, .. } = err.clone() else { panic!("{err}") };
+    let err = Simulator::new(&robot, params.clone(), &init)
+        .err()
+        .expect("refused");
+    let SimError::Unstable {
+        step,
+        limit,
+        needed,
+        ..
+    } = err.clone()
+    else {
+        panic!("{err}")
+    };
     assert!(step > limit && needed > 1, "{err}");
     assert!(err.to_string().contains("substeps"), "{err}");
     params.substeps = Some(needed);
@@ -234,9 +334,16 @@ fn bases_drift_while_driving_and_light_bases_tip() {
     let init = Initial::at_rest([0.0, 0.0, 0.5, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium);
     let mut sim = Simulator::new(&robot, params.clone(), &init).unwrap();
     // Parked with placement errors of ~5 mm: the bases are not where the nominal file says.
-    let placement: Vec<f64> =
-        sim.bases().iter().zip(&robot.bases).map(|(b, n)| (b.pose.x - n.pose.x).hypot(b.pose.y - n.pose.y)).collect();
-    assert!(placement.iter().all(|&e| e < 0.03) && placement.iter().any(|&e| e > 5e-4), "{placement:?}");
+    let placement: Vec<f64> = sim
+        .bases()
+        .iter()
+        .zip(&robot.bases)
+        .map(|(b, n)| (b.pose.x - n.pose.x).hypot(b.pose.y - n.pose.y))
+        .collect();
+    assert!(
+        placement.iter().all(|&e| e < 0.03) && placement.iter().any(|&e| e > 5e-4),
+        "{placement:?}"
+    );
     // Drive base 0 backwards (away from the EE) by 5 cm.
     sim.command_base(0, -0.05, 0.0).unwrap();
     run(&mut sim, 1.0);
@@ -252,5 +359,9 @@ fn bases_drift_while_driving_and_light_bases_tip() {
     let mut light = robot.clone();
     light.bases[0].mass = 0.05;
     let sim = Simulator::new(&light, params, &init).unwrap();
-    assert!(sim.bases()[0].tipping_margin < 0.0 || sim.bases()[0].normal_force <= 0.0, "{:?}", sim.bases()[0]);
+    assert!(
+        sim.bases()[0].tipping_margin < 0.0 || sim.bases()[0].normal_force <= 0.0,
+        "{:?}",
+        sim.bases()[0]
+    );
 }

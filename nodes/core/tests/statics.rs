@@ -198,3 +198,30 @@ fn unreachable_lengths_do_not_converge() {
     );
     assert!(e.is_err(), "{e:?}");
 }
+
+#[test]
+fn direct_geometrico_static_of_a_redundant_robot() {
+    // 8 cables: the lengths fix the pose, the tensions are one of many.
+    let robot = common::robot("cdpr_8cable_fixed");
+    let geometry = Geometry::nominal(&robot);
+    let conv = EulerConvention::Xyz;
+    let zeta = [0.1, -0.05, 1.1, 0.05, -0.03, 0.1];
+    let lengths: Vec<f64> = geometry
+        .inverse_kinematics(&Pose::from_zeta(&zeta, conv))
+        .unwrap()
+        .iter()
+        .map(|c| c.length)
+        .collect();
+    let sol = direct_geometrico_static(
+        &robot,
+        &geometry,
+        &lengths,
+        conv,
+        &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let z = sol.pose.zeta(conv);
+    let err = (0..6).map(|q| (z[q] - zeta[q]).abs()).fold(0.0, f64::max);
+    assert!(err < 1e-7, "pose off by {err:e}");
+    assert!(wrench_imbalance(&robot, &sol.pose, &sol.tensions) < 1e-6);
+}

@@ -31,7 +31,15 @@ const FRAME_TOL: f64 = 1e-6;
 /// Parses and validates a robot description.
 pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
     let doc = Document::parse(text, origin)?;
-    let root = doc.root().map()?;
+    let root = doc.root().map_of(&[
+        "name",
+        "gravity",
+        "platform",
+        "tension",
+        "controlled",
+        "bases",
+        "cables",
+    ])?;
 
     let name = root.req("name")?.str()?.to_string();
     let gravity = match root.opt("gravity") {
@@ -74,6 +82,12 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
     }
 
     let controlled = match root.opt("controlled") {
+        Some(node) if cables.len() >= 6 => {
+            return Err(node.error(format!(
+                "`controlled` is for underactuated robots (fewer than 6 cables); this one has {}: remove it",
+                cables.len()
+            )));
+        }
         Some(node) => {
             let mut out = Vec::new();
             for item in node.seq()? {
@@ -106,7 +120,6 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         }
         None => Vec::new(),
     };
-    root.finish()?;
 
     Ok(Robot {
         name,
@@ -119,14 +132,13 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
 }
 
 fn parse_platform(node: &Node) -> Result<Platform, ParamsError> {
-    let m = node.map()?;
+    let m = node.map_of(&["mass", "com", "inertia"])?;
     let mass = m.req("mass")?.positive_f64()?;
     let com = m.req("com")?.vector3()?;
     let inertia = match m.opt("inertia") {
         Some(n) => parse_inertia(&n)?,
         None => Matrix3::zeros(),
     };
-    m.finish()?;
     Ok(Platform { mass, com, inertia })
 }
 
@@ -146,12 +158,11 @@ fn parse_inertia(node: &Node) -> Result<Matrix3<f64>, ParamsError> {
 }
 
 fn parse_bounds(node: &Node) -> Result<(f64, f64), ParamsError> {
-    let m = node.map()?;
+    let m = node.map_of(&["min", "max"])?;
     let lo_node = m.req("min")?;
     let lo = lo_node.non_negative_f64()?;
     let hi_node = m.req("max")?;
     let hi = hi_node.positive_f64()?;
-    m.finish()?;
     if hi <= lo {
         return Err(hi_node.error(format!("max ({hi}) must exceed min ({lo})")));
     }
@@ -159,7 +170,7 @@ fn parse_bounds(node: &Node) -> Result<(f64, f64), ParamsError> {
 }
 
 fn parse_base(node: &Node) -> Result<Base, ParamsError> {
-    let m = node.map()?;
+    let m = node.map_of(&["id", "pose", "mass", "footprint"])?;
     let id = m.req("id")?.u32()?;
     let [x, y, yaw] = m.req("pose")?.f64_array::<3>()?;
     let mass = m.req("mass")?.positive_f64()?;
@@ -168,7 +179,6 @@ fn parse_base(node: &Node) -> Result<Base, ParamsError> {
     if footprint.iter().any(|&h| h <= 0.0) {
         return Err(fp_node.error(format!("half extents must be positive (got {footprint:?})")));
     }
-    m.finish()?;
     Ok(Base {
         id,
         pose: PlanarPose::new(x, y, yaw),
@@ -182,7 +192,7 @@ fn parse_cable(
     default_bounds: Option<(f64, f64)>,
     base_index: &HashMap<u32, usize>,
 ) -> Result<Cable, ParamsError> {
-    let m = node.map()?;
+    let m = node.map_of(&["id", "anchor", "pulley", "base", "tension"])?;
     let id = m.req("id")?.u32()?;
     let anchor = m.req("anchor")?.vector3()?;
     let pulley = parse_pulley(&m, "pulley")?;
@@ -205,7 +215,6 @@ fn parse_cable(
             ))
         })?,
     };
-    m.finish()?;
     Ok(Cable {
         id,
         anchor,
@@ -218,7 +227,7 @@ fn parse_cable(
 
 fn parse_pulley(parent: &Map, key: &str) -> Result<Pulley, ParamsError> {
     let node = parent.req(key)?;
-    let m = node.map()?;
+    let m = node.map_of(&["d", "i", "j", "k", "radius"])?;
     let d = m.req("d")?.vector3()?;
     let mut axes = [Vector3::zeros(); 3];
     for (axis, name) in axes.iter_mut().zip(["i", "j", "k"]) {
@@ -242,7 +251,6 @@ fn parse_pulley(parent: &Map, key: &str) -> Result<Pulley, ParamsError> {
         return Err(node.error("pulley frame is left-handed: i x j must equal k"));
     }
     let radius = m.req("radius")?.non_negative_f64()?;
-    m.finish()?;
     Ok(Pulley { d, i, j, k, radius })
 }
 
@@ -345,6 +353,34 @@ cables:
         let e = err(&GOOD.replace("  com: [0, 0, 0.1]", "  com: [0, 0, 0.1]\n  colour: red"));
         assert_eq!((e.line, e.field.as_str()), (5, "platform.colour"), "{e}");
         assert!(e.message.contains("unknown key `colour`"), "{e}");
+    }
+
+    #[test]
+    fn a_misspelt_required_key_is_unknown_not_missing() {
+        let e = err(&GOOD.replace("controlled:", "controled:"));
+        assert_eq!((e.line, e.field.as_str()), (6, "controled"), "{e}");
+        assert!(
+            e.message
+                .contains("unknown key `controled` (expected one of: name, gravity"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn controlled_rows_only_for_underactuated_robots() {
+        let mut text = GOOD.to_string();
+        for id in 4..=6 {
+            text += &format!(
+                "  - id: {id}\n    anchor: [0, 0, 0.1]\n    pulley: {{d: [0, 0, 2], i: [0, 0, -1], j: [0, 1, 0], k: [1, 0, 0], radius: 0.0}}\n"
+            );
+        }
+        let e = err(&text);
+        assert!(
+            e.message
+                .contains("`controlled` is for underactuated robots"),
+            "{e}"
+        );
+        assert_eq!(e.line, 6);
     }
 
     #[test]

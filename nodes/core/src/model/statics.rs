@@ -56,13 +56,12 @@ pub fn model_tensions(
         b[row] = rhs_full[c.index()];
     }
     let lu = a.full_piv_lu();
-    let pivot = lu
-        .u()
-        .diagonal()
-        .iter()
-        .fold(f64::INFINITY, |m, v| m.min(v.abs()));
-    if pivot < 1e-12 {
-        return Err(Error::Singular { pivot });
+    let diag = lu.u().diagonal();
+    let (lo, hi) = diag.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+        (lo.min(v.abs()), hi.max(v.abs()))
+    });
+    if lo.is_nan() || lo <= 1e-12 * hi {
+        return Err(Error::Singular { rcond: lo / hi });
     }
     Ok(lu.solve(&b).expect("checked non-singular"))
 }
@@ -111,10 +110,10 @@ pub fn inverse_geometrico_static(
     t_ref: Option<&DVector<f64>>,
 ) -> Result<StaticPose, Error> {
     let n = geometry.len();
-    if n < 4 {
+    if n < 3 {
         return Err(Error::WrongSize {
             what: "cables for the inverse geometrico-static problem (at least)",
-            expected: 4,
+            expected: 3,
             got: n,
         });
     }
@@ -147,7 +146,15 @@ pub fn inverse_geometrico_static(
         LmOptions::default(),
     )?;
     let (moment, tensions) = evaluate(&sol.x).expect("evaluated at the solution before");
-    if moment.norm() > 1e-8 {
+    // Relative to the weight times the platform's size (~ the moments at play).
+    let moment_scale = robot.platform.mass
+        * robot.gravity
+        * robot
+            .cables
+            .iter()
+            .map(|c| c.anchor.norm())
+            .fold(1e-3, f64::max);
+    if moment.norm() > 1e-9 * moment_scale {
         return Err(Error::NoConvergence {
             problem: "inverse geometrico-static",
             iterations: sol.iterations,
@@ -169,24 +176,19 @@ pub fn inverse_geometrico_static(
     })
 }
 
-/// Least-squares tensions for a pose, and the wrench they leave unbalanced.
-fn equilibrium_tensions(
-    robot: &Robot,
-    cables: &[CableState],
-    pose: &Pose,
-) -> Option<(DVector<f64>, Vector6<f64>)> {
+/// Minimum-norm least-squares tensions for a pose, -W^+ w_g (unique for
+/// n <= 6; for redundant robots one of many).
+fn equilibrium_tensions(robot: &Robot, cables: &[CableState], pose: &Pose) -> Option<DVector<f64>> {
     let w = structure_matrix(cables);
     let wg = gravity_wrench(robot, &pose.rotation);
-    let tau = (w.transpose() * &w)
-        .cholesky()?
-        .solve(&(-(w.transpose() * wg)));
-    let imbalance = &w * &tau + wg;
-    Some((tau, imbalance))
+    let pinv = w.pseudo_inverse(1e-12).ok()?;
+    Some(-(pinv * wg))
 }
 
 /// Direct geometrico-static problem: given the cable lengths, find the pose
 /// (and tensions) where the EE hangs in equilibrium, starting from `guess`.
-/// Residuals: l(zeta) - l* and the wrench the best tensions cannot balance.
+/// For a redundant robot (n > 6) the tensions are not unique (rigid cables);
+/// the solver returns the ones nearest its start.
 pub fn direct_geometrico_static(
     robot: &Robot,
     geometry: &Geometry,
@@ -224,8 +226,8 @@ pub fn direct_geometrico_static(
     // Start the tensions at the least-squares equilibrium of the guess.
     let guess_pose = Pose::from_zeta(guess, conv);
     let guess_cables = geometry.inverse_kinematics(&guess_pose)?;
-    let (tau0, _) = equilibrium_tensions(robot, &guess_cables, &guess_pose)
-        .ok_or(Error::Singular { pivot: 0.0 })?;
+    let tau0 = equilibrium_tensions(robot, &guess_cables, &guess_pose)
+        .ok_or(Error::Singular { rcond: 0.0 })?;
     let x0 = DVector::from_iterator(6 + n, guess.iter().copied().chain(tau0.iter().copied()));
     let sol = levenberg_marquardt(
         "direct geometrico-static",

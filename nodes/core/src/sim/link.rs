@@ -19,7 +19,13 @@ pub struct Link<T> {
 
 impl<T> Link<T> {
     pub fn new(params: LinkParams, seed: u64) -> Self {
-        Self { params, rng: Pcg64::seed_from_u64(seed), queue: Vec::new(), sent: 0, lost: 0 }
+        Self {
+            params,
+            rng: Pcg64::seed_from_u64(seed),
+            queue: Vec::new(),
+            sent: 0,
+            lost: 0,
+        }
     }
 
     /// Sends `msg` at time `now` [s].
@@ -29,9 +35,15 @@ impl<T> Link<T> {
             self.lost += 1;
             return;
         }
-        let jitter: f64 = if self.params.jitter > 0.0 { self.rng.sample::<f64, _>(StandardNormal) * self.params.jitter } else { 0.0 };
+        let jitter: f64 = if self.params.jitter > 0.0 {
+            self.rng.sample::<f64, _>(StandardNormal) * self.params.jitter
+        } else {
+            0.0
+        };
         let at = now + (self.params.delay + jitter).max(0.0);
-        let pos = self.queue.partition_point(|(t, s, _)| (*t, *s) <= (at, self.sent));
+        let pos = self
+            .queue
+            .partition_point(|(t, s, _)| (*t, *s) <= (at, self.sent));
         self.queue.insert(pos, (at, self.sent, msg));
     }
 
@@ -56,7 +68,14 @@ mod tests {
 
     #[test]
     fn delay_jitter_and_loss() {
-        let mut link = Link::new(LinkParams { delay: 0.01, jitter: 0.002, loss: 0.1 }, 3);
+        let mut link = Link::new(
+            LinkParams {
+                delay: 0.01,
+                jitter: 0.002,
+                loss: 0.1,
+            },
+            3,
+        );
         let mut got = Vec::new();
         let mut delays = Vec::new();
         for k in 0..10_000 {

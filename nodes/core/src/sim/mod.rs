@@ -18,7 +18,9 @@ use rand_pcg::Pcg64;
 use thiserror::Error;
 
 use crate::model::statics::{gravity_wrench, inverse_geometrico_static};
-use crate::model::{CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, structure_matrix};
+use crate::model::{
+    CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, structure_matrix,
+};
 use crate::tda::{Method, Problem, TdaSolver};
 pub use params::{Scenario, SimParams, WinchMode, parse_scenario};
 
@@ -28,17 +30,30 @@ pub enum SimError {
         "unstable: an integration step of {step:.3e} s exceeds the limit {limit:.3e} s of the stiffest mode \
          (omega {omega:.0} rad/s); use at least {needed} substeps or a smaller time_step"
     )]
-    Unstable { step: f64, limit: f64, omega: f64, needed: usize },
+    Unstable {
+        step: f64,
+        limit: f64,
+        omega: f64,
+        needed: usize,
+    },
     #[error("initial state: {0}")]
     Initial(String),
     #[error("winch {winch}: {what} command is not finite ({value})")]
-    BadCommand { winch: usize, what: &'static str, value: f64 },
+    BadCommand {
+        winch: usize,
+        what: &'static str,
+        value: f64,
+    },
     #[error("base {base}: velocity command is not finite ({v}, {w})")]
     BadBaseCommand { base: usize, v: f64, w: f64 },
     #[error("kinematics failed: {0}")]
     Kinematics(String),
     #[error("expected {expected} {what}, got {got}")]
-    WrongSize { what: &'static str, expected: usize, got: usize },
+    WrongSize {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
 }
 
 /// How the simulation starts.
@@ -65,7 +80,12 @@ pub enum Start {
 
 impl Initial {
     pub fn at_rest(pose: [f64; 6], euler: EulerConvention, start: Start) -> Self {
-        Self { pose, euler, start, twist: [0.0; 6] }
+        Self {
+            pose,
+            euler,
+            start,
+            twist: [0.0; 6],
+        }
     }
 }
 
@@ -140,7 +160,11 @@ fn period(rate: f64, dt: f64) -> u64 {
 }
 
 fn gauss(rng: &mut Pcg64, sigma: f64) -> f64 {
-    if sigma > 0.0 { rng.sample::<f64, _>(StandardNormal) * sigma } else { 0.0 }
+    if sigma > 0.0 {
+        rng.sample::<f64, _>(StandardNormal) * sigma
+    } else {
+        0.0
+    }
 }
 
 /// Independent random streams, so that e.g. a change of sensor rate leaves
@@ -212,18 +236,35 @@ impl Simulator {
                     b.pose.y + gauss(&mut rng_bases, bp.placement_error),
                     b.pose.yaw + gauss(&mut rng_bases, bp.placement_yaw_error),
                 );
-                BaseTruth { pose, odometry: b.pose, speed: 0.0, turn_rate: 0.0, tipping_margin: 0.0, normal_force: 0.0 }
+                BaseTruth {
+                    pose,
+                    odometry: b.pose,
+                    speed: 0.0,
+                    turn_rate: 0.0,
+                    tipping_margin: 0.0,
+                    normal_force: 0.0,
+                }
             })
             .collect();
-        let base_slip = bases.iter().map(|_| gauss(&mut rng_bases, bp.slip).abs()).collect();
+        let base_slip = bases
+            .iter()
+            .map(|_| gauss(&mut rng_bases, bp.slip).abs())
+            .collect();
         let true_poses: Vec<PlanarPose> = bases.iter().map(|b| b.pose).collect();
-        let geometry = Geometry::new(&robot, &true_poses).map_err(|e| SimError::Initial(e.to_string()))?;
+        let geometry =
+            Geometry::new(&robot, &true_poses).map_err(|e| SimError::Initial(e.to_string()))?;
         let n = robot.cables.len();
-        let ea = if u.elasticity { params.cable.ea } else { params.cable.ea * 1000.0 };
+        let ea = if u.elasticity {
+            params.cable.ea
+        } else {
+            params.cable.ea * 1000.0
+        };
 
         // Initial pose and pretension.
         let mut pose = Pose::from_zeta(initial_pose, euler);
-        let cables0 = geometry.inverse_kinematics(&pose).map_err(|e| SimError::Initial(e.to_string()))?;
+        let cables0 = geometry
+            .inverse_kinematics(&pose)
+            .map_err(|e| SimError::Initial(e.to_string()))?;
         let slack = match initial.start {
             Start::Slack(s) => s,
             Start::Equilibrium => 0.0,
@@ -232,8 +273,17 @@ impl Simulator {
             vec![0.0; n]
         } else if robot.is_underactuated() {
             let position = pose.position;
-            let eq = inverse_geometrico_static(&robot, &geometry, position, euler, Vector3::zeros(), None)
-                .map_err(|e| SimError::Initial(format!("no static equilibrium at {position:?}: {e}")))?;
+            let eq = inverse_geometrico_static(
+                &robot,
+                &geometry,
+                position,
+                euler,
+                Vector3::zeros(),
+                None,
+            )
+            .map_err(|e| {
+                SimError::Initial(format!("no static equilibrium at {position:?}: {e}"))
+            })?;
             pose = eq.pose;
             eq.tensions.iter().copied().collect()
         } else {
@@ -241,7 +291,15 @@ impl Simulator {
             let wrench = gravity_wrench(&robot, &pose.rotation);
             let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
             let sol = TdaSolver::new()
-                .solve(&Problem { structure: &w, wrench: &wrench, t_min: &t_min, t_max: &t_max }, Method::Exact)
+                .solve(
+                    &Problem {
+                        structure: &w,
+                        wrench: &wrench,
+                        t_min: &t_min,
+                        t_max: &t_max,
+                    },
+                    Method::Exact,
+                )
                 .map_err(|e| SimError::Initial(e.to_string()))?;
             if !sol.feasible {
                 return Err(SimError::Initial(format!(
@@ -251,7 +309,9 @@ impl Simulator {
             }
             sol.tensions
         };
-        let cables = geometry.inverse_kinematics(&pose).map_err(|e| SimError::Initial(e.to_string()))?;
+        let cables = geometry
+            .inverse_kinematics(&pose)
+            .map_err(|e| SimError::Initial(e.to_string()))?;
         // tau = EA (l - L0) / L0  =>  L0 = EA l / (EA + tau)
         let winches: Vec<Winch> = cables
             .iter()
@@ -262,7 +322,11 @@ impl Simulator {
                     WinchMode::Position => WinchCommand::Length(l0),
                     WinchMode::Force => WinchCommand::Tension(t),
                 };
-                Winch { l0, l0_dot: 0.0, command }
+                Winch {
+                    l0,
+                    l0_dot: 0.0,
+                    command,
+                }
             })
             .collect();
         let body = Body {
@@ -273,9 +337,16 @@ impl Simulator {
         };
 
         let s = &params.sensors;
-        let encoder_zero = (0..n).map(|_| rng_sensors.random_range(-(1i64 << 30)..(1i64 << 30))).collect();
-        let load_cell_bias = (0..n).map(|_| rng_sensors.random_range(-1.0..=1.0) * s.load_cell_bias).collect();
-        let gyro_bias = bases.iter().map(|_| rng_sensors.random_range(-1.0..=1.0) * s.gyro_bias).collect();
+        let encoder_zero = (0..n)
+            .map(|_| rng_sensors.random_range(-(1i64 << 30)..(1i64 << 30)))
+            .collect();
+        let load_cell_bias = (0..n)
+            .map(|_| rng_sensors.random_range(-1.0..=1.0) * s.load_cell_bias)
+            .collect();
+        let gyro_bias = bases
+            .iter()
+            .map(|_| rng_sensors.random_range(-1.0..=1.0) * s.gyro_bias)
+            .collect();
         let yaw_power_on = crate::model::matrix_to_euler(&pose.rotation, EulerConvention::Zyx).z;
 
         let nb = bases.len();
@@ -341,9 +412,12 @@ impl Simulator {
         // Auto: stay at a quarter of the limit for accuracy, not just stability.
         let needed = (dt / limit).ceil() as usize;
         match self.params.substeps {
-            Some(s) if dt / s as f64 > limit => {
-                Err(SimError::Unstable { step: dt / s as f64, limit, omega, needed: needed.max(1) })
-            }
+            Some(s) if dt / s as f64 > limit => Err(SimError::Unstable {
+                step: dt / s as f64,
+                limit,
+                omega,
+                needed: needed.max(1),
+            }),
             Some(s) => Ok(s),
             None => Ok(((4.0 * dt / limit).ceil() as usize).max(1)),
         }
@@ -368,7 +442,10 @@ impl Simulator {
     /// True EE pose (of P).
     pub fn pose(&self) -> Pose {
         let r = self.body.q.to_rotation_matrix().into_inner();
-        Pose { position: self.body.x_g - r * self.robot.platform.com, rotation: r }
+        Pose {
+            position: self.body.x_g - r * self.robot.platform.com,
+            rotation: r,
+        }
     }
 
     pub fn velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
@@ -404,12 +481,26 @@ impl Simulator {
 
     pub fn command_winch(&mut self, winch: usize, cmd: WinchCommand) -> Result<(), SimError> {
         let n = self.winches.len();
-        let w = self.winches.get_mut(winch).ok_or(SimError::WrongSize { what: "winch index below", expected: n, got: winch })?;
+        let w = self.winches.get_mut(winch).ok_or(SimError::WrongSize {
+            what: "winch index below",
+            expected: n,
+            got: winch,
+        })?;
         match cmd {
             WinchCommand::Length(v) if !v.is_finite() || v <= 0.0 => {
-                return Err(SimError::BadCommand { winch, what: "length", value: v });
+                return Err(SimError::BadCommand {
+                    winch,
+                    what: "length",
+                    value: v,
+                });
             }
-            WinchCommand::Tension(v) if !v.is_finite() => return Err(SimError::BadCommand { winch, what: "tension", value: v }),
+            WinchCommand::Tension(v) if !v.is_finite() => {
+                return Err(SimError::BadCommand {
+                    winch,
+                    what: "tension",
+                    value: v,
+                });
+            }
             _ => {}
         }
         w.command = cmd;
@@ -417,14 +508,33 @@ impl Simulator {
     }
 
     /// Speed [m/s] along the base's x axis and turn rate [rad/s].
-    pub fn command_base(&mut self, base: usize, speed: f64, turn_rate: f64) -> Result<(), SimError> {
+    pub fn command_base(
+        &mut self,
+        base: usize,
+        speed: f64,
+        turn_rate: f64,
+    ) -> Result<(), SimError> {
         if !(speed.is_finite() && turn_rate.is_finite()) {
-            return Err(SimError::BadBaseCommand { base, v: speed, w: turn_rate });
+            return Err(SimError::BadBaseCommand {
+                base,
+                v: speed,
+                w: turn_rate,
+            });
         }
         let n = self.base_commands.len();
         let bp = &self.params.bases;
-        let c = self.base_commands.get_mut(base).ok_or(SimError::WrongSize { what: "base index below", expected: n, got: base })?;
-        *c = (speed.clamp(-bp.max_speed, bp.max_speed), turn_rate.clamp(-bp.max_turn_rate, bp.max_turn_rate));
+        let c = self
+            .base_commands
+            .get_mut(base)
+            .ok_or(SimError::WrongSize {
+                what: "base index below",
+                expected: n,
+                got: base,
+            })?;
+        *c = (
+            speed.clamp(-bp.max_speed, bp.max_speed),
+            turn_rate.clamp(-bp.max_turn_rate, bp.max_turn_rate),
+        );
         Ok(())
     }
 
@@ -433,16 +543,32 @@ impl Simulator {
     fn evaluate(&mut self, body: &Body, _h: f64) -> Result<(Vector3<f64>, Vector3<f64>), SimError> {
         let r = body.q.to_rotation_matrix().into_inner();
         let com_w = r * self.robot.platform.com;
-        let pose = Pose { position: body.x_g - com_w, rotation: r };
-        self.geometry.inverse_kinematics_into(&pose, &mut self.cables).map_err(|e| SimError::Kinematics(e.to_string()))?;
+        let pose = Pose {
+            position: body.x_g - com_w,
+            rotation: r,
+        };
+        self.geometry
+            .inverse_kinematics_into(&pose, &mut self.cables)
+            .map_err(|e| SimError::Kinematics(e.to_string()))?;
         let mut force = Vector3::new(0.0, 0.0, -self.robot.platform.mass * self.robot.gravity);
         let mut moment = Vector3::zeros();
-        let (d, mu) = (self.params.cable.damping, if self.params.unmodelled.pulley_friction { self.params.cable.pulley_friction } else { 0.0 });
+        let (d, mu) = (
+            self.params.cable.damping,
+            if self.params.unmodelled.pulley_friction {
+                self.params.cable.pulley_friction
+            } else {
+                0.0
+            },
+        );
         for (i, (c, w)) in self.cables.iter().zip(&self.winches).enumerate() {
             let lever = c.arm - com_w; // G -> A
             let l_dot = -c.unit.dot(&(body.v_g + body.omega.cross(&lever)));
             let stretch = c.length - w.l0;
-            let t = if stretch > 0.0 { ((self.ea * stretch + d * (l_dot - w.l0_dot)) / w.l0).max(0.0) } else { 0.0 };
+            let t = if stretch > 0.0 {
+                ((self.ea * stretch + d * (l_dot - w.l0_dot)) / w.l0).max(0.0)
+            } else {
+                0.0
+            };
             self.tension[i] = t;
             // Capstan: reeling in (L0 shrinking) the winch pulls against friction.
             let wrap = std::f64::consts::PI - c.psi + std::f64::consts::FRAC_PI_2;
@@ -458,7 +584,10 @@ impl Simulator {
         }
         let acc = force / self.robot.platform.mass;
         let gyro = body.omega.cross(&(i_world * body.omega));
-        let alpha = i_world.cholesky().map(|ch| ch.solve(&(moment - gyro))).unwrap_or_else(Vector3::zeros);
+        let alpha = i_world
+            .cholesky()
+            .map(|ch| ch.solve(&(moment - gyro)))
+            .unwrap_or_else(Vector3::zeros);
         Ok((acc, alpha))
     }
 
@@ -471,7 +600,9 @@ impl Simulator {
                     (v_des - w.l0_dot) / h
                 }
                 // The cable pulls line off the drum, the motor reels it in.
-                WinchCommand::Tension(target) => (self.tension_winch[i] - target - wp.viscous * w.l0_dot) / wp.inertia,
+                WinchCommand::Tension(target) => {
+                    (self.tension_winch[i] - target - wp.viscous * w.l0_dot) / wp.inertia
+                }
             };
             let accel = accel.clamp(-wp.max_accel, wp.max_accel);
             w.l0_dot = (w.l0_dot + accel * h).clamp(-wp.max_speed, wp.max_speed);
@@ -486,8 +617,10 @@ impl Simulator {
             let moving = v_cmd != 0.0 || w_cmd != 0.0;
             let (v, w) = if moving {
                 (
-                    v_cmd * (1.0 - self.base_slip[i]) + gauss(&mut self.rng_bases, bp.slip * v_cmd.abs()),
-                    w_cmd * (1.0 - self.base_slip[i]) + gauss(&mut self.rng_bases, bp.slip * w_cmd.abs()),
+                    v_cmd * (1.0 - self.base_slip[i])
+                        + gauss(&mut self.rng_bases, bp.slip * v_cmd.abs()),
+                    w_cmd * (1.0 - self.base_slip[i])
+                        + gauss(&mut self.rng_bases, bp.slip * w_cmd.abs()),
                 )
             } else {
                 (0.0, 0.0)
@@ -512,9 +645,14 @@ impl Simulator {
             };
             integrate(&mut b.odometry, vm, wm);
         }
-        if self.bases.iter().any(|b| b.speed != 0.0 || b.turn_rate != 0.0) {
+        if self
+            .bases
+            .iter()
+            .any(|b| b.speed != 0.0 || b.turn_rate != 0.0)
+        {
             let poses: Vec<PlanarPose> = self.bases.iter().map(|b| b.pose).collect();
-            self.robot.world_pulleys_into(&poses, &mut self.geometry.pulleys);
+            self.robot
+                .world_pulleys_into(&poses, &mut self.geometry.pulleys);
         }
     }
 
@@ -526,7 +664,13 @@ impl Simulator {
             let origin = Vector3::new(b.pose.x, b.pose.y, 0.0);
             let mut force = Vector3::new(0.0, 0.0, -spec.mass * g);
             let mut moment = Vector3::new(0.0, 0.0, self.params.bases.com_height).cross(&force);
-            for ((cab, c), &t) in self.robot.cables.iter().zip(&self.cables).zip(&self.tension) {
+            for ((cab, c), &t) in self
+                .robot
+                .cables
+                .iter()
+                .zip(&self.cables)
+                .zip(&self.tension)
+            {
                 if cab.base == Some(bi) {
                     // The cable pulls the base at B toward the anchor.
                     let f = rot_t * (-c.unit * t);
@@ -574,9 +718,15 @@ impl Simulator {
     fn sample_sensors(&mut self, all: bool) {
         let s = self.params.sensors.clone();
         let dt = self.params.time_step;
-        let due = |rate: f64| all || self.step % period(rate, dt) == 0;
-        let (enc, lc, sw, ahrs, imu, odo) =
-            (due(s.encoder_rate), due(s.load_cell_rate), due(s.swivel_rate), due(s.ahrs_rate), due(s.imu_rate), due(s.odometry_rate));
+        let due = |rate: f64| all || self.step.is_multiple_of(period(rate, dt));
+        let (enc, lc, sw, ahrs, imu, odo) = (
+            due(s.encoder_rate),
+            due(s.load_cell_rate),
+            due(s.swivel_rate),
+            due(s.ahrs_rate),
+            due(s.imu_rate),
+            due(s.odometry_rate),
+        );
         let r = &mut self.readings;
         r.time = self.step as f64 * dt;
         let rng = &mut self.rng_sensors;
@@ -585,14 +735,21 @@ impl Simulator {
             let cpm = self.params.winch.counts_per_metre;
             r.encoder_counts.value.clear();
             r.encoder_counts.value.extend(
-                self.winches.iter().zip(&self.l0_power_on).zip(&self.encoder_zero).map(|((w, l_on), z)| z + ((w.l0 - l_on) * cpm).round() as i64),
+                self.winches
+                    .iter()
+                    .zip(&self.l0_power_on)
+                    .zip(&self.encoder_zero)
+                    .map(|((w, l_on), z)| z + ((w.l0 - l_on) * cpm).round() as i64),
             );
         }
         r.load_cells.fresh = lc;
         if lc {
             r.load_cells.value.clear();
             for (t, b) in self.tension_winch.iter().zip(&self.load_cell_bias) {
-                r.load_cells.value.push((t + b + gauss(rng, s.load_cell_noise)).clamp(-s.load_cell_full_scale, s.load_cell_full_scale));
+                r.load_cells.value.push(
+                    (t + b + gauss(rng, s.load_cell_noise))
+                        .clamp(-s.load_cell_full_scale, s.load_cell_full_scale),
+                );
             }
         }
         r.swivel.fresh = sw;
@@ -600,8 +757,13 @@ impl Simulator {
             let q = std::f64::consts::TAU / (1u64 << s.swivel_bits) as f64;
             r.swivel.value.clear();
             for (c, on) in self.cables.iter().zip(&self.swivel_power_on) {
-                let inc = (c.sigma - on + gauss(rng, 0.5 * s.swivel_accuracy)).rem_euclid(std::f64::consts::TAU);
-                let inc = if inc > std::f64::consts::PI { inc - std::f64::consts::TAU } else { inc };
+                let inc = (c.sigma - on + gauss(rng, 0.5 * s.swivel_accuracy))
+                    .rem_euclid(std::f64::consts::TAU);
+                let inc = if inc > std::f64::consts::PI {
+                    inc - std::f64::consts::TAU
+                } else {
+                    inc
+                };
                 r.swivel.value.push((inc / q).round() * q);
             }
         }
@@ -613,20 +775,28 @@ impl Simulator {
             r.ahrs.value = [
                 e.x + gauss(rng, 0.5 * s.ahrs_roll_pitch),
                 e.y + gauss(rng, 0.5 * s.ahrs_roll_pitch),
-                (yaw + gauss(rng, 0.5 * s.ahrs_yaw) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI,
+                (yaw + gauss(rng, 0.5 * s.ahrs_yaw) + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI,
             ];
         }
         r.gyro_z.fresh = imu;
         if imu {
             r.gyro_z.value.clear();
             for (b, bias) in self.bases.iter().zip(&self.gyro_bias) {
-                r.gyro_z.value.push(b.turn_rate + bias + gauss(rng, s.gyro_noise));
+                r.gyro_z
+                    .value
+                    .push(b.turn_rate + bias + gauss(rng, s.gyro_noise));
             }
         }
         r.odometry.fresh = odo;
         if odo {
             r.odometry.value.clear();
-            r.odometry.value.extend(self.bases.iter().map(|b| (b.odometry, b.speed, b.turn_rate)));
+            r.odometry.value.extend(
+                self.bases
+                    .iter()
+                    .map(|b| (b.odometry, b.speed, b.turn_rate)),
+            );
         }
     }
 
@@ -635,7 +805,8 @@ impl Simulator {
         let r = self.body.q.to_rotation_matrix().into_inner();
         let i_world: Matrix3<f64> = r * self.robot.platform.inertia * r.transpose();
         let m = self.robot.platform.mass;
-        let kinetic = 0.5 * m * self.body.v_g.norm_squared() + 0.5 * self.body.omega.dot(&(i_world * self.body.omega));
+        let kinetic = 0.5 * m * self.body.v_g.norm_squared()
+            + 0.5 * self.body.omega.dot(&(i_world * self.body.omega));
         let potential = m * self.robot.gravity * self.body.x_g.z;
         let elastic: f64 = self
             .cables

@@ -33,7 +33,12 @@ impl Default for CableParams {
         // a few percent of critical on a 2 m cable.
         // The drag time is chosen so that IRMA 4U swings settle within the
         // ~10 s dwells of the real logs.
-        Self { ea: 3.0e5, damping: 2.0e3, pulley_friction: 0.02, drag_time: 1.5 }
+        Self {
+            ea: 3.0e5,
+            damping: 2.0e3,
+            pulley_friction: 0.02,
+            drag_time: 1.5,
+        }
     }
 }
 
@@ -175,7 +180,12 @@ pub struct Unmodelled {
 
 impl Default for Unmodelled {
     fn default() -> Self {
-        Self { geometry_error: 0.001, mass_error: 0.01, elasticity: true, pulley_friction: true }
+        Self {
+            geometry_error: 0.001,
+            mass_error: 0.01,
+            elasticity: true,
+            pulley_friction: true,
+        }
     }
 }
 
@@ -221,21 +231,34 @@ impl Default for SimParams {
 impl SimParams {
     /// Everything ideal: exact geometry, no noise, no friction, no errors.
     pub fn ideal() -> Self {
-        let mut p = Self::default();
-        p.unmodelled = Unmodelled { geometry_error: 0.0, mass_error: 0.0, elasticity: true, pulley_friction: false };
-        p.sensors.load_cell_noise = 0.0;
-        p.sensors.load_cell_bias = 0.0;
-        p.sensors.swivel_accuracy = 0.0;
-        p.sensors.ahrs_roll_pitch = 0.0;
-        p.sensors.ahrs_yaw = 0.0;
-        p.sensors.ahrs_yaw_drift = 0.0;
-        p.sensors.gyro_noise = 0.0;
-        p.sensors.gyro_bias = 0.0;
-        p.bases.placement_error = 0.0;
-        p.bases.placement_yaw_error = 0.0;
-        p.bases.slip = 0.0;
-        p.bases.odometry_noise = 0.0;
-        p
+        let d = Self::default();
+        Self {
+            unmodelled: Unmodelled {
+                geometry_error: 0.0,
+                mass_error: 0.0,
+                elasticity: true,
+                pulley_friction: false,
+            },
+            sensors: SensorParams {
+                load_cell_noise: 0.0,
+                load_cell_bias: 0.0,
+                swivel_accuracy: 0.0,
+                ahrs_roll_pitch: 0.0,
+                ahrs_yaw: 0.0,
+                ahrs_yaw_drift: 0.0,
+                gyro_noise: 0.0,
+                gyro_bias: 0.0,
+                ..d.sensors
+            },
+            bases: BaseParams {
+                placement_error: 0.0,
+                placement_yaw_error: 0.0,
+                slip: 0.0,
+                odometry_noise: 0.0,
+                ..d.bases
+            },
+            ..d
+        }
     }
 }
 
@@ -261,7 +284,12 @@ pub struct Scenario {
     pub base_paths: Vec<Vec<Waypoint>>,
 }
 
-fn opt_f64<'a>(m: &Map<'a>, key: &str, default: f64, check: fn(&Node<'a>) -> Result<f64, ParamsError>) -> Result<f64, ParamsError> {
+fn opt_f64<'a>(
+    m: &Map<'a>,
+    key: &str,
+    default: f64,
+    check: fn(&Node<'a>) -> Result<f64, ParamsError>,
+) -> Result<f64, ParamsError> {
     match m.opt(key) {
         Some(n) => check(&n),
         None => Ok(default),
@@ -291,7 +319,9 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
     if let Some(n) = root.opt("substeps") {
         let s = n.u32()?;
         if s == 0 {
-            return Err(n.error("must be at least 1 (or leave it out to choose from the stiffness)"));
+            return Err(
+                n.error("must be at least 1 (or leave it out to choose from the stiffness)")
+            );
         }
         p.substeps = Some(s as usize);
     }
@@ -300,7 +330,8 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
     let euler = match initial.opt("euler") {
         Some(n) => {
             let s = n.str()?;
-            EulerConvention::parse(s).ok_or_else(|| n.error(format!("unknown convention `{s}` (xyz or zyx)")))?
+            EulerConvention::parse(s)
+                .ok_or_else(|| n.error(format!("unknown convention `{s}` (xyz or zyx)")))?
         }
         None => EulerConvention::Xyz,
     };
@@ -313,14 +344,24 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         None => [0.0; 6],
     };
     initial.finish()?;
-    let initial = super::Initial { pose: initial_pose, euler, start, twist };
+    let initial = super::Initial {
+        pose: initial_pose,
+        euler,
+        start,
+        twist,
+    };
 
     if let Some(n) = root.opt("cable") {
         let m = n.map()?;
         let c = &mut p.cable;
         c.ea = opt_f64(&m, "ea", c.ea, Node::positive_f64)?;
         c.damping = opt_f64(&m, "damping", c.damping, Node::non_negative_f64)?;
-        c.pulley_friction = opt_f64(&m, "pulley_friction", c.pulley_friction, Node::non_negative_f64)?;
+        c.pulley_friction = opt_f64(
+            &m,
+            "pulley_friction",
+            c.pulley_friction,
+            Node::non_negative_f64,
+        )?;
         c.drag_time = opt_f64(&m, "drag_time", c.drag_time, Node::non_negative_f64)?;
         m.finish()?;
     }
@@ -331,7 +372,11 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
             w.mode = match mode.str()? {
                 "position" => WinchMode::Position,
                 "force" => WinchMode::Force,
-                other => return Err(mode.error(format!("unknown winch mode `{other}` (position or force)"))),
+                other => {
+                    return Err(
+                        mode.error(format!("unknown winch mode `{other}` (position or force)"))
+                    );
+                }
             };
         }
         w.max_speed = opt_f64(&m, "max_speed", w.max_speed, Node::positive_f64)?;
@@ -339,7 +384,12 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         w.lag = opt_f64(&m, "lag", w.lag, Node::positive_f64)?;
         w.inertia = opt_f64(&m, "inertia", w.inertia, Node::positive_f64)?;
         w.viscous = opt_f64(&m, "viscous", w.viscous, Node::non_negative_f64)?;
-        w.counts_per_metre = opt_f64(&m, "counts_per_metre", w.counts_per_metre, Node::positive_f64)?;
+        w.counts_per_metre = opt_f64(
+            &m,
+            "counts_per_metre",
+            w.counts_per_metre,
+            Node::positive_f64,
+        )?;
         m.finish()?;
     }
     if let Some(n) = root.opt("sensors") {
@@ -357,8 +407,18 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         ] {
             *field = opt_f64(&m, key, *field, Node::positive_f64)?;
         }
-        s.load_cell_noise = opt_f64(&m, "load_cell_noise", s.load_cell_noise, Node::non_negative_f64)?;
-        s.load_cell_bias = opt_f64(&m, "load_cell_bias", s.load_cell_bias, Node::non_negative_f64)?;
+        s.load_cell_noise = opt_f64(
+            &m,
+            "load_cell_noise",
+            s.load_cell_noise,
+            Node::non_negative_f64,
+        )?;
+        s.load_cell_bias = opt_f64(
+            &m,
+            "load_cell_bias",
+            s.load_cell_bias,
+            Node::non_negative_f64,
+        )?;
         if let Some(b) = m.opt("swivel_bits") {
             let bits = b.u32()?;
             if !(8..=32).contains(&bits) {
@@ -366,11 +426,26 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
             }
             s.swivel_bits = bits;
         }
-        s.swivel_accuracy = opt_f64(&m, "swivel_accuracy_deg", s.swivel_accuracy / deg, Node::non_negative_f64)? * deg;
-        s.ahrs_roll_pitch = opt_f64(&m, "ahrs_roll_pitch_deg", s.ahrs_roll_pitch / deg, Node::non_negative_f64)? * deg;
+        s.swivel_accuracy = opt_f64(
+            &m,
+            "swivel_accuracy_deg",
+            s.swivel_accuracy / deg,
+            Node::non_negative_f64,
+        )? * deg;
+        s.ahrs_roll_pitch = opt_f64(
+            &m,
+            "ahrs_roll_pitch_deg",
+            s.ahrs_roll_pitch / deg,
+            Node::non_negative_f64,
+        )? * deg;
         s.ahrs_yaw = opt_f64(&m, "ahrs_yaw_deg", s.ahrs_yaw / deg, Node::non_negative_f64)? * deg;
-        s.ahrs_yaw_drift =
-            opt_f64(&m, "ahrs_yaw_drift_deg_per_min", s.ahrs_yaw_drift * 60.0 / deg, Node::non_negative_f64)? * deg / 60.0;
+        s.ahrs_yaw_drift = opt_f64(
+            &m,
+            "ahrs_yaw_drift_deg_per_min",
+            s.ahrs_yaw_drift * 60.0 / deg,
+            Node::non_negative_f64,
+        )? * deg
+            / 60.0;
         s.gyro_noise = opt_f64(&m, "gyro_noise", s.gyro_noise, Node::non_negative_f64)?;
         s.gyro_bias = opt_f64(&m, "gyro_bias", s.gyro_bias, Node::non_negative_f64)?;
         m.finish()?;
@@ -379,10 +454,25 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
     if let Some(n) = root.opt("bases") {
         let m = n.map()?;
         let b = &mut p.bases;
-        b.placement_error = opt_f64(&m, "placement_error", b.placement_error, Node::non_negative_f64)?;
-        b.placement_yaw_error = opt_f64(&m, "placement_yaw_error", b.placement_yaw_error, Node::non_negative_f64)?;
+        b.placement_error = opt_f64(
+            &m,
+            "placement_error",
+            b.placement_error,
+            Node::non_negative_f64,
+        )?;
+        b.placement_yaw_error = opt_f64(
+            &m,
+            "placement_yaw_error",
+            b.placement_yaw_error,
+            Node::non_negative_f64,
+        )?;
         b.slip = opt_f64(&m, "slip", b.slip, Node::non_negative_f64)?;
-        b.odometry_noise = opt_f64(&m, "odometry_noise", b.odometry_noise, Node::non_negative_f64)?;
+        b.odometry_noise = opt_f64(
+            &m,
+            "odometry_noise",
+            b.odometry_noise,
+            Node::non_negative_f64,
+        )?;
         b.max_speed = opt_f64(&m, "max_speed", b.max_speed, Node::positive_f64)?;
         b.max_turn_rate = opt_f64(&m, "max_turn_rate", b.max_turn_rate, Node::positive_f64)?;
         b.com_height = opt_f64(&m, "com_height", b.com_height, Node::non_negative_f64)?;
@@ -393,7 +483,9 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
                 for wp in path.seq()? {
                     let [t, x, y, yaw] = wp.f64_array::<4>()?;
                     if t <= last_t {
-                        return Err(wp.error(format!("waypoint times must increase (t = {t} after {last_t})")));
+                        return Err(wp.error(format!(
+                            "waypoint times must increase (t = {t} after {last_t})"
+                        )));
                     }
                     last_t = t;
                     wps.push(Waypoint { t, x, y, yaw });
@@ -406,7 +498,12 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
     if let Some(n) = root.opt("unmodelled") {
         let m = n.map()?;
         let u = &mut p.unmodelled;
-        u.geometry_error = opt_f64(&m, "geometry_error", u.geometry_error, Node::non_negative_f64)?;
+        u.geometry_error = opt_f64(
+            &m,
+            "geometry_error",
+            u.geometry_error,
+            Node::non_negative_f64,
+        )?;
         u.mass_error = opt_f64(&m, "mass_error", u.mass_error, Node::non_negative_f64)?;
         u.elasticity = opt_bool(&m, "elasticity", u.elasticity)?;
         u.pulley_friction = opt_bool(&m, "pulley_friction", u.pulley_friction)?;
@@ -420,10 +517,19 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         let loss_node = m.opt("loss");
         l.loss = opt_f64(&m, "loss", l.loss, Node::non_negative_f64)?;
         if l.loss >= 1.0 {
-            return Err(loss_node.expect("read above").error(format!("must be below 1 (got {})", l.loss)));
+            return Err(loss_node
+                .expect("read above")
+                .error(format!("must be below 1 (got {})", l.loss)));
         }
         m.finish()?;
     }
     root.finish()?;
-    Ok(Scenario { name, robot, duration, params: p, initial, base_paths })
+    Ok(Scenario {
+        name,
+        robot,
+        duration,
+        params: p,
+        initial,
+        base_paths,
+    })
 }

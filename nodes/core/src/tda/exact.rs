@@ -36,6 +36,10 @@ pub fn nearest_in_interval(
     (low <= high).then(|| 0.0f64.clamp(low, high))
 }
 
+/// The general method could not finish (NNLS hit its iteration guard).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NotConverged;
+
 /// Two degrees of redundancy: clip a bounding square by the 2n half-planes
 /// (Sutherland-Hodgman on a convex polygon, exact up to rounding), then take
 /// the nearest point of the polygon to the origin.
@@ -43,10 +47,10 @@ pub fn nearest_in_polygon(
     basis: &[f64],
     lo: impl Fn(usize) -> f64,
     hi: impl Fn(usize) -> f64,
-) -> Option<[f64; 2]> {
+) -> Result<Option<[f64; 2]>, NotConverged> {
     let n = basis.len() / 2;
     if 4 + 2 * n > MAX_VERTICES {
-        return least_distance(basis, 2, lo, hi).map(|v| [v[0], v[1]]);
+        return least_distance(basis, 2, lo, hi).map(|o| o.map(|v| [v[0], v[1]]));
     }
     // |lambda| = |N lambda| <= |(max(|lo_c|, |hi_c|))_c|: the square holds the set.
     let radius = (0..n)
@@ -68,7 +72,7 @@ pub fn nearest_in_polygon(
         let (l, h) = (lo(c), hi(c));
         if a[0].hypot(a[1]) < ZERO_ROW {
             if l > 0.0 || h < 0.0 {
-                return None;
+                return Ok(None);
             }
             continue;
         }
@@ -80,6 +84,10 @@ pub fn nearest_in_polygon(
                 let q = poly[(v + 1) % len];
                 let dp = sa * (a[0] * p[0] + a[1] * p[1]) - b;
                 let dq = sa * (a[0] * q[0] + a[1] * q[1]) - b;
+                if out + 2 > MAX_VERTICES {
+                    // Rounding broke convexity: take the general method.
+                    return least_distance(basis, 2, &lo, &hi).map(|o| o.map(|v| [v[0], v[1]]));
+                }
                 if dp <= 0.0 {
                     next[out] = p;
                     out += 1;
@@ -92,13 +100,13 @@ pub fn nearest_in_polygon(
             }
             len = out;
             if len == 0 {
-                return None;
+                return Ok(None);
             }
             std::mem::swap(&mut poly, &mut next);
         }
     }
     if (0..n).all(|c| lo(c) <= 0.0 && hi(c) >= 0.0) {
-        return Some([0.0, 0.0]);
+        return Ok(Some([0.0, 0.0]));
     }
     // Nearest point of the boundary: project the origin on every edge.
     let mut best = poly[0];
@@ -119,7 +127,7 @@ pub fn nearest_in_polygon(
             (best, best_d) = (x, d);
         }
     }
-    Some(best)
+    Ok(Some(best))
 }
 
 /// Any redundancy: the least-distance program min |lambda| s.t. G lambda >= g
@@ -132,8 +140,16 @@ pub fn least_distance(
     r: usize,
     lo: impl Fn(usize) -> f64,
     hi: impl Fn(usize) -> f64,
-) -> Option<Vec<f64>> {
+) -> Result<Option<Vec<f64>>, NotConverged> {
     let n = basis.len() / r;
+    // Work in units of the largest bound so the emptiness test is relative
+    // (|lambda| ~ 1 / |rr| otherwise depends on the tension units).
+    let scale = (0..n)
+        .map(|c| lo(c).abs().max(hi(c).abs()))
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let lo = |c: usize| lo(c) / scale;
+    let hi = |c: usize| hi(c) / scale;
     let m = 2 * n;
     let mut e = DMatrix::zeros(r + 1, m);
     for c in 0..n {
@@ -147,10 +163,11 @@ pub fn least_distance(
     }
     let mut target = DVector::zeros(r + 1);
     target[r] = 1.0;
-    let u = nnls(&e, &target);
+    let u = nnls(&e, &target).ok_or(NotConverged)?;
     let rr = &e * u - target;
-    if rr.norm() < 1e-10 || rr[r].abs() < 1e-14 {
-        return None;
+    // At the optimum rr[r] = -|rr|^2; an empty set gives rr = 0.
+    if rr.norm() < 1e-9 {
+        return Ok(None);
     }
-    Some((0..r).map(|q| -rr[q] / rr[r]).collect())
+    Ok(Some((0..r).map(|q| -rr[q] / rr[r] * scale).collect()))
 }

@@ -105,8 +105,9 @@ fn bound_slack(limit: f64) -> f64 {
     BOUND_TOL * limit.abs().max(1.0)
 }
 
-/// Reusable solver: owns its workspaces (and clarabel's, for `Qp`) so that
-/// solving allocates nothing once sized.
+/// Reusable solver: owns its workspaces (and clarabel's, for `Qp`) so that,
+/// for one or two degrees of redundancy, solving allocates nothing once
+/// sized (the least-distance program for three or more does allocate).
 #[derive(Default)]
 pub struct TdaSolver {
     f_ref: Vec<f64>,
@@ -118,6 +119,7 @@ pub struct TdaSolver {
     scratch: Vec<f64>,
     basis: Vec<f64>,
     lambda: Vec<f64>,
+    check: Vec<Violation>,
     qp: Option<QpTda>,
 }
 
@@ -158,17 +160,33 @@ impl TdaSolver {
                     out.feasible = true;
                 } else {
                     self.kernel_basis(problem.structure, &chol);
-                    let found = self.nearest_in_polytope(problem);
-                    out.feasible = found;
-                    if found {
-                        let n = self.f_cf.len();
-                        let r = self.basis.len() / n;
-                        for (c, t) in out.tensions.iter_mut().enumerate() {
-                            *t += (0..r)
-                                .map(|q| self.basis[q * n + c] * self.lambda[q])
-                                .sum::<f64>();
+                    match self.nearest_in_polytope(problem) {
+                        Ok(false) => out.feasible = false,
+                        Ok(true) => {
+                            let n = self.f_cf.len();
+                            let r = self.basis.len() / n;
+                            for (c, t) in out.tensions.iter_mut().enumerate() {
+                                *t += (0..r)
+                                    .map(|q| self.basis[q * n + c] * self.lambda[q])
+                                    .sum::<f64>();
+                            }
+                            // Trust but verify: bounds and balance of the final vector.
+                            violations(&out.tensions, problem, &mut self.check);
+                            if self.check.is_empty() && balanced(&out.tensions, problem) {
+                                out.feasible = true;
+                                out.violated.clear();
+                            } else {
+                                return self
+                                    .solve_into(problem, Method::Qp, out)
+                                    .map(|()| out.method = Method::Exact);
+                            }
                         }
-                        out.violated.clear();
+                        // Rounding defeated the active set: the QP decides.
+                        Err(exact::NotConverged) => {
+                            return self
+                                .solve_into(problem, Method::Qp, out)
+                                .map(|()| out.method = Method::Exact);
+                        }
                     }
                 }
             }
@@ -201,9 +219,14 @@ impl TdaSolver {
             let col = w.fixed_view::<6, 1>(0, c);
             gram += col * col.transpose();
         }
-        let chol = gram.cholesky().ok_or(Error::Singular {
-            pivot: gram.diagonal().min(),
-        })?;
+        let chol = gram.cholesky().ok_or(Error::Singular { rcond: 0.0 })?;
+        // cond(G) = cond(W)^2 is estimated by the spread of the Cholesky
+        // diagonal; past 1e12 the kernel basis and f_cf lose all accuracy.
+        let diag = chol.l_dirty().diagonal();
+        let rcond = (diag.min() / diag.max()).powi(2);
+        if rcond.is_nan() || rcond <= 1e-12 {
+            return Err(Error::Singular { rcond });
+        }
         self.f_ref.clear();
         self.f_ref
             .extend(p.t_min.iter().zip(p.t_max).map(|(lo, hi)| 0.5 * (lo + hi)));
@@ -269,25 +292,25 @@ impl TdaSolver {
 
     /// lambda = the point of {lo <= N lambda <= hi} nearest the origin, with
     /// lo = t_min - f_cf, hi = t_max - f_cf. False when the set is empty.
-    fn nearest_in_polytope(&mut self, p: &Problem) -> bool {
+    fn nearest_in_polytope(&mut self, p: &Problem) -> Result<bool, exact::NotConverged> {
         let n = self.f_cf.len();
         let r = self.basis.len() / n;
         self.lambda.clear();
         self.lambda.resize(r, 0.0);
         let lo = |c: usize| p.t_min[c] - self.f_cf[c] - bound_slack(p.t_min[c]);
         let hi = |c: usize| p.t_max[c] - self.f_cf[c] + bound_slack(p.t_max[c]);
-        match r {
+        Ok(match r {
             0 => false, // unique solution, already known to break a bound
             1 => exact::nearest_in_interval(&self.basis, lo, hi)
                 .map(|l| self.lambda[0] = l)
                 .is_some(),
-            2 => exact::nearest_in_polygon(&self.basis, lo, hi)
+            2 => exact::nearest_in_polygon(&self.basis, lo, hi)?
                 .map(|l| self.lambda.copy_from_slice(&l))
                 .is_some(),
-            _ => exact::least_distance(&self.basis, r, lo, hi)
+            _ => exact::least_distance(&self.basis, r, lo, hi)?
                 .map(|l| self.lambda.copy_from_slice(&l))
                 .is_some(),
-        }
+        })
     }
 }
 
@@ -340,6 +363,17 @@ fn check(p: &Problem) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// |W f + w| small against the wrench and the tensions involved.
+fn balanced(f: &[f64], p: &Problem) -> bool {
+    let mut r = *p.wrench;
+    let mut scale = p.wrench.norm();
+    for (c, t) in f.iter().enumerate() {
+        r += p.structure.fixed_view::<6, 1>(0, c) * *t;
+        scale += t.abs();
+    }
+    r.norm() <= 1e-8 * scale.max(1.0)
 }
 
 fn violations(f: &[f64], p: &Problem, out: &mut Vec<Violation>) {
@@ -401,8 +435,8 @@ mod tests {
                 .collect();
             let lo: Vec<f64> = centre.iter().map(|c| c - 0.3 * rand()).collect();
             let hi: Vec<f64> = centre.iter().map(|c| c + 0.3 * rand()).collect();
-            let poly = nearest_in_polygon(&basis, |c| lo[c], |c| hi[c]);
-            let ldp = least_distance(&basis, 2, |c| lo[c], |c| hi[c]);
+            let poly = nearest_in_polygon(&basis, |c| lo[c], |c| hi[c]).unwrap();
+            let ldp = least_distance(&basis, 2, |c| lo[c], |c| hi[c]).unwrap();
             match (poly, ldp) {
                 (None, None) => empty += 1,
                 (Some(p), Some(l)) => {

@@ -4,36 +4,50 @@
 
 use nalgebra::{DMatrix, DVector};
 
-pub fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
+/// None when the iteration limit is reached (not expected in exact
+/// arithmetic; a guard against cycling by rounding).
+pub fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
     let n = a.ncols();
     let mut x = DVector::zeros(n);
     let mut passive = vec![false; n];
+    // Variables whose entry failed by rounding (L&H step 6: set w_t = 0 and
+    // pick another); cleared whenever x changes.
+    let mut excluded = vec![false; n];
     let tol = 1e-12 * a.norm().max(1.0) * b.norm().max(1.0);
     for _outer in 0..3 * n + 3 {
         let w = a.transpose() * (b - a * &x);
-        let Some((t, &wt)) = w
+        let candidate = w
             .iter()
             .enumerate()
-            .filter(|(j, _)| !passive[*j])
-            .max_by(|p, q| p.1.total_cmp(q.1))
-        else {
-            break;
+            .filter(|(j, _)| !passive[*j] && !excluded[*j])
+            .max_by(|p, q| p.1.total_cmp(q.1));
+        let Some((t, &wt)) = candidate else {
+            return Some(x);
         };
         if wt <= tol {
-            break;
+            return Some(x);
         }
         passive[t] = true;
-        for _inner in 0..3 * n + 3 {
+        let mut first = true;
+        loop {
             let z = passive_least_squares(a, b, &passive);
             if (0..n).all(|j| !passive[j] || z[j] > 0.0) {
                 x = z;
+                excluded.iter_mut().for_each(|e| *e = false);
                 break;
             }
+            if first && z[t] <= 0.0 {
+                // The new variable cannot enter: rounding made its gradient look positive.
+                passive[t] = false;
+                excluded[t] = true;
+                break;
+            }
+            first = false;
             // Step from x toward z until the first passive variable hits 0.
             let alpha = (0..n)
-                .filter(|&j| passive[j] && z[j] <= 0.0)
+                .filter(|&j| passive[j] && z[j] <= 0.0 && x[j] - z[j] > 0.0)
                 .map(|j| x[j] / (x[j] - z[j]))
-                .fold(f64::INFINITY, f64::min);
+                .fold(1.0, f64::min);
             x += (z - &x) * alpha;
             for j in 0..n {
                 if passive[j] && x[j] <= tol {
@@ -43,7 +57,7 @@ pub fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
             }
         }
     }
-    x
+    None
 }
 
 /// Least squares over the passive columns, zero elsewhere.
@@ -70,22 +84,34 @@ mod tests {
         // min |x - (1, -2)| over x >= 0 is (1, 0).
         let a = DMatrix::identity(2, 2);
         let b = DVector::from_vec(vec![1.0, -2.0]);
-        let x = nnls(&a, &b);
+        let x = nnls(&a, &b).unwrap();
         assert!((x[0] - 1.0).abs() < 1e-12 && x[1].abs() < 1e-12, "{x}");
     }
 
     #[test]
-    fn kkt_conditions_hold_on_a_random_problem() {
-        let a = DMatrix::from_fn(7, 5, |i, j| ((i * 7 + j * 3) as f64).sin());
-        let b = DVector::from_fn(7, |i, _| ((i * 5) as f64).cos());
-        let x = nnls(&a, &b);
-        let grad = a.transpose() * (&a * &x - &b);
-        for j in 0..5 {
-            assert!(x[j] >= 0.0);
-            if x[j] > 1e-10 {
-                assert!(grad[j].abs() < 1e-9, "active gradient {j}: {}", grad[j]);
-            } else {
-                assert!(grad[j] > -1e-9, "bound gradient {j}: {}", grad[j]);
+    fn kkt_conditions_hold_on_random_problems() {
+        for seed in 0..50u64 {
+            let a = DMatrix::from_fn(7, 5, |i, j| {
+                ((i * 7 + j * 3) as f64 + seed as f64 * 0.37).sin()
+            });
+            let b = DVector::from_fn(7, |i, _| ((i * 5) as f64 + seed as f64).cos());
+            let x = nnls(&a, &b).unwrap();
+            let grad = a.transpose() * (&a * &x - &b);
+            for j in 0..5 {
+                assert!(x[j] >= 0.0);
+                if x[j] > 1e-10 {
+                    assert!(
+                        grad[j].abs() < 1e-9,
+                        "seed {seed}: active gradient {j}: {}",
+                        grad[j]
+                    );
+                } else {
+                    assert!(
+                        grad[j] > -1e-9,
+                        "seed {seed}: bound gradient {j}: {}",
+                        grad[j]
+                    );
+                }
             }
         }
     }
