@@ -4,6 +4,7 @@
 //! 2 bad input (a params or robot file with errors, bad arguments).
 
 mod model_cmd;
+mod sim_cmd;
 
 use std::process::ExitCode;
 
@@ -25,6 +26,9 @@ enum Command {
     /// Robot model: inverse kinematics, tension distribution, statics.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// Physics simulator: run scenarios in-process.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
 }
 
 /// A failure with the exit status it maps to.
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),
+        Command::Sim(cmd) => sim_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

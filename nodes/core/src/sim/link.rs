@@ -98,7 +98,7 @@ mod tests {
 
     #[test]
     fn ideal_link_delivers_in_order_at_once() {
-        let mut link = Link::new(LinkParams::default(), 1);
+        let mut link = Link::new(LinkParams::ideal(), 1);
         let mut got = Vec::new();
         for k in 0..5 {
             link.send(0.0, k);

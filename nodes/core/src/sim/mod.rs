@@ -10,6 +10,7 @@
 
 pub mod link;
 pub mod params;
+pub mod run;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -74,8 +75,64 @@ pub enum Start {
     /// inverse geometrico-static problem at the position, which also sets
     /// the orientation).
     Equilibrium,
+    /// As the controller would start: pretensioned to the equilibrium of the
+    /// NOMINAL model (nominal geometry, mass and base poses); the true robot
+    /// then settles wherever that puts it. This is what the unmodelled
+    /// effects act on.
+    Nominal,
     /// Every cable this much longer than its path [m]: no tension.
     Slack(f64),
+}
+
+/// Static equilibrium at `pose` on a robot: the pose (orientation from the
+/// inverse geometrico-static problem if underactuated), tensions from the
+/// exact TDA otherwise, and the geometric cable lengths.
+fn equilibrium(
+    robot: &Robot,
+    geometry: &Geometry,
+    pose: &Pose,
+    euler: EulerConvention,
+) -> Result<(Pose, Vec<f64>, Vec<f64>), SimError> {
+    let initial = |e: crate::Error| SimError::Initial(e.to_string());
+    let (pose, tensions) = if robot.is_underactuated() {
+        let position = pose.position;
+        let eq =
+            inverse_geometrico_static(robot, geometry, position, euler, Vector3::zeros(), None)
+                .map_err(|e| {
+                    SimError::Initial(format!("no static equilibrium at {position:?}: {e}"))
+                })?;
+        (eq.pose, eq.tensions.iter().copied().collect())
+    } else {
+        let w = structure_matrix(&geometry.inverse_kinematics(pose).map_err(initial)?);
+        let wrench = gravity_wrench(robot, &pose.rotation);
+        let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
+        let sol = TdaSolver::new()
+            .solve(
+                &Problem {
+                    structure: &w,
+                    wrench: &wrench,
+                    t_min: &t_min,
+                    t_max: &t_max,
+                },
+                Method::Exact,
+            )
+            .map_err(initial)?;
+        if !sol.feasible {
+            return Err(SimError::Initial(format!(
+                "the initial pose {:?} is not wrench-feasible ({} bounds violated)",
+                pose.position,
+                sol.violated.len()
+            )));
+        }
+        (*pose, sol.tensions)
+    };
+    let lengths = geometry
+        .inverse_kinematics(&pose)
+        .map_err(initial)?
+        .iter()
+        .map(|c| c.length)
+        .collect();
+    Ok((pose, tensions, lengths))
 }
 
 impl Initial {
@@ -261,63 +318,27 @@ impl Simulator {
         };
 
         // Initial pose and pretension.
-        let mut pose = Pose::from_zeta(initial_pose, euler);
-        let cables0 = geometry
-            .inverse_kinematics(&pose)
-            .map_err(|e| SimError::Initial(e.to_string()))?;
-        let slack = match initial.start {
-            Start::Slack(s) => s,
-            Start::Equilibrium => 0.0,
-        };
-        let tensions: Vec<f64> = if matches!(initial.start, Start::Slack(_)) {
-            vec![0.0; n]
-        } else if robot.is_underactuated() {
-            let position = pose.position;
-            let eq = inverse_geometrico_static(
-                &robot,
-                &geometry,
-                position,
-                euler,
-                Vector3::zeros(),
-                None,
-            )
-            .map_err(|e| {
-                SimError::Initial(format!("no static equilibrium at {position:?}: {e}"))
-            })?;
-            pose = eq.pose;
-            eq.tensions.iter().copied().collect()
-        } else {
-            let w = structure_matrix(&cables0);
-            let wrench = gravity_wrench(&robot, &pose.rotation);
-            let (t_min, t_max) = (robot.tension_min(), robot.tension_max());
-            let sol = TdaSolver::new()
-                .solve(
-                    &Problem {
-                        structure: &w,
-                        wrench: &wrench,
-                        t_min: &t_min,
-                        t_max: &t_max,
-                    },
-                    Method::Exact,
+        let pose = Pose::from_zeta(initial_pose, euler);
+        let (pose, tensions, lengths) = match initial.start {
+            Start::Slack(slack) => {
+                let cables = geometry
+                    .inverse_kinematics(&pose)
+                    .map_err(|e| SimError::Initial(e.to_string()))?;
+                (
+                    pose,
+                    vec![0.0; n],
+                    cables.iter().map(|c| c.length + slack).collect::<Vec<_>>(),
                 )
-                .map_err(|e| SimError::Initial(e.to_string()))?;
-            if !sol.feasible {
-                return Err(SimError::Initial(format!(
-                    "the initial pose {initial_pose:?} is not wrench-feasible on the true geometry ({} bounds violated)",
-                    sol.violated.len()
-                )));
             }
-            sol.tensions
+            Start::Equilibrium => equilibrium(&robot, &geometry, &pose, euler)?,
+            Start::Nominal => equilibrium(nominal, &Geometry::nominal(nominal), &pose, euler)?,
         };
-        let cables = geometry
-            .inverse_kinematics(&pose)
-            .map_err(|e| SimError::Initial(e.to_string()))?;
         // tau = EA (l - L0) / L0  =>  L0 = EA l / (EA + tau)
-        let winches: Vec<Winch> = cables
+        let winches: Vec<Winch> = lengths
             .iter()
             .zip(&tensions)
             .map(|(c, &t)| {
-                let l0 = ea * c.length / (ea + t) + slack;
+                let l0 = ea * c / (ea + t);
                 let command = match params.winch.mode {
                     WinchMode::Position => WinchCommand::Length(l0),
                     WinchMode::Force => WinchCommand::Tension(t),
@@ -329,6 +350,9 @@ impl Simulator {
                 }
             })
             .collect();
+        let cables = geometry
+            .inverse_kinematics(&pose)
+            .map_err(|e| SimError::Initial(e.to_string()))?;
         let body = Body {
             x_g: pose.transform_point(&robot.platform.com),
             v_g: Vector3::new(initial.twist[0], initial.twist[1], initial.twist[2]),
@@ -409,7 +433,8 @@ impl Simulator {
     fn choose_substeps(&self) -> Result<usize, SimError> {
         let (limit, omega) = self.stability_limit();
         let dt = self.params.time_step;
-        // Auto: stay at a quarter of the limit for accuracy, not just stability.
+        // Auto: two thirds of the limit (the bound on omega is conservative:
+        // it adds every cable's stiffness as if all modes coincided).
         let needed = (dt / limit).ceil() as usize;
         match self.params.substeps {
             Some(s) if dt / s as f64 > limit => Err(SimError::Unstable {
@@ -419,7 +444,7 @@ impl Simulator {
                 needed: needed.max(1),
             }),
             Some(s) => Ok(s),
-            None => Ok(((4.0 * dt / limit).ceil() as usize).max(1)),
+            None => Ok(((1.5 * dt / limit).ceil() as usize).max(1)),
         }
     }
 

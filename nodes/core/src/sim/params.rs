@@ -190,11 +190,32 @@ impl Default for Unmodelled {
 }
 
 /// Communication between nodes: fixed delay, Gaussian jitter, loss rate.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LinkParams {
     pub delay: f64,
     pub jitter: f64,
     pub loss: f64,
+}
+
+impl Default for LinkParams {
+    /// A loaded Wi-Fi link between a PC and a Jetson: 2 ms +- 0.5 ms, no loss.
+    fn default() -> Self {
+        Self {
+            delay: 0.002,
+            jitter: 0.0005,
+            loss: 0.0,
+        }
+    }
+}
+
+impl LinkParams {
+    pub fn ideal() -> Self {
+        Self {
+            delay: 0.0,
+            jitter: 0.0,
+            loss: 0.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -335,9 +356,18 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         }
         None => EulerConvention::Xyz,
     };
-    let start = match initial.opt("slack") {
-        Some(n) => super::Start::Slack(n.non_negative_f64()?),
-        None => super::Start::Equilibrium,
+    let start = match (initial.opt("start"), initial.opt("slack")) {
+        (_, Some(n)) => super::Start::Slack(n.non_negative_f64()?),
+        (None, None) => super::Start::Nominal,
+        (Some(n), None) => match n.str()? {
+            "nominal" => super::Start::Nominal,
+            "true" => super::Start::Equilibrium,
+            other => {
+                return Err(n.error(format!(
+                    "unknown start `{other}` (nominal, true, or give `slack`)"
+                )));
+            }
+        },
     };
     let twist = match initial.opt("twist") {
         Some(n) => n.f64_array::<6>()?,
@@ -532,4 +562,72 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         initial,
         base_paths,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = "\
+name: t
+robot: ../robots/x.yaml
+duration: 2.0
+initial:
+  pose: [0, 0, 0.5, 0, 0, 0]
+winch: {mode: force, lag: 0.02}
+sensors:
+  load_cell_noise: 0.3
+link: {delay: 0.01, jitter: 0.002, loss: 0.05}
+";
+
+    fn err(text: &str) -> ParamsError {
+        parse_scenario(text, "s.yaml").expect_err("must be rejected")
+    }
+
+    #[test]
+    fn parses_with_defaults() {
+        let s = parse_scenario(GOOD, "s.yaml").unwrap();
+        assert_eq!(s.params.winch.mode, WinchMode::Force);
+        assert_eq!(s.params.winch.lag, 0.02);
+        assert_eq!(s.params.sensors.load_cell_noise, 0.3);
+        assert_eq!(
+            s.params.link,
+            LinkParams {
+                delay: 0.01,
+                jitter: 0.002,
+                loss: 0.05
+            }
+        );
+        assert_eq!(s.params.cable, CableParams::default());
+        assert_eq!(s.initial.start, crate::sim::Start::Nominal);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_field() {
+        let e = err(&GOOD.replace("mode: force", "mode: torque"));
+        assert_eq!((e.line, e.field.as_str()), (6, "winch.mode"), "{e}");
+        assert!(e.message.contains("unknown winch mode `torque`"), "{e}");
+        let e = err(&GOOD.replace("duration: 2.0", "duration: -1"));
+        assert_eq!((e.line, e.field.as_str()), (3, "duration"), "{e}");
+        let e = err(&GOOD.replace("loss: 0.05", "loss: 1.5"));
+        assert!(e.message.contains("must be below 1"), "{e}");
+        let e = err(&GOOD.replace("load_cell_noise", "load_cel_noise"));
+        assert_eq!(
+            (e.line, e.field.as_str()),
+            (8, "sensors.load_cel_noise"),
+            "{e}"
+        );
+        let e = err(&GOOD.replace("  pose: [0, 0, 0.5, 0, 0, 0]", "  pose: [0, 0, 0.5]"));
+        assert!(e.message.contains("expected 6 numbers, found 3"), "{e}");
+        let e = err(&format!("{GOOD}substeps: 0\n"));
+        assert!(e.message.contains("at least 1"), "{e}");
+    }
+
+    #[test]
+    fn waypoints_must_be_in_time_order() {
+        let text = format!("{GOOD}bases:\n  paths:\n    - [[1.0, 0, 0, 0], [0.5, 1, 0, 0]]\n");
+        let e = err(&text);
+        assert!(e.message.contains("waypoint times must increase"), "{e}");
+        assert_eq!(e.field, "bases.paths[0][1]");
+    }
 }

@@ -1,0 +1,15 @@
+# The 4-base MCDPR parked with the HTLCA paper's ~5 mm placement error, its
+# winches holding the lengths of the nominal equilibrium. Thin Dyneema lines
+# and Dynamixel winches (4096 counts/rev, 10 mm drum).
+name: mcdpr_parked_hold
+robot: ../robots/mcdpr_4base_8cable.yaml
+seed: 11
+duration: 10.0
+initial:
+  pose: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+# Effective axial stiffness of line + winch + mast compliance: the HTLCA
+# paper's length-only runs saw peaks of ~6 N (613 gf) from ~5 mm placement
+# errors on ~1 m cables, i.e. ~700-1000 N/m per cable, so EA ~ 1000 N.
+cable: {ea: 1000.0, damping: 2.0, pulley_friction: 0.02}
+winch: {mode: position, max_speed: 0.2, max_accel: 2.0, counts_per_metre: 65190.0}
+bases: {placement_error: 0.005}
