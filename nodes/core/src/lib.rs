@@ -4,13 +4,16 @@
 //!
 //! - [`model`]: robot description, pulley-aware kinematics, statics.
 //! - [`tda`]: tension distribution (closed form, exact bounded, QP).
+//! - [`sim`]: the physics simulator standing in for the hardware.
 //! - [`solve`]: small nonlinear least squares used by the statics.
+//! - [`yaml`]: YAML with located errors, for every params file.
 
+pub mod control;
 pub mod error;
 pub mod model;
 pub mod sim;
 pub mod solve;
 pub mod tda;
-mod yaml;
+pub mod yaml;
 
 pub use error::{Error, ParamsError};

@@ -87,6 +87,24 @@ impl<'a> Node<'a> {
         }
     }
 
+    /// The value of a scalar node, or None for lists and mappings.
+    pub fn scalar(&self) -> Option<Scalar<'a>> {
+        match &self.yaml.data {
+            YamlDataOwned::Value(ScalarOwned::Boolean(b)) => Some(Scalar::Bool(*b)),
+            YamlDataOwned::Value(ScalarOwned::Integer(i)) => Some(Scalar::Int(*i)),
+            YamlDataOwned::Value(ScalarOwned::FloatingPoint(f)) => {
+                Some(Scalar::Float(f.into_inner()))
+            }
+            YamlDataOwned::Value(ScalarOwned::String(s)) => Some(Scalar::Str(s.as_str())),
+            YamlDataOwned::Value(ScalarOwned::Null) => Some(Scalar::Null),
+            _ => None,
+        }
+    }
+
+    pub fn is_map(&self) -> bool {
+        matches!(self.yaml.data, YamlDataOwned::Mapping(_))
+    }
+
     pub fn f64(&self) -> Result<f64, ParamsError> {
         let v = match &self.yaml.data {
             YamlDataOwned::Value(ScalarOwned::FloatingPoint(f)) => f.into_inner(),
@@ -205,6 +223,16 @@ impl<'a> Node<'a> {
     }
 }
 
+/// A scalar YAML value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Scalar<'a> {
+    Null,
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(&'a str),
+}
+
 /// A mapping that remembers which keys were read, so that `finish` can
 /// reject unknown (usually misspelt) keys.
 pub struct Map<'a> {
@@ -236,6 +264,27 @@ impl<'a> Map<'a> {
             yaml,
             path,
         }
+    }
+
+    /// Every (key, value) in file order; non-string keys are an error.
+    pub fn items(&self) -> Result<Vec<(String, Node<'a>)>, ParamsError> {
+        let mut out = Vec::new();
+        for (k, v) in self.entries() {
+            let key = match &k.data {
+                YamlDataOwned::Value(ScalarOwned::String(s)) => s.clone(),
+                _ => {
+                    let n = Node {
+                        origin: self.node.origin,
+                        yaml: k,
+                        path: self.node.path.clone(),
+                    };
+                    return Err(n.error("keys must be strings"));
+                }
+            };
+            self.used.borrow_mut().insert(key.clone());
+            out.push((key.clone(), self.child(&key, v)));
+        }
+        Ok(out)
     }
 
     pub fn opt(&self, key: &str) -> Option<Node<'a>> {

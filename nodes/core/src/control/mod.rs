@@ -1,0 +1,7 @@
+//! Controllers and planners as plain structs that are given dt and never read
+//! a clock: the master's planner (trajectory -> IK + TDA -> per-base
+//! commands) and the base's cable loop (commands -> winch set-points).
+
+pub mod cable_loop;
+pub mod planner;
+pub mod trajectory;

@@ -1,0 +1,186 @@
+//! The master's planner: for an EE reference pose and every base's estimated
+//! pose, the cable lengths (IK with the bases as moving exit points) and the
+//! tensions (exact TDA), split per base. A reference that is not finite, not
+//! reachable or not wrench-feasible is refused, and the caller keeps sending
+//! the last good plan.
+
+use nalgebra::Matrix6xX;
+
+use crate::error::Error;
+use crate::model::statics::gravity_wrench;
+use crate::model::{CableState, EulerConvention, PlanarPose, Pose, Robot, structure_matrix_into};
+use crate::tda::{Method, Problem, Solution, TdaSolver};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Geometric cable lengths [m] and TDA tensions [N], one per cable.
+    pub lengths: Vec<f64>,
+    pub tensions: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    NotFinite,
+    Unreachable(String),
+    Infeasible { violated: usize },
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotFinite => write!(f, "reference pose is not finite"),
+            Self::Unreachable(e) => write!(f, "reference pose is not reachable: {e}"),
+            Self::Infeasible { violated } => {
+                write!(
+                    f,
+                    "reference pose is outside the wrench-feasible workspace ({violated} tension bounds violated)"
+                )
+            }
+        }
+    }
+}
+
+pub struct Planner {
+    robot: Robot,
+    conv: EulerConvention,
+    pulleys: Vec<crate::model::Pulley>,
+    anchors: Vec<nalgebra::Vector3<f64>>,
+    cables: Vec<CableState>,
+    w: Matrix6xX<f64>,
+    tda: TdaSolver,
+    solution: Solution,
+    t_min: Vec<f64>,
+    t_max: Vec<f64>,
+}
+
+impl Planner {
+    pub fn new(robot: Robot, conv: EulerConvention) -> Self {
+        let n = robot.cables.len();
+        Self {
+            conv,
+            pulleys: robot.world_pulleys(&robot.nominal_base_poses()),
+            anchors: robot.cables.iter().map(|c| c.anchor).collect(),
+            cables: Vec::with_capacity(n),
+            w: Matrix6xX::zeros(n),
+            tda: TdaSolver::new(),
+            solution: Solution {
+                tensions: Vec::new(),
+                feasible: false,
+                violated: Vec::new(),
+                method: Method::Exact,
+            },
+            t_min: robot.tension_min(),
+            t_max: robot.tension_max(),
+            robot,
+        }
+    }
+
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    pub fn plan(
+        &mut self,
+        zeta: &[f64; 6],
+        base_poses: &[PlanarPose],
+    ) -> Result<Result<Plan, Refusal>, Error> {
+        if zeta.iter().any(|v| !v.is_finite())
+            || base_poses
+                .iter()
+                .any(|b| !(b.x.is_finite() && b.y.is_finite() && b.yaw.is_finite()))
+        {
+            return Ok(Err(Refusal::NotFinite));
+        }
+        if base_poses.len() != self.robot.bases.len() {
+            return Err(Error::WrongSize {
+                what: "base poses",
+                expected: self.robot.bases.len(),
+                got: base_poses.len(),
+            });
+        }
+        self.robot.world_pulleys_into(base_poses, &mut self.pulleys);
+        let pose = Pose::from_zeta(zeta, self.conv);
+        let ids: Vec<u32> = self.robot.cables.iter().map(|c| c.id).collect();
+        if let Err(e) = crate::model::kinematics::inverse_kinematics_into(
+            &self.pulleys,
+            &self.anchors,
+            |i| ids[i],
+            &pose,
+            &mut self.cables,
+        ) {
+            return Ok(Err(Refusal::Unreachable(e.to_string())));
+        }
+        structure_matrix_into(&self.cables, &mut self.w);
+        let wrench = gravity_wrench(&self.robot, &pose.rotation);
+        let problem = Problem {
+            structure: &self.w,
+            wrench: &wrench,
+            t_min: &self.t_min,
+            t_max: &self.t_max,
+        };
+        if let Err(e) = self
+            .tda
+            .solve_into(&problem, Method::Exact, &mut self.solution)
+        {
+            return Ok(Err(Refusal::Unreachable(e.to_string())));
+        }
+        if !self.solution.feasible {
+            return Ok(Err(Refusal::Infeasible {
+                violated: self.solution.violated.len(),
+            }));
+        }
+        Ok(Ok(Plan {
+            lengths: self.cables.iter().map(|c| c.length).collect(),
+            tensions: self.solution.tensions.clone(),
+        }))
+    }
+
+    /// Indices of the cables of base `b` (in the robot file's order).
+    pub fn cables_of_base(&self, b: usize) -> Vec<usize> {
+        self.robot
+            .cables
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.base == Some(b))
+            .map(|(i, _)| i)
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::parse_robot;
+
+    fn mcdpr() -> Robot {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../params/robots/mcdpr_4base_8cable.yaml"
+        );
+        parse_robot(&std::fs::read_to_string(path).unwrap(), path).unwrap()
+    }
+
+    #[test]
+    fn plans_feasible_references_and_refuses_bad_ones() {
+        let robot = mcdpr();
+        let bases = robot.nominal_base_poses();
+        let mut p = Planner::new(robot, EulerConvention::Xyz);
+        let plan = p
+            .plan(&[0.05, 0.0, 0.5, 0.0, 0.0, 0.0], &bases)
+            .unwrap()
+            .unwrap();
+        assert_eq!(plan.lengths.len(), 8);
+        assert!(plan.tensions.iter().all(|&t| (0.5..=5.0).contains(&t)));
+        assert_eq!(
+            p.plan(&[f64::NAN, 0.0, 0.5, 0.0, 0.0, 0.0], &bases)
+                .unwrap(),
+            Err(Refusal::NotFinite)
+        );
+        // 3 m up: far outside what 0.5-5 N cables can hold.
+        assert!(matches!(
+            p.plan(&[0.0, 0.0, 3.0, 0.0, 0.0, 0.0], &bases).unwrap(),
+            Err(Refusal::Infeasible { .. })
+        ));
+        assert_eq!(p.cables_of_base(1), vec![2, 3]);
+    }
+}

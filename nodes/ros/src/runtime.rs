@@ -1,0 +1,311 @@
+//! Node runtime: configuration from argv + environment, the DDS context
+//! (ROS_DOMAIN_ID, localhost-only), typed publishers and subscriptions with
+//! ROS name resolution and remaps, QoS presets, and SIGINT/SIGTERM.
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{
+    Context, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
+};
+use rustdds::DomainParticipantBuilder;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use taut_msgs::RosMessage;
+use thiserror::Error;
+
+use crate::args::{ArgsError, split_ros_args};
+use crate::params::Parameters;
+
+#[derive(Debug, Error)]
+pub enum RosError {
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    #[error(transparent)]
+    Params(#[from] taut_core::ParamsError),
+    #[error("{file}: {message}")]
+    File { file: String, message: String },
+    #[error("environment: {0}")]
+    Env(String),
+    #[error("DDS: {0}")]
+    Dds(String),
+    #[error("name `{name}`: {message}")]
+    Name { name: String, message: String },
+}
+
+/// Everything a node needs to come up, decided before any DDS traffic.
+#[derive(Debug, Clone)]
+pub struct NodeConfig {
+    pub name: String,
+    /// Absolute namespace, "/" or "/base_1".
+    pub namespace: String,
+    pub remaps: Vec<(String, String)>,
+    pub params: Parameters,
+    pub domain_id: u16,
+    /// Bind discovery and multicast to these addresses only (localhost-only
+    /// mode gives 127.0.0.1); None = every interface.
+    pub networks: Option<Vec<IpAddr>>,
+}
+
+impl NodeConfig {
+    /// Fully qualified node name, "/base_1/base".
+    pub fn fqn(&self) -> String {
+        if self.namespace == "/" {
+            format!("/{}", self.name)
+        } else {
+            format!("{}/{}", self.namespace, self.name)
+        }
+    }
+}
+
+/// Reads `--ros-args` (and the params files they name) and the ROS
+/// environment: ROS_DOMAIN_ID (0-232), ROS_LOCALHOST_ONLY=1 or
+/// ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (loopback only), and
+/// TAUT_NETWORKS (comma-separated local addresses DDS may use).
+/// Returns the program's own arguments and the configuration.
+pub fn configure(
+    argv: &[String],
+    default_name: &str,
+    default_namespace: &str,
+) -> Result<(Vec<String>, NodeConfig), RosError> {
+    let (own, ros) = split_ros_args(argv)?;
+    let name = ros
+        .node_name
+        .clone()
+        .unwrap_or_else(|| default_name.to_string());
+    let mut namespace = ros
+        .namespace
+        .clone()
+        .unwrap_or_else(|| default_namespace.to_string());
+    if !namespace.starts_with('/') {
+        namespace.insert(0, '/');
+    }
+    let mut files = Vec::new();
+    for path in &ros.params_files {
+        let text = std::fs::read_to_string(path).map_err(|e| RosError::File {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        files.push((path.display().to_string(), text));
+    }
+    let fqn = if namespace == "/" {
+        format!("/{name}")
+    } else {
+        format!("{namespace}/{name}")
+    };
+    let params = Parameters::load(&files, &ros.params, &fqn)?;
+    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    let domain_id = match env("ROS_DOMAIN_ID") {
+        None => 0,
+        Some(v) => match v.parse::<u16>() {
+            Ok(d) if d <= 232 => d,
+            _ => {
+                return Err(RosError::Env(format!(
+                    "ROS_DOMAIN_ID={v} is not a domain id (0-232)"
+                )));
+            }
+        },
+    };
+    let localhost = env("ROS_LOCALHOST_ONLY").is_some_and(|v| v == "1")
+        || env("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .is_some_and(|v| v.eq_ignore_ascii_case("LOCALHOST"));
+    let networks = match env("TAUT_NETWORKS") {
+        Some(list) => Some(
+            list.split(',')
+                .map(|a| {
+                    a.trim().parse::<IpAddr>().map_err(|_| {
+                        RosError::Env(format!("TAUT_NETWORKS: `{a}` is not an IP address"))
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?,
+        ),
+        None if localhost => Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]),
+        None => None,
+    };
+    Ok((
+        own,
+        NodeConfig {
+            name,
+            namespace,
+            remaps: ros.remaps,
+            params,
+            domain_id,
+            networks,
+        },
+    ))
+}
+
+/// QoS presets: sensor streams best effort, commands and state reliable.
+pub mod qos {
+    use super::*;
+
+    pub fn sensor() -> QosProfile {
+        QosProfile::subscription_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 })
+    }
+
+    pub fn command() -> QosProfile {
+        QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 })
+    }
+}
+
+/// Set by SIGINT or SIGTERM; nodes poll it and shut down cleanly.
+pub fn shutdown_flag() -> Result<Arc<AtomicBool>, RosError> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, flag.clone())
+            .map_err(|e| RosError::Env(format!("signal handler: {e}")))?;
+    }
+    Ok(flag)
+}
+
+pub fn should_stop(flag: &AtomicBool) -> bool {
+    flag.load(Ordering::Relaxed)
+}
+
+pub struct RosNode {
+    pub config: NodeConfig,
+    node: ros2_client::Node,
+    // Keeps the participant alive as long as the node.
+    _context: Context,
+}
+
+impl RosNode {
+    pub fn new(config: NodeConfig) -> Result<Self, RosError> {
+        let dds = |e: &dyn std::fmt::Display| RosError::Dds(e.to_string());
+        let mut builder = DomainParticipantBuilder::new(config.domain_id);
+        if let Some(nets) = &config.networks {
+            builder = builder.with_only_networks(nets.clone());
+        }
+        let participant = builder.build().map_err(|e| dds(&e))?;
+        let context = Context::from_domain_participant(participant).map_err(|e| dds(&e))?;
+        let node_name =
+            NodeName::new(&config.namespace, &config.name).map_err(|e| RosError::Name {
+                name: config.fqn(),
+                message: format!("{e:?}"),
+            })?;
+        let node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(|e| dds(&e))?;
+        Ok(Self {
+            config,
+            node,
+            _context: context,
+        })
+    }
+
+    /// Resolves a topic name as ROS does (relative to the namespace, `~` to
+    /// the node) and applies the remaps.
+    pub fn resolve(&self, topic: &str) -> String {
+        let ns = self.config.namespace.trim_end_matches('/');
+        let resolved = if topic.starts_with('/') {
+            topic.to_string()
+        } else if let Some(rest) = topic.strip_prefix("~/") {
+            format!("{}/{rest}", self.config.fqn())
+        } else {
+            format!("{ns}/{topic}")
+        };
+        for (from, to) in &self.config.remaps {
+            if from == topic || *from == resolved {
+                return if to.starts_with('/') {
+                    to.clone()
+                } else {
+                    format!("{ns}/{to}")
+                };
+            }
+        }
+        resolved
+    }
+
+    fn topic<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: &QosProfile,
+    ) -> Result<rustdds::Topic, RosError> {
+        let full = self.resolve(name);
+        let parsed = Name::parse(&full).map_err(|e| RosError::Name {
+            name: full.clone(),
+            message: format!("{e:?}"),
+        })?;
+        self.node
+            .create_topic(&parsed, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+            .map_err(|e| RosError::Dds(format!("topic {full}: {e}")))
+    }
+
+    pub fn publisher<M: RosMessage + Serialize>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<Publisher<M>, RosError> {
+        let topic = self.topic::<M>(name, &qos)?;
+        self.node
+            .create_publisher(&topic, Some(qos))
+            .map_err(|e| RosError::Dds(format!("publisher {name}: {e}")))
+    }
+
+    pub fn subscription<M: RosMessage + DeserializeOwned + 'static>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<Subscription<M>, RosError> {
+        let topic = self.topic::<M>(name, &qos)?;
+        self.node
+            .create_subscription(&topic, Some(qos))
+            .map_err(|e| RosError::Dds(format!("subscription {name}: {e}")))
+    }
+}
+
+/// Wall-clock time [s since the epoch] for header stamps.
+pub fn now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn argv(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn configure_names_and_namespaces() {
+        let (own, cfg) = configure(
+            &argv("taut base --ros-args -r __ns:=base_3 -p rate:=500"),
+            "base",
+            "/",
+        )
+        .unwrap();
+        assert_eq!(own, argv("taut base"));
+        assert_eq!(
+            (
+                cfg.name.as_str(),
+                cfg.namespace.as_str(),
+                cfg.fqn().as_str()
+            ),
+            ("base", "/base_3", "/base_3/base")
+        );
+        assert_eq!(cfg.params.i64_or("rate", 0).unwrap(), 500);
+    }
+
+    #[test]
+    fn a_missing_params_file_is_named() {
+        let e = configure(
+            &argv("taut --ros-args --params-file /nonexistent/p.yaml"),
+            "n",
+            "/",
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("/nonexistent/p.yaml:"), "{e}");
+    }
+}
