@@ -3,8 +3,10 @@
 //! Exit status: 0 success, 1 a computation failed (e.g. no convergence),
 //! 2 bad input (a params or robot file with errors, bad arguments).
 
+mod fleet_cmd;
 mod model_cmd;
 mod sim_cmd;
+mod topic_cmd;
 
 use std::process::ExitCode;
 
@@ -26,9 +28,39 @@ enum Command {
     /// Robot model: inverse kinematics, tension distribution, statics.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
-    /// Physics simulator: run scenarios in-process.
+    /// The simulator: `taut sim --ros-args ...` runs it as a ROS 2 node;
+    /// `taut sim run --scenario F` runs a scenario in-process.
+    #[command(args_conflicts_with_subcommands = true)]
+    Sim {
+        #[command(subcommand)]
+        action: Option<sim_cmd::SimCommand>,
+        /// ROS arguments of the node (`--ros-args -p scenario:=F ...`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
+    /// The master node: trajectory, IK and TDA, one cable command per base.
+    Master {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
+    /// A base node: odometry and the cable loop of one mobile base.
+    Base {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
+    /// The simulated fleet over DDS (sim + bases + master as processes).
     #[command(subcommand)]
-    Sim(sim_cmd::SimCommand),
+    Fleet(fleet_cmd::FleetCommand),
+    /// Publish to a topic from the command line.
+    #[command(subcommand)]
+    Topic(topic_cmd::TopicCommand),
+}
+
+fn node(result: Result<(), taut_ros::RosError>) -> Result<(), Failure> {
+    result.map_err(|e| match e {
+        taut_ros::RosError::Dds(_) => Failure::Compute(e.to_string()),
+        _ => Failure::Input(e.to_string()),
+    })
 }
 
 /// A failure with the exit status it maps to.
@@ -43,7 +75,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),
-        Command::Sim(cmd) => sim_cmd::run(cmd),
+        Command::Sim {
+            action: Some(cmd), ..
+        } => sim_cmd::run(cmd),
+        Command::Sim {
+            action: None,
+            ros_args,
+        } => node(taut_sim_node::run(&ros_args)),
+        Command::Master { ros_args } => node(taut_master_node::run(&ros_args)),
+        Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
+        Command::Fleet(cmd) => fleet_cmd::run(cmd),
+        Command::Topic(cmd) => topic_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

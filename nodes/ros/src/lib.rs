@@ -7,3 +7,4 @@ pub mod params;
 pub mod runtime;
 
 pub use runtime::{NodeConfig, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+pub mod util;

@@ -1,0 +1,229 @@
+//! `taut base`: one per mobile base (runs on its Jetson/PC). Takes the
+//! master's `cable_command` (taut_msgs/CableCommand), runs the cable loop at
+//! `rate` Hz and drives its winches (`winch/command`, JointState positions =
+//! paid-out lengths), reports `cable_state` (JointState: length [m] as
+//! position, tension [N] as effort) and `odom` (nav_msgs/Odometry), and
+//! `/diagnostics`. A bad or stale command is rejected with a diagnostic and
+//! the cables hold; so they do when the master goes silent.
+//!
+//! Parameters: `robot`, `base_id` (the id in the robot file), `rate` (500),
+//! `command_timeout` (0.25 s), `cable_ea` (axial stiffness for the stretch
+//! compensation, 0 = rigid), `home_pose` ([x, y, z, roll, pitch, yaw], the
+//! EE pose at power-on where the winch lengths are known).
+
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use taut_core::control::cable_loop::{CableLoop, Command};
+use taut_core::control::planner::Planner;
+use taut_core::model::{EulerConvention, parse_robot};
+use taut_msgs::{CableCommand, DiagnosticStatus, Header, JointState, Odometry};
+use taut_ros::util::{Stats, diagnostic, sleep_until};
+use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+
+pub fn run(argv: &[String]) -> Result<(), RosError> {
+    let (_, cfg) = configure(argv, "base", "/")?;
+    let p = &cfg.params;
+    p.reject_unknown(&[
+        "robot",
+        "base_id",
+        "rate",
+        "command_timeout",
+        "cable_ea",
+        "home_pose",
+    ])?;
+    let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
+    let base_id = p.i64_or("base_id", 1)?;
+    let rate = p.positive_f64_or("rate", 500.0)?;
+    let timeout = p.positive_f64_or("command_timeout", 0.25)?;
+    let ea = p.f64_or("cable_ea", 0.0)?;
+    let home = p.f64_array_or("home_pose", &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
+    if home.len() != 6 {
+        return Err(RosError::Env(format!(
+            "parameter home_pose: expected 6 numbers, got {}",
+            home.len()
+        )));
+    }
+    let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
+        file: robot_path.clone(),
+        message: e.to_string(),
+    })?;
+    let robot = parse_robot(&text, &robot_path)?;
+    let b = robot
+        .bases
+        .iter()
+        .position(|x| x.id as i64 == base_id)
+        .ok_or_else(|| {
+            RosError::Env(format!(
+                "parameter base_id: {robot_path} has no base {base_id}"
+            ))
+        })?;
+    let mut planner = Planner::new(robot.clone(), EulerConvention::Xyz);
+    let mine = planner.cables_of_base(b);
+    let home_zeta = [home[0], home[1], home[2], home[3], home[4], home[5]];
+    let plan = planner
+        .plan(&home_zeta, &robot.nominal_base_poses())
+        .map_err(|e| RosError::Env(e.to_string()))?
+        .map_err(|r| RosError::Env(format!("parameter home_pose: {r}")))?;
+    let probe = CableLoop::new(vec![], ea, timeout);
+    let home_paid_out: Vec<f64> = mine
+        .iter()
+        .map(|&c| probe.paid_out_for(plan.lengths[c], plan.tensions[c]))
+        .collect();
+    let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, timeout);
+    let names: Vec<String> = mine
+        .iter()
+        .map(|&c| format!("cable_{}", robot.cables[c].id))
+        .collect();
+    let t_min: Vec<f64> = mine.iter().map(|&c| robot.cables[c].tension_min).collect();
+
+    let stop = shutdown_flag()?;
+    let node_name = cfg.fqn();
+    let mut node = RosNode::new(cfg)?;
+    let cmd_sub = node.subscription::<CableCommand>("cable_command", qos::command())?;
+    let winch_sub = node.subscription::<JointState>("winch/joint_states", qos::sensor())?;
+    let wheel_sub = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
+    let winch_pub = node.publisher::<JointState>("winch/command", qos::command())?;
+    let state_pub = node.publisher::<JointState>("cable_state", qos::sensor())?;
+    let odom_pub = node.publisher::<Odometry>("odom", qos::sensor())?;
+    let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
+
+    let n = mine.len();
+    let (mut received, mut rejected, mut lost) = (0u64, 0u64, 0u64);
+    let mut last_reject = String::new();
+    let mut error_stats = vec![Stats::default(); n];
+    let mut slack = vec![0u64; n];
+    let mut measured: Option<(Vec<f64>, Vec<f64>)> = None;
+    let dt = 1.0 / rate;
+    let mut next = Instant::now();
+    let mut tick: u64 = 0;
+    let mut lost_master_reported = false;
+    while !should_stop(&stop) {
+        let t = now();
+        while let Ok(Some((msg, _))) = cmd_sub.take() {
+            received += 1;
+            let cmd = Command {
+                stamp: msg.header.stamp.seconds(),
+                sequence: msg.sequence,
+                lengths: msg.target_lengths.clone(),
+                tensions: msg.target_tensions.clone(),
+                control_time: msg.control_time.seconds(),
+            };
+            let previous = cable_loop.last_sequence();
+            match cable_loop.command(&cmd, t) {
+                Ok(()) => {
+                    if let Some(p) = previous {
+                        lost += msg.sequence.saturating_sub(p + 1);
+                    }
+                    lost_master_reported = false;
+                }
+                Err(e) => {
+                    rejected += 1;
+                    last_reject = e.to_string();
+                    let _ = diag_pub.publish(diagnostic(
+                        &node_name,
+                        DiagnosticStatus::ERROR,
+                        &format!("rejected command: {e}"),
+                        &[("sequence", msg.sequence.to_string())],
+                    ));
+                }
+            }
+        }
+        while let Ok(Some((msg, _))) = winch_sub.take() {
+            if msg.position.len() == n && msg.effort.len() == n {
+                let lengths: Vec<f64> =
+                    (0..n).map(|k| home_paid_out[k] + msg.position[k]).collect();
+                measured = Some((lengths, msg.effort.clone()));
+            }
+        }
+        while let Ok(Some((mut msg, _))) = wheel_sub.take() {
+            msg.header.frame_id = "odom".into();
+            let _ = odom_pub.publish(msg);
+        }
+        let setpoints = cable_loop.step(dt).to_vec();
+        let _ = winch_pub.publish(JointState {
+            header: Header::new(t, ""),
+            name: names.clone(),
+            position: setpoints,
+            ..Default::default()
+        });
+        if let Some((paid, tension)) = &measured {
+            // Geometric length = paid-out length stretched by the tension.
+            let length: Vec<f64> = (0..n)
+                .map(|k| {
+                    if ea > 0.0 {
+                        paid[k] * (1.0 + tension[k] / ea)
+                    } else {
+                        paid[k]
+                    }
+                })
+                .collect();
+            let _ = state_pub.publish(JointState {
+                header: Header::new(t, ""),
+                name: names.clone(),
+                position: length,
+                velocity: vec![],
+                effort: tension.clone(),
+            });
+            if cable_loop.last_sequence().is_some() {
+                for k in 0..n {
+                    error_stats[k].add((cable_loop.target_tensions[k] - tension[k]).abs());
+                    if tension[k] < t_min[k] {
+                        slack[k] += 1;
+                    }
+                }
+            }
+        }
+        if cable_loop.master_lost(t)
+            && cable_loop.last_sequence().is_some()
+            && !lost_master_reported
+        {
+            lost_master_reported = true;
+            let _ = diag_pub.publish(diagnostic(
+                &node_name,
+                DiagnosticStatus::WARN,
+                "master lost: holding cables",
+                &[("timeout_s", timeout.to_string())],
+            ));
+        }
+        tick += 1;
+        if tick.is_multiple_of(rate as u64) {
+            let (level, message) = if cable_loop.master_lost(t) {
+                (
+                    DiagnosticStatus::WARN,
+                    "no command from the master: holding cables",
+                )
+            } else {
+                (DiagnosticStatus::OK, "tracking")
+            };
+            let _ = diag_pub.publish(diagnostic(
+                &node_name,
+                level,
+                message,
+                &[
+                    ("received", received.to_string()),
+                    ("rejected", rejected.to_string()),
+                ],
+            ));
+        }
+        next += Duration::from_secs_f64(dt);
+        if next < Instant::now() {
+            next = Instant::now();
+        }
+        sleep_until(next);
+    }
+    let summary = json!({
+        "node": node_name,
+        "cables": names,
+        "tension_error_mean": error_stats.iter().map(|s| s.mean()).collect::<Vec<_>>(),
+        "tension_error_max": error_stats.iter().map(|s| s.max).collect::<Vec<_>>(),
+        "slack_time": slack.iter().map(|s| *s as f64 * dt).collect::<Vec<_>>(),
+        "commands_received": received,
+        "commands_rejected": rejected,
+        "commands_lost": lost,
+        "last_rejection": last_reject,
+        "master_lost_at_end": cable_loop.master_lost(now()),
+    });
+    println!("{summary}");
+    Ok(())
+}

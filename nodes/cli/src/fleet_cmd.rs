@@ -1,0 +1,275 @@
+//! `taut fleet run`: the simulated fleet as separate processes talking DDS:
+//! one sim, one base node per mobile base, one master. Starts them, shows
+//! progress, stops them with SIGINT after `--duration`, and merges their
+//! summaries into one JSON document. Network isolation is the caller's job
+//! (launch-scripts/sim-fleet runs this inside a private network namespace).
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Subcommand;
+use serde_json::{Value, json};
+use taut_core::control::planner::Planner;
+use taut_core::model::EulerConvention;
+use taut_core::sim::parse_scenario;
+
+use crate::Failure;
+use crate::model_cmd::load_robot;
+
+#[derive(Subcommand)]
+pub enum FleetCommand {
+    /// Run sim + bases + master for a scenario and print the summary.
+    Run {
+        #[arg(long, default_value = "params/scenarios/mcdpr_parked_hold.yaml")]
+        scenario: PathBuf,
+        /// Seconds to run.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Radius of the EE circle [m] (0 = hold the home pose).
+        #[arg(long, default_value_t = 0.05)]
+        radius: f64,
+        /// Seconds per revolution of the circle.
+        #[arg(long, default_value_t = 20.0)]
+        period: f64,
+        /// Directory for each node's stderr log.
+        #[arg(long)]
+        logs: Option<PathBuf>,
+    },
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+fn spawn(exe: &Path, name: &str, args: &[String], logs: Option<&Path>) -> Result<Proc, Failure> {
+    let stderr = match logs {
+        Some(dir) => Stdio::from(
+            std::fs::File::create(dir.join(format!("{}.log", name.replace('/', "_"))))
+                .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?,
+        ),
+        None => Stdio::inherit(),
+    };
+    let child = Command::new(exe)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .map_err(|e| Failure::Compute(format!("cannot start {name}: {e}")))?;
+    Ok(Proc {
+        name: name.to_string(),
+        child,
+    })
+}
+
+fn interrupt(p: &Proc) {
+    if let Some(pid) = rustix::process::Pid::from_raw(p.child.id() as i32) {
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::INT);
+    }
+}
+
+/// Waits for a child (SIGKILL after 5 s) and parses the JSON it printed.
+fn finish(mut p: Proc) -> (String, Result<Value, String>) {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let status = loop {
+        match p.child.try_wait() {
+            Ok(Some(s)) => break Some(s),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = p.child.kill();
+                break p.child.wait().ok();
+            }
+        }
+    };
+    let mut out = String::new();
+    if let Some(mut s) = p.child.stdout.take() {
+        let _ = s.read_to_string(&mut out);
+    }
+    let result = match status {
+        Some(s) if s.success() => serde_json::from_str(out.trim().lines().last().unwrap_or(""))
+            .map_err(|e| format!("no summary ({e}): {out}")),
+        other => Err(format!("exited with {other:?}")),
+    };
+    (p.name, result)
+}
+
+fn list(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    )
+}
+
+pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
+    let FleetCommand::Run {
+        scenario,
+        duration,
+        radius,
+        period,
+        logs,
+    } = cmd;
+    let text = std::fs::read_to_string(&scenario)
+        .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
+    let sc = parse_scenario(&text, &scenario.display().to_string())
+        .map_err(|e| Failure::Input(e.to_string()))?;
+    let robot_path = scenario.parent().unwrap_or(Path::new(".")).join(&sc.robot);
+    let robot = load_robot(&robot_path)?;
+    if robot.bases.is_empty() {
+        return Err(Failure::Input(format!(
+            "{}: the fleet needs a robot with mobile bases",
+            robot_path.display()
+        )));
+    }
+    // Refuse a home pose the fleet cannot hold before starting anything.
+    let home = sc.initial.pose;
+    Planner::new(robot.clone(), EulerConvention::Xyz)
+        .plan(&home, &robot.nominal_base_poses())
+        .map_err(|e| Failure::Compute(e.to_string()))?
+        .map_err(|r| Failure::Input(format!("{}: initial pose: {r}", scenario.display())))?;
+    if let Some(dir) = &logs {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?;
+    }
+    let exe = std::env::current_exe().map_err(|e| Failure::Compute(e.to_string()))?;
+    let robot_arg = robot_path.display().to_string();
+    let ea = sc.params.cable.ea;
+    let s = |v: &str| v.to_string();
+    let mut procs = Vec::new();
+    procs.push(spawn(
+        &exe,
+        "sim",
+        &[
+            s("sim"),
+            s("--ros-args"),
+            s("-p"),
+            format!("scenario:={}", scenario.display()),
+        ],
+        logs.as_deref(),
+    )?);
+    for base in &robot.bases {
+        let args = vec![
+            s("base"),
+            s("--ros-args"),
+            s("-r"),
+            format!("__ns:=/base_{}", base.id),
+            s("-p"),
+            format!("robot:={robot_arg}"),
+            s("-p"),
+            format!("base_id:={}", base.id),
+            s("-p"),
+            format!("cable_ea:={ea:?}"),
+            s("-p"),
+            format!("home_pose:={}", list(&home)),
+        ];
+        procs.push(spawn(
+            &exe,
+            &format!("base_{}", base.id),
+            &args,
+            logs.as_deref(),
+        )?);
+    }
+    // Let discovery settle before the master starts commanding.
+    std::thread::sleep(Duration::from_millis(500));
+    let master_args = vec![
+        s("master"),
+        s("--ros-args"),
+        s("-p"),
+        format!("robot:={robot_arg}"),
+        s("-p"),
+        format!("circle.centre:={}", list(&home[..3])),
+        s("-p"),
+        format!("circle.radius:={radius:?}"),
+        s("-p"),
+        format!("circle.period:={period:?}"),
+    ];
+    procs.push(spawn(&exe, "master", &master_args, logs.as_deref())?);
+
+    let started = Instant::now();
+    let mut last_report = 0;
+    while started.elapsed().as_secs_f64() < duration {
+        if let Some(dead) = procs.iter_mut().find_map(|p| {
+            p.child
+                .try_wait()
+                .ok()
+                .flatten()
+                .map(|s| (p.name.clone(), s))
+        }) {
+            for p in &procs {
+                interrupt(p);
+            }
+            return Err(Failure::Compute(format!(
+                "{} stopped early ({})",
+                dead.0, dead.1
+            )));
+        }
+        let secs = started.elapsed().as_secs();
+        if secs != last_report {
+            last_report = secs;
+            eprint!(
+                "\rfleet: {secs:>4} / {duration:.0} s, {} nodes running",
+                procs.len()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    eprintln!();
+    // Stop in reverse order: master, bases, sim.
+    let mut summaries = Vec::new();
+    while let Some(p) = procs.pop() {
+        interrupt(&p);
+        summaries.push(finish(p));
+    }
+    let mut failures = Vec::new();
+    let mut nodes = serde_json::Map::new();
+    for (name, r) in summaries {
+        match r {
+            Ok(v) => {
+                nodes.insert(name, v);
+            }
+            Err(e) => failures.push(format!("{name}: {e}")),
+        }
+    }
+    if !failures.is_empty() {
+        return Err(Failure::Compute(format!(
+            "nodes failed: {}",
+            failures.join("; ")
+        )));
+    }
+    // Per cable, in the robot file's order.
+    let mut per_cable = Vec::new();
+    let mut lost = 0;
+    for base in &robot.bases {
+        let v = &nodes[&format!("base_{}", base.id)];
+        lost += v["commands_lost"].as_u64().unwrap_or(0);
+        for (k, name) in v["cables"].as_array().into_iter().flatten().enumerate() {
+            per_cable.push(json!({
+                "cable": name,
+                "tension_error_mean": v["tension_error_mean"][k],
+                "tension_error_max": v["tension_error_max"][k],
+            }));
+        }
+    }
+    let sim = &nodes["sim"];
+    for (k, c) in per_cable.iter_mut().enumerate() {
+        c["slack_time"] = sim["slack_time"][k].clone();
+        c["tension_min"] = sim["tension_min"][k].clone();
+        c["tension_max"] = sim["tension_max"][k].clone();
+    }
+    let summary = json!({
+        "scenario": sc.name,
+        "duration": duration,
+        "cables": per_cable,
+        "ee_tracking_error": sim["ee_tracking_error"],
+        "messages_lost": lost,
+        "commands_sent": nodes["master"]["commands_sent"],
+        "references_refused": nodes["master"]["references_refused"],
+        "nodes": Value::Object(nodes),
+    });
+    println!("{summary}");
+    Ok(())
+}

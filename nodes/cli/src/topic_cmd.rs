@@ -1,0 +1,73 @@
+//! `taut topic pub-pose`: publish a geometry_msgs/PoseStamped a few times
+//! (as `ros2 topic pub` would), e.g. an EE target for the master. With
+//! `--raw` the numbers are sent as given, NaN included: for robustness tests.
+
+use std::time::Duration;
+
+use clap::Subcommand;
+use taut_core::model::{EulerConvention, Pose};
+use taut_msgs::PoseStamped;
+use taut_ros::{RosNode, configure, qos};
+
+use crate::Failure;
+
+#[derive(Subcommand)]
+pub enum TopicCommand {
+    PubPose {
+        #[arg(long, default_value = "/ee_target")]
+        topic: String,
+        /// x,y,z,roll,pitch,yaw (xyz Euler) [m, rad].
+        #[arg(long, allow_hyphen_values = true)]
+        pose: String,
+        #[arg(long, default_value_t = 5)]
+        count: u32,
+        /// Seconds to wait for subscribers before publishing.
+        #[arg(long, default_value_t = 1.0)]
+        wait: f64,
+    },
+}
+
+pub fn run(cmd: TopicCommand) -> Result<(), Failure> {
+    let TopicCommand::PubPose {
+        topic,
+        pose,
+        count,
+        wait,
+    } = cmd;
+    let v: Vec<f64> = pose
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| Failure::Input(format!("--pose: `{t}` is not a number")))
+        })
+        .collect::<Result<_, _>>()?;
+    let Ok::<[f64; 6], _>(zeta) = v.clone().try_into() else {
+        return Err(Failure::Input(format!(
+            "--pose: expected 6 numbers, got {}",
+            v.len()
+        )));
+    };
+    let (_, cfg) =
+        configure(&[], "taut_topic_pub", "/").map_err(|e| Failure::Input(e.to_string()))?;
+    let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;
+    let publisher = node
+        .publisher::<PoseStamped>(&topic, qos::command())
+        .map_err(|e| Failure::Compute(e.to_string()))?;
+    std::thread::sleep(Duration::from_secs_f64(wait));
+    let p = Pose::from_zeta(&zeta, EulerConvention::Xyz);
+    let mut msg = taut_sim_node::pose_msg(&p, taut_ros::now(), "world");
+    // Keep non-finite input as given (the rotation of a NaN angle is NaN anyway).
+    msg.pose.position = taut_msgs::Point {
+        x: zeta[0],
+        y: zeta[1],
+        z: zeta[2],
+    };
+    for _ in 0..count {
+        publisher
+            .publish(msg.clone())
+            .map_err(|e| Failure::Compute(format!("publish: {e:?}")))?;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Ok(())
+}

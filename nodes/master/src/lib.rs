@@ -1,0 +1,199 @@
+//! `taut master`: follows an EE trajectory (a circle from params, or a pose
+//! received on `/ee_target`, geometry_msgs/PoseStamped), uses every base's
+//! estimated pose (`/base_<i>/odom`) as the moving exit points, runs IK +
+//! exact TDA and sends each base its `cable_command` at `rate` Hz. A target
+//! that is not finite or leaves the wrench-feasible workspace is refused with
+//! a diagnostic; the last good plan keeps going out.
+//!
+//! Parameters: `robot`, `rate` (100), `control_time` (s, default 2/rate),
+//! `circle.centre`, `circle.radius`, `circle.period`, `circle.ramp`,
+//! `move_time` (s to reach an `/ee_target`, 2.0).
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Quaternion, UnitQuaternion};
+use serde_json::json;
+use taut_core::control::planner::{Plan, Planner};
+use taut_core::control::trajectory::{Circle, quintic};
+use taut_core::model::{EulerConvention, PlanarPose, Pose, parse_robot};
+use taut_msgs::{CableCommand, DiagnosticStatus, Header, Odometry, PoseStamped};
+use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+
+fn yaw_of(q: &taut_msgs::Quaternion) -> f64 {
+    (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+}
+
+pub fn run(argv: &[String]) -> Result<(), RosError> {
+    let (_, cfg) = configure(argv, "master", "/")?;
+    let p = &cfg.params;
+    p.reject_unknown(&[
+        "robot",
+        "rate",
+        "control_time",
+        "circle.centre",
+        "circle.radius",
+        "circle.period",
+        "circle.ramp",
+        "move_time",
+    ])?;
+    let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
+    let rate = p.positive_f64_or("rate", 100.0)?;
+    let control_time = p.positive_f64_or("control_time", 2.0 / rate)?;
+    let centre = p.f64_array_or("circle.centre", &[0.0, 0.0, 0.5])?;
+    if centre.len() != 3 {
+        return Err(RosError::Env(format!(
+            "parameter circle.centre: expected 3 numbers, got {}",
+            centre.len()
+        )));
+    }
+    let circle = Circle {
+        centre: [centre[0], centre[1], centre[2]],
+        radius: p.f64_or("circle.radius", 0.05)?,
+        period: p.positive_f64_or("circle.period", 20.0)?,
+        ramp: p.positive_f64_or("circle.ramp", 3.0)?,
+        orientation: [0.0; 3],
+    };
+    let move_time = p.positive_f64_or("move_time", 2.0)?;
+    let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
+        file: robot_path.clone(),
+        message: e.to_string(),
+    })?;
+    let robot = parse_robot(&text, &robot_path)?;
+    let mut planner = Planner::new(robot.clone(), EulerConvention::Xyz);
+    let groups: Vec<Vec<usize>> = (0..robot.bases.len())
+        .map(|b| planner.cables_of_base(b))
+        .collect();
+
+    let stop = shutdown_flag()?;
+    let mut node = RosNode::new(cfg)?;
+    let mut cmd_pubs = Vec::new();
+    let mut odom_subs = Vec::new();
+    for base in &robot.bases {
+        cmd_pubs.push(node.publisher::<CableCommand>(
+            &format!("/base_{}/cable_command", base.id),
+            qos::command(),
+        )?);
+        odom_subs.push(
+            node.subscription::<Odometry>(&format!("/base_{}/odom", base.id), qos::sensor())?,
+        );
+    }
+    let target_sub = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
+    let reference_pub = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
+    let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
+
+    let mut bases: Vec<PlanarPose> = robot.nominal_base_poses();
+    let mut last_plan: Option<Plan> = None;
+    let (mut sent, mut refused, mut sequence) = (0u64, 0u64, 0u64);
+    // A received target: (from, to, start time).
+    let mut goal: Option<([f64; 6], [f64; 6], f64)> = None;
+    let mut last_reference = circle.pose(0.0);
+    let start = now();
+    let dt = 1.0 / rate;
+    let mut next = Instant::now();
+    while !should_stop(&stop) {
+        let t = now();
+        for (b, sub) in odom_subs.iter().enumerate() {
+            while let Ok(Some((o, _))) = sub.take() {
+                let pp = o.pose.pose.position;
+                bases[b] = PlanarPose::new(pp.x, pp.y, yaw_of(&o.pose.pose.orientation));
+            }
+        }
+        while let Ok(Some((msg, _))) = target_sub.take() {
+            let q = msg.pose.orientation;
+            let pos = msg.pose.position;
+            let uq = UnitQuaternion::new_normalize(Quaternion::new(q.w, q.x, q.y, q.z));
+            let euler = Pose::from_quaternion(nalgebra::Vector3::new(pos.x, pos.y, pos.z), &uq)
+                .euler(EulerConvention::Xyz);
+            let target = [pos.x, pos.y, pos.z, euler.x, euler.y, euler.z];
+            // Check the end pose before accepting the move.
+            match planner
+                .plan(&target, &bases)
+                .map_err(|e| RosError::Env(e.to_string()))?
+            {
+                Ok(_) => goal = Some((last_reference, target, t)),
+                Err(refusal) => {
+                    refused += 1;
+                    let _ = diag_pub.publish(diagnostic(
+                        "/master",
+                        DiagnosticStatus::ERROR,
+                        &format!("refused /ee_target: {refusal}"),
+                        &[("target", format!("{target:?}"))],
+                    ));
+                }
+            }
+        }
+        let reference = match goal {
+            Some((from, to, t0)) => {
+                let s = quintic((t - t0) / move_time);
+                std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s)
+            }
+            None => circle.pose(t - start),
+        };
+        match planner
+            .plan(&reference, &bases)
+            .map_err(|e| RosError::Env(e.to_string()))?
+        {
+            Ok(plan) => {
+                last_plan = Some(plan);
+                last_reference = reference;
+            }
+            Err(refusal) => {
+                refused += 1;
+                let _ = diag_pub.publish(diagnostic(
+                    "/master",
+                    DiagnosticStatus::ERROR,
+                    &format!("reference refused: {refusal}"),
+                    &[],
+                ));
+            }
+        }
+        if let Some(plan) = &last_plan {
+            sequence += 1;
+            for (b, cables) in groups.iter().enumerate() {
+                let cmd = CableCommand {
+                    header: Header::new(t, "world"),
+                    sequence,
+                    names: cables
+                        .iter()
+                        .map(|&c| format!("cable_{}", robot.cables[c].id))
+                        .collect(),
+                    target_lengths: cables.iter().map(|&c| plan.lengths[c]).collect(),
+                    target_tensions: cables.iter().map(|&c| plan.tensions[c]).collect(),
+                    control_time: taut_msgs::Duration::from_seconds(control_time),
+                };
+                if cmd_pubs[b].publish(cmd).is_ok() {
+                    sent += 1;
+                }
+            }
+            let pose = Pose::from_zeta(&last_reference, EulerConvention::Xyz);
+            let q = pose.quaternion();
+            let _ = reference_pub.publish(PoseStamped {
+                header: Header::new(t, "world"),
+                pose: taut_msgs::Pose {
+                    position: taut_msgs::Point {
+                        x: pose.position.x,
+                        y: pose.position.y,
+                        z: pose.position.z,
+                    },
+                    orientation: taut_msgs::Quaternion {
+                        x: q.i,
+                        y: q.j,
+                        z: q.k,
+                        w: q.w,
+                    },
+                },
+            });
+        }
+        next += Duration::from_secs_f64(dt);
+        if next < Instant::now() {
+            next = Instant::now();
+        }
+        sleep_until(next);
+    }
+    println!(
+        "{}",
+        json!({"node": "master", "commands_sent": sent, "references_refused": refused, "final_reference": last_reference})
+    );
+    Ok(())
+}

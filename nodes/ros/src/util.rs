@@ -1,0 +1,69 @@
+//! Small helpers shared by the node crates.
+
+use taut_msgs::{DiagnosticArray, DiagnosticStatus, Header, KeyValue};
+
+/// Sleeps until `deadline` (coarse sleep, then a short spin for the last
+/// 200 us: thread::sleep alone overshoots by ~60-100 us on Linux).
+pub fn sleep_until(deadline: std::time::Instant) {
+    loop {
+        let now = std::time::Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > std::time::Duration::from_micros(200) {
+            std::thread::sleep(left - std::time::Duration::from_micros(200));
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// A one-status diagnostic array.
+pub fn diagnostic(
+    node: &str,
+    level: u8,
+    message: &str,
+    values: &[(&str, String)],
+) -> DiagnosticArray {
+    DiagnosticArray {
+        header: Header::new(crate::now(), ""),
+        status: vec![DiagnosticStatus {
+            level,
+            name: node.to_string(),
+            message: message.to_string(),
+            hardware_id: node.to_string(),
+            values: values
+                .iter()
+                .map(|(k, v)| KeyValue {
+                    key: k.to_string(),
+                    value: v.clone(),
+                })
+                .collect(),
+        }],
+    }
+}
+
+/// Running statistics of one signal.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Stats {
+    pub count: u64,
+    pub sum: f64,
+    pub max: f64,
+}
+
+impl Stats {
+    pub fn add(&mut self, v: f64) {
+        self.count += 1;
+        self.sum += v;
+        self.max = self.max.max(v);
+    }
+
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+}

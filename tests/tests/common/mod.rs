@@ -1,0 +1,71 @@
+//! Shared by the end-to-end tests: the taut binary, the repo, and private
+//! network namespaces for everything that opens a DDS participant.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The `taut` binary of this build (target/<profile>/taut, next to deps/).
+pub fn taut_bin() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().unwrap().parent().unwrap().join("taut");
+    assert!(
+        bin.exists(),
+        "{} is missing: run `cargo test --workspace`",
+        bin.display()
+    );
+    bin
+}
+
+/// Runs `script` with bash inside a new network namespace whose only
+/// interface is a multicast-capable loopback, so DDS discovery and data
+/// cannot leave the machine. `$TAUT` is the binary; the cwd is the repo.
+/// None (with a message) where namespaces cannot be created here.
+pub fn in_netns(script: &str, envs: &[(&str, &str)]) -> Option<Output> {
+    let mut flags = vec!["--net"];
+    if !is_root() {
+        flags.push("--map-root-user");
+    }
+    let probe = Command::new("unshare")
+        .args(&flags)
+        .args(["--", "true"])
+        .output();
+    if !probe.map(|o| o.status.success()).unwrap_or(false) {
+        eprintln!(
+            "SKIPPED: cannot create a network namespace here (unshare {flags:?}); DDS tests never run on a real network"
+        );
+        return None;
+    }
+    let full = format!(
+        "set -e\nip link set lo up\nip link set lo multicast on\nip route add 224.0.0.0/4 dev lo\nset +e\n{script}"
+    );
+    let mut cmd = Command::new("unshare");
+    cmd.args(&flags)
+        .args(["--", "bash", "-c", &full])
+        .current_dir(repo())
+        .env("TAUT", taut_bin());
+    for (k, v) in envs {
+        cmd.env(k, v);
+    }
+    Some(cmd.output().expect("unshare runs"))
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+/// The JSON documents a script printed, one per line.
+pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}

@@ -1,0 +1,238 @@
+//! The fleet over DDS between processes, each test in its own private
+//! network namespace: sim + 4 base nodes + master.
+
+mod common;
+
+use std::sync::Mutex;
+
+use common::{in_netns, json_lines};
+use serde_json::Value;
+
+/// One fleet at a time: each runs real-time nodes, and two cores are shared.
+static FLEET: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    FLEET.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+#[test]
+fn the_fleet_tracks_and_keeps_every_tension_in_bounds() {
+    let _one = serial();
+    let Some(out) = in_netns(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_exact_geometry.yaml --duration 5 --radius 0.05 --period 10",
+        &[],
+    ) else {
+        return;
+    };
+    assert!(
+        out.status.success(),
+        "fleet failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let docs = json_lines(&out);
+    let s = docs.last().expect("a summary");
+    for c in s["cables"].as_array().unwrap() {
+        let (lo, hi) = (f(&c["tension_min"]), f(&c["tension_max"]));
+        assert!(lo >= 0.5 && hi <= 5.0, "{c}");
+        assert!(f(&c["tension_error_mean"]) < 0.2, "{c}");
+        assert_eq!(f(&c["slack_time"]), 0.0, "{c}");
+    }
+    let tracking = &s["ee_tracking_error"];
+    assert!(tracking["samples"].as_u64().unwrap() > 200, "{tracking}");
+    assert!(f(&tracking["max"]) < 0.005, "EE tracking error {tracking}");
+    let sent = s["commands_sent"].as_u64().unwrap();
+    assert!(sent > 4 * 300, "{sent} commands in 5 s");
+    assert!(s["messages_lost"].as_u64().unwrap() * 100 <= sent, "{s}");
+    assert_eq!(s["references_refused"], 0);
+    for b in 1..=4 {
+        let base = &s["nodes"][format!("base_{b}")];
+        assert_eq!(base["commands_rejected"], 0, "{base}");
+        assert!(base["commands_received"].as_u64().unwrap() > 300, "{base}");
+    }
+}
+
+/// Starts sim and bases in the background, then runs `middle`, then stops
+/// everything with SIGINT and prints every node's summary.
+fn fleet_script(middle: &str) -> String {
+    format!(
+        r#"
+robot=params/robots/mcdpr_4base_8cable.yaml
+$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml > sim.out &
+sim=$!
+bases=()
+for b in 1 2 3 4; do
+  $TAUT base --ros-args -r __ns:=/base_$b -p robot:=$robot -p base_id:=$b -p cable_ea:=1000.0 -p home_pose:=[0.0,0.0,0.5,0.0,0.0,0.0] > base_$b.out &
+  bases+=($!)
+done
+sleep 0.5
+{middle}
+kill -INT ${{bases[@]}} $sim
+wait
+cat sim.out base_*.out
+"#
+    )
+}
+
+fn run_in_tmp(script: &str) -> Option<Vec<Value>> {
+    let dir = std::env::temp_dir().join(format!(
+        "taut-fleet-{}-{}",
+        std::process::id(),
+        script.len()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let repo = common::repo();
+    let script = format!(
+        "cd {}\nln -sfn {}/params params\n{script}",
+        dir.display(),
+        repo.display()
+    );
+    let out = in_netns(&script, &[])?;
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(json_lines(&out))
+}
+
+#[test]
+fn bases_hold_their_cables_and_report_when_the_master_goes_silent() {
+    let _one = serial();
+    let script = fleet_script(
+        r#"
+$TAUT master --ros-args -p robot:=$robot -p circle.centre:=[0.0,0.0,0.5] -p circle.radius:=0.03 > master.out &
+master=$!
+sleep 2.5
+kill -INT $master
+wait $master
+sleep 1.5
+"#,
+    );
+    let Some(docs) = run_in_tmp(&script) else {
+        return;
+    };
+    let sim = docs
+        .iter()
+        .find(|d| d["node"] == "sim")
+        .expect("sim summary");
+    let bases: Vec<&Value> = docs
+        .iter()
+        .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
+        .collect();
+    assert_eq!(bases.len(), 4, "{docs:?}");
+    for b in bases {
+        assert!(b["commands_received"].as_u64().unwrap() > 100, "{b}");
+        assert_eq!(b["master_lost_at_end"], true, "{b}");
+    }
+    // Held, not dropped: every true tension stayed within its bounds.
+    for (lo, hi) in sim["tension_min"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sim["tension_max"].as_array().unwrap())
+    {
+        assert!(f(lo) >= 0.5 && f(hi) <= 5.0, "{sim}");
+    }
+}
+
+#[test]
+fn nan_and_out_of_workspace_targets_are_refused_and_the_cables_hold() {
+    let _one = serial();
+    let script = fleet_script(
+        r#"
+$TAUT master --ros-args -p robot:=$robot -p circle.centre:=[0.0,0.0,0.5] -p circle.radius:=0.0 > master.out &
+master=$!
+sleep 1.0
+$TAUT topic pub-pose --topic /ee_target --pose nan,0,0.5,0,0,0 --count 3 --wait 0.5
+$TAUT topic pub-pose --topic /ee_target --pose 0,0,3.0,0,0,0 --count 3 --wait 0.5
+sleep 0.5
+kill -INT $master
+wait $master
+cat master.out
+"#,
+    );
+    let Some(docs) = run_in_tmp(&script) else {
+        return;
+    };
+    let master = docs
+        .iter()
+        .find(|d| d["node"] == "master")
+        .expect("master summary");
+    assert!(
+        master["references_refused"].as_u64().unwrap() >= 2,
+        "{master}"
+    );
+    // The reference never moved from the home pose.
+    let r: Vec<f64> = master["final_reference"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f)
+        .collect();
+    assert!((r[2] - 0.5).abs() < 1e-9 && r[0].abs() < 1e-9, "{r:?}");
+    let sim = docs
+        .iter()
+        .find(|d| d["node"] == "sim")
+        .expect("sim summary");
+    for (lo, hi) in sim["tension_min"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sim["tension_max"].as_array().unwrap())
+    {
+        assert!(f(lo) >= 0.5 && f(hi) <= 5.0, "{sim}");
+    }
+}
+
+#[test]
+fn bad_parameters_stop_a_node_with_file_line_and_field() {
+    let dir = std::env::temp_dir().join(format!("taut-params-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("base.yaml");
+    std::fs::write(
+        &file,
+        "/**:\n  ros__parameters:\n    base_id: 2\n    rate: fast\n",
+    )
+    .unwrap();
+    let script = format!(
+        "$TAUT base --ros-args --params-file {}; echo \"exit=$?\"",
+        file.display()
+    );
+    let Some(out) = in_netns(&script, &[]) else {
+        return;
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("exit=2"),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("{}:4:", file.display())) && err.contains("rate"),
+        "{err}"
+    );
+    // An unknown parameter and a bad domain id are named too.
+    let Some(out) = in_netns("$TAUT master --ros-args -p rat:=100; echo \"exit=$?\"", &[]) else {
+        return;
+    };
+    assert!(String::from_utf8_lossy(&out.stdout).contains("exit=2"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("rat: unknown parameter"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let Some(out) = in_netns(
+        "$TAUT master; echo \"exit=$?\"",
+        &[("ROS_DOMAIN_ID", "300")],
+    ) else {
+        return;
+    };
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=300"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
