@@ -51,8 +51,10 @@ fn every_shipped_scenario_runs_and_reports() {
                 c["max"].as_f64().unwrap(),
                 c["mean"].as_f64().unwrap(),
             );
+            // The mean of a constant tension may round a hair past it.
+            let eps = 1e-9 * max.max(1.0);
             assert!(
-                0.0 <= min && min <= mean && mean <= max && max.is_finite(),
+                0.0 <= min && min <= mean + eps && mean <= max + eps && max.is_finite(),
                 "{}: {c}",
                 path.display()
             );
