@@ -106,6 +106,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             let euler = Pose::from_quaternion(nalgebra::Vector3::new(pos.x, pos.y, pos.z), &uq)
                 .euler(EulerConvention::Xyz);
             let target = [pos.x, pos.y, pos.z, euler.x, euler.y, euler.z];
+            // A target repeated by its publisher does not restart the move.
+            if goal
+                .is_some_and(|(_, to, _)| to.iter().zip(&target).all(|(a, b)| (a - b).abs() < 1e-9))
+            {
+                continue;
+            }
             // Check the end pose before accepting the move.
             match planner
                 .plan(&target, &bases)
