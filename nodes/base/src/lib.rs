@@ -2,7 +2,8 @@
 //! master's `cable_command` (taut_msgs/CableCommand), runs the cable loop at
 //! `rate` Hz and drives its winches (`winch/command`, JointState positions =
 //! paid-out lengths), reports `cable_state` (JointState: length [m] as
-//! position, tension [N] as effort) and `odom` (nav_msgs/Odometry), and
+//! position, tension [N] as effort), `odom` (nav_msgs/Odometry; wheel
+//! odometry until the EKF of issue 5), `/tf` (odom -> base_<i>) and
 //! `/diagnostics`. A bad or stale command is rejected with a diagnostic and
 //! the cables hold; so they do when the master goes silent.
 //!
@@ -86,6 +87,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let winch_pub = node.publisher::<JointState>("winch/command", qos::command())?;
     let state_pub = node.publisher::<JointState>("cable_state", qos::sensor())?;
     let odom_pub = node.publisher::<Odometry>("odom", qos::sensor())?;
+    let tf_pub = node.publisher::<taut_msgs::TfMessage>("/tf", qos::sensor())?;
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
 
     let n = mine.len();
@@ -138,6 +140,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         while let Ok(Some((mut msg, _))) = wheel_sub.take() {
             msg.header.frame_id = "odom".into();
+            let p = msg.pose.pose.position;
+            let _ = tf_pub.publish(taut_msgs::TfMessage {
+                transforms: vec![taut_msgs::TransformStamped {
+                    header: msg.header.clone(),
+                    child_frame_id: msg.child_frame_id.clone(),
+                    transform: taut_msgs::Transform {
+                        translation: taut_msgs::Vector3 {
+                            x: p.x,
+                            y: p.y,
+                            z: p.z,
+                        },
+                        rotation: msg.pose.pose.orientation,
+                    },
+                }],
+            });
             let _ = odom_pub.publish(msg);
         }
         let setpoints = cable_loop.step(dt).to_vec();

@@ -5,8 +5,8 @@
 //!   the base, position = paid-out length since power-on [m] (motor encoder
 //!   counts / counts per metre), effort = load cell [N];
 //! - `/base_<i>/wheel_odom` (nav_msgs/Odometry), `/base_<i>/imu` (sensor_msgs/Imu, gyro z);
-//! - `/sim/ee_pose` (geometry_msgs/PoseStamped) and `/sim/tensions`
-//!   (JointState): ground truth for evaluation.
+//! - `/sim/ee_pose` (geometry_msgs/PoseStamped), `/tf` (world -> ee_true)
+//!   and `/sim/tensions` (JointState): ground truth for evaluation.
 //!
 //! Parameters: `scenario` (path), `realtime_factor` (1.0).
 
@@ -113,6 +113,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         );
     }
     let pose_pub = node.publisher::<PoseStamped>("/sim/ee_pose", qos::sensor())?;
+    let tf_pub = node.publisher::<taut_msgs::TfMessage>("/tf", qos::sensor())?;
     let tension_pub = node.publisher::<JointState>("/sim/tensions", qos::sensor())?;
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
     let reference_sub = node.subscription::<PoseStamped>("/ee_reference", qos::sensor())?;
@@ -225,7 +226,23 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         if step.is_multiple_of(10) {
             let pose = sim.pose();
-            let _ = pose_pub.publish(pose_msg(&pose, stamp, "world"));
+            let msg = pose_msg(&pose, stamp, "world");
+            let p = msg.pose.position;
+            let _ = tf_pub.publish(taut_msgs::TfMessage {
+                transforms: vec![taut_msgs::TransformStamped {
+                    header: msg.header.clone(),
+                    child_frame_id: "ee_true".into(),
+                    transform: taut_msgs::Transform {
+                        translation: taut_msgs::Vector3 {
+                            x: p.x,
+                            y: p.y,
+                            z: p.z,
+                        },
+                        rotation: msg.pose.orientation,
+                    },
+                }],
+            });
+            let _ = pose_pub.publish(msg);
             let _ = tension_pub.publish(JointState {
                 header: Header::new(stamp, "world"),
                 name: names.clone(),
