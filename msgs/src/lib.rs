@@ -48,6 +48,8 @@ pub trait RosMessage {
 
 macro_rules! ros_message {
     ($ty:ident, $pkg:literal, $name:literal, $fields:expr, [$($dep:ident),*]) => {
+        #[cfg(feature = "ros")]
+        impl ros2_client::Message for $ty {}
         impl RosMessage for $ty {
             const PACKAGE: &'static str = $pkg;
             const NAME: &'static str = $name;
@@ -494,6 +496,36 @@ ros_message!(
     include_str!("../msg/CableCommand.msg"),
     [Header, Duration]
 );
+
+// ---------------------------------------------------------------- taut_msgs/action/MoveTo
+
+/// Goal of `action/MoveTo.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct MoveToGoal {
+    pub target: Pose,
+    pub duration: f64,
+}
+
+/// Result of `action/MoveTo.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct MoveToResult {
+    pub success: bool,
+    pub message: String,
+    pub position_error: f64,
+}
+
+/// Feedback of `action/MoveTo.action`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MoveToFeedback {
+    pub progress: f64,
+}
+
+#[cfg(feature = "ros")]
+impl ros2_client::Message for MoveToGoal {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for MoveToResult {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for MoveToFeedback {}
 
 #[cfg(test)]
 mod tests {

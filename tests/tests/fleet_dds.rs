@@ -236,3 +236,53 @@ fn bad_parameters_stop_a_node_with_file_line_and_field() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn synchronous_moves_through_the_move_to_action() {
+    let _one = serial();
+    let script = fleet_script(
+        r#"
+$TAUT master --ros-args -p robot:=$robot -p circle.centre:=[0.0,0.0,0.5] -p circle.radius:=0.0 > master.out &
+master=$!
+sleep 0.5
+$TAUT action move-to --pose 0.05,0.03,0.52,0,0,0 --duration 1.5
+echo "{\"first_exit\": $?}"
+$TAUT action move-to --pose 0,0,3.0,0,0,0 --duration 1.0
+echo "{\"second_exit\": $?}"
+kill -INT $master
+wait $master
+cat master.out
+"#,
+    );
+    let Some(docs) = run_in_tmp(&script) else {
+        return;
+    };
+    let done = docs
+        .iter()
+        .find(|d| d["status"].is_string())
+        .expect("a result of the first goal");
+    assert_eq!(done["success"], true, "{done}");
+    assert_eq!(done["status"], "Succeeded");
+    assert_eq!(done["last_feedback"], 1.0);
+    // Synchronous: the answer comes after the 1.5 s move, not before.
+    assert!(f(&done["seconds"]) >= 1.5, "{done}");
+    assert!(docs.iter().any(|d| d["first_exit"] == 0), "{docs:?}");
+    assert!(docs.iter().any(|d| d["accepted"] == false), "{docs:?}");
+    assert!(docs.iter().any(|d| d["second_exit"] == 1), "{docs:?}");
+    let master = docs
+        .iter()
+        .find(|d| d["node"] == "master")
+        .expect("master summary");
+    assert_eq!(master["move_to"]["succeeded"], 1, "{master}");
+    assert_eq!(master["move_to"]["rejected"], 1, "{master}");
+    let r: Vec<f64> = master["final_reference"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f)
+        .collect();
+    assert!(
+        (r[0] - 0.05).abs() < 1e-9 && (r[2] - 0.52).abs() < 1e-9,
+        "{r:?}"
+    );
+}

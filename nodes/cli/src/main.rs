@@ -3,6 +3,7 @@
 //! Exit status: 0 success, 1 a computation failed (e.g. no convergence),
 //! 2 bad input (a params or robot file with errors, bad arguments).
 
+mod action_cmd;
 mod fleet_cmd;
 mod model_cmd;
 mod sim_cmd;
@@ -51,6 +52,9 @@ enum Command {
     /// The simulated fleet over DDS (sim + bases + master as processes).
     #[command(subcommand)]
     Fleet(fleet_cmd::FleetCommand),
+    /// Call an action: `taut action move-to --pose ...` (synchronous EE move).
+    #[command(subcommand)]
+    Action(action_cmd::ActionCommand),
     /// Publish to a topic from the command line.
     #[command(subcommand)]
     Topic(topic_cmd::TopicCommand),
@@ -86,6 +90,7 @@ fn main() -> ExitCode {
         Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),
+        Command::Action(cmd) => action_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,9 +5,14 @@
 //! that is not finite or leaves the wrench-feasible workspace is refused with
 //! a diagnostic; the last good plan keeps going out.
 //!
+//! Synchronous moves: the `/move_to` action (taut_msgs/action/MoveTo) takes a
+//! target pose and a duration and answers when the reference has arrived.
+//!
 //! Parameters: `robot`, `rate` (100), `control_time` (s, default 2/rate),
 //! `circle.centre`, `circle.radius`, `circle.period`, `circle.ramp`,
 //! `move_time` (s to reach an `/ee_target`, 2.0).
+
+mod action;
 
 use std::time::{Duration, Instant};
 
@@ -81,12 +86,19 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let target_sub = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
     let reference_pub = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
+    let server = node
+        .action_server::<taut_msgs::MoveToGoal, taut_msgs::MoveToResult, taut_msgs::MoveToFeedback>(
+            "/move_to",
+            "taut_msgs",
+            "MoveTo",
+        )?;
+    let mut move_to = action::MoveTo::default();
 
     let mut bases: Vec<PlanarPose> = robot.nominal_base_poses();
     let mut last_plan: Option<Plan> = None;
     let (mut sent, mut refused, mut sequence) = (0u64, 0u64, 0u64);
-    // A received target: (from, to, start time).
-    let mut goal: Option<([f64; 6], [f64; 6], f64)> = None;
+    // A received target: (from, to, start time, duration).
+    let mut goal: Option<([f64; 6], [f64; 6], f64, f64)> = None;
     let mut last_reference = circle.pose(0.0);
     let start = now();
     let dt = 1.0 / rate;
@@ -107,9 +119,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 .euler(EulerConvention::Xyz);
             let target = [pos.x, pos.y, pos.z, euler.x, euler.y, euler.z];
             // A target repeated by its publisher does not restart the move.
-            if goal
-                .is_some_and(|(_, to, _)| to.iter().zip(&target).all(|(a, b)| (a - b).abs() < 1e-9))
-            {
+            if goal.is_some_and(|(_, to, _, _)| {
+                to.iter().zip(&target).all(|(a, b)| (a - b).abs() < 1e-9)
+            }) {
                 continue;
             }
             // Check the end pose before accepting the move.
@@ -117,7 +129,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 .plan(&target, &bases)
                 .map_err(|e| RosError::Env(e.to_string()))?
             {
-                Ok(_) => goal = Some((last_reference, target, t)),
+                Ok(_) => {
+                    move_to.preempt(&server, "preempted by /ee_target");
+                    goal = Some((last_reference, target, t, move_time));
+                }
                 Err(refusal) => {
                     refused += 1;
                     let _ = diag_pub.publish(diagnostic(
@@ -129,10 +144,51 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 }
             }
         }
+        while let Some((req, id, g)) = action::MoveTo::next_request(&server) {
+            let q = g.target.orientation;
+            let pos = g.target.position;
+            let finite = [pos.x, pos.y, pos.z, q.x, q.y, q.z, q.w, g.duration]
+                .iter()
+                .all(|v| v.is_finite());
+            if !finite || g.duration <= 0.0 || q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12
+            {
+                move_to.reject(&server, req);
+                continue;
+            }
+            let uq = UnitQuaternion::new_normalize(Quaternion::new(q.w, q.x, q.y, q.z));
+            let e = Pose::from_quaternion(nalgebra::Vector3::new(pos.x, pos.y, pos.z), &uq)
+                .euler(EulerConvention::Xyz);
+            let target = [pos.x, pos.y, pos.z, e.x, e.y, e.z];
+            match planner
+                .plan(&target, &bases)
+                .map_err(|e| RosError::Env(e.to_string()))?
+            {
+                Ok(_) => {
+                    move_to.accept(&server, req, id);
+                    goal = Some((last_reference, target, t, g.duration));
+                }
+                Err(refusal) => {
+                    move_to.reject(&server, req);
+                    let _ = diag_pub.publish(diagnostic(
+                        "/master",
+                        DiagnosticStatus::ERROR,
+                        &format!("refused /move_to goal: {refusal}"),
+                        &[],
+                    ));
+                }
+            }
+        }
+        move_to.serve_results(&server);
         let reference = match goal {
-            Some((from, to, t0)) => {
-                let s = quintic((t - t0) / move_time);
-                std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s)
+            Some((from, to, t0, duration)) => {
+                let u = ((t - t0) / duration).clamp(0.0, 1.0);
+                let s = quintic(u);
+                let r: [f64; 6] = std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s);
+                let err =
+                    ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
+                        .sqrt();
+                move_to.progress(&server, u, err);
+                r
             }
             None => circle.pose(t - start),
         };
@@ -199,7 +255,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     }
     println!(
         "{}",
-        json!({"node": "master", "commands_sent": sent, "references_refused": refused, "final_reference": last_reference})
+        json!({
+            "node": "master",
+            "commands_sent": sent,
+            "references_refused": refused,
+            "final_reference": last_reference,
+            "move_to": {"accepted": move_to.accepted, "rejected": move_to.rejected, "succeeded": move_to.succeeded},
+        })
     );
     Ok(())
 }

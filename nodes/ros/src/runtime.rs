@@ -250,6 +250,59 @@ impl RosNode {
             .map_err(|e| RosError::Dds(format!("publisher {name}: {e}")))
     }
 
+    /// An action server; `name` resolves like a topic.
+    pub fn action_server<G, R, F>(
+        &mut self,
+        name: &str,
+        package: &str,
+        type_name: &str,
+    ) -> Result<ros2_client::ActionServer<G, R, F>, RosError>
+    where
+        G: ros2_client::Message + Clone + 'static,
+        R: ros2_client::Message + Clone + 'static,
+        F: ros2_client::Message + 'static,
+    {
+        let full = self.resolve(name);
+        let parsed = Name::parse(&full).map_err(|e| RosError::Name {
+            name: full.clone(),
+            message: format!("{e:?}"),
+        })?;
+        self.node
+            .create_action_server(
+                ros2_client::ServiceMapping::Enhanced,
+                &parsed,
+                &ros2_client::ActionTypeName::new(package, type_name),
+                action_server_qos(),
+            )
+            .map_err(|e| RosError::Dds(format!("action server {full}: {e}")))
+    }
+
+    pub fn action_client<G, R, F>(
+        &mut self,
+        name: &str,
+        package: &str,
+        type_name: &str,
+    ) -> Result<ros2_client::ActionClient<G, R, F>, RosError>
+    where
+        G: ros2_client::Message + Clone + 'static,
+        R: ros2_client::Message + Clone + 'static,
+        F: ros2_client::Message + 'static,
+    {
+        let full = self.resolve(name);
+        let parsed = Name::parse(&full).map_err(|e| RosError::Name {
+            name: full.clone(),
+            message: format!("{e:?}"),
+        })?;
+        self.node
+            .create_action_client(
+                ros2_client::ServiceMapping::Enhanced,
+                &parsed,
+                &ros2_client::ActionTypeName::new(package, type_name),
+                action_client_qos(),
+            )
+            .map_err(|e| RosError::Dds(format!("action client {full}: {e}")))
+    }
+
     pub fn subscription<M: RosMessage + DeserializeOwned + 'static>(
         &mut self,
         name: &str,
@@ -259,6 +312,37 @@ impl RosNode {
         self.node
             .create_subscription(&topic, Some(qos))
             .map_err(|e| RosError::Dds(format!("subscription {name}: {e}")))
+    }
+}
+
+/// Action QoS as ROS 2 clients expect it (status transient-local).
+pub fn action_server_qos() -> ros2_client::action::ActionServerQosPolicies {
+    let service = QosProfile::publisher_default()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 });
+    ros2_client::action::ActionServerQosPolicies {
+        goal_service: service.clone(),
+        result_service: service.clone(),
+        cancel_service: service.clone(),
+        feedback_publisher: service,
+        status_publisher: QosProfile::publisher_default()
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 }),
+    }
+}
+
+pub fn action_client_qos() -> ros2_client::action::ActionClientQosPolicies {
+    let service = QosProfile::publisher_default()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 });
+    ros2_client::action::ActionClientQosPolicies {
+        goal_service: service.clone(),
+        result_service: service.clone(),
+        cancel_service: service.clone(),
+        feedback_subscription: service,
+        status_subscription: QosProfile::subscription_default()
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 }),
     }
 }
 
