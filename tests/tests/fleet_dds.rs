@@ -286,3 +286,29 @@ cat master.out
         "{r:?}"
     );
 }
+
+#[test]
+fn parameters_are_served_over_the_ros_parameter_services() {
+    let _one = serial();
+    let script = r#"
+$TAUT base --ros-args -r __ns:=/base_2 -p robot:=params/robots/mcdpr_4base_8cable.yaml -p base_id:=2 -p rate:=250 > /dev/null &
+sleep 0.5
+$TAUT param dump /base_2/base
+kill -INT %1; wait
+"#;
+    let Some(out) = in_netns(script, &[]) else {
+        return;
+    };
+    let docs = json_lines(&out);
+    let p = docs
+        .first()
+        .unwrap_or_else(|| panic!("no dump: {}", String::from_utf8_lossy(&out.stderr)));
+    // Given values and the defaults the node read are all there.
+    assert_eq!(p["rate"], "Integer(250)", "{p}");
+    assert_eq!(p["base_id"], "Integer(2)", "{p}");
+    assert_eq!(p["command_timeout"], "Double(0.25)", "{p}");
+    assert!(
+        p["home_pose"].as_str().unwrap().starts_with("DoubleArray"),
+        "{p}"
+    );
+}

@@ -55,6 +55,9 @@ enum Command {
     /// Call an action: `taut action move-to --pose ...` (synchronous EE move).
     #[command(subcommand)]
     Action(action_cmd::ActionCommand),
+    /// A node's parameters through its parameter services.
+    #[command(subcommand)]
+    Param(topic_cmd::ParamCommand),
     /// Publish to a topic from the command line.
     #[command(subcommand)]
     Topic(topic_cmd::TopicCommand),
@@ -90,6 +93,7 @@ fn main() -> ExitCode {
         Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),
+        Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
     };
     match result {

@@ -11,6 +11,36 @@ use taut_ros::{RosNode, configure, qos};
 
 use crate::Failure;
 
+/// `taut param dump NODE`: a node's parameters through its ROS 2 parameter
+/// services, as JSON {name: value}.
+#[derive(Subcommand)]
+pub enum ParamCommand {
+    Dump {
+        /// Fully qualified node name, e.g. /base_1/base.
+        node: String,
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+    },
+}
+
+pub fn run_param(cmd: ParamCommand) -> Result<(), Failure> {
+    let ParamCommand::Dump {
+        node: target,
+        timeout,
+    } = cmd;
+    let (_, cfg) = configure(&[], "taut_param", "/").map_err(|e| Failure::Input(e.to_string()))?;
+    let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;
+    let params = node
+        .remote_parameters(&target, Duration::from_secs_f64(timeout))
+        .map_err(|e| Failure::Compute(e.to_string()))?;
+    let map: serde_json::Map<String, serde_json::Value> = params
+        .into_iter()
+        .map(|(k, v)| (k, serde_json::Value::String(v)))
+        .collect();
+    println!("{}", serde_json::Value::Object(map));
+    Ok(())
+}
+
 #[derive(Subcommand)]
 pub enum TopicCommand {
     PubPose {

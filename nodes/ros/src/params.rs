@@ -3,6 +3,7 @@
 //! and `-p` overrides, with every value remembering where it came from so
 //! that a bad one is reported with file, line and field.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 
 use taut_core::ParamsError;
@@ -130,10 +131,11 @@ impl std::fmt::Display for Source {
     }
 }
 
-/// The parameters of one node.
+/// The parameters of one node. Reading one with a default records the
+/// default, so that the node's parameter services show every effective value.
 #[derive(Debug, Clone, Default)]
 pub struct Parameters {
-    values: BTreeMap<String, (ParamValue, Source)>,
+    values: RefCell<BTreeMap<String, (ParamValue, Source)>>,
 }
 
 /// Does a params-file node key (`/**`, `/ns/node`, `node`, `/**/node`) select
@@ -180,7 +182,9 @@ impl Parameters {
             }
         }
         for (k, v) in overrides {
-            p.values.insert(k.clone(), (v.clone(), Source::CommandLine));
+            p.values
+                .get_mut()
+                .insert(k.clone(), (v.clone(), Source::CommandLine));
         }
         Ok(p)
     }
@@ -197,7 +201,7 @@ impl Parameters {
             } else {
                 let value = value_of(&child)?;
                 let e = child.error("");
-                self.values.insert(
+                self.values.get_mut().insert(
                     name,
                     (
                         value,
@@ -213,23 +217,29 @@ impl Parameters {
         Ok(())
     }
 
-    pub fn set_default(&mut self, name: &str, value: ParamValue) {
+    fn set_default(&self, name: &str, value: ParamValue) {
         self.values
+            .borrow_mut()
             .entry(name.to_string())
             .or_insert((value, Source::Default));
     }
 
-    pub fn get(&self, name: &str) -> Option<&(ParamValue, Source)> {
-        self.values.get(name)
+    pub fn get(&self, name: &str) -> Option<(ParamValue, Source)> {
+        self.values.borrow().get(name).cloned()
     }
 
-    pub fn names(&self) -> impl Iterator<Item = &str> {
-        self.values.keys().map(String::as_str)
+    /// Every parameter with its effective value (given, or default once read).
+    pub fn all(&self) -> Vec<(String, ParamValue)> {
+        self.values
+            .borrow()
+            .iter()
+            .map(|(k, (v, _))| (k.clone(), v.clone()))
+            .collect()
     }
 
     fn error(&self, name: &str, message: String) -> ParamsError {
-        let (file, line, column) = match self.values.get(name).map(|v| &v.1) {
-            Some(Source::File { file, line, column }) => (file.clone(), *line, *column),
+        let (file, line, column) = match self.values.borrow().get(name).map(|v| v.1.clone()) {
+            Some(Source::File { file, line, column }) => (file, line, column),
             Some(Source::CommandLine) => ("--ros-args -p".to_string(), 0, 0),
             _ => ("<parameters>".to_string(), 0, 0),
         };
@@ -243,10 +253,13 @@ impl Parameters {
     }
 
     pub fn f64_or(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
-        match self.values.get(name) {
-            None => Ok(default),
-            Some((ParamValue::Double(v), _)) if v.is_finite() => Ok(*v),
-            Some((ParamValue::Integer(v), _)) => Ok(*v as f64),
+        match self.get(name) {
+            None => {
+                self.set_default(name, ParamValue::Double(default));
+                Ok(default)
+            }
+            Some((ParamValue::Double(v), _)) if v.is_finite() => Ok(v),
+            Some((ParamValue::Integer(v), _)) => Ok(v as f64),
             Some((v, _)) => Err(self.error(
                 name,
                 format!("expected a finite number, found {} {v:?}", v.type_name()),
@@ -263,9 +276,12 @@ impl Parameters {
     }
 
     pub fn i64_or(&self, name: &str, default: i64) -> Result<i64, ParamsError> {
-        match self.values.get(name) {
-            None => Ok(default),
-            Some((ParamValue::Integer(v), _)) => Ok(*v),
+        match self.get(name) {
+            None => {
+                self.set_default(name, ParamValue::Integer(default));
+                Ok(default)
+            }
+            Some((ParamValue::Integer(v), _)) => Ok(v),
             Some((v, _)) => Err(self.error(
                 name,
                 format!("expected an integer, found {} {v:?}", v.type_name()),
@@ -274,9 +290,12 @@ impl Parameters {
     }
 
     pub fn bool_or(&self, name: &str, default: bool) -> Result<bool, ParamsError> {
-        match self.values.get(name) {
-            None => Ok(default),
-            Some((ParamValue::Bool(v), _)) => Ok(*v),
+        match self.get(name) {
+            None => {
+                self.set_default(name, ParamValue::Bool(default));
+                Ok(default)
+            }
+            Some((ParamValue::Bool(v), _)) => Ok(v),
             Some((v, _)) => Err(self.error(
                 name,
                 format!("expected true or false, found {} {v:?}", v.type_name()),
@@ -285,9 +304,12 @@ impl Parameters {
     }
 
     pub fn string_or(&self, name: &str, default: &str) -> Result<String, ParamsError> {
-        match self.values.get(name) {
-            None => Ok(default.to_string()),
-            Some((ParamValue::String(v), _)) => Ok(v.clone()),
+        match self.get(name) {
+            None => {
+                self.set_default(name, ParamValue::String(default.to_string()));
+                Ok(default.to_string())
+            }
+            Some((ParamValue::String(v), _)) => Ok(v),
             Some((v, _)) => Err(self.error(
                 name,
                 format!("expected a string, found {} {v:?}", v.type_name()),
@@ -296,11 +318,12 @@ impl Parameters {
     }
 
     pub fn f64_array_or(&self, name: &str, default: &[f64]) -> Result<Vec<f64>, ParamsError> {
-        match self.values.get(name) {
-            None => Ok(default.to_vec()),
-            Some((ParamValue::DoubleArray(v), _)) if v.iter().all(|x| x.is_finite()) => {
-                Ok(v.clone())
+        match self.get(name) {
+            None => {
+                self.set_default(name, ParamValue::DoubleArray(default.to_vec()));
+                Ok(default.to_vec())
             }
+            Some((ParamValue::DoubleArray(v), _)) if v.iter().all(|x| x.is_finite()) => Ok(v),
             Some((ParamValue::IntegerArray(v), _)) => Ok(v.iter().map(|&x| x as f64).collect()),
             Some((v, _)) => Err(self.error(
                 name,
@@ -314,7 +337,7 @@ impl Parameters {
 
     /// Rejects parameters the node does not declare (usually typos).
     pub fn reject_unknown(&self, known: &[&str]) -> Result<(), ParamsError> {
-        for name in self.values.keys() {
+        for name in self.values.borrow().keys() {
             if !known.contains(&name.as_str()) {
                 return Err(self.error(
                     name,

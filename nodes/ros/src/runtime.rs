@@ -191,9 +191,38 @@ impl RosNode {
                 name: config.fqn(),
                 message: format!("{e:?}"),
             })?;
-        let node = context
-            .new_node(node_name, NodeOptions::new().enable_rosout(false))
-            .map_err(|e| dds(&e))?;
+        // Parameter services (ros2 param list/get/describe) show every effective
+        // value; sets are refused: taut nodes read their parameters once.
+        // The validator also sees the declared values: those pass.
+        let declared: std::collections::BTreeMap<String, String> = config
+            .params
+            .all()
+            .iter()
+            .map(|(k, v)| (k.clone(), format!("{:?}", to_ros_value(v))))
+            .collect();
+        let mut options = NodeOptions::new()
+            .enable_rosout(false)
+            .start_parameter_services(true)
+            .parameter_validator(Box::new(move |name, value| {
+                if name == "use_sim_time" || declared.get(name) == Some(&format!("{value:?}")) {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "`{name}` is read at start-up: restart the node with -p {name}:=VALUE"
+                    ))
+                }
+            }));
+        for (name, value) in config.params.all() {
+            options = options.declare_parameter(&name, to_ros_value(&value));
+        }
+        let mut node = context.new_node(node_name, options).map_err(|e| dds(&e))?;
+        let spinner = node.spinner().map_err(|e| dds(&e))?;
+        std::thread::Builder::new()
+            .name("ros-spinner".into())
+            .spawn(move || {
+                let _ = futures::executor::block_on(spinner.spin());
+            })
+            .map_err(|e| RosError::Dds(format!("spinner thread: {e}")))?;
         Ok(Self {
             config,
             node,
@@ -303,6 +332,119 @@ impl RosNode {
             .map_err(|e| RosError::Dds(format!("action client {full}: {e}")))
     }
 
+    /// Every parameter of another node, through its ROS 2 parameter services
+    /// (list_parameters, then get_parameters): what `ros2 param dump` shows.
+    pub fn remote_parameters(
+        &mut self,
+        node_fqn: &str,
+        timeout: std::time::Duration,
+    ) -> Result<Vec<(String, String)>, RosError> {
+        use ros2_client::rcl_interfaces::{
+            GetParametersRequest, GetParametersResponse, ListParametersRequest,
+            ListParametersResponse,
+        };
+        let name = |service: &str| {
+            let full = format!("{}/{service}", node_fqn.trim_end_matches('/'));
+            Name::parse(&full).map_err(|e| RosError::Name {
+                name: full.clone(),
+                message: format!("{e:?}"),
+            })
+        };
+        let q = QosProfile::publisher_default()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 });
+        let dds = |e: &dyn std::fmt::Display| RosError::Dds(e.to_string());
+        let list = self
+            .node
+            .create_client::<ListParametersRequest, ListParametersResponse>(
+                ros2_client::ServiceMapping::Enhanced,
+                &name("list_parameters")?,
+                &ros2_client::ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+                q.clone(),
+                q.clone(),
+            )
+            .map_err(|e| dds(&e))?;
+        let get = self
+            .node
+            .create_client::<GetParametersRequest, GetParametersResponse>(
+                ros2_client::ServiceMapping::Enhanced,
+                &name("get_parameters")?,
+                &ros2_client::ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+                q.clone(),
+                q,
+            )
+            .map_err(|e| dds(&e))?;
+        let deadline = std::time::Instant::now() + timeout;
+        // Resend until the service is discovered and answers.
+        let call = |send: &dyn Fn() -> Option<ros2_client::RmwRequestId>,
+                    recv: &mut dyn FnMut(ros2_client::RmwRequestId) -> bool| {
+            while std::time::Instant::now() < deadline {
+                if let Some(id) = send() {
+                    let resend = std::time::Instant::now() + std::time::Duration::from_millis(300);
+                    while std::time::Instant::now() < resend {
+                        if recv(id) {
+                            return true;
+                        }
+                        std::thread::sleep(std::time::Duration::from_millis(2));
+                    }
+                }
+            }
+            false
+        };
+        let mut names = Vec::new();
+        let ok = call(
+            &|| {
+                list.send_request(ListParametersRequest {
+                    prefixes: vec![],
+                    depth: 0,
+                })
+                .ok()
+            },
+            &mut |id| {
+                while let Ok(Some((rid, resp))) = list.receive_response() {
+                    if rid == id {
+                        names = resp.result.names;
+                        return true;
+                    }
+                }
+                false
+            },
+        );
+        if !ok {
+            return Err(RosError::Dds(format!(
+                "{node_fqn}: no answer from list_parameters"
+            )));
+        }
+        let mut values = Vec::new();
+        let ok = call(
+            &|| {
+                get.send_request(GetParametersRequest {
+                    names: names.clone(),
+                })
+                .ok()
+            },
+            &mut |id| {
+                while let Ok(Some((rid, resp))) = get.receive_response() {
+                    if rid == id {
+                        values = resp
+                            .values
+                            .into_iter()
+                            .map(|v| format!("{:?}", ros2_client::ParameterValue::from(v)))
+                            .collect();
+                        return true;
+                    }
+                }
+                false
+            },
+        );
+        if !ok {
+            return Err(RosError::Dds(format!(
+                "{node_fqn}: no answer from get_parameters"
+            )));
+        }
+        Ok(names.into_iter().zip(values).collect())
+    }
+
     pub fn subscription<M: RosMessage + DeserializeOwned + 'static>(
         &mut self,
         name: &str,
@@ -343,6 +485,21 @@ pub fn action_client_qos() -> ros2_client::action::ActionClientQosPolicies {
         status_subscription: QosProfile::subscription_default()
             .durability(Durability::TransientLocal)
             .history(History::KeepLast { depth: 1 }),
+    }
+}
+
+fn to_ros_value(v: &crate::params::ParamValue) -> ros2_client::ParameterValue {
+    use crate::params::ParamValue as P;
+    use ros2_client::ParameterValue as R;
+    match v {
+        P::Bool(b) => R::Boolean(*b),
+        P::Integer(i) => R::Integer(*i),
+        P::Double(d) => R::Double(*d),
+        P::String(s) => R::String(s.clone()),
+        P::BoolArray(a) => R::BooleanArray(a.clone()),
+        P::IntegerArray(a) => R::IntegerArray(a.clone()),
+        P::DoubleArray(a) => R::DoubleArray(a.clone()),
+        P::StringArray(a) => R::StringArray(a.clone()),
     }
 }
 
