@@ -6,6 +6,7 @@
 mod action_cmd;
 mod fleet_cmd;
 mod model_cmd;
+mod scenario_cmd;
 mod sim_cmd;
 mod topic_cmd;
 
@@ -49,6 +50,9 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         ros_args: Vec<String>,
     },
+    /// The fleet in one process with the HTLCA paper's metrics.
+    #[command(subcommand)]
+    Scenario(scenario_cmd::ScenarioCommand),
     /// The simulated fleet over DDS (sim + bases + master as processes).
     #[command(subcommand)]
     Fleet(fleet_cmd::FleetCommand),
@@ -92,6 +96,7 @@ fn main() -> ExitCode {
         Command::Master { ros_args } => node(taut_master_node::run(&ros_args)),
         Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
+        Command::Scenario(cmd) => scenario_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),
         Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),

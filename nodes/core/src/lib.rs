@@ -11,6 +11,7 @@
 pub mod control;
 pub mod error;
 pub mod model;
+pub mod scenario;
 pub mod sim;
 pub mod solve;
 pub mod tda;

@@ -4,7 +4,10 @@
 //! paper Sect. 2.4: the target is reached at the end of the control time);
 //! the set-point is the paid-out length, the geometric length shortened by
 //! the cable's stretch at the target tension. Bad or stale commands are
-//! refused and the cables hold.
+//! refused and the cables hold. With HTLCA (`with_htlca`) the set-points
+//! also follow the TDA tensions (see `htlca`).
+
+use super::htlca::{Htlca, HtlcaGains};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Command {
@@ -83,6 +86,20 @@ pub struct CableLoop {
     last_sequence: Option<u64>,
     last_command_at: Option<f64>,
     pub target_tensions: Vec<f64>,
+    /// HTLCA per cable (None = length-only, the paper's "W/O HTLCA").
+    htlca: Option<Vec<Htlca>>,
+    /// Load cell range [N]: readings outside it (or NaN) are refused.
+    max_reading: f64,
+    corrections: Vec<f64>,
+    /// Tension readings refused so far (the loop then held its lengths).
+    pub refused_readings: u64,
+}
+
+/// Why a tension reading was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BadReading {
+    pub cable: usize,
+    pub value: f64,
 }
 
 impl CableLoop {
@@ -100,7 +117,23 @@ impl CableLoop {
             last_sequence: None,
             last_command_at: None,
             target_tensions: vec![0.0; n],
+            htlca: None,
+            max_reading: f64::INFINITY,
+            corrections: vec![0.0; n],
+            refused_readings: 0,
         }
+    }
+
+    /// Turns on HTLCA with these gains; readings above `max_reading` [N]
+    /// (the load cell's full scale) are refused.
+    pub fn with_htlca(mut self, gains: HtlcaGains, max_reading: f64) -> Self {
+        self.htlca = Some(vec![Htlca::new(gains); self.setpoint.len()]);
+        self.max_reading = max_reading;
+        self
+    }
+
+    pub fn corrections(&self) -> &[f64] {
+        &self.corrections
     }
 
     pub fn paid_out_for(&self, length: f64, tension: f64) -> f64 {
@@ -165,8 +198,13 @@ impl CableLoop {
         self.last_command_at.is_none_or(|t| now - t > self.timeout)
     }
 
-    /// Advances by dt and returns the winch set-points.
+    /// Advances by dt and returns the winch set-points (length only).
     pub fn step(&mut self, dt: f64) -> &[f64] {
+        self.advance(dt);
+        &self.setpoint
+    }
+
+    fn advance(&mut self, dt: f64) -> f64 {
         self.elapsed += dt;
         let u = if self.duration > 0.0 {
             (self.elapsed / self.duration).min(1.0)
@@ -176,7 +214,44 @@ impl CableLoop {
         for c in 0..self.setpoint.len() {
             self.setpoint[c] = self.start[c] + (self.target[c] - self.start[c]) * u;
         }
-        &self.setpoint
+        u
+    }
+
+    /// Advances by dt with the measured tensions: with HTLCA on, the
+    /// set-points get the tension correction scaled by the remaining share of
+    /// the control time (Eq. 13). A reading that is NaN, negative or above
+    /// the load cell's range makes the loop fall back to length hold for this
+    /// step (and forget the PID history); it is returned for a diagnostic.
+    pub fn step_with_tensions(&mut self, dt: f64, measured: &[f64]) -> Result<&[f64], BadReading> {
+        let u = self.advance(dt);
+        let max = self.max_reading;
+        let Some(htlca) = self.htlca.as_mut() else {
+            return Ok(&self.setpoint);
+        };
+        if self.last_sequence.is_none() {
+            return Ok(&self.setpoint);
+        }
+        let n = self.setpoint.len();
+        if let Some(c) = (0..n).find(|&c| {
+            measured
+                .get(c)
+                .is_none_or(|t| !t.is_finite() || *t < 0.0 || *t > max)
+        }) {
+            self.refused_readings += 1;
+            htlca.iter_mut().for_each(Htlca::reset);
+            self.corrections.iter_mut().for_each(|x| *x = 0.0);
+            return Err(BadReading {
+                cable: c,
+                value: measured.get(c).copied().unwrap_or(f64::NAN),
+            });
+        }
+        let remaining = 1.0 - u;
+        for c in 0..n {
+            let corr = htlca[c].step(self.target_tensions[c] - measured[c], dt);
+            self.corrections[c] = corr * remaining;
+            self.setpoint[c] += self.corrections[c];
+        }
+        Ok(&self.setpoint)
     }
 
     pub fn setpoints(&self) -> &[f64] {
@@ -217,6 +292,29 @@ mod tests {
     fn stretch_compensation() {
         let l = CableLoop::new(vec![1.0], 1000.0, 0.5);
         assert!((l.paid_out_for(1.0, 10.0) - 1000.0 / 1010.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn htlca_corrects_and_bad_readings_fall_back_to_length_hold() {
+        let gains = HtlcaGains::for_stiffness(1000.0, 0.1);
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let c = Command {
+            stamp: 0.0,
+            sequence: 1,
+            lengths: vec![1.0],
+            tensions: vec![3.0],
+            control_time: 1.0,
+        };
+        l.command(&c, 0.0).unwrap();
+        // Tighter than the TDA tension: the cable is paid out.
+        let sp = l.step_with_tensions(0.002, &[5.0]).unwrap()[0];
+        assert!(sp > 1.0, "{sp}");
+        for bad in [f64::NAN, -1.0, 60.0] {
+            let e = l.step_with_tensions(0.002, &[bad]).unwrap_err();
+            assert_eq!(e.cable, 0);
+            assert_eq!(l.setpoints(), &[1.0], "length hold on {bad}");
+        }
+        assert_eq!(l.refused_readings, 3);
     }
 
     #[test]

@@ -3,5 +3,6 @@
 //! commands) and the base's cable loop (commands -> winch set-points).
 
 pub mod cable_loop;
+pub mod htlca;
 pub mod planner;
 pub mod trajectory;

@@ -1,0 +1,126 @@
+//! HTLCA, the hybrid tension-length compensation of the HTLCA paper
+//! (Sect. 2.4, Eqs. 12-13), per cable: an incremental PID on the error
+//! between the TDA tension and the measured tension (Eq. 12) whose output
+//! corrects the absolute target length, scaled by the remaining share of the
+//! control time so that the set-point converges to the master's target
+//! length L_C at the end of the control time (Eq. 13). A plain struct given
+//! dt; it never reads a clock.
+
+/// Gains and limits. The length correction is in metres of cable paid out:
+/// a cable tighter than its TDA tension (negative error) is paid out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HtlcaGains {
+    /// [m/N]
+    pub kp: f64,
+    /// [m/(N s)]
+    pub ki: f64,
+    /// [m s/N]
+    pub kd: f64,
+    /// Anti-windup: bound of the integral term's contribution [m].
+    pub integral_limit: f64,
+    /// Bound of the whole correction [m].
+    pub output_limit: f64,
+}
+
+impl HtlcaGains {
+    /// Gains for a cable of axial stiffness `k` [N/m] at the EE (EA / L):
+    /// proportional share 0.3 (stable for any delay below the loop period),
+    /// integral time constant `tau` [s].
+    pub fn for_stiffness(k: f64, tau: f64) -> Self {
+        Self {
+            kp: 0.3 / k,
+            ki: 1.0 / (k * tau),
+            kd: 0.0,
+            integral_limit: 0.02,
+            output_limit: 0.03,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Htlca {
+    pub gains: HtlcaGains,
+    integral: f64,
+    previous: Option<f64>,
+}
+
+impl Htlca {
+    pub fn new(gains: HtlcaGains) -> Self {
+        Self {
+            gains,
+            integral: 0.0,
+            previous: None,
+        }
+    }
+
+    /// Eq. 12: PID(e, dt) with e = T_TDA - T_measured [N]; returns the length
+    /// correction [m] (positive = pay out).
+    pub fn step(&mut self, error: f64, dt: f64) -> f64 {
+        let g = &self.gains;
+        // The integral is bounded as a length (anti-windup by clamping).
+        self.integral = (self.integral + error * dt).clamp(
+            -g.integral_limit / g.ki.max(1e-12),
+            g.integral_limit / g.ki.max(1e-12),
+        );
+        let derivative = self.previous.map_or(0.0, |p| (error - p) / dt);
+        self.previous = Some(error);
+        let u = g.kp * error + g.ki * self.integral + g.kd * derivative;
+        // Tension too low (e > 0) -> reel in -> shorter paid-out length.
+        (-u).clamp(-g.output_limit, g.output_limit)
+    }
+
+    /// Forget the error history (after a fallback to length hold).
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+        self.previous = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drives_a_spring_to_its_target_tension() {
+        // Cable of stiffness k with a 5 mm length error: T = k (l - L).
+        let k = 1000.0;
+        let mut c = Htlca::new(HtlcaGains::for_stiffness(k, 0.1));
+        let (target, mut paid_out, path) = (3.0, 1.0, 1.0 + 0.003 + 0.005);
+        let dt = 0.002;
+        let mut t = 0.0;
+        for _ in 0..1000 {
+            let tension = (k * (path - (paid_out + 0.0))).max(0.0);
+            let corr = c.step(target - tension, dt);
+            // The loop applies the correction on top of the nominal set-point.
+            paid_out = 1.0 + corr;
+            t += dt;
+        }
+        let tension = k * (path - paid_out);
+        assert!(
+            (tension - target).abs() < 0.01,
+            "tension {tension} after {t} s"
+        );
+    }
+
+    #[test]
+    fn anti_windup_and_output_limits() {
+        let mut c = Htlca::new(HtlcaGains {
+            kp: 0.0,
+            ki: 1.0,
+            kd: 0.0,
+            integral_limit: 0.01,
+            output_limit: 0.005,
+        });
+        for _ in 0..10_000 {
+            let u = c.step(100.0, 0.01);
+            assert!(u.abs() <= 0.005);
+        }
+        // The integral did not wind up beyond its bound: one step of opposite
+        // error of the same size brings it back quickly.
+        let mut steps = 0;
+        while c.step(-100.0, 0.01) < 0.0 {
+            steps += 1;
+        }
+        assert!(steps < 5, "{steps}");
+    }
+}

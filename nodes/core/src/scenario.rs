@@ -1,0 +1,287 @@
+//! The whole fleet in one process, deterministic and faster than real time:
+//! the master's planner (100 Hz), one cable loop per base (500 Hz, length
+//! only or HTLCA), the simulator (its time step), and the links between
+//! them (delay, jitter, loss from the scenario). The same pieces the DDS
+//! nodes wrap; here for experiments and their metrics (HTLCA paper Tables
+//! 1-2).
+
+use crate::control::cable_loop::{CableLoop, Command};
+use crate::control::htlca::HtlcaGains;
+use crate::control::planner::Planner;
+use crate::control::trajectory::Circle;
+use crate::model::{EulerConvention, PlanarPose, Robot};
+use crate::sim::link::Link;
+use crate::sim::params::Scenario;
+use crate::sim::{SimError, Simulator, WinchCommand};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosedLoopOptions {
+    pub htlca: bool,
+    /// Integral time constant of HTLCA [s].
+    pub htlca_tau: f64,
+    pub master_rate: f64,
+    pub base_rate: f64,
+    pub circle: Circle,
+    /// The fleet first holds the home pose under its controller for this
+    /// long [s] (the pretensioning before an experiment); metrics start
+    /// after it, for both controllers alike.
+    pub warmup: f64,
+}
+
+impl ClosedLoopOptions {
+    pub fn new(htlca: bool, home: &[f64; 6]) -> Self {
+        Self {
+            htlca,
+            htlca_tau: 0.1,
+            master_rate: 100.0,
+            base_rate: 500.0,
+            circle: Circle {
+                centre: [home[0], home[1], home[2]],
+                radius: 0.05,
+                period: 10.0,
+                ramp: 2.0,
+                orientation: [0.0; 3],
+            },
+            warmup: 2.0,
+        }
+    }
+}
+
+/// Metrics as the HTLCA paper's Table 1, over every cable and sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metrics {
+    /// Largest measured tension [N].
+    pub max_tension: f64,
+    /// Mean |T_TDA - T_measured| [N].
+    pub mean_abs_error: f64,
+    /// Peak of the Gaussian KDE of T_TDA - T_measured (Silverman's rule of
+    /// thumb bandwidth, h = 1.06 sigma n^-1/5) [1/N], and where it is [N].
+    pub kde_peak: f64,
+    pub kde_mode: f64,
+    pub bandwidth: f64,
+    /// Time any cable spent below T_min [s] (true tensions), and the longest
+    /// single stretch [s].
+    pub slack_time: f64,
+    pub longest_slack: f64,
+    pub tipping_events: usize,
+    /// EE position error against the reference: mean and max [m].
+    pub tracking_mean: f64,
+    pub tracking_max: f64,
+    pub samples: usize,
+    pub commands_lost: u64,
+    pub refused_readings: u64,
+}
+
+/// Gaussian KDE of `x` on a grid: (peak density, its location, bandwidth).
+pub fn kde_peak(x: &[f64]) -> (f64, f64, f64) {
+    let n = x.len() as f64;
+    if x.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    let mean = x.iter().sum::<f64>() / n;
+    let sd = (x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let h = (1.06 * sd * n.powf(-0.2)).max(1e-9);
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    // Subsample for speed: the density is smooth on the scale of h.
+    let stride = (x.len() / 20_000).max(1);
+    let pts: Vec<f64> = x.iter().step_by(stride).copied().collect();
+    let m = pts.len() as f64;
+    let norm = 1.0 / (m * h * (2.0 * std::f64::consts::PI).sqrt());
+    let (mut best, mut at) = (0.0, lo);
+    for k in 0..=400 {
+        let g = lo - 3.0 * h + (hi - lo + 6.0 * h) * k as f64 / 400.0;
+        let d: f64 = pts
+            .iter()
+            .map(|v| (-0.5 * ((g - v) / h).powi(2)).exp())
+            .sum::<f64>()
+            * norm;
+        if d > best {
+            (best, at) = (d, g);
+        }
+    }
+    (best, at, h)
+}
+
+struct Sent {
+    base: usize,
+    cmd: Command,
+}
+
+pub fn run_closed_loop(
+    robot: &Robot,
+    scenario: &Scenario,
+    opts: &ClosedLoopOptions,
+) -> Result<Metrics, SimError> {
+    let mut sim = Simulator::new(robot, scenario.params.clone(), &scenario.initial)?;
+    let dt = scenario.params.time_step;
+    let steps = (scenario.duration / dt).round() as u64;
+    let master_every = ((1.0 / (opts.master_rate * dt)).round() as u64).max(1);
+    let base_every = ((1.0 / (opts.base_rate * dt)).round() as u64).max(1);
+    let base_dt = base_every as f64 * dt;
+    let ea = scenario.params.cable.ea;
+    let mut planner = Planner::new(robot.clone(), EulerConvention::Xyz);
+    let nb = robot.bases.len();
+    let groups: Vec<Vec<usize>> = (0..nb).map(|b| planner.cables_of_base(b)).collect();
+    let home = scenario.initial.pose;
+    let plan0 = planner
+        .plan(&home, &robot.nominal_base_poses())
+        .map_err(|e| SimError::Initial(e.to_string()))?
+        .map_err(|r| SimError::Initial(r.to_string()))?;
+    let probe = CableLoop::new(vec![], ea, 1.0);
+    let mut loops: Vec<CableLoop> = groups
+        .iter()
+        .map(|g| {
+            let initial = g
+                .iter()
+                .map(|&c| probe.paid_out_for(plan0.lengths[c], plan0.tensions[c]))
+                .collect();
+            let l = CableLoop::new(initial, ea, 0.25);
+            if opts.htlca {
+                // Stiffness seen at the EE for this cable's nominal length.
+                let k = ea / plan0.lengths[g[0]].max(0.1);
+                l.with_htlca(
+                    HtlcaGains::for_stiffness(k, opts.htlca_tau),
+                    scenario.params.sensors.load_cell_full_scale,
+                )
+            } else {
+                l
+            }
+        })
+        .collect();
+    let mut link: Link<Sent> =
+        Link::new(scenario.params.link.clone(), scenario.params.seed ^ 0x5EED);
+    let mut arrived = Vec::new();
+    let mut sequence = 0u64;
+    let mut last_seq = vec![0u64; nb];
+    let mut lost = 0u64;
+    let control_time = 2.0 / opts.master_rate;
+
+    let mut errors: Vec<f64> = Vec::new();
+    let (mut max_tension, mut slack_time, mut longest, mut tipping) = (0.0f64, 0.0, 0.0f64, 0usize);
+    let mut slack_run = vec![0.0f64; robot.cables.len()];
+    let mut tipped = vec![false; nb];
+    let (mut track_sum, mut track_max, mut track_n) = (0.0, 0.0f64, 0usize);
+    let mut reference = home;
+    for step in 0..steps {
+        let t = step as f64 * dt;
+        if step % master_every == 0 {
+            // The master sees the bases through their odometry.
+            let est: Vec<PlanarPose> = sim.bases().iter().map(|b| b.odometry).collect();
+            let r = opts.circle.pose((t - opts.warmup).max(0.0));
+            if let Ok(Ok(plan)) = planner.plan(&r, &est) {
+                reference = r;
+                sequence += 1;
+                for (b, g) in groups.iter().enumerate() {
+                    let cmd = Command {
+                        stamp: t,
+                        sequence,
+                        lengths: g.iter().map(|&c| plan.lengths[c]).collect(),
+                        tensions: g.iter().map(|&c| plan.tensions[c]).collect(),
+                        control_time,
+                    };
+                    link.send(t, Sent { base: b, cmd });
+                }
+            }
+        }
+        arrived.clear();
+        link.receive(t, &mut arrived);
+        for s in arrived.drain(..) {
+            if s.cmd.sequence > last_seq[s.base] + 1 && last_seq[s.base] > 0 {
+                lost += s.cmd.sequence - last_seq[s.base] - 1;
+            }
+            if loops[s.base].command(&s.cmd, t).is_ok() {
+                last_seq[s.base] = s.cmd.sequence;
+            }
+        }
+        let measuring = t >= opts.warmup;
+        if step % base_every == 0 {
+            let cells = sim.readings().load_cells.value.clone();
+            for (b, g) in groups.iter().enumerate() {
+                let measured: Vec<f64> = g.iter().map(|&c| cells[c]).collect();
+                let set = match loops[b].step_with_tensions(base_dt, &measured) {
+                    Ok(s) => s.to_vec(),
+                    Err(_) => loops[b].setpoints().to_vec(),
+                };
+                for (k, &c) in g.iter().enumerate() {
+                    sim.command_winch(c, WinchCommand::Length(set[k]))?;
+                    if measuring && loops[b].last_sequence().is_some() {
+                        errors.push(loops[b].target_tensions[k] - measured[k]);
+                    }
+                }
+            }
+        }
+        sim.step()?;
+        if !measuring {
+            continue;
+        }
+        for &tau in &sim.readings().load_cells.value {
+            max_tension = max_tension.max(tau);
+        }
+        for (c, &tau) in sim.tensions().iter().enumerate() {
+            if tau < robot.cables[c].tension_min {
+                slack_time += dt;
+                slack_run[c] += dt;
+                longest = longest.max(slack_run[c]);
+            } else {
+                slack_run[c] = 0.0;
+            }
+        }
+        for (b, truth) in sim.bases().iter().enumerate() {
+            let now = truth.tipping_margin < 0.0;
+            if now && !tipped[b] {
+                tipping += 1;
+            }
+            tipped[b] = now;
+        }
+        let p = sim.pose().position;
+        let e = ((p.x - reference[0]).powi(2)
+            + (p.y - reference[1]).powi(2)
+            + (p.z - reference[2]).powi(2))
+        .sqrt();
+        track_sum += e;
+        track_max = track_max.max(e);
+        track_n += 1;
+    }
+    let (kde, mode, h) = kde_peak(&errors);
+    Ok(Metrics {
+        max_tension,
+        mean_abs_error: errors.iter().map(|e| e.abs()).sum::<f64>() / errors.len().max(1) as f64,
+        kde_peak: kde,
+        kde_mode: mode,
+        bandwidth: h,
+        slack_time,
+        longest_slack: longest,
+        tipping_events: tipping,
+        tracking_mean: track_sum / track_n.max(1) as f64,
+        tracking_max: track_max,
+        samples: errors.len(),
+        commands_lost: lost + link.lost(),
+        refused_readings: loops.iter().map(|l| l.refused_readings).sum(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kde_of_a_normal_sample_peaks_near_its_mean() {
+        // Deterministic standard normal sample by Box-Muller on a grid.
+        let x: Vec<f64> = (1..2000)
+            .map(|i| {
+                let u = i as f64 / 2000.0;
+                let v = ((i * 7919) % 2000) as f64 / 2000.0 + 1e-4;
+                (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+            })
+            .collect();
+        let (peak, mode, h) = kde_peak(&x);
+        // N(0, 1) density at 0 = 0.399; the KDE smooths it a little.
+        assert!((peak - 0.399).abs() < 0.05, "{peak}");
+        assert!(mode.abs() < 0.3, "{mode}");
+        assert!(h > 0.1 && h < 0.5, "{h}");
+    }
+}
