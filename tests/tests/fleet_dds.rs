@@ -312,3 +312,37 @@ kill -INT %1; wait
         "{p}"
     );
 }
+
+#[test]
+fn htlca_over_dds_cuts_the_tension_error_of_parked_bases() {
+    let _one = serial();
+    let mean_error = |flag: &str| -> Option<f64> {
+        let out = in_netns(
+            &format!(
+                "$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 5 {flag}"
+            ),
+            &[],
+        )?;
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = json_lines(&out).pop().expect("summary");
+        let e: Vec<f64> = s["cables"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| f(&c["tension_error_mean"]))
+            .collect();
+        Some(e.iter().sum::<f64>() / e.len() as f64)
+    };
+    let Some(with) = mean_error("") else { return };
+    let Some(without) = mean_error("--no-htlca") else {
+        return;
+    };
+    assert!(
+        with < 0.3 * without,
+        "mean tension error with HTLCA {with} N, without {without} N"
+    );
+}

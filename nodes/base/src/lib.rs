@@ -7,6 +7,10 @@
 //! `/diagnostics`. A bad or stale command is rejected with a diagnostic and
 //! the cables hold; so they do when the master goes silent.
 //!
+//! With `htlca` (default off; `taut fleet run` turns it on) the loop also follows the TDA tensions (HTLCA
+//! paper Eqs. 12-13); a load cell reading that is NaN, negative or above
+//! `load_cell_range` is refused with a diagnostic and the loop holds lengths.
+//!
 //! Parameters: `robot`, `base_id` (the id in the robot file), `rate` (500),
 //! `command_timeout` (0.25 s), `cable_ea` (axial stiffness for the stretch
 //! compensation, 0 = rigid), `home_pose` ([x, y, z, roll, pitch, yaw], the
@@ -16,6 +20,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use taut_core::control::cable_loop::{CableLoop, Command};
+use taut_core::control::htlca::HtlcaGains;
 use taut_core::control::planner::Planner;
 use taut_core::model::{EulerConvention, parse_robot};
 use taut_msgs::{CableCommand, DiagnosticStatus, Header, JointState, Odometry};
@@ -32,12 +37,18 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "command_timeout",
         "cable_ea",
         "home_pose",
+        "htlca",
+        "htlca_tau",
+        "load_cell_range",
     ])?;
     let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
     let base_id = p.i64_or("base_id", 1)?;
     let rate = p.positive_f64_or("rate", 500.0)?;
     let timeout = p.positive_f64_or("command_timeout", 0.25)?;
     let ea = p.f64_or("cable_ea", 0.0)?;
+    let htlca = p.bool_or("htlca", false)?;
+    let htlca_tau = p.positive_f64_or("htlca_tau", 0.1)?;
+    let load_cell_range = p.positive_f64_or("load_cell_range", 49.0)?;
     let home = p.f64_array_or("home_pose", &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
     if home.len() != 6 {
         return Err(RosError::Env(format!(
@@ -72,6 +83,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .map(|&c| probe.paid_out_for(plan.lengths[c], plan.tensions[c]))
         .collect();
     let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, timeout);
+    if htlca {
+        if ea <= 0.0 {
+            return Err(RosError::Env(
+                "parameter htlca: needs cable_ea > 0 (the cable stiffness sets its gains)".into(),
+            ));
+        }
+        // Stiffness at the EE of this base's first cable at home (EA / L).
+        let k = ea / plan.lengths[mine[0]].max(0.1);
+        cable_loop =
+            cable_loop.with_htlca(HtlcaGains::for_stiffness(k, htlca_tau), load_cell_range);
+    }
     let names: Vec<String> = mine
         .iter()
         .map(|&c| format!("cable_{}", robot.cables[c].id))
@@ -157,7 +179,24 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             });
             let _ = odom_pub.publish(msg);
         }
-        let setpoints = cable_loop.step(dt).to_vec();
+        let setpoints = match &measured {
+            Some((_, tension)) => match cable_loop.step_with_tensions(dt, tension) {
+                Ok(sp) => sp.to_vec(),
+                Err(bad) => {
+                    let _ = diag_pub.publish(diagnostic(
+                        &node_name,
+                        DiagnosticStatus::ERROR,
+                        &format!(
+                            "refused tension reading {} N of {}: holding lengths",
+                            bad.value, names[bad.cable]
+                        ),
+                        &[],
+                    ));
+                    cable_loop.setpoints().to_vec()
+                }
+            },
+            None => cable_loop.step(dt).to_vec(),
+        };
         let _ = winch_pub.publish(JointState {
             header: Header::new(t, ""),
             name: names.clone(),
@@ -231,6 +270,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     }
     let summary = json!({
         "node": node_name,
+        "htlca": htlca,
+        "refused_readings": cable_loop.refused_readings,
         "cables": names,
         "tension_error_mean": error_stats.iter().map(|s| s.mean()).collect::<Vec<_>>(),
         "tension_error_max": error_stats.iter().map(|s| s.max).collect::<Vec<_>>(),

@@ -33,6 +33,9 @@ pub enum FleetCommand {
         /// Seconds per revolution of the circle.
         #[arg(long, default_value_t = 20.0)]
         period: f64,
+        /// Length-only cable loops (the paper's "W/O HTLCA").
+        #[arg(long)]
+        no_htlca: bool,
         /// Directory for each node's stderr log.
         #[arg(long)]
         logs: Option<PathBuf>,
@@ -111,6 +114,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         duration,
         radius,
         period,
+        no_htlca,
         logs,
     } = cmd;
     let text = std::fs::read_to_string(&scenario)
@@ -165,6 +169,13 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
             format!("cable_ea:={ea:?}"),
             s("-p"),
             format!("home_pose:={}", list(&home)),
+            s("-p"),
+            format!("htlca:={}", !no_htlca),
+            s("-p"),
+            format!(
+                "load_cell_range:={:?}",
+                sc.params.sensors.load_cell_full_scale
+            ),
         ];
         procs.push(spawn(
             &exe,
