@@ -2,8 +2,8 @@
 //! master's `cable_command` (taut_msgs/CableCommand), runs the cable loop at
 //! `rate` Hz and drives its winches (`winch/command`, JointState positions =
 //! paid-out lengths), reports `cable_state` (JointState: length [m] as
-//! position, tension [N] as effort), `odom` (nav_msgs/Odometry; wheel
-//! odometry until the EKF of issue 5), `/tf` (odom -> base_<i>) and
+//! position, tension [N] as effort), `odom` (nav_msgs/Odometry: the EKF of
+//! wheel odometry and gyro, with covariance), `/tf` (odom -> base_<i>) and
 //! `/diagnostics`. A bad or stale command is rejected with a diagnostic and
 //! the cables hold; so they do when the master goes silent.
 //!
@@ -22,6 +22,7 @@ use serde_json::json;
 use taut_core::control::cable_loop::{CableLoop, Command};
 use taut_core::control::htlca::HtlcaGains;
 use taut_core::control::planner::Planner;
+use taut_core::estimation::ekf::{EkfParams, PlanarEkf};
 use taut_core::model::{EulerConvention, parse_robot};
 use taut_msgs::{CableCommand, DiagnosticStatus, Header, JointState, Odometry};
 use taut_ros::util::{Stats, diagnostic, sleep_until};
@@ -40,6 +41,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "htlca",
         "htlca_tau",
         "load_cell_range",
+        "ekf.process_noise",
+        "ekf.odom_twist_variance",
+        "ekf.gyro_variance",
+        "ekf.initial_pose_variance",
     ])?;
     let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
     let base_id = p.i64_or("base_id", 1)?;
@@ -49,6 +54,25 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let htlca = p.bool_or("htlca", false)?;
     let htlca_tau = p.positive_f64_or("htlca_tau", 0.1)?;
     let load_cell_range = p.positive_f64_or("load_cell_range", 49.0)?;
+    let d = EkfParams::default();
+    let array = |name: &str, default: &[f64], n: usize| -> Result<Vec<f64>, RosError> {
+        let v = p.f64_array_or(name, default)?;
+        if v.len() != n || v.iter().any(|x| *x < 0.0) {
+            return Err(RosError::Env(format!(
+                "parameter {name}: expected {n} non-negative numbers, got {v:?}"
+            )));
+        }
+        Ok(v)
+    };
+    let pn = array("ekf.process_noise", &d.process_noise, 5)?;
+    let ov = array("ekf.odom_twist_variance", &d.odom_twist_variance, 2)?;
+    let iv = array("ekf.initial_pose_variance", &d.initial_pose_variance, 3)?;
+    let ekf_params = EkfParams {
+        process_noise: [pn[0], pn[1], pn[2], pn[3], pn[4]],
+        odom_twist_variance: [ov[0], ov[1]],
+        gyro_variance: p.positive_f64_or("ekf.gyro_variance", d.gyro_variance)?,
+        initial_pose_variance: [iv[0], iv[1], iv[2]],
+    };
     let home = p.f64_array_or("home_pose", &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
     if home.len() != 6 {
         return Err(RosError::Env(format!(
@@ -82,6 +106,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .iter()
         .map(|&c| probe.paid_out_for(plan.lengths[c], plan.tensions[c]))
         .collect();
+    let parked = robot.bases[b].pose;
+    let mut ekf = PlanarEkf::new(ekf_params, parked.x, parked.y, parked.yaw);
     let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, timeout);
     if htlca {
         if ea <= 0.0 {
@@ -106,6 +132,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let cmd_sub = node.subscription::<CableCommand>("cable_command", qos::command())?;
     let winch_sub = node.subscription::<JointState>("winch/joint_states", qos::sensor())?;
     let wheel_sub = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
+    let imu_sub = node.subscription::<taut_msgs::Imu>("imu", qos::sensor())?;
     let winch_pub = node.publisher::<JointState>("winch/command", qos::command())?;
     let state_pub = node.publisher::<JointState>("cable_state", qos::sensor())?;
     let odom_pub = node.publisher::<Odometry>("odom", qos::sensor())?;
@@ -160,19 +187,36 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 measured = Some((lengths, msg.effort.clone()));
             }
         }
-        while let Ok(Some((mut msg, _))) = wheel_sub.take() {
-            msg.header.frame_id = "odom".into();
-            let p = msg.pose.pose.position;
+        ekf.predict(dt);
+        while let Ok(Some((imu, _))) = imu_sub.take() {
+            ekf.update_gyro(imu.angular_velocity.z);
+        }
+        while let Ok(Some((wheel, _))) = wheel_sub.take() {
+            ekf.update_odometry(wheel.twist.twist.linear.x, wheel.twist.twist.angular.z);
+            // Publish the fused estimate at the wheel odometry's rate.
+            let (x, y, yaw) = ekf.pose();
+            let (v, w) = ekf.twist();
+            let mut msg = Odometry {
+                header: Header::new(t, "odom"),
+                child_frame_id: wheel.child_frame_id.clone(),
+                ..Default::default()
+            };
+            msg.pose.pose.position = taut_msgs::Point { x, y, z: 0.0 };
+            msg.pose.pose.orientation = taut_msgs::Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: (0.5 * yaw).sin(),
+                w: (0.5 * yaw).cos(),
+            };
+            msg.pose.covariance = ekf.pose_covariance_6x6();
+            msg.twist.twist.linear.x = v;
+            msg.twist.twist.angular.z = w;
             let _ = tf_pub.publish(taut_msgs::TfMessage {
                 transforms: vec![taut_msgs::TransformStamped {
                     header: msg.header.clone(),
                     child_frame_id: msg.child_frame_id.clone(),
                     transform: taut_msgs::Transform {
-                        translation: taut_msgs::Vector3 {
-                            x: p.x,
-                            y: p.y,
-                            z: p.z,
-                        },
+                        translation: taut_msgs::Vector3 { x, y, z: 0.0 },
                         rotation: msg.pose.pose.orientation,
                     },
                 }],

@@ -70,6 +70,7 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
         "samples": m.samples,
         "commands_lost": m.commands_lost,
         "refused_readings": m.refused_readings,
+        "localization_error_max": m.localization_error_max,
     });
     if json {
         println!("{v}");

@@ -10,6 +10,7 @@
 
 pub mod control;
 pub mod error;
+pub mod estimation;
 pub mod model;
 pub mod scenario;
 pub mod sim;

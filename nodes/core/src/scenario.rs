@@ -9,6 +9,7 @@ use crate::control::cable_loop::{CableLoop, Command};
 use crate::control::htlca::HtlcaGains;
 use crate::control::planner::Planner;
 use crate::control::trajectory::Circle;
+use crate::estimation::ekf::{EkfParams, PlanarEkf};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::sim::link::Link;
 use crate::sim::params::Scenario;
@@ -70,6 +71,8 @@ pub struct Metrics {
     pub samples: usize,
     pub commands_lost: u64,
     pub refused_readings: u64,
+    /// Largest distance between a base's true and estimated position [m].
+    pub localization_error_max: f64,
 }
 
 /// Gaussian KDE of `x` on a grid: (peak density, its location, bandwidth).
@@ -152,6 +155,13 @@ pub fn run_closed_loop(
             }
         })
         .collect();
+    // Each base estimates its pose from wheel odometry and gyro (EKF); the
+    // master plans with those estimates, as over DDS.
+    let mut ekfs: Vec<PlanarEkf> = robot
+        .bases
+        .iter()
+        .map(|b| PlanarEkf::new(EkfParams::default(), b.pose.x, b.pose.y, b.pose.yaw))
+        .collect();
     let mut link: Link<Sent> =
         Link::new(scenario.params.link.clone(), scenario.params.seed ^ 0x5EED);
     let mut arrived = Vec::new();
@@ -166,11 +176,31 @@ pub fn run_closed_loop(
     let mut tipped = vec![false; nb];
     let (mut track_sum, mut track_max, mut track_n) = (0.0, 0.0f64, 0usize);
     let mut reference = home;
+    let mut loc_max: f64 = 0.0;
+    let bp = scenario.params.bases.clone();
     for step in 0..steps {
         let t = step as f64 * dt;
+        {
+            let r = sim.readings();
+            for (b, e) in ekfs.iter_mut().enumerate() {
+                e.predict(dt);
+                if r.odometry.fresh {
+                    let (_, v, w) = r.odometry.value[b];
+                    e.update_odometry(v, w);
+                }
+                if r.gyro_z.fresh {
+                    e.update_gyro(r.gyro_z.value[b]);
+                }
+            }
+        }
         if step % master_every == 0 {
-            // The master sees the bases through their odometry.
-            let est: Vec<PlanarPose> = sim.bases().iter().map(|b| b.odometry).collect();
+            let est: Vec<PlanarPose> = ekfs
+                .iter()
+                .map(|e| {
+                    let (x, y, yaw) = e.pose();
+                    PlanarPose::new(x, y, yaw)
+                })
+                .collect();
             let r = opts.circle.pose((t - opts.warmup).max(0.0));
             if let Ok(Ok(plan)) = planner.plan(&r, &est) {
                 reference = r;
@@ -214,7 +244,26 @@ pub fn run_closed_loop(
                 }
             }
         }
+        // Bases follow their paths by their own estimates.
+        for (b, path) in scenario.base_paths.iter().enumerate().take(nb) {
+            if !path.is_empty() {
+                let (x, y, yaw) = ekfs[b].pose();
+                let (v, w) = crate::sim::run::follow(
+                    path,
+                    t,
+                    &PlanarPose::new(x, y, yaw),
+                    bp.max_speed,
+                    bp.max_turn_rate,
+                );
+                sim.command_base(b, v, w)?;
+            }
+        }
         sim.step()?;
+        for (b, e) in ekfs.iter().enumerate() {
+            let (x, y, _) = e.pose();
+            let truth = sim.bases()[b].pose;
+            loc_max = loc_max.max((truth.x - x).hypot(truth.y - y));
+        }
         if !measuring {
             continue;
         }
@@ -261,6 +310,7 @@ pub fn run_closed_loop(
         samples: errors.len(),
         commands_lost: lost + link.lost(),
         refused_readings: loops.iter().map(|l| l.refused_readings).sum(),
+        localization_error_max: loc_max,
     })
 }
 

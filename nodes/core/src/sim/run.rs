@@ -43,7 +43,7 @@ pub struct RunSummary {
 }
 
 /// Velocity command toward the next waypoint, from the base's own estimate.
-fn follow(
+pub fn follow(
     path: &[Waypoint],
     t: f64,
     est: &PlanarPose,

@@ -1,0 +1,212 @@
+//! Planar EKF of a mobile base (HTLCA paper Sect. 2.3: each mobile node fuses
+//! its odometry with an IMU), in the spirit of robot_localization's
+//! two-dimensional mode: state [x, y, yaw, v, w] (v along the base's x
+//! axis), constant-velocity process with white acceleration noise, fused
+//! measurements: the wheel odometry twist (v, w) and the gyro rate w.
+//! Pure: time enters only as the dt given to `predict`.
+
+use nalgebra::{Matrix2, Matrix5, RowVector5, SMatrix, Vector2, Vector5};
+
+/// Noise settings (variances), as in an ekf.yaml.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfParams {
+    /// Process noise spectral densities of [x, y, yaw, v, w] per second.
+    pub process_noise: [f64; 5],
+    /// Variances of the wheel odometry's v [m^2/s^2] and w [rad^2/s^2].
+    pub odom_twist_variance: [f64; 2],
+    /// Variance of the gyro's w [rad^2/s^2].
+    pub gyro_variance: f64,
+    /// Initial pose variances [m^2, m^2, rad^2] (e.g. the parking error).
+    pub initial_pose_variance: [f64; 3],
+}
+
+impl Default for EkfParams {
+    fn default() -> Self {
+        Self {
+            process_noise: [1e-6, 1e-6, 1e-6, 0.05, 0.05],
+            odom_twist_variance: [1e-4, 1e-3],
+            gyro_variance: 2.5e-5,
+            initial_pose_variance: [2.5e-5, 2.5e-5, 2.5e-5],
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanarEkf {
+    params: EkfParams,
+    x: Vector5<f64>,
+    p: Matrix5<f64>,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+impl PlanarEkf {
+    pub fn new(params: EkfParams, x: f64, y: f64, yaw: f64) -> Self {
+        let [px, py, pyaw] = params.initial_pose_variance;
+        let p = Matrix5::from_diagonal(&Vector5::new(px, py, pyaw, 1e-4, 1e-4));
+        Self {
+            params,
+            x: Vector5::new(x, y, yaw, 0.0, 0.0),
+            p,
+        }
+    }
+
+    pub fn pose(&self) -> (f64, f64, f64) {
+        (self.x[0], self.x[1], self.x[2])
+    }
+
+    pub fn twist(&self) -> (f64, f64) {
+        (self.x[3], self.x[4])
+    }
+
+    pub fn covariance(&self) -> &Matrix5<f64> {
+        &self.p
+    }
+
+    /// Propagates by dt (midpoint unicycle model) and grows the covariance.
+    pub fn predict(&mut self, dt: f64) {
+        let (yaw, v, w) = (self.x[2], self.x[3], self.x[4]);
+        let mid = yaw + 0.5 * w * dt;
+        let (s, c) = mid.sin_cos();
+        self.x[0] += v * c * dt;
+        self.x[1] += v * s * dt;
+        self.x[2] = wrap(yaw + w * dt);
+        let mut f = Matrix5::identity();
+        f[(0, 2)] = -v * s * dt;
+        f[(0, 3)] = c * dt;
+        f[(0, 4)] = -0.5 * v * s * dt * dt;
+        f[(1, 2)] = v * c * dt;
+        f[(1, 3)] = s * dt;
+        f[(1, 4)] = 0.5 * v * c * dt * dt;
+        f[(2, 4)] = dt;
+        let q = Matrix5::from_diagonal(&Vector5::from(self.params.process_noise)) * dt;
+        self.p = f * self.p * f.transpose() + q;
+    }
+
+    fn update<const M: usize>(
+        &mut self,
+        h: SMatrix<f64, M, 5>,
+        z: SMatrix<f64, M, 1>,
+        r: SMatrix<f64, M, M>,
+    ) {
+        let innovation = z - h * self.x;
+        let s = h * self.p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k = self.p * h.transpose() * s_inv;
+        self.x += k * innovation;
+        self.x[2] = wrap(self.x[2]);
+        // Joseph form keeps P symmetric positive definite.
+        let i_kh = Matrix5::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
+    }
+
+    /// Wheel odometry twist (v, w). Non-finite values are ignored (false).
+    pub fn update_odometry(&mut self, v: f64, w: f64) -> bool {
+        if !(v.is_finite() && w.is_finite()) {
+            return false;
+        }
+        let mut h = SMatrix::<f64, 2, 5>::zeros();
+        h[(0, 3)] = 1.0;
+        h[(1, 4)] = 1.0;
+        let [rv, rw] = self.params.odom_twist_variance;
+        self.update(h, Vector2::new(v, w), Matrix2::new(rv, 0.0, 0.0, rw));
+        true
+    }
+
+    /// Gyro yaw rate. Non-finite values are ignored (false).
+    pub fn update_gyro(&mut self, w: f64) -> bool {
+        if !w.is_finite() {
+            return false;
+        }
+        let h = RowVector5::new(0.0, 0.0, 0.0, 0.0, 1.0);
+        self.update(
+            h,
+            SMatrix::<f64, 1, 1>::new(w),
+            SMatrix::<f64, 1, 1>::new(self.params.gyro_variance),
+        );
+        true
+    }
+
+    /// Pose covariance as nav_msgs/Odometry wants it: 6x6 row-major over
+    /// (x, y, z, roll, pitch, yaw); z/roll/pitch are not estimated (large).
+    pub fn pose_covariance_6x6(&self) -> [f64; 36] {
+        let mut c = [0.0; 36];
+        let idx = [0usize, 1, 5];
+        for (a, &ia) in idx.iter().enumerate() {
+            for (b, &ib) in idx.iter().enumerate() {
+                c[ia * 6 + ib] = self.p[(a, b)];
+            }
+        }
+        for d in [2usize, 3, 4] {
+            c[d * 6 + d] = 1e6;
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn follows_exact_odometry_on_a_circle() {
+        let mut ekf = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+        let (v, w, dt) = (0.2, 0.5, 0.005);
+        for _ in 0..2000 {
+            ekf.predict(dt);
+            ekf.update_odometry(v, w);
+            ekf.update_gyro(w);
+        }
+        // 10 s on a circle of radius v / w = 0.4 m: the arc end point (the
+        // first step predicts with the initial zero twist: one dt late).
+        let t = 10.0 - dt;
+        let (x, y, yaw) = ekf.pose();
+        let (ex, ey) = (v / w * (w * t).sin(), v / w * (1.0 - (w * t).cos()));
+        assert!(
+            (x - ex).abs() < 2e-3 && (y - ey).abs() < 2e-3,
+            "({x}, {y}) vs ({ex}, {ey})"
+        );
+        assert!((yaw - wrap(w * t)).abs() < 1e-3, "{yaw}");
+        let (ve, we) = ekf.twist();
+        assert!((ve - v).abs() < 1e-6 && (we - w).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_gyro_corrects_a_slipping_turn() {
+        // Wheels report 10 % too much turn (slip); the gyro the truth.
+        let (v, w_true, dt) = (0.1, 0.3, 0.01);
+        let mut fused = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+        let mut odom_only = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+        for _ in 0..1000 {
+            for e in [&mut fused, &mut odom_only] {
+                e.predict(dt);
+                e.update_odometry(v, 1.1 * w_true);
+            }
+            fused.update_gyro(w_true);
+        }
+        let truth = wrap(w_true * 10.0);
+        let err_fused = wrap(fused.pose().2 - truth).abs();
+        let err_odom = wrap(odom_only.pose().2 - truth).abs();
+        assert!(
+            err_fused < 0.3 * err_odom,
+            "fused {err_fused} vs odometry only {err_odom}"
+        );
+    }
+
+    #[test]
+    fn covariance_grows_without_pose_fixes_and_stays_symmetric() {
+        let mut ekf = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+        let p0 = ekf.covariance()[(0, 0)];
+        for _ in 0..500 {
+            ekf.predict(0.01);
+            ekf.update_odometry(0.2, 0.0);
+            assert!(!ekf.update_odometry(f64::NAN, 0.0));
+        }
+        let p = ekf.covariance();
+        assert!(p[(0, 0)] > p0);
+        assert!((p - p.transpose()).norm() < 1e-15);
+        assert!(p.symmetric_eigenvalues().min() > 0.0);
+    }
+}

@@ -1,0 +1,3 @@
+//! State estimation: the mobile base's planar odometry fusion (EKF).
+
+pub mod ekf;
