@@ -162,10 +162,9 @@ cat master.out
         .iter()
         .find(|d| d["node"] == "master")
         .expect("master summary");
-    assert!(
-        master["references_refused"].as_u64().unwrap() >= 2,
-        "{master}"
-    );
+    // Both targets refused at the door; the path itself never was.
+    assert!(master["targets_refused"].as_u64().unwrap() >= 2, "{master}");
+    assert_eq!(master["references_refused"], 0, "{master}");
     // The reference never moved from the home pose.
     let r: Vec<f64> = master["final_reference"]
         .as_array()

@@ -41,6 +41,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "htlca",
         "htlca_tau",
         "load_cell_range",
+        "max_winch_speed",
+        "reading_timeout",
         "ekf.process_noise",
         "ekf.odom_twist_variance",
         "ekf.gyro_variance",
@@ -54,6 +56,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let htlca = p.bool_or("htlca", false)?;
     let htlca_tau = p.positive_f64_or("htlca_tau", 0.1)?;
     let load_cell_range = p.positive_f64_or("load_cell_range", 49.0)?;
+    let max_winch_speed = p.positive_f64_or("max_winch_speed", 0.5)?;
+    // Tension readings older than this are not used (the loop holds).
+    let reading_timeout = p.positive_f64_or("reading_timeout", 0.1)?;
     let d = EkfParams::default();
     let array = |name: &str, default: &[f64], n: usize| -> Result<Vec<f64>, RosError> {
         let v = p.f64_array_or(name, default)?;
@@ -108,7 +113,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .collect();
     let parked = robot.bases[b].pose;
     let mut ekf = PlanarEkf::new(ekf_params, parked.x, parked.y, parked.yaw);
-    let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, timeout);
+    let max_tension = mine
+        .iter()
+        .map(|&c| robot.cables[c].tension_max)
+        .fold(0.0, f64::max);
+    let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, timeout)
+        .with_limits(max_tension, max_winch_speed);
     if htlca {
         if ea <= 0.0 {
             return Err(RosError::Env(
@@ -145,6 +155,16 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut error_stats = vec![Stats::default(); n];
     let mut slack = vec![0u64; n];
     let mut measured: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut measured_at = f64::NEG_INFINITY;
+    let (mut bad_readings, mut last_bad_report) = (0u64, f64::NEG_INFINITY);
+    let mut report_bad = |what: String, t: f64| {
+        // At most one diagnostic a second: a broken sensor must not flood
+        // the reliable /diagnostics writer from the 500 Hz loop.
+        if t - last_bad_report >= 1.0 {
+            last_bad_report = t;
+            let _ = diag_pub.publish(diagnostic(&node_name, DiagnosticStatus::ERROR, &what, &[]));
+        }
+    };
     let dt = 1.0 / rate;
     let mut next = Instant::now();
     let mut tick: u64 = 0;
@@ -185,6 +205,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 let lengths: Vec<f64> =
                     (0..n).map(|k| home_paid_out[k] + msg.position[k]).collect();
                 measured = Some((lengths, msg.effort.clone()));
+                measured_at = t;
+            } else {
+                bad_readings += 1;
+                report_bad(
+                    format!(
+                        "winch state with {} positions and {} efforts for {n} cables",
+                        msg.position.len(),
+                        msg.effort.len()
+                    ),
+                    t,
+                );
             }
         }
         ekf.predict(dt);
@@ -223,22 +254,29 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             });
             let _ = odom_pub.publish(msg);
         }
+        let fresh = t - measured_at <= reading_timeout;
         let setpoints = match &measured {
-            Some((_, tension)) => match cable_loop.step_with_tensions(dt, tension) {
+            Some((_, tension)) if fresh => match cable_loop.step_with_tensions(dt, tension) {
                 Ok(sp) => sp.to_vec(),
                 Err(bad) => {
-                    let _ = diag_pub.publish(diagnostic(
-                        &node_name,
-                        DiagnosticStatus::ERROR,
-                        &format!(
-                            "refused tension reading {} N of {}: holding lengths",
+                    bad_readings += 1;
+                    report_bad(
+                        format!(
+                            "refused tension reading {} N of {}: holding",
                             bad.value, names[bad.cable]
                         ),
-                        &[],
-                    ));
+                        t,
+                    );
                     cable_loop.setpoints().to_vec()
                 }
             },
+            Some(_) => {
+                report_bad(
+                    format!("no winch state for {:.3} s: holding", t - measured_at),
+                    t,
+                );
+                cable_loop.step_holding(dt).to_vec()
+            }
             None => cable_loop.step(dt).to_vec(),
         };
         let _ = winch_pub.publish(JointState {
@@ -247,7 +285,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             position: setpoints,
             ..Default::default()
         });
-        if let Some((paid, tension)) = &measured {
+        if let Some((paid, tension)) = measured.as_ref().filter(|_| fresh) {
             // Geometric length = paid-out length stretched by the tension.
             let length: Vec<f64> = (0..n)
                 .map(|k| {
@@ -316,6 +354,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "node": node_name,
         "htlca": htlca,
         "refused_readings": cable_loop.refused_readings,
+        "bad_readings": bad_readings,
         "cables": names,
         "tension_error_mean": error_stats.iter().map(|s| s.mean()).collect::<Vec<_>>(),
         "tension_error_max": error_stats.iter().map(|s| s.max).collect::<Vec<_>>(),

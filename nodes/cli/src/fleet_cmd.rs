@@ -47,6 +47,19 @@ struct Proc {
     child: Child,
 }
 
+/// The fleet's processes: whatever is still in it when it is dropped (an
+/// early error, a panic) is killed and reaped, never left running.
+struct Fleet(Vec<Proc>);
+
+impl Drop for Fleet {
+    fn drop(&mut self) {
+        for p in &mut self.0 {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+    }
+}
+
 fn spawn(exe: &Path, name: &str, args: &[String], logs: Option<&Path>) -> Result<Proc, Failure> {
     let stderr = match logs {
         Some(dir) => Stdio::from(
@@ -143,7 +156,8 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     let robot_arg = robot_path.display().to_string();
     let ea = sc.params.cable.ea;
     let s = |v: &str| v.to_string();
-    let mut procs = Vec::new();
+    let mut fleet = Fleet(Vec::new());
+    let procs = &mut fleet.0;
     procs.push(spawn(
         &exe,
         "sim",
@@ -210,7 +224,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
                 .flatten()
                 .map(|s| (p.name.clone(), s))
         }) {
-            for p in &procs {
+            for p in procs.iter() {
                 interrupt(p);
             }
             return Err(Failure::Compute(format!(

@@ -142,7 +142,12 @@ pub fn run_closed_loop(
                 .iter()
                 .map(|&c| probe.paid_out_for(plan0.lengths[c], plan0.tensions[c]))
                 .collect();
-            let l = CableLoop::new(initial, ea, 0.25);
+            let t_max = g
+                .iter()
+                .map(|&c| robot.cables[c].tension_max)
+                .fold(0.0, f64::max);
+            let l = CableLoop::new(initial, ea, 0.25)
+                .with_limits(t_max, scenario.params.winch.max_speed);
             if opts.htlca {
                 // Stiffness seen at the EE for this cable's nominal length.
                 let k = ea / plan0.lengths[g[0]].max(0.1);
@@ -308,7 +313,8 @@ pub fn run_closed_loop(
         tracking_mean: track_sum / track_n.max(1) as f64,
         tracking_max: track_max,
         samples: errors.len(),
-        commands_lost: lost + link.lost(),
+        // Link losses show up as sequence gaps: counted once, there.
+        commands_lost: lost,
         refused_readings: loops.iter().map(|l| l.refused_readings).sum(),
         localization_error_max: loc_max,
     })

@@ -95,12 +95,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut move_to = action::MoveTo::default();
 
     let mut bases: Vec<PlanarPose> = robot.nominal_base_poses();
+    // Until the first odometry arrives, the parked poses count as fresh for a
+    // grace period of one timeout.
+    let mut odom_at = vec![now(); bases.len()];
+    let mut frozen = false;
+    let mut refused_odometry = 0u64;
+    let mut targets_refused = 0u64;
+    let mut frozen_since: Option<f64> = None;
     let mut last_plan: Option<Plan> = None;
     let (mut sent, mut refused, mut sequence) = (0u64, 0u64, 0u64);
     // A received target: (from, to, start time, duration).
     let mut goal: Option<([f64; 6], [f64; 6], f64, f64)> = None;
     let mut last_reference = circle.pose(0.0);
     let start = now();
+    let mut paused = 0.0;
+    let odom_timeout = 0.5;
     let dt = 1.0 / rate;
     let mut next = Instant::now();
     while !should_stop(&stop) {
@@ -108,9 +117,36 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         for (b, sub) in odom_subs.iter().enumerate() {
             while let Ok(Some((o, _))) = sub.take() {
                 let pp = o.pose.pose.position;
-                bases[b] = PlanarPose::new(pp.x, pp.y, yaw_of(&o.pose.pose.orientation));
+                let pose = PlanarPose::new(pp.x, pp.y, yaw_of(&o.pose.pose.orientation));
+                if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
+                    bases[b] = pose;
+                    odom_at[b] = t;
+                } else {
+                    refused_odometry += 1;
+                    let _ = diag_pub.publish(diagnostic(
+                        "/master",
+                        DiagnosticStatus::ERROR,
+                        &format!("refused non-finite odometry of base {}", robot.bases[b].id),
+                        &[],
+                    ));
+                }
             }
         }
+        // A base whose estimate went silent: freeze the reference (its cables
+        // hold; moving the others would pull against them).
+        let stale: Vec<u32> = (0..bases.len())
+            .filter(|&b| t - odom_at[b] > odom_timeout)
+            .map(|b| robot.bases[b].id)
+            .collect();
+        if !stale.is_empty() && !frozen {
+            let _ = diag_pub.publish(diagnostic(
+                "/master",
+                DiagnosticStatus::WARN,
+                &format!("no odometry from bases {stale:?}: holding the reference"),
+                &[],
+            ));
+        }
+        frozen = !stale.is_empty();
         while let Ok(Some((msg, _))) = target_sub.take() {
             let q = msg.pose.orientation;
             let pos = msg.pose.position;
@@ -131,10 +167,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             {
                 Ok(_) => {
                     move_to.preempt(&server, "preempted by /ee_target");
-                    goal = Some((last_reference, target, t, move_time));
+                    goal = Some((last_reference, target, t - paused, move_time));
                 }
                 Err(refusal) => {
-                    refused += 1;
+                    targets_refused += 1;
                     let _ = diag_pub.publish(diagnostic(
                         "/master",
                         DiagnosticStatus::ERROR,
@@ -165,7 +201,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             {
                 Ok(_) => {
                     move_to.accept(&server, req, id);
-                    goal = Some((last_reference, target, t, g.duration));
+                    goal = Some((last_reference, target, t - paused, g.duration));
                 }
                 Err(refusal) => {
                     move_to.reject(&server, req);
@@ -179,18 +215,23 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }
         }
         move_to.serve_results(&server);
-        let reference = match goal {
+        // While frozen, time stands still for the trajectory.
+        if frozen {
+            frozen_since.get_or_insert(t);
+        } else if let Some(f) = frozen_since.take() {
+            paused += t - f;
+        }
+        let tt = frozen_since.unwrap_or(t) - paused;
+        let (reference, progress) = match goal {
             Some((from, to, t0, duration)) => {
-                let u = ((t - t0) / duration).clamp(0.0, 1.0);
+                let u = ((tt - t0) / duration).clamp(0.0, 1.0);
                 let s = quintic(u);
-                let r: [f64; 6] = std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s);
-                let err =
-                    ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
-                        .sqrt();
-                move_to.progress(&server, u, err);
-                r
+                (
+                    std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s),
+                    Some((u, to)),
+                )
             }
-            None => circle.pose(t - start),
+            None => (circle.pose(tt - start), None),
         };
         match planner
             .plan(&reference, &bases)
@@ -199,8 +240,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             Ok(plan) => {
                 last_plan = Some(plan);
                 last_reference = reference;
+                // The move's progress counts only once it was commanded.
+                if let Some((u, to)) = progress {
+                    let r = last_reference;
+                    let err =
+                        ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
+                            .sqrt();
+                    move_to.progress(&server, u, err);
+                }
             }
             Err(refusal) => {
+                move_to.preempt(&server, &format!("aborted: {refusal}"));
                 refused += 1;
                 let _ = diag_pub.publish(diagnostic(
                     "/master",
@@ -259,6 +309,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "node": "master",
             "commands_sent": sent,
             "references_refused": refused,
+            "odometry_refused": refused_odometry,
+            "targets_refused": targets_refused,
             "final_reference": last_reference,
             "move_to": {"accepted": move_to.accepted, "rejected": move_to.rejected, "succeeded": move_to.succeeded},
         })

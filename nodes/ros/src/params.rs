@@ -338,7 +338,8 @@ impl Parameters {
     /// Rejects parameters the node does not declare (usually typos).
     pub fn reject_unknown(&self, known: &[&str]) -> Result<(), ParamsError> {
         for name in self.values.borrow().keys() {
-            if !known.contains(&name.as_str()) {
+            // Every ROS 2 node has use_sim_time.
+            if !known.contains(&name.as_str()) && name != "use_sim_time" {
                 return Err(self.error(
                     name,
                     format!("unknown parameter (this node takes: {})", known.join(", ")),

@@ -33,6 +33,16 @@ pub enum Rejection {
         cable: usize,
         length: f64,
     },
+    TensionOutOfRange {
+        cable: usize,
+        tension: f64,
+        max: f64,
+    },
+    TooFast {
+        cable: usize,
+        speed: f64,
+        max: f64,
+    },
     Stale {
         age: f64,
         timeout: f64,
@@ -61,16 +71,36 @@ impl std::fmt::Display for Rejection {
             Self::NonPositiveLength { cable, length } => {
                 write!(f, "cable {cable}: length {length} m is not positive")
             }
-            Self::Stale { age, timeout } => {
-                write!(f, "command is {age:.3} s old (timeout {timeout} s)")
+            Self::TensionOutOfRange {
+                cable,
+                tension,
+                max,
+            } => {
+                write!(
+                    f,
+                    "cable {cable}: target tension {tension} N is outside [0, {max}] N"
+                )
             }
+            Self::TooFast { cable, speed, max } => {
+                write!(
+                    f,
+                    "cable {cable}: the move needs {speed:.3} m/s, the winch does {max} m/s"
+                )
+            }
+            Self::Stale { age, timeout } => write!(
+                f,
+                "command stamp is {age:.3} s off the base's clock (timeout {timeout} s)"
+            ),
             Self::OutOfOrder { sequence, last } => {
                 write!(f, "command {sequence} arrived after {last}")
             }
-            Self::BadControlTime(t) => write!(f, "control time {t} s is not positive and finite"),
+            Self::BadControlTime(t) => write!(f, "control time {t} s is not finite or below 1 ms"),
         }
     }
 }
+
+/// Shortest control time accepted [s]: anything shorter is a step command.
+const MIN_CONTROL_TIME: f64 = 1e-3;
 
 #[derive(Debug, Clone)]
 pub struct CableLoop {
@@ -78,6 +108,12 @@ pub struct CableLoop {
     /// (0 = rigid).
     ea: f64,
     timeout: f64,
+    /// Largest target tension accepted [N] and winch speed [m/s].
+    max_tension: f64,
+    max_speed: f64,
+    /// The length-only set-point (start -> target over the control time);
+    /// the HTLCA correction is added on top and never fed back into it.
+    nominal: Vec<f64>,
     setpoint: Vec<f64>,
     start: Vec<f64>,
     target: Vec<f64>,
@@ -88,8 +124,10 @@ pub struct CableLoop {
     pub target_tensions: Vec<f64>,
     /// HTLCA per cable (None = length-only, the paper's "W/O HTLCA").
     htlca: Option<Vec<Htlca>>,
-    /// Load cell range [N]: readings outside it (or NaN) are refused.
+    /// Load cell range [N]: readings above it (or NaN, or below
+    /// -1 % of it) are refused; small negatives (noise at slack) read as 0.
     max_reading: f64,
+    /// The correction currently applied on top of the nominal set-point [m].
     corrections: Vec<f64>,
     /// Tension readings refused so far (the loop then held its lengths).
     pub refused_readings: u64,
@@ -109,8 +147,11 @@ impl CableLoop {
         Self {
             ea,
             timeout,
+            max_tension: f64::INFINITY,
+            max_speed: f64::INFINITY,
             start: initial.clone(),
             target: initial.clone(),
+            nominal: initial.clone(),
             setpoint: initial,
             elapsed: 0.0,
             duration: 0.0,
@@ -122,6 +163,14 @@ impl CableLoop {
             corrections: vec![0.0; n],
             refused_readings: 0,
         }
+    }
+
+    /// Refuse commands whose tensions exceed `max_tension` [N] or whose move
+    /// needs more than `max_speed` [m/s] of a winch.
+    pub fn with_limits(mut self, max_tension: f64, max_speed: f64) -> Self {
+        self.max_tension = max_tension;
+        self.max_speed = max_speed;
+        self
     }
 
     /// Turns on HTLCA with these gains; readings above `max_reading` [N]
@@ -165,28 +214,54 @@ impl CableLoop {
                 length: cmd.lengths[c],
             });
         }
-        if !(cmd.control_time.is_finite() && cmd.control_time > 0.0) {
+        if let Some(c) =
+            (0..n).find(|&c| cmd.tensions[c] < 0.0 || cmd.tensions[c] > self.max_tension)
+        {
+            return Err(Rejection::TensionOutOfRange {
+                cable: c,
+                tension: cmd.tensions[c],
+                max: self.max_tension,
+            });
+        }
+        if !(cmd.control_time.is_finite() && cmd.control_time >= MIN_CONTROL_TIME) {
             return Err(Rejection::BadControlTime(cmd.control_time));
         }
+        // Too old, or from the future (a clock off by more than the timeout).
         let age = now - cmd.stamp;
-        if age > self.timeout {
+        if age.abs() > self.timeout {
             return Err(Rejection::Stale {
                 age,
                 timeout: self.timeout,
             });
         }
-        if let Some(last) = self.last_sequence.filter(|&l| cmd.sequence <= l) {
+        // After the master was lost, a restarted master may count from 1 again.
+        let new_session = self.master_lost(now);
+        if let Some(last) = self
+            .last_sequence
+            .filter(|&l| cmd.sequence <= l && !new_session)
+        {
             return Err(Rejection::OutOfOrder {
                 sequence: cmd.sequence,
                 last,
             });
         }
+        let target: Vec<f64> = (0..n)
+            .map(|c| self.paid_out_for(cmd.lengths[c], cmd.tensions[c]))
+            .collect();
+        for (c, t) in target.iter().enumerate() {
+            let speed = (t - self.nominal[c]).abs() / cmd.control_time;
+            if speed > self.max_speed {
+                return Err(Rejection::TooFast {
+                    cable: c,
+                    speed,
+                    max: self.max_speed,
+                });
+            }
+        }
         self.last_sequence = Some(cmd.sequence);
         self.last_command_at = Some(now);
-        self.start.clone_from(&self.setpoint);
-        for c in 0..n {
-            self.target[c] = self.paid_out_for(cmd.lengths[c], cmd.tensions[c]);
-        }
+        self.start.clone_from(&self.nominal);
+        self.target = target;
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
         self.duration = cmd.control_time;
@@ -201,45 +276,60 @@ impl CableLoop {
     /// Advances by dt and returns the winch set-points (length only).
     pub fn step(&mut self, dt: f64) -> &[f64] {
         self.advance(dt);
+        self.setpoint.clone_from(&self.nominal);
         &self.setpoint
     }
 
+    /// Advances the nominal set-point; returns the share u of the control time done.
     fn advance(&mut self, dt: f64) -> f64 {
-        self.elapsed += dt;
+        if dt.is_finite() && dt > 0.0 {
+            self.elapsed += dt;
+        }
         let u = if self.duration > 0.0 {
             (self.elapsed / self.duration).min(1.0)
         } else {
             1.0
         };
-        for c in 0..self.setpoint.len() {
-            self.setpoint[c] = self.start[c] + (self.target[c] - self.start[c]) * u;
+        for c in 0..self.nominal.len() {
+            self.nominal[c] = self.start[c] + (self.target[c] - self.start[c]) * u;
         }
         u
     }
 
+    /// Advances by dt keeping the current correction as it is: for when no
+    /// valid tension reading is at hand (stale or refused).
+    pub fn step_holding(&mut self, dt: f64) -> &[f64] {
+        self.advance(dt);
+        for c in 0..self.setpoint.len() {
+            self.setpoint[c] = self.nominal[c] + self.corrections[c];
+        }
+        &self.setpoint
+    }
+
     /// Advances by dt with the measured tensions: with HTLCA on, the
-    /// set-points get the tension correction scaled by the remaining share of
-    /// the control time (Eq. 13). A reading that is NaN, negative or above
-    /// the load cell's range makes the loop fall back to length hold for this
-    /// step (and forget the PID history); it is returned for a diagnostic.
+    /// set-point is the nominal one plus the tension correction scaled by the
+    /// remaining share of the control time (Eq. 13). A reading that is NaN,
+    /// above the load cell's range or clearly negative freezes the correction
+    /// (the cables hold where they are) and is returned for a diagnostic.
     pub fn step_with_tensions(&mut self, dt: f64, measured: &[f64]) -> Result<&[f64], BadReading> {
         let u = self.advance(dt);
+        let n = self.setpoint.len();
         let max = self.max_reading;
-        let Some(htlca) = self.htlca.as_mut() else {
+        let floor = -0.01 * max;
+        let commanded = self.last_sequence.is_some();
+        let Some(htlca) = self.htlca.as_mut().filter(|_| commanded) else {
+            self.setpoint.clone_from(&self.nominal);
             return Ok(&self.setpoint);
         };
-        if self.last_sequence.is_none() {
-            return Ok(&self.setpoint);
-        }
-        let n = self.setpoint.len();
         if let Some(c) = (0..n).find(|&c| {
             measured
                 .get(c)
-                .is_none_or(|t| !t.is_finite() || *t < 0.0 || *t > max)
+                .is_none_or(|t| !t.is_finite() || *t < floor || *t > max)
         }) {
             self.refused_readings += 1;
-            htlca.iter_mut().for_each(Htlca::reset);
-            self.corrections.iter_mut().for_each(|x| *x = 0.0);
+            for k in 0..n {
+                self.setpoint[k] = self.nominal[k] + self.corrections[k];
+            }
             return Err(BadReading {
                 cable: c,
                 value: measured.get(c).copied().unwrap_or(f64::NAN),
@@ -247,9 +337,15 @@ impl CableLoop {
         }
         let remaining = 1.0 - u;
         for c in 0..n {
-            let corr = htlca[c].step(self.target_tensions[c] - measured[c], dt);
-            self.corrections[c] = corr * remaining;
-            self.setpoint[c] += self.corrections[c];
+            // No integration while the correction is scaled away (a late
+            // command): it would come back as a step.
+            if remaining > 0.0 && dt > 0.0 {
+                let corr = htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
+                self.corrections[c] = corr * remaining;
+            } else {
+                self.corrections[c] = 0.0;
+            }
+            self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }
         Ok(&self.setpoint)
     }
@@ -309,12 +405,113 @@ mod tests {
         // Tighter than the TDA tension: the cable is paid out.
         let sp = l.step_with_tensions(0.002, &[5.0]).unwrap()[0];
         assert!(sp > 1.0, "{sp}");
+        let held = l.setpoints()[0];
         for bad in [f64::NAN, -1.0, 60.0] {
             let e = l.step_with_tensions(0.002, &[bad]).unwrap_err();
             assert_eq!(e.cable, 0);
-            assert_eq!(l.setpoints(), &[1.0], "length hold on {bad}");
+            assert_eq!(l.setpoints(), &[held], "holds where it is on {bad}");
         }
         assert_eq!(l.refused_readings, 3);
+        // Noise just below zero at a slack cable is a reading of 0 N.
+        assert!(l.step_with_tensions(0.002, &[-0.1]).is_ok());
+    }
+
+    #[test]
+    fn streamed_commands_keep_the_correction_out_of_the_nominal_path() {
+        // Commands every half control time (as the master streams them): the
+        // set-point is the nominal interpolation plus the scaled correction,
+        // and the nominal path reaches the target exactly.
+        let gains = HtlcaGains::for_stiffness(1000.0, 0.1);
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        for seq in 1..=50u64 {
+            let t = seq as f64 * 0.01;
+            let c = Command {
+                stamp: t,
+                sequence: seq,
+                lengths: vec![1.0],
+                tensions: vec![3.0],
+                control_time: 0.02,
+            };
+            l.command(&c, t).unwrap();
+            for _ in 0..5 {
+                l.step_with_tensions(0.002, &[3.5]).unwrap();
+            }
+            assert!(
+                (l.nominal[0] - 1.0).abs() < 1e-12,
+                "nominal drifted to {}",
+                l.nominal[0]
+            );
+        }
+        // The correction pays out (too tight) and stays bounded.
+        let corr = l.corrections()[0];
+        assert!(corr > 0.0 && corr < 0.03, "{corr}");
+        assert!((l.setpoints()[0] - (1.0 + corr)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn commands_outside_the_winch_and_tension_limits_are_refused() {
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.2).with_limits(5.0, 0.5);
+        let base = Command {
+            stamp: 0.0,
+            sequence: 1,
+            lengths: vec![1.001],
+            tensions: vec![3.0],
+            control_time: 0.02,
+        };
+        let cases = [
+            (
+                Command {
+                    tensions: vec![1e9],
+                    ..base.clone()
+                },
+                "outside [0, 5] N",
+            ),
+            (
+                Command {
+                    tensions: vec![-1.0],
+                    ..base.clone()
+                },
+                "outside",
+            ),
+            (
+                Command {
+                    lengths: vec![1.5],
+                    ..base.clone()
+                },
+                "m/s",
+            ),
+            (
+                Command {
+                    control_time: 1e-9,
+                    ..base.clone()
+                },
+                "below 1 ms",
+            ),
+            (
+                Command {
+                    stamp: 5.0,
+                    ..base.clone()
+                },
+                "off the base's clock",
+            ),
+        ];
+        for (c, msg) in &cases {
+            let e = l.command(c, 0.0).unwrap_err();
+            assert!(e.to_string().contains(msg), "{e}");
+        }
+        assert_eq!(l.step(0.1), &[1.0]);
+        l.command(&base, 0.0).unwrap();
+        // A restarted master (sequence from 1 again) is accepted once the old one is lost.
+        assert!(
+            l.command(
+                &Command {
+                    stamp: 1.0,
+                    ..base.clone()
+                },
+                1.0
+            )
+            .is_ok()
+        );
     }
 
     #[test]

@@ -21,13 +21,14 @@ pub fn quintic(u: f64) -> f64 {
 }
 
 impl Circle {
-    /// Pose [x, y, z, roll, pitch, yaw] at time t >= 0. The circle starts at
-    /// its centre + (radius, 0, 0): the radius itself is reached by the ramp.
+    /// Pose [x, y, z, roll, pitch, yaw] at time t >= 0. It starts at the
+    /// centre; radius and angular speed grow with the quintic ramp.
     pub fn pose(&self, t: f64) -> [f64; 6] {
         let w = std::f64::consts::TAU / self.period;
         // Phase with the speed ramp: integral of w * s'(t/ramp) over time.
         let phase = if t < self.ramp {
-            // Integral of quintic(u) du = (10/4)u^4 - (15/5)u^5 + (6/6)u^6 (times ramp).
+            // The angular speed is w s(u): the phase is w ramp times the
+            // integral of s, (10/4)u^4 - (15/5)u^5 + (6/6)u^6.
             let u = t / self.ramp;
             w * self.ramp * (2.5 * u.powi(4) - 3.0 * u.powi(5) + u.powi(6))
         } else {
