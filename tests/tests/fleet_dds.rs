@@ -78,11 +78,9 @@ cat sim.out base_*.out
 }
 
 fn run_in_tmp(script: &str) -> Option<Vec<Value>> {
-    let dir = std::env::temp_dir().join(format!(
-        "taut-fleet-{}-{}",
-        std::process::id(),
-        script.len()
-    ));
+    static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("taut-fleet-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let repo = common::repo();
     let script = format!(

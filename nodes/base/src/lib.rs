@@ -325,7 +325,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             ));
         }
         tick += 1;
-        if tick.is_multiple_of(rate as u64) {
+        if tick.is_multiple_of((rate as u64).max(1)) {
             let (level, message) = if cable_loop.master_lost(t) {
                 (
                     DiagnosticStatus::WARN,

@@ -64,17 +64,19 @@ pub enum ScenarioCommand {
 }
 
 fn load(file: &Path) -> Result<(Robot, Scenario), Failure> {
-    let text = std::fs::read_to_string(file).map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
-    let sc = parse_scenario(&text, &file.display().to_string()).map_err(|e| Failure::Input(e.to_string()))?;
+    let text = std::fs::read_to_string(file)
+        .map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
+    let sc = parse_scenario(&text, &file.display().to_string())
+        .map_err(|e| Failure::Input(e.to_string()))?;
     let robot = load_robot(&file.parent().unwrap_or(Path::new(".")).join(&sc.robot))?;
     Ok((robot, sc))
 }
 
 fn check(name: &str, v: Option<f64>, max: f64) -> Result<(), Failure> {
     match v {
-        Some(x) if !(x.is_finite() && (0.0..max).contains(&x)) => {
-            Err(Failure::Input(format!("--{name}: {x} is outside [0, {max})")))
-        }
+        Some(x) if !(x.is_finite() && (0.0..max).contains(&x)) => Err(Failure::Input(format!(
+            "--{name}: {x} is outside [0, {max})"
+        ))),
         _ => Ok(()),
     }
 }
@@ -106,7 +108,12 @@ fn simulate(robot: &Robot, sc: &Scenario, o: &Overrides, htlca: bool) -> Result<
 
 pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
     match cmd {
-        ScenarioCommand::Run { file, no_htlca, overrides, json } => {
+        ScenarioCommand::Run {
+            file,
+            no_htlca,
+            overrides,
+            json,
+        } => {
             let (robot, sc) = load(&file)?;
             let m = simulate(&robot, &sc, &overrides, !no_htlca)?;
             let v = json!({
@@ -151,10 +158,18 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                             ..overrides.clone()
                         };
                         let row = |r: Result<Metrics, Failure>| r.ok();
-                        let (h, l) = (row(simulate(&robot, &sc, &o, true)), row(simulate(&robot, &sc, &o, false)));
-                        let cell = |m: &Option<Metrics>, f: fn(&Metrics) -> f64| m.as_ref().map_or("fails".to_string(), |m| format!("{:.3}", f(m)));
+                        let (h, l) = (
+                            row(simulate(&robot, &sc, &o, true)),
+                            row(simulate(&robot, &sc, &o, false)),
+                        );
+                        let cell = |m: &Option<Metrics>, f: fn(&Metrics) -> f64| {
+                            m.as_ref()
+                                .map_or("fails".to_string(), |m| format!("{:.3}", f(m)))
+                        };
                         let change = |f: fn(&Metrics) -> f64| match (&h, &l) {
-                            (Some(a), Some(b)) if f(b) > 0.0 => format!("{:+.0} %", 100.0 * (f(a) / f(b) - 1.0)),
+                            (Some(a), Some(b)) if f(b) > 0.0 => {
+                                format!("{:+.0} %", 100.0 * (f(a) / f(b) - 1.0))
+                            }
                             _ => "-".into(),
                         };
                         println!(
@@ -167,9 +182,12 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                             cell(&h, |m| m.max_tension),
                             cell(&l, |m| m.max_tension),
                             change(|m| m.max_tension),
-                            h.as_ref().map_or("-".into(), |m| format!("{:.0}", m.longest_slack * 1e3)),
-                            h.as_ref().map_or("-".into(), |m| m.tipping_events.to_string()),
-                            l.as_ref().map_or("-".into(), |m| m.tipping_events.to_string()),
+                            h.as_ref()
+                                .map_or("-".into(), |m| format!("{:.0}", m.longest_slack * 1e3)),
+                            h.as_ref()
+                                .map_or("-".into(), |m| m.tipping_events.to_string()),
+                            l.as_ref()
+                                .map_or("-".into(), |m| m.tipping_events.to_string()),
                         );
                     }
                 }

@@ -61,6 +61,10 @@ impl MoveTo {
             },
         );
         self.preempt(server, "preempted by a new target");
+        // Keep the last 100 goals for late result requests, not every goal ever.
+        if self.goals.len() >= 100 {
+            self.goals.remove(0);
+        }
         self.goals.push(Goal {
             id,
             accepted_at: stamp,
