@@ -8,7 +8,7 @@ mod common;
 
 use std::path::PathBuf;
 
-use common::{in_netns, json_lines, repo, taut_bin};
+use common::{in_netns, json_lines, repo};
 use serde_json::Value;
 
 fn python() -> Option<PathBuf> {
@@ -32,10 +32,7 @@ fn python() -> Option<PathBuf> {
 }
 
 fn model(args: &[&str]) -> Value {
-    let out = std::process::Command::new(taut_bin())
-        .args(args)
-        .output()
-        .unwrap();
+    let out = common::taut(args);
     assert!(
         out.status.success(),
         "{}",

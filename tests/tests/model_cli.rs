@@ -2,33 +2,13 @@
 //! checked against the independent reference values in ../shared/data and
 //! against each other.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use common::{repo, taut};
 
 use serde_json::Value;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The `taut` binary of this build (target/<profile>/taut, next to deps/).
-fn taut_bin() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().unwrap().parent().unwrap().join("taut");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo test --workspace` (or `cargo build -p taut-cli`) first",
-        bin.display()
-    );
-    bin
-}
-
-fn taut(args: &[&str]) -> Output {
-    Command::new(taut_bin())
-        .args(args)
-        .output()
-        .expect("taut runs")
-}
 
 fn json(args: &[&str]) -> Value {
     let out = taut(args);

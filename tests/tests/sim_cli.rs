@@ -1,24 +1,12 @@
 //! End to end: `taut sim run` on the shipped scenarios, and its bad input.
 
+mod common;
+
 use std::path::PathBuf;
-use std::process::{Command, Output};
+
+use common::{repo, taut};
 
 use serde_json::Value;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn taut(args: &[&str]) -> Output {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().unwrap().parent().unwrap().join("taut");
-    assert!(
-        bin.exists(),
-        "{} is missing: run `cargo test --workspace`",
-        bin.display()
-    );
-    Command::new(bin).args(args).output().expect("taut runs")
-}
 
 fn scenario(name: &str) -> String {
     repo()

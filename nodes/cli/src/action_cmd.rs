@@ -34,20 +34,7 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
         duration,
         timeout,
     } = cmd;
-    let v: Vec<f64> = pose
-        .split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<f64>()
-                .map_err(|_| Failure::Input(format!("--pose: `{t}` is not a number")))
-        })
-        .collect::<Result<_, _>>()?;
-    let Ok::<[f64; 6], _>(zeta) = v.clone().try_into() else {
-        return Err(Failure::Input(format!(
-            "--pose: expected 6 numbers, got {}",
-            v.len()
-        )));
-    };
+    let zeta = crate::pose6_raw(&pose)?;
     let (_, cfg) =
         configure(&[], "taut_move_to", "/").map_err(|e| Failure::Input(e.to_string()))?;
     let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;

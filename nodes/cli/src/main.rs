@@ -74,6 +74,22 @@ fn node(result: Result<(), taut_ros::RosError>) -> Result<(), Failure> {
     })
 }
 
+/// `x,y,z,roll,pitch,yaw` as given, non-finite values included (for tools
+/// that test how nodes refuse them); `taut model` validates strictly.
+pub fn pose6_raw(s: &str) -> Result<[f64; 6], Failure> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| Failure::Input(format!("--pose: `{}` is not a number", t.trim())))
+        })
+        .collect::<Result<_, _>>()?;
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| Failure::Input(format!("--pose: expected 6 numbers, got {n}")))
+}
+
 /// A failure with the exit status it maps to.
 pub enum Failure {
     /// Bad input: exit 2.

@@ -253,16 +253,22 @@ impl RosNode {
         resolved
     }
 
-    fn topic<M: RosMessage>(
-        &mut self,
-        name: &str,
-        qos: &QosProfile,
-    ) -> Result<rustdds::Topic, RosError> {
+    /// `name` resolved (namespace, `~`, remaps) and parsed.
+    fn resolved_name(&self, name: &str) -> Result<(String, Name), RosError> {
         let full = self.resolve(name);
         let parsed = Name::parse(&full).map_err(|e| RosError::Name {
             name: full.clone(),
             message: format!("{e:?}"),
         })?;
+        Ok((full, parsed))
+    }
+
+    fn topic<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: &QosProfile,
+    ) -> Result<rustdds::Topic, RosError> {
+        let (full, parsed) = self.resolved_name(name)?;
         self.node
             .create_topic(&parsed, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
             .map_err(|e| RosError::Dds(format!("topic {full}: {e}")))
@@ -291,11 +297,7 @@ impl RosNode {
         R: ros2_client::Message + Clone + 'static,
         F: ros2_client::Message + 'static,
     {
-        let full = self.resolve(name);
-        let parsed = Name::parse(&full).map_err(|e| RosError::Name {
-            name: full.clone(),
-            message: format!("{e:?}"),
-        })?;
+        let (full, parsed) = self.resolved_name(name)?;
         self.node
             .create_action_server(
                 ros2_client::ServiceMapping::Enhanced,
@@ -317,11 +319,7 @@ impl RosNode {
         R: ros2_client::Message + Clone + 'static,
         F: ros2_client::Message + 'static,
     {
-        let full = self.resolve(name);
-        let parsed = Name::parse(&full).map_err(|e| RosError::Name {
-            name: full.clone(),
-            message: format!("{e:?}"),
-        })?;
+        let (full, parsed) = self.resolved_name(name)?;
         self.node
             .create_action_client(
                 ros2_client::ServiceMapping::Enhanced,

@@ -21,6 +21,14 @@ pub fn taut_bin() -> PathBuf {
     bin
 }
 
+/// Runs the taut binary (no DDS: model, sim run and friends).
+pub fn taut(args: &[&str]) -> Output {
+    Command::new(taut_bin())
+        .args(args)
+        .output()
+        .expect("taut runs")
+}
+
 /// Runs `script` with bash inside a new network namespace whose only
 /// interface is a multicast-capable loopback, so DDS discovery and data
 /// cannot leave the machine. `$TAUT` is the binary; the cwd is the repo.
