@@ -37,6 +37,9 @@ pub struct Overrides {
     /// Override the bases' placement error (sigma per axis) [m].
     #[arg(long)]
     placement_error: Option<f64>,
+    /// Control time of each command [s].
+    #[arg(long, default_value_t = 0.02)]
+    control_time: f64,
     /// Override the cable stiffness EA [N].
     #[arg(long)]
     ea: Option<f64>,
@@ -103,6 +106,7 @@ fn simulate(robot: &Robot, sc: &Scenario, o: &Overrides, htlca: bool) -> Result<
     opts.circle.period = o.period;
     opts.warmup = o.warmup;
     opts.htlca_tau = o.htlca_tau;
+    opts.control_time = o.control_time;
     run_closed_loop(robot, &sc, &opts).map_err(|e| Failure::Compute(e.to_string()))
 }
 

@@ -27,6 +27,8 @@ pub struct ClosedLoopOptions {
     /// long [s] (the pretensioning before an experiment); metrics start
     /// after it, for both controllers alike.
     pub warmup: f64,
+    /// Control time sent with each command [s] (HTLCA paper: t_c).
+    pub control_time: f64,
 }
 
 impl ClosedLoopOptions {
@@ -44,6 +46,7 @@ impl ClosedLoopOptions {
                 orientation: [0.0; 3],
             },
             warmup: 2.0,
+            control_time: 0.02,
         }
     }
 }
@@ -173,7 +176,7 @@ pub fn run_closed_loop(
     let mut sequence = 0u64;
     let mut last_seq = vec![0u64; nb];
     let mut lost = 0u64;
-    let control_time = 2.0 / opts.master_rate;
+    let control_time = opts.control_time;
 
     let mut errors: Vec<f64> = Vec::new();
     let (mut max_tension, mut slack_time, mut longest, mut tipping) = (0.0f64, 0.0, 0.0f64, 0usize);
