@@ -125,3 +125,25 @@ fn a_bad_scenario_names_file_line_and_field() {
         "{err}"
     );
 }
+
+#[test]
+fn scenario_report_writes_html_with_the_charts() {
+    let out = std::env::temp_dir().join(format!("taut-report-{}/parked.html", std::process::id()));
+    let path = scenario("mcdpr_parked_hold.yaml");
+    let o = taut(&[
+        "scenario",
+        "report",
+        &path,
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(&out).unwrap();
+    // 8 cables + error over time + KDE.
+    assert_eq!(html.matches("<svg").count(), 10);
+    assert!(html.contains("mean |T_TDA - T| [N]") && html.contains("KDE peak"));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        v["htlca_mean_error"].as_f64().unwrap() < v["length_only_mean_error"].as_f64().unwrap()
+    );
+}

@@ -6,6 +6,7 @@
 mod action_cmd;
 mod fleet_cmd;
 mod model_cmd;
+mod report;
 mod scenario_cmd;
 mod sim_cmd;
 mod topic_cmd;

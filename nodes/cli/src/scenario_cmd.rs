@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 use serde_json::json;
 use taut_core::model::Robot;
-use taut_core::scenario::{ClosedLoopOptions, Metrics, run_closed_loop};
+use taut_core::scenario::{ClosedLoopOptions, Metrics, Trace, kde_curve, run_closed_loop_traced};
 use taut_core::sim::{Scenario, parse_scenario};
 
 use crate::Failure;
@@ -57,6 +57,16 @@ pub enum ScenarioCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Runs the scenario with HTLCA and length-only and writes an HTML report
+    /// with SVG charts (target vs measured tension per cable, tension error
+    /// over time, KDE of the error), like the HTLCA paper's Figs. 8-13.
+    Report {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        overrides: Overrides,
+    },
     /// HTLCA vs length-only over placement error 0-100 mm, delay 0-50 ms and
     /// two cable stiffnesses; prints a markdown table.
     Sweep {
@@ -85,6 +95,16 @@ fn check(name: &str, v: Option<f64>, max: f64) -> Result<(), Failure> {
 }
 
 fn simulate(robot: &Robot, sc: &Scenario, o: &Overrides, htlca: bool) -> Result<Metrics, Failure> {
+    simulate_traced(robot, sc, o, htlca, 0).map(|(m, _)| m)
+}
+
+fn simulate_traced(
+    robot: &Robot,
+    sc: &Scenario,
+    o: &Overrides,
+    htlca: bool,
+    every: usize,
+) -> Result<(Metrics, Trace), Failure> {
     check("delay", o.delay, 10.0)?;
     check("jitter", o.jitter, 10.0)?;
     check("loss", o.loss, 1.0)?;
@@ -107,7 +127,162 @@ fn simulate(robot: &Robot, sc: &Scenario, o: &Overrides, htlca: bool) -> Result<
     opts.warmup = o.warmup;
     opts.htlca_tau = o.htlca_tau;
     opts.control_time = o.control_time;
-    run_closed_loop(robot, &sc, &opts).map_err(|e| Failure::Compute(e.to_string()))
+    run_closed_loop_traced(robot, &sc, &opts, every).map_err(|e| Failure::Compute(e.to_string()))
+}
+
+fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(), Failure> {
+    use crate::report::{Series, line_chart};
+    // Base loop at 500 Hz: every 10th sample = 50 Hz in the charts.
+    let (mh, th) = simulate_traced(robot, sc, o, true, 10)?;
+    let (ml, tl) = simulate_traced(robot, sc, o, false, 10)?;
+    let mut html = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>taut report: {name}</title>\
+         <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>\
+         <h1>Scenario {name}: HTLCA vs length-only</h1><p>In-process fleet (taut_core::scenario), seed {seed}, {dur} s \
+         (metrics after a {warm} s warm-up). T_measured = load cell, T_TDA = the command's tension. KDE: Gaussian, Silverman bandwidth.</p>",
+        name = sc.name,
+        seed = sc.params.seed,
+        dur = sc.duration,
+        warm = o.warmup
+    );
+    let row = |label: &str, a: f64, b: f64| {
+        let change = if b != 0.0 {
+            format!("{:+.1} %", 100.0 * (a / b - 1.0))
+        } else {
+            "-".into()
+        };
+        format!("<tr><td>{label}</td><td>{a:.4}</td><td>{b:.4}</td><td>{change}</td></tr>")
+    };
+    html += "<table><tr><th>metric</th><th>HTLCA</th><th>length-only</th><th>change</th></tr>";
+    html += &row("max tension [N]", mh.max_tension, ml.max_tension);
+    html += &row("mean |T_TDA - T| [N]", mh.mean_abs_error, ml.mean_abs_error);
+    html += &row("KDE peak [1/N]", mh.kde_peak, ml.kde_peak);
+    html += &row(
+        "longest time below T_min [s]",
+        mh.longest_slack,
+        ml.longest_slack,
+    );
+    html += &row(
+        "tipping events",
+        mh.tipping_events as f64,
+        ml.tipping_events as f64,
+    );
+    html += &row(
+        "EE tracking error, max [m]",
+        mh.tracking_max,
+        ml.tracking_max,
+    );
+    html += "</table>";
+    html += "<h2>Target vs measured tension</h2>";
+    for (c, cable) in robot.cables.iter().enumerate() {
+        html += &line_chart(
+            &format!("cable {}", cable.id),
+            "time [s]",
+            "tension [N]",
+            &[
+                Series {
+                    label: "T_TDA (HTLCA run)",
+                    color: "#444",
+                    dashed: true,
+                    x: &th.time,
+                    y: &th.target[c],
+                },
+                Series {
+                    label: "HTLCA",
+                    color: "#1f77b4",
+                    dashed: false,
+                    x: &th.time,
+                    y: &th.measured[c],
+                },
+                Series {
+                    label: "length-only",
+                    color: "#d62728",
+                    dashed: false,
+                    x: &tl.time,
+                    y: &tl.measured[c],
+                },
+            ],
+        );
+    }
+    let mean_err = |t: &Trace| -> Vec<f64> {
+        (0..t.time.len())
+            .map(|k| {
+                t.target
+                    .iter()
+                    .zip(&t.measured)
+                    .map(|(a, b)| (a[k] - b[k]).abs())
+                    .sum::<f64>()
+                    / t.target.len() as f64
+            })
+            .collect()
+    };
+    let (eh, el) = (mean_err(&th), mean_err(&tl));
+    html += "<h2>Tension error over time</h2>";
+    html += &line_chart(
+        "mean over cables of |T_TDA - T|",
+        "time [s]",
+        "error [N]",
+        &[
+            Series {
+                label: "HTLCA",
+                color: "#1f77b4",
+                dashed: false,
+                x: &th.time,
+                y: &eh,
+            },
+            Series {
+                label: "length-only",
+                color: "#d62728",
+                dashed: false,
+                x: &tl.time,
+                y: &el,
+            },
+        ],
+    );
+    let (lo, hi) = mh
+        .errors
+        .iter()
+        .chain(&ml.errors)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let grid: Vec<f64> = (0..=300)
+        .map(|k| lo + (hi - lo) * k as f64 / 300.0)
+        .collect();
+    let (kh, kl) = (kde_curve(&mh.errors, &grid), kde_curve(&ml.errors, &grid));
+    html += "<h2>KDE of the tension error</h2>";
+    html += &line_chart(
+        "density of T_TDA - T",
+        "error [N]",
+        "density [1/N]",
+        &[
+            Series {
+                label: "HTLCA",
+                color: "#1f77b4",
+                dashed: false,
+                x: &grid,
+                y: &kh,
+            },
+            Series {
+                label: "length-only",
+                color: "#d62728",
+                dashed: false,
+                x: &grid,
+                y: &kl,
+            },
+        ],
+    );
+    html += "</body></html>\n";
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?;
+    }
+    std::fs::write(out, html).map_err(|e| Failure::Input(format!("{}: {e}", out.display())))?;
+    println!(
+        "{}",
+        json!({"report": out.display().to_string(), "htlca_mean_error": mh.mean_abs_error, "length_only_mean_error": ml.mean_abs_error})
+    );
+    Ok(())
 }
 
 pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
@@ -143,6 +318,14 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                 println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
             }
             Ok(())
+        }
+        ScenarioCommand::Report {
+            file,
+            out,
+            overrides,
+        } => {
+            let (robot, sc) = load(&file)?;
+            report(&robot, &sc, &overrides, &out)
         }
         ScenarioCommand::Sweep { file, overrides } => {
             let (robot, sc) = load(&file)?;

@@ -76,6 +76,8 @@ pub struct Metrics {
     pub refused_readings: u64,
     /// Largest distance between a base's true and estimated position [m].
     pub localization_error_max: f64,
+    /// Every T_TDA - T_measured sample [N] (for the KDE plot).
+    pub errors: Vec<f64>,
 }
 
 /// Gaussian KDE of `x` on a grid: (peak density, its location, bandwidth).
@@ -112,6 +114,31 @@ pub fn kde_peak(x: &[f64]) -> (f64, f64, f64) {
     (best, at, h)
 }
 
+/// Time series of a run, decimated (every `every`-th base loop sample).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trace {
+    pub time: Vec<f64>,
+    /// Per cable: TDA target and load cell [N].
+    pub target: Vec<Vec<f64>>,
+    pub measured: Vec<Vec<f64>>,
+}
+
+/// The Gaussian KDE of `x` (Silverman bandwidth) evaluated on `grid`.
+pub fn kde_curve(x: &[f64], grid: &[f64]) -> Vec<f64> {
+    let (_, _, h) = kde_peak(x);
+    let stride = (x.len() / 20_000).max(1);
+    let pts: Vec<f64> = x.iter().step_by(stride).copied().collect();
+    let norm = 1.0 / (pts.len().max(1) as f64 * h.max(1e-12) * (2.0 * std::f64::consts::PI).sqrt());
+    grid.iter()
+        .map(|g| {
+            pts.iter()
+                .map(|v| (-0.5 * ((g - v) / h).powi(2)).exp())
+                .sum::<f64>()
+                * norm
+        })
+        .collect()
+}
+
 struct Sent {
     base: usize,
     cmd: Command,
@@ -122,6 +149,24 @@ pub fn run_closed_loop(
     scenario: &Scenario,
     opts: &ClosedLoopOptions,
 ) -> Result<Metrics, SimError> {
+    run_closed_loop_traced(robot, scenario, opts, 0).map(|(m, _)| m)
+}
+
+/// As `run_closed_loop`, also recording every `trace_every`-th base-loop
+/// sample of every cable (0 = no trace).
+pub fn run_closed_loop_traced(
+    robot: &Robot,
+    scenario: &Scenario,
+    opts: &ClosedLoopOptions,
+    trace_every: usize,
+) -> Result<(Metrics, Trace), SimError> {
+    let n_cables = robot.cables.len();
+    let mut trace = Trace {
+        time: Vec::new(),
+        target: vec![Vec::new(); n_cables],
+        measured: vec![Vec::new(); n_cables],
+    };
+    let mut base_ticks = 0usize;
     let mut sim = Simulator::new(robot, scenario.params.clone(), &scenario.initial)?;
     let dt = scenario.params.time_step;
     let steps = (scenario.duration / dt).round() as u64;
@@ -238,6 +283,11 @@ pub fn run_closed_loop(
         let measuring = t >= opts.warmup;
         if step % base_every == 0 {
             let cells = sim.readings().load_cells.value.clone();
+            base_ticks += 1;
+            let record = measuring && trace_every > 0 && base_ticks.is_multiple_of(trace_every);
+            if record {
+                trace.time.push(t - opts.warmup);
+            }
             for (b, g) in groups.iter().enumerate() {
                 let measured: Vec<f64> = g.iter().map(|&c| cells[c]).collect();
                 let set = match loops[b].step_with_tensions(base_dt, &measured) {
@@ -248,6 +298,10 @@ pub fn run_closed_loop(
                     sim.command_winch(c, WinchCommand::Length(set[k]))?;
                     if measuring && loops[b].last_sequence().is_some() {
                         errors.push(loops[b].target_tensions[k] - measured[k]);
+                    }
+                    if record {
+                        trace.target[c].push(loops[b].target_tensions[k]);
+                        trace.measured[c].push(measured[k]);
                     }
                 }
             }
@@ -304,7 +358,7 @@ pub fn run_closed_loop(
         track_n += 1;
     }
     let (kde, mode, h) = kde_peak(&errors);
-    Ok(Metrics {
+    let metrics = Metrics {
         max_tension,
         mean_abs_error: errors.iter().map(|e| e.abs()).sum::<f64>() / errors.len().max(1) as f64,
         kde_peak: kde,
@@ -320,7 +374,9 @@ pub fn run_closed_loop(
         commands_lost: lost,
         refused_readings: loops.iter().map(|l| l.refused_readings).sum(),
         localization_error_max: loc_max,
-    })
+        errors,
+    };
+    Ok((metrics, trace))
 }
 
 #[cfg(test)]
