@@ -121,6 +121,8 @@ pub struct CableLoop {
     duration: f64,
     last_sequence: Option<u64>,
     last_command_at: Option<f64>,
+    /// Recent intervals between accepted commands [s] (newest last).
+    intervals: Vec<f64>,
     pub target_tensions: Vec<f64>,
     /// HTLCA per cable (None = length-only, the paper's "W/O HTLCA").
     htlca: Option<Vec<Htlca>>,
@@ -157,6 +159,7 @@ impl CableLoop {
             duration: 0.0,
             last_sequence: None,
             last_command_at: None,
+            intervals: Vec::new(),
             target_tensions: vec![0.0; n],
             htlca: None,
             max_reading: f64::INFINITY,
@@ -258,13 +261,26 @@ impl CableLoop {
                 });
             }
         }
+        if let Some(prev) = self.last_command_at.filter(|_| !new_session) {
+            if self.intervals.len() == 50 {
+                self.intervals.remove(0);
+            }
+            self.intervals.push(now - prev);
+        }
         self.last_sequence = Some(cmd.sequence);
         self.last_command_at = Some(now);
         self.start.clone_from(&self.nominal);
         self.target = target;
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
-        self.duration = cmd.control_time;
+        // Eq. 13 brings the correction to zero at the end of the control
+        // time; when commands arrive further apart than that (a late or lossy
+        // link), stretch it to 1.5x the longest recent gap so the correction
+        // does not drop out between them (a deviation from the paper,
+        // measured in docs/EXPERIMENTS.md).
+        self.duration = cmd
+            .control_time
+            .max(1.5 * self.intervals.iter().copied().fold(0.0, f64::max));
         Ok(())
     }
 
@@ -446,6 +462,23 @@ mod tests {
         let corr = l.corrections()[0];
         assert!(corr > 0.0 && corr < 0.03, "{corr}");
         assert!((l.setpoints()[0] - (1.0 + corr)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_late_link_stretches_the_control_time() {
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5);
+        for seq in 1..=5u64 {
+            let t = seq as f64 * 0.04; // every 40 ms, control time 20 ms
+            let c = Command {
+                stamp: t,
+                sequence: seq,
+                lengths: vec![1.0 + 0.001 * seq as f64],
+                tensions: vec![3.0],
+                control_time: 0.02,
+            };
+            l.command(&c, t).unwrap();
+        }
+        assert!((l.duration - 0.06).abs() < 1e-9, "{}", l.duration);
     }
 
     #[test]
