@@ -115,6 +115,11 @@ fn random_poses(
         };
         compare(&mut solver, &p, &mut cov);
     }
+    assert_eq!(
+        solver.fallbacks(),
+        0,
+        "the exact method fell back to the QP"
+    );
     cov
 }
 

@@ -121,11 +121,18 @@ pub struct TdaSolver {
     lambda: Vec<f64>,
     check: Vec<Violation>,
     qp: Option<QpTda>,
+    fallbacks: u64,
 }
 
 impl TdaSolver {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// How often the exact method handed a problem to clarabel (rounding
+    /// defeated it); expected to stay 0.
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
     }
 
     pub fn solve(&mut self, problem: &Problem, method: Method) -> Result<Solution, Error> {
@@ -176,6 +183,7 @@ impl TdaSolver {
                                 out.feasible = true;
                                 out.violated.clear();
                             } else {
+                                self.fallbacks += 1;
                                 return self
                                     .solve_into(problem, Method::Qp, out)
                                     .map(|()| out.method = Method::Exact);
@@ -183,6 +191,7 @@ impl TdaSolver {
                         }
                         // Rounding defeated the active set: the QP decides.
                         Err(exact::NotConverged) => {
+                            self.fallbacks += 1;
                             return self
                                 .solve_into(problem, Method::Qp, out)
                                 .map(|()| out.method = Method::Exact);
@@ -297,8 +306,10 @@ impl TdaSolver {
         let r = self.basis.len() / n;
         self.lambda.clear();
         self.lambda.resize(r, 0.0);
-        let lo = |c: usize| p.t_min[c] - self.f_cf[c] - bound_slack(p.t_min[c]);
-        let hi = |c: usize| p.t_max[c] - self.f_cf[c] + bound_slack(p.t_max[c]);
+        // The exact bounds: the answer lies on them, and the final check
+        // (with BOUND_TOL of slack) then never trips on rounding.
+        let lo = |c: usize| p.t_min[c] - self.f_cf[c];
+        let hi = |c: usize| p.t_max[c] - self.f_cf[c];
         Ok(match r {
             0 => false, // unique solution, already known to break a bound
             1 => exact::nearest_in_interval(&self.basis, lo, hi)
