@@ -19,7 +19,7 @@
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use taut_core::control::cable_loop::{CableLoop, Command};
+use taut_core::control::cable_loop::{CableLoop, Command, paid_out};
 use taut_core::control::htlca::HtlcaGains;
 use taut_core::control::planner::Planner;
 use taut_core::estimation::ekf::{EkfParams, PlanarEkf};
@@ -106,10 +106,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .plan(&home_zeta, &robot.nominal_base_poses())
         .map_err(|e| RosError::Env(e.to_string()))?
         .map_err(|r| RosError::Env(format!("parameter home_pose: {r}")))?;
-    let probe = CableLoop::new(vec![], ea, timeout);
     let home_paid_out: Vec<f64> = mine
         .iter()
-        .map(|&c| probe.paid_out_for(plan.lengths[c], plan.tensions[c]))
+        .map(|&c| paid_out(ea, plan.lengths[c], plan.tensions[c]))
         .collect();
     let parked = robot.bases[b].pose;
     let mut ekf = PlanarEkf::new(ekf_params, parked.x, parked.y, parked.yaw);

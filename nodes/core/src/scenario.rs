@@ -5,7 +5,7 @@
 //! nodes wrap; here for experiments and their metrics (HTLCA paper Tables
 //! 1-2).
 
-use crate::control::cable_loop::{CableLoop, Command};
+use crate::control::cable_loop::{CableLoop, Command, paid_out};
 use crate::control::htlca::HtlcaGains;
 use crate::control::planner::Planner;
 use crate::control::trajectory::Circle;
@@ -182,13 +182,12 @@ pub fn run_closed_loop_traced(
         .plan(&home, &robot.nominal_base_poses())
         .map_err(|e| SimError::Initial(e.to_string()))?
         .map_err(|r| SimError::Initial(r.to_string()))?;
-    let probe = CableLoop::new(vec![], ea, 1.0);
     let mut loops: Vec<CableLoop> = groups
         .iter()
         .map(|g| {
             let initial = g
                 .iter()
-                .map(|&c| probe.paid_out_for(plan0.lengths[c], plan0.tensions[c]))
+                .map(|&c| paid_out(ea, plan0.lengths[c], plan0.tensions[c]))
                 .collect();
             let t_max = g
                 .iter()

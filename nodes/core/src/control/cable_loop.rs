@@ -99,6 +99,17 @@ impl std::fmt::Display for Rejection {
     }
 }
 
+/// The paid-out (unstretched) length that gives a cable of axial stiffness
+/// `ea` [N] the geometric `length` at `tension`: tau = EA (l - L0) / L0.
+/// `ea` = 0 means rigid.
+pub fn paid_out(ea: f64, length: f64, tension: f64) -> f64 {
+    if ea > 0.0 {
+        ea * length / (ea + tension.max(0.0))
+    } else {
+        length
+    }
+}
+
 /// Shortest control time accepted [s]: anything shorter is a step command.
 const MIN_CONTROL_TIME: f64 = 1e-3;
 
@@ -189,11 +200,7 @@ impl CableLoop {
     }
 
     pub fn paid_out_for(&self, length: f64, tension: f64) -> f64 {
-        if self.ea > 0.0 {
-            self.ea * length / (self.ea + tension.max(0.0))
-        } else {
-            length
-        }
+        paid_out(self.ea, length, tension)
     }
 
     /// Accepts or refuses a command received at `now`.

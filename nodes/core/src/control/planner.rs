@@ -75,10 +75,6 @@ impl Planner {
         }
     }
 
-    pub fn robot(&self) -> &Robot {
-        &self.robot
-    }
-
     pub fn plan(
         &mut self,
         zeta: &[f64; 6],

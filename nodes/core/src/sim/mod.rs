@@ -401,7 +401,7 @@ impl Simulator {
             params,
         };
         sim.substeps = sim.choose_substeps()?;
-        sim.accel = sim.evaluate(&sim.body.clone(), 0.0)?;
+        sim.accel = sim.evaluate(&sim.body.clone())?;
         sim.sample_sensors(true);
         Ok(sim)
     }
@@ -450,10 +450,6 @@ impl Simulator {
 
     pub fn substeps(&self) -> usize {
         self.substeps
-    }
-
-    pub fn robot(&self) -> &Robot {
-        &self.robot
     }
 
     pub fn params(&self) -> &SimParams {
@@ -565,7 +561,7 @@ impl Simulator {
 
     /// Cable forces at a state: returns (acceleration of G, angular
     /// acceleration), fills `cables`, `tension`, `tension_winch`.
-    fn evaluate(&mut self, body: &Body, _h: f64) -> Result<(Vector3<f64>, Vector3<f64>), SimError> {
+    fn evaluate(&mut self, body: &Body) -> Result<(Vector3<f64>, Vector3<f64>), SimError> {
         let r = body.q.to_rotation_matrix().into_inner();
         let com_w = r * self.robot.platform.com;
         let pose = Pose {
@@ -728,7 +724,7 @@ impl Simulator {
             b.x_g += b.v_g * h;
             b.q = UnitQuaternion::from_scaled_axis(b.omega * h) * b.q;
             self.update_winches(h);
-            let (a2, alpha2) = self.evaluate(&b, h)?;
+            let (a2, alpha2) = self.evaluate(&b)?;
             b.v_g += a2 * (0.5 * h);
             b.omega += alpha2 * (0.5 * h);
             self.body = b;
