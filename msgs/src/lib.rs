@@ -497,6 +497,64 @@ ros_message!(
     [Header, Duration]
 );
 
+// ---------------------------------------------------------------- rosgraph_msgs
+
+/// Simulated time, published on /clock by `taut bag play --clock`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Clock {
+    pub clock: Time,
+}
+ros_message!(
+    Clock,
+    "rosgraph_msgs",
+    "Clock",
+    "builtin_interfaces/Time clock\n",
+    [Time]
+);
+
+// ---------------------------------------------------------------- registry
+
+/// Full definition (mcap `ros2msg` schema) of every message type taut knows,
+/// by ROS name ("sensor_msgs/msg/JointState"). None for other types: the
+/// recorder still records them, with an empty schema.
+pub fn definition_of(ros_name: &str) -> Option<String> {
+    macro_rules! lookup {
+        ($($ty:ident),*) => {
+            $(if ros_name == <$ty as RosMessage>::ros_name() {
+                return Some(<$ty as RosMessage>::definition());
+            })*
+        };
+    }
+    lookup!(
+        Time,
+        Duration,
+        Header,
+        Vector3,
+        Point,
+        Quaternion,
+        Pose,
+        PoseWithCovariance,
+        PoseWithCovarianceStamped,
+        Twist,
+        TwistWithCovariance,
+        Wrench,
+        WrenchStamped,
+        Transform,
+        TransformStamped,
+        PoseStamped,
+        JointState,
+        Imu,
+        Odometry,
+        KeyValue,
+        DiagnosticStatus,
+        DiagnosticArray,
+        TfMessage,
+        CableCommand,
+        Clock
+    );
+    None
+}
+
 // ---------------------------------------------------------------- taut_msgs/action/MoveTo
 
 /// Goal of `action/MoveTo.action`.
@@ -539,6 +597,15 @@ mod tests {
             "sensor_msgs::msg::dds_::JointState_"
         );
         assert_eq!(TfMessage::ros_name(), "tf2_msgs/msg/TFMessage");
+        assert_eq!(
+            definition_of("sensor_msgs/msg/JointState"),
+            Some(JointState::definition())
+        );
+        assert_eq!(
+            definition_of("rosgraph_msgs/msg/Clock"),
+            Some(Clock::definition())
+        );
+        assert_eq!(definition_of("unknown_msgs/msg/Thing"), None);
     }
 
     #[test]

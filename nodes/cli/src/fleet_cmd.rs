@@ -39,6 +39,9 @@ pub enum FleetCommand {
         /// Directory for each node's stderr log.
         #[arg(long)]
         logs: Option<PathBuf>,
+        /// Record every topic of the run into this bag (`taut bag record -a`).
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
 }
 
@@ -111,6 +114,23 @@ fn finish(mut p: Proc) -> (String, Result<Value, String>) {
     (p.name, result)
 }
 
+/// Stops the recorder (SIGINT: it finishes the bag) and reads back what it
+/// recorded, per topic.
+fn stop_recorder(p: Proc, dir: &Path) -> Result<Value, Failure> {
+    interrupt(&p);
+    let (_, result) = finish(p);
+    let mut report = result.map_err(|e| Failure::Compute(format!("recorder: {e}")))?;
+    let bag = taut_bag::Bag::open(dir).map_err(|e| Failure::Compute(e.to_string()))?;
+    let s = bag.summary().map_err(|e| Failure::Compute(e.to_string()))?;
+    let topics: serde_json::Map<String, Value> = s
+        .topics
+        .iter()
+        .map(|t| (t.name.clone(), json!(t.message_count)))
+        .collect();
+    report["per_topic"] = Value::Object(topics);
+    Ok(report)
+}
+
 fn list(v: &[f64]) -> String {
     format!(
         "[{}]",
@@ -129,6 +149,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         period,
         no_htlca,
         logs,
+        record,
     } = cmd;
     let text = std::fs::read_to_string(&scenario)
         .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
@@ -157,6 +178,23 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     let ea = sc.params.cable.ea;
     let s = |v: &str| v.to_string();
     let mut fleet = Fleet(Vec::new());
+    // The recorder first, so that it sees every topic from its first message.
+    let mut recorder = Fleet(Vec::new());
+    if let Some(dir) = &record {
+        recorder.0.push(spawn(
+            &exe,
+            "recorder",
+            &[
+                s("bag"),
+                s("record"),
+                s("-a"),
+                s("-o"),
+                dir.display().to_string(),
+            ],
+            logs.as_deref(),
+        )?);
+        std::thread::sleep(Duration::from_millis(300));
+    }
     let procs = &mut fleet.0;
     procs.push(spawn(
         &exe,
@@ -249,6 +287,13 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         interrupt(&p);
         summaries.push(finish(p));
     }
+    let recorded = match recorder.0.pop() {
+        Some(p) => Some(stop_recorder(
+            p,
+            record.as_deref().unwrap_or(Path::new(".")),
+        )?),
+        None => None,
+    };
     let mut failures = Vec::new();
     let mut nodes = serde_json::Map::new();
     for (name, r) in summaries {
@@ -295,6 +340,10 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         "references_refused": nodes["master"]["references_refused"],
         "nodes": Value::Object(nodes),
     });
+    let mut summary = summary;
+    if let Some(r) = recorded {
+        summary["bag"] = r;
+    }
     println!("{summary}");
     Ok(())
 }

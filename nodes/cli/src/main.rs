@@ -4,6 +4,7 @@
 //! 2 bad input (a params or robot file with errors, bad arguments).
 
 mod action_cmd;
+mod bag_cmd;
 mod fleet_cmd;
 mod model_cmd;
 mod report;
@@ -63,6 +64,9 @@ enum Command {
     /// A node's parameters through its parameter services.
     #[command(subcommand)]
     Param(topic_cmd::ParamCommand),
+    /// Bags: record, play, info, reindex, import-csv (rosbag2 layout, mcap).
+    #[command(subcommand)]
+    Bag(bag_cmd::BagCommand),
     /// Publish to a topic from the command line.
     #[command(subcommand)]
     Topic(topic_cmd::TopicCommand),
@@ -117,6 +121,7 @@ fn main() -> ExitCode {
         Command::Topic(cmd) => topic_cmd::run(cmd),
         Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
+        Command::Bag(cmd) => bag_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

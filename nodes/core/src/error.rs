@@ -1,8 +1,7 @@
 use thiserror::Error;
 
 /// A params or description file that cannot be used, located precisely.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{file}:{line}:{column}: {field}: {message}")]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ParamsError {
     pub file: String,
     pub line: usize,
@@ -11,6 +10,18 @@ pub struct ParamsError {
     pub field: String,
     pub message: String,
 }
+
+impl std::fmt::Display for ParamsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}:{}: ", self.file, self.line, self.column)?;
+        if !self.field.is_empty() {
+            write!(f, "{}: ", self.field)?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for ParamsError {}
 
 /// Errors of the core maths: every message carries the data that explains it.
 #[derive(Debug, Clone, PartialEq, Error)]

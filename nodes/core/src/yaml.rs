@@ -145,6 +145,13 @@ impl<'a> Node<'a> {
         }
     }
 
+    pub fn i64(&self) -> Result<i64, ParamsError> {
+        match &self.yaml.data {
+            YamlDataOwned::Value(ScalarOwned::Integer(i)) => Ok(*i),
+            _ => Err(self.error(format!("expected an integer, found {}", self.kind()))),
+        }
+    }
+
     pub fn bool(&self) -> Result<bool, ParamsError> {
         match &self.yaml.data {
             YamlDataOwned::Value(ScalarOwned::Boolean(b)) => Ok(*b),

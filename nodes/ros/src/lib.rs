@@ -4,6 +4,7 @@
 
 pub mod args;
 pub mod params;
+pub mod raw;
 pub mod runtime;
 
 pub use runtime::{NodeConfig, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};

@@ -127,6 +127,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut tracking = Stats::default();
     let mut reference: Option<[f64; 3]> = None;
     let (mut rejected, mut slack_steps) = (0u64, vec![0u64; robot.cables.len()]);
+    // Published winch states, for checking recorders against.
+    let mut joint_states_published = 0u64;
     let mut t_lo = vec![f64::INFINITY; robot.cables.len()];
     let mut t_hi = vec![0.0f64; robot.cables.len()];
     let period = Duration::from_secs_f64(dt / rtf);
@@ -179,7 +181,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     velocity: vec![],
                     effort: cables.iter().map(|&c| r.load_cells.value[c]).collect(),
                 };
-                let _ = winch_pub[b].publish(msg);
+                if winch_pub[b].publish(msg).is_ok() {
+                    joint_states_published += 1;
+                }
             }
         }
         if r.odometry.fresh || r.gyro_z.fresh {
@@ -271,6 +275,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "tension_max": t_hi,
         "tipping_margin_min": sim.bases().iter().map(|b| b.tipping_margin).fold(f64::INFINITY, f64::min),
         "rejected_commands": rejected,
+        "joint_states_published": joint_states_published,
     });
     println!("{summary}");
     Ok(())

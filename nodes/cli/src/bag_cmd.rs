@@ -1,0 +1,470 @@
+//! `taut bag ...`: record, play, info, reindex, import-csv (flags as
+//! `ros2 bag` names them).
+
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Subcommand;
+use regex::Regex;
+use taut_bag::play::{PlayOptions, PlayProgress};
+use taut_bag::read::BagSummary;
+use taut_bag::record::{RecordOptions, RecordStatus, TopicFilter};
+use taut_bag::{Bag, BagError, Compression, WriterOptions};
+use taut_ros::raw::{RawParticipant, TopicQos};
+
+use crate::Failure;
+
+#[derive(Subcommand)]
+pub enum BagCommand {
+    /// Record topics from DDS into a rosbag2 (mcap) bag; Ctrl-C finishes it.
+    Record {
+        /// Topics to record.
+        topics: Vec<String>,
+        /// Record every topic.
+        #[arg(short = 'a', long = "all")]
+        all: bool,
+        /// Record topics matching this regular expression.
+        #[arg(short = 'e', long = "regex")]
+        regex: Option<String>,
+        /// Leave out topics matching this regular expression.
+        #[arg(short = 'x', long = "exclude-regex")]
+        exclude: Option<String>,
+        /// Output directory (the bag), which must not exist.
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+        #[arg(long, default_value = "zstd")]
+        compression: Compression,
+        /// Split into a new file past this many bytes.
+        #[arg(long = "max-bag-size")]
+        max_bag_size: Option<u64>,
+        /// Split into a new file past this many seconds.
+        #[arg(long = "max-bag-duration")]
+        max_bag_duration: Option<f64>,
+        /// Seconds between chunk flushes (what a kill -9 can lose at most).
+        #[arg(long = "flush-interval", default_value_t = 1.0)]
+        flush_interval: f64,
+    },
+    /// Publish a bag's messages with the recorded QoS and timing.
+    Play {
+        bag: PathBuf,
+        #[arg(short = 'r', long, default_value_t = 1.0)]
+        rate: f64,
+        /// Only these topics.
+        #[arg(long, num_args = 1..)]
+        topics: Vec<String>,
+        /// FROM:=TO topic remaps.
+        #[arg(short = 'm', long, num_args = 1..)]
+        remap: Vec<String>,
+        /// Start this many seconds into the bag.
+        #[arg(long = "start-offset", default_value_t = 0.0)]
+        start_offset: f64,
+        /// Play again from the start at the end, until Ctrl-C.
+        #[arg(short = 'l', long = "loop")]
+        looping: bool,
+        /// Publish /clock at HZ (40 if no value is given).
+        #[arg(long, num_args = 0..=1, default_missing_value = "40")]
+        clock: Option<f64>,
+        /// Seconds to wait before playing (subscribers' discovery).
+        #[arg(short = 'd', long, default_value_t = 0.0)]
+        delay: f64,
+    },
+    /// Duration, start and end, and per topic its type, count and QoS.
+    Info {
+        bag: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rebuild a bag whose recording was killed: summary and metadata.yaml.
+    Reindex { bag: PathBuf },
+    /// Turn a CSV time-series log into a bag, as a mapping YAML says.
+    ImportCsv {
+        #[arg(long)]
+        mapping: PathBuf,
+        csv: PathBuf,
+        output: PathBuf,
+        #[arg(long, default_value = "zstd")]
+        compression: Compression,
+    },
+}
+
+fn failure(e: BagError) -> Failure {
+    match e {
+        BagError::Mcap(_) | BagError::Ros(taut_ros::RosError::Dds(_)) => {
+            Failure::Compute(e.to_string())
+        }
+        _ => Failure::Input(e.to_string()),
+    }
+}
+
+fn participant() -> Result<RawParticipant, Failure> {
+    let (_, config) =
+        taut_ros::configure(&[], "taut_bag", "/").map_err(|e| Failure::Input(e.to_string()))?;
+    RawParticipant::new(config.domain_id, config.networks)
+        .map_err(|e| Failure::Compute(e.to_string()))
+}
+
+fn regex(flag: &str, r: Option<String>) -> Result<Option<Regex>, Failure> {
+    r.map(|r| Regex::new(&r).map_err(|e| Failure::Input(format!("{flag} `{r}`: {e}"))))
+        .transpose()
+}
+
+fn seconds(flag: &str, s: f64) -> Result<Duration, Failure> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| Failure::Input(format!("{flag} {s}: expected seconds >= 0")))
+}
+
+pub fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1024.0 * 1024.0))
+}
+
+pub fn run(cmd: BagCommand) -> Result<(), Failure> {
+    match cmd {
+        BagCommand::Record {
+            topics,
+            all,
+            regex: include,
+            exclude,
+            output,
+            compression,
+            max_bag_size,
+            max_bag_duration,
+            flush_interval,
+        } => {
+            let opts = RecordOptions {
+                filter: TopicFilter {
+                    all,
+                    topics,
+                    include: regex("-e", include)?,
+                    exclude: regex("-x", exclude)?,
+                },
+                writer: WriterOptions {
+                    compression,
+                    max_bag_size,
+                    max_bag_duration_ns: max_bag_duration
+                        .map(|s| seconds("--max-bag-duration", s).map(|d| d.as_nanos() as i64))
+                        .transpose()?,
+                    ..WriterOptions::default()
+                },
+                flush_every: seconds("--flush-interval", flush_interval)?,
+                warn_after: Duration::from_secs(3),
+            };
+            let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
+            let dds = participant()?;
+            let tty = std::io::stderr().is_terminal();
+            let mut last_line = Instant::now();
+            let (meta, done) = taut_bag::record::record(
+                &dds,
+                &output,
+                &opts,
+                &stop,
+                |w| eprintln!("warning: {w}"),
+                |s: &RecordStatus| {
+                    let line = format!(
+                        "recording {}: {} topics, {} messages, {}, {} lost, {:.1} s",
+                        output.display(),
+                        s.topics,
+                        s.messages,
+                        mib(s.bytes),
+                        s.lost,
+                        s.elapsed.as_secs_f64()
+                    );
+                    if tty {
+                        eprint!("\r{line}   ");
+                        let _ = std::io::stderr().flush();
+                    } else if last_line.elapsed() >= Duration::from_secs(5) {
+                        last_line = Instant::now();
+                        eprintln!("{line}");
+                    }
+                },
+            )
+            .map_err(failure)?;
+            if tty {
+                eprintln!();
+            }
+            eprintln!(
+                "recorded {} messages on {} topics into {} ({} lost)",
+                meta.message_count,
+                meta.topics.len(),
+                output.display(),
+                done.lost
+            );
+            // One JSON line on stdout for scripts (taut fleet run --record).
+            println!(
+                "{}",
+                serde_json::json!({
+                    "bag": output.display().to_string(),
+                    "messages": meta.message_count,
+                    "topics": meta.topics.len(),
+                    "bytes": done.bytes,
+                    "writers": done.writers,
+                    "lost": done.lost,
+                    "seconds": done.elapsed.as_secs_f64(),
+                })
+            );
+            Ok(())
+        }
+        BagCommand::Play {
+            bag,
+            rate,
+            topics,
+            remap,
+            start_offset,
+            looping,
+            clock,
+            delay,
+        } => {
+            let remaps = remap
+                .iter()
+                .map(|r| {
+                    r.split_once(":=")
+                        .map(|(a, b)| (a.to_string(), b.to_string()))
+                        .ok_or_else(|| Failure::Input(format!("--remap `{r}`: expected FROM:=TO")))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let opts = PlayOptions {
+                rate,
+                topics,
+                remaps,
+                start_offset: seconds("--start-offset", start_offset)?,
+                looping,
+                clock_hz: clock,
+                delay: seconds("--delay", delay)?,
+            };
+            let opened = Bag::open(&bag).map_err(failure)?;
+            let messages = opened.messages().map_err(failure)?;
+            let known: std::collections::BTreeSet<&str> =
+                messages.iter().map(|m| m.channel.topic.as_str()).collect();
+            for t in &opts.topics {
+                if !known.contains(t.as_str()) {
+                    eprintln!("warning: --topics {t}: the bag has no such topic");
+                }
+            }
+            let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
+            let dds = participant()?;
+            let tty = std::io::stderr().is_terminal();
+            let start = messages.first().map_or(0, |m| m.log_time_ns);
+            let n = taut_bag::play::play(&dds, &messages, &opts, &stop, |p: &PlayProgress| {
+                if tty {
+                    let filled = (p.fraction * 30.0).round().clamp(0.0, 30.0) as usize;
+                    eprint!(
+                        "\r [RUNNING] bag time {:.3} s [{}{}] {:3.0}%  {} messages",
+                        (p.bag_time_ns - start) as f64 * 1e-9,
+                        "#".repeat(filled),
+                        "-".repeat(30 - filled),
+                        p.fraction * 100.0,
+                        p.published
+                    );
+                    let _ = std::io::stderr().flush();
+                }
+            })
+            .map_err(failure)?;
+            if tty {
+                eprintln!();
+            }
+            eprintln!("played {n} messages from {}", bag.display());
+            Ok(())
+        }
+        BagCommand::Info { bag, json } => {
+            let opened = Bag::open(&bag).map_err(failure)?;
+            let summary = opened.summary().map_err(failure)?;
+            if json {
+                println!("{}", info_json(&summary));
+            } else {
+                print!("{}", info_text(&summary));
+            }
+            Ok(())
+        }
+        BagCommand::Reindex { bag } => {
+            let (meta, reports) =
+                taut_bag::reindex::reindex(&bag, WriterOptions::default()).map_err(failure)?;
+            for r in &reports {
+                match &r.damage {
+                    Some((offset, why)) => eprintln!(
+                        "{}: {} messages kept; cut at offset {offset}: {why}",
+                        r.path.display(),
+                        r.messages
+                    ),
+                    None => eprintln!("{}: {} messages, intact", r.path.display(), r.messages),
+                }
+            }
+            eprintln!(
+                "reindexed {}: {} messages on {} topics",
+                bag.display(),
+                meta.message_count,
+                meta.topics.len()
+            );
+            Ok(())
+        }
+        BagCommand::ImportCsv {
+            mapping,
+            csv,
+            output,
+            compression,
+        } => {
+            let read = |p: &PathBuf| {
+                std::fs::read_to_string(p)
+                    .map_err(|e| Failure::Input(format!("{}: {e}", p.display())))
+            };
+            let map =
+                taut_bag::import::parse_mapping(&read(&mapping)?, &mapping.display().to_string())
+                    .map_err(failure)?;
+            let meta = taut_bag::import::import_csv(
+                &map,
+                &read(&csv)?,
+                &csv.display().to_string(),
+                &output,
+                WriterOptions {
+                    compression,
+                    ..WriterOptions::default()
+                },
+            )
+            .map_err(failure)?;
+            eprintln!(
+                "imported {} messages on {} topics into {}",
+                meta.message_count,
+                meta.topics.len(),
+                output.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+/// "2026-12-12 14:05:33.123456789 UTC" from ns since the epoch.
+fn utc(ns: i64) -> String {
+    let secs = ns.div_euclid(1_000_000_000);
+    let nanos = ns.rem_euclid(1_000_000_000);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02}:{:02}.{nanos:09} UTC",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn qos_text(q: &TopicQos) -> String {
+    format!(
+        "{}, {}, {}",
+        if q.reliable {
+            "reliable"
+        } else {
+            "best_effort"
+        },
+        if q.transient_local {
+            "transient_local"
+        } else {
+            "volatile"
+        },
+        q.depth
+            .map_or("keep_all".to_string(), |d| format!("keep_last {d}"))
+    )
+}
+
+fn info_text(s: &BagSummary) -> String {
+    let mut out = String::new();
+    let width = s.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
+    out.push_str(&format!("Files:             {}\n", s.files.join(", ")));
+    out.push_str(&format!("Bag size:          {}\n", mib(s.size_bytes)));
+    out.push_str("Storage id:        mcap\n");
+    out.push_str(&format!(
+        "Duration:          {:.9}s\n",
+        s.duration_ns as f64 * 1e-9
+    ));
+    out.push_str(&format!(
+        "Start:             {} ({})\n",
+        utc(s.start_ns),
+        s.start_ns
+    ));
+    out.push_str(&format!(
+        "End:               {} ({})\n",
+        utc(s.start_ns + s.duration_ns),
+        s.start_ns + s.duration_ns
+    ));
+    out.push_str(&format!("Messages:          {}\n", s.message_count));
+    out.push_str(&format!(
+        "Topic information: {}\n",
+        if s.topics.is_empty() { "none" } else { "" }
+    ));
+    for t in &s.topics {
+        let qos: Vec<String> = t.qos.iter().map(qos_text).collect();
+        out.push_str(&format!(
+            "  Topic: {:width$} | Type: {} | Count: {} | Serialization Format: {} | QoS: {}\n",
+            t.name,
+            t.type_name,
+            t.message_count,
+            t.serialization_format,
+            if qos.is_empty() {
+                "-".to_string()
+            } else {
+                qos.join("; ")
+            }
+        ));
+    }
+    out
+}
+
+fn info_json(s: &BagSummary) -> String {
+    let topics: Vec<serde_json::Value> = s
+        .topics
+        .iter()
+        .map(|t| {
+            serde_json::json!({
+                "name": t.name,
+                "type": t.type_name,
+                "count": t.message_count,
+                "serialization_format": t.serialization_format,
+                "type_hash": t.type_hash,
+                "qos": t.qos.iter().map(|q| serde_json::json!({
+                    "reliability": if q.reliable { "reliable" } else { "best_effort" },
+                    "durability": if q.transient_local { "transient_local" } else { "volatile" },
+                    "history": if q.depth.is_some() { "keep_last" } else { "keep_all" },
+                    "depth": q.depth.unwrap_or(0),
+                })).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "files": s.files,
+        "size_bytes": s.size_bytes,
+        "storage_identifier": "mcap",
+        "duration_s": s.duration_ns as f64 * 1e-9,
+        "start_ns": s.start_ns,
+        "end_ns": s.start_ns + s.duration_ns,
+        "start": utc(s.start_ns),
+        "end": utc(s.start_ns + s.duration_ns),
+        "message_count": s.message_count,
+        "topics": topics,
+    })
+    .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates_match_the_calendar() {
+        assert_eq!(utc(0), "1970-01-01 00:00:00.000000000 UTC");
+        // date -u -d @1796997933 -> Fri Dec 11 14:05:33 UTC 2026
+        assert_eq!(
+            utc(1_796_997_933_000_000_001),
+            "2026-12-11 14:05:33.000000001 UTC"
+        );
+        assert_eq!(
+            utc(951_782_400_000_000_000),
+            "2000-02-29 00:00:00.000000000 UTC"
+        );
+    }
+}
