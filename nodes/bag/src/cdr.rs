@@ -35,6 +35,48 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
     decoded.map(|(v, _)| v).map_err(|e| e.to_string())
 }
 
+/// A message of a type taut knows, decoded to JSON with the .msg field
+/// names (for `taut bag` tools and for checking readers against each
+/// other). None for other types.
+pub fn to_json(type_name: &str, bytes: &[u8]) -> Option<Result<serde_json::Value, String>> {
+    use taut_msgs::*;
+    macro_rules! dispatch {
+        ($($ty:ident),*) => {
+            $(if type_name == <$ty as RosMessage>::ros_name() {
+                return Some(decode::<$ty>(bytes).map(|m| {
+                    serde_json::to_value(&m).expect("messages are plain data")
+                }));
+            })*
+        };
+    }
+    dispatch!(
+        Header,
+        Vector3,
+        Point,
+        Quaternion,
+        Pose,
+        PoseWithCovariance,
+        PoseWithCovarianceStamped,
+        Twist,
+        TwistWithCovariance,
+        Wrench,
+        WrenchStamped,
+        Transform,
+        TransformStamped,
+        PoseStamped,
+        JointState,
+        Imu,
+        Odometry,
+        KeyValue,
+        DiagnosticStatus,
+        DiagnosticArray,
+        TfMessage,
+        CableCommand,
+        Clock
+    );
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

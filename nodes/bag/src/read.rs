@@ -130,6 +130,71 @@ impl State {
 
 const RECORD_HEADER: usize = 9;
 
+/// No chunk of a bag we can read is larger than this uncompressed; a
+/// larger size field is damage, not a reason to allocate.
+const MAX_CHUNK: u64 = 1 << 31;
+
+/// Decompresses a chunk (checking its size and CRC) and parses its
+/// records, each bounded by what is left of the chunk. The mcap crate's
+/// chunk reader trusts the length fields and allocates what they say.
+fn chunk_records(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+) -> Result<Vec<Record<'static>>, String> {
+    if header.uncompressed_size > MAX_CHUNK {
+        return Err(format!(
+            "claims {} bytes uncompressed",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    let content: Vec<u8> = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            use std::io::Read;
+            let mut out = Vec::with_capacity(size);
+            lz4::Decoder::new(data)
+                .map_err(|e| format!("lz4: {e}"))?
+                .take(size as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("unsupported compression `{other}`")),
+    };
+    if content.len() != size {
+        return Err(format!(
+            "{} bytes uncompressed, the header says {size}",
+            content.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 && crc32fast::hash(&content) != header.uncompressed_crc {
+        return Err("CRC mismatch".into());
+    }
+    let mut records = Vec::new();
+    let mut at = 0;
+    while at < content.len() {
+        if content.len() - at < RECORD_HEADER {
+            return Err(format!("record header cut at byte {at} of the chunk"));
+        }
+        let op = content[at];
+        let len = u64::from_le_bytes(content[at + 1..at + 9].try_into().expect("8 bytes"));
+        let body_start = at + RECORD_HEADER;
+        if len > (content.len() - body_start) as u64 {
+            return Err(format!(
+                "record at byte {at} of the chunk is longer than the chunk"
+            ));
+        }
+        let body = &content[body_start..body_start + len as usize];
+        let record = mcap::read::parse_record(op, body)
+            .map_err(|e| format!("record at byte {at} of the chunk: {e}"))?;
+        records.push(record.into_owned());
+        at = body_start + len as usize;
+    }
+    Ok(records)
+}
+
 /// Scans a whole mcap file held in memory. `lenient`: stop at the first
 /// damage and return what came before (reindex); otherwise damage is an
 /// error naming its offset.
@@ -207,33 +272,21 @@ pub fn scan(bytes: &[u8], path: &str, lenient: bool) -> Result<Scan, BagError> {
             }
             Record::Chunk { header, data } => {
                 // Decode the whole chunk before taking any of its records.
-                let records: Result<Vec<Record<'_>>, String> =
-                    mcap::read::ChunkReader::new(header, &data)
-                        .map_err(|e| e.to_string())
-                        .and_then(|reader| reader.map(|r| r.map_err(|e| e.to_string())).collect());
-                match records {
-                    Ok(records) => {
-                        let mut next_state = std::mem::take(&mut state);
-                        let mut failure = None;
-                        let before = next_state.messages.len();
-                        for r in records {
-                            if let Err(e) = next_state.take(r) {
-                                failure = Some(e);
-                                break;
-                            }
-                        }
-                        if let Some(e) = failure {
-                            next_state.messages.truncate(before);
-                            state = next_state;
-                            stopped = Some((offset as u64, format!("chunk: {e}")));
+                let records = chunk_records(&header, &data);
+                let mut failure = records.as_ref().err().cloned();
+                if let Ok(records) = records {
+                    let before = state.messages.len();
+                    for r in records {
+                        if let Err(e) = state.take(r) {
+                            state.messages.truncate(before);
+                            failure = Some(e);
                             break;
                         }
-                        state = next_state;
                     }
-                    Err(e) => {
-                        stopped = Some((offset as u64, format!("chunk does not decode: {e}")));
-                        break;
-                    }
+                }
+                if let Some(e) = failure {
+                    stopped = Some((offset as u64, format!("chunk: {e}")));
+                    break;
                 }
             }
             other => {
