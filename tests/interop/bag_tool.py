@@ -18,6 +18,7 @@ Each message line: {"topic", "log", "pub", "value"} with value the decoded
 message as plain JSON (field names as in the .msg files).
 """
 
+import dataclasses
 import io
 import json
 import statistics
@@ -36,7 +37,12 @@ def plain(v):
         return [plain(x) for x in v]
     if isinstance(v, (bool, int, float, str)) or v is None:
         return v
-    fields = getattr(v, "__dataclass_fields__", None) or getattr(v, "__slots__", None)
+    if dataclasses.is_dataclass(v):
+        # rosbags keeps a message's constants as fields too; ROS 2 field
+        # names are lower case and constants upper case.
+        fields = [f.name for f in dataclasses.fields(v) if not f.name.isupper()]
+    else:
+        fields = getattr(v, "__slots__", None)
     if fields is None:
         fields = [k for k in vars(v) if not k.startswith("_")]
     return {k: plain(getattr(v, k)) for k in fields if not k.startswith("_")}

@@ -102,11 +102,12 @@ pub fn play(
         let qos = match offered.as_slice() {
             [] => TopicQos::default(),
             [one] => *one,
-            many => TopicQos {
-                depth: Some(many.iter().filter_map(|q| q.depth).max().unwrap_or(10)),
-                ..subscription_qos(many)
-            },
+            many => subscription_qos(many),
         };
+        // Keep-all history: a burst from the bag (messages the recorder took
+        // in one poll) must not evict samples before DDS has sent them;
+        // history is not part of QoS matching, so readers still match.
+        let qos = TopicQos { depth: None, ..qos };
         let name = remapped(&c.topic, &opts.remaps);
         writers.insert(
             c.topic.clone(),
