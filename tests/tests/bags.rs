@@ -354,7 +354,14 @@ fn record_play_record_keeps_bytes_order_and_timestamps() {
         let median = drift[drift.len() / 2];
         assert!(median < 3_000_000, "{t}: median timing error {median} ns");
     }
-    assert_eq!(second.first().unwrap().channel.type_name.is_empty(), false);
+    // Types and definitions travel through DDS discovery and back.
+    let tf = second.iter().find(|m| m.channel.topic == "/tf").unwrap();
+    assert_eq!(tf.channel.type_name, "tf2_msgs/msg/TFMessage");
+    assert!(
+        tf.channel
+            .definition
+            .starts_with("geometry_msgs/TransformStamped[] transforms")
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
