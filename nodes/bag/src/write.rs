@@ -271,6 +271,9 @@ impl BagWriter {
             .profile("ros2")
             .library(concat!("taut ", env!("CARGO_PKG_VERSION")))
             .compression(compression)
+            // Compress in this thread: the recorder shares a Jetson's cores
+            // with the nodes, and the benchmark figure is for one core.
+            .compression_threads(0)
             .chunk_size(Some(self.opts.chunk_size))
             .create(counted)?;
         self.file = Some(OpenFile {

@@ -200,6 +200,7 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
                     "writers": done.writers,
                     "lost": done.lost,
                     "seconds": done.elapsed.as_secs_f64(),
+                    "cpu_seconds": cpu_seconds(),
                 })
             );
             Ok(())
@@ -329,6 +330,17 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+/// User + system CPU time of this process (Linux /proc; None elsewhere).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may hold spaces) in parentheses.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on every Linux ABI taut runs on (x86-64, aarch64).
+    Some(ticks / 100.0)
 }
 
 /// "2026-12-12 14:05:33.123456789 UTC" from ns since the epoch.
