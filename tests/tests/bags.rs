@@ -214,6 +214,14 @@ fn a_fleet_bag_reads_back_in_mcap_and_rosbags_with_the_right_values() {
         .find(|t| t["name"] == "/base_1/cable_command")
         .unwrap();
     assert_eq!(cmd["qos"][0]["reliability"], "reliable");
+    // A type taut has no definition for is still recorded (empty schema).
+    let pe = info["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "/parameter_events")
+        .unwrap();
+    assert_eq!(pe["type"], "rcl_interfaces/msg/ParameterEvent");
 }
 
 /// Records `topics` while `play` runs, inside one namespace; returns the
@@ -274,11 +282,13 @@ fn a_rosbags_bag_is_read_and_played_by_taut() {
     let rec = root.join("replayed");
     let report = record_while(
         &rec,
-        "/rosbags/joints /rosbags/pose",
-        &format!("$TAUT bag play {} --delay 1.5 --rate 4", src.display()),
+        "/rosbags/joints /remapped/pose /clock",
+        &format!(
+            "$TAUT bag play {} --delay 1.5 --rate 4 --remap /rosbags/pose:=/remapped/pose --clock 50",
+            src.display()
+        ),
     );
-    assert_eq!(report["messages"], 300, "{report}");
-    assert_eq!(report["lost"], 0);
+    assert_eq!(report["lost"], 0, "{report}");
     let again = Bag::open(&rec).unwrap().messages().unwrap();
     let per_topic = |ms: &[BagMessage], t: &str| -> Vec<Vec<u8>> {
         ms.iter()
@@ -286,13 +296,43 @@ fn a_rosbags_bag_is_read_and_played_by_taut() {
             .map(|m| m.data.clone())
             .collect()
     };
-    for t in ["/rosbags/joints", "/rosbags/pose"] {
-        assert_eq!(
-            per_topic(&again, t),
-            per_topic(&messages, t),
-            "{t}: bytes and order"
-        );
-    }
+    assert_eq!(
+        per_topic(&again, "/rosbags/joints"),
+        per_topic(&messages, "/rosbags/joints")
+    );
+    assert_eq!(
+        per_topic(&again, "/remapped/pose"),
+        per_topic(&messages, "/rosbags/pose")
+    );
+    // --rate 4: 1.49 s of bag in about 0.37 s.
+    let joints: Vec<&BagMessage> = again
+        .iter()
+        .filter(|m| m.channel.topic == "/rosbags/joints")
+        .collect();
+    let span = (joints[149].log_time_ns - joints[0].log_time_ns) as f64 * 1e-9;
+    assert!(
+        (0.3..0.6).contains(&span),
+        "played 1.49 s of bag in {span} s"
+    );
+    // /clock carries the bag's time, within its span, at about 50 Hz.
+    let clocks: Vec<i64> = again
+        .iter()
+        .filter(|m| m.channel.topic == "/clock")
+        .map(|m| {
+            let c = taut_bag::cdr::to_json("rosgraph_msgs/msg/Clock", &m.data)
+                .unwrap()
+                .unwrap();
+            c["clock"]["sec"].as_i64().unwrap() * 1_000_000_000
+                + c["clock"]["nanosec"].as_i64().unwrap()
+        })
+        .collect();
+    assert!(clocks.len() >= 10, "{} clock messages", clocks.len());
+    let (t0, t1) = (messages[0].log_time_ns, messages[299].log_time_ns);
+    assert!(
+        clocks.iter().all(|c| (t0..=t1 + 100_000_000).contains(c)),
+        "{clocks:?}"
+    );
+    assert!(clocks.windows(2).all(|w| w[1] >= w[0]));
     let _ = std::fs::remove_dir_all(&root);
 }
 

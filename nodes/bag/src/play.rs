@@ -59,6 +59,21 @@ fn remapped(topic: &str, remaps: &[(String, String)]) -> String {
         .map_or_else(|| topic.to_string(), |(_, to)| to.clone())
 }
 
+/// The messages `opts` plays: from the start offset on, only the chosen
+/// topics, and with --clock not the bag's own /clock.
+pub fn select<'a>(messages: &'a [BagMessage], opts: &PlayOptions) -> Vec<&'a BagMessage> {
+    let Some(first) = messages.first() else {
+        return Vec::new();
+    };
+    let from = first.log_time_ns + opts.start_offset.as_nanos() as i64;
+    messages
+        .iter()
+        .filter(|m| m.log_time_ns >= from)
+        .filter(|m| opts.topics.is_empty() || opts.topics.contains(&m.channel.topic))
+        .filter(|m| opts.clock_hz.is_none() || m.channel.topic != "/clock")
+        .collect()
+}
+
 /// Plays `messages` (in log-time order) until the end, or forever with
 /// `looping`, or until `stop`. Returns the number published.
 pub fn play(
@@ -80,13 +95,7 @@ pub fn play(
     let bag_start = first.log_time_ns;
     let bag_end = messages.last().map_or(bag_start, |m| m.log_time_ns);
     let from = bag_start + opts.start_offset.as_nanos() as i64;
-    let selected: Vec<&BagMessage> = messages
-        .iter()
-        .filter(|m| m.log_time_ns >= from)
-        .filter(|m| opts.topics.is_empty() || opts.topics.contains(&m.channel.topic))
-        // With --clock, /clock comes from the player, not the bag.
-        .filter(|m| opts.clock_hz.is_none() || m.channel.topic != "/clock")
-        .collect();
+    let selected = select(messages, opts);
     for m in &selected {
         check_cdr_le(&m.data)
             .map_err(|e| BagError::Usage(format!("topic {}: {e}", m.channel.topic)))?;
@@ -206,6 +215,69 @@ fn sleep_unless_stopped(d: Duration, stop: &AtomicBool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn message(topic: &str, t: i64) -> BagMessage {
+        BagMessage {
+            channel: std::sync::Arc::new(crate::Channel {
+                id: 1,
+                topic: topic.into(),
+                type_name: "std_msgs/msg/Empty".into(),
+                message_encoding: "cdr".into(),
+                schema_encoding: "ros2msg".into(),
+                definition: String::new(),
+                metadata: Default::default(),
+            }),
+            sequence: 0,
+            log_time_ns: t,
+            publish_time_ns: t,
+            data: vec![0, 1, 0, 0],
+        }
+    }
+
+    #[test]
+    fn start_offset_topics_and_clock_select_the_messages() {
+        let ms: Vec<BagMessage> = (0..10)
+            .map(|i| {
+                message(
+                    ["/a", "/b", "/clock"][i % 3],
+                    1_000 + i as i64 * 500_000_000,
+                )
+            })
+            .collect();
+        let times = |o: &PlayOptions| -> Vec<i64> {
+            select(&ms, o).iter().map(|m| m.log_time_ns).collect()
+        };
+        assert_eq!(times(&PlayOptions::default()).len(), 10);
+        let late = PlayOptions {
+            start_offset: Duration::from_secs(3),
+            ..PlayOptions::default()
+        };
+        assert_eq!(
+            times(&late),
+            vec![
+                1_000 + 3_000_000_000,
+                1_000 + 3_500_000_000,
+                1_000 + 4_000_000_000,
+                1_000 + 4_500_000_000
+            ]
+        );
+        let only_b = PlayOptions {
+            topics: vec!["/b".into()],
+            ..PlayOptions::default()
+        };
+        assert!(select(&ms, &only_b).iter().all(|m| m.channel.topic == "/b"));
+        assert_eq!(select(&ms, &only_b).len(), 3);
+        let clock = PlayOptions {
+            clock_hz: Some(40.0),
+            ..PlayOptions::default()
+        };
+        assert!(
+            select(&ms, &clock)
+                .iter()
+                .all(|m| m.channel.topic != "/clock")
+        );
+        assert_eq!(select(&ms, &clock).len(), 7);
+    }
 
     #[test]
     fn remaps_apply_to_exact_topic_names() {
