@@ -5,6 +5,7 @@
 
 mod action_cmd;
 mod bag_cmd;
+mod calibrate_cmd;
 mod fleet_cmd;
 mod model_cmd;
 mod report;
@@ -64,6 +65,9 @@ enum Command {
     /// A node's parameters through its parameter services.
     #[command(subcommand)]
     Param(topic_cmd::ParamCommand),
+    /// Self-calibration: `taut calibrate initial-pose --robot F --bag B`.
+    #[command(subcommand)]
+    Calibrate(calibrate_cmd::CalibrateCommand),
     /// Bags: record, play, info, reindex, import-csv (rosbag2 layout, mcap).
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
@@ -122,6 +126,7 @@ fn main() -> ExitCode {
         Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
         Command::Bag(cmd) => bag_cmd::run(cmd),
+        Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -58,4 +58,10 @@ pub enum Error {
     },
     #[error("QP solver failed: {0}")]
     Qp(String),
+    /// A calibration data set that cannot determine the unknowns.
+    #[error("{0}")]
+    NotEnoughData(String),
+    /// Directions of the unknowns the data cannot see (rank-deficient Jacobian).
+    #[error("unobservable: {what} (reciprocal condition {rcond:.2e})")]
+    Unobservable { what: String, rcond: f64 },
 }

@@ -14,7 +14,8 @@ pub use kinematics::{
     CableState, cable_state, jacobians_into, structure_matrix, structure_matrix_into,
 };
 pub use pose::{
-    EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_to_matrix, matrix_to_euler,
+    EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_rate_matrix_derivatives,
+    euler_to_matrix, matrix_to_euler,
 };
 pub use robot::{Base, Cable, Coordinate, Platform, Pulley, Robot};
 

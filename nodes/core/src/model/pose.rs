@@ -85,6 +85,26 @@ pub fn euler_rate_matrix(e: &Vector3<f64>, conv: EulerConvention) -> Matrix3<f64
     }
 }
 
+/// dH/dphi, dH/dtheta, dH/dchi of `euler_rate_matrix` (for the analytic
+/// Jacobians of the statics).
+pub fn euler_rate_matrix_derivatives(e: &Vector3<f64>, conv: EulerConvention) -> [Matrix3<f64>; 3] {
+    let (sp, cp) = e.x.sin_cos();
+    let (st, ct) = e.y.sin_cos();
+    let (sc, cc) = e.z.sin_cos();
+    match conv {
+        EulerConvention::Xyz => [
+            Matrix3::new(0.0, 0.0, 0.0, 0.0, -sp, -cp * ct, 0.0, cp, -sp * ct),
+            Matrix3::new(0.0, 0.0, ct, 0.0, 0.0, sp * st, 0.0, 0.0, -cp * st),
+            Matrix3::zeros(),
+        ],
+        EulerConvention::Zyx => [
+            Matrix3::zeros(),
+            Matrix3::new(-cc * st, 0.0, 0.0, -sc * st, 0.0, 0.0, -ct, 0.0, 0.0),
+            Matrix3::new(-sc * ct, -cc, 0.0, cc * ct, -sc, 0.0, 0.0, 0.0, 0.0),
+        ],
+    }
+}
+
 /// Pose of the end-effector frame P in the inertial frame O.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {

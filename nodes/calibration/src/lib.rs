@@ -1,0 +1,11 @@
+//! The initial-pose self-calibration as users run it: sensor messages
+//! (cable and swivel sensor_msgs/JointState, AHRS sensor_msgs/Imu) assembled
+//! into samples, the automatic pipeline of the calibration paper (equilibria
+//! detected from the tension ripple, initial pose = first equilibrium,
+//! measurement samples per sensor set), and the result as JSON.
+
+pub mod pipeline;
+pub mod samples;
+
+pub use pipeline::{Pipeline, PipelineResult};
+pub use samples::{Assembler, Rejected};

@@ -1,0 +1,154 @@
+//! The automatic pipeline: detect the static equilibria (tension ripple
+//! over a trailing window), take the first as the initial pose, pick the
+//! measurement samples of the sensor set, guess (Section 3.3) and solve.
+
+use std::time::Instant;
+
+use serde_json::{Value, json};
+use taut_core::Error;
+use taut_core::calibration::extract::{EquilibriumOptions, detect_equilibria, uniform_samples};
+use taut_core::calibration::{
+    Estimate, Problem, Sample, SensorSet, SolveOptions, Weights, calibrate,
+};
+use taut_core::model::{EulerConvention, Geometry, Robot};
+
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    pub set: SensorSet,
+    pub conv: EulerConvention,
+    pub weights: Weights,
+    pub equilibrium: EquilibriumOptions,
+    /// Kinematic samples after t0 (uniform in time) for `lse` and `unified`.
+    pub kinematic_samples: usize,
+}
+
+impl Default for Pipeline {
+    fn default() -> Self {
+        Self {
+            set: SensorSet::Tlse,
+            conv: EulerConvention::Xyz,
+            weights: Weights::default(),
+            equilibrium: EquilibriumOptions::default(),
+            kinematic_samples: 128,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct PipelineResult {
+    pub estimate: Estimate,
+    pub set: SensorSet,
+    pub conv: EulerConvention,
+    /// Stamp of the initial sample [s].
+    pub t0: f64,
+    /// Stamps of the measurement samples [s].
+    pub samples_t: Vec<f64>,
+    /// Equilibria detected in the whole log (the initial one included).
+    pub equilibria: usize,
+    /// Guess and solve, wall clock [s].
+    pub solve_time_s: f64,
+}
+
+impl Pipeline {
+    /// The samples the calibration uses: (initial, measurement, equilibria found).
+    pub fn select(&self, all: &[Sample]) -> Result<(Sample, Vec<Sample>, usize), Error> {
+        let times: Vec<f64> = all.iter().map(|s| s.t).collect();
+        let tensions: Vec<Vec<f64>> = all.iter().map(|s| s.tensions.clone()).collect();
+        let eq = detect_equilibria(&times, &tensions, &self.equilibrium);
+        let Some(&first) = eq.first() else {
+            return Err(Error::NotEnoughData(format!(
+                "no static equilibrium in {} samples ({:.1} s): no window of {} s where every tension stays within {} N peak-to-peak for {} samples",
+                all.len(),
+                times.last().unwrap_or(&0.0) - times.first().unwrap_or(&0.0),
+                self.equilibrium.window,
+                self.equilibrium.ripple,
+                self.equilibrium.min_samples
+            )));
+        };
+        let mark = |i: usize, eq_flag: bool| Sample {
+            equilibrium: eq_flag,
+            ..all[i].clone()
+        };
+        let mut picked: Vec<(usize, bool)> = match self.set {
+            SensorSet::Tlse => eq[1..].iter().map(|&i| (i, true)).collect(),
+            SensorSet::Lse => uniform_samples(&times, first, self.kinematic_samples)
+                .into_iter()
+                .map(|i| (i, false))
+                .collect(),
+            SensorSet::Unified => {
+                let mut v: Vec<(usize, bool)> = eq[1..].iter().map(|&i| (i, true)).collect();
+                for i in uniform_samples(&times, first, self.kinematic_samples) {
+                    if !eq.contains(&i) {
+                        v.push((i, false));
+                    }
+                }
+                v
+            }
+        };
+        picked.sort();
+        Ok((
+            mark(first, true),
+            picked.into_iter().map(|(i, e)| mark(i, e)).collect(),
+            eq.len(),
+        ))
+    }
+
+    pub fn run(&self, robot: &Robot, all: &[Sample]) -> Result<PipelineResult, Error> {
+        let geometry = Geometry::nominal(robot);
+        let (initial, samples, equilibria) = self.select(all)?;
+        let problem = Problem {
+            robot,
+            geometry: &geometry,
+            conv: self.conv,
+            set: self.set,
+            weights: self.weights,
+            initial: &initial,
+            samples: &samples,
+            initial_residuals: false,
+        };
+        let started = Instant::now();
+        let estimate = calibrate(&problem, SolveOptions::default())?;
+        Ok(PipelineResult {
+            estimate,
+            set: self.set,
+            conv: self.conv,
+            t0: initial.t,
+            samples_t: samples.iter().map(|s| s.t).collect(),
+            equilibria,
+            solve_time_s: started.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+impl PipelineResult {
+    /// k as the paper counts it: the measurement poses and the initial one.
+    pub fn k(&self) -> usize {
+        self.samples_t.len() + 1
+    }
+
+    pub fn to_json(&self) -> Value {
+        let e = &self.estimate;
+        json!({
+            "zeta0": e.zeta0,
+            "t0": self.t0,
+            "k": self.k(),
+            "samples_t": self.samples_t,
+            "l0": e.l0,
+            "sigma0": e.sigma0,
+            "chi0": e.chi0,
+            "covariance": e.covariance,
+            "cost": e.cost,
+            "solve_time_s": self.solve_time_s,
+            "sensors": self.set.name(),
+            "euler": self.conv.name(),
+            "iterations": e.iterations,
+            "equilibria_detected": self.equilibria,
+            "residual_rms": {
+                "tension_n": e.rms.tension,
+                "length_m": e.rms.length,
+                "swivel_rad": e.rms.swivel,
+                "euler_rad": e.rms.euler,
+            },
+        })
+    }
+}

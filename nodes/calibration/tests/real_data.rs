@@ -1,0 +1,195 @@
+//! The automatic pipeline on the real IRMA 4U logs (shared/data/uacdpr-irma4u,
+//! imported with params/import/irma4u_csv.yaml), against the ground truth
+//! that folder's README defines. Skipped with a message where the data is
+//! absent.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DVector, Vector3};
+use taut_calibration_node::Pipeline;
+use taut_calibration_node::samples::{Topics, from_bag};
+use taut_core::calibration::{SensorSet, geodesic_angle, rotation_angle};
+use taut_core::model::{EulerConvention, Geometry, Pose, Robot, parse_robot};
+use taut_core::solve::{LmOptions, levenberg_marquardt};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn robot() -> Robot {
+    let path = repo().join("params/robots/uacdpr_irma4u.yaml");
+    parse_robot(
+        &std::fs::read_to_string(&path).unwrap(),
+        "uacdpr_irma4u.yaml",
+    )
+    .unwrap()
+}
+
+fn import(log: &str) -> Option<(PathBuf, String)> {
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let unique = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let csv = repo().join(format!("../shared/data/uacdpr-irma4u/{log}.csv"));
+    if !csv.exists() {
+        eprintln!(
+            "SKIPPED: {} is absent (the real IRMA 4U logs)",
+            csv.display()
+        );
+        return None;
+    }
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mapping_path = repo().join("params/import/irma4u_csv.yaml");
+    let mapping = taut_bag::import::parse_mapping(
+        &std::fs::read_to_string(&mapping_path).unwrap(),
+        "irma4u_csv.yaml",
+    )
+    .unwrap();
+    let dir =
+        std::env::temp_dir().join(format!("taut-calib-{}-{log}-{unique}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("bag");
+    taut_bag::import::import_csv(
+        &mapping,
+        &text,
+        log,
+        &bag,
+        taut_bag::WriterOptions::default(),
+    )
+    .unwrap();
+    Some((bag, text))
+}
+
+/// Ground truth (README): WLS pose from the ABSOLUTE lengths and the AHRS at
+/// the row of t0; weights 1 cm, 1 deg (roll, pitch), 3 deg (yaw); xyz.
+fn ground_truth(robot: &Robot, csv: &str, t0: f64, guess: &[f64; 6]) -> [f64; 6] {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let row: Vec<f64> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<f64>>()
+        })
+        .find(|r| r[col("segment")] == 1.0 && (r[col("t")] - t0).abs() < 1e-6)
+        .expect("the row of t0");
+    let l: Vec<f64> = (1..=4).map(|i| row[col(&format!("l_{i}"))]).collect();
+    let (roll, pitch, yaw) = (row[col("roll")], row[col("pitch")], row[col("yaw")]);
+    let g = Geometry::nominal(robot);
+    let conv = EulerConvention::Xyz;
+    let mut cables = Vec::new();
+    let f = |z: &DVector<f64>| -> Option<DVector<f64>> {
+        let zeta = [z[0], z[1], z[2], z[3], z[4], z[5]];
+        g.inverse_kinematics_into(&Pose::from_zeta(&zeta, conv), &mut cables)
+            .ok()?;
+        let mut r = DVector::zeros(7);
+        for c in 0..4 {
+            r[c] = (cables[c].length - l[c]) / 0.01;
+        }
+        r[4] = (z[3] - roll) / 1f64.to_radians();
+        r[5] = (z[4] - pitch) / 1f64.to_radians();
+        r[6] = (z[5] - yaw) / 3f64.to_radians();
+        Some(r)
+    };
+    let sol = levenberg_marquardt(
+        "ground truth",
+        f,
+        DVector::from_column_slice(guess),
+        LmOptions {
+            residual_tol: 0.0,
+            ..LmOptions::default()
+        },
+    )
+    .unwrap();
+    [sol.x[0], sol.x[1], sol.x[2], sol.x[3], sol.x[4], sol.x[5]]
+}
+
+struct Errors {
+    position_mm: f64,
+    rotation_deg: f64,
+    geodesic_deg: f64,
+    k: usize,
+}
+
+fn run(log: &str, set: SensorSet, samples: usize) -> Option<Errors> {
+    let (bag, csv) = import(log)?;
+    let robot = robot();
+    let opened = taut_bag::Bag::open(&bag).unwrap();
+    let (all, rejected) = from_bag(&opened, &Topics::default(), &robot).unwrap();
+    assert!(rejected.is_empty(), "{rejected:?}");
+    let pipeline = Pipeline {
+        set,
+        kinematic_samples: samples,
+        ..Pipeline::default()
+    };
+    let result = pipeline.run(&robot, &all).unwrap();
+    let est = result.estimate.zeta0;
+    let truth = ground_truth(&robot, &csv, result.t0, &est);
+    let conv = EulerConvention::Xyz;
+    let (et, ee) = (
+        Vector3::new(truth[3], truth[4], truth[5]),
+        Vector3::new(est[3], est[4], est[5]),
+    );
+    let e = Errors {
+        position_mm: (Vector3::new(truth[0], truth[1], truth[2])
+            - Vector3::new(est[0], est[1], est[2]))
+        .norm()
+            * 1e3,
+        rotation_deg: (rotation_angle(&et, conv) - rotation_angle(&ee, conv))
+            .abs()
+            .to_degrees(),
+        geodesic_deg: geodesic_angle(&et, &ee, conv).to_degrees(),
+        k: result.k(),
+    };
+    eprintln!(
+        "{log} {}: k = {}, eps_p = {:.1} mm, eps_r = {:.2} deg, geodesic {:.2} deg, solve {:.1} ms; truth {truth:?} est {est:?}",
+        set.name(),
+        e.k,
+        e.position_mm,
+        e.rotation_deg,
+        e.geodesic_deg,
+        result.solve_time_s * 1e3
+    );
+    let _ = std::fs::remove_dir_all(Path::new(&bag).parent().unwrap());
+    Some(e)
+}
+
+#[test]
+fn sc_8_tlse_meets_the_reference_accuracy() {
+    let Some(e) = run("sc_8_medium_a", SensorSet::Tlse, 0) else {
+        return;
+    };
+    assert!(e.position_mm <= 15.5, "eps_p {} mm", e.position_mm);
+    assert!(e.rotation_deg <= 1.74, "eps_r {} deg", e.rotation_deg);
+}
+
+#[test]
+fn sc_27_tlse_meets_the_reference_accuracy() {
+    let Some(e) = run("sc_27_medium_a", SensorSet::Tlse, 0) else {
+        return;
+    };
+    assert!(e.position_mm <= 24.5, "eps_p {} mm", e.position_mm);
+    assert!(e.rotation_deg <= 0.77, "eps_r {} deg", e.rotation_deg);
+}
+
+#[test]
+fn lse_and_unified_on_the_real_logs() {
+    for (log, n) in [("sc_8_medium_a", 19), ("sc_27_medium_a", 128)] {
+        for set in [SensorSet::Lse, SensorSet::Unified] {
+            let Some(e) = run(log, set, n) else { return };
+            // Without tensions the yaw about the vertical is weakly observable
+            // (paper Table III: 5.44 and 2.86 deg for lse). Bounds that fail
+            // on a broken pipeline; the figures are in docs/CALIBRATION.md.
+            assert!(
+                e.position_mm < 30.0,
+                "{log} {set:?}: eps_p {} mm",
+                e.position_mm
+            );
+            assert!(
+                e.rotation_deg < 8.0,
+                "{log} {set:?}: eps_r {} deg",
+                e.rotation_deg
+            );
+        }
+    }
+}
