@@ -11,9 +11,10 @@ platform:
   com: [0.0, 0.0, 0.173]
   inertia: [0.18396111, 0.11544751, 0.1864344]
 # The paper states no tension bounds. These enclose the force controller's
-# set-points in the real logs (30-118 N) with margin; the load cells read to
-# 100 kg (981 N), so the upper bound is a choice of the operator, not of the sensor.
-tension: {min: 20.0, max: 150.0}
+# set-points in the real logs (30-118 N) and the paper's Table II (31-171 N)
+# with margin; the load cells read to 100 kg (981 N), so the upper bound is a
+# choice of the operator, not of the sensor.
+tension: {min: 20.0, max: 200.0}
 # Underactuated (4 cables): the model tensions impose the equilibrium rows of
 # x, y, z and chi (the authors' dependency vector [1 1 1 0 0 1]).
 controlled: [x, y, z, yaw]

@@ -13,6 +13,7 @@
 //! work: tension residuals at the detected equilibria, kinematic residuals
 //! at every sample).
 
+pub mod acquisition;
 pub mod extract;
 pub mod model;
 
