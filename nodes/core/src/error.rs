@@ -58,6 +58,9 @@ pub enum Error {
     },
     #[error("QP solver failed: {0}")]
     Qp(String),
+    /// The simulator refused or failed (message from the simulator).
+    #[error("simulator: {0}")]
+    Simulation(String),
     /// A calibration data set that cannot determine the unknowns.
     #[error("{0}")]
     NotEnoughData(String),

@@ -16,6 +16,7 @@
 pub mod acquisition;
 pub mod extract;
 pub mod model;
+pub mod simulated;
 
 use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector3, Vector6};
 

@@ -1,0 +1,121 @@
+//! The acquisition run on the simulator: the UACDPR in joint-space force
+//! control follows the planned tension schedule (quintic transitions, wait
+//! for equilibrium, dwell) while its incremental sensors are logged like the
+//! real robot's (10 Hz), with the true pose beside every sample.
+
+use crate::calibration::Sample;
+use crate::calibration::acquisition::{Acquisition, PlannedPose};
+use crate::error::Error;
+use crate::model::{EulerConvention, Robot};
+use crate::sim::{Initial, SimParams, Simulator, Start, WinchCommand, WinchMode};
+
+#[derive(Debug, Clone)]
+pub struct SimulatedRun {
+    pub samples: Vec<Sample>,
+    /// The true pose (zeta in the run's convention) at each sample.
+    pub truth: Vec<[f64; 6]>,
+    /// Set-points reached (tau_0 included) and waits that timed out.
+    pub reached: usize,
+    pub timeouts: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct RunOptions {
+    pub transition: f64,
+    pub dwell: f64,
+    /// Logging period [s] (the real logs: 0.1).
+    pub log_period: f64,
+    /// Set-point update period of the force controller [s].
+    pub control_period: f64,
+    /// Stop after this much simulated time [s] even if not done.
+    pub limit: f64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            transition: 3.0,
+            dwell: 3.0,
+            log_period: 0.1,
+            control_period: 0.01,
+            limit: 1200.0,
+        }
+    }
+}
+
+/// Runs the acquisition: power on at rest at `start`, go to `tau0`, then
+/// through `grid` in the given order.
+pub fn simulated_acquisition(
+    nominal: &Robot,
+    mut params: SimParams,
+    start: [f64; 6],
+    conv: EulerConvention,
+    tau0: &[f64],
+    grid: &[PlannedPose],
+    opts: RunOptions,
+) -> Result<SimulatedRun, Error> {
+    params.winch.mode = WinchMode::Force;
+    let dt = params.time_step;
+    let sim_err = |e: crate::sim::SimError| Error::Simulation(e.to_string());
+    let mut sim = Simulator::new(
+        nominal,
+        params,
+        &Initial::at_rest(start, conv, Start::Equilibrium),
+    )
+    .map_err(sim_err)?;
+    let n = nominal.cable_count();
+    let first = sim.step().map_err(sim_err)?.clone();
+    let mut setpoints = vec![tau0.to_vec()];
+    setpoints.extend(grid.iter().map(|p| p.tensions.clone()));
+    let mut acq = Acquisition::new(
+        first.load_cells.value.clone(),
+        setpoints,
+        opts.transition,
+        opts.dwell,
+    );
+    let cpm = sim.params().winch.counts_per_metre;
+    let counts0 = first.encoder_counts.value.clone();
+    let mut out = SimulatedRun {
+        samples: Vec::new(),
+        truth: Vec::new(),
+        reached: 0,
+        timeouts: 0,
+    };
+    let every = |period: f64| ((period / dt).round() as u64).max(1);
+    let (control_every, log_every) = (every(opts.control_period), every(opts.log_period));
+    let mut step = 1u64;
+    while !acq.done() && sim.time() < opts.limit {
+        let r = sim.step().map_err(sim_err)?.clone();
+        step += 1;
+        if step.is_multiple_of(control_every) {
+            let sp = acq.step(r.time, &r.load_cells.value);
+            for (c, t) in sp.iter().enumerate().take(n) {
+                sim.command_winch(c, WinchCommand::Tension(*t))
+                    .map_err(sim_err)?;
+            }
+        }
+        if step.is_multiple_of(log_every) {
+            let [roll, pitch, yaw] = r.ahrs.value;
+            out.samples.push(Sample {
+                t: r.time,
+                lengths: r
+                    .encoder_counts
+                    .value
+                    .iter()
+                    .zip(&counts0)
+                    .map(|(c, c0)| (c - c0) as f64 / cpm)
+                    .collect(),
+                swivels: r.swivel.value.clone(),
+                roll,
+                pitch,
+                yaw,
+                tensions: r.load_cells.value.clone(),
+                equilibrium: false,
+            });
+            out.truth.push(sim.pose().zeta(conv));
+        }
+    }
+    out.reached = acq.reached.len();
+    out.timeouts = acq.timeouts;
+    Ok(out)
+}
