@@ -497,6 +497,62 @@ ros_message!(
     [Header, Duration]
 );
 
+/// `msg/CalibrationResult.msg`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrationResult {
+    pub header: Header,
+    pub method: String,
+    pub euler: String,
+    pub zeta0: [f64; 6],
+    pub l0: Vec<f64>,
+    pub sigma0: Vec<f64>,
+    pub chi0: f64,
+    pub samples_used: u32,
+    pub residual_rms_tension: f64,
+    pub residual_rms_length: f64,
+    pub residual_rms_swivel: f64,
+    pub residual_rms_euler: f64,
+    pub cost: f64,
+    pub solve_time: f64,
+}
+ros_message!(
+    CalibrationResult,
+    "taut_msgs",
+    "CalibrationResult",
+    include_str!("../msg/CalibrationResult.msg"),
+    [Header]
+);
+
+/// Goal of `action/Calibrate.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateGoal {
+    pub acquire: bool,
+    pub sensors: String,
+}
+
+/// Result of `action/Calibrate.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateResult {
+    pub success: bool,
+    pub message: String,
+    pub result: CalibrationResult,
+}
+
+/// Feedback of `action/Calibrate.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateFeedback {
+    pub phase: String,
+    pub samples: u32,
+    pub setpoints_reached: u32,
+}
+
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateGoal {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateResult {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateFeedback {}
+
 // ---------------------------------------------------------------- rosgraph_msgs
 
 /// Simulated time, published on /clock by `taut bag play --clock`.
@@ -550,7 +606,8 @@ pub fn definition_of(ros_name: &str) -> Option<String> {
         DiagnosticArray,
         TfMessage,
         CableCommand,
-        Clock
+        Clock,
+        CalibrationResult
     );
     None
 }

@@ -72,7 +72,8 @@ pub fn to_json(type_name: &str, bytes: &[u8]) -> Option<Result<serde_json::Value
         DiagnosticArray,
         TfMessage,
         CableCommand,
-        Clock
+        Clock,
+        CalibrationResult
     );
     None
 }

@@ -4,6 +4,7 @@
 //! detected from the tension ripple, initial pose = first equilibrium,
 //! measurement samples per sensor set), and the result as JSON.
 
+pub mod node;
 pub mod pipeline;
 pub mod samples;
 

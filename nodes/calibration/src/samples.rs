@@ -129,6 +129,15 @@ impl Assembler {
         self.partial.entry(t).or_default().rpy = Some([e.x, e.y, e.z]);
     }
 
+    /// Stamps seen so far (complete or not).
+    pub fn len(&self) -> usize {
+        self.partial.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.partial.is_empty()
+    }
+
     /// The complete samples so far, in time order (incomplete stamps stay).
     pub fn samples(&self) -> Vec<Sample> {
         self.partial

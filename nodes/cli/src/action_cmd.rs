@@ -1,14 +1,17 @@
-//! `taut action move-to`: a synchronous EE move through the master's
-//! `/move_to` action: sends the goal, waits for it to be accepted and done,
-//! prints the result as JSON. Exit 0 when it succeeded, 1 when the master
-//! rejected or aborted it (or no master answered).
+//! `taut action ...`: call an action synchronously: send the goal, wait for
+//! it to be accepted and done, print the result as JSON. Exit 0 when it
+//! succeeded, 1 when it was rejected or aborted (or no server answered).
+//! - `move-to`: an EE move through the master's `/move_to`.
+//! - `calibrate`: the calibration node's `calibrate` (initial pose).
 
 use std::time::{Duration, Instant};
 
 use clap::Subcommand;
-use serde_json::json;
+use serde_json::{Value, json};
 use taut_core::model::{EulerConvention, Pose};
-use taut_msgs::{MoveToFeedback, MoveToGoal, MoveToResult};
+use taut_msgs::{
+    CalibrateFeedback, CalibrateGoal, CalibrateResult, MoveToFeedback, MoveToGoal, MoveToResult,
+};
 use taut_ros::{RosNode, configure};
 
 use crate::Failure;
@@ -26,46 +29,42 @@ pub enum ActionCommand {
         #[arg(long, default_value_t = 15.0)]
         timeout: f64,
     },
+    /// Initial-pose self-calibration through a calibration node's action.
+    Calibrate {
+        /// The action's name (the node's namespace + `/calibrate`).
+        #[arg(long, default_value = "/calibrate")]
+        name: String,
+        /// Drive the robot through the planned grid first.
+        #[arg(long)]
+        acquire: bool,
+        /// tlse | lse | unified (default: the node's parameter).
+        #[arg(long, default_value = "")]
+        sensors: String,
+        #[arg(long, default_value_t = 600.0)]
+        timeout: f64,
+    },
 }
 
-pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
-    let ActionCommand::MoveTo {
-        pose,
-        duration,
-        timeout,
-    } = cmd;
-    let zeta = crate::pose6_raw(&pose)?;
-    let (_, cfg) =
-        configure(&[], "taut_move_to", "/").map_err(|e| Failure::Input(e.to_string()))?;
+/// Sends `goal` (again until a server answers), then waits for its result.
+fn call<G, R, F>(
+    name: &str,
+    type_name: &str,
+    goal: G,
+    timeout: f64,
+    mut feedback: impl FnMut(F),
+) -> Result<(String, R), Failure>
+where
+    G: ros2_client::Message + Clone + 'static,
+    R: ros2_client::Message + Clone + 'static,
+    F: ros2_client::Message + 'static,
+{
+    let (_, cfg) = configure(&[], "taut_action", "/").map_err(|e| Failure::Input(e.to_string()))?;
     let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;
     let client = node
-        .action_client::<MoveToGoal, MoveToResult, MoveToFeedback>(
-            "/move_to",
-            "taut_msgs",
-            "MoveTo",
-        )
+        .action_client::<G, R, F>(name, "taut_msgs", type_name)
         .map_err(|e| Failure::Compute(e.to_string()))?;
-    let p = Pose::from_zeta(&zeta, EulerConvention::Xyz);
-    let q = p.quaternion();
-    let goal = MoveToGoal {
-        target: taut_msgs::Pose {
-            position: taut_msgs::Point {
-                x: zeta[0],
-                y: zeta[1],
-                z: zeta[2],
-            },
-            orientation: taut_msgs::Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        },
-        duration,
-    };
     let started = Instant::now();
     let expired = || started.elapsed().as_secs_f64() > timeout;
-    // Resend the goal until the server has been discovered and answers.
     let (goal_id, accepted) = 'send: loop {
         let (req, id) = client
             .send_goal(goal.clone())
@@ -78,41 +77,118 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
             std::thread::sleep(Duration::from_millis(2));
         }
         if expired() {
-            return Err(Failure::Compute("no /move_to server answered".into()));
+            return Err(Failure::Compute(format!("no {name} server answered")));
         }
     };
     if !accepted {
         println!("{}", json!({"accepted": false}));
-        return Err(Failure::Compute("the master rejected the goal".into()));
+        return Err(Failure::Compute(format!("{name} rejected the goal")));
     }
     let req = client
         .request_result(goal_id)
         .map_err(|e| Failure::Compute(format!("request result: {e:?}")))?;
-    let mut last_progress = 0.0;
     loop {
         while let Ok(Some(f)) = client.receive_feedback(goal_id) {
-            last_progress = f.progress;
+            feedback(f);
         }
         if let Ok(Some((status, result))) = client.receive_result(req) {
+            return Ok((format!("{status:?}"), result));
+        }
+        if expired() {
+            return Err(Failure::Compute(format!("no result within {timeout} s")));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn report(out: Value, success: bool, message: &str) -> Result<(), Failure> {
+    println!("{out}");
+    if success {
+        Ok(())
+    } else {
+        Err(Failure::Compute(message.to_string()))
+    }
+}
+
+pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
+    match cmd {
+        ActionCommand::MoveTo {
+            pose,
+            duration,
+            timeout,
+        } => {
+            let zeta = crate::pose6_raw(&pose)?;
+            let q = Pose::from_zeta(&zeta, EulerConvention::Xyz).quaternion();
+            let goal = MoveToGoal {
+                target: taut_msgs::Pose {
+                    position: taut_msgs::Point {
+                        x: zeta[0],
+                        y: zeta[1],
+                        z: zeta[2],
+                    },
+                    orientation: taut_msgs::Quaternion {
+                        x: q.i,
+                        y: q.j,
+                        z: q.k,
+                        w: q.w,
+                    },
+                },
+                duration,
+            };
+            let started = Instant::now();
+            let mut last_progress = 0.0;
+            let (status, result) = call::<MoveToGoal, MoveToResult, MoveToFeedback>(
+                "/move_to",
+                "MoveTo",
+                goal,
+                timeout,
+                |f| last_progress = f.progress,
+            )?;
             let out = json!({
                 "accepted": true,
-                "status": format!("{status:?}"),
+                "status": status,
                 "success": result.success,
                 "message": result.message,
                 "position_error": result.position_error,
                 "last_feedback": last_progress,
                 "seconds": started.elapsed().as_secs_f64(),
             });
-            println!("{out}");
-            return if result.success {
-                Ok(())
-            } else {
-                Err(Failure::Compute(result.message))
-            };
+            report(out, result.success, &result.message)
         }
-        if expired() {
-            return Err(Failure::Compute(format!("no result within {timeout} s")));
+        ActionCommand::Calibrate {
+            name,
+            acquire,
+            sensors,
+            timeout,
+        } => {
+            let started = Instant::now();
+            let mut last = CalibrateFeedback::default();
+            let (status, r) = call::<CalibrateGoal, CalibrateResult, CalibrateFeedback>(
+                &name,
+                "Calibrate",
+                CalibrateGoal { acquire, sensors },
+                timeout,
+                |f| last = f,
+            )?;
+            let c = &r.result;
+            let out = json!({
+                "accepted": true,
+                "status": status,
+                "success": r.success,
+                "message": r.message,
+                "zeta0": c.zeta0,
+                "t0": c.header.stamp.seconds(),
+                "k": c.samples_used,
+                "l0": c.l0,
+                "sigma0": c.sigma0,
+                "chi0": c.chi0,
+                "method": c.method,
+                "cost": c.cost,
+                "solve_time_s": c.solve_time,
+                "setpoints_reached": last.setpoints_reached,
+                "seconds": started.elapsed().as_secs_f64(),
+            });
+            report(out, r.success, &r.message)
         }
-        std::thread::sleep(Duration::from_millis(5));
     }
 }

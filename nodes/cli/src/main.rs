@@ -48,6 +48,11 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         ros_args: Vec<String>,
     },
+    /// The calibration node: initial-pose self-calibration over ROS 2.
+    Calibration {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
     /// A base node: odometry and the cable loop of one mobile base.
     Base {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -120,6 +125,7 @@ fn main() -> ExitCode {
         } => node(taut_sim_node::run(&ros_args)),
         Command::Master { ros_args } => node(taut_master_node::run(&ros_args)),
         Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
+        Command::Calibration { ros_args } => node(taut_calibration_node::node::run(&ros_args)),
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
         Command::Scenario(cmd) => scenario_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),

@@ -92,7 +92,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "taut_msgs",
             "MoveTo",
         )?;
-    let mut move_to = action::MoveTo::default();
+    let mut move_to = action::MoveTo::new(action::failed);
 
     let mut bases: Vec<PlanarPose> = robot.nominal_base_poses();
     // Until the first odometry arrives, the parked poses count as fresh for a
@@ -246,7 +246,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     let err =
                         ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
                             .sqrt();
-                    move_to.progress(&server, u, err);
+                    action::progress(&mut move_to, &server, u, err);
                 }
             }
             Err(refusal) => {

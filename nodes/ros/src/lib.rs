@@ -2,6 +2,7 @@
 //! environment into a configured ROS 2 node (ros2-client over RustDDS), and
 //! gives the node crates typed publishers and subscriptions of taut_msgs.
 
+pub mod action;
 pub mod args;
 pub mod params;
 pub mod raw;

@@ -148,6 +148,15 @@ pub mod qos {
             .history(History::KeepLast { depth: 10 })
     }
 
+    /// Reliable with unbounded history: data that must all arrive (the
+    /// calibration's samples, a bag played into a node).
+    pub fn lossless() -> QosProfile {
+        QosProfile::subscription_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(100)))
+            .durability(Durability::Volatile)
+            .history(History::KeepAll)
+    }
+
     pub fn command() -> QosProfile {
         QosProfile::publisher_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))

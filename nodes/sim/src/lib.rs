@@ -8,6 +8,14 @@
 //! - `/sim/ee_pose` (geometry_msgs/PoseStamped), `/tf` (world -> ee_true)
 //!   and `/sim/tensions` (JointState): ground truth for evaluation.
 //!
+//! A fixed-frame robot (no bases, e.g. IRMA 4U) also publishes, at the AHRS
+//! rate and with one stamp, what its self-calibration subscribes to:
+//! `/winches/cable_joints` (position = length increment [m], effort = load
+//! cell [N]), `/winches/swivel_joints` (swivel increments [rad]) and
+//! `/winches/ahrs` (sensor_msgs/Imu, orientation R = Rz Ry Rx, yaw relative
+//! to power-on); and takes joint-space force control set-points on
+//! `/winches/tension_command` (JointState effort [N]).
+//!
 //! Parameters: `scenario` (path), `realtime_factor` (1.0).
 
 use std::path::Path;
@@ -112,6 +120,23 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             node.subscription::<JointState>(&format!("{}/winch/command", ns(b)), qos::command())?,
         );
     }
+    // The self-calibration's sensors and force control (fixed-frame robots).
+    let fixed = robot.bases.is_empty();
+    let calib = if fixed {
+        Some((
+            node.publisher::<JointState>("/winches/cable_joints", qos::command())?,
+            node.publisher::<JointState>("/winches/swivel_joints", qos::command())?,
+            node.publisher::<Imu>("/winches/ahrs", qos::command())?,
+            node.subscription::<JointState>("/winches/tension_command", qos::command())?,
+        ))
+    } else {
+        None
+    };
+    let swivel_names: Vec<String> = robot
+        .cables
+        .iter()
+        .map(|c| format!("swivel_{}", c.id))
+        .collect();
     let pose_pub = node.publisher::<PoseStamped>("/sim/ee_pose", qos::sensor())?;
     let tf_pub = node.publisher::<taut_msgs::TfMessage>("/tf", qos::sensor())?;
     let tension_pub = node.publisher::<JointState>("/sim/tensions", qos::sensor())?;
@@ -158,6 +183,25 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 }
             }
         }
+        if let Some((_, _, _, tension_sub)) = &calib {
+            while let Ok(Some((msg, _))) = tension_sub.take() {
+                let n = robot.cables.len();
+                if msg.effort.len() != n || msg.effort.iter().any(|v| !v.is_finite() || *v < 0.0) {
+                    rejected += 1;
+                    let _ = diag_pub.publish(diagnostic(
+                        "sim",
+                        DiagnosticStatus::ERROR,
+                        "rejected tension command",
+                        &[("efforts", format!("{:?}", msg.effort))],
+                    ));
+                    continue;
+                }
+                for (c, &t) in msg.effort.iter().enumerate() {
+                    sim.command_winch(c, WinchCommand::Tension(t))
+                        .map_err(input)?;
+                }
+            }
+        }
         while let Ok(Some((msg, _))) = reference_sub.take() {
             reference = Some([
                 msg.pose.position.x,
@@ -185,6 +229,43 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     joint_states_published += 1;
                 }
             }
+        }
+        if let Some((cables_pub, swivels_pub, ahrs_pub, _)) = &calib
+            && r.ahrs.fresh
+        {
+            let header = Header::new(stamp, "world");
+            let all: Vec<usize> = (0..robot.cables.len()).collect();
+            let _ = cables_pub.publish(JointState {
+                header: header.clone(),
+                name: names.clone(),
+                position: all
+                    .iter()
+                    .map(|&c| (r.encoder_counts.value[c] - zero[c]) as f64 / cpm)
+                    .collect(),
+                velocity: vec![],
+                effort: r.load_cells.value.clone(),
+            });
+            let _ = swivels_pub.publish(JointState {
+                header: header.clone(),
+                name: swivel_names.clone(),
+                position: r.swivel.value.clone(),
+                ..Default::default()
+            });
+            let [roll, pitch, yaw] = r.ahrs.value;
+            let q = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+            let mut imu = Imu {
+                header,
+                orientation: taut_msgs::Quaternion {
+                    x: q.i,
+                    y: q.j,
+                    z: q.k,
+                    w: q.w,
+                },
+                ..Default::default()
+            };
+            imu.angular_velocity_covariance[0] = -1.0; // orientation only (REP-145)
+            imu.linear_acceleration_covariance[0] = -1.0;
+            let _ = ahrs_pub.publish(imu);
         }
         if r.odometry.fresh || r.gyro_z.fresh {
             for b in 0..robot.bases.len() {

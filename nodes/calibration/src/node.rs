@@ -1,0 +1,416 @@
+//! `taut calibration`: the initial-pose self-calibration as a ROS 2 node.
+//!
+//! Subscribes (relative names, remap them): `cable_joints` and
+//! `swivel_joints` (sensor_msgs/JointState: length and swivel increments,
+//! tensions as effort), `ahrs` (sensor_msgs/Imu). Serves the `calibrate`
+//! action (taut_msgs/action/Calibrate): with `acquire` it first drives the
+//! robot through the planned grid in joint-space force control, publishing
+//! set-points on `tension_command` (JointState effort); then it estimates
+//! from every sample received and publishes `initial_pose`
+//! (geometry_msgs/PoseWithCovarianceStamped) and `calibration_result`
+//! (taut_msgs/CalibrationResult). A solve that fails publishes nothing and
+//! aborts the goal with the reason.
+//!
+//! The samples used are those between the first and the last set-point on
+//! `tension_command` (the node's own, or a recorded run's played back), so a
+//! replay of a recorded calibration gives the live run's estimate; without
+//! set-points (a bag of some other acquisition), every sample.
+//!
+//! Parameters: robot, sensors (tlse|lse|unified), euler (xyz|zyx),
+//! kinematic_samples, window, ripple, home ([x, y, z]), grid_lb, grid_ub,
+//! grid_n ([nx, ny, nz]), transition, dwell, frame_id.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Matrix6, Vector3};
+use serde_json::json;
+use taut_core::calibration::SensorSet;
+use taut_core::calibration::acquisition::{Acquisition, in_static_workspace, order, plan_grid};
+use taut_core::calibration::extract::EquilibriumOptions;
+use taut_core::model::{EulerConvention, Geometry, Pose, euler_rate_matrix, parse_robot};
+use taut_msgs::{
+    CalibrateFeedback, CalibrateGoal, CalibrateResult, CalibrationResult, DiagnosticStatus, Header,
+    Imu, JointState, PoseWithCovarianceStamped,
+};
+use taut_ros::action::Goals;
+use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+
+use crate::pipeline::{Pipeline, PipelineResult};
+use crate::samples::{Assembler, joint_names};
+
+type Server = ros2_client::ActionServer<CalibrateGoal, CalibrateResult, CalibrateFeedback>;
+
+fn failed(why: &str) -> CalibrateResult {
+    CalibrateResult {
+        success: false,
+        message: why.into(),
+        result: CalibrationResult::default(),
+    }
+}
+
+fn env(e: impl std::fmt::Display) -> RosError {
+    RosError::Env(e.to_string())
+}
+
+/// The result message and the pose with covariance (Euler covariance mapped
+/// to rotation-vector covariance about the fixed axes: omega = H de).
+pub fn messages(r: &PipelineResult, frame: &str) -> (CalibrationResult, PoseWithCovarianceStamped) {
+    let e = &r.estimate;
+    let header = Header::new(r.t0, frame);
+    let result = CalibrationResult {
+        header: header.clone(),
+        method: r.set.name().into(),
+        euler: r.conv.name().into(),
+        zeta0: e.zeta0,
+        l0: e.l0.clone(),
+        sigma0: e.sigma0.clone(),
+        chi0: e.chi0,
+        samples_used: r.k() as u32,
+        residual_rms_tension: e.rms.tension.unwrap_or(f64::NAN),
+        residual_rms_length: e.rms.length,
+        residual_rms_swivel: e.rms.swivel,
+        residual_rms_euler: e.rms.euler,
+        cost: e.cost,
+        solve_time: r.solve_time_s,
+    };
+    let z = e.zeta0;
+    let pose = Pose::from_zeta(&z, r.conv);
+    let q = pose.quaternion();
+    let mut j = Matrix6::identity();
+    j.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&euler_rate_matrix(&Vector3::new(z[3], z[4], z[5]), r.conv));
+    let cov = Matrix6::from_fn(|a, b| e.covariance[a][b]);
+    let rot = j * cov * j.transpose();
+    let mut covariance = [0.0; 36];
+    for a in 0..6 {
+        for b in 0..6 {
+            covariance[6 * a + b] = rot[(a, b)];
+        }
+    }
+    let msg = PoseWithCovarianceStamped {
+        header,
+        pose: taut_msgs::PoseWithCovariance {
+            pose: taut_msgs::Pose {
+                position: taut_msgs::Point {
+                    x: z[0],
+                    y: z[1],
+                    z: z[2],
+                },
+                orientation: taut_msgs::Quaternion {
+                    x: q.i,
+                    y: q.j,
+                    z: q.k,
+                    w: q.w,
+                },
+            },
+            covariance,
+        },
+    };
+    (result, msg)
+}
+
+pub fn run(argv: &[String]) -> Result<(), RosError> {
+    let (_, cfg) = configure(argv, "calibration", "/")?;
+    let p = &cfg.params;
+    p.reject_unknown(&[
+        "robot",
+        "sensors",
+        "euler",
+        "kinematic_samples",
+        "window",
+        "ripple",
+        "home",
+        "grid_lb",
+        "grid_ub",
+        "grid_n",
+        "transition",
+        "dwell",
+        "frame_id",
+    ])?;
+    let robot_path = p.string_or("robot", "params/robots/uacdpr_irma4u.yaml")?;
+    let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
+        file: robot_path.clone(),
+        message: e.to_string(),
+    })?;
+    let robot = parse_robot(&text, &robot_path)?;
+    let sensors = p.string_or("sensors", "tlse")?;
+    let default_set = SensorSet::parse(&sensors).ok_or_else(|| {
+        env(format!(
+            "sensors `{sensors}`: expected tlse, lse or unified"
+        ))
+    })?;
+    let euler = p.string_or("euler", "xyz")?;
+    let conv = EulerConvention::parse(&euler)
+        .ok_or_else(|| env(format!("euler `{euler}`: expected xyz or zyx")))?;
+    let equilibrium = EquilibriumOptions {
+        window: p.positive_f64_or("window", 2.0)?,
+        ripple: p.positive_f64_or("ripple", 5.0)?,
+        ..EquilibriumOptions::default()
+    };
+    let kinematic_samples = p.i64_or("kinematic_samples", 128)?.max(1) as usize;
+    let home = p.f64_array_or("home", &[0.0, 0.0, 0.9])?;
+    let lb = p.f64_array_or("grid_lb", &[-0.4, -0.4, 0.6])?;
+    let ub = p.f64_array_or("grid_ub", &[0.4, 0.4, 1.2])?;
+    let grid_n = p.f64_array_or("grid_n", &[3.0, 3.0, 3.0])?;
+    let transition = p.positive_f64_or("transition", 3.0)?;
+    let dwell = p.positive_f64_or("dwell", 3.0)?;
+    let frame_id = p.string_or("frame_id", "world")?;
+    for (name, v) in [
+        ("home", &home),
+        ("grid_lb", &lb),
+        ("grid_ub", &ub),
+        ("grid_n", &grid_n),
+    ] {
+        if v.len() != 3 {
+            return Err(env(format!("{name}: expected 3 numbers, got {}", v.len())));
+        }
+    }
+    let geometry = Geometry::nominal(&robot);
+    // Plan once at start-up: a grid outside the workspace stops the node here.
+    let home_pose = in_static_workspace(
+        &robot,
+        &geometry,
+        conv,
+        Vector3::new(home[0], home[1], home[2]),
+    )
+    .map_err(|why| {
+        env(format!(
+            "home {home:?} is outside the static workspace: {why:?}"
+        ))
+    })?;
+    let n_grid = [grid_n[0] as usize, grid_n[1] as usize, grid_n[2] as usize];
+    let grid = plan_grid(
+        &robot,
+        &geometry,
+        conv,
+        Vector3::new(lb[0], lb[1], lb[2]),
+        Vector3::new(ub[0], ub[1], ub[2]),
+        n_grid,
+    )
+    .map_err(env)?;
+    let route: Vec<Vec<f64>> = order(&grid, &home_pose.tensions)
+        .into_iter()
+        .map(|i| grid[i].tensions.clone())
+        .collect();
+
+    let stop = shutdown_flag()?;
+    let mut node = RosNode::new(cfg)?;
+    let cables_sub = node.subscription::<JointState>("cable_joints", qos::lossless())?;
+    let swivels_sub = node.subscription::<JointState>("swivel_joints", qos::lossless())?;
+    let ahrs_sub = node.subscription::<Imu>("ahrs", qos::lossless())?;
+    let command_pub = node.publisher::<JointState>("tension_command", qos::command())?;
+    // Set-points seen on the topic (this node's own, or a bag's played back):
+    // the acquisition starts at the first one, and so do the samples used,
+    // so that a replay of a recorded run gives the live run's estimate.
+    let command_sub = node.subscription::<JointState>("tension_command", qos::lossless())?;
+    let mut acquisition_start: Option<f64> = None;
+    let mut acquisition_end: Option<f64> = None;
+    let pose_pub = node.publisher::<PoseWithCovarianceStamped>("initial_pose", qos::command())?;
+    let result_pub = node.publisher::<CalibrationResult>("calibration_result", qos::command())?;
+    let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
+    let server: Server = node.action_server("calibrate", "taut_msgs", "Calibrate")?;
+    let mut goals: Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback> = Goals::new(failed);
+
+    let (cable_names, swivel_names) = joint_names(&robot);
+    let mut assembler = Assembler::new(cable_names.clone(), swivel_names);
+    let mut latest_tensions: Option<Vec<f64>> = None;
+    let mut reported_rejections = 0;
+    let mut acquisition: Option<(Acquisition, SensorSet)> = None;
+    let mut estimates = Vec::new();
+    let mut next = Instant::now();
+    let period = Duration::from_millis(10);
+    while !should_stop(&stop) {
+        while let Ok(Some((m, _))) = cables_sub.take() {
+            if m.effort.len() == cable_names.len() && m.effort.iter().all(|v| v.is_finite()) {
+                latest_tensions = Some(m.effort.clone());
+            }
+            assembler.cables(&m);
+        }
+        while let Ok(Some((m, _))) = swivels_sub.take() {
+            assembler.swivels(&m);
+        }
+        while let Ok(Some((m, _))) = ahrs_sub.take() {
+            assembler.ahrs(&m);
+        }
+        while let Ok(Some((m, _))) = command_sub.take() {
+            let t = m.header.stamp.seconds();
+            if acquisition_start.is_none_or(|s| t < s) {
+                acquisition_start = Some(t);
+            }
+            if acquisition_end.is_none_or(|e| t > e) {
+                acquisition_end = Some(t);
+            }
+        }
+        // Rejected messages: a diagnostic each (the first 20), then counted.
+        while reported_rejections < assembler.rejected.len() {
+            let r = &assembler.rejected[reported_rejections];
+            reported_rejections += 1;
+            if reported_rejections <= 20 {
+                let _ = diag_pub.publish(diagnostic(
+                    "calibration",
+                    DiagnosticStatus::WARN,
+                    &format!("dropped a {} message: {}", r.topic, r.why),
+                    &[("stamp", format!("{:.3}", r.stamp))],
+                ));
+            }
+        }
+        while let Some((req, id, goal)) =
+            Goals::<CalibrateGoal, CalibrateResult, CalibrateFeedback>::next_request(&server)
+        {
+            let set = if goal.sensors.is_empty() {
+                Some(default_set)
+            } else {
+                SensorSet::parse(&goal.sensors)
+            };
+            match (set, goal.acquire, &latest_tensions) {
+                (None, _, _) => goals.reject(&server, req),
+                (Some(_), true, None) => goals.reject(&server, req),
+                (Some(set), true, Some(start)) => {
+                    goals.accept(&server, req, id);
+                    acquisition_start = None;
+                    acquisition_end = None;
+                    let mut setpoints = vec![home_pose.tensions.clone()];
+                    setpoints.extend(route.iter().cloned());
+                    acquisition = Some((
+                        Acquisition::new(start.clone(), setpoints, transition, dwell)
+                            .with_detection(equilibrium.window, equilibrium.ripple),
+                        set,
+                    ));
+                }
+                (Some(set), false, _) => {
+                    goals.accept(&server, req, id);
+                    acquisition = None;
+                    finish(
+                        &mut goals,
+                        &server,
+                        set,
+                        &assembler,
+                        acquisition_start.zip(acquisition_end),
+                        &robot,
+                        conv,
+                        equilibrium,
+                        kinematic_samples,
+                        &frame_id,
+                        &pose_pub,
+                        &result_pub,
+                        &mut estimates,
+                    );
+                }
+            }
+        }
+        if let Some((acq, set)) = &mut acquisition {
+            if let Some(measured) = &latest_tensions {
+                let stamp = now();
+                let sp = acq.step(stamp, measured);
+                acquisition_start.get_or_insert(stamp);
+                acquisition_end = Some(stamp);
+                let _ = command_pub.publish(JointState {
+                    header: Header::new(stamp, &frame_id),
+                    name: cable_names.clone(),
+                    effort: sp,
+                    ..Default::default()
+                });
+                goals.feedback(
+                    &server,
+                    CalibrateFeedback {
+                        phase: "acquiring".into(),
+                        samples: assembler.len() as u32,
+                        setpoints_reached: acq.reached.len() as u32,
+                    },
+                );
+            }
+            if acq.done() {
+                let set = *set;
+                acquisition = None;
+                finish(
+                    &mut goals,
+                    &server,
+                    set,
+                    &assembler,
+                    acquisition_start.zip(acquisition_end),
+                    &robot,
+                    conv,
+                    equilibrium,
+                    kinematic_samples,
+                    &frame_id,
+                    &pose_pub,
+                    &result_pub,
+                    &mut estimates,
+                );
+            }
+        }
+        goals.serve_results(&server);
+        next += period;
+        if next < Instant::now() {
+            next = Instant::now();
+        }
+        sleep_until(next);
+    }
+    println!(
+        "{}",
+        json!({
+            "node": "calibration",
+            "samples": assembler.len(),
+            "rejected_messages": assembler.rejected.len(),
+            "goals": {"accepted": goals.accepted, "rejected": goals.rejected, "succeeded": goals.succeeded},
+            "estimates": estimates,
+        })
+    );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    goals: &mut Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback>,
+    server: &Server,
+    set: SensorSet,
+    assembler: &Assembler,
+    window: Option<(f64, f64)>,
+    robot: &taut_core::model::Robot,
+    conv: EulerConvention,
+    equilibrium: EquilibriumOptions,
+    kinematic_samples: usize,
+    frame_id: &str,
+    pose_pub: &ros2_client::Publisher<PoseWithCovarianceStamped>,
+    result_pub: &ros2_client::Publisher<CalibrationResult>,
+    estimates: &mut Vec<serde_json::Value>,
+) {
+    goals.feedback(
+        server,
+        CalibrateFeedback {
+            phase: "estimating".into(),
+            samples: assembler.len() as u32,
+            setpoints_reached: 0,
+        },
+    );
+    let pipeline = Pipeline {
+        set,
+        conv,
+        equilibrium,
+        kinematic_samples,
+        ..Pipeline::default()
+    };
+    let samples: Vec<_> = assembler
+        .samples()
+        .into_iter()
+        .filter(|s| window.is_none_or(|(a, b)| s.t >= a && s.t <= b))
+        .collect();
+    match pipeline.run(robot, &samples) {
+        Ok(r) => {
+            let (result, pose) = messages(&r, frame_id);
+            let _ = pose_pub.publish(pose);
+            let _ = result_pub.publish(result.clone());
+            estimates.push(r.to_json());
+            goals.succeed(
+                server,
+                CalibrateResult {
+                    success: true,
+                    message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
+                    result,
+                },
+            );
+        }
+        Err(e) => goals.abort(server, failed(&e.to_string())),
+    }
+}

@@ -1,0 +1,175 @@
+//! The calibration node over DDS, in private network namespaces: a live
+//! acquisition on the simulated IRMA 4U (the node drives it in force control
+//! through its action), recorded; the recording played into a fresh node
+//! gives the same estimate; the real IRMA 4U log played into the node gives
+//! what the offline `taut calibrate initial-pose` gives.
+
+mod common;
+
+use std::path::PathBuf;
+
+use common::{in_netns, json_lines, taut};
+use serde_json::Value;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("taut-calib-dds-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn zeta(v: &Value) -> Vec<f64> {
+    v["zeta0"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+const NODE: &str = "$TAUT calibration --ros-args -r __ns:=/winches -p robot:=params/robots/uacdpr_irma4u.yaml -p 'grid_n:=[2.0,1.0,1.0]' -p transition:=2.0 -p dwell:=2.0";
+
+#[test]
+fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let root = scratch("live");
+    let bag = root.join("run");
+    let live = format!(
+        "$TAUT bag record /winches/cable_joints /winches/swivel_joints /winches/ahrs /winches/tension_command /sim/ee_pose -o {bag} > /dev/null 2>&1 &\nrec=$!\n\
+         $TAUT sim --ros-args -p scenario:=params/scenarios/irma4u_hold.yaml > /dev/null 2>&1 &\nsim=$!\n\
+         {NODE} > {root}/node.json 2> {root}/node.err &\ncal=$!\nsleep 2\n\
+         $TAUT action calibrate --name /winches/calibrate --acquire --timeout 120\necho \"{{\\\"rc\\\": $?}}\"\n\
+         $TAUT action calibrate --name /winches/calibrate --sensors bogus --timeout 10\necho \"{{\\\"rc\\\": $?}}\"\n\
+         kill -INT $cal $sim; wait $cal $sim\nsleep 0.5\nkill -INT $rec; wait $rec",
+        bag = bag.display(),
+        root = root.display()
+    );
+    let out = in_netns(&live, &[]).expect("namespaces");
+    let lines = json_lines(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let live_result = lines
+        .iter()
+        .find(|l| l["success"] == true)
+        .unwrap_or_else(|| panic!("{lines:?}\n{err}"));
+    let rcs: Vec<&Value> = lines.iter().filter(|l| l.get("rc").is_some()).collect();
+    assert_eq!(rcs[0]["rc"], 0);
+    assert_eq!(rcs[1]["rc"], 1, "an unknown sensor set is rejected");
+    assert!(lines.iter().any(|l| l["accepted"] == false));
+    assert_eq!(live_result["method"], "tlse");
+    assert!(live_result["k"].as_u64().unwrap() >= 3, "{live_result}");
+
+    // The simulator's truth at t0, from the recorded /sim/ee_pose.
+    let t0 = live_result["t0"].as_f64().unwrap();
+    let messages = taut_bag::Bag::open(&bag).unwrap().messages().unwrap();
+    let truth = messages
+        .iter()
+        .filter(|m| m.channel.topic == "/sim/ee_pose")
+        .map(|m| {
+            taut_bag::cdr::to_json("geometry_msgs/msg/PoseStamped", &m.data)
+                .unwrap()
+                .unwrap()
+        })
+        .min_by(|a, b| {
+            let t = |v: &Value| {
+                v["header"]["stamp"]["sec"].as_f64().unwrap()
+                    + v["header"]["stamp"]["nanosec"].as_f64().unwrap() * 1e-9
+            };
+            (t(a) - t0).abs().total_cmp(&(t(b) - t0).abs())
+        })
+        .unwrap();
+    let z = zeta(live_result);
+    let p = &truth["pose"]["position"];
+    let err_mm = ((z[0] - p["x"].as_f64().unwrap()).powi(2)
+        + (z[1] - p["y"].as_f64().unwrap()).powi(2)
+        + (z[2] - p["z"].as_f64().unwrap()).powi(2))
+    .sqrt()
+        * 1e3;
+    // 3 set-points only (a fast CI run): the pipeline, not the accuracy, is
+    // what this checks (the 27-pose accuracy is tests/simulated.rs's).
+    assert!(
+        err_mm < 15.0,
+        "live estimate {err_mm:.1} mm from the simulator's pose"
+    );
+
+    let replay = format!(
+        "{NODE} > /dev/null 2>&1 &\ncal=$!\nsleep 1\n\
+         $TAUT bag play {bag} --topics /winches/cable_joints /winches/swivel_joints /winches/ahrs /winches/tension_command --rate 4 --delay 1.5 2>/dev/null\nsleep 0.5\n\
+         $TAUT action calibrate --name /winches/calibrate --timeout 30\nkill -INT $cal; wait $cal",
+        bag = bag.display()
+    );
+    let out = in_netns(&replay, &[]).expect("namespaces");
+    let lines = json_lines(&out);
+    let replayed = lines
+        .iter()
+        .find(|l| l.get("zeta0").is_some())
+        .unwrap_or_else(|| panic!("{lines:?}"));
+    assert_eq!(replayed["t0"], live_result["t0"]);
+    assert_eq!(replayed["k"], live_result["k"]);
+    for (a, b) in zeta(replayed).iter().zip(zeta(live_result)) {
+        assert!(
+            (a - b).abs() < 1e-9,
+            "replayed {replayed}\nlive {live_result}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
+    let csv = common::repo().join("../shared/data/uacdpr-irma4u/sc_8_medium_a.csv");
+    if !csv.exists() {
+        eprintln!(
+            "SKIPPED: {} is absent (the real IRMA 4U logs)",
+            csv.display()
+        );
+        return;
+    }
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let root = scratch("real");
+    let bag = root.join("sc8");
+    let mapping = common::repo().join("params/import/irma4u_csv.yaml");
+    let out = taut(&[
+        "bag",
+        "import-csv",
+        "--mapping",
+        mapping.to_str().unwrap(),
+        csv.to_str().unwrap(),
+        bag.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let robot = common::repo().join("params/robots/uacdpr_irma4u.yaml");
+    let offline = taut(&[
+        "calibrate",
+        "initial-pose",
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--json",
+    ]);
+    let offline = String::from_utf8_lossy(&offline.stdout).to_string();
+    let offline: Value =
+        serde_json::from_str(offline.trim()).unwrap_or_else(|e| panic!("{e}: {offline}"));
+    let script = format!(
+        "$TAUT calibration --ros-args -r __ns:=/irma4u -p robot:=params/robots/uacdpr_irma4u.yaml > /dev/null 2>&1 &\ncal=$!\nsleep 1\n\
+         $TAUT bag play {bag} --rate 25 --delay 1.5 2>/dev/null\nsleep 0.5\n\
+         $TAUT action calibrate --name /irma4u/calibrate --timeout 30\nkill -INT $cal; wait $cal",
+        bag = bag.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let lines = json_lines(&out);
+    let node = lines
+        .iter()
+        .find(|l| l.get("zeta0").is_some())
+        .unwrap_or_else(|| panic!("{lines:?}"));
+    assert_eq!(node["k"], offline["k"]);
+    assert_eq!(node["t0"], offline["t0"]);
+    for (a, b) in zeta(node).iter().zip(zeta(&offline)) {
+        assert!((a - b).abs() < 1e-12, "node {node}\noffline {offline}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
