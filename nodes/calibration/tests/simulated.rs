@@ -18,8 +18,12 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-#[test]
-fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
+struct Setup {
+    robot: taut_core::model::Robot,
+    params: taut_core::sim::SimParams,
+}
+
+fn setup() -> Setup {
     let robot_text =
         std::fs::read_to_string(repo().join("params/robots/uacdpr_irma4u.yaml")).unwrap();
     let robot = parse_robot(&robot_text, "uacdpr_irma4u.yaml").unwrap();
@@ -29,24 +33,34 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
         "irma4u_hold.yaml",
     )
     .unwrap();
+    Setup {
+        robot,
+        params: scenario.params,
+    }
+}
+
+/// The planner's grid driven on the simulator: the logged samples and truth.
+fn acquire(s: &Setup, n: [usize; 3]) -> taut_core::calibration::simulated::SimulatedRun {
     let conv = EulerConvention::Xyz;
-    let g = Geometry::nominal(&robot);
+    let g = Geometry::nominal(&s.robot);
     // Home (tau_0) near the centre; the grid inside the paper's bounds (Eq. 19).
-    let home = in_static_workspace(&robot, &g, conv, Vector3::new(0.0, 0.0, 0.9)).unwrap();
+    let home = in_static_workspace(&s.robot, &g, conv, Vector3::new(0.0, 0.0, 0.9)).unwrap();
     let grid = plan_grid(
-        &robot,
+        &s.robot,
         &g,
         conv,
         Vector3::new(-0.4, -0.4, 0.6),
         Vector3::new(0.4, 0.4, 1.2),
-        [3, 3, 3],
+        n,
     )
     .unwrap();
-    let route = order(&grid, &home.tensions);
-    let ordered: Vec<_> = route.iter().map(|&i| grid[i].clone()).collect();
+    let ordered: Vec<_> = order(&grid, &home.tensions)
+        .iter()
+        .map(|&i| grid[i].clone())
+        .collect();
     let run = simulated_acquisition(
-        &robot,
-        scenario.params.clone(),
+        &s.robot,
+        s.params.clone(),
         [0.1, -0.15, 0.8, 0.0, 0.0, 0.0],
         conv,
         &home.tensions,
@@ -54,23 +68,25 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
         RunOptions::default(),
     )
     .unwrap();
-    assert_eq!(run.reached, 28, "every set-point reached");
+    assert_eq!(run.reached, grid.len() + 1, "every set-point reached");
     assert_eq!(run.timeouts, 0);
+    run
+}
+
+/// (k, position error [m], rotation error [rad]) of the pipeline on a run.
+fn estimate(
+    s: &Setup,
+    run: &taut_core::calibration::simulated::SimulatedRun,
+    set: SensorSet,
+    samples: usize,
+) -> (usize, f64, f64) {
     let pipeline = Pipeline {
-        set: SensorSet::Tlse,
+        set,
+        kinematic_samples: samples,
         ..Pipeline::default()
     };
-    let result = pipeline.run(&robot, &run.samples).unwrap();
-    // tau_0 and the nearest grid set-point (the route starts there) differ
-    // by less than the ripple threshold: one quiet run, so 27 or 28 poses
-    // as the paper counts them (the initial one included).
-    assert!(
-        (27..=28).contains(&result.k()),
-        "k = {}: {:?}",
-        result.k(),
-        result.samples_t
-    );
-    let at = run.samples.iter().position(|s| s.t == result.t0).unwrap();
+    let result = pipeline.run(&s.robot, &run.samples).unwrap();
+    let at = run.samples.iter().position(|x| x.t == result.t0).unwrap();
     let truth = run.truth[at];
     let est = result.estimate.zeta0;
     let p_err =
@@ -78,17 +94,25 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
     let r_err = geodesic_angle(
         &Vector3::new(truth[3], truth[4], truth[5]),
         &Vector3::new(est[3], est[4], est[5]),
-        conv,
+        EulerConvention::Xyz,
     );
+    (result.k(), p_err, r_err)
+}
+
+#[test]
+fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
+    let s = setup();
+    let run = acquire(&s, [3, 3, 3]);
+    let (k, p_err, r_err) = estimate(&s, &run, SensorSet::Tlse, 0);
+    // tau_0 and the nearest grid set-point (the route starts there) differ
+    // by less than the ripple threshold: one quiet run, so 27 or 28 poses
+    // as the paper counts them (the initial one included).
+    assert!((27..=28).contains(&k), "k = {k}");
     eprintln!(
-        "simulated tlse k = {}: position error {:.2} mm, rotation {:.3} deg; {} samples over {:.0} s",
-        result.k(),
+        "simulated tlse k = {k}: {:.2} mm, {:.3} deg",
         p_err * 1e3,
-        r_err.to_degrees(),
-        run.samples.len(),
-        run.samples.last().unwrap().t
+        r_err.to_degrees()
     );
-    eprintln!("truth {truth:?}\nest   {est:?}");
     // Seed 7 (the scenario's): 1.96 mm, 0.875 deg. Over seeds 1-5 the
     // position stays under 3.5 mm; the rotation ranges 0.55-1.31 deg, the
     // error being yaw pulled by the AHRS yaw drift (0.5 deg/min over the
@@ -99,4 +123,40 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
         "rotation error {:.3} deg",
         r_err.to_degrees()
     );
+}
+
+/// The paper's Table III on the simulator: k = 8 and 27 equilibria for
+/// tlse, 19 and 128 kinematic samples for lse, and the unified set.
+#[test]
+fn table_iii_on_the_simulator() {
+    let s = setup();
+    println!("| grid | sensors | k | position error [mm] | rotation error [deg] |");
+    println!("|---|---|---|---|---|");
+    for (n, lse_samples) in [([2, 2, 2], 19), ([3, 3, 3], 128)] {
+        let run = acquire(&s, n);
+        for (set, samples) in [
+            (SensorSet::Tlse, 0),
+            (SensorSet::Lse, lse_samples),
+            (SensorSet::Unified, lse_samples),
+        ] {
+            let (k, p, r) = estimate(&s, &run, set, samples);
+            println!(
+                "| {}x{}x{} | {} | {k} | {:.2} | {:.3} |",
+                n[0],
+                n[1],
+                n[2],
+                set.name(),
+                p * 1e3,
+                r.to_degrees()
+            );
+            // Bounds that fail on a broken pipeline (the paper's real-data
+            // errors are 7-23 mm, 1.2-5.4 deg).
+            assert!(p < 0.03, "{set:?} {n:?}: {:.1} mm", p * 1e3);
+            assert!(
+                r.to_degrees() < 6.0,
+                "{set:?} {n:?}: {:.2} deg",
+                r.to_degrees()
+            );
+        }
+    }
 }

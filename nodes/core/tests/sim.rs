@@ -212,12 +212,16 @@ fn energy_does_not_grow_in_a_free_undamped_run() {
     let e0 = sim.energy();
     let mut max_dev: f64 = 0.0;
     let mut late = Vec::new();
+    let mut early = Vec::new();
     for k in 0..20_000 {
         sim.step().unwrap();
         let de = sim.energy() - e0;
         max_dev = max_dev.max(de.abs());
         if k >= 18_000 {
             late.push(de);
+        }
+        if k < 2_000 {
+            early.push(de);
         }
     }
     let kinetic0 =
@@ -228,9 +232,13 @@ fn energy_does_not_grow_in_a_free_undamped_run() {
         "energy deviates by {max_dev:e} J"
     );
     let mean_late = late.iter().sum::<f64>() / late.len() as f64;
+    let mean_early = early.iter().sum::<f64>() / early.len() as f64;
+    eprintln!("mean dE: first 2 s {mean_early:.3e} J, last 2 s {mean_late:.3e} J");
+    // Growth, not the integrator's constant shadow-energy offset (leapfrog
+    // keeps a bounded offset of the order of dt^2 omega^2).
     assert!(
-        mean_late < 1e-3 * kinetic0.max(1e-3),
-        "energy grows: {mean_late:e} J after 18 s"
+        mean_late - mean_early < 1e-3 * kinetic0.max(1e-3),
+        "energy grows: {mean_early:e} J in the first 2 s, {mean_late:e} J after 18 s"
     );
 }
 
