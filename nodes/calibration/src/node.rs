@@ -18,7 +18,7 @@
 //!
 //! Parameters: robot, sensors (tlse|lse|unified), euler (xyz|zyx),
 //! kinematic_samples, window, ripple, home ([x, y, z]), grid_lb, grid_ub,
-//! grid_n ([nx, ny, nz]), transition, dwell, frame_id.
+//! grid_n ([nx, ny, nz]), transition, dwell, frame_id, estimate_yaw_drift.
 
 use std::time::{Duration, Instant};
 
@@ -127,6 +127,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "transition",
         "dwell",
         "frame_id",
+        "estimate_yaw_drift",
     ])?;
     let robot_path = p.string_or("robot", "params/robots/uacdpr_irma4u.yaml")?;
     let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
@@ -156,6 +157,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let transition = p.positive_f64_or("transition", 3.0)?;
     let dwell = p.positive_f64_or("dwell", 3.0)?;
     let frame_id = p.string_or("frame_id", "world")?;
+    let estimate_yaw_drift = p.bool_or("estimate_yaw_drift", false)?;
     for (name, v) in [
         ("home", &home),
         ("grid_lb", &lb),
@@ -291,6 +293,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                         conv,
                         equilibrium,
                         kinematic_samples,
+                        estimate_yaw_drift,
                         &frame_id,
                         &pose_pub,
                         &result_pub,
@@ -333,6 +336,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     conv,
                     equilibrium,
                     kinematic_samples,
+                    estimate_yaw_drift,
                     &frame_id,
                     &pose_pub,
                     &result_pub,
@@ -371,6 +375,7 @@ fn finish(
     conv: EulerConvention,
     equilibrium: EquilibriumOptions,
     kinematic_samples: usize,
+    estimate_yaw_drift: bool,
     frame_id: &str,
     pose_pub: &ros2_client::Publisher<PoseWithCovarianceStamped>,
     result_pub: &ros2_client::Publisher<CalibrationResult>,
@@ -389,6 +394,7 @@ fn finish(
         conv,
         equilibrium,
         kinematic_samples,
+        estimate_yaw_drift,
         ..Pipeline::default()
     };
     let samples: Vec<_> = assembler

@@ -20,6 +20,8 @@ pub struct Pipeline {
     pub equilibrium: EquilibriumOptions,
     /// Kinematic samples after t0 (uniform in time) for `lse` and `unified`.
     pub kinematic_samples: usize,
+    /// Estimate the AHRS yaw drift rate as one more unknown.
+    pub estimate_yaw_drift: bool,
 }
 
 impl Default for Pipeline {
@@ -30,6 +32,7 @@ impl Default for Pipeline {
             weights: Weights::default(),
             equilibrium: EquilibriumOptions::default(),
             kinematic_samples: 128,
+            estimate_yaw_drift: false,
         }
     }
 }
@@ -105,6 +108,7 @@ impl Pipeline {
             initial: &initial,
             samples: &samples,
             initial_residuals: false,
+            estimate_yaw_drift: self.estimate_yaw_drift,
         };
         let started = Instant::now();
         let estimate = calibrate(&problem, SolveOptions::default())?;
@@ -142,6 +146,7 @@ impl PipelineResult {
             "sensors": self.set.name(),
             "euler": self.conv.name(),
             "iterations": e.iterations,
+            "yaw_drift_rad_s": e.yaw_drift,
             "equilibria_detected": self.equilibria,
             "residual_rms": {
                 "tension_n": e.rms.tension,

@@ -79,10 +79,12 @@ fn estimate(
     run: &taut_core::calibration::simulated::SimulatedRun,
     set: SensorSet,
     samples: usize,
+    estimate_yaw_drift: bool,
 ) -> (usize, f64, f64) {
     let pipeline = Pipeline {
         set,
         kinematic_samples: samples,
+        estimate_yaw_drift,
         ..Pipeline::default()
     };
     let result = pipeline.run(&s.robot, &run.samples).unwrap();
@@ -103,7 +105,9 @@ fn estimate(
 fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
     let s = setup();
     let run = acquire(&s, [3, 3, 3]);
-    let (k, p_err, r_err) = estimate(&s, &run, SensorSet::Tlse, 0);
+    // The simulated AHRS drifts in yaw (0.5 deg/min, as a magnetometer-less
+    // unit does): its rate is estimated with the pose.
+    let (k, p_err, r_err) = estimate(&s, &run, SensorSet::Tlse, 0, true);
     // tau_0 and the nearest grid set-point (the route starts there) differ
     // by less than the ripple threshold: one quiet run, so 27 or 28 poses
     // as the paper counts them (the initial one included).
@@ -113,10 +117,9 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
         p_err * 1e3,
         r_err.to_degrees()
     );
-    // Seed 7 (the scenario's): 1.96 mm, 0.875 deg. Over seeds 1-5 the
-    // position stays under 3.5 mm; the rotation ranges 0.55-1.31 deg, the
-    // error being yaw pulled by the AHRS yaw drift (0.5 deg/min over the
-    // 228 s run): see docs/CALIBRATION.md.
+    // Seed 7 (the scenario's): 2.13 mm, 0.483 deg; seeds 1-5: 0.80-3.51 mm,
+    // 0.22-0.58 deg. Without the drift unknown the yaw is pulled by the drift
+    // (0.55-1.31 deg): see docs/CALIBRATION.md.
     assert!(p_err < 0.005, "position error {:.2} mm", p_err * 1e3);
     assert!(
         r_err.to_degrees() < 1.0,
@@ -139,7 +142,7 @@ fn table_iii_on_the_simulator() {
             (SensorSet::Lse, lse_samples),
             (SensorSet::Unified, lse_samples),
         ] {
-            let (k, p, r) = estimate(&s, &run, set, samples);
+            let (k, p, r) = estimate(&s, &run, set, samples, false);
             println!(
                 "| {}x{}x{} | {} | {k} | {:.2} | {:.3} |",
                 n[0],

@@ -35,6 +35,9 @@ pub enum CalibrateCommand {
         swivels_topic: String,
         #[arg(long, default_value = "/irma4u/ahrs")]
         ahrs_topic: String,
+        /// Also estimate the AHRS yaw drift rate (for units that drift).
+        #[arg(long)]
+        estimate_yaw_drift: bool,
         /// Print the result as one JSON document.
         #[arg(long)]
         json: bool,
@@ -51,6 +54,7 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
         cables_topic,
         swivels_topic,
         ahrs_topic,
+        estimate_yaw_drift,
         json,
     } = cmd;
     let set = SensorSet::parse(&sensors).ok_or_else(|| {
@@ -91,6 +95,7 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
         set,
         conv,
         kinematic_samples: samples,
+        estimate_yaw_drift,
         ..Pipeline::default()
     };
     let result = pipeline.run(&robot, &all).map_err(|e| match e {

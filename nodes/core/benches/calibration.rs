@@ -89,6 +89,7 @@ fn bench(c: &mut Criterion) {
                 initial: &data[0],
                 samples: &data[1..],
                 initial_residuals: false,
+                estimate_yaw_drift: false,
             };
             let est = calibrate(&problem, SolveOptions::default()).unwrap();
             let err = ((est.zeta0[0] - 0.02).powi(2)

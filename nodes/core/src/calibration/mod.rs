@@ -18,7 +18,12 @@ pub mod extract;
 pub mod model;
 pub mod simulated;
 
-use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
+
+/// The global unknowns: zeta_0 and the AHRS yaw drift rate [rad/s].
+type MatG = SMatrix<f64, 7, 7>;
+type VecG = SVector<f64, 7>;
+type MatG6 = SMatrix<f64, 7, 6>;
 
 use crate::error::Error;
 use crate::model::statics::direct_static;
@@ -136,6 +141,8 @@ pub struct Estimate {
     pub cost: f64,
     pub iterations: usize,
     pub rms: ResidualRms,
+    /// The AHRS yaw drift rate [rad/s] (0 unless estimated).
+    pub yaw_drift: f64,
 }
 
 /// The calibration problem: robot, convention, what is measured.
@@ -151,6 +158,8 @@ pub struct Problem<'a> {
     pub samples: &'a [Sample],
     /// Also the initial sample's own tension and roll/pitch residuals.
     pub initial_residuals: bool,
+    /// Estimate the AHRS yaw drift rate (otherwise it is held at 0).
+    pub estimate_yaw_drift: bool,
 }
 
 fn wrap(a: f64) -> f64 {
@@ -158,20 +167,21 @@ fn wrap(a: f64) -> f64 {
     t - std::f64::consts::PI
 }
 
-const NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];
 
 /// Names the components of a weak direction.
-fn direction(v: &Vector6<f64>) -> String {
-    let parts: Vec<String> = (0..6)
+fn direction(v: &DVector<f64>) -> String {
+    let parts: Vec<String> = (0..v.len())
         .filter(|&i| v[i].abs() > 0.3)
         .map(|i| format!("{} {:+.2}", NAMES[i], v[i]))
         .collect();
     parts.join(", ")
 }
 
-/// Smallest/largest eigenvalue and the weakest direction of a symmetric 6x6.
-fn conditioning(m: &Matrix6<f64>) -> (f64, Vector6<f64>) {
-    let eig = SymmetricEigen::new(*m);
+/// Smallest/largest eigenvalue ratio and the weakest direction of a
+/// symmetric matrix.
+fn conditioning(m: DMatrix<f64>) -> (f64, DVector<f64>) {
+    let eig = SymmetricEigen::new(m);
     let (mut lo, mut hi, mut at) = (f64::INFINITY, 0.0f64, 0);
     for (i, &v) in eig.eigenvalues.iter().enumerate() {
         if v < lo {
@@ -188,11 +198,11 @@ fn conditioning(m: &Matrix6<f64>) -> (f64, Vector6<f64>) {
 const RCOND_MIN: f64 = 1e-10;
 
 struct Blocks {
-    /// Rows of the initial sample itself (its tensions and roll/pitch),
-    /// which depend on zeta_0 only.
+    /// Rows of the global unknowns only: the initial sample's own (its
+    /// tensions and roll/pitch) and the prior on the yaw drift.
     r0: DVector<f64>,
     j00: DMatrix<f64>,
-    /// Per sample: residual, d r / d zeta_i, d r / d zeta_0.
+    /// Per sample: residual, d r / d zeta_i, d r / d [zeta_0, drift].
     r: Vec<DVector<f64>>,
     jii: Vec<DMatrix<f64>>,
     j0i: Vec<DMatrix<f64>>,
@@ -271,20 +281,27 @@ impl<'a> Problem<'a> {
 
     /// Weighted residuals (Eq. 13, divided by the errors of Eq. 17) and
     /// their Jacobians, sample by sample.
-    fn blocks(&self, x: &[[f64; 6]], jacobians: bool) -> Result<Blocks, Error> {
+    fn blocks(&self, x: &[[f64; 6]], drift: f64, jacobians: bool) -> Result<Blocks, Error> {
         let n = self.n();
         let w = &self.weights;
         let mut cables = Vec::with_capacity(n);
         let ini = self.initial;
         let t0_rows = self.initial_residuals && self.set != SensorSet::Lse;
         let m0 = self.model(&x[0], t0_rows, &mut cables)?;
-        let rows0 = if self.initial_residuals {
+        let rows0 = 1 + if self.initial_residuals {
             2 + if t0_rows { n } else { 0 }
         } else {
             0
         };
         let mut r0 = DVector::zeros(rows0);
-        let mut j00 = DMatrix::zeros(if jacobians { rows0 } else { 0 }, 6);
+        let mut j00 = DMatrix::zeros(if jacobians { rows0 } else { 0 }, 7);
+        // Held at 0 unless estimated (a stiff prior keeps one code path);
+        // estimated, a prior of 1 rad/s (no information) keeps N definite.
+        let drift_sd = if self.estimate_yaw_drift { 1.0 } else { 1e-12 };
+        r0[rows0 - 1] = drift / drift_sd;
+        if jacobians {
+            j00[(rows0 - 1, 6)] = 1.0 / drift_sd;
+        }
         if self.initial_residuals {
             let mut row = 0;
             if let Some((tau, dtau)) = &m0.tensions {
@@ -319,7 +336,7 @@ impl<'a> Problem<'a> {
             let rows = 2 * n + 3 + if with_t { n } else { 0 };
             let mut r = DVector::zeros(rows);
             let mut jii = DMatrix::zeros(if jacobians { rows } else { 0 }, 6);
-            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, 6);
+            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, 7);
             let mut row = 0;
             if let Some((tau, dtau)) = &mi.tensions {
                 for c in 0..n {
@@ -356,12 +373,15 @@ impl<'a> Problem<'a> {
             }
             r[row] = wrap(z[3] - s.roll) / w.euler;
             r[row + 1] = wrap(z[4] - s.pitch) / w.euler;
-            r[row + 2] = wrap(z[5] - x[0][5] - (s.yaw - ini.yaw)) / w.euler;
+            // The AHRS yaw increment drifts: true increment = measured - drift dt.
+            let dt = s.t - ini.t;
+            r[row + 2] = wrap(z[5] - x[0][5] - (s.yaw - ini.yaw) + drift * dt) / w.euler;
             if jacobians {
                 jii[(row, 3)] = 1.0 / w.euler;
                 jii[(row + 1, 4)] = 1.0 / w.euler;
                 jii[(row + 2, 5)] = 1.0 / w.euler;
                 j0i[(row + 2, 5)] = -1.0 / w.euler;
+                j0i[(row + 2, 6)] = dt / w.euler;
             }
             out.r.push(r);
             if jacobians {
@@ -372,8 +392,8 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
-    fn cost(&self, x: &[[f64; 6]]) -> Option<f64> {
-        self.blocks(x, false).ok().map(|b| {
+    fn cost(&self, x: &[[f64; 6]], drift: f64) -> Option<f64> {
+        self.blocks(x, drift, false).ok().map(|b| {
             0.5 * (b.r0.norm_squared() + b.r.iter().map(|r| r.norm_squared()).sum::<f64>())
         })
     }
@@ -390,7 +410,8 @@ impl<'a> Problem<'a> {
         }
         let k = self.samples.len();
         let mut x = guess;
-        let mut cost = self.cost(&x).ok_or(Error::NoConvergence {
+        let mut drift = 0.0;
+        let mut cost = self.cost(&x, drift).ok_or(Error::NoConvergence {
             problem: "initial-pose calibration (the initial guess is outside the model's domain)",
             iterations: 0,
             residual: f64::INFINITY,
@@ -402,28 +423,28 @@ impl<'a> Problem<'a> {
         let mut converged = false;
         while iterations < opts.max_iterations {
             iterations += 1;
-            let b = self.blocks(&x, true)?;
+            let b = self.blocks(&x, drift, true)?;
             // Block-arrowhead normal equations.
-            let mut n00 = Matrix6::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
-            let mut g0 = Vector6::from_iterator((b.j00.transpose() * &b.r0).iter().copied());
+            let mut n00 = MatG::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
+            let mut g0 = VecG::from_iterator((b.j00.transpose() * &b.r0).iter().copied());
             let mut nii = Vec::with_capacity(k);
             let mut n0i = Vec::with_capacity(k);
             let mut gi = Vec::with_capacity(k);
             for i in 0..k {
                 let (jii, j0i, r) = (&b.jii[i], &b.j0i[i], &b.r[i]);
-                n00 += Matrix6::from_iterator((j0i.transpose() * j0i).iter().copied());
-                g0 += Vector6::from_iterator((j0i.transpose() * r).iter().copied());
+                n00 += MatG::from_iterator((j0i.transpose() * j0i).iter().copied());
+                g0 += VecG::from_iterator((j0i.transpose() * r).iter().copied());
                 nii.push(Matrix6::from_iterator(
                     (jii.transpose() * jii).iter().copied(),
                 ));
-                n0i.push(Matrix6::from_iterator(
+                n0i.push(MatG6::from_iterator(
                     (j0i.transpose() * jii).iter().copied(),
                 ));
                 gi.push(Vector6::from_iterator(
                     (jii.transpose() * r).iter().copied(),
                 ));
             }
-            let gmax = gi.iter().chain([&g0]).map(|g| g.amax()).fold(0.0, f64::max);
+            let gmax = gi.iter().map(|g| g.amax()).fold(g0.amax(), f64::max);
             if gmax < 1e-12 {
                 normal = Some((n00, nii, n0i));
                 converged = true;
@@ -446,12 +467,13 @@ impl<'a> Problem<'a> {
                 for q in 0..6 {
                     trial[0][q] += d0[q];
                 }
+                let trial_drift = drift + d0[6];
                 for (i, d) in di.iter().enumerate() {
                     for q in 0..6 {
                         trial[i + 1][q] += d[q];
                     }
                 }
-                match self.cost(&trial) {
+                match self.cost(&trial, trial_drift) {
                     Some(c) if c <= cost => {
                         // Gain ratio: predicted = -(d.g) - 1/2 d^T N d.
                         let mut dg = d0.dot(&g0);
@@ -470,6 +492,7 @@ impl<'a> Problem<'a> {
                         nu = 2.0;
                         let relative = (cost - c) / cost.max(f64::MIN_POSITIVE);
                         x = trial;
+                        drift = trial_drift;
                         cost = c;
                         accepted = true;
                         if small || relative < opts.cost_tol {
@@ -507,17 +530,17 @@ impl<'a> Problem<'a> {
         let (n00, nii, n0i) = match normal {
             Some(n) => n,
             None => {
-                let b = self.blocks(&x, true)?;
-                let mut n00 = Matrix6::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
+                let b = self.blocks(&x, drift, true)?;
+                let mut n00 = MatG::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
                 let mut nii = Vec::with_capacity(k);
                 let mut n0i = Vec::with_capacity(k);
                 for i in 0..k {
                     let (jii, j0i) = (&b.jii[i], &b.j0i[i]);
-                    n00 += Matrix6::from_iterator((j0i.transpose() * j0i).iter().copied());
+                    n00 += MatG::from_iterator((j0i.transpose() * j0i).iter().copied());
                     nii.push(Matrix6::from_iterator(
                         (jii.transpose() * jii).iter().copied(),
                     ));
-                    n0i.push(Matrix6::from_iterator(
+                    n0i.push(MatG6::from_iterator(
                         (j0i.transpose() * jii).iter().copied(),
                     ));
                 }
@@ -526,7 +549,7 @@ impl<'a> Problem<'a> {
         };
         let mut schur = n00;
         for i in 0..k {
-            let (rcond, dir) = conditioning(&nii[i]);
+            let (rcond, dir) = conditioning(DMatrix::from_iterator(6, 6, nii[i].iter().copied()));
             if rcond < RCOND_MIN {
                 return Err(Error::Unobservable {
                     what: format!(
@@ -541,7 +564,9 @@ impl<'a> Problem<'a> {
             let inv = nii[i].try_inverse().expect("checked well-conditioned");
             schur -= n0i[i] * inv * n0i[i].transpose();
         }
-        let (rcond, dir) = conditioning(&schur);
+        // Without drift estimation its row is the stiff prior: leave it out.
+        let g = if self.estimate_yaw_drift { 7 } else { 6 };
+        let (rcond, dir) = conditioning(schur.view((0, 0), (g, g)).into_owned().resize(g, g, 0.0));
         if rcond < RCOND_MIN {
             return Err(Error::Unobservable {
                 what: format!("initial pose along {}", direction(&dir)),
@@ -557,7 +582,7 @@ impl<'a> Problem<'a> {
         }
         let mut cables = Vec::new();
         let m0 = self.model(&x[0], false, &mut cables)?;
-        let rms = self.rms(&x)?;
+        let rms = self.rms(&x, drift)?;
         Ok(Estimate {
             zeta0: x[0],
             poses: x[1..].to_vec(),
@@ -568,12 +593,13 @@ impl<'a> Problem<'a> {
             cost,
             iterations,
             rms,
+            yaw_drift: drift,
         })
     }
 
-    fn rms(&self, x: &[[f64; 6]]) -> Result<ResidualRms, Error> {
+    fn rms(&self, x: &[[f64; 6]], drift: f64) -> Result<ResidualRms, Error> {
         let n = self.n();
-        let b = self.blocks(x, false)?;
+        let b = self.blocks(x, drift, false)?;
         let (mut t, mut nt, mut l, mut s, mut e) = (0.0, 0usize, 0.0, 0.0, 0.0);
         for (i, r) in b.r.iter().enumerate() {
             let mut row = 0;
@@ -600,13 +626,13 @@ impl<'a> Problem<'a> {
 /// One damped step: (N + lambda diag(N)) d = -g solved through the Schur
 /// complement on zeta_0. None when a block is not positive definite.
 fn schur_step(
-    n00: &Matrix6<f64>,
-    g0: &Vector6<f64>,
+    n00: &MatG,
+    g0: &VecG,
     nii: &[Matrix6<f64>],
-    n0i: &[Matrix6<f64>],
+    n0i: &[MatG6],
     gi: &[Vector6<f64>],
     lambda: f64,
-) -> Option<(Vector6<f64>, Vec<Vector6<f64>>)> {
+) -> Option<(VecG, Vec<Vector6<f64>>)> {
     let damp = |m: &Matrix6<f64>| {
         let mut d = *m;
         for q in 0..6 {
@@ -614,7 +640,10 @@ fn schur_step(
         }
         d
     };
-    let mut s = damp(n00);
+    let mut s = *n00;
+    for q in 0..7 {
+        s[(q, q)] += lambda * n00[(q, q)].max(1e-9);
+    }
     let mut rhs = -g0;
     let mut chols = Vec::with_capacity(nii.len());
     for i in 0..nii.len() {

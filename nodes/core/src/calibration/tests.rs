@@ -67,6 +67,7 @@ fn problem<'a>(
         initial: &samples[0],
         samples: &samples[1..],
         initial_residuals: false,
+        estimate_yaw_drift: false,
     }
 }
 
@@ -96,14 +97,37 @@ fn block_jacobians_match_central_differences() {
                     ]
                 })
                 .collect();
-            let b = p.blocks(&x, true).unwrap();
+            let b = p.blocks(&x, 0.0, true).unwrap();
             let h = 1e-6;
             for q in 0..6 {
+                // The yaw drift column (global unknown 7).
+                {
+                    let p = Problem {
+                        estimate_yaw_drift: true,
+                        ..problem(&robot, &g, conv, set, &samples)
+                    };
+                    let b = p.blocks(&x, 1e-3, true).unwrap();
+                    let (bp, bm) = (
+                        p.blocks(&x, 1e-3 + h, false).unwrap(),
+                        p.blocks(&x, 1e-3 - h, false).unwrap(),
+                    );
+                    for i in 0..b.r.len() {
+                        let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
+                        let err = (&fd - b.j0i[i].column(6)).amax();
+                        assert!(
+                            err < 1e-4 * (1.0 + fd.amax()),
+                            "{conv:?} {set:?} sample {i} d/d drift"
+                        );
+                    }
+                }
                 for (which, at) in [(0usize, "zeta_0"), (2, "zeta_2")] {
                     let (mut xp, mut xm) = (x.clone(), x.clone());
                     xp[which][q] += h;
                     xm[which][q] -= h;
-                    let (bp, bm) = (p.blocks(&xp, false).unwrap(), p.blocks(&xm, false).unwrap());
+                    let (bp, bm) = (
+                        p.blocks(&xp, 0.0, false).unwrap(),
+                        p.blocks(&xm, 0.0, false).unwrap(),
+                    );
                     for i in 0..b.r.len() {
                         let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
                         let analytic = match which {
@@ -129,6 +153,24 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
     let g = Geometry::nominal(&robot);
     for conv in [EulerConvention::Xyz, EulerConvention::Zyx] {
         let truth = grid();
+        let mut samples = measure(&robot, &g, conv, &truth);
+        // A drifting AHRS yaw: estimated, it is recovered with the pose.
+        let drift = 2e-4;
+        let t0 = samples[0].t;
+        for s in samples.iter_mut() {
+            s.yaw += drift * (s.t - t0);
+        }
+        let p = Problem {
+            estimate_yaw_drift: true,
+            ..problem(&robot, &g, conv, SensorSet::Tlse, &samples)
+        };
+        let est = calibrate(&p, SolveOptions::default()).unwrap();
+        assert!(
+            (est.yaw_drift - drift).abs() < 1e-7,
+            "drift {}",
+            est.yaw_drift
+        );
+        assert!((est.zeta0[5] - truth[0][5]).abs() < 1e-7);
         let samples = measure(&robot, &g, conv, &truth);
         for (set, initial_residuals) in [
             (SensorSet::Tlse, false),
