@@ -1,0 +1,113 @@
+//! `taut calibrate initial-pose` on bags that cannot give an estimate: each
+//! is refused with a message naming what is missing (exit 2), never a pose.
+
+mod common;
+
+use common::{repo, taut};
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("taut-calib-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A log in the IRMA 4U CSV layout with `rows` rows of constant values,
+/// tensions from `tension(row)`.
+fn csv(rows: usize, tension: impl Fn(usize) -> f64) -> String {
+    let mut out = String::from("segment,sample,t");
+    for i in 1..=4 {
+        out.push_str(&format!(
+            ",motor_pos_{i},l_{i},sigma_{i},tau_{i},tau_target_{i}"
+        ));
+    }
+    out.push_str(",roll,pitch,yaw\n");
+    for r in 0..rows {
+        out.push_str(&format!("1,{r},{:.1}", r as f64 * 0.1));
+        for _ in 1..=4 {
+            out.push_str(&format!(",1000,2.0,0.5,{},100", tension(r)));
+        }
+        out.push_str(",0.01,0.02,0.0\n");
+    }
+    out
+}
+
+fn calibrate(name: &str, text: &str, extra: &[&str]) -> (Option<i32>, String) {
+    let dir = scratch(name);
+    let log = dir.join("log.csv");
+    std::fs::write(&log, text).unwrap();
+    let bag = dir.join("bag");
+    let mapping = repo().join("params/import/irma4u_csv.yaml");
+    let out = taut(&[
+        "bag",
+        "import-csv",
+        "--mapping",
+        mapping.to_str().unwrap(),
+        log.to_str().unwrap(),
+        bag.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let robot = repo().join("params/robots/uacdpr_irma4u.yaml");
+    let mut args = vec![
+        "calibrate",
+        "initial-pose",
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let out = taut(&args);
+    assert!(
+        out.stdout.is_empty(),
+        "no estimate is printed: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_log_without_equilibria_is_refused() {
+    // Tensions ramp the whole time: never quiet.
+    let (code, err) = calibrate("ramp", &csv(100, |r| 60.0 + r as f64), &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("no static equilibrium") && err.contains("5 N"),
+        "{err}"
+    );
+}
+
+#[test]
+fn one_equilibrium_is_too_few_poses() {
+    // Quiet from the start: one equilibrium, the initial one, no measurement pose.
+    let (code, err) = calibrate("one", &csv(60, |_| 80.0), &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("`tlse` with 0 measurement poses"), "{err}");
+}
+
+#[test]
+fn a_robot_that_never_moved_is_unobservable_for_lse() {
+    let (code, err) = calibrate(
+        "still",
+        &csv(60, |_| 80.0),
+        &["--sensors", "lse", "--samples", "20"],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("unobservable"), "{err}");
+}
+
+#[test]
+fn bad_options_are_named() {
+    let (code, err) = calibrate("opts", &csv(60, |_| 80.0), &["--sensors", "tls"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("--sensors `tls`"), "{err}");
+}
