@@ -570,6 +570,42 @@ ros_message!(
 
 // ---------------------------------------------------------------- registry
 
+/// Calls `$m!(Time, Duration, ...)` with every message type taut knows (the
+/// names must be in scope where it expands: `use taut_msgs::*`).
+#[macro_export]
+macro_rules! for_all_messages {
+    ($m:ident) => {
+        $m!(
+            Time,
+            Duration,
+            Header,
+            Vector3,
+            Point,
+            Quaternion,
+            Pose,
+            PoseWithCovariance,
+            PoseWithCovarianceStamped,
+            Twist,
+            TwistWithCovariance,
+            Wrench,
+            WrenchStamped,
+            Transform,
+            TransformStamped,
+            PoseStamped,
+            JointState,
+            Imu,
+            Odometry,
+            KeyValue,
+            DiagnosticStatus,
+            DiagnosticArray,
+            TfMessage,
+            CableCommand,
+            Clock,
+            CalibrationResult
+        )
+    };
+}
+
 /// Full definition (mcap `ros2msg` schema) of every message type taut knows,
 /// by ROS name ("sensor_msgs/msg/JointState"). None for other types: the
 /// recorder still records them, with an empty schema.
@@ -581,34 +617,7 @@ pub fn definition_of(ros_name: &str) -> Option<String> {
             })*
         };
     }
-    lookup!(
-        Time,
-        Duration,
-        Header,
-        Vector3,
-        Point,
-        Quaternion,
-        Pose,
-        PoseWithCovariance,
-        PoseWithCovarianceStamped,
-        Twist,
-        TwistWithCovariance,
-        Wrench,
-        WrenchStamped,
-        Transform,
-        TransformStamped,
-        PoseStamped,
-        JointState,
-        Imu,
-        Odometry,
-        KeyValue,
-        DiagnosticStatus,
-        DiagnosticArray,
-        TfMessage,
-        CableCommand,
-        Clock,
-        CalibrationResult
-    );
+    for_all_messages!(lookup);
     None
 }
 

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 
-use common::{in_netns, json_lines, repo, taut};
+use common::{in_netns, json_lines, python, repo, scratch, taut};
 use serde_json::Value;
 use taut_bag::{Bag, BagMessage};
 
@@ -21,33 +21,6 @@ static DDS: Mutex<()> = Mutex::new(());
 
 fn dds_lock() -> std::sync::MutexGuard<'static, ()> {
     DDS.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn python() -> Option<PathBuf> {
-    let candidate = std::env::var_os("TAUT_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join(".venv/bin/python"));
-    let ok = Command::new(&candidate)
-        .args(["-c", "import mcap_ros2.decoder, rosbags.highlevel"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if ok {
-        Some(candidate)
-    } else {
-        eprintln!(
-            "SKIPPED: no Python with mcap, mcap-ros2-support and rosbags at {} (run tests/run-all, or set TAUT_PYTHON)",
-            candidate.display()
-        );
-        None
-    }
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("taut-bags-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// bag_tool.py's message lines and its final counts.
@@ -146,7 +119,9 @@ fn fleet_bag() -> &'static (PathBuf, Value) {
 
 #[test]
 fn a_fleet_bag_reads_back_in_mcap_and_rosbags_with_the_right_values() {
-    let Some(py) = python() else { return };
+    let Some(py) = python("mcap_ros2.decoder, rosbags.highlevel") else {
+        return;
+    };
     if in_netns("true", &[]).is_none() {
         return;
     }
@@ -247,7 +222,9 @@ fn record_while(out: &Path, topics: &str, play: &str) -> Value {
 
 #[test]
 fn a_rosbags_bag_is_read_and_played_by_taut() {
-    let Some(py) = python() else { return };
+    let Some(py) = python("mcap_ros2.decoder, rosbags.highlevel") else {
+        return;
+    };
     if in_netns("true", &[]).is_none() {
         return;
     }
@@ -342,7 +319,7 @@ fn hex(b: &[u8]) -> String {
 
 #[test]
 fn record_play_record_keeps_bytes_order_and_timestamps() {
-    if python().is_none() || in_netns("true", &[]).is_none() {
+    if python("mcap_ros2.decoder, rosbags.highlevel").is_none() || in_netns("true", &[]).is_none() {
         return;
     }
     let (dir, _) = fleet_bag();
@@ -407,7 +384,9 @@ fn record_play_record_keeps_bytes_order_and_timestamps() {
 
 #[test]
 fn kill_9_while_recording_then_reindex_keeps_every_flushed_message() {
-    let Some(py) = python() else { return };
+    let Some(py) = python("mcap_ros2.decoder, rosbags.highlevel") else {
+        return;
+    };
     if in_netns("true", &[]).is_none() {
         return;
     }
@@ -667,7 +646,7 @@ fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
         serde_json::json!([0.0, 0.0, 0.0, 0.0]),
         "increments start at 0"
     );
-    if let Some(py) = python() {
+    if let Some(py) = python("mcap_ros2.decoder, rosbags.highlevel") {
         let (lines, counts) = py_read(&py, "read-rosbags", &out_dir);
         assert_eq!(counts, counts_of(&messages));
         assert_eq!(

@@ -3,14 +3,7 @@
 
 mod common;
 
-use common::{repo, taut};
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("taut-calib-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::{repo, scratch, taut};
 
 /// A log in the IRMA 4U CSV layout with `rows` rows of constant values,
 /// tensions from `tension(row)`.

@@ -6,17 +6,8 @@
 
 mod common;
 
-use std::path::PathBuf;
-
-use common::{in_netns, json_lines, taut};
+use common::{in_netns, json_lines, scratch, taut};
 use serde_json::Value;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("taut-calib-dds-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn zeta(v: &Value) -> Vec<f64> {
     v["zeta0"]

@@ -6,30 +6,8 @@
 
 mod common;
 
-use std::path::PathBuf;
-
 use common::{in_netns, json_lines, repo};
 use serde_json::Value;
-
-fn python() -> Option<PathBuf> {
-    let candidate = std::env::var_os("TAUT_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join(".venv/bin/python"));
-    let ok = std::process::Command::new(&candidate)
-        .args(["-c", "import cyclonedds.domain"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if ok {
-        Some(candidate)
-    } else {
-        eprintln!(
-            "SKIPPED: no Python with cyclonedds at {} (run tests/run-all, or set TAUT_PYTHON)",
-            candidate.display()
-        );
-        None
-    }
-}
 
 fn model(args: &[&str]) -> Value {
     let out = common::taut(args);
@@ -43,7 +21,9 @@ fn model(args: &[&str]) -> Value {
 
 #[test]
 fn cyclone_reads_cable_state_and_drives_the_master() {
-    let Some(py) = python() else { return };
+    let Some(py) = common::python("cyclonedds.domain") else {
+        return;
+    };
     let script = r#"
 robot=params/robots/mcdpr_4base_8cable.yaml
 tmp=$(mktemp -d)

@@ -49,32 +49,7 @@ pub fn to_json(type_name: &str, bytes: &[u8]) -> Option<Result<serde_json::Value
             })*
         };
     }
-    dispatch!(
-        Header,
-        Vector3,
-        Point,
-        Quaternion,
-        Pose,
-        PoseWithCovariance,
-        PoseWithCovarianceStamped,
-        Twist,
-        TwistWithCovariance,
-        Wrench,
-        WrenchStamped,
-        Transform,
-        TransformStamped,
-        PoseStamped,
-        JointState,
-        Imu,
-        Odometry,
-        KeyValue,
-        DiagnosticStatus,
-        DiagnosticArray,
-        TfMessage,
-        CableCommand,
-        Clock,
-        CalibrationResult
-    );
+    taut_msgs::for_all_messages!(dispatch);
     None
 }
 

@@ -208,8 +208,20 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let command_sub = node.subscription::<JointState>("tension_command", qos::lossless())?;
     let mut acquisition_start: Option<f64> = None;
     let mut acquisition_end: Option<f64> = None;
-    let pose_pub = node.publisher::<PoseWithCovarianceStamped>("initial_pose", qos::command())?;
-    let result_pub = node.publisher::<CalibrationResult>("calibration_result", qos::command())?;
+    let mut output = Output {
+        pose_pub: node.publisher::<PoseWithCovarianceStamped>("initial_pose", qos::command())?,
+        result_pub: node.publisher::<CalibrationResult>("calibration_result", qos::command())?,
+        frame_id: frame_id.clone(),
+        estimates: Vec::new(),
+    };
+    let template = Pipeline {
+        set: default_set,
+        conv,
+        weights: Default::default(),
+        equilibrium,
+        kinematic_samples,
+        estimate_yaw_drift,
+    };
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
     let server: Server = node.action_server("calibrate", "taut_msgs", "Calibrate")?;
     let mut goals: Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback> = Goals::new(failed);
@@ -219,7 +231,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut latest_tensions: Option<Vec<f64>> = None;
     let mut reported_rejections = 0;
     let mut acquisition: Option<(Acquisition, SensorSet)> = None;
-    let mut estimates = Vec::new();
     let mut next = Instant::now();
     let period = Duration::from_millis(10);
     while !should_stop(&stop) {
@@ -283,21 +294,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 (Some(set), false, _) => {
                     goals.accept(&server, req, id);
                     acquisition = None;
-                    finish(
+                    output.estimate(
                         &mut goals,
                         &server,
-                        set,
-                        &assembler,
-                        acquisition_start.zip(acquisition_end),
+                        &Pipeline {
+                            set,
+                            ..template.clone()
+                        },
                         &robot,
-                        conv,
-                        equilibrium,
-                        kinematic_samples,
-                        estimate_yaw_drift,
-                        &frame_id,
-                        &pose_pub,
-                        &result_pub,
-                        &mut estimates,
+                        used(&assembler, acquisition_start.zip(acquisition_end)),
                     );
                 }
             }
@@ -326,21 +331,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             if acq.done() {
                 let set = *set;
                 acquisition = None;
-                finish(
+                output.estimate(
                     &mut goals,
                     &server,
-                    set,
-                    &assembler,
-                    acquisition_start.zip(acquisition_end),
+                    &Pipeline {
+                        set,
+                        ..template.clone()
+                    },
                     &robot,
-                    conv,
-                    equilibrium,
-                    kinematic_samples,
-                    estimate_yaw_drift,
-                    &frame_id,
-                    &pose_pub,
-                    &result_pub,
-                    &mut estimates,
+                    used(&assembler, acquisition_start.zip(acquisition_end)),
                 );
             }
         }
@@ -358,65 +357,63 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "samples": assembler.len(),
             "rejected_messages": assembler.rejected.len(),
             "goals": {"accepted": goals.accepted, "rejected": goals.rejected, "succeeded": goals.succeeded},
-            "estimates": estimates,
+            "estimates": output.estimates,
         })
     );
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn finish(
-    goals: &mut Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback>,
-    server: &Server,
-    set: SensorSet,
-    assembler: &Assembler,
-    window: Option<(f64, f64)>,
-    robot: &taut_core::model::Robot,
-    conv: EulerConvention,
-    equilibrium: EquilibriumOptions,
-    kinematic_samples: usize,
-    estimate_yaw_drift: bool,
-    frame_id: &str,
-    pose_pub: &ros2_client::Publisher<PoseWithCovarianceStamped>,
-    result_pub: &ros2_client::Publisher<CalibrationResult>,
-    estimates: &mut Vec<serde_json::Value>,
-) {
-    goals.feedback(
-        server,
-        CalibrateFeedback {
-            phase: "estimating".into(),
-            samples: assembler.len() as u32,
-            setpoints_reached: 0,
-        },
-    );
-    let pipeline = Pipeline {
-        set,
-        conv,
-        equilibrium,
-        kinematic_samples,
-        estimate_yaw_drift,
-        ..Pipeline::default()
-    };
-    let samples: Vec<_> = assembler
+/// The samples between the first and the last set-point, if any were seen.
+fn used(assembler: &Assembler, window: Option<(f64, f64)>) -> Vec<taut_core::calibration::Sample> {
+    assembler
         .samples()
         .into_iter()
         .filter(|s| window.is_none_or(|(a, b)| s.t >= a && s.t <= b))
-        .collect();
-    match pipeline.run(robot, &samples) {
-        Ok(r) => {
-            let (result, pose) = messages(&r, frame_id);
-            let _ = pose_pub.publish(pose);
-            let _ = result_pub.publish(result.clone());
-            estimates.push(r.to_json());
-            goals.succeed(
-                server,
-                CalibrateResult {
-                    success: true,
-                    message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
-                    result,
-                },
-            );
+        .collect()
+}
+
+/// Where estimates go: the two topics, the goal's result, the summary.
+struct Output {
+    pose_pub: ros2_client::Publisher<PoseWithCovarianceStamped>,
+    result_pub: ros2_client::Publisher<CalibrationResult>,
+    frame_id: String,
+    estimates: Vec<serde_json::Value>,
+}
+
+impl Output {
+    fn estimate(
+        &mut self,
+        goals: &mut Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback>,
+        server: &Server,
+        pipeline: &Pipeline,
+        robot: &taut_core::model::Robot,
+        samples: Vec<taut_core::calibration::Sample>,
+    ) {
+        goals.feedback(
+            server,
+            CalibrateFeedback {
+                phase: "estimating".into(),
+                samples: samples.len() as u32,
+                setpoints_reached: 0,
+            },
+        );
+        match pipeline.run(robot, &samples) {
+            Ok(r) => {
+                let (result, pose) = messages(&r, &self.frame_id);
+                let _ = self.pose_pub.publish(pose);
+                let _ = self.result_pub.publish(result.clone());
+                self.estimates.push(r.to_json());
+                goals.succeed(
+                    server,
+                    CalibrateResult {
+                        success: true,
+                        message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
+                        result,
+                    },
+                );
+            }
+            // Nothing is published: the reason goes back with the goal.
+            Err(e) => goals.abort(server, failed(&e.to_string())),
         }
-        Err(e) => goals.abort(server, failed(&e.to_string())),
     }
 }

@@ -77,3 +77,33 @@ pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect()
 }
+
+/// An empty scratch directory for one test (removed and made again).
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("taut-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The Python of `tests/run-all` ($TAUT_PYTHON, or the repo's .venv) if it
+/// can import `modules`; None (with a message) otherwise.
+pub fn python(modules: &str) -> Option<PathBuf> {
+    let candidate = std::env::var_os("TAUT_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join(".venv/bin/python"));
+    let ok = Command::new(&candidate)
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if ok {
+        Some(candidate)
+    } else {
+        eprintln!(
+            "SKIPPED: no Python with {modules} at {} (run tests/run-all, or set TAUT_PYTHON)",
+            candidate.display()
+        );
+        None
+    }
+}
