@@ -10,6 +10,7 @@
 //! - [`yaml`]: YAML with located errors, for every params file.
 
 pub mod calibration;
+pub mod cdsm;
 pub mod control;
 pub mod error;
 pub mod estimation;

@@ -1,0 +1,526 @@
+//! Routing self-calibration of cable-driven serial manipulators whose
+//! cables run over several links (CDSM paper, papers/cdsm-multi-segment-
+//! self-calibration.txt): the cable-routing description (Sect. 2), the
+//! length model (Eqs. 1-3, 10), the calibration matrix with analytic partial
+//! derivatives (Eqs. 13-16, Appendix B) and the iterative least squares of
+//! Eqs. 16-18, solved in the subspace the data can see (truncated SVD of the
+//! column-scaled matrix). A CDPR is the special case of one segment per cable.
+
+pub mod description;
+
+use nalgebra::{DMatrix, DVector, Matrix4, Vector3, Vector4};
+
+use crate::error::Error;
+pub use description::parse_cdsm;
+
+/// Link k's parameters (Appendix A): three sub-lengths and two bends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkParams {
+    pub lengths: [f64; 3],
+    pub angles: [f64; 2],
+}
+
+/// Everything the calibration estimates (zeta of Eq. 15), SI units:
+/// transmission h [counts/m], initial lengths l0 [m], attachment points
+/// [m] (per cable, in their links' frames), link parameters, joint offsets
+/// [rad] (true angle = encoder + offset).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub h: Vec<f64>,
+    pub l0: Vec<f64>,
+    pub points: Vec<Vec<Vector3<f64>>>,
+    pub links: Vec<LinkParams>,
+    pub joint_offsets: Vec<f64>,
+}
+
+/// The routing: for every cable, the link each attachment point is on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cdsm {
+    pub name: String,
+    pub cable_ids: Vec<u32>,
+    pub point_links: Vec<Vec<usize>>,
+    pub nominal: Params,
+    /// Reference values shipped with the description (the paper's
+    /// calibrated columns), if any.
+    pub reference: Option<Params>,
+}
+
+/// One measured configuration: joint encoders [rad], motor encoders
+/// [counts], and optionally the cable tensions [N].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measurement {
+    pub joints: Vec<f64>,
+    pub motors: Vec<f64>,
+    pub tensions: Option<Vec<f64>>,
+}
+
+impl Params {
+    pub fn len(&self) -> usize {
+        self.to_vec().len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.h.is_empty()
+    }
+
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = Vec::new();
+        v.extend(&self.h);
+        v.extend(&self.l0);
+        for c in &self.points {
+            for p in c {
+                v.extend(p.iter());
+            }
+        }
+        for l in &self.links {
+            v.extend(l.lengths);
+            v.extend(l.angles);
+        }
+        v.extend(&self.joint_offsets);
+        v
+    }
+
+    /// The same layout with values from `v`.
+    pub fn with_vec(&self, v: &[f64]) -> Params {
+        let mut it = v.iter().copied();
+        let mut next = || it.next().expect("a vector of the parameters' length");
+        let m = self.h.len();
+        let h = (0..m).map(|_| next()).collect();
+        let l0 = (0..m).map(|_| next()).collect();
+        let points = self
+            .points
+            .iter()
+            .map(|c| {
+                c.iter()
+                    .map(|_| Vector3::new(next(), next(), next()))
+                    .collect()
+            })
+            .collect();
+        let links = self
+            .links
+            .iter()
+            .map(|_| LinkParams {
+                lengths: [next(), next(), next()],
+                angles: [next(), next()],
+            })
+            .collect();
+        let joint_offsets = (0..self.joint_offsets.len()).map(|_| next()).collect();
+        Params {
+            h,
+            l0,
+            points,
+            links,
+            joint_offsets,
+        }
+    }
+}
+
+impl Cdsm {
+    pub fn cables(&self) -> usize {
+        self.point_links.len()
+    }
+
+    pub fn joints(&self) -> usize {
+        self.nominal.links.len()
+    }
+
+    /// Parameter names in the order of `Params::to_vec`.
+    pub fn parameter_names(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        for id in &self.cable_ids {
+            names.push(format!("h[cable {id}]"));
+        }
+        for id in &self.cable_ids {
+            names.push(format!("l0[cable {id}]"));
+        }
+        for (c, id) in self.cable_ids.iter().enumerate() {
+            for (j, &k) in self.point_links[c].iter().enumerate() {
+                for axis in ["x", "y", "z"] {
+                    names.push(format!("A[cable {id}, point {}, link {k}].{axis}", j + 1));
+                }
+            }
+        }
+        for k in 1..=self.joints() {
+            for p in ["l1", "l2", "l3", "alpha1", "alpha2"] {
+                names.push(format!("link {k}.{p}"));
+            }
+        }
+        for k in 1..=self.joints() {
+            names.push(format!("joint {k} offset"));
+        }
+        names
+    }
+}
+
+/// Link k's frame in link k-1's (Appendix A) at joint angle theta, and its
+/// derivatives with respect to theta, l1, l2, l3, alpha1, alpha2.
+fn link_transform(theta: f64, lp: &LinkParams) -> (Matrix4<f64>, [Matrix4<f64>; 6]) {
+    let [l1, l2, l3] = lp.lengths;
+    let [a1, a2] = lp.angles;
+    let (s0, c0) = theta.sin_cos();
+    let (s1, c1) = (theta + a1).sin_cos();
+    let (s2, c2) = (theta + a1 + a2).sin_cos();
+    let tf = |c: f64, s: f64, tx: f64, tz: f64| {
+        Matrix4::new(
+            c, 0.0, s, tx, 0.0, 1.0, 0.0, 0.0, -s, 0.0, c, tz, 0.0, 0.0, 0.0, 1.0,
+        )
+    };
+    let t = tf(
+        c2,
+        s2,
+        l1 * s0 + l2 * s1 + l3 * s2,
+        l1 * c0 + l2 * c1 + l3 * c2,
+    );
+    // d/dphi of the rotation, with a translation part and no homogeneous 1.
+    let drot = |tx: f64, tz: f64| {
+        Matrix4::new(
+            -s2, 0.0, c2, tx, 0.0, 0.0, 0.0, 0.0, -c2, 0.0, -s2, tz, 0.0, 0.0, 0.0, 0.0,
+        )
+    };
+    let dtrans = |tx: f64, tz: f64| {
+        let mut m = Matrix4::zeros();
+        m[(0, 3)] = tx;
+        m[(2, 3)] = tz;
+        m
+    };
+    let d = [
+        drot(l1 * c0 + l2 * c1 + l3 * c2, -(l1 * s0 + l2 * s1 + l3 * s2)),
+        dtrans(s0, c0),
+        dtrans(s1, c1),
+        dtrans(s2, c2),
+        drot(l2 * c1 + l3 * c2, -(l2 * s1 + l3 * s2)),
+        drot(l3 * c2, -l3 * s2),
+    ];
+    (t, d)
+}
+
+/// Cable lengths at joint encoder readings `joints` and, with `jacobian`,
+/// d l / d zeta (m x u) in the layout of `Params::to_vec`.
+pub fn cable_lengths(
+    cdsm: &Cdsm,
+    params: &Params,
+    joints: &[f64],
+    jacobian: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let m = cdsm.cables();
+    let nj = cdsm.joints();
+    let u = params.len();
+    // Offsets of each block in zeta.
+    let off_points = 2 * m;
+    let off_links = off_points + 3 * cdsm.point_links.iter().map(Vec::len).sum::<usize>();
+    let off_joints = off_links + 5 * nj;
+    let tfs: Vec<(Matrix4<f64>, [Matrix4<f64>; 6])> = (0..nj)
+        .map(|k| link_transform(joints[k] + params.joint_offsets[k], &params.links[k]))
+        .collect();
+    let mut lengths = DVector::zeros(m);
+    let mut jac = jacobian.then(|| DMatrix::zeros(m, u));
+    let mut point_base = off_points;
+    for c in 0..m {
+        let links = &cdsm.point_links[c];
+        let pts = &params.points[c];
+        for j in 0..pts.len() - 1 {
+            let (ka, kb) = (links[j], links[j + 1]);
+            // Frame kb in frame ka: T_{ka+1} ... T_{kb} (links are numbered
+            // 1..p, transform k-1 -> k at index k-1).
+            let chain: Vec<usize> = (ka..kb).collect();
+            let mut t = Matrix4::identity();
+            for &k in &chain {
+                t *= tfs[k].0;
+            }
+            let b = Vector4::new(pts[j + 1].x, pts[j + 1].y, pts[j + 1].z, 1.0);
+            let seg4 = t * b;
+            let seg = Vector3::new(seg4.x - pts[j].x, seg4.y - pts[j].y, seg4.z - pts[j].z);
+            let len = seg.norm();
+            lengths[c] += len;
+            let Some(jac) = jac.as_mut() else { continue };
+            let g = seg / len; // d len / d seg
+            // Attachment points: d seg / d a = -I, d seg / d b = R.
+            let ia = point_base + 3 * j;
+            let ib = point_base + 3 * (j + 1);
+            let r = t.fixed_view::<3, 3>(0, 0);
+            let gb = r.transpose() * g;
+            for q in 0..3 {
+                jac[(c, ia + q)] -= g[q];
+                jac[(c, ib + q)] += gb[q];
+            }
+            // Link parameters and joint offsets of the links in the chain.
+            for (pos, &k) in chain.iter().enumerate() {
+                let mut left = Matrix4::identity();
+                for &kk in &chain[..pos] {
+                    left *= tfs[kk].0;
+                }
+                let mut right = Matrix4::identity();
+                for &kk in &chain[pos + 1..] {
+                    right *= tfs[kk].0;
+                }
+                let rb = right * b;
+                for (d, dm) in tfs[k].1.iter().enumerate() {
+                    let dseg = left * dm * rb;
+                    let dl = g.x * dseg.x + g.y * dseg.y + g.z * dseg.z;
+                    let col = if d == 0 {
+                        off_joints + k
+                    } else {
+                        off_links + 5 * k + d - 1
+                    };
+                    jac[(c, col)] += dl;
+                }
+            }
+        }
+        point_base += 3 * pts.len();
+    }
+    (lengths, jac)
+}
+
+/// Motor positions the model predicts (Eq. 11 with l0 a parameter):
+/// theta_m = h (l - l0) [counts], and d theta_m / d zeta (Eq. 15's Y).
+pub fn motor_positions(
+    cdsm: &Cdsm,
+    params: &Params,
+    joints: &[f64],
+    jacobian: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let m = cdsm.cables();
+    let (l, dl) = cable_lengths(cdsm, params, joints, jacobian);
+    let motors = DVector::from_iterator(m, (0..m).map(|c| params.h[c] * (l[c] - params.l0[c])));
+    let y = dl.map(|mut dl| {
+        for c in 0..m {
+            let h = params.h[c];
+            let mut row = dl.row_mut(c);
+            row *= h;
+            dl[(c, c)] = l[c] - params.l0[c];
+            dl[(c, m + c)] = -h;
+        }
+        dl
+    });
+    (motors, y)
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct RoutingOptions {
+    /// Singular values below this fraction of the largest (column-scaled
+    /// matrix) are directions the data cannot see.
+    pub rank_tol: f64,
+    /// Stop when the scaled update is below this.
+    pub step_tol: f64,
+    pub max_iterations: usize,
+    /// A measurement with a tension at or below this is a slack cable [N].
+    pub min_tension: f64,
+}
+
+impl Default for RoutingOptions {
+    fn default() -> Self {
+        Self {
+            rank_tol: 1e-6,
+            step_tol: 1e-10,
+            max_iterations: 50,
+            min_tension: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct RoutingResult {
+    pub estimate: Params,
+    pub names: Vec<String>,
+    /// Per parameter: standard deviation (NaN where not identifiable) and
+    /// whether the data determine it (its direction lies in the row space).
+    pub std_dev: Vec<f64>,
+    pub identifiable: Vec<bool>,
+    /// The directions the data cannot see, by parameter name.
+    pub unidentifiable_directions: Vec<String>,
+    pub rank: usize,
+    /// Condition number of the column-scaled matrix on the identifiable subspace.
+    pub condition: f64,
+    pub iterations: usize,
+    /// RMS of measured - predicted motor positions [counts], nominal and final.
+    pub rms_before: f64,
+    pub rms_after: f64,
+}
+
+fn residuals(
+    cdsm: &Cdsm,
+    params: &Params,
+    data: &[Measurement],
+    jac: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let m = cdsm.cables();
+    let u = params.len();
+    let mut r = DVector::zeros(m * data.len());
+    let mut y = jac.then(|| DMatrix::zeros(m * data.len(), u));
+    for (p, d) in data.iter().enumerate() {
+        let (pred, yp) = motor_positions(cdsm, params, &d.joints, jac);
+        for c in 0..m {
+            r[m * p + c] = d.motors[c] - pred[c];
+        }
+        if let (Some(y), Some(yp)) = (y.as_mut(), yp) {
+            y.view_mut((m * p, 0), (m, u)).copy_from(&yp);
+        }
+    }
+    (r, y)
+}
+
+/// The iterative least squares of Eqs. 16-18 from the nominal parameters.
+pub fn calibrate_routing(
+    cdsm: &Cdsm,
+    data: &[Measurement],
+    opts: RoutingOptions,
+) -> Result<RoutingResult, Error> {
+    let m = cdsm.cables();
+    let nj = cdsm.joints();
+    for (p, d) in data.iter().enumerate() {
+        if d.joints.len() != nj || d.motors.len() != m {
+            return Err(Error::NotEnoughData(format!(
+                "measurement {}: {} joints and {} motors for a robot of {nj} joints and {m} cables",
+                p + 1,
+                d.joints.len(),
+                d.motors.len()
+            )));
+        }
+        if !d.joints.iter().chain(&d.motors).all(|v| v.is_finite()) {
+            return Err(Error::NotEnoughData(format!(
+                "measurement {} has a value that is not finite",
+                p + 1
+            )));
+        }
+        if let Some(t) = &d.tensions
+            && let Some(c) = t.iter().position(|&v| !(v > opts.min_tension))
+        {
+            return Err(Error::NotEnoughData(format!(
+                "measurement {}: cable {} is slack ({} N): every cable must be tensioned",
+                p + 1,
+                cdsm.cable_ids[c],
+                t[c]
+            )));
+        }
+    }
+    let names = cdsm.parameter_names();
+    let u = names.len();
+    let mut zeta = cdsm.nominal.to_vec();
+    let (r0, _) = residuals(cdsm, &cdsm.nominal, data, false);
+    let rms_before = (r0.norm_squared() / r0.len().max(1) as f64).sqrt();
+    let mut iterations = 0;
+    let mut last = None;
+    loop {
+        iterations += 1;
+        let params = cdsm.nominal.with_vec(&zeta);
+        let (r, y) = residuals(cdsm, &params, data, true);
+        let y = y.expect("asked for the matrix");
+        // Column scaling: parameters of different units and sizes.
+        let scale: Vec<f64> = (0..u).map(|j| y.column(j).norm()).collect();
+        let mut ys = y.clone();
+        for (j, &s) in scale.iter().enumerate() {
+            if s > 0.0 {
+                ys.column_mut(j).scale_mut(1.0 / s);
+            }
+        }
+        let svd = ys.svd(true, true);
+        let (uu, vt) = (svd.u.as_ref().expect("U"), svd.v_t.as_ref().expect("V^T"));
+        let smax = svd.singular_values.max();
+        let keep: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
+            .collect();
+        let rank = keep.len();
+        if r.len() < rank.max(1) {
+            return Err(Error::NotEnoughData(format!(
+                "{} motor measurements ({} poses) for {rank} identifiable parameters: measure at least {} poses",
+                r.len(),
+                data.len(),
+                rank.div_ceil(m)
+            )));
+        }
+        let mut step_s = DVector::zeros(u);
+        for &i in &keep {
+            let coef = uu.column(i).dot(&r) / svd.singular_values[i];
+            step_s += vt.row(i).transpose() * coef;
+        }
+        let mut step = step_s.clone();
+        for j in 0..u {
+            step[j] = if scale[j] > 0.0 {
+                step_s[j] / scale[j]
+            } else {
+                0.0
+            };
+        }
+        for j in 0..u {
+            zeta[j] += step[j];
+        }
+        let done = step_s.norm() < opts.step_tol || iterations >= opts.max_iterations;
+        last = Some((svd.clone(), scale, keep));
+        if done {
+            break;
+        }
+    }
+    let (svd, scale, keep) = last.expect("at least one iteration");
+    let estimate = cdsm.nominal.with_vec(&zeta);
+    let (r, _) = residuals(cdsm, &estimate, data, false);
+    let rms_after = (r.norm_squared() / r.len().max(1) as f64).sqrt();
+    let vt = svd.v_t.as_ref().expect("V^T");
+    let rank = keep.len();
+    // A parameter is identifiable when its axis lies (99 %) in the row space.
+    let in_row_space: Vec<f64> = (0..u)
+        .map(|j| keep.iter().map(|&i| vt[(i, j)].powi(2)).sum::<f64>())
+        .collect();
+    let identifiable: Vec<bool> = (0..u)
+        .map(|j| scale[j] > 0.0 && in_row_space[j] > 0.99)
+        .collect();
+    let dof = (r.len() as f64 - rank as f64).max(1.0);
+    let sigma2 = r.norm_squared() / dof;
+    let std_dev: Vec<f64> = (0..u)
+        .map(|j| {
+            if !identifiable[j] {
+                return f64::NAN;
+            }
+            let var: f64 = keep
+                .iter()
+                .map(|&i| (vt[(i, j)] / svd.singular_values[i]).powi(2))
+                .sum();
+            (var * sigma2).sqrt() / scale[j]
+        })
+        .collect();
+    let mut directions = Vec::new();
+    for i in 0..vt.nrows() {
+        if keep.contains(&i) {
+            continue;
+        }
+        let mut parts: Vec<(f64, usize)> = (0..u)
+            .map(|j| (vt[(i, j)], j))
+            .filter(|(v, _)| v.abs() > 0.3)
+            .collect();
+        parts.sort_by(|a, b| b.0.abs().total_cmp(&a.0.abs()));
+        if !parts.is_empty() {
+            directions.push(
+                parts
+                    .iter()
+                    .map(|(v, j)| format!("{:+.2} {}", v, names[*j]))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            );
+        }
+    }
+    // Parameters no measurement moves at all are a direction of their own.
+    for j in 0..u {
+        if scale[j] == 0.0 {
+            directions.push(format!("+1.00 {}", names[j]));
+        }
+    }
+    let smax = svd.singular_values.max();
+    let smin = keep
+        .iter()
+        .map(|&i| svd.singular_values[i])
+        .fold(f64::INFINITY, f64::min);
+    Ok(RoutingResult {
+        estimate,
+        names,
+        std_dev,
+        identifiable,
+        unidentifiable_directions: directions,
+        rank,
+        condition: smax / smin,
+        iterations,
+        rms_before,
+        rms_after,
+    })
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,89 @@
+use super::*;
+
+fn robot() -> Cdsm {
+    parse_cdsm(
+        include_str!("../../../../params/robots/cdsm_3dof_6cable.yaml"),
+        "cdsm_3dof_6cable.yaml",
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_papers_robot_has_138_parameters() {
+    let r = robot();
+    assert_eq!(r.cables(), 6);
+    assert_eq!(r.joints(), 3);
+    assert_eq!(r.parameter_names().len(), 138);
+    assert_eq!(r.nominal.len(), 138);
+    assert!(r.reference.is_some());
+    let v = r.nominal.to_vec();
+    assert_eq!(r.nominal.with_vec(&v), r.nominal);
+}
+
+#[test]
+fn the_jacobian_matches_central_differences() {
+    let r = robot();
+    let params = r.reference.clone().unwrap();
+    let mut params = params;
+    params.joint_offsets = vec![0.01, -0.02, 0.005];
+    let zeta = params.to_vec();
+    for q in [[0.2, 0.5, 0.1], [-0.1, 0.2, -0.3]] {
+        let (_, y) = motor_positions(&r, &params, &q, true);
+        let y = y.unwrap();
+        for j in 0..zeta.len() {
+            let h = 1e-7 * (1.0 + zeta[j].abs());
+            let (mut zp, mut zm) = (zeta.clone(), zeta.clone());
+            zp[j] += h;
+            zm[j] -= h;
+            let (p, _) = motor_positions(&r, &params.with_vec(&zp), &q, false);
+            let (m, _) = motor_positions(&r, &params.with_vec(&zm), &q, false);
+            let fd = (p - m) / (2.0 * h);
+            for c in 0..6 {
+                let a = y[(c, j)];
+                assert!(
+                    (fd[c] - a).abs() <= 1e-5 * (1.0 + a.abs()),
+                    "{}: cable {c}: fd {} analytic {a}",
+                    r.parameter_names()[j],
+                    fd[c]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_length_is_the_sum_of_its_segments() {
+    // Cable 1 at zero joints: points 1-3 on the base, point 4 on link 1.
+    let r = robot();
+    let p = &r.nominal;
+    let (l, _) = cable_lengths(&r, p, &[0.0, 0.0, 0.0], false);
+    let a = &p.points[0];
+    let (t, _) = link_transform(0.0, &p.links[0]);
+    let b = t * Vector4::new(a[3].x, a[3].y, a[3].z, 1.0);
+    let expected =
+        (a[1] - a[0]).norm() + (a[2] - a[1]).norm() + (Vector3::new(b.x, b.y, b.z) - a[2]).norm();
+    assert!((l[0] - expected).abs() < 1e-15);
+}
+
+#[test]
+fn bad_descriptions_name_the_line() {
+    let text = include_str!("../../../../params/robots/cdsm_3dof_6cable.yaml");
+    let bad = text.replacen("- {link: 1,", "- {link: 7,", 1);
+    let e = parse_cdsm(&bad, "c.yaml").unwrap_err().to_string();
+    assert!(
+        e.contains("c.yaml:") && e.contains("link 7 does not exist"),
+        "{e}"
+    );
+    let bad = text.replacen(
+        "- {link: 0, nominal: [-0.135, 0.0, -0.075]",
+        "- {link: 1, nominal: [-0.135, 0.0, -0.075]",
+        1,
+    );
+    let bad = bad.replacen(
+        "- {link: 1, nominal: [0.0894932",
+        "- {link: 0, nominal: [0.0894932",
+        1,
+    );
+    let e = parse_cdsm(&bad, "c.yaml").unwrap_err().to_string();
+    assert!(e.contains("points run from the base outward"), "{e}");
+}
