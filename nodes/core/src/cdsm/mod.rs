@@ -300,7 +300,8 @@ pub struct RoutingOptions {
     /// Singular values below this fraction of the largest (column-scaled
     /// matrix) are directions the data cannot see.
     pub rank_tol: f64,
-    /// Stop when the scaled update is below this.
+    /// Stop when the scaled update is below this (also when the fit stops
+    /// improving).
     pub step_tol: f64,
     pub max_iterations: usize,
     /// A measurement with a tension at or below this is a slack cable [N].
@@ -310,9 +311,9 @@ pub struct RoutingOptions {
 impl Default for RoutingOptions {
     fn default() -> Self {
         Self {
-            rank_tol: 1e-6,
+            rank_tol: 1e-4,
             step_tol: 1e-10,
-            max_iterations: 50,
+            max_iterations: 300,
             min_tension: 0.0,
         }
     }
@@ -335,6 +336,17 @@ pub struct RoutingResult {
     /// RMS of measured - predicted motor positions [counts], nominal and final.
     pub rms_before: f64,
     pub rms_after: f64,
+    /// Share of each parameter's axis inside the identifiable subspace (1 =
+    /// seen alone; the `identifiable` threshold is 0.99).
+    pub observability: Vec<f64>,
+    /// The identifiable directions (rows, in units of each parameter's
+    /// typical deviation), their singular values, and the residual's
+    /// standard deviation [counts]: projections of parameter errors onto
+    /// these rows are what the data determine.
+    pub basis: DMatrix<f64>,
+    pub singular_values: Vec<f64>,
+    pub typical: Vec<f64>,
+    pub noise: f64,
 }
 
 fn residuals(
@@ -357,6 +369,24 @@ fn residuals(
         }
     }
     (r, y)
+}
+
+/// How far each parameter may plausibly be from nominal (the unit the
+/// least squares measures it in): 5 % of h, 5 mm of l0, 2 mm of attachment
+/// points and sub-lengths, 1 deg of bends, 0.5 deg of joint offsets.
+fn typical_deviations(cdsm: &Cdsm) -> Vec<f64> {
+    let p = &cdsm.nominal;
+    let mut t = Vec::new();
+    t.extend(p.h.iter().map(|h| 0.05 * h));
+    t.extend(p.l0.iter().map(|_| 5e-3));
+    for c in &p.points {
+        t.extend(std::iter::repeat_n(2e-3, 3 * c.len()));
+    }
+    for _ in &p.links {
+        t.extend([2e-3, 2e-3, 2e-3, 1f64.to_radians(), 1f64.to_radians()]);
+    }
+    t.extend(p.joint_offsets.iter().map(|_| 0.5f64.to_radians()));
+    t
 }
 
 /// The iterative least squares of Eqs. 16-18 from the nominal parameters.
@@ -383,7 +413,7 @@ pub fn calibrate_routing(
             )));
         }
         if let Some(t) = &d.tensions
-            && let Some(c) = t.iter().position(|&v| !(v > opts.min_tension))
+            && let Some(c) = t.iter().position(|&v| v.is_nan() || v <= opts.min_tension)
         {
             return Err(Error::NotEnoughData(format!(
                 "measurement {}: cable {} is slack ({} N): every cable must be tensioned",
@@ -396,64 +426,101 @@ pub fn calibrate_routing(
     let names = cdsm.parameter_names();
     let u = names.len();
     let mut zeta = cdsm.nominal.to_vec();
+    let typical = typical_deviations(cdsm);
     let (r0, _) = residuals(cdsm, &cdsm.nominal, data, false);
     let rms_before = (r0.norm_squared() / r0.len().max(1) as f64).sqrt();
     let mut iterations = 0;
-    let mut last = None;
+    let mut lambda = f64::NAN;
+    // The identifiable subspace, from the SVD at the nominal values: the
+    // iterations stay in it (each a small least squares there); the final
+    // SVD at the solution is what is reported.
+    let mut basis: Option<DMatrix<f64>> = None;
+    let scaled = |y: &DMatrix<f64>| {
+        let mut ys = y.clone();
+        for (j, t) in typical.iter().enumerate() {
+            ys.column_mut(j).scale_mut(*t);
+        }
+        ys
+    };
     loop {
         iterations += 1;
         let params = cdsm.nominal.with_vec(&zeta);
         let (r, y) = residuals(cdsm, &params, data, true);
-        let y = y.expect("asked for the matrix");
-        // Column scaling: parameters of different units and sizes.
-        let scale: Vec<f64> = (0..u).map(|j| y.column(j).norm()).collect();
-        let mut ys = y.clone();
-        for (j, &s) in scale.iter().enumerate() {
-            if s > 0.0 {
-                ys.column_mut(j).scale_mut(1.0 / s);
+        // Columns in units of each parameter's expected deviation: a column
+        // that is tiny at the nominal values (an out-of-plane coordinate, say)
+        // must stay tiny, not be blown up to unit norm.
+        let ys = scaled(&y.expect("asked for the matrix"));
+        let b = match &basis {
+            Some(b) => b.clone(),
+            None => {
+                let svd = ys.clone().svd(false, true);
+                let vt = svd.v_t.expect("V^T");
+                let smax = svd.singular_values.max();
+                let keep: Vec<usize> = (0..svd.singular_values.len())
+                    .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
+                    .collect();
+                // A fit needs redundancy: with fewer than two measurements
+                // per identifiable combination the data would be matched
+                // exactly, noise and all.
+                if r.len() < 2 * keep.len().max(1) {
+                    return Err(Error::NotEnoughData(format!(
+                        "{} motor measurements ({} poses) for {} identifiable parameter combinations: a least-squares fit needs at least twice as many; measure at least {} poses",
+                        r.len(),
+                        data.len(),
+                        keep.len(),
+                        (2 * keep.len()).div_ceil(m).max(2 * keep.len().div_ceil(m))
+                    )));
+                }
+                let b = DMatrix::from_fn(keep.len(), u, |a, j| vt[(keep[a], j)]);
+                basis = Some(b.clone());
+                b
             }
+        };
+        // Levenberg-Marquardt (Eqs. 16-18 with damping) in the subspace:
+        // (A + lambda diag A) c = Yr^T r, step = B^T c.
+        let yr = &ys * b.transpose();
+        let a = yr.transpose() * &yr;
+        let g = yr.transpose() * &r;
+        if lambda.is_nan() {
+            lambda = 1e-3;
         }
-        let svd = ys.svd(true, true);
-        let (uu, vt) = (svd.u.as_ref().expect("U"), svd.v_t.as_ref().expect("V^T"));
-        let smax = svd.singular_values.max();
-        let keep: Vec<usize> = (0..svd.singular_values.len())
-            .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
-            .collect();
-        let rank = keep.len();
-        if r.len() < rank.max(1) {
-            return Err(Error::NotEnoughData(format!(
-                "{} motor measurements ({} poses) for {rank} identifiable parameters: measure at least {} poses",
-                r.len(),
-                data.len(),
-                rank.div_ceil(m)
-            )));
-        }
-        let mut step_s = DVector::zeros(u);
-        for &i in &keep {
-            let coef = uu.column(i).dot(&r) / svd.singular_values[i];
-            step_s += vt.row(i).transpose() * coef;
-        }
-        let mut step = step_s.clone();
-        for j in 0..u {
-            step[j] = if scale[j] > 0.0 {
-                step_s[j] / scale[j]
-            } else {
-                0.0
+        let rss = r.norm_squared();
+        let mut improved = false;
+        let mut step_norm = 0.0;
+        while lambda < 1e12 {
+            let mut damped = a.clone();
+            for q in 0..a.nrows() {
+                damped[(q, q)] += lambda * a[(q, q)];
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 4.0;
+                continue;
             };
+            let step_s = b.transpose() * chol.solve(&g);
+            let trial: Vec<f64> = (0..u).map(|j| zeta[j] + step_s[j] * typical[j]).collect();
+            let (rt, _) = residuals(cdsm, &cdsm.nominal.with_vec(&trial), data, false);
+            if rt.norm_squared() < rss {
+                improved = (rss - rt.norm_squared()) > 1e-12 * rss;
+                zeta = trial;
+                step_norm = step_s.norm();
+                lambda = (lambda / 10.0).max(1e-12);
+                break;
+            }
+            lambda *= 4.0;
         }
-        for j in 0..u {
-            zeta[j] += step[j];
-        }
-        let done = step_s.norm() < opts.step_tol || iterations >= opts.max_iterations;
-        last = Some((svd.clone(), scale, keep));
-        if done {
+        if !improved || step_norm < opts.step_tol || iterations >= opts.max_iterations {
             break;
         }
     }
-    let (svd, scale, keep) = last.expect("at least one iteration");
     let estimate = cdsm.nominal.with_vec(&zeta);
-    let (r, _) = residuals(cdsm, &estimate, data, false);
+    let (r, y) = residuals(cdsm, &estimate, data, true);
     let rms_after = (r.norm_squared() / r.len().max(1) as f64).sqrt();
+    let svd = scaled(&y.expect("asked for the matrix")).svd(false, true);
+    let smax = svd.singular_values.max();
+    let keep: Vec<usize> = (0..svd.singular_values.len())
+        .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
+        .collect();
+    let scale: Vec<f64> = typical.iter().map(|t| 1.0 / t).collect();
     let vt = svd.v_t.as_ref().expect("V^T");
     let rank = keep.len();
     // A parameter is identifiable when its axis lies (99 %) in the row space.
@@ -503,7 +570,6 @@ pub fn calibrate_routing(
             directions.push(format!("+1.00 {}", names[j]));
         }
     }
-    let smax = svd.singular_values.max();
     let smin = keep
         .iter()
         .map(|&i| svd.singular_values[i])
@@ -519,6 +585,11 @@ pub fn calibrate_routing(
         iterations,
         rms_before,
         rms_after,
+        observability: in_row_space,
+        basis: DMatrix::from_fn(rank, u, |a, j| vt[(keep[a], j)]),
+        singular_values: keep.iter().map(|&i| svd.singular_values[i]).collect(),
+        typical: typical.clone(),
+        noise: sigma2.sqrt(),
     })
 }
 

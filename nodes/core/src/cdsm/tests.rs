@@ -87,3 +87,69 @@ fn bad_descriptions_name_the_line() {
     let e = parse_cdsm(&bad, "c.yaml").unwrap_err().to_string();
     assert!(e.contains("points run from the base outward"), "{e}");
 }
+
+#[test]
+fn exact_data_fits_to_the_quantization() {
+    let r = robot();
+    let mut truth = r.reference.clone().unwrap();
+    truth.joint_offsets = vec![0.005, -0.003, 0.002];
+    let mut data = Vec::new();
+    for i in 0..90 {
+        let x = i as f64;
+        let q = [
+            0.2 + 0.3 * (x * 0.37).sin(),
+            0.4 + 0.35 * (x * 0.23).cos(),
+            0.2 * (x * 0.51).sin(),
+        ];
+        let (m, _) = motor_positions(&r, &truth, &q, false);
+        data.push(Measurement {
+            joints: q.to_vec(),
+            motors: m.iter().copied().collect(),
+            tensions: None,
+        });
+    }
+    let res = calibrate_routing(&r, &data, RoutingOptions::default()).unwrap();
+    eprintln!(
+        "exact: rank {}, {} iterations, rms {} -> {}",
+        res.rank, res.iterations, res.rms_before, res.rms_after
+    );
+    // The directions below the rank tolerance are left at nominal: a misfit
+    // of a few counts (a fraction of a micrometre) remains.
+    assert!(res.rms_after < 10.0, "{}", res.rms_after);
+    assert!(res.rms_before > 1e5);
+}
+
+#[test]
+fn too_few_poses_and_slack_cables_are_named() {
+    let r = robot();
+    let truth = r.reference.clone().unwrap();
+    let mut data = Vec::new();
+    for i in 0..3 {
+        let q = [0.1 * i as f64, 0.2, -0.1];
+        let (m, _) = motor_positions(&r, &truth, &q, false);
+        data.push(Measurement {
+            joints: q.to_vec(),
+            motors: m.iter().copied().collect(),
+            tensions: None,
+        });
+    }
+    let e = calibrate_routing(&r, &data, RoutingOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("18 motor measurements (3 poses)")
+            && e.contains("identifiable parameter combinations"),
+        "{e}"
+    );
+    data[1].tensions = Some(vec![5.0, 5.0, 0.0, 5.0, 5.0, 5.0]);
+    let e = calibrate_routing(&r, &data, RoutingOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("measurement 2: cable 3 is slack"), "{e}");
+    data[1].tensions = None;
+    data[2].motors.pop();
+    let e = calibrate_routing(&r, &data, RoutingOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("measurement 3: 3 joints and 5 motors"), "{e}");
+}
