@@ -359,17 +359,23 @@ fn record_play_record_keeps_bytes_order_and_timestamps() {
                 .all(|(x, y)| x.publish_time_ns == y.publish_time_ns),
             "{t}: publish times"
         );
-        // Log times keep the recorded spacing (played on schedule).
-        let mut drift: Vec<i64> = a
+        // Log times keep the recorded spacing (played on schedule): each
+        // message's delay against the original, less the median delay (the
+        // first message's discovery latency must not count for all).
+        let mut delay: Vec<i64> = a
             .iter()
             .zip(&b)
-            .map(|(x, y)| {
-                ((y.log_time_ns - b[0].log_time_ns) - (x.log_time_ns - a[0].log_time_ns)).abs()
-            })
+            .map(|(x, y)| y.log_time_ns - x.log_time_ns)
             .collect();
-        drift.sort();
-        let median = drift[drift.len() / 2];
-        assert!(median < 3_000_000, "{t}: median timing error {median} ns");
+        delay.sort();
+        let offset = delay[delay.len() / 2];
+        let mut jitter: Vec<i64> = delay.iter().map(|d| (d - offset).abs()).collect();
+        jitter.sort();
+        let (median, p95) = (jitter[jitter.len() / 2], jitter[jitter.len() * 95 / 100]);
+        assert!(
+            median < 3_000_000 && p95 < 25_000_000,
+            "{t}: timing error median {median} ns, 95th percentile {p95} ns"
+        );
     }
     // Types and definitions travel through DDS discovery and back.
     let tf = second.iter().find(|m| m.channel.topic == "/tf").unwrap();
