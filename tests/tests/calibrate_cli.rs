@@ -104,3 +104,113 @@ fn bad_options_are_named() {
     assert_eq!(code, Some(2));
     assert!(err.contains("--sensors `tls`"), "{err}");
 }
+
+/// A bag of the CDSM's motor and joint encoders (exact readings of the
+/// paper's calibrated values, motor counts rounded), written with taut_bag.
+fn cdsm_bag(dir: &std::path::Path, poses: usize) -> std::path::PathBuf {
+    use taut_core::cdsm::{motor_positions, parse_cdsm};
+    let text = std::fs::read_to_string(repo().join("params/robots/cdsm_3dof_6cable.yaml")).unwrap();
+    let r = parse_cdsm(&text, "cdsm").unwrap();
+    let truth = r.reference.clone().unwrap();
+    let bag = dir.join("cdsm");
+    let mut w = taut_bag::BagWriter::create(&bag, taut_bag::WriterOptions::default()).unwrap();
+    let spec = |name: &str| taut_bag::TopicSpec {
+        name: name.into(),
+        type_name: "sensor_msgs/msg/JointState".into(),
+        qos: vec![],
+        type_hash: String::new(),
+        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
+    };
+    let (mt, jt) = (
+        w.add_topic(spec("/cdsm/motor_positions")),
+        w.add_topic(spec("/cdsm/joint_states")),
+    );
+    for i in 0..poses {
+        let x = i as f64;
+        let q = [
+            0.2 + 0.3 * (x * 0.37).sin(),
+            0.4 + 0.35 * (x * 0.23).cos(),
+            0.2 * (x * 0.51).sin(),
+        ];
+        let (m, _) = motor_positions(&r, &truth, &q, false);
+        let header = taut_msgs::Header::new(1.0 + 0.1 * x, "");
+        let motors = taut_msgs::JointState {
+            header: header.clone(),
+            name: (1..=6).map(|c| format!("motor_{c}")).collect(),
+            position: m.iter().map(|v| v.round()).collect(),
+            ..Default::default()
+        };
+        let joints = taut_msgs::JointState {
+            header,
+            name: (1..=3).map(|k| format!("joint_{k}")).collect(),
+            position: q.to_vec(),
+            ..Default::default()
+        };
+        let t = 1_000_000_000 + i as i64 * 100_000_000;
+        w.write(mt, t, t, &taut_bag::cdr::encode(&motors)).unwrap();
+        w.write(jt, t, t, &taut_bag::cdr::encode(&joints)).unwrap();
+    }
+    w.finish().unwrap();
+    bag
+}
+
+#[test]
+fn routing_calibration_from_a_bag_reports_every_parameter() {
+    let dir = scratch("routing");
+    let bag = cdsm_bag(&dir, 90);
+    let robot = repo().join("params/robots/cdsm_3dof_6cable.yaml");
+    let out = taut(&[
+        "calibrate",
+        "routing",
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["poses"], 90);
+    let params = v["parameters"].as_array().unwrap();
+    assert_eq!(params.len(), 138);
+    assert!(params.iter().all(|p| p.get("nominal").is_some()
+        && p.get("estimate").is_some()
+        && p.get("identifiable").is_some()));
+    // What the data cannot see alone has no standard deviation.
+    assert!(
+        params
+            .iter()
+            .filter(|p| p["identifiable"] == false)
+            .all(|p| p["std_dev"].is_null())
+    );
+    assert!(v["rank"].as_u64().unwrap() < 138);
+    assert!(
+        !v["unidentifiable_directions"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+    let rms = &v["motor_rms_counts"];
+    assert!(
+        rms["calibrated"].as_f64().unwrap() < 0.01 * rms["nominal"].as_f64().unwrap(),
+        "{rms}"
+    );
+    // Too few poses for a fit.
+    let few = cdsm_bag(&scratch("routing-few"), 3);
+    let out = taut(&[
+        "calibrate",
+        "routing",
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        few.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("measure at least"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
