@@ -196,7 +196,9 @@ fn routing(
     let joint_names: Vec<String> = (1..=cdsm.joints()).map(|k| format!("joint_{k}")).collect();
     let opened = taut_bag::Bag::open(bag).map_err(|e| Failure::Input(e.to_string()))?;
     // Motor and joint readings paired by header stamp.
-    let mut by_stamp: BTreeMap<(i32, u32), (Option<Vec<f64>>, Option<Vec<f64>>)> = BTreeMap::new();
+    /// Motor and joint readings of one stamp, as they arrive.
+    type Pair = (Option<Vec<f64>>, Option<Vec<f64>>);
+    let mut by_stamp: BTreeMap<(i32, u32), Pair> = BTreeMap::new();
     for m in opened
         .messages()
         .map_err(|e| Failure::Input(e.to_string()))?
