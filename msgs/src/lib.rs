@@ -553,6 +553,43 @@ impl ros2_client::Message for CalibrateResult {}
 #[cfg(feature = "ros")]
 impl ros2_client::Message for CalibrateFeedback {}
 
+/// Goal of `action/CalibrateRouting.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateRoutingGoal {
+    pub min_poses: u32,
+}
+
+/// Result of `action/CalibrateRouting.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateRoutingResult {
+    pub success: bool,
+    pub message: String,
+    pub poses: u32,
+    pub rank: u32,
+    pub condition: f64,
+    pub rms_nominal: f64,
+    pub rms_calibrated: f64,
+    pub names: Vec<String>,
+    pub nominal: Vec<f64>,
+    pub estimate: Vec<f64>,
+    pub std_dev: Vec<f64>,
+    pub identifiable: Vec<bool>,
+    pub unidentifiable: Vec<String>,
+}
+
+/// Feedback of `action/CalibrateRouting.action`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CalibrateRoutingFeedback {
+    pub poses: u32,
+}
+
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateRoutingGoal {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateRoutingResult {}
+#[cfg(feature = "ros")]
+impl ros2_client::Message for CalibrateRoutingFeedback {}
+
 // ---------------------------------------------------------------- rosgraph_msgs
 
 /// Simulated time, published on /clock by `taut bag play --clock`.

@@ -475,14 +475,7 @@ fn corrupt_and_truncated_files_are_named_with_their_offset() {
         "time_column: t\ntopics:\n  - topic: /j\n    type: sensor_msgs/msg/JointState\n    names: [a]\n    position: [x]\n",
     )
     .unwrap();
-    let out = taut(&[
-        "bag",
-        "import-csv",
-        "--mapping",
-        mapping.to_str().unwrap(),
-        csv.to_str().unwrap(),
-        src.to_str().unwrap(),
-    ]);
+    let out = common::import_csv(&mapping, &csv, &src);
     assert!(
         out.status.success(),
         "{}",
@@ -512,14 +505,7 @@ fn corrupt_and_truncated_files_are_named_with_their_offset() {
     // A CSV row that does not parse names its line; nothing is left behind.
     std::fs::write(&csv, "t,seg,x\n0.1,1,3\n0.2,1,four\n").unwrap();
     let out_dir = root.join("never");
-    let out = taut(&[
-        "bag",
-        "import-csv",
-        "--mapping",
-        mapping.to_str().unwrap(),
-        csv.to_str().unwrap(),
-        out_dir.to_str().unwrap(),
-    ]);
+    let out = common::import_csv(&mapping, &csv, &out_dir);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2));
     assert!(
@@ -533,14 +519,7 @@ fn corrupt_and_truncated_files_are_named_with_their_offset() {
         "time_column: t\ntopics:\n  - topic: /j\n    type: std_msgs/msg/String\n",
     )
     .unwrap();
-    let out = taut(&[
-        "bag",
-        "import-csv",
-        "--mapping",
-        mapping.to_str().unwrap(),
-        csv.to_str().unwrap(),
-        out_dir.to_str().unwrap(),
-    ]);
+    let out = common::import_csv(&mapping, &csv, &out_dir);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2));
     assert!(
@@ -564,14 +543,7 @@ fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
     let root = scratch("irma");
     let out_dir = root.join("sc8");
     let mapping = repo().join("params/import/irma4u_csv.yaml");
-    let out = taut(&[
-        "bag",
-        "import-csv",
-        "--mapping",
-        mapping.to_str().unwrap(),
-        csv.to_str().unwrap(),
-        out_dir.to_str().unwrap(),
-    ]);
+    let out = common::import_csv(&mapping, &csv, &out_dir);
     assert!(
         out.status.success(),
         "{}",

@@ -123,14 +123,7 @@ fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
     let root = scratch("real");
     let bag = root.join("sc8");
     let mapping = common::repo().join("params/import/irma4u_csv.yaml");
-    let out = taut(&[
-        "bag",
-        "import-csv",
-        "--mapping",
-        mapping.to_str().unwrap(),
-        csv.to_str().unwrap(),
-        bag.to_str().unwrap(),
-    ]);
+    let out = common::import_csv(&mapping, &csv, &bag);
     assert!(out.status.success());
     let robot = common::repo().join("params/robots/uacdpr_irma4u.yaml");
     let offline = taut(&[
@@ -161,6 +154,53 @@ fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
     assert_eq!(node["t0"], offline["t0"]);
     for (a, b) in zeta(node).iter().zip(zeta(&offline)) {
         assert!((a - b).abs() < 1e-12, "node {node}\noffline {offline}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn the_routing_calibration_through_the_node_gives_the_offline_result() {
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let root = scratch("routing-node");
+    let bag = common::cdsm_bag(&root, 90);
+    let robot = common::repo().join("params/robots/cdsm_3dof_6cable.yaml");
+    let offline = taut(&[
+        "calibrate",
+        "routing",
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(offline.status.success());
+    let offline: Value = serde_json::from_slice(&offline.stdout).unwrap();
+    let script = format!(
+        "$TAUT calibration --ros-args -r __ns:=/cdsm -p mode:=routing -p robot:=params/robots/cdsm_3dof_6cable.yaml > {root}/node.json 2> {root}/node.err &\ncal=$!\nsleep 1\n\
+         $TAUT bag play {bag} --rate 10 --delay 1.5 2>/dev/null\nsleep 0.5\n\
+         $TAUT action calibrate-routing --name /cdsm/calibrate_routing --timeout 30\nkill -INT $cal; wait $cal\ncat {root}/node.json",
+        root = root.display(),
+        bag = bag.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let lines = json_lines(&out);
+    let result = lines
+        .iter()
+        .find(|l| l.get("rank").is_some() && l.get("names").is_some())
+        .unwrap_or_else(|| panic!("{lines:?}\n{}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(result["success"], true);
+    assert_eq!(result["poses"], 90);
+    assert_eq!(result["rank"], offline["rank"]);
+    let params = offline["parameters"].as_array().unwrap();
+    let estimate = result["estimate"].as_array().unwrap();
+    assert_eq!(estimate.len(), params.len());
+    for (e, p) in estimate.iter().zip(params) {
+        assert!(
+            (e.as_f64().unwrap() - p["estimate"].as_f64().unwrap()).abs()
+                <= 1e-9 * (1.0 + p["estimate"].as_f64().unwrap().abs())
+        );
     }
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -6,6 +6,8 @@
 
 pub mod node;
 pub mod pipeline;
+pub mod routing;
+pub mod routing_node;
 pub mod samples;
 
 pub use pipeline::{Pipeline, PipelineResult};

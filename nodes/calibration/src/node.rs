@@ -112,8 +112,18 @@ pub fn messages(r: &PipelineResult, frame: &str) -> (CalibrationResult, PoseWith
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "calibration", "/")?;
+    match cfg.params.string_or("mode", "initial_pose")?.as_str() {
+        "initial_pose" => {}
+        "routing" => return crate::routing_node::run(cfg),
+        other => {
+            return Err(env(format!(
+                "mode `{other}`: expected initial_pose or routing"
+            )));
+        }
+    }
     let p = &cfg.params;
     p.reject_unknown(&[
+        "mode",
         "robot",
         "sensors",
         "euler",

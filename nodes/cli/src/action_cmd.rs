@@ -10,7 +10,8 @@ use clap::Subcommand;
 use serde_json::{Value, json};
 use taut_core::model::{EulerConvention, Pose};
 use taut_msgs::{
-    CalibrateFeedback, CalibrateGoal, CalibrateResult, MoveToFeedback, MoveToGoal, MoveToResult,
+    CalibrateFeedback, CalibrateGoal, CalibrateResult, CalibrateRoutingFeedback,
+    CalibrateRoutingGoal, CalibrateRoutingResult, MoveToFeedback, MoveToGoal, MoveToResult,
 };
 use taut_ros::{RosNode, configure};
 
@@ -41,6 +42,16 @@ pub enum ActionCommand {
         #[arg(long, default_value = "")]
         sensors: String,
         #[arg(long, default_value_t = 600.0)]
+        timeout: f64,
+    },
+    /// Routing self-calibration through a calibration node in routing mode.
+    CalibrateRouting {
+        #[arg(long, default_value = "/calibrate_routing")]
+        name: String,
+        /// Refuse with fewer measured poses.
+        #[arg(long, default_value_t = 0)]
+        min_poses: u32,
+        #[arg(long, default_value_t = 60.0)]
         timeout: f64,
     },
 }
@@ -187,6 +198,43 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
                 "solve_time_s": c.solve_time,
                 "setpoints_reached": last.setpoints_reached,
                 "seconds": started.elapsed().as_secs_f64(),
+            });
+            report(out, r.success, &r.message)
+        }
+        ActionCommand::CalibrateRouting {
+            name,
+            min_poses,
+            timeout,
+        } => {
+            let (status, r) =
+                call::<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback>(
+                    &name,
+                    "CalibrateRouting",
+                    CalibrateRoutingGoal { min_poses },
+                    timeout,
+                    |_| {},
+                )?;
+            let nan_null = |v: &[f64]| -> Vec<Value> {
+                v.iter()
+                    .map(|x| if x.is_finite() { json!(x) } else { Value::Null })
+                    .collect()
+            };
+            let out = json!({
+                "accepted": true,
+                "status": status,
+                "success": r.success,
+                "message": r.message,
+                "poses": r.poses,
+                "rank": r.rank,
+                "condition": r.condition,
+                "rms_nominal": r.rms_nominal,
+                "rms_calibrated": r.rms_calibrated,
+                "names": r.names,
+                "nominal": r.nominal,
+                "estimate": r.estimate,
+                "std_dev": nan_null(&r.std_dev),
+                "identifiable": r.identifiable,
+                "unidentifiable": r.unidentifiable,
             });
             report(out, r.success, &r.message)
         }

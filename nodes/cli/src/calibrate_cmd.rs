@@ -155,26 +155,6 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Values of a JointState in the order of `names`.
-fn ordered(msg: &taut_msgs::JointState, names: &[String], topic: &str) -> Result<Vec<f64>, String> {
-    names
-        .iter()
-        .map(|n| {
-            let at = msg.name.iter().position(|m| m == n).ok_or_else(|| {
-                format!(
-                    "{topic}: joint `{n}` missing (message names {:?})",
-                    msg.name
-                )
-            })?;
-            msg.position
-                .get(at)
-                .copied()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| format!("{topic}: `{n}` has no finite position"))
-        })
-        .collect()
-}
-
 fn routing(
     robot: &std::path::Path,
     bag: &std::path::Path,
@@ -182,23 +162,14 @@ fn routing(
     joints_topic: &str,
     json: bool,
 ) -> Result<(), Failure> {
-    use std::collections::BTreeMap;
-    use taut_core::cdsm::{Measurement, RoutingOptions, calibrate_routing, parse_cdsm};
+    use taut_calibration_node::routing::{RoutingAssembler, report};
+    use taut_core::cdsm::{RoutingOptions, calibrate_routing, parse_cdsm};
     let text = std::fs::read_to_string(robot)
         .map_err(|e| Failure::Input(format!("{}: {e}", robot.display())))?;
     let cdsm = parse_cdsm(&text, &robot.display().to_string())
         .map_err(|e| Failure::Input(e.to_string()))?;
-    let motor_names: Vec<String> = cdsm
-        .cable_ids
-        .iter()
-        .map(|id| format!("motor_{id}"))
-        .collect();
-    let joint_names: Vec<String> = (1..=cdsm.joints()).map(|k| format!("joint_{k}")).collect();
     let opened = taut_bag::Bag::open(bag).map_err(|e| Failure::Input(e.to_string()))?;
-    // Motor and joint readings paired by header stamp.
-    /// Motor and joint readings of one stamp, as they arrive.
-    type Pair = (Option<Vec<f64>>, Option<Vec<f64>>);
-    let mut by_stamp: BTreeMap<(i32, u32), Pair> = BTreeMap::new();
+    let mut a = RoutingAssembler::new(&cdsm);
     for m in opened
         .messages()
         .map_err(|e| Failure::Input(e.to_string()))?
@@ -209,24 +180,19 @@ fn routing(
         }
         let js: taut_msgs::JointState =
             taut_bag::cdr::decode(&m.data).map_err(|e| Failure::Input(format!("{topic}: {e}")))?;
-        let key = (js.header.stamp.sec, js.header.stamp.nanosec);
-        let entry = by_stamp.entry(key).or_default();
         if topic == motors_topic {
-            entry.0 = Some(ordered(&js, &motor_names, topic).map_err(Failure::Input)?);
+            a.motors(&js);
         } else {
-            entry.1 = Some(ordered(&js, &joint_names, topic).map_err(Failure::Input)?);
+            a.joints(&js);
         }
     }
-    let data: Vec<Measurement> = by_stamp
-        .into_values()
-        .filter_map(|(m, j)| {
-            Some(Measurement {
-                motors: m?,
-                joints: j?,
-                tensions: None,
-            })
-        })
-        .collect();
+    for r in a.rejected.iter().take(20) {
+        eprintln!(
+            "warning: {} message at {:.3} s dropped: {}",
+            r.topic, r.stamp, r.why
+        );
+    }
+    let data = a.measurements();
     if data.is_empty() {
         return Err(Failure::Input(format!(
             "{}: no pair of {motors_topic} and {joints_topic} messages with the same stamp",
@@ -236,31 +202,7 @@ fn routing(
     let started = std::time::Instant::now();
     let r = calibrate_routing(&cdsm, &data, RoutingOptions::default())
         .map_err(|e| Failure::Input(e.to_string()))?;
-    let solve = started.elapsed().as_secs_f64();
-    let (nominal, estimate) = (cdsm.nominal.to_vec(), r.estimate.to_vec());
-    let parameters: Vec<serde_json::Value> = (0..r.names.len())
-        .map(|j| {
-            serde_json::json!({
-                "name": r.names[j],
-                "nominal": nominal[j],
-                "estimate": estimate[j],
-                "std_dev": if r.std_dev[j].is_finite() { serde_json::json!(r.std_dev[j]) } else { serde_json::Value::Null },
-                "identifiable": r.identifiable[j],
-                "observability": r.observability[j],
-            })
-        })
-        .collect();
-    let out = serde_json::json!({
-        "robot": cdsm.name,
-        "poses": data.len(),
-        "parameters": parameters,
-        "rank": r.rank,
-        "condition": r.condition,
-        "unidentifiable_directions": r.unidentifiable_directions,
-        "motor_rms_counts": {"nominal": r.rms_before, "calibrated": r.rms_after},
-        "iterations": r.iterations,
-        "solve_time_s": solve,
-    });
+    let out = report(&cdsm, &r, data.len(), started.elapsed().as_secs_f64());
     if json {
         println!("{out}");
     } else {

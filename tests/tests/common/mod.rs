@@ -107,3 +107,68 @@ pub fn python(modules: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// `taut bag import-csv --mapping MAPPING CSV OUT`.
+pub fn import_csv(
+    mapping: &std::path::Path,
+    csv: &std::path::Path,
+    out: &std::path::Path,
+) -> Output {
+    taut(&[
+        "bag",
+        "import-csv",
+        "--mapping",
+        mapping.to_str().unwrap(),
+        csv.to_str().unwrap(),
+        out.to_str().unwrap(),
+    ])
+}
+
+/// A bag of the CDSM's motor and joint encoders (exact readings of the
+/// paper's calibrated values, motor counts rounded), written with taut_bag.
+pub fn cdsm_bag(dir: &std::path::Path, poses: usize) -> std::path::PathBuf {
+    use taut_core::cdsm::{motor_positions, parse_cdsm};
+    let text = std::fs::read_to_string(repo().join("params/robots/cdsm_3dof_6cable.yaml")).unwrap();
+    let r = parse_cdsm(&text, "cdsm").unwrap();
+    let truth = r.reference.clone().unwrap();
+    let bag = dir.join("cdsm");
+    let mut w = taut_bag::BagWriter::create(&bag, taut_bag::WriterOptions::default()).unwrap();
+    let spec = |name: &str| taut_bag::TopicSpec {
+        name: name.into(),
+        type_name: "sensor_msgs/msg/JointState".into(),
+        qos: vec![],
+        type_hash: String::new(),
+        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
+    };
+    let (mt, jt) = (
+        w.add_topic(spec("/cdsm/motor_positions")),
+        w.add_topic(spec("/cdsm/joint_states")),
+    );
+    for i in 0..poses {
+        let x = i as f64;
+        let q = [
+            0.2 + 0.3 * (x * 0.37).sin(),
+            0.4 + 0.35 * (x * 0.23).cos(),
+            0.2 * (x * 0.51).sin(),
+        ];
+        let (m, _) = motor_positions(&r, &truth, &q, false);
+        let header = taut_msgs::Header::new(1.0 + 0.1 * x, "");
+        let motors = taut_msgs::JointState {
+            header: header.clone(),
+            name: (1..=6).map(|c| format!("motor_{c}")).collect(),
+            position: m.iter().map(|v| v.round()).collect(),
+            ..Default::default()
+        };
+        let joints = taut_msgs::JointState {
+            header,
+            name: (1..=3).map(|k| format!("joint_{k}")).collect(),
+            position: q.to_vec(),
+            ..Default::default()
+        };
+        let t = 1_000_000_000 + i as i64 * 100_000_000;
+        w.write(mt, t, t, &taut_bag::cdr::encode(&motors)).unwrap();
+        w.write(jt, t, t, &taut_bag::cdr::encode(&joints)).unwrap();
+    }
+    w.finish().unwrap();
+    bag
+}

@@ -1,0 +1,147 @@
+//! `taut calibration --ros-args -p mode:=routing`: the routing
+//! self-calibration of a cable-driven serial manipulator over ROS 2.
+//! Subscribes `motor_positions` and `joint_states` (sensor_msgs/JointState,
+//! names `motor_<cable id>` in counts and `joint_<k>` in rad); the action
+//! `calibrate_routing` (taut_msgs/action/CalibrateRouting) runs the
+//! calibration on every pair received so far. Parameters: mode, robot.
+
+use std::time::{Duration, Instant};
+
+use taut_core::cdsm::{RoutingOptions, calibrate_routing, parse_cdsm};
+use taut_msgs::{
+    CalibrateRoutingFeedback, CalibrateRoutingGoal, CalibrateRoutingResult, DiagnosticStatus,
+    JointState,
+};
+use taut_ros::action::Goals;
+use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::{NodeConfig, RosError, RosNode, qos, should_stop, shutdown_flag};
+
+use crate::routing::{RoutingAssembler, report};
+
+fn failed(why: &str) -> CalibrateRoutingResult {
+    CalibrateRoutingResult {
+        success: false,
+        message: why.into(),
+        ..Default::default()
+    }
+}
+
+pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
+    cfg.params.reject_unknown(&["mode", "robot"])?;
+    let robot_path = cfg
+        .params
+        .string_or("robot", "params/robots/cdsm_3dof_6cable.yaml")?;
+    let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
+        file: robot_path.clone(),
+        message: e.to_string(),
+    })?;
+    let cdsm = parse_cdsm(&text, &robot_path)?;
+    let stop = shutdown_flag()?;
+    let mut node = RosNode::new(cfg)?;
+    let motors_sub = node.subscription::<JointState>("motor_positions", qos::lossless())?;
+    let joints_sub = node.subscription::<JointState>("joint_states", qos::lossless())?;
+    let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
+    let server = node
+        .action_server::<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback>(
+            "calibrate_routing",
+            "taut_msgs",
+            "CalibrateRouting",
+        )?;
+    let mut goals: Goals<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback> =
+        Goals::new(failed);
+    let mut a = RoutingAssembler::new(&cdsm);
+    let mut reported = 0;
+    let mut reports = Vec::new();
+    let mut next = Instant::now();
+    while !should_stop(&stop) {
+        while let Ok(Some((m, _))) = motors_sub.take() {
+            a.motors(&m);
+        }
+        while let Ok(Some((m, _))) = joints_sub.take() {
+            a.joints(&m);
+        }
+        while reported < a.rejected.len() {
+            let r = &a.rejected[reported];
+            reported += 1;
+            if reported <= 20 {
+                let _ = diag_pub.publish(diagnostic(
+                    "calibration",
+                    DiagnosticStatus::WARN,
+                    &format!("dropped a {} message: {}", r.topic, r.why),
+                    &[("stamp", format!("{:.3}", r.stamp))],
+                ));
+            }
+        }
+        while let Some((req, id, goal)) = Goals::<
+            CalibrateRoutingGoal,
+            CalibrateRoutingResult,
+            CalibrateRoutingFeedback,
+        >::next_request(&server)
+        {
+            goals.accept(&server, req, id);
+            let data = a.measurements();
+            goals.feedback(
+                &server,
+                CalibrateRoutingFeedback {
+                    poses: data.len() as u32,
+                },
+            );
+            if data.len() < goal.min_poses as usize {
+                goals.abort(
+                    &server,
+                    failed(&format!(
+                        "{} poses received, the goal asks for {}",
+                        data.len(),
+                        goal.min_poses
+                    )),
+                );
+                continue;
+            }
+            let started = Instant::now();
+            match calibrate_routing(&cdsm, &data, RoutingOptions::default()) {
+                Ok(r) => {
+                    reports.push(report(
+                        &cdsm,
+                        &r,
+                        data.len(),
+                        started.elapsed().as_secs_f64(),
+                    ));
+                    goals.succeed(
+                        &server,
+                        CalibrateRoutingResult {
+                            success: true,
+                            message: format!(
+                                "{} poses, {} identifiable combinations",
+                                data.len(),
+                                r.rank
+                            ),
+                            poses: data.len() as u32,
+                            rank: r.rank as u32,
+                            condition: r.condition,
+                            rms_nominal: r.rms_before,
+                            rms_calibrated: r.rms_after,
+                            names: r.names.clone(),
+                            nominal: cdsm.nominal.to_vec(),
+                            estimate: r.estimate.to_vec(),
+                            std_dev: r.std_dev.clone(),
+                            identifiable: r.identifiable.clone(),
+                            unidentifiable: r.unidentifiable_directions.clone(),
+                        },
+                    );
+                }
+                Err(e) => goals.abort(&server, failed(&e.to_string())),
+            }
+        }
+        goals.serve_results(&server);
+        next += Duration::from_millis(10);
+        if next < Instant::now() {
+            next = Instant::now();
+        }
+        sleep_until(next);
+    }
+    println!(
+        "{}",
+        serde_json::json!({"node": "calibration", "mode": "routing", "measurements": a.measurements().len(), "rejected_messages": a.rejected.len(), "reports": reports})
+    );
+    Ok(())
+}
