@@ -12,36 +12,39 @@ use taut_core::model::EulerConvention;
 use crate::Failure;
 use crate::model_cmd::load_robot;
 
+#[derive(clap::Args)]
+pub struct InitialPoseArgs {
+    #[arg(long)]
+    pub robot: PathBuf,
+    #[arg(long)]
+    pub bag: PathBuf,
+    /// tlse (tensions, lengths, swivels, AHRS), lse (no tensions), or
+    /// unified (tensions at equilibria, kinematics at every sample).
+    #[arg(long, default_value = "tlse")]
+    pub sensors: String,
+    #[arg(long, default_value = "xyz")]
+    pub euler: String,
+    /// Kinematic samples after t0 for lse and unified.
+    #[arg(long, default_value_t = 128)]
+    pub samples: usize,
+    #[arg(long, default_value = "/irma4u/cable_joints")]
+    pub cables_topic: String,
+    #[arg(long, default_value = "/irma4u/swivel_joints")]
+    pub swivels_topic: String,
+    #[arg(long, default_value = "/irma4u/ahrs")]
+    pub ahrs_topic: String,
+    /// Also estimate the AHRS yaw drift rate (for units that drift).
+    #[arg(long)]
+    pub estimate_yaw_drift: bool,
+    /// Print the result as one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
 #[derive(Subcommand)]
 pub enum CalibrateCommand {
     /// Estimate the initial EE pose (calibration paper, Eqs. 13-17).
-    InitialPose {
-        #[arg(long)]
-        robot: PathBuf,
-        #[arg(long)]
-        bag: PathBuf,
-        /// tlse (tensions, lengths, swivels, AHRS), lse (no tensions), or
-        /// unified (tensions at equilibria, kinematics at every sample).
-        #[arg(long, default_value = "tlse")]
-        sensors: String,
-        #[arg(long, default_value = "xyz")]
-        euler: String,
-        /// Kinematic samples after t0 for lse and unified.
-        #[arg(long, default_value_t = 128)]
-        samples: usize,
-        #[arg(long, default_value = "/irma4u/cable_joints")]
-        cables_topic: String,
-        #[arg(long, default_value = "/irma4u/swivel_joints")]
-        swivels_topic: String,
-        #[arg(long, default_value = "/irma4u/ahrs")]
-        ahrs_topic: String,
-        /// Also estimate the AHRS yaw drift rate (for units that drift).
-        #[arg(long)]
-        estimate_yaw_drift: bool,
-        /// Print the result as one JSON document.
-        #[arg(long)]
-        json: bool,
-    },
+    InitialPose(InitialPoseArgs),
     /// Routing self-calibration of a cable-driven serial manipulator (CDSM
     /// paper): motor and joint encoders only.
     Routing {
@@ -62,17 +65,20 @@ pub enum CalibrateCommand {
 }
 
 pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
-    if let CalibrateCommand::Routing {
-        robot,
-        bag,
-        motors_topic,
-        joints_topic,
-        json,
-    } = cmd
-    {
-        return routing(&robot, &bag, &motors_topic, &joints_topic, json);
+    match cmd {
+        CalibrateCommand::InitialPose(args) => initial_pose(args),
+        CalibrateCommand::Routing {
+            robot,
+            bag,
+            motors_topic,
+            joints_topic,
+            json,
+        } => routing(&robot, &bag, &motors_topic, &joints_topic, json),
     }
-    let CalibrateCommand::InitialPose {
+}
+
+fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
+    let InitialPoseArgs {
         robot,
         bag,
         sensors,
@@ -83,10 +89,7 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
         ahrs_topic,
         estimate_yaw_drift,
         json,
-    } = cmd
-    else {
-        unreachable!("handled above")
-    };
+    } = args;
     let set = SensorSet::parse(&sensors).ok_or_else(|| {
         Failure::Input(format!(
             "--sensors `{sensors}`: expected tlse, lse or unified"
