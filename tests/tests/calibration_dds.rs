@@ -204,3 +204,78 @@ fn the_routing_calibration_through_the_node_gives_the_offline_result() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn messages_with_nan_or_wrong_names_are_dropped_with_a_diagnostic() {
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let root = scratch("bad-messages");
+    let bag = root.join("bad");
+    let mut w = taut_bag::BagWriter::create(&bag, taut_bag::WriterOptions::default()).unwrap();
+    let spec = |name: &str| taut_bag::TopicSpec {
+        name: name.into(),
+        type_name: "sensor_msgs/msg/JointState".into(),
+        qos: vec![],
+        type_hash: String::new(),
+        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
+    };
+    let cables = w.add_topic(spec("/irma4u/cable_joints"));
+    let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let good = ["cable_1", "cable_2", "cable_3", "cable_4"];
+    let msgs = [
+        (names(&good), vec![0.0, f64::NAN, 0.0, 0.0]),
+        (
+            names(&["cable_1", "cable_2", "cable_3", "cable_9"]),
+            vec![0.0; 4],
+        ),
+        (names(&good), vec![0.0; 4]),
+    ];
+    for (i, (name, position)) in msgs.into_iter().enumerate() {
+        let m = taut_msgs::JointState {
+            header: taut_msgs::Header::new(1.0 + i as f64, "world"),
+            name,
+            position,
+            velocity: vec![],
+            effort: vec![50.0; 4],
+        };
+        let t = 1_000_000_000 * (i as i64 + 1);
+        w.write(cables, t, t, &taut_bag::cdr::encode(&m)).unwrap();
+    }
+    w.finish().unwrap();
+    let script = format!(
+        "$TAUT bag record /diagnostics -o {root}/diag > /dev/null 2>&1 &\nrec=$!\n\
+         $TAUT calibration --ros-args -r __ns:=/irma4u -p robot:=params/robots/uacdpr_irma4u.yaml > {root}/node.json 2> /dev/null &\ncal=$!\nsleep 1\n\
+         $TAUT bag play {bag} --rate 10 --delay 1.5 2>/dev/null\nsleep 1\nkill -INT $cal; wait $cal\nsleep 0.5\nkill -INT $rec; wait $rec\ncat {root}/node.json",
+        root = root.display(),
+        bag = bag.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let summary = json_lines(&out)
+        .into_iter()
+        .find(|l| l["node"] == "calibration")
+        .expect("node summary");
+    assert_eq!(summary["rejected_messages"], 2, "{summary}");
+    let diags = taut_bag::Bag::open(root.join("diag"))
+        .unwrap()
+        .messages()
+        .unwrap();
+    let texts: Vec<String> = diags
+        .iter()
+        .map(|m| {
+            taut_bag::cdr::to_json("diagnostic_msgs/msg/DiagnosticArray", &m.data)
+                .unwrap()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert!(
+        texts.iter().any(|t| t.contains("position is NaN")),
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|t| t.contains("`cable_4` missing")),
+        "{texts:?}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
