@@ -99,6 +99,17 @@ impl RoutingAssembler {
     }
 }
 
+/// Nominal and estimated values in the order of `r.names` (the backlash,
+/// when estimated, last: nominal 0).
+pub fn values(cdsm: &Cdsm, r: &taut_core::cdsm::RoutingResult) -> (Vec<f64>, Vec<f64>) {
+    let (mut nominal, mut estimate) = (cdsm.nominal.to_vec(), r.estimate.to_vec());
+    if let Some(b) = &r.backlash {
+        nominal.extend(std::iter::repeat_n(0.0, b.len()));
+        estimate.extend(b);
+    }
+    (nominal, estimate)
+}
+
 /// The result as JSON: every parameter's nominal value, estimate, standard
 /// deviation (null where not seen alone), whether it is identifiable.
 pub fn report(
@@ -107,7 +118,7 @@ pub fn report(
     poses: usize,
     solve_time_s: f64,
 ) -> serde_json::Value {
-    let (nominal, estimate) = (cdsm.nominal.to_vec(), r.estimate.to_vec());
+    let (nominal, estimate) = values(cdsm, r);
     let parameters: Vec<serde_json::Value> = (0..r.names.len())
         .map(|j| {
             serde_json::json!({

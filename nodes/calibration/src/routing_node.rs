@@ -3,7 +3,8 @@
 //! Subscribes `motor_positions` and `joint_states` (sensor_msgs/JointState,
 //! names `motor_<cable id>` in counts and `joint_<k>` in rad); the action
 //! `calibrate_routing` (taut_msgs/action/CalibrateRouting) runs the
-//! calibration on every pair received so far. Parameters: mode, robot.
+//! calibration on every pair received so far. Parameters: mode, robot,
+//! estimate_backlash.
 
 use std::time::{Duration, Instant};
 
@@ -27,7 +28,12 @@ fn failed(why: &str) -> CalibrateRoutingResult {
 }
 
 pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
-    cfg.params.reject_unknown(&["mode", "robot"])?;
+    cfg.params
+        .reject_unknown(&["mode", "robot", "estimate_backlash"])?;
+    let opts = RoutingOptions {
+        estimate_backlash: cfg.params.bool_or("estimate_backlash", false)?,
+        ..RoutingOptions::default()
+    };
     let robot_path = cfg
         .params
         .string_or("robot", "params/robots/cdsm_3dof_6cable.yaml")?;
@@ -98,8 +104,9 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
                 continue;
             }
             let started = Instant::now();
-            match calibrate_routing(&cdsm, &data, RoutingOptions::default()) {
+            match calibrate_routing(&cdsm, &data, opts) {
                 Ok(r) => {
+                    let (nominal, estimate) = crate::routing::values(&cdsm, &r);
                     reports.push(report(
                         &cdsm,
                         &r,
@@ -121,8 +128,8 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
                             rms_nominal: r.rms_before,
                             rms_calibrated: r.rms_after,
                             names: r.names.clone(),
-                            nominal: cdsm.nominal.to_vec(),
-                            estimate: r.estimate.to_vec(),
+                            nominal,
+                            estimate,
                             std_dev: r.std_dev.clone(),
                             identifiable: r.identifiable.clone(),
                             unidentifiable: r.unidentifiable_directions.clone(),

@@ -59,6 +59,10 @@ pub enum CalibrateCommand {
         /// sensor_msgs/JointState, position = joint encoders [rad], names joint_<k>.
         #[arg(long, default_value = "/cdsm/joint_states")]
         joints_topic: String,
+        /// Also estimate each transmission's backlash (from the motion
+        /// directions along the recorded trajectory).
+        #[arg(long)]
+        estimate_backlash: bool,
         #[arg(long)]
         json: bool,
     },
@@ -72,8 +76,16 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
             bag,
             motors_topic,
             joints_topic,
+            estimate_backlash,
             json,
-        } => routing(&robot, &bag, &motors_topic, &joints_topic, json),
+        } => routing(
+            &robot,
+            &bag,
+            &motors_topic,
+            &joints_topic,
+            estimate_backlash,
+            json,
+        ),
     }
 }
 
@@ -163,6 +175,7 @@ fn routing(
     bag: &std::path::Path,
     motors_topic: &str,
     joints_topic: &str,
+    estimate_backlash: bool,
     json: bool,
 ) -> Result<(), Failure> {
     use taut_calibration_node::routing::{RoutingAssembler, report};
@@ -203,8 +216,11 @@ fn routing(
         )));
     }
     let started = std::time::Instant::now();
-    let r = calibrate_routing(&cdsm, &data, RoutingOptions::default())
-        .map_err(|e| Failure::Input(e.to_string()))?;
+    let opts = RoutingOptions {
+        estimate_backlash,
+        ..RoutingOptions::default()
+    };
+    let r = calibrate_routing(&cdsm, &data, opts).map_err(|e| Failure::Input(e.to_string()))?;
     let out = report(&cdsm, &r, data.len(), started.elapsed().as_secs_f64());
     if json {
         println!("{out}");

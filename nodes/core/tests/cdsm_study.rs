@@ -96,8 +96,26 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
     let r = robot();
     let truth = truth(&r);
     let (_, data) = measure(&r, &truth, 90, 1);
-    let result = calibrate_routing(&r, &data, RoutingOptions::default()).unwrap();
-    let (nominal, est, tru) = (r.nominal.to_vec(), result.estimate.to_vec(), truth.to_vec());
+    // The simulated transmissions have backlash: it is estimated with the
+    // 138 parameters (6 more unknowns, one per cable).
+    let opts = RoutingOptions {
+        estimate_backlash: true,
+        ..RoutingOptions::default()
+    };
+    let result = calibrate_routing(&r, &data, opts).unwrap();
+    let backlash = result.backlash.clone().expect("estimated");
+    eprintln!("backlash estimates {backlash:?} (truth {BACKLASH})");
+    assert!(
+        backlash
+            .iter()
+            .all(|b| (b - BACKLASH).abs() < 0.5 * BACKLASH),
+        "{backlash:?}"
+    );
+    let (mut nominal, mut est, mut tru) =
+        (r.nominal.to_vec(), result.estimate.to_vec(), truth.to_vec());
+    nominal.extend([0.0; 6]);
+    est.extend(&backlash);
+    tru.extend([BACKLASH; 6]);
     let identifiable = result.identifiable.iter().filter(|&&b| b).count();
     eprintln!(
         "rank {} of {}, {identifiable} parameters identifiable one by one, condition {:.3e}, {} iterations; motor RMS {:.1} -> {:.1} counts",
@@ -155,7 +173,7 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
         result.rank,
         sorted[sorted.len() / 2]
     );
-    // Measured: 25 of 33 (the target is all of them: not met; the
+    // Measured: 36 of 39 (the target is all of them: not met; the
     // unseen parameters stay nominal and, through the nonlinearity, bias a
     // few seen combinations). A guard against regressions:
     assert!(4 * within >= 3 * result.rank, "{within} of {}", result.rank);

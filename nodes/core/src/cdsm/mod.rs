@@ -306,6 +306,11 @@ pub struct RoutingOptions {
     pub max_iterations: usize,
     /// A measurement with a tension at or below this is a slack cable [N].
     pub min_tension: f64,
+    /// Also estimate each transmission's backlash [m of cable]: the motor
+    /// reads h b / 2 behind the cable after a reversal. The direction of
+    /// each motor's last motion comes from the measurements' order (a
+    /// trajectory, as the paper records).
+    pub estimate_backlash: bool,
 }
 
 impl Default for RoutingOptions {
@@ -315,6 +320,7 @@ impl Default for RoutingOptions {
             step_tol: 1e-10,
             max_iterations: 300,
             min_tension: 0.0,
+            estimate_backlash: false,
         }
     }
 }
@@ -322,6 +328,9 @@ impl Default for RoutingOptions {
 #[derive(Debug, Clone)]
 pub struct RoutingResult {
     pub estimate: Params,
+    /// Backlash per cable [m], when estimated (after the 138-style
+    /// parameters in `names`, `std_dev`, `identifiable`, ...).
+    pub backlash: Option<Vec<f64>>,
     pub names: Vec<String>,
     /// Per parameter: standard deviation (NaN where not identifiable) and
     /// whether the data determine it (its direction lies in the row space).
@@ -366,6 +375,60 @@ fn residuals(
         }
         if let (Some(y), Some(yp)) = (y.as_mut(), yp) {
             y.view_mut((m * p, 0), (m, u)).copy_from(&yp);
+        }
+    }
+    (r, y)
+}
+
+/// The direction (+1 / -1) of each motor's last motion at each measurement.
+fn motion_directions(data: &[Measurement]) -> Vec<Vec<f64>> {
+    let m = data.first().map_or(0, |d| d.motors.len());
+    let mut last: Vec<Option<f64>> = vec![None; m];
+    let mut dirs = vec![vec![1.0; m]; data.len()];
+    for p in 1..data.len() {
+        for (c, l) in last.iter_mut().enumerate() {
+            let d = data[p].motors[c] - data[p - 1].motors[c];
+            if d.abs() >= 1.0 {
+                *l = Some(d.signum());
+            }
+            dirs[p][c] = l.unwrap_or(1.0);
+        }
+    }
+    // The first pose moves as the first motion that follows it.
+    if data.len() > 1 {
+        dirs[0] = dirs[1].clone();
+    }
+    dirs
+}
+
+/// Residuals and Jacobian of the extended unknowns x = [zeta; backlash]
+/// (backlash only with `dirs`): predicted motor = h (l - l0) - dir h b / 2.
+fn residuals_ext(
+    cdsm: &Cdsm,
+    x: &[f64],
+    dirs: Option<&[Vec<f64>]>,
+    data: &[Measurement],
+    jac: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let u = cdsm.nominal.len();
+    let params = cdsm.nominal.with_vec(&x[..u]);
+    let (mut r, y) = residuals(cdsm, &params, data, jac);
+    let Some(dirs) = dirs else { return (r, y) };
+    let m = cdsm.cables();
+    let b = &x[u..];
+    let mut y = y.map(|y| {
+        let mut e = DMatrix::zeros(y.nrows(), u + m);
+        e.view_mut((0, 0), (y.nrows(), u)).copy_from(&y);
+        e
+    });
+    for (p, dir) in dirs.iter().enumerate() {
+        for c in 0..m {
+            let h = params.h[c];
+            r[m * p + c] += dir[c] * h * b[c] / 2.0;
+            if let Some(y) = y.as_mut() {
+                y[(m * p + c, u + c)] = -dir[c] * h / 2.0;
+                y[(m * p + c, c)] -= dir[c] * b[c] / 2.0;
+            }
         }
     }
     (r, y)
@@ -423,10 +486,19 @@ pub fn calibrate_routing(
             )));
         }
     }
-    let names = cdsm.parameter_names();
-    let u = names.len();
+    let mut names = cdsm.parameter_names();
+    let base = names.len();
     let mut zeta = cdsm.nominal.to_vec();
-    let typical = typical_deviations(cdsm);
+    let mut typical = typical_deviations(cdsm);
+    let dirs = opts.estimate_backlash.then(|| motion_directions(data));
+    if dirs.is_some() {
+        for id in &cdsm.cable_ids {
+            names.push(format!("backlash[cable {id}]"));
+            zeta.push(0.0);
+            typical.push(10e-6);
+        }
+    }
+    let u = names.len();
     let (r0, _) = residuals(cdsm, &cdsm.nominal, data, false);
     let rms_before = (r0.norm_squared() / r0.len().max(1) as f64).sqrt();
     let mut iterations = 0;
@@ -444,8 +516,7 @@ pub fn calibrate_routing(
     };
     loop {
         iterations += 1;
-        let params = cdsm.nominal.with_vec(&zeta);
-        let (r, y) = residuals(cdsm, &params, data, true);
+        let (r, y) = residuals_ext(cdsm, &zeta, dirs.as_deref(), data, true);
         // Columns in units of each parameter's expected deviation: a column
         // that is tiny at the nominal values (an out-of-plane coordinate, say)
         // must stay tiny, not be blown up to unit norm.
@@ -498,7 +569,7 @@ pub fn calibrate_routing(
             };
             let step_s = b.transpose() * chol.solve(&g);
             let trial: Vec<f64> = (0..u).map(|j| zeta[j] + step_s[j] * typical[j]).collect();
-            let (rt, _) = residuals(cdsm, &cdsm.nominal.with_vec(&trial), data, false);
+            let (rt, _) = residuals_ext(cdsm, &trial, dirs.as_deref(), data, false);
             if rt.norm_squared() < rss {
                 improved = (rss - rt.norm_squared()) > 1e-12 * rss;
                 zeta = trial;
@@ -512,8 +583,9 @@ pub fn calibrate_routing(
             break;
         }
     }
-    let estimate = cdsm.nominal.with_vec(&zeta);
-    let (r, y) = residuals(cdsm, &estimate, data, true);
+    let estimate = cdsm.nominal.with_vec(&zeta[..base]);
+    let backlash = dirs.is_some().then(|| zeta[base..].to_vec());
+    let (r, y) = residuals_ext(cdsm, &zeta, dirs.as_deref(), data, true);
     let rms_after = (r.norm_squared() / r.len().max(1) as f64).sqrt();
     let svd = scaled(&y.expect("asked for the matrix")).svd(false, true);
     let smax = svd.singular_values.max();
@@ -576,6 +648,7 @@ pub fn calibrate_routing(
         .fold(f64::INFINITY, f64::min);
     Ok(RoutingResult {
         estimate,
+        backlash,
         names,
         std_dev,
         identifiable,

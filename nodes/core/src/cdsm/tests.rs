@@ -1,4 +1,5 @@
 use super::*;
+use nalgebra::DVector;
 
 fn robot() -> Cdsm {
     parse_cdsm(
@@ -152,4 +153,50 @@ fn too_few_poses_and_slack_cables_are_named() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("measurement 3: 3 joints and 5 motors"), "{e}");
+}
+
+#[test]
+fn backlash_is_recovered_from_the_motion_directions() {
+    let r = robot();
+    let mut truth = r.reference.clone().unwrap();
+    truth.joint_offsets = vec![0.005, -0.003, 0.002];
+    let b = 20e-6;
+    let mut data: Vec<Measurement> = Vec::new();
+    let mut prev: Option<DVector<f64>> = None;
+    let mut dir = [1.0f64; 6];
+    for i in 0..90 {
+        let x = i as f64;
+        let q = [
+            0.2 + 0.3 * (x * 0.37).sin(),
+            0.4 + 0.35 * (x * 0.23).cos(),
+            0.2 * (x * 0.51).sin(),
+        ];
+        let (m, _) = motor_positions(&r, &truth, &q, false);
+        if let Some(p) = &prev {
+            for c in 0..6 {
+                if (m[c] - p[c]).abs() >= 1.0 {
+                    dir[c] = (m[c] - p[c]).signum();
+                }
+            }
+        }
+        let motors = (0..6)
+            .map(|c| m[c] - dir[c] * truth.h[c] * b / 2.0)
+            .collect();
+        prev = Some(m);
+        data.push(Measurement {
+            joints: q.to_vec(),
+            motors,
+            tensions: None,
+        });
+    }
+    let opts = RoutingOptions {
+        estimate_backlash: true,
+        ..RoutingOptions::default()
+    };
+    let res = calibrate_routing(&r, &data, opts).unwrap();
+    let est = res.backlash.unwrap();
+    assert_eq!(res.names.len(), 144);
+    assert!(est.iter().all(|e| (e - b).abs() < 0.05 * b), "{est:?}");
+    // The unseen directions stay nominal: a misfit of a few um remains.
+    assert!(res.rms_after < 50.0, "{}", res.rms_after);
 }
