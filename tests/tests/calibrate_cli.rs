@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{repo, scratch, taut};
+use common::{repo, scratch};
 
 /// A log in the IRMA 4U CSV layout with `rows` rows of constant values,
 /// tensions from `tension(row)`.
@@ -38,17 +38,7 @@ fn calibrate(name: &str, text: &str, extra: &[&str]) -> (Option<i32>, String) {
         String::from_utf8_lossy(&out.stderr)
     );
     let robot = repo().join("params/robots/uacdpr_irma4u.yaml");
-    let mut args = vec![
-        "calibrate",
-        "initial-pose",
-        "--robot",
-        robot.to_str().unwrap(),
-        "--bag",
-        bag.to_str().unwrap(),
-        "--json",
-    ];
-    args.extend_from_slice(extra);
-    let out = taut(&args);
+    let out = common::calibrate("initial-pose", &robot, &bag, extra);
     assert!(
         out.stdout.is_empty(),
         "no estimate is printed: {}",
@@ -103,15 +93,7 @@ fn routing_calibration_from_a_bag_reports_every_parameter() {
     let dir = scratch("routing");
     let bag = common::cdsm_bag(&dir, 90);
     let robot = repo().join("params/robots/cdsm_3dof_6cable.yaml");
-    let out = taut(&[
-        "calibrate",
-        "routing",
-        "--robot",
-        robot.to_str().unwrap(),
-        "--bag",
-        bag.to_str().unwrap(),
-        "--json",
-    ]);
+    let out = common::calibrate("routing", &robot, &bag, &[]);
     assert!(
         out.status.success(),
         "{}",
@@ -145,15 +127,7 @@ fn routing_calibration_from_a_bag_reports_every_parameter() {
     );
     // Too few poses for a fit.
     let few = common::cdsm_bag(&scratch("routing-few"), 3);
-    let out = taut(&[
-        "calibrate",
-        "routing",
-        "--robot",
-        robot.to_str().unwrap(),
-        "--bag",
-        few.to_str().unwrap(),
-        "--json",
-    ]);
+    let out = common::calibrate("routing", &robot, &few, &[]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("measure at least"));
     let _ = std::fs::remove_dir_all(&dir);

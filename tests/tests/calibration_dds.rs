@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{in_netns, json_lines, scratch, taut};
+use common::{in_netns, json_lines, scratch};
 use serde_json::Value;
 
 fn zeta(v: &Value) -> Vec<f64> {
@@ -126,15 +126,7 @@ fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
     let out = common::import_csv(&mapping, &csv, &bag);
     assert!(out.status.success());
     let robot = common::repo().join("params/robots/uacdpr_irma4u.yaml");
-    let offline = taut(&[
-        "calibrate",
-        "initial-pose",
-        "--robot",
-        robot.to_str().unwrap(),
-        "--bag",
-        bag.to_str().unwrap(),
-        "--json",
-    ]);
+    let offline = common::calibrate("initial-pose", &robot, &bag, &[]);
     let offline = String::from_utf8_lossy(&offline.stdout).to_string();
     let offline: Value =
         serde_json::from_str(offline.trim()).unwrap_or_else(|e| panic!("{e}: {offline}"));
@@ -166,15 +158,7 @@ fn the_routing_calibration_through_the_node_gives_the_offline_result() {
     let root = scratch("routing-node");
     let bag = common::cdsm_bag(&root, 90);
     let robot = common::repo().join("params/robots/cdsm_3dof_6cable.yaml");
-    let offline = taut(&[
-        "calibrate",
-        "routing",
-        "--robot",
-        robot.to_str().unwrap(),
-        "--bag",
-        bag.to_str().unwrap(),
-        "--json",
-    ]);
+    let offline = common::calibrate("routing", &robot, &bag, &[]);
     assert!(offline.status.success());
     let offline: Value = serde_json::from_slice(&offline.stdout).unwrap();
     let script = format!(

@@ -172,3 +172,24 @@ pub fn cdsm_bag(dir: &std::path::Path, poses: usize) -> std::path::PathBuf {
     w.finish().unwrap();
     bag
 }
+
+/// `taut calibrate KIND --robot ROBOT --bag BAG --json EXTRA...` (KIND:
+/// initial-pose or routing).
+pub fn calibrate(
+    kind: &str,
+    robot: &std::path::Path,
+    bag: &std::path::Path,
+    extra: &[&str],
+) -> Output {
+    let mut args = vec![
+        "calibrate",
+        kind,
+        "--robot",
+        robot.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    taut(&args)
+}

@@ -1,6 +1,15 @@
 use super::*;
 use nalgebra::DVector;
 
+/// Joint angles [rad] of pose `x` of a smooth trajectory through the workspace.
+fn trajectory(x: f64) -> [f64; 3] {
+    [
+        0.2 + 0.3 * (x * 0.37).sin(),
+        0.4 + 0.35 * (x * 0.23).cos(),
+        0.2 * (x * 0.51).sin(),
+    ]
+}
+
 fn robot() -> Cdsm {
     parse_cdsm(
         include_str!("../../../../params/robots/cdsm_3dof_6cable.yaml"),
@@ -97,11 +106,7 @@ fn exact_data_fits_to_the_quantization() {
     let mut data = Vec::new();
     for i in 0..90 {
         let x = i as f64;
-        let q = [
-            0.2 + 0.3 * (x * 0.37).sin(),
-            0.4 + 0.35 * (x * 0.23).cos(),
-            0.2 * (x * 0.51).sin(),
-        ];
+        let q = trajectory(x);
         let (m, _) = motor_positions(&r, &truth, &q, false);
         data.push(Measurement {
             joints: q.to_vec(),
@@ -166,11 +171,7 @@ fn backlash_is_recovered_from_the_motion_directions() {
     let mut dir = [1.0f64; 6];
     for i in 0..90 {
         let x = i as f64;
-        let q = [
-            0.2 + 0.3 * (x * 0.37).sin(),
-            0.4 + 0.35 * (x * 0.23).cos(),
-            0.2 * (x * 0.51).sin(),
-        ];
+        let q = trajectory(x);
         let (m, _) = motor_positions(&r, &truth, &q, false);
         if let Some(p) = &prev {
             for c in 0..6 {
