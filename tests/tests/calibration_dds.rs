@@ -28,8 +28,8 @@ fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
     let root = scratch("live");
     let bag = root.join("run");
     let live = format!(
-        "$TAUT bag record /winches/cable_joints /winches/swivel_joints /winches/ahrs /winches/tension_command /sim/ee_pose -o {bag} > /dev/null 2>&1 &\nrec=$!\n\
-         $TAUT sim --ros-args -p scenario:=params/scenarios/irma4u_hold.yaml > /dev/null 2>&1 &\nsim=$!\n\
+        "$TAUT bag record /winches/cable_joints /winches/swivel_joints /winches/ahrs /winches/tension_command /sim/ee_pose -o {bag} > {root}/rec.json 2>/dev/null &\nrec=$!\n\
+         $TAUT sim --ros-args -p scenario:=params/scenarios/irma4u_hold.yaml > {root}/sim.json 2>/dev/null &\nsim=$!\n\
          {NODE} > {root}/node.json 2> {root}/node.err &\ncal=$!\nsleep 2\n\
          $TAUT action calibrate --name /winches/calibrate --acquire --timeout 120\necho \"{{\\\"rc\\\": $?}}\"\n\
          $TAUT action calibrate --name /winches/calibrate --sensors bogus --timeout 10\necho \"{{\\\"rc\\\": $?}}\"\n\
@@ -50,6 +50,13 @@ fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
     assert!(lines.iter().any(|l| l["accepted"] == false));
     assert_eq!(live_result["method"], "tlse");
     assert!(live_result["k"].as_u64().unwrap() >= 3, "{live_result}");
+    // Live and replayed estimates can only agree if both saw every sample.
+    let summary = |name: &str| -> Value {
+        let text = std::fs::read_to_string(root.join(name)).unwrap();
+        serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{name}: {e}: {text}"))
+    };
+    assert_eq!(summary("sim.json")["calibration_publish_failures"], 0);
+    assert_eq!(summary("rec.json")["lost"], 0);
 
     // The simulator's truth at t0, from the recorded /sim/ee_pose.
     let t0 = live_result["t0"].as_f64().unwrap();

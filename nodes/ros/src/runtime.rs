@@ -157,6 +157,17 @@ pub mod qos {
             .history(History::KeepAll)
     }
 
+    /// Reliable with a deep history (1000 samples, 10 s at 100 Hz): sensor
+    /// streams that a recorder or a calibration must get whole, even from a
+    /// reader that falls seconds behind on a loaded machine (keep-last 10
+    /// evicts samples before a slow reader has them).
+    pub fn stream() -> QosProfile {
+        QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 1000 })
+    }
+
     pub fn command() -> QosProfile {
         QosProfile::publisher_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))

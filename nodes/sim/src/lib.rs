@@ -124,9 +124,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let fixed = robot.bases.is_empty();
     let calib = if fixed {
         Some((
-            node.publisher::<JointState>("/winches/cable_joints", qos::command())?,
-            node.publisher::<JointState>("/winches/swivel_joints", qos::command())?,
-            node.publisher::<Imu>("/winches/ahrs", qos::command())?,
+            node.publisher::<JointState>("/winches/cable_joints", qos::stream())?,
+            node.publisher::<JointState>("/winches/swivel_joints", qos::stream())?,
+            node.publisher::<Imu>("/winches/ahrs", qos::stream())?,
             node.subscription::<JointState>("/winches/tension_command", qos::command())?,
         ))
     } else {
@@ -154,6 +154,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (mut rejected, mut slack_steps) = (0u64, vec![0u64; robot.cables.len()]);
     // Published winch states, for checking recorders against.
     let mut joint_states_published = 0u64;
+    // Self-calibration samples DDS refused (a reader blocked past the wait).
+    let mut calibration_publish_failures = 0u64;
     let mut t_lo = vec![f64::INFINITY; robot.cables.len()];
     let mut t_hi = vec![0.0f64; robot.cables.len()];
     let period = Duration::from_secs_f64(dt / rtf);
@@ -235,7 +237,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         {
             let header = Header::new(stamp, "world");
             let all: Vec<usize> = (0..robot.cables.len()).collect();
-            let _ = cables_pub.publish(JointState {
+            let cables = cables_pub.publish(JointState {
                 header: header.clone(),
                 name: names.clone(),
                 position: all
@@ -245,7 +247,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 velocity: vec![],
                 effort: r.load_cells.value.clone(),
             });
-            let _ = swivels_pub.publish(JointState {
+            let swivels = swivels_pub.publish(JointState {
                 header: header.clone(),
                 name: swivel_names.clone(),
                 position: r.swivel.value.clone(),
@@ -265,7 +267,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             };
             imu.angular_velocity_covariance[0] = -1.0; // orientation only (REP-145)
             imu.linear_acceleration_covariance[0] = -1.0;
-            let _ = ahrs_pub.publish(imu);
+            let ahrs = ahrs_pub.publish(imu);
+            calibration_publish_failures += [cables.is_err(), swivels.is_err(), ahrs.is_err()]
+                .iter()
+                .filter(|e| **e)
+                .count() as u64;
         }
         if r.odometry.fresh || r.gyro_z.fresh {
             for b in 0..robot.bases.len() {
@@ -357,6 +363,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "tipping_margin_min": sim.bases().iter().map(|b| b.tipping_margin).fold(f64::INFINITY, f64::min),
         "rejected_commands": rejected,
         "joint_states_published": joint_states_published,
+        "calibration_publish_failures": calibration_publish_failures,
     });
     println!("{summary}");
     Ok(())
