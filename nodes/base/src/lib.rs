@@ -168,6 +168,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut next = Instant::now();
     let mut tick: u64 = 0;
     let mut lost_master_reported = false;
+    // Times the master went silent and came back (wall clock, s), and when
+    // the first command arrived: how fast a base rejoins after a link cut or
+    // a restart.
+    let started_at = now();
+    let mut first_command_at: Option<f64> = None;
+    let mut lost_since: Option<f64> = None;
+    let mut master_lost_intervals: Vec<[f64; 2]> = Vec::new();
     while !should_stop(&stop) {
         let t = now();
         while let Ok(Some((msg, _))) = cmd_sub.take() {
@@ -186,6 +193,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                         lost += msg.sequence.saturating_sub(p + 1);
                     }
                     lost_master_reported = false;
+                    first_command_at.get_or_insert(t);
+                    if let Some(since) = lost_since.take() {
+                        master_lost_intervals.push([since, t]);
+                    }
                 }
                 Err(e) => {
                     rejected += 1;
@@ -203,6 +214,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             if msg.position.len() == n && msg.effort.len() == n {
                 let lengths: Vec<f64> =
                     (0..n).map(|k| home_paid_out[k] + msg.position[k]).collect();
+                if measured.is_none() {
+                    // Start from where the winches are (after a restart they
+                    // are not at their power-on lengths).
+                    cable_loop.hold_at(&lengths);
+                }
                 measured = Some((lengths, msg.effort.clone()));
                 measured_at = t;
             } else {
@@ -276,14 +292,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 );
                 cable_loop.step_holding(dt).to_vec()
             }
-            None => cable_loop.step(dt).to_vec(),
+            // Never drive a winch before knowing where it is.
+            None => Vec::new(),
         };
-        let _ = winch_pub.publish(JointState {
-            header: Header::new(t, ""),
-            name: names.clone(),
-            position: setpoints,
-            ..Default::default()
-        });
+        if !setpoints.is_empty() {
+            let _ = winch_pub.publish(JointState {
+                header: Header::new(t, ""),
+                name: names.clone(),
+                position: setpoints,
+                ..Default::default()
+            });
+        }
         if let Some((paid, tension)) = measured.as_ref().filter(|_| fresh) {
             // Geometric length = paid-out length stretched by the tension.
             let length: Vec<f64> = (0..n)
@@ -316,6 +335,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             && !lost_master_reported
         {
             lost_master_reported = true;
+            lost_since = Some(t);
             let _ = diag_pub.publish(diagnostic(
                 &node_name,
                 DiagnosticStatus::WARN,
@@ -363,6 +383,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "commands_lost": lost,
         "last_rejection": last_reject,
         "master_lost_at_end": cable_loop.master_lost(now()),
+        "started_at": started_at,
+        "first_command_at": first_command_at,
+        "master_lost_intervals": master_lost_intervals,
     });
     println!("{summary}");
     Ok(())

@@ -1,6 +1,7 @@
 //! `taut fleet run`: the simulated fleet as separate processes talking DDS:
 //! one sim, one base node per mobile base, one master. Starts them, shows
-//! progress, stops them with SIGINT after `--duration`, and merges their
+//! progress, stops them with SIGTERM after `--duration` (or when it gets
+//! SIGINT/SIGTERM itself), and merges their
 //! summaries into one JSON document. Network isolation is the caller's job
 //! (launch-scripts/sim-fleet runs this inside a private network namespace).
 
@@ -42,12 +43,30 @@ pub enum FleetCommand {
         /// Record every topic of the run into this bag (`taut bag record -a`).
         #[arg(long)]
         record: Option<PathBuf>,
+        /// Start each node as `WRAPPER NAME TAUT ARGS...`
+        /// (launch-scripts/lan-host puts each node on its own host of a
+        /// simulated LAN).
+        #[arg(long)]
+        host_wrapper: Option<PathBuf>,
+        /// Start a node again when it exits before the end, as systemd's
+        /// Restart=on-failure does on a real fleet.
+        #[arg(long)]
+        restart: bool,
     },
 }
 
 struct Proc {
     name: String,
+    args: Vec<String>,
     child: Child,
+}
+
+/// How nodes are started: this executable, optionally through a wrapper,
+/// stderr to a log per node.
+struct Launcher {
+    exe: PathBuf,
+    wrapper: Option<PathBuf>,
+    logs: Option<PathBuf>,
 }
 
 /// The fleet's processes: whatever is still in it when it is dropped (an
@@ -63,29 +82,47 @@ impl Drop for Fleet {
     }
 }
 
-fn spawn(exe: &Path, name: &str, args: &[String], logs: Option<&Path>) -> Result<Proc, Failure> {
-    let stderr = match logs {
-        Some(dir) => Stdio::from(
-            std::fs::File::create(dir.join(format!("{}.log", name.replace('/', "_"))))
-                .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?,
-        ),
-        None => Stdio::inherit(),
-    };
-    let child = Command::new(exe)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(stderr)
-        .spawn()
-        .map_err(|e| Failure::Compute(format!("cannot start {name}: {e}")))?;
-    Ok(Proc {
-        name: name.to_string(),
-        child,
-    })
+impl Launcher {
+    fn spawn(&self, name: &str, args: &[String]) -> Result<Proc, Failure> {
+        let stderr = match &self.logs {
+            // Appended: a restarted node's log continues its first life's.
+            Some(dir) => Stdio::from(
+                std::fs::File::options()
+                    .create(true)
+                    .append(true)
+                    .open(dir.join(format!("{}.log", name.replace('/', "_"))))
+                    .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?,
+            ),
+            None => Stdio::inherit(),
+        };
+        let mut command = match &self.wrapper {
+            Some(w) => {
+                let mut c = Command::new(w);
+                c.arg(name).arg(&self.exe);
+                c
+            }
+            None => Command::new(&self.exe),
+        };
+        let child = command
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(stderr)
+            .spawn()
+            .map_err(|e| Failure::Compute(format!("cannot start {name}: {e}")))?;
+        Ok(Proc {
+            name: name.to_string(),
+            args: args.to_vec(),
+            child,
+        })
+    }
 }
 
+/// SIGTERM (what systemd sends): a node started in the background of a
+/// non-interactive shell inherits SIGINT ignored, and a wrapper script
+/// cannot trap it then.
 fn interrupt(p: &Proc) {
     if let Some(pid) = rustix::process::Pid::from_raw(p.child.id() as i32) {
-        let _ = rustix::process::kill_process(pid, rustix::process::Signal::INT);
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
     }
 }
 
@@ -114,7 +151,7 @@ fn finish(mut p: Proc) -> (String, Result<Value, String>) {
     (p.name, result)
 }
 
-/// Stops the recorder (SIGINT: it finishes the bag) and reads back what it
+/// Stops the recorder (SIGTERM: it finishes the bag) and reads back what it
 /// recorded, per topic.
 fn stop_recorder(p: Proc, dir: &Path) -> Result<Value, Failure> {
     interrupt(&p);
@@ -150,6 +187,8 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         no_htlca,
         logs,
         record,
+        host_wrapper,
+        restart,
     } = cmd;
     let text = std::fs::read_to_string(&scenario)
         .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
@@ -173,7 +212,11 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?;
     }
-    let exe = std::env::current_exe().map_err(|e| Failure::Compute(e.to_string()))?;
+    let launcher = Launcher {
+        exe: std::env::current_exe().map_err(|e| Failure::Compute(e.to_string()))?,
+        wrapper: host_wrapper,
+        logs: logs.clone(),
+    };
     let robot_arg = robot_path.display().to_string();
     let ea = sc.params.cable.ea;
     let s = |v: &str| v.to_string();
@@ -181,8 +224,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     // The recorder first, so that it sees every topic from its first message.
     let mut recorder = Fleet(Vec::new());
     if let Some(dir) = &record {
-        recorder.0.push(spawn(
-            &exe,
+        recorder.0.push(launcher.spawn(
             "recorder",
             &[
                 s("bag"),
@@ -191,13 +233,11 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
                 s("-o"),
                 dir.display().to_string(),
             ],
-            logs.as_deref(),
         )?);
         std::thread::sleep(Duration::from_millis(300));
     }
     let procs = &mut fleet.0;
-    procs.push(spawn(
-        &exe,
+    procs.push(launcher.spawn(
         "sim",
         &[
             s("sim"),
@@ -205,7 +245,6 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
             s("-p"),
             format!("scenario:={}", scenario.display()),
         ],
-        logs.as_deref(),
     )?);
     for base in &robot.bases {
         let args = vec![
@@ -229,12 +268,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
                 sc.params.sensors.load_cell_full_scale
             ),
         ];
-        procs.push(spawn(
-            &exe,
-            &format!("base_{}", base.id),
-            &args,
-            logs.as_deref(),
-        )?);
+        procs.push(launcher.spawn(&format!("base_{}", base.id), &args)?);
     }
     // Let discovery settle before the master starts commanding.
     std::thread::sleep(Duration::from_millis(500));
@@ -250,25 +284,33 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         s("-p"),
         format!("circle.period:={period:?}"),
     ];
-    procs.push(spawn(&exe, "master", &master_args, logs.as_deref())?);
+    procs.push(launcher.spawn("master", &master_args)?);
+    let mut restarts = std::collections::BTreeMap::<String, Vec<Value>>::new();
 
+    // Ctrl-C or SIGTERM ends the run early, as cleanly as --duration does.
+    let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
     let started = Instant::now();
     let mut last_report = 0;
-    while started.elapsed().as_secs_f64() < duration {
-        if let Some(dead) = procs.iter_mut().find_map(|p| {
-            p.child
-                .try_wait()
-                .ok()
-                .flatten()
-                .map(|s| (p.name.clone(), s))
-        }) {
-            for p in procs.iter() {
-                interrupt(p);
+    while started.elapsed().as_secs_f64() < duration && !taut_ros::should_stop(&stop) {
+        if let Some((k, status)) = procs
+            .iter_mut()
+            .enumerate()
+            .find_map(|(k, p)| p.child.try_wait().ok().flatten().map(|s| (k, s)))
+        {
+            let name = procs[k].name.clone();
+            if !restart {
+                for p in procs.iter() {
+                    interrupt(p);
+                }
+                return Err(Failure::Compute(format!("{name} stopped early ({status})")));
             }
-            return Err(Failure::Compute(format!(
-                "{} stopped early ({})",
-                dead.0, dead.1
-            )));
+            eprintln!("\nfleet: {name} exited ({status}); restarting it");
+            restarts.entry(name.clone()).or_default().push(json!({
+                "exited": status.to_string(),
+                "at": taut_ros::now(),
+            }));
+            let args = procs[k].args.clone();
+            procs[k] = launcher.spawn(&name, &args)?;
         }
         let secs = started.elapsed().as_secs();
         if secs != last_report {
@@ -338,6 +380,8 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         "messages_lost": lost,
         "commands_sent": nodes["master"]["commands_sent"],
         "references_refused": nodes["master"]["references_refused"],
+        "bases_lost": nodes["master"]["bases_lost"],
+        "restarts": restarts,
         "nodes": Value::Object(nodes),
     });
     let mut summary = summary;

@@ -10,7 +10,8 @@
 //!
 //! Parameters: `robot`, `rate` (100), `control_time` (s, default 2/rate),
 //! `circle.centre`, `circle.radius`, `circle.period`, `circle.ramp`,
-//! `move_time` (s to reach an `/ee_target`, 2.0).
+//! `move_time` (s to reach an `/ee_target`, 2.0), `base_timeout` (s without
+//! a base's odometry before it counts as lost and the reference holds, 0.2).
 
 mod action;
 
@@ -41,6 +42,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "circle.period",
         "circle.ramp",
         "move_time",
+        "base_timeout",
     ])?;
     let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
     let rate = p.positive_f64_or("rate", 100.0)?;
@@ -60,6 +62,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         orientation: [0.0; 3],
     };
     let move_time = p.positive_f64_or("move_time", 2.0)?;
+    // A base whose odometry (50 Hz) is silent this long is lost: the
+    // reference freezes. Short, because until then the other bases move on
+    // while the lost base's winches hold, which strains its cables.
+    let base_timeout = p.positive_f64_or("base_timeout", 0.2)?;
     let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
         file: robot_path.clone(),
         message: e.to_string(),
@@ -109,7 +115,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut last_reference = circle.pose(0.0);
     let start = now();
     let mut paused = 0.0;
-    let odom_timeout = 0.5;
+    // Each base's silences (wall clock, s): the fleet's record of link cuts
+    // and restarts.
+    let mut base_lost_since: Vec<Option<f64>> = vec![None; bases.len()];
+    let mut bases_lost: Vec<serde_json::Value> = Vec::new();
     let dt = 1.0 / rate;
     let mut next = Instant::now();
     while !should_stop(&stop) {
@@ -135,7 +144,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         // A base whose estimate went silent: freeze the reference (its cables
         // hold; moving the others would pull against them).
         let stale: Vec<u32> = (0..bases.len())
-            .filter(|&b| t - odom_at[b] > odom_timeout)
+            .filter(|&b| t - odom_at[b] > base_timeout)
             .map(|b| robot.bases[b].id)
             .collect();
         if !stale.is_empty() && !frozen {
@@ -147,6 +156,27 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             ));
         }
         frozen = !stale.is_empty();
+        for b in 0..bases.len() {
+            let silent = t - odom_at[b] > base_timeout;
+            match (silent, base_lost_since[b]) {
+                (true, None) => base_lost_since[b] = Some(t),
+                (false, Some(since)) => {
+                    base_lost_since[b] = None;
+                    bases_lost.push(json!({"base": robot.bases[b].id, "from": since, "to": t}));
+                    let _ = diag_pub.publish(diagnostic(
+                        "/master",
+                        DiagnosticStatus::OK,
+                        &format!(
+                            "base {} is back after {:.2} s",
+                            robot.bases[b].id,
+                            t - since
+                        ),
+                        &[],
+                    ));
+                }
+                _ => {}
+            }
+        }
         while let Ok(Some((msg, _))) = target_sub.take() {
             let q = msg.pose.orientation;
             let pos = msg.pose.position;
@@ -312,6 +342,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "odometry_refused": refused_odometry,
             "targets_refused": targets_refused,
             "final_reference": last_reference,
+            "bases_lost": bases_lost,
+            "bases_lost_at_end": base_lost_since.iter().enumerate().filter(|(_, s)| s.is_some()).map(|(b, _)| robot.bases[b].id).collect::<Vec<_>>(),
             "move_to": {"accepted": move_to.accepted, "rejected": move_to.rejected, "succeeded": move_to.succeeded},
         })
     );

@@ -63,7 +63,8 @@ impl NodeConfig {
 /// Reads `--ros-args` (and the params files they name) and the ROS
 /// environment: ROS_DOMAIN_ID (0-232), ROS_LOCALHOST_ONLY=1 or
 /// ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (loopback only), and
-/// TAUT_NETWORKS (comma-separated local addresses DDS may use).
+/// TAUT_NETWORKS (interface names or local addresses DDS may use, see
+/// [`resolve_networks`]).
 /// Returns the program's own arguments and the configuration.
 pub fn configure(
     argv: &[String],
@@ -112,15 +113,7 @@ pub fn configure(
         || env("ROS_AUTOMATIC_DISCOVERY_RANGE")
             .is_some_and(|v| v.eq_ignore_ascii_case("LOCALHOST"));
     let networks = match env("TAUT_NETWORKS") {
-        Some(list) => Some(
-            list.split(',')
-                .map(|a| {
-                    a.trim().parse::<IpAddr>().map_err(|_| {
-                        RosError::Env(format!("TAUT_NETWORKS: `{a}` is not an IP address"))
-                    })
-                })
-                .collect::<Result<Vec<_>, _>>()?,
-        ),
+        Some(list) => Some(resolve_networks(&list, &interfaces())?),
         None if localhost => Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]),
         None => None,
     };
@@ -135,6 +128,59 @@ pub fn configure(
             networks,
         },
     ))
+}
+
+/// This host's interfaces: name and IPv4 addresses.
+fn interfaces() -> Vec<(String, Vec<Ipv4Addr>)> {
+    netdev::get_interfaces()
+        .into_iter()
+        .map(|i| (i.name, i.ipv4.iter().map(|n| n.addr()).collect()))
+        .collect()
+}
+
+/// TAUT_NETWORKS: comma-separated interface names (`eth0`) or local
+/// addresses (`10.0.0.5`); DDS sends and listens only on those. A name
+/// stands for its IPv4 addresses (RustDDS's unicast transport is IPv4).
+/// An unknown name, or one without an IPv4 address, is an error: a node
+/// that silently bound nowhere would be invisible to the fleet.
+pub fn resolve_networks(
+    list: &str,
+    interfaces: &[(String, Vec<Ipv4Addr>)],
+) -> Result<Vec<IpAddr>, RosError> {
+    let mut out = Vec::new();
+    for entry in list.split(',').map(str::trim).filter(|e| !e.is_empty()) {
+        if let Ok(ip) = entry.parse::<IpAddr>() {
+            out.push(ip);
+            continue;
+        }
+        let known = || {
+            interfaces
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match interfaces.iter().find(|(n, _)| n == entry) {
+            None => {
+                return Err(RosError::Env(format!(
+                    "TAUT_NETWORKS: `{entry}` is neither an IP address nor an interface of this host (interfaces: {})",
+                    known()
+                )));
+            }
+            Some((_, addrs)) if addrs.is_empty() => {
+                return Err(RosError::Env(format!(
+                    "TAUT_NETWORKS: interface `{entry}` has no IPv4 address"
+                )));
+            }
+            Some((_, addrs)) => out.extend(addrs.iter().map(|a| IpAddr::V4(*a))),
+        }
+    }
+    if out.is_empty() {
+        return Err(RosError::Env(
+            "TAUT_NETWORKS is set but names nothing".into(),
+        ));
+    }
+    Ok(out)
 }
 
 /// QoS presets: sensor streams best effort, commands and state reliable.
@@ -535,6 +581,32 @@ mod tests {
 
     fn argv(s: &str) -> Vec<String> {
         s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn networks_by_interface_name_or_address() {
+        let ifs = vec![
+            ("lo".to_string(), vec![Ipv4Addr::LOCALHOST]),
+            (
+                "eth0".to_string(),
+                vec![Ipv4Addr::new(10, 0, 0, 5), Ipv4Addr::new(10, 0, 1, 5)],
+            ),
+            ("wg0".to_string(), vec![]),
+        ];
+        let ip = |a, b, c, d| IpAddr::V4(Ipv4Addr::new(a, b, c, d));
+        assert_eq!(
+            resolve_networks("eth0", &ifs).unwrap(),
+            vec![ip(10, 0, 0, 5), ip(10, 0, 1, 5)]
+        );
+        assert_eq!(
+            resolve_networks(" 192.168.1.2 , lo", &ifs).unwrap(),
+            vec![ip(192, 168, 1, 2), ip(127, 0, 0, 1)]
+        );
+        let e = resolve_networks("eth9", &ifs).unwrap_err().to_string();
+        assert!(e.contains("`eth9`") && e.contains("lo, eth0, wg0"), "{e}");
+        let e = resolve_networks("wg0", &ifs).unwrap_err().to_string();
+        assert!(e.contains("no IPv4 address"), "{e}");
+        assert!(resolve_networks(" , ", &ifs).is_err());
     }
 
     #[test]

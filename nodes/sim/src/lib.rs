@@ -56,11 +56,15 @@ pub fn pose_msg(zeta_pose: &taut_core::model::Pose, stamp: f64, frame: &str) -> 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "sim", "/")?;
     cfg.params
-        .reject_unknown(&["scenario", "realtime_factor"])?;
+        .reject_unknown(&["scenario", "realtime_factor", "command_timeout"])?;
     let scenario_path = cfg
         .params
         .string_or("scenario", "params/scenarios/mcdpr_parked_hold.yaml")?;
     let rtf = cfg.params.positive_f64_or("realtime_factor", 1.0)?;
+    // A winch command older than this (by its stamp) is refused: after a
+    // link cut, DDS delivers the commands queued during the cut at once, and
+    // replaying them would jerk the winches through stale set-points.
+    let command_timeout = cfg.params.positive_f64_or("command_timeout", 0.1)?;
     let text = std::fs::read_to_string(&scenario_path).map_err(|e| RosError::File {
         file: scenario_path.clone(),
         message: e.to_string(),
@@ -152,6 +156,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut tracking = Stats::default();
     let mut reference: Option<[f64; 3]> = None;
     let (mut rejected, mut slack_steps) = (0u64, vec![0u64; robot.cables.len()]);
+    let (mut stale_commands, mut last_stale_report) = (0u64, f64::NEG_INFINITY);
     // Published winch states, for checking recorders against.
     let mut joint_states_published = 0u64;
     // Self-calibration samples DDS refused (a reader blocked past the wait).
@@ -164,6 +169,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     while !should_stop(&stop) {
         for (b, sub) in cmd_sub.iter().enumerate() {
             while let Ok(Some((msg, _))) = sub.take() {
+                let age = now() - msg.header.stamp.seconds();
+                if age.abs() > command_timeout {
+                    stale_commands += 1;
+                    // One diagnostic a second at most: a burst is one event.
+                    if now() - last_stale_report >= 1.0 {
+                        last_stale_report = now();
+                        let _ = diag_pub.publish(diagnostic(
+                            "sim",
+                            DiagnosticStatus::WARN,
+                            "refused stale winch command",
+                            &[("base", ns(b)), ("age_s", format!("{age:.3}"))],
+                        ));
+                    }
+                    continue;
+                }
                 if msg.position.len() != groups[b].len()
                     || msg.position.iter().any(|v| !v.is_finite() || *v <= 0.0)
                 {
@@ -362,6 +382,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "tension_max": t_hi,
         "tipping_margin_min": sim.bases().iter().map(|b| b.tipping_margin).fold(f64::INFINITY, f64::min),
         "rejected_commands": rejected,
+        "stale_commands": stale_commands,
         "joint_states_published": joint_states_published,
         "calibration_publish_failures": calibration_publish_failures,
     });

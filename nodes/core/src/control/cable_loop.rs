@@ -195,6 +195,23 @@ impl CableLoop {
         self
     }
 
+    /// Holds the winches at these paid-out lengths (their measured state at
+    /// start-up: a base node that restarts mid-run must not drive them back
+    /// to its power-on lengths). Ignored once a command was accepted.
+    pub fn hold_at(&mut self, paid_out: &[f64]) {
+        if self.last_sequence.is_some() || paid_out.len() != self.setpoint.len() {
+            return;
+        }
+        for v in [
+            &mut self.start,
+            &mut self.target,
+            &mut self.nominal,
+            &mut self.setpoint,
+        ] {
+            v.copy_from_slice(paid_out);
+        }
+    }
+
     pub fn corrections(&self) -> &[f64] {
         &self.corrections
     }
@@ -405,6 +422,20 @@ mod tests {
         assert!((half[0] - 1.05).abs() < 1e-12 && (half[1] - 0.95).abs() < 1e-12);
         let end = l.step(0.1).to_vec();
         assert_eq!(end, vec![1.1, 0.9]);
+    }
+
+    #[test]
+    fn a_restarted_loop_holds_the_measured_lengths_until_commanded() {
+        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, 0.5);
+        l.hold_at(&[1.04, 0.97]);
+        assert_eq!(l.step(0.01), &[1.04, 0.97]);
+        // The first command moves from there, within the speed limit.
+        l.command(&cmd(1, 0.0, vec![1.05, 0.97]), 0.0).unwrap();
+        let half = l.step(0.05).to_vec();
+        assert!((half[0] - 1.045).abs() < 1e-12 && (half[1] - 0.97).abs() < 1e-12);
+        // Once commanded, a late hold_at changes nothing.
+        l.hold_at(&[2.0, 2.0]);
+        assert!((l.step(0.05)[0] - 1.05).abs() < 1e-12);
     }
 
     #[test]
