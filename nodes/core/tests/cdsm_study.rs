@@ -39,6 +39,18 @@ const BACKLASH: f64 = 10e-6;
 
 /// `n` poses of a random walk through the joint ranges, measured.
 fn measure(r: &Cdsm, truth: &Params, n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<Measurement>) {
+    measure_with(r, truth, n, seed, true)
+}
+
+/// The same poses; `real` = with encoder quantization, joint noise and
+/// backlash, otherwise exact.
+fn measure_with(
+    r: &Cdsm,
+    truth: &Params,
+    n: usize,
+    seed: u64,
+    real: bool,
+) -> (Vec<Vec<f64>>, Vec<Measurement>) {
     let mut rng = Pcg64::seed_from_u64(seed);
     let joint_noise = Normal::new(0.0, 0.005f64.to_radians()).unwrap();
     let lo = [-10f64.to_radians(), 0.0, -15f64.to_radians()];
@@ -63,12 +75,19 @@ fn measure(r: &Cdsm, truth: &Params, n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec
             }
         }
         let motors: Vec<f64> = (0..6)
-            .map(|c| (exact[c] - direction[c] * 0.5 * BACKLASH * truth.h[c]).round())
+            .map(|c| {
+                if real {
+                    (exact[c] - direction[c] * 0.5 * BACKLASH * truth.h[c]).round()
+                } else {
+                    exact[c]
+                }
+            })
             .collect();
         last_motor = Some(exact);
+        // Drawn either way, so that both variants visit the same poses.
         let joints: Vec<f64> = enc
             .iter()
-            .map(|e| e + joint_noise.sample(&mut rng))
+            .map(|e| e + joint_noise.sample(&mut rng) * if real { 1.0 } else { 0.0 })
             .collect();
         truths.push(q.clone());
         data.push(Measurement {
@@ -148,35 +167,24 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
             .any(|d| d.contains(".y")),
         "out-of-plane coordinates are named"
     );
-    // What the data determine: the estimate's error along each identifiable
-    // direction, against the truth's deviation from nominal along it (in
-    // units of each parameter's typical deviation), or 3 standard deviations.
-    let mut ratios = Vec::new();
-    for a in 0..result.rank {
-        let row = result.basis.row(a);
-        let along = |v: &[f64], w: &[f64]| -> f64 {
-            (0..v.len())
-                .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
-                .sum()
-        };
-        let err = along(&est, &tru).abs();
-        let deviation = along(&tru, &nominal).abs();
-        let sd = result.noise / result.singular_values[a];
-        ratios.push(err / (0.05 * deviation).max(3.0 * sd));
+    // Every identifiable direction, over six noise draws (seed 1 is the
+    // run above): see `directions_within`.
+    let (mut linear, mut recovered, mut total) = (0, 0, 0);
+    for seed in 1..=6 {
+        let d = directions_within(&r, &truth, seed);
+        eprintln!(
+            "seed {seed}: rank {}; within 5 % or 3 sd: {} vs the projection of the truth (worst error/bound {:.2}), {} vs its identifiable part (worst {:.2})",
+            d.rank, d.linear, d.worst_linear, d.recovered, d.worst_recovered
+        );
+        (linear, recovered, total) = (linear + d.linear, recovered + d.recovered, total + d.rank);
     }
-    let within = ratios.iter().filter(|&&r| r <= 1.0).count();
-    let mut sorted = ratios.clone();
-    sorted.sort_by(f64::total_cmp);
-    let worst = *sorted.last().unwrap();
     eprintln!(
-        "identifiable directions within 5 % of their deviation or 3 sd: {within} of {}; median error/bound {:.2}, worst {worst:.2}",
-        result.rank,
-        sorted[sorted.len() / 2]
+        "all seeds: {linear} of {total} directions within the bound vs the projection, {recovered} of {total} vs the identifiable part"
     );
-    // Measured: 36 of 39 (the target is all of them: not met; the
-    // unseen parameters stay nominal and, through the nonlinearity, bias a
-    // few seen combinations). A guard against regressions:
-    assert!(4 * within >= 3 * result.rank, "{within} of {}", result.rank);
+    // Measured: 210 of 230 and 227 of 230 (docs/CALIBRATION.md). A 3-sd
+    // bound is exceeded by 0.3 % of Gaussian errors; 1.3 % are here.
+    assert!(100 * recovered >= 97 * total, "{recovered} of {total}");
+    assert!(100 * linear >= 85 * total, "{linear} of {total}");
 
     for j in 0..est.len() {
         if !result.identifiable[j] {
@@ -193,6 +201,76 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
     let after = rms_prediction(&r, &result.estimate, &validation);
     eprintln!("validation motor RMS: nominal {before:.1}, calibrated {after:.1} counts");
     assert!(after <= 0.1 * before, "{before} -> {after}");
+}
+
+struct Directions {
+    rank: usize,
+    linear: usize,
+    worst_linear: f64,
+    recovered: usize,
+    worst_recovered: f64,
+}
+
+/// Calibrates (with backlash) from 90 poses of `seed` and counts the
+/// identifiable directions whose error (in units of each parameter's
+/// typical deviation) is within 5 % of the truth's deviation from nominal
+/// along them, or within 3 standard deviations. Two references for the
+/// truth along a direction: the linear projection of truth - nominal (the
+/// issue's wording), and the identifiable part of the truth, what the same
+/// poses measured exactly (no quantization, noise or backlash) calibrate
+/// to: the model is nonlinear, so with the unseen parameters left nominal
+/// the seen combinations that reproduce the robot are not the projection.
+fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
+    let (_, data) = measure(r, truth, 90, seed);
+    let opts = RoutingOptions {
+        estimate_backlash: true,
+        ..RoutingOptions::default()
+    };
+    let result = calibrate_routing(r, &data, opts).unwrap();
+    let (mut nominal, mut est, mut tru) =
+        (r.nominal.to_vec(), result.estimate.to_vec(), truth.to_vec());
+    nominal.extend([0.0; 6]);
+    est.extend(result.backlash.as_ref().unwrap());
+    tru.extend([BACKLASH; 6]);
+    let (_, exact) = measure_with(r, truth, 90, seed, false);
+    let ideal = calibrate_routing(r, &exact, RoutingOptions::default()).unwrap();
+    // Not to zero: with the unseen parameters nominal the model cannot
+    // reproduce the robot exactly, but what is left is far below the noise.
+    assert!(
+        ideal.rms_after < 0.1 * result.rms_after,
+        "exact data: {} counts",
+        ideal.rms_after
+    );
+    let mut seen = ideal.estimate.to_vec();
+    seen.extend([BACKLASH; 6]);
+    let count = |reference: &[f64]| -> (usize, f64) {
+        let mut worst = 0.0f64;
+        let mut n = 0;
+        for a in 0..result.rank {
+            let row = result.basis.row(a);
+            let along = |v: &[f64], w: &[f64]| -> f64 {
+                (0..v.len())
+                    .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
+                    .sum()
+            };
+            let err = along(&est, reference).abs();
+            let deviation = along(reference, &nominal).abs();
+            let sd = result.noise / result.singular_values[a];
+            let ratio = err / (0.05 * deviation).max(3.0 * sd);
+            worst = worst.max(ratio);
+            n += usize::from(ratio <= 1.0);
+        }
+        (n, worst)
+    };
+    let (linear, worst_linear) = count(&tru);
+    let (recovered, worst_recovered) = count(&seen);
+    Directions {
+        rank: result.rank,
+        linear,
+        worst_linear,
+        recovered,
+        worst_recovered,
+    }
 }
 
 #[test]
