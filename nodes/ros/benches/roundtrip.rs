@@ -34,14 +34,56 @@ fn command(seq: u64) -> CableCommand {
     }
 }
 
+/// The QoS of both topics: the fleet's (qos::command, reliable) or, with
+/// TAUT_BENCH_QOS=best_effort, best effort (measured for comparison).
+fn bench_qos() -> ros2_client::QosProfile {
+    if std::env::var("TAUT_BENCH_QOS").is_ok_and(|q| q == "best_effort") {
+        qos::command().reliability_best_effort()
+    } else {
+        qos::command()
+    }
+}
+
+/// How a process waits for the next sample: spinning on take() with
+/// yield_now (the default), or, with TAUT_BENCH_WAIT=block, blocking in
+/// mio's poll on the reader's readiness (as ddsperf waits on its waitset;
+/// slower here: one more wake-up per hop).
+fn blocking() -> bool {
+    std::env::var("TAUT_BENCH_WAIT").is_ok_and(|w| w == "block")
+}
+
+struct Waiter {
+    poll: mio::Poll,
+    events: mio::Events,
+}
+
+impl Waiter {
+    fn new(sub: &mut ros2_client::Subscription<CableCommand>) -> Self {
+        let poll = mio::Poll::new().unwrap();
+        poll.registry()
+            .register(sub, mio::Token(0), mio::Interest::READABLE)
+            .unwrap();
+        Self {
+            poll,
+            events: mio::Events::with_capacity(4),
+        }
+    }
+
+    /// Blocks until the reader is readable or `timeout` passes.
+    fn wait(&mut self, timeout: Duration) {
+        let _ = self.poll.poll(&mut self.events, Some(timeout));
+    }
+}
+
 fn pong() {
     let mut n = node("bench_pong");
-    let sub = n
-        .subscription::<CableCommand>("/bench/ping", qos::command())
+    let mut sub = n
+        .subscription::<CableCommand>("/bench/ping", bench_qos())
         .unwrap();
     let publisher = n
-        .publisher::<CableCommand>("/bench/pong", qos::command())
+        .publisher::<CableCommand>("/bench/pong", bench_qos())
         .unwrap();
+    let mut waiter = blocking().then(|| Waiter::new(&mut sub));
     let started = Instant::now();
     while started.elapsed() < Duration::from_secs(120) {
         match sub.take() {
@@ -51,7 +93,10 @@ fn pong() {
                 }
                 let _ = publisher.publish(msg);
             }
-            _ => std::thread::yield_now(),
+            _ => match waiter.as_mut() {
+                Some(w) => w.wait(Duration::from_millis(100)),
+                None => std::thread::yield_now(),
+            },
         }
     }
 }
@@ -60,23 +105,27 @@ struct Ping {
     _node: RosNode,
     publisher: ros2_client::Publisher<CableCommand>,
     sub: ros2_client::Subscription<CableCommand>,
+    waiter: Option<Waiter>,
     seq: u64,
 }
 
 impl Ping {
-    /// One round trip; the reply is spun for (yielding) so that the wake-up
-    /// latency of a sleep does not count.
+    /// One round trip, waiting for the reply as `blocking()` says.
     fn round_trip(&mut self) -> Option<Duration> {
         self.seq += 1;
         let t = Instant::now();
         self.publisher.publish(command(self.seq)).ok()?;
-        while t.elapsed() < Duration::from_millis(100) {
-            if let Ok(Some((msg, _))) = self.sub.take()
-                && msg.sequence == self.seq
-            {
-                return Some(t.elapsed());
+        let deadline = Duration::from_millis(100);
+        while t.elapsed() < deadline {
+            match self.sub.take() {
+                Ok(Some((msg, _))) if msg.sequence == self.seq => return Some(t.elapsed()),
+                Ok(Some(_)) => continue,
+                _ => {}
             }
-            std::thread::yield_now();
+            match self.waiter.as_mut() {
+                Some(w) => w.wait(deadline.saturating_sub(t.elapsed())),
+                None => std::thread::yield_now(),
+            }
         }
         None
     }
@@ -189,15 +238,25 @@ fn main() {
         .unwrap();
     let mut n = node("bench_ping");
     let publisher = n
-        .publisher::<CableCommand>("/bench/ping", qos::command())
+        .publisher::<CableCommand>("/bench/ping", bench_qos())
         .unwrap();
-    let sub = n
-        .subscription::<CableCommand>("/bench/pong", qos::command())
+    let mut sub = n
+        .subscription::<CableCommand>("/bench/pong", bench_qos())
         .unwrap();
+    let waiter = blocking().then(|| Waiter::new(&mut sub));
+    println!(
+        "waiting by {}",
+        if blocking() {
+            "blocking in mio poll"
+        } else {
+            "spinning"
+        }
+    );
     let mut ping = Ping {
         _node: n,
         publisher,
         sub,
+        waiter,
         seq: 0,
     };
     // Discovery: until the first echo comes back.
