@@ -311,35 +311,53 @@ kill -INT %1; wait
 }
 
 #[test]
-fn htlca_over_dds_cuts_the_tension_error_of_parked_bases() {
+fn htlca_over_dds_cuts_the_tension_error_of_parked_bases_and_reports_it() {
     let _one = serial();
-    let mean_error = |flag: &str| -> Option<f64> {
-        let out = in_netns(
-            &format!(
-                "$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 5 {flag}"
-            ),
-            &[],
-        )?;
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let s = json_lines(&out).pop().expect("summary");
-        let e: Vec<f64> = s["cables"]
+    let dir = common::scratch("fleet-report");
+    let report = dir.join("report.html");
+    let Some(out) = in_netns(
+        &format!(
+            "$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 5 --report {}",
+            report.display()
+        ),
+        &[],
+    ) else {
+        return;
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = json_lines(&out).pop().expect("summary");
+    // The bases' own account of each run.
+    let mean_error = |run: &Value| -> f64 {
+        let e: Vec<f64> = run["cables"]
             .as_array()
             .unwrap()
             .iter()
             .map(|c| f(&c["tension_error_mean"]))
             .collect();
-        Some(e.iter().sum::<f64>() / e.len() as f64)
+        e.iter().sum::<f64>() / e.len() as f64
     };
-    let Some(with) = mean_error("") else { return };
-    let Some(without) = mean_error("--no-htlca") else {
-        return;
-    };
+    let (with, without) = (mean_error(&s["htlca"]), mean_error(&s["length_only"]));
     assert!(
         with < 0.3 * without,
         "mean tension error with HTLCA {with} N, without {without} N"
     );
+    assert_eq!(s["htlca"]["nodes"]["base_1"]["htlca"], true);
+    assert_eq!(s["length_only"]["nodes"]["base_1"]["htlca"], false);
+    // The report's, from the bags (after a 2 s warm-up): the same picture.
+    let (bh, bl) = (f(&s["htlca_mean_error"]), f(&s["length_only_mean_error"]));
+    assert!(bh < 0.3 * bl, "from the bags: {bh} N vs {bl} N");
+    assert!((bl - without).abs() < 0.25 * without, "{bl} vs {without}");
+    let html = std::fs::read_to_string(&report).unwrap();
+    for c in 1..=8 {
+        assert!(
+            html.contains(&format!(">cable {c}<")),
+            "no chart for cable {c}"
+        );
+    }
+    assert!(html.contains("KDE of the tension error") && html.matches("<svg").count() == 10);
+    let _ = std::fs::remove_dir_all(&dir);
 }

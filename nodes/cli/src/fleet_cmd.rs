@@ -19,7 +19,7 @@ use taut_core::sim::parse_scenario;
 use crate::Failure;
 use crate::model_cmd::load_robot;
 
-#[derive(Subcommand)]
+#[derive(Subcommand, Clone)]
 pub enum FleetCommand {
     /// Run sim + bases + master for a scenario and print the summary.
     Run {
@@ -52,6 +52,11 @@ pub enum FleetCommand {
         /// Restart=on-failure does on a real fleet.
         #[arg(long)]
         restart: bool,
+        /// Run the scenario twice, with HTLCA and length-only, each recorded,
+        /// and write the HTML report of the two (as `taut scenario report`,
+        /// from what went over DDS).
+        #[arg(long)]
+        report: Option<PathBuf>,
     },
 }
 
@@ -180,6 +185,95 @@ fn list(v: &[f64]) -> String {
 
 pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     let FleetCommand::Run {
+        report: Some(out), ..
+    } = &cmd
+    else {
+        println!("{}", run_once(cmd)?);
+        return Ok(());
+    };
+    let out = out.clone();
+    let scratch = std::env::temp_dir().join(format!("taut-fleet-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    std::fs::create_dir_all(&scratch).map_err(|e| Failure::Input(e.to_string()))?;
+    let mut summaries = Vec::new();
+    let mut runs = Vec::new();
+    for htlca in [true, false] {
+        let mut c = cmd.clone();
+        let FleetCommand::Run {
+            no_htlca,
+            record,
+            report,
+            ..
+        } = &mut c;
+        let bag = scratch.join(if htlca { "htlca" } else { "length_only" });
+        (*no_htlca, *record, *report) = (!htlca, Some(bag.clone()), None);
+        eprintln!(
+            "fleet: the {} run",
+            if htlca { "HTLCA" } else { "length-only" }
+        );
+        summaries.push(run_once(c)?);
+        runs.push(bag);
+    }
+    let FleetCommand::Run {
+        scenario, duration, ..
+    } = &cmd;
+    let text = std::fs::read_to_string(scenario)
+        .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
+    let sc = parse_scenario(&text, &scenario.display().to_string())
+        .map_err(|e| Failure::Input(e.to_string()))?;
+    let robot = load_robot(&scenario.parent().unwrap_or(Path::new(".")).join(&sc.robot))?;
+    // Metrics from 2 s after the first command, as `taut scenario`'s warm-up.
+    let warmup = 2.0;
+    let h = crate::fleet_report::from_bag(&runs[0], &robot, 10, warmup)?;
+    let l = crate::fleet_report::from_bag(&runs[1], &robot, 10, warmup)?;
+    let tracking = |s: &Value| s["ee_tracking_error"]["max"].as_f64().unwrap_or(f64::NAN);
+    let rows = vec![
+        ("max tension (load cells) [N]", h.max_tension, l.max_tension),
+        ("mean |T_TDA - T| [N]", h.mean_abs_error, l.mean_abs_error),
+        ("KDE peak [1/N]", h.kde_peak, l.kde_peak),
+        (
+            "longest time below T_min (true tension) [s]",
+            h.longest_slack,
+            l.longest_slack,
+        ),
+        (
+            "EE tracking error, max [m]",
+            tracking(&summaries[0]),
+            tracking(&summaries[1]),
+        ),
+    ];
+    let intro = format!(
+        "The fleet over DDS (sim, {} base nodes, master as processes), {duration} s per run, from the runs' bags; metrics after a {warmup} s warm-up.",
+        robot.bases.len()
+    );
+    let cables: Vec<u32> = robot.cables.iter().map(|c| c.id).collect();
+    crate::scenario_cmd::write_report(
+        &out,
+        &sc.name,
+        &intro,
+        &rows,
+        &cables,
+        [(&h.trace, &h.errors), (&l.trace, &l.errors)],
+    )?;
+    let _ = std::fs::remove_dir_all(&scratch);
+    println!(
+        "{}",
+        json!({
+            "report": out.display().to_string(),
+            "htlca_mean_error": h.mean_abs_error,
+            "length_only_mean_error": l.mean_abs_error,
+            "htlca_max_tension": h.max_tension,
+            "length_only_max_tension": l.max_tension,
+            "htlca": summaries[0],
+            "length_only": summaries[1],
+        })
+    );
+    Ok(())
+}
+
+/// One run of the fleet; returns its summary.
+fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
+    let FleetCommand::Run {
         scenario,
         duration,
         radius,
@@ -189,6 +283,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         record,
         host_wrapper,
         restart,
+        report: _,
     } = cmd;
     let text = std::fs::read_to_string(&scenario)
         .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
@@ -388,6 +483,5 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     if let Some(r) = recorded {
         summary["bag"] = r;
     }
-    println!("{summary}");
-    Ok(())
+    Ok(summary)
 }

@@ -7,6 +7,7 @@ mod action_cmd;
 mod bag_cmd;
 mod calibrate_cmd;
 mod fleet_cmd;
+mod fleet_report;
 mod model_cmd;
 mod report;
 mod scenario_cmd;

@@ -131,19 +131,70 @@ fn simulate_traced(
 }
 
 fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(), Failure> {
-    use crate::report::{Series, line_chart};
     // Base loop at 500 Hz: every 10th sample = 50 Hz in the charts.
     let (mh, th) = simulate_traced(robot, sc, o, true, 10)?;
     let (ml, tl) = simulate_traced(robot, sc, o, false, 10)?;
-    let mut html = format!(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>taut report: {name}</title>\
-         <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>\
-         <h1>Scenario {name}: HTLCA vs length-only</h1><p>In-process fleet (taut_core::scenario), seed {seed}, {dur} s \
-         (metrics after a {warm} s warm-up). T_measured = load cell, T_TDA = the command's tension. KDE: Gaussian, Silverman bandwidth.</p>",
-        name = sc.name,
+    let rows = vec![
+        ("max tension [N]", mh.max_tension, ml.max_tension),
+        ("mean |T_TDA - T| [N]", mh.mean_abs_error, ml.mean_abs_error),
+        ("KDE peak [1/N]", mh.kde_peak, ml.kde_peak),
+        (
+            "longest time below T_min [s]",
+            mh.longest_slack,
+            ml.longest_slack,
+        ),
+        (
+            "tipping events",
+            mh.tipping_events as f64,
+            ml.tipping_events as f64,
+        ),
+        (
+            "EE tracking error, max [m]",
+            mh.tracking_max,
+            ml.tracking_max,
+        ),
+    ];
+    let intro = format!(
+        "In-process fleet (taut_core::scenario), seed {seed}, {dur} s (metrics after a {warm} s warm-up).",
         seed = sc.params.seed,
         dur = sc.duration,
         warm = o.warmup
+    );
+    let cables: Vec<u32> = robot.cables.iter().map(|c| c.id).collect();
+    write_report(
+        out,
+        &sc.name,
+        &intro,
+        &rows,
+        &cables,
+        [(&th, &mh.errors), (&tl, &ml.errors)],
+    )?;
+    println!(
+        "{}",
+        json!({"report": out.display().to_string(), "htlca_mean_error": mh.mean_abs_error, "length_only_mean_error": ml.mean_abs_error})
+    );
+    Ok(())
+}
+
+/// The HTML report of an HTLCA run against a length-only one, like the
+/// HTLCA paper's Figs. 8-13: a table of `rows` (metric, HTLCA, length-only),
+/// target vs measured tension per cable, the error over time, the KDE of
+/// the error. `runs` = (trace, every error sample) of HTLCA, length-only.
+pub fn write_report(
+    out: &Path,
+    name: &str,
+    intro: &str,
+    rows: &[(&str, f64, f64)],
+    cables: &[u32],
+    runs: [(&Trace, &Vec<f64>); 2],
+) -> Result<(), Failure> {
+    use crate::report::{Series, line_chart};
+    let [(th, errors_h), (tl, errors_l)] = runs;
+    let mut html = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>taut report: {name}</title>\
+         <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>\
+         <h1>Scenario {name}: HTLCA vs length-only</h1><p>{intro} \
+         T_measured = load cell, T_TDA = the command's tension. KDE: Gaussian, Silverman bandwidth.</p>"
     );
     let row = |label: &str, a: f64, b: f64| {
         let change = if b != 0.0 {
@@ -154,29 +205,14 @@ fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(),
         format!("<tr><td>{label}</td><td>{a:.4}</td><td>{b:.4}</td><td>{change}</td></tr>")
     };
     html += "<table><tr><th>metric</th><th>HTLCA</th><th>length-only</th><th>change</th></tr>";
-    html += &row("max tension [N]", mh.max_tension, ml.max_tension);
-    html += &row("mean |T_TDA - T| [N]", mh.mean_abs_error, ml.mean_abs_error);
-    html += &row("KDE peak [1/N]", mh.kde_peak, ml.kde_peak);
-    html += &row(
-        "longest time below T_min [s]",
-        mh.longest_slack,
-        ml.longest_slack,
-    );
-    html += &row(
-        "tipping events",
-        mh.tipping_events as f64,
-        ml.tipping_events as f64,
-    );
-    html += &row(
-        "EE tracking error, max [m]",
-        mh.tracking_max,
-        ml.tracking_max,
-    );
+    for (label, a, b) in rows {
+        html += &row(label, *a, *b);
+    }
     html += "</table>";
     html += "<h2>Target vs measured tension</h2>";
-    for (c, cable) in robot.cables.iter().enumerate() {
+    for (c, id) in cables.iter().enumerate() {
         html += &line_chart(
-            &format!("cable {}", cable.id),
+            &format!("cable {id}"),
             "time [s]",
             "tension [N]",
             &[
@@ -216,7 +252,7 @@ fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(),
             })
             .collect()
     };
-    let (eh, el) = (mean_err(&th), mean_err(&tl));
+    let (eh, el) = (mean_err(th), mean_err(tl));
     html += "<h2>Tension error over time</h2>";
     html += &line_chart(
         "mean over cables of |T_TDA - T|",
@@ -239,17 +275,16 @@ fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(),
             },
         ],
     );
-    let (lo, hi) = mh
-        .errors
+    let (lo, hi) = errors_h
         .iter()
-        .chain(&ml.errors)
+        .chain(errors_l.iter())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
             (a.min(v), b.max(v))
         });
     let grid: Vec<f64> = (0..=300)
         .map(|k| lo + (hi - lo) * k as f64 / 300.0)
         .collect();
-    let (kh, kl) = (kde_curve(&mh.errors, &grid), kde_curve(&ml.errors, &grid));
+    let (kh, kl) = (kde_curve(errors_h, &grid), kde_curve(errors_l, &grid));
     html += "<h2>KDE of the tension error</h2>";
     html += &line_chart(
         "density of T_TDA - T",
@@ -278,10 +313,6 @@ fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(),
             .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?;
     }
     std::fs::write(out, html).map_err(|e| Failure::Input(format!("{}: {e}", out.display())))?;
-    println!(
-        "{}",
-        json!({"report": out.display().to_string(), "htlca_mean_error": mh.mean_abs_error, "length_only_mean_error": ml.mean_abs_error})
-    );
     Ok(())
 }
 
