@@ -204,13 +204,7 @@ fn messages_with_nan_or_wrong_names_are_dropped_with_a_diagnostic() {
     let root = scratch("bad-messages");
     let bag = root.join("bad");
     let mut w = taut_bag::BagWriter::create(&bag, taut_bag::WriterOptions::default()).unwrap();
-    let spec = |name: &str| taut_bag::TopicSpec {
-        name: name.into(),
-        type_name: "sensor_msgs/msg/JointState".into(),
-        qos: vec![],
-        type_hash: String::new(),
-        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
-    };
+    let spec = common::joint_state_topic;
     let cables = w.add_topic(spec("/irma4u/cable_joints"));
     let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let good = ["cable_1", "cable_2", "cable_3", "cable_4"];

@@ -16,7 +16,7 @@
 //! compensation, 0 = rigid), `home_pose` ([x, y, z, roll, pitch, yaw], the
 //! EE pose at power-on where the winch lengths are known).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::json;
 use taut_core::control::cable_loop::{CableLoop, Command, paid_out};
@@ -25,7 +25,7 @@ use taut_core::control::planner::Planner;
 use taut_core::estimation::ekf::{EkfParams, PlanarEkf};
 use taut_core::model::{EulerConvention, parse_robot};
 use taut_msgs::{CableCommand, DiagnosticStatus, Header, JointState, Odometry};
-use taut_ros::util::{Stats, diagnostic, sleep_until};
+use taut_ros::util::{Rate, Stats, diagnostic};
 use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
@@ -165,7 +165,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
     };
     let dt = 1.0 / rate;
-    let mut next = Instant::now();
+    let mut pace = Rate::new(Duration::from_secs_f64(dt));
     let mut tick: u64 = 0;
     let mut lost_master_reported = false;
     // Times the master went silent and came back (wall clock, s), and when
@@ -363,11 +363,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 ],
             ));
         }
-        next += Duration::from_secs_f64(dt);
-        if next < Instant::now() {
-            next = Instant::now();
-        }
-        sleep_until(next);
+        pace.sleep();
     }
     let summary = json!({
         "node": node_name,

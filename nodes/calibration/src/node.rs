@@ -20,7 +20,7 @@
 //! kinematic_samples, window, ripple, home ([x, y, z]), grid_lb, grid_ub,
 //! grid_n ([nx, ny, nz]), transition, dwell, frame_id, estimate_yaw_drift.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::{Matrix6, Vector3};
 use serde_json::json;
@@ -33,7 +33,7 @@ use taut_msgs::{
     Imu, JointState, PoseWithCovarianceStamped,
 };
 use taut_ros::action::Goals;
-use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::util::{Rate, diagnostic};
 use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 
 use crate::pipeline::{Pipeline, PipelineResult};
@@ -241,8 +241,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut latest_tensions: Option<Vec<f64>> = None;
     let mut reported_rejections = 0;
     let mut acquisition: Option<(Acquisition, SensorSet)> = None;
-    let mut next = Instant::now();
-    let period = Duration::from_millis(10);
+    let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
         while let Ok(Some((m, _))) = cables_sub.take() {
             if m.effort.len() == cable_names.len() && m.effort.iter().all(|v| v.is_finite()) {
@@ -354,11 +353,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }
         }
         goals.serve_results(&server);
-        next += period;
-        if next < Instant::now() {
-            next = Instant::now();
-        }
-        sleep_until(next);
+        rate.sleep();
     }
     println!(
         "{}",

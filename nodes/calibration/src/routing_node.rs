@@ -14,7 +14,7 @@ use taut_msgs::{
     JointState,
 };
 use taut_ros::action::Goals;
-use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::util::{Rate, diagnostic};
 use taut_ros::{NodeConfig, RosError, RosNode, qos, should_stop, shutdown_flag};
 
 use crate::routing::{RoutingAssembler, report};
@@ -58,7 +58,7 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
     let mut a = RoutingAssembler::new(&cdsm);
     let mut reported = 0;
     let mut reports = Vec::new();
-    let mut next = Instant::now();
+    let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
         while let Ok(Some((m, _))) = motors_sub.take() {
             a.motors(&m);
@@ -140,11 +140,7 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
             }
         }
         goals.serve_results(&server);
-        next += Duration::from_millis(10);
-        if next < Instant::now() {
-            next = Instant::now();
-        }
-        sleep_until(next);
+        rate.sleep();
     }
     println!(
         "{}",

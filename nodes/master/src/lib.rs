@@ -15,7 +15,7 @@
 
 mod action;
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::{Quaternion, UnitQuaternion};
 use serde_json::json;
@@ -23,7 +23,7 @@ use taut_core::control::planner::{Plan, Planner};
 use taut_core::control::trajectory::{Circle, quintic};
 use taut_core::model::{EulerConvention, PlanarPose, Pose, parse_robot};
 use taut_msgs::{CableCommand, DiagnosticStatus, Header, Odometry, PoseStamped};
-use taut_ros::util::{diagnostic, sleep_until};
+use taut_ros::util::{Rate, diagnostic};
 use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 
 fn yaw_of(q: &taut_msgs::Quaternion) -> f64 {
@@ -120,7 +120,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut base_lost_since: Vec<Option<f64>> = vec![None; bases.len()];
     let mut bases_lost: Vec<serde_json::Value> = Vec::new();
     let dt = 1.0 / rate;
-    let mut next = Instant::now();
+    let mut pace = Rate::new(Duration::from_secs_f64(dt));
     while !should_stop(&stop) {
         let t = now();
         for (b, sub) in odom_subs.iter().enumerate() {
@@ -327,11 +327,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 },
             });
         }
-        next += Duration::from_secs_f64(dt);
-        if next < Instant::now() {
-            next = Instant::now();
-        }
-        sleep_until(next);
+        pace.sleep();
     }
     println!(
         "{}",

@@ -19,6 +19,32 @@ pub fn sleep_until(deadline: std::time::Instant) {
     }
 }
 
+/// A node loop's pacing: `sleep()` waits for the next multiple of the
+/// period; a loop that fell behind starts again from now instead of
+/// catching up in a burst.
+pub struct Rate {
+    period: std::time::Duration,
+    next: std::time::Instant,
+}
+
+impl Rate {
+    pub fn new(period: std::time::Duration) -> Self {
+        Self {
+            period,
+            next: std::time::Instant::now(),
+        }
+    }
+
+    pub fn sleep(&mut self) {
+        let now = std::time::Instant::now();
+        self.next += self.period;
+        if self.next < now {
+            self.next = now;
+        }
+        sleep_until(self.next);
+    }
+}
+
 /// A one-status diagnostic array.
 pub fn diagnostic(
     node: &str,

@@ -19,13 +19,13 @@
 //! Parameters: `scenario` (path), `realtime_factor` (1.0).
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::json;
 use taut_core::model::parse_robot;
 use taut_core::sim::{Simulator, WinchCommand, parse_scenario};
 use taut_msgs::{DiagnosticStatus, Header, Imu, JointState, Odometry, PoseStamped};
-use taut_ros::util::{Stats, diagnostic, sleep_until};
+use taut_ros::util::{Rate, Stats, diagnostic};
 use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 
 fn input(e: impl std::fmt::Display) -> RosError {
@@ -163,8 +163,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut calibration_publish_failures = 0u64;
     let mut t_lo = vec![f64::INFINITY; robot.cables.len()];
     let mut t_hi = vec![0.0f64; robot.cables.len()];
-    let period = Duration::from_secs_f64(dt / rtf);
-    let mut next = Instant::now();
+    let mut rate = Rate::new(Duration::from_secs_f64(dt / rtf));
     let mut step: u64 = 0;
     while !should_stop(&stop) {
         for (b, sub) in cmd_sub.iter().enumerate() {
@@ -367,11 +366,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 );
             }
         }
-        next += period;
-        if next < Instant::now() {
-            next = Instant::now(); // fell behind: do not try to catch up in a burst
-        }
-        sleep_until(next);
+        rate.sleep();
     }
     let summary = json!({
         "node": "sim",

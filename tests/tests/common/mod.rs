@@ -124,6 +124,17 @@ pub fn import_csv(
     ])
 }
 
+/// A sensor_msgs/JointState topic of a bag written with taut_bag.
+pub fn joint_state_topic(name: &str) -> taut_bag::TopicSpec {
+    taut_bag::TopicSpec {
+        name: name.into(),
+        type_name: "sensor_msgs/msg/JointState".into(),
+        qos: vec![],
+        type_hash: String::new(),
+        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
+    }
+}
+
 /// A bag of the CDSM's motor and joint encoders (exact readings of the
 /// paper's calibrated values, motor counts rounded), written with taut_bag.
 pub fn cdsm_bag(dir: &std::path::Path, poses: usize) -> std::path::PathBuf {
@@ -133,13 +144,7 @@ pub fn cdsm_bag(dir: &std::path::Path, poses: usize) -> std::path::PathBuf {
     let truth = r.reference.clone().unwrap();
     let bag = dir.join("cdsm");
     let mut w = taut_bag::BagWriter::create(&bag, taut_bag::WriterOptions::default()).unwrap();
-    let spec = |name: &str| taut_bag::TopicSpec {
-        name: name.into(),
-        type_name: "sensor_msgs/msg/JointState".into(),
-        qos: vec![],
-        type_hash: String::new(),
-        definition: taut_msgs::definition_of("sensor_msgs/msg/JointState"),
-    };
+    let spec = joint_state_topic;
     let (mt, jt) = (
         w.add_topic(spec("/cdsm/motor_positions")),
         w.add_topic(spec("/cdsm/joint_states")),

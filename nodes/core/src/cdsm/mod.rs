@@ -434,6 +434,15 @@ fn residuals_ext(
     (r, y)
 }
 
+/// The singular directions the data see: singular values above `tol` of
+/// the largest.
+fn identifiable_rows(singular_values: &DVector<f64>, tol: f64) -> Vec<usize> {
+    let smax = singular_values.max();
+    (0..singular_values.len())
+        .filter(|&i| singular_values[i] > tol * smax)
+        .collect()
+}
+
 /// How far each parameter may plausibly be from nominal (the unit the
 /// least squares measures it in): 5 % of h, 5 mm of l0, 2 mm of attachment
 /// points and sub-lengths, 1 deg of bends, 0.5 deg of joint offsets.
@@ -526,10 +535,7 @@ pub fn calibrate_routing(
             None => {
                 let svd = ys.clone().svd(false, true);
                 let vt = svd.v_t.expect("V^T");
-                let smax = svd.singular_values.max();
-                let keep: Vec<usize> = (0..svd.singular_values.len())
-                    .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
-                    .collect();
+                let keep = identifiable_rows(&svd.singular_values, opts.rank_tol);
                 // A fit needs redundancy: with fewer than two measurements
                 // per identifiable combination the data would be matched
                 // exactly, noise and all.
@@ -589,9 +595,7 @@ pub fn calibrate_routing(
     let rms_after = (r.norm_squared() / r.len().max(1) as f64).sqrt();
     let svd = scaled(&y.expect("asked for the matrix")).svd(false, true);
     let smax = svd.singular_values.max();
-    let keep: Vec<usize> = (0..svd.singular_values.len())
-        .filter(|&i| svd.singular_values[i] > opts.rank_tol * smax)
-        .collect();
+    let keep = identifiable_rows(&svd.singular_values, opts.rank_tol);
     let scale: Vec<f64> = typical.iter().map(|t| 1.0 / t).collect();
     let vt = svd.v_t.as_ref().expect("V^T");
     let rank = keep.len();
