@@ -125,6 +125,16 @@ fn routing_calibration_from_a_bag_reports_every_parameter() {
         rms["calibrated"].as_f64().unwrap() < 0.01 * rms["nominal"].as_f64().unwrap(),
         "{rms}"
     );
+    // Declared joint encoder noise changes the standard deviations only.
+    let noisy = common::calibrate("routing", &robot, &bag, &["--joint-sd", "8.7e-5"]);
+    assert!(noisy.status.success());
+    let noisy: serde_json::Value = serde_json::from_slice(&noisy.stdout).unwrap();
+    for (a, b) in params.iter().zip(noisy["parameters"].as_array().unwrap()) {
+        assert_eq!(a["estimate"], b["estimate"]);
+    }
+    let bad = common::calibrate("routing", &robot, &bag, &["--joint-sd", "-1"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--joint-sd"));
     // Too few poses for a fit.
     let few = common::cdsm_bag(&scratch("routing-few"), 3);
     let out = common::calibrate("routing", &robot, &few, &[]);

@@ -165,11 +165,11 @@ fn the_routing_calibration_through_the_node_gives_the_offline_result() {
     let root = scratch("routing-node");
     let bag = common::cdsm_bag(&root, 90);
     let robot = common::repo().join("params/robots/cdsm_3dof_6cable.yaml");
-    let offline = common::calibrate("routing", &robot, &bag, &[]);
+    let offline = common::calibrate("routing", &robot, &bag, &["--joint-sd", "8.7e-5"]);
     assert!(offline.status.success());
     let offline: Value = serde_json::from_slice(&offline.stdout).unwrap();
     let script = format!(
-        "$TAUT calibration --ros-args -r __ns:=/cdsm -p mode:=routing -p robot:=params/robots/cdsm_3dof_6cable.yaml > {root}/node.json 2> {root}/node.err &\ncal=$!\nsleep 1\n\
+        "$TAUT calibration --ros-args -r __ns:=/cdsm -p mode:=routing -p robot:=params/robots/cdsm_3dof_6cable.yaml -p joint_sd:=8.7e-5 > {root}/node.json 2> {root}/node.err &\ncal=$!\nsleep 1\n\
          $TAUT bag play {bag} --rate 10 --delay 1.5 2>/dev/null\nsleep 0.5\n\
          $TAUT action calibrate-routing --name /cdsm/calibrate_routing --timeout 30\nkill -INT $cal; wait $cal\ncat {root}/node.json",
         root = root.display(),

@@ -29,9 +29,11 @@ fn failed(why: &str) -> CalibrateRoutingResult {
 
 pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
     cfg.params
-        .reject_unknown(&["mode", "robot", "estimate_backlash"])?;
+        .reject_unknown(&["mode", "robot", "estimate_backlash", "joint_sd"])?;
     let opts = RoutingOptions {
         estimate_backlash: cfg.params.bool_or("estimate_backlash", false)?,
+        // The joint encoders' noise sd [rad], for honest standard deviations.
+        joint_sd: cfg.params.non_negative_f64_or("joint_sd", 0.0)?,
         ..RoutingOptions::default()
     };
     let robot_path = cfg

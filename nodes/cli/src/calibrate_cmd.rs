@@ -63,6 +63,11 @@ pub enum CalibrateCommand {
         /// directions along the recorded trajectory).
         #[arg(long)]
         estimate_backlash: bool,
+        /// Standard deviation of the joint encoders' noise [rad]: it moves
+        /// all of a pose's motor predictions together, which the reported
+        /// standard deviations then account for.
+        #[arg(long, default_value_t = 0.0, value_parser = non_negative, allow_hyphen_values = true)]
+        joint_sd: f64,
         #[arg(long)]
         json: bool,
     },
@@ -77,13 +82,18 @@ pub fn run(cmd: CalibrateCommand) -> Result<(), Failure> {
             motors_topic,
             joints_topic,
             estimate_backlash,
+            joint_sd,
             json,
         } => routing(
             &robot,
             &bag,
             &motors_topic,
             &joints_topic,
-            estimate_backlash,
+            taut_core::cdsm::RoutingOptions {
+                estimate_backlash,
+                joint_sd,
+                ..Default::default()
+            },
             json,
         ),
     }
@@ -175,11 +185,11 @@ fn routing(
     bag: &std::path::Path,
     motors_topic: &str,
     joints_topic: &str,
-    estimate_backlash: bool,
+    opts: taut_core::cdsm::RoutingOptions,
     json: bool,
 ) -> Result<(), Failure> {
     use taut_calibration_node::routing::{RoutingAssembler, report};
-    use taut_core::cdsm::{RoutingOptions, calibrate_routing, parse_cdsm};
+    use taut_core::cdsm::{calibrate_routing, parse_cdsm};
     let text = std::fs::read_to_string(robot)
         .map_err(|e| Failure::Input(format!("{}: {e}", robot.display())))?;
     let cdsm = parse_cdsm(&text, &robot.display().to_string())
@@ -216,10 +226,6 @@ fn routing(
         )));
     }
     let started = std::time::Instant::now();
-    let opts = RoutingOptions {
-        estimate_backlash,
-        ..RoutingOptions::default()
-    };
     let r = calibrate_routing(&cdsm, &data, opts).map_err(|e| Failure::Input(e.to_string()))?;
     let out = report(&cdsm, &r, data.len(), started.elapsed().as_secs_f64());
     if json {
@@ -236,4 +242,12 @@ fn routing(
         );
     }
     Ok(())
+}
+
+/// A finite number at or above zero.
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("expected a finite number >= 0, got {s:?}")),
+    }
 }

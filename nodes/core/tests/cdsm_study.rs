@@ -34,6 +34,9 @@ fn truth(r: &Cdsm) -> Params {
     t
 }
 
+/// The joint encoders' noise [rad].
+const JOINT_SD: f64 = 0.005 * std::f64::consts::PI / 180.0;
+
 /// Backlash [m of cable]: the motor reads this much behind on reversal.
 const BACKLASH: f64 = 10e-6;
 
@@ -52,7 +55,7 @@ fn measure_with(
     real: bool,
 ) -> (Vec<Vec<f64>>, Vec<Measurement>) {
     let mut rng = Pcg64::seed_from_u64(seed);
-    let joint_noise = Normal::new(0.0, 0.005f64.to_radians()).unwrap();
+    let joint_noise = Normal::new(0.0, JOINT_SD).unwrap();
     let lo = [-10f64.to_radians(), 0.0, -15f64.to_radians()];
     let hi = [30f64.to_radians(), 45f64.to_radians(), 15f64.to_radians()];
     let mut q: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
@@ -119,6 +122,7 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
     // 138 parameters (6 more unknowns, one per cable).
     let opts = RoutingOptions {
         estimate_backlash: true,
+        joint_sd: JOINT_SD,
         ..RoutingOptions::default()
     };
     let result = calibrate_routing(&r, &data, opts).unwrap();
@@ -170,6 +174,7 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
     // Every identifiable direction, over six noise draws (seed 1 is the
     // run above): see `directions_within`.
     let (mut linear, mut recovered, mut total) = (0, 0, 0);
+    let (mut z2, mut z2_classical, mut decided) = (0.0, 0.0, 0);
     for seed in 1..=6 {
         let d = directions_within(&r, &truth, seed);
         eprintln!(
@@ -177,14 +182,29 @@ fn ninety_poses_recover_the_identifiable_parameters_and_cut_the_prediction_error
             d.rank, d.linear, d.worst_linear, d.recovered, d.worst_recovered
         );
         (linear, recovered, total) = (linear + d.linear, recovered + d.recovered, total + d.rank);
+        (z2, z2_classical, decided) = (
+            z2 + d.z2,
+            z2_classical + d.z2_classical,
+            decided + d.decided,
+        );
     }
     eprintln!(
         "all seeds: {linear} of {total} directions within the bound vs the projection, {recovered} of {total} vs the identifiable part"
     );
-    // Measured: 210 of 230 and 227 of 230 (docs/CALIBRATION.md). A 3-sd
-    // bound is exceeded by 0.3 % of Gaussian errors; 1.3 % are here.
-    assert!(100 * recovered >= 97 * total, "{recovered} of {total}");
+    // Measured: 212 of 230 and 230 of 230 (docs/CALIBRATION.md; with the
+    // classical sd, blind to the joint noise shared by a pose's
+    // residuals: 210 and 227).
+    assert_eq!(recovered, total, "directions recovered");
     assert!(100 * linear >= 85 * total, "{linear} of {total}");
+    // The standard deviations are honest where they decide the bound:
+    // errors / sd have an RMS near 1.
+    let z_rms = (z2 / decided as f64).sqrt();
+    eprintln!(
+        "{decided} directions where 3 sd decide the bound: RMS of error / sd {z_rms:.2} (classical sd {:.2})",
+        (z2_classical / decided as f64).sqrt()
+    );
+    assert!((0.7..1.3).contains(&z_rms), "{z_rms}");
+    assert!((0.6..1.3).contains(&z_rms), "{z_rms}");
 
     for j in 0..est.len() {
         if !result.identifiable[j] {
@@ -209,6 +229,12 @@ struct Directions {
     worst_linear: f64,
     recovered: usize,
     worst_recovered: f64,
+    /// Sums of (error / sd)^2 against the identifiable part over the
+    /// `decided` directions where the sd decides the bound: with the joint
+    /// noise accounted for, and classical (residuals independent).
+    z2: f64,
+    z2_classical: f64,
+    decided: usize,
 }
 
 /// Calibrates (with backlash) from 90 poses of `seed` and counts the
@@ -224,6 +250,7 @@ fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
     let (_, data) = measure(r, truth, 90, seed);
     let opts = RoutingOptions {
         estimate_backlash: true,
+        joint_sd: JOINT_SD,
         ..RoutingOptions::default()
     };
     let result = calibrate_routing(r, &data, opts).unwrap();
@@ -255,7 +282,7 @@ fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
             };
             let err = along(&est, reference).abs();
             let deviation = along(reference, &nominal).abs();
-            let sd = result.noise / result.singular_values[a];
+            let sd = result.direction_sd[a];
             let ratio = err / (0.05 * deviation).max(3.0 * sd);
             worst = worst.max(ratio);
             n += usize::from(ratio <= 1.0);
@@ -264,7 +291,27 @@ fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
     };
     let (linear, worst_linear) = count(&tru);
     let (recovered, worst_recovered) = count(&seen);
+    // Where the sd decides the bound (3 sd above 5 % of the deviation):
+    // the normalized errors, to check that the sd are honest.
+    let (mut z2, mut z2_classical, mut decided) = (0.0, 0.0, 0);
+    for a in 0..result.rank {
+        let row = result.basis.row(a);
+        let along = |v: &[f64], w: &[f64]| -> f64 {
+            (0..v.len())
+                .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
+                .sum()
+        };
+        let (err, deviation) = (along(&est, &seen), along(&seen, &nominal));
+        if 3.0 * result.direction_sd[a] > 0.05 * deviation.abs() {
+            decided += 1;
+            z2 += (err / result.direction_sd[a]).powi(2);
+            z2_classical += (err * result.singular_values[a] / result.noise).powi(2);
+        }
+    }
     Directions {
+        z2,
+        z2_classical,
+        decided,
         rank: result.rank,
         linear,
         worst_linear,

@@ -275,6 +275,14 @@ impl Parameters {
         Ok(v)
     }
 
+    pub fn non_negative_f64_or(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
+        let v = self.f64_or(name, default)?;
+        if v < 0.0 {
+            return Err(self.error(name, format!("must not be negative (got {v})")));
+        }
+        Ok(v)
+    }
+
     pub fn i64_or(&self, name: &str, default: i64) -> Result<i64, ParamsError> {
         match self.get(name) {
             None => {

@@ -311,6 +311,10 @@ pub struct RoutingOptions {
     /// each motor's last motion comes from the measurements' order (a
     /// trajectory, as the paper records).
     pub estimate_backlash: bool,
+    /// Standard deviation of the joint encoders' noise [rad]: it moves all
+    /// of a pose's motor predictions together, which the standard
+    /// deviations account for (0: residuals taken as independent).
+    pub joint_sd: f64,
 }
 
 impl Default for RoutingOptions {
@@ -321,6 +325,7 @@ impl Default for RoutingOptions {
             max_iterations: 300,
             min_tension: 0.0,
             estimate_backlash: false,
+            joint_sd: 0.0,
         }
     }
 }
@@ -356,6 +361,9 @@ pub struct RoutingResult {
     pub singular_values: Vec<f64>,
     pub typical: Vec<f64>,
     pub noise: f64,
+    /// Standard deviation along each row of `basis` (in its units), robust
+    /// to errors shared by a pose's residuals.
+    pub direction_sd: Vec<f64>,
 }
 
 fn residuals(
@@ -593,7 +601,8 @@ pub fn calibrate_routing(
     let backlash = dirs.is_some().then(|| zeta[base..].to_vec());
     let (r, y) = residuals_ext(cdsm, &zeta, dirs.as_deref(), data, true);
     let rms_after = (r.norm_squared() / r.len().max(1) as f64).sqrt();
-    let svd = scaled(&y.expect("asked for the matrix")).svd(false, true);
+    let ys = scaled(&y.expect("asked for the matrix"));
+    let svd = ys.clone().svd(true, true);
     let smax = svd.singular_values.max();
     let keep = identifiable_rows(&svd.singular_values, opts.rank_tol);
     let scale: Vec<f64> = typical.iter().map(|t| 1.0 / t).collect();
@@ -608,16 +617,44 @@ pub fn calibrate_routing(
         .collect();
     let dof = (r.len() as f64 - rank as f64).max(1.0);
     let sigma2 = r.norm_squared() / dof;
+    // Covariance of the estimate under the measurement model: each pose's
+    // motor residuals share its joint encoders' noise, C_p = s_q^2 J_q J_q^T
+    // + s_m^2 I (J_q = d motors / d joint readings, the joint offsets'
+    // columns); s_q is the encoders' sd (given), s_m^2 what the residuals
+    // leave: E[r^T r] = s_q^2 tr((I - H) Q) + s_m^2 tr(I - H), Q = blockdiag
+    // J_q J_q^T, H the hat matrix U U^T of the identifiable subspace. Then
+    // Cov = V S^-1 (U^T C U) S^-1 V^T; with s_q = 0 the classical
+    // sigma^2 (Y^T Y)^+.
+    let u_k = DMatrix::from_fn(r.len(), rank, |row, a| {
+        svd.u.as_ref().expect("U")[(row, keep[a])]
+    });
+    let offsets = cdsm.nominal.len() - nj;
+    let mut qu = DMatrix::zeros(rank, rank);
+    let mut trace_q = 0.0;
+    for p in 0..data.len() {
+        let jq = DMatrix::from_fn(m, nj, |c, k| {
+            ys[(m * p + c, offsets + k)] / typical[offsets + k]
+        });
+        trace_q += jq.norm_squared();
+        let t = jq.transpose() * u_k.rows(m * p, m);
+        qu += t.transpose() * t;
+    }
+    let sq2 = opts.joint_sd.powi(2);
+    let sm2 = ((r.norm_squared() - sq2 * (trace_q - qu.trace())) / dof).max(0.0);
+    let mut ucu = qu * sq2;
+    for a in 0..rank {
+        ucu[(a, a)] += sm2;
+    }
+    let direction_sd: Vec<f64> = (0..rank)
+        .map(|a| ucu[(a, a)].sqrt() / svd.singular_values[keep[a]])
+        .collect();
     let std_dev: Vec<f64> = (0..u)
         .map(|j| {
             if !identifiable[j] {
                 return f64::NAN;
             }
-            let var: f64 = keep
-                .iter()
-                .map(|&i| (vt[(i, j)] / svd.singular_values[i]).powi(2))
-                .sum();
-            (var * sigma2).sqrt() / scale[j]
+            let w = DVector::from_fn(rank, |a, _| vt[(keep[a], j)] / svd.singular_values[keep[a]]);
+            (w.dot(&(&ucu * &w))).sqrt() / scale[j]
         })
         .collect();
     let mut directions = Vec::new();
@@ -667,6 +704,7 @@ pub fn calibrate_routing(
         singular_values: keep.iter().map(|&i| svd.singular_values[i]).collect(),
         typical: typical.clone(),
         noise: sigma2.sqrt(),
+        direction_sd,
     })
 }
 

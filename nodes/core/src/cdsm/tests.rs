@@ -200,4 +200,31 @@ fn backlash_is_recovered_from_the_motion_directions() {
     assert!(est.iter().all(|e| (e - b).abs() < 0.05 * b), "{est:?}");
     // The unseen directions stay nominal: a misfit of a few um remains.
     assert!(res.rms_after < 50.0, "{}", res.rms_after);
+    // Residuals taken as independent: the classical sd along each
+    // direction, noise / singular value.
+    for (a, sd) in res.direction_sd.iter().enumerate() {
+        let classical = res.noise / res.singular_values[a];
+        assert!(
+            (sd / classical - 1.0).abs() < 1e-9,
+            "{a}: {sd} vs {classical}"
+        );
+    }
+    // With joint encoder noise declared, part of the residual is theirs:
+    // directions the joints move get a larger sd, the others a smaller one,
+    // and the fit itself is unchanged.
+    let noisy = calibrate_routing(
+        &r,
+        &data,
+        RoutingOptions {
+            joint_sd: 0.01f64.to_radians(),
+            ..opts
+        },
+    )
+    .unwrap();
+    assert_eq!(noisy.estimate, res.estimate);
+    let ratios: Vec<f64> = (0..res.rank)
+        .map(|a| noisy.direction_sd[a] / res.direction_sd[a])
+        .collect();
+    assert!(ratios.iter().any(|&q| q > 1.05), "{ratios:?}");
+    assert!(ratios.iter().any(|&q| q < 0.95), "{ratios:?}");
 }
