@@ -227,7 +227,6 @@ pub fn run_closed_loop_traced(
     let mut slack_run = vec![0.0f64; robot.cables.len()];
     let mut tipped = vec![false; nb];
     let (mut track_sum, mut track_max, mut track_n) = (0.0, 0.0f64, 0usize);
-    let mut reference = home;
     let mut loc_max: f64 = 0.0;
     let bp = scenario.params.bases.clone();
     for step in 0..steps {
@@ -246,16 +245,19 @@ pub fn run_closed_loop_traced(
             }
         }
         if step % master_every == 0 {
+            // The exit points where the bases will be when the command's
+            // control time ends, as the master node predicts them.
             let est: Vec<PlanarPose> = ekfs
                 .iter()
                 .map(|e| {
                     let (x, y, yaw) = e.pose();
-                    PlanarPose::new(x, y, yaw)
+                    let (v, w) = e.twist();
+                    PlanarPose::new(x, y, yaw).advanced(v, w, control_time)
                 })
                 .collect();
-            let r = opts.circle.pose((t - opts.warmup).max(0.0));
+            // The EE pose due when the control time ends.
+            let r = opts.circle.pose((t + control_time - opts.warmup).max(0.0));
             if let Ok(Ok(plan)) = planner.plan(&r, &est) {
-                reference = r;
                 sequence += 1;
                 for (b, g) in groups.iter().enumerate() {
                     let cmd = Command {
@@ -348,6 +350,7 @@ pub fn run_closed_loop_traced(
             tipped[b] = now;
         }
         let p = sim.pose().position;
+        let reference = opts.circle.pose((t - opts.warmup).max(0.0));
         let e = ((p.x - reference[0]).powi(2)
             + (p.y - reference[1]).powi(2)
             + (p.z - reference[2]).powi(2))

@@ -101,6 +101,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut move_to = action::MoveTo::new(action::failed);
 
     let mut bases: Vec<PlanarPose> = robot.nominal_base_poses();
+    // Each base's latest odometry: its twist (v, w) and stamp.
+    let mut twists = vec![(0.0, 0.0, now()); bases.len()];
     // Until the first odometry arrives, the parked poses count as fresh for a
     // grace period of one timeout.
     let mut odom_at = vec![now(); bases.len()];
@@ -127,8 +129,14 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             while let Ok(Some((o, _))) = sub.take() {
                 let pp = o.pose.pose.position;
                 let pose = PlanarPose::new(pp.x, pp.y, yaw_of(&o.pose.pose.orientation));
-                if pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite() {
+                let (v, w) = (o.twist.twist.linear.x, o.twist.twist.angular.z);
+                let stamp = o.header.stamp.seconds();
+                if [pose.x, pose.y, pose.yaw, v, w, stamp]
+                    .iter()
+                    .all(|q| q.is_finite())
+                {
                     bases[b] = pose;
+                    twists[b] = (v, w, stamp);
                     odom_at[b] = t;
                 } else {
                     refused_odometry += 1;
@@ -251,7 +259,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         } else if let Some(f) = frozen_since.take() {
             paused += t - f;
         }
-        let tt = frozen_since.unwrap_or(t) - paused;
+        // The reference due when this command's control time ends.
+        let tt = frozen_since.unwrap_or(t) - paused + control_time;
         let (reference, progress) = match goal {
             Some((from, to, t0, duration)) => {
                 let u = ((tt - t0) / duration).clamp(0.0, 1.0);
@@ -263,8 +272,19 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }
             None => (circle.pose(tt - start), None),
         };
+        // The exit points where the bases will be when this command's
+        // control time ends (their odometry is older than now by its
+        // transport; a silent base is not extrapolated past the timeout).
+        let predicted: Vec<PlanarPose> = bases
+            .iter()
+            .zip(&twists)
+            .map(|(pose, &(v, w, stamp))| {
+                let lead = (t - stamp).clamp(0.0, base_timeout) + control_time;
+                pose.advanced(v, w, lead)
+            })
+            .collect();
         match planner
-            .plan(&reference, &bases)
+            .plan(&reference, &predicted)
             .map_err(|e| RosError::Env(e.to_string()))?
         {
             Ok(plan) => {

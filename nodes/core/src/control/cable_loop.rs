@@ -113,6 +113,11 @@ pub fn paid_out(ea: f64, length: f64, tension: f64) -> f64 {
 /// Shortest control time accepted [s]: anything shorter is a step command.
 const MIN_CONTROL_TIME: f64 = 1e-3;
 
+/// How far past a command's due time the set-point follows the master's
+/// rate [s]: a few lost commands, not a silent master (that is the
+/// timeout's).
+const MAX_EXTRAPOLATION: f64 = 0.1;
+
 #[derive(Debug, Clone)]
 pub struct CableLoop {
     /// Axial stiffness EA [N] of each cable for the stretch compensation
@@ -129,6 +134,17 @@ pub struct CableLoop {
     start: Vec<f64>,
     target: Vec<f64>,
     elapsed: f64,
+    /// Time after the command's arrival until its target is due (stamp +
+    /// control time, on the master's clock) [s].
+    reach_in: f64,
+    /// Rate of the master's targets between the last two commands [m/s]:
+    /// once a target is due and no newer command has come, the set-point
+    /// follows it (a late or lost command does not stop the cables while
+    /// the others move on).
+    rate: Vec<f64>,
+    /// The last accepted command's targets and stamp.
+    previous: Option<(Vec<f64>, f64)>,
+    /// Time the HTLCA correction is scaled over (Eq. 13) [s].
     duration: f64,
     last_sequence: Option<u64>,
     last_command_at: Option<f64>,
@@ -167,6 +183,9 @@ impl CableLoop {
             nominal: initial.clone(),
             setpoint: initial,
             elapsed: 0.0,
+            reach_in: 0.0,
+            rate: vec![0.0; n],
+            previous: None,
             duration: 0.0,
             last_sequence: None,
             last_command_at: None,
@@ -291,6 +310,26 @@ impl CableLoop {
             }
             self.intervals.push(now - prev);
         }
+        // The master's targets move at this rate (stamps of consecutive
+        // commands; none across a silence).
+        match self.previous.as_ref().filter(|_| !new_session) {
+            Some((prev, stamp)) if cmd.stamp > *stamp && cmd.stamp - stamp <= self.timeout => {
+                for c in 0..n {
+                    self.rate[c] = (target[c] - prev[c]) / (cmd.stamp - stamp);
+                }
+            }
+            _ => self.rate.iter_mut().for_each(|r| *r = 0.0),
+        }
+        self.previous = Some((target.clone(), cmd.stamp));
+        // Due at stamp + control time: a command delayed by the link is
+        // reached sooner, one already late is followed at its rate from
+        // where it should be by now. Without a rate (the first command, or
+        // after a silence) it is never reached in under half its control
+        // time.
+        self.reach_in = cmd.control_time - age;
+        if self.rate.iter().all(|r| *r == 0.0) {
+            self.reach_in = self.reach_in.max(0.5 * cmd.control_time);
+        }
         self.last_sequence = Some(cmd.sequence);
         self.last_command_at = Some(now);
         self.start.clone_from(&self.nominal);
@@ -330,8 +369,14 @@ impl CableLoop {
         } else {
             1.0
         };
+        let past_due = (self.elapsed - self.reach_in).clamp(0.0, MAX_EXTRAPOLATION);
         for c in 0..self.nominal.len() {
-            self.nominal[c] = self.start[c] + (self.target[c] - self.start[c]) * u;
+            self.nominal[c] = if self.elapsed < self.reach_in {
+                let s = self.elapsed / self.reach_in;
+                self.start[c] + (self.target[c] - self.start[c]) * s
+            } else {
+                self.target[c] + self.rate[c] * past_due
+            };
         }
         u
     }

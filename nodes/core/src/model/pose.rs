@@ -186,6 +186,17 @@ impl PlanarPose {
         rz(self.yaw)
     }
 
+    /// Where a base driving at speed `v` [m/s] (along its x axis) and turn
+    /// rate `w` [rad/s] will be after `dt` [s] (unicycle, midpoint heading).
+    pub fn advanced(&self, v: f64, w: f64, dt: f64) -> Self {
+        let mid = self.yaw + 0.5 * w * dt;
+        Self::new(
+            self.x + v * mid.cos() * dt,
+            self.y + v * mid.sin() * dt,
+            self.yaw + w * dt,
+        )
+    }
+
     pub fn transform_point(&self, local: &Vector3<f64>) -> Vector3<f64> {
         Vector3::new(self.x, self.y, 0.0) + self.rotation() * local
     }
@@ -198,6 +209,30 @@ impl PlanarPose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_base_advances_along_its_arc() {
+        let p = PlanarPose::new(1.0, -0.5, 0.3);
+        let straight = p.advanced(0.1, 0.0, 0.5);
+        assert!((straight.x - (1.0 + 0.05 * 0.3f64.cos())).abs() < 1e-15);
+        assert!((straight.y - (-0.5 + 0.05 * 0.3f64.sin())).abs() < 1e-15);
+        // Turning: against 10^5 small unicycle steps.
+        let (v, w, dt) = (0.2, 0.8, 0.05);
+        let mut fine = p;
+        for _ in 0..100_000 {
+            fine = PlanarPose::new(
+                fine.x + v * fine.yaw.cos() * dt / 1e5,
+                fine.y + v * fine.yaw.sin() * dt / 1e5,
+                fine.yaw + w * dt / 1e5,
+            );
+        }
+        let a = p.advanced(v, w, dt);
+        // The midpoint heading is off the arc by v dt (w dt)^2 / 24.
+        let bound = v * dt * (w * dt).powi(2) / 24.0;
+        let off = (a.x - fine.x).hypot(a.y - fine.y);
+        assert!(off < 1.1 * bound && off > 0.5 * bound, "{off} vs {bound}");
+        assert!((a.yaw - fine.yaw).abs() < 1e-10);
+    }
 
     #[test]
     fn euler_round_trip_both_conventions() {
