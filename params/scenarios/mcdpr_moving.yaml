@@ -16,8 +16,10 @@ sensors: {load_cell_full_scale: 49.0, load_cell_noise: 0.02, load_cell_bias: 0.0
 winch: {mode: position, max_speed: 0.2, max_accel: 2.0, counts_per_metre: 65190.0}
 bases:
   placement_error: 0.005
-  # Wheel slip under cable load on a smooth floor: 5 % of the commanded
-  # speed lost (sigma), unseen by the wheel encoders.
+  # Wheel slip under cable load on a smooth floor (sigma of each base's
+  # share): the wheels creep toward the cables' pull, losing distance
+  # driving out and gaining it driving back, so the error of the three
+  # scatter-and-gather runs adds up (~40-70 mm here, the paper's ~50 mm).
   slip: 0.05
   max_speed: 0.1
   paths:

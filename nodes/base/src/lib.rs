@@ -40,6 +40,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         "home_pose",
         "htlca",
         "htlca_tau",
+        "htlca_max_correction",
         "load_cell_range",
         "max_winch_speed",
         "reading_timeout",
@@ -55,6 +56,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let ea = p.f64_or("cable_ea", 0.0)?;
     let htlca = p.bool_or("htlca", false)?;
     let htlca_tau = p.positive_f64_or("htlca_tau", 0.1)?;
+    let htlca_max_correction = p.positive_f64_or(
+        "htlca_max_correction",
+        taut_core::control::htlca::DEFAULT_MAX_CORRECTION,
+    )?;
     let load_cell_range = p.positive_f64_or("load_cell_range", 49.0)?;
     let max_winch_speed = p.positive_f64_or("max_winch_speed", 0.5)?;
     // Tension readings older than this are not used (the loop holds).
@@ -126,8 +131,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         // Stiffness at the EE of this base's first cable at home (EA / L).
         let k = ea / plan.lengths[mine[0]].max(0.1);
-        cable_loop =
-            cable_loop.with_htlca(HtlcaGains::for_stiffness(k, htlca_tau), load_cell_range);
+        cable_loop = cable_loop.with_htlca(
+            HtlcaGains::for_stiffness(k, htlca_tau, htlca_max_correction),
+            load_cell_range,
+        );
     }
     let names: Vec<String> = mine
         .iter()

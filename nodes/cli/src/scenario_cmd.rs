@@ -24,6 +24,9 @@ pub struct Overrides {
     /// Integral time constant of HTLCA [s].
     #[arg(long, default_value_t = 0.1)]
     htlca_tau: f64,
+    /// Bound of HTLCA's length correction [m].
+    #[arg(long, default_value_t = taut_core::control::htlca::DEFAULT_MAX_CORRECTION)]
+    htlca_max_correction: f64,
     /// Seconds holding home before the path; metrics start after them.
     #[arg(long, default_value_t = 2.0)]
     warmup: f64,
@@ -38,7 +41,7 @@ pub struct Overrides {
     #[arg(long)]
     placement_error: Option<f64>,
     /// Control time of each command [s].
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = taut_core::scenario::DEFAULT_CONTROL_TIME)]
     control_time: f64,
     /// Override the cable stiffness EA [N].
     #[arg(long)]
@@ -126,6 +129,13 @@ fn simulate_traced(
     opts.circle.period = o.period;
     opts.warmup = o.warmup;
     opts.htlca_tau = o.htlca_tau;
+    if !(o.htlca_max_correction.is_finite() && o.htlca_max_correction > 0.0) {
+        return Err(Failure::Input(format!(
+            "--htlca-max-correction: {} is not positive",
+            o.htlca_max_correction
+        )));
+    }
+    opts.htlca_max_correction = o.htlca_max_correction;
     opts.control_time = o.control_time;
     run_closed_loop_traced(robot, &sc, &opts, every).map_err(|e| Failure::Compute(e.to_string()))
 }

@@ -15,11 +15,19 @@ use crate::sim::link::Link;
 use crate::sim::params::Scenario;
 use crate::sim::{SimError, Simulator, WinchCommand};
 
+/// Control time of each command [s]: ten command periods at 100 Hz. The
+/// master plans for its end and the base reaches each target on time by its
+/// stamp, so a long one costs no lag in steady motion (only when a base
+/// changes speed: the master predicts its pose that far ahead).
+pub const DEFAULT_CONTROL_TIME: f64 = 0.1;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClosedLoopOptions {
     pub htlca: bool,
     /// Integral time constant of HTLCA [s].
     pub htlca_tau: f64,
+    /// Bound of HTLCA's length correction [m].
+    pub htlca_max_correction: f64,
     pub master_rate: f64,
     pub base_rate: f64,
     pub circle: Circle,
@@ -36,6 +44,7 @@ impl ClosedLoopOptions {
         Self {
             htlca,
             htlca_tau: 0.1,
+            htlca_max_correction: crate::control::htlca::DEFAULT_MAX_CORRECTION,
             master_rate: 100.0,
             base_rate: 500.0,
             circle: Circle {
@@ -46,7 +55,7 @@ impl ClosedLoopOptions {
                 orientation: [0.0; 3],
             },
             warmup: 2.0,
-            control_time: 0.02,
+            control_time: DEFAULT_CONTROL_TIME,
         }
     }
 }
@@ -199,7 +208,7 @@ pub fn run_closed_loop_traced(
                 // Stiffness seen at the EE for this cable's nominal length.
                 let k = ea / plan0.lengths[g[0]].max(0.1);
                 l.with_htlca(
-                    HtlcaGains::for_stiffness(k, opts.htlca_tau),
+                    HtlcaGains::for_stiffness(k, opts.htlca_tau, opts.htlca_max_correction),
                     scenario.params.sensors.load_cell_full_scale,
                 )
             } else {

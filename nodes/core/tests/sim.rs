@@ -6,7 +6,7 @@ mod common;
 use nalgebra::Vector3;
 use taut_core::model::statics::gravity_wrench;
 use taut_core::model::statics::{direct_static, inverse_geometrico_static};
-use taut_core::model::{EulerConvention, Geometry, structure_matrix};
+use taut_core::model::{EulerConvention, Geometry, PlanarPose, structure_matrix};
 use taut_core::sim::params::{SimParams, WinchMode};
 use taut_core::sim::{Initial, SimError, Simulator, Start, WinchCommand};
 use taut_core::tda::{Method, Problem, TdaSolver};
@@ -372,4 +372,45 @@ fn bases_drift_while_driving_and_light_bases_tip() {
         "{:?}",
         sim.bases()[0]
     );
+}
+
+#[test]
+fn wheel_odometry_misses_the_slip_toward_the_pull() {
+    let robot = common::robot("mcdpr_4base_8cable");
+    let mut params = SimParams::default();
+    params.cable.ea = 2.0e4;
+    params.cable.damping = 50.0;
+    params.bases.slip = 0.05;
+    params.bases.odometry_noise = 0.0;
+    let init = Initial::at_rest([0.0, 0.0, 0.5, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium);
+    let mut sim = Simulator::new(&robot, params, &init).unwrap();
+    let start: Vec<(PlanarPose, PlanarPose)> =
+        sim.bases().iter().map(|b| (b.pose, b.odometry)).collect();
+    let drive = |sim: &mut Simulator, v: f64| {
+        for b in 0..4 {
+            sim.command_base(b, v, 0.0).unwrap();
+        }
+    };
+    // Out (backwards, against the cables' pull toward the EE) and back.
+    drive(&mut sim, -0.05);
+    run(&mut sim, 1.0);
+    // The wheels report the commanded speed; the bases do not do it.
+    for b in 0..4 {
+        assert_eq!(sim.readings().odometry.value[b].1, -0.05);
+        assert!(sim.bases()[b].speed != -0.05);
+    }
+    drive(&mut sim, 0.05);
+    run(&mut sim, 1.0);
+    drive(&mut sim, 0.0);
+    run(&mut sim, 0.2);
+    // Odometry is back where it started; every base crept toward the pull
+    // (it lost distance going out and gained it coming back).
+    let r = |p: PlanarPose| p.x.hypot(p.y);
+    let mut crept = Vec::new();
+    for (b, (pose, odo)) in sim.bases().iter().zip(&start) {
+        assert!((b.odometry.x - odo.x).hypot(b.odometry.y - odo.y) < 1e-9);
+        crept.push(r(*pose) - r(b.pose));
+    }
+    assert!(crept.iter().all(|&c| c > 0.0), "{crept:?}");
+    assert!(crept.iter().any(|&c| c > 1e-3), "{crept:?}");
 }

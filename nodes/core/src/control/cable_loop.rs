@@ -144,7 +144,9 @@ pub struct CableLoop {
     rate: Vec<f64>,
     /// The last accepted command's targets and stamp.
     previous: Option<(Vec<f64>, f64)>,
-    /// Time the HTLCA correction is scaled over (Eq. 13) [s].
+    /// The HTLCA correction is held this long after a command's arrival
+    /// [s], then scaled out over `duration` (Eq. 13).
+    hold: f64,
     duration: f64,
     last_sequence: Option<u64>,
     last_command_at: Option<f64>,
@@ -186,6 +188,7 @@ impl CableLoop {
             reach_in: 0.0,
             rate: vec![0.0; n],
             previous: None,
+            hold: 0.0,
             duration: 0.0,
             last_sequence: None,
             last_command_at: None,
@@ -336,14 +339,16 @@ impl CableLoop {
         self.target = target;
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
-        // Eq. 13 brings the correction to zero at the end of the control
-        // time; when commands arrive further apart than that (a late or lossy
-        // link), stretch it to 1.5x the longest recent gap so the correction
-        // does not drop out between them (a deviation from the paper,
-        // measured in docs/EXPERIMENTS.md).
-        self.duration = cmd
-            .control_time
-            .max(1.5 * self.intervals.iter().copied().fold(0.0, f64::max));
+        // Eq. 13 scales the correction by the remaining share of the control
+        // time, so the length converges to the master's at its end. Applied
+        // to every command of a stream, that share restarts at 1 on each
+        // arrival: the correction would saw by one gap / t_c, and with a
+        // jittery link at random (measured in docs/EXPERIMENTS.md). So the
+        // correction is held while the stream goes on (the next command is
+        // expected within 1.5x the longest recent gap) and scaled out over
+        // the control time once it stops: a deviation from the paper.
+        self.hold = 1.5 * self.intervals.iter().copied().fold(0.0, f64::max);
+        self.duration = cmd.control_time;
         Ok(())
     }
 
@@ -365,7 +370,7 @@ impl CableLoop {
             self.elapsed += dt;
         }
         let u = if self.duration > 0.0 {
-            (self.elapsed / self.duration).min(1.0)
+            ((self.elapsed - self.hold).max(0.0) / self.duration).min(1.0)
         } else {
             1.0
         };
@@ -491,7 +496,8 @@ mod tests {
 
     #[test]
     fn htlca_corrects_and_bad_readings_fall_back_to_length_hold() {
-        let gains = HtlcaGains::for_stiffness(1000.0, 0.1);
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
         let c = Command {
             stamp: 0.0,
@@ -520,7 +526,8 @@ mod tests {
         // Commands every half control time (as the master streams them): the
         // set-point is the nominal interpolation plus the scaled correction,
         // and the nominal path reaches the target exactly.
-        let gains = HtlcaGains::for_stiffness(1000.0, 0.1);
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
         for seq in 1..=50u64 {
             let t = seq as f64 * 0.01;
@@ -548,20 +555,89 @@ mod tests {
     }
 
     #[test]
-    fn a_late_link_stretches_the_control_time() {
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5);
-        for seq in 1..=5u64 {
-            let t = seq as f64 * 0.04; // every 40 ms, control time 20 ms
+    fn late_commands_are_reached_on_time_at_the_masters_rate() {
+        // The master plans a ramp L(t) = 1 + 0.01 t for each command's due
+        // time (stamp + control time); the link delivers 50 ms late, more
+        // than the 20 ms control time: the set-point is L(now) all the same.
+        let ramp = |t: f64| 1.0 + 0.01 * t;
+        let mut l = CableLoop::new(vec![ramp(0.02)], 0.0, 0.5);
+        let (delay, dt) = (0.05, 0.002);
+        let mut now = delay;
+        for seq in 0..50u64 {
+            let stamp = seq as f64 * 0.01;
             let c = Command {
-                stamp: t,
-                sequence: seq,
-                lengths: vec![1.0 + 0.001 * seq as f64],
+                stamp,
+                sequence: seq + 1,
+                lengths: vec![ramp(stamp + 0.02)],
                 tensions: vec![3.0],
                 control_time: 0.02,
             };
-            l.command(&c, t).unwrap();
+            l.command(&c, stamp + delay).unwrap();
+            for _ in 0..5 {
+                let sp = l.step(dt)[0];
+                now += dt;
+                if seq >= 2 {
+                    assert!((sp - ramp(now)).abs() < 1e-12, "{sp} vs {}", ramp(now));
+                }
+            }
         }
-        assert!((l.duration - 0.06).abs() < 1e-9, "{}", l.duration);
+        // The first command (no rate yet) is not a step: it takes half its
+        // control time.
+        let mut first = CableLoop::new(vec![1.0], 0.0, 0.5);
+        let c = Command {
+            stamp: 0.0,
+            sequence: 1,
+            lengths: vec![1.002],
+            tensions: vec![3.0],
+            control_time: 0.02,
+        };
+        first.command(&c, 0.05).unwrap();
+        assert!((first.step(0.005)[0] - 1.001).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_stream_holds_the_correction_and_its_end_scales_it_out() {
+        // A cable 0.5 N too tight, commands every 10 ms arriving with
+        // +-4 ms of jitter: the correction grows smoothly (no saw tooth at the
+        // arrivals); when the commands stop it is scaled out over the control
+        // time and the length converges to the master's (Eq. 13).
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let jitter = [0.004, -0.003, 0.0, 0.002, -0.004, 0.001];
+        let dt = 0.002;
+        let mut now = 0.0;
+        let mut previous: Option<f64> = None;
+        for seq in 0..100u64 {
+            let stamp = seq as f64 * 0.01;
+            let arrival = stamp + 0.01 + jitter[seq as usize % jitter.len()];
+            while now + 1e-9 < arrival {
+                let sp = l.step_with_tensions(dt, &[3.5]).unwrap()[0];
+                if let Some(p) = previous.filter(|_| seq > 2) {
+                    // Pays out steadily: never a step back.
+                    assert!(sp >= p - 1e-12, "step back at {now}: {p} -> {sp}");
+                }
+                previous = Some(sp);
+                now += dt;
+            }
+            let c = Command {
+                stamp,
+                sequence: seq + 1,
+                lengths: vec![1.0],
+                tensions: vec![3.0],
+                control_time: 0.1,
+            };
+            l.command(&c, now).unwrap();
+        }
+        let held = l.corrections()[0];
+        assert!(held > 1e-4, "{held}");
+        // The stream ends: hold (1.5x the longest gap) + control time later
+        // the set-point is the master's length.
+        for _ in 0..((0.03 + 0.1) / dt) as usize + 2 {
+            l.step_with_tensions(dt, &[3.5]).unwrap();
+        }
+        assert_eq!(l.corrections()[0], 0.0);
+        assert!((l.setpoints()[0] - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -22,17 +22,23 @@ pub struct HtlcaGains {
     pub output_limit: f64,
 }
 
+/// Default bound of the length correction [m]: the ~50 mm localization
+/// error of driving bases (HTLCA paper Sect. 3.2) with margin. A larger
+/// error than this is not a tension problem but a lost base.
+pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
+
 impl HtlcaGains {
     /// Gains for a cable of axial stiffness `k` [N/m] at the EE (EA / L):
     /// proportional share 0.3 (stable for any delay below the loop period),
-    /// integral time constant `tau` [s].
-    pub fn for_stiffness(k: f64, tau: f64) -> Self {
+    /// integral time constant `tau` [s]; the correction and, for
+    /// anti-windup, the integral term bounded by `max_correction` [m].
+    pub fn for_stiffness(k: f64, tau: f64, max_correction: f64) -> Self {
         Self {
             kp: 0.3 / k,
             ki: 1.0 / (k * tau),
             kd: 0.0,
-            integral_limit: 0.02,
-            output_limit: 0.03,
+            integral_limit: max_correction,
+            output_limit: max_correction,
         }
     }
 }
@@ -84,7 +90,7 @@ mod tests {
     fn drives_a_spring_to_its_target_tension() {
         // Cable of stiffness k with a 5 mm length error: T = k (l - L).
         let k = 1000.0;
-        let mut c = Htlca::new(HtlcaGains::for_stiffness(k, 0.1));
+        let mut c = Htlca::new(HtlcaGains::for_stiffness(k, 0.1, DEFAULT_MAX_CORRECTION));
         let (target, mut paid_out, path) = (3.0, 1.0, 1.0 + 0.003 + 0.005);
         let dt = 0.002;
         let mut t = 0.0;

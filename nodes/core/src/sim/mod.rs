@@ -172,6 +172,9 @@ pub struct BaseTruth {
     /// Speed and turn rate actually achieved.
     pub speed: f64,
     pub turn_rate: f64,
+    /// Speed and turn rate the wheel encoders measure (slip unseen).
+    pub wheel_speed: f64,
+    pub wheel_turn_rate: f64,
     /// Distance of the centre of pressure to the footprint edge [m];
     /// negative = tipping.
     pub tipping_margin: f64,
@@ -298,6 +301,8 @@ impl Simulator {
                     odometry: b.pose,
                     speed: 0.0,
                     turn_rate: 0.0,
+                    wheel_speed: 0.0,
+                    wheel_turn_rate: 0.0,
                     tipping_margin: 0.0,
                     normal_force: 0.0,
                 }
@@ -633,12 +638,36 @@ impl Simulator {
 
     fn update_bases(&mut self, dt: f64) {
         let bp = &self.params.bases;
+        // Horizontal pull of each base's cables (world frame).
+        let mut pull = vec![(0.0f64, 0.0f64); self.bases.len()];
+        for ((cab, c), &t) in self
+            .robot
+            .cables
+            .iter()
+            .zip(&self.cables)
+            .zip(&self.tension)
+        {
+            if let Some(b) = cab.base {
+                pull[b].0 -= c.unit.x * t;
+                pull[b].1 -= c.unit.y * t;
+            }
+        }
         for (i, b) in self.bases.iter_mut().enumerate() {
             let (v_cmd, w_cmd) = self.base_commands[i];
             let moving = v_cmd != 0.0 || w_cmd != 0.0;
+            // The wheels creep toward the cables' pull: a base loses its slip
+            // share of the distance driving against the pull and gains it
+            // driving with it (cos of the angle between motion and pull), so
+            // the error of a base driving out and back does not cancel.
+            let (px, py) = pull[i];
+            let along = if px.hypot(py) > 1e-9 {
+                (px * b.pose.yaw.cos() + py * b.pose.yaw.sin()) / px.hypot(py) * v_cmd.signum()
+            } else {
+                0.0
+            };
             let (v, w) = if moving {
                 (
-                    v_cmd * (1.0 - self.base_slip[i])
+                    v_cmd * (1.0 + self.base_slip[i] * along)
                         + gauss(&mut self.rng_bases, bp.slip * v_cmd.abs()),
                     w_cmd * (1.0 - self.base_slip[i])
                         + gauss(&mut self.rng_bases, bp.slip * w_cmd.abs()),
@@ -665,6 +694,7 @@ impl Simulator {
                 (0.0, 0.0)
             };
             integrate(&mut b.odometry, vm, wm);
+            (b.wheel_speed, b.wheel_turn_rate) = (vm, wm);
         }
         if self
             .bases
@@ -816,7 +846,7 @@ impl Simulator {
             r.odometry.value.extend(
                 self.bases
                     .iter()
-                    .map(|b| (b.odometry, b.speed, b.turn_rate)),
+                    .map(|b| (b.odometry, b.wheel_speed, b.wheel_turn_rate)),
             );
         }
     }

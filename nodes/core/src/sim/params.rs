@@ -141,7 +141,10 @@ pub struct BaseParams {
     pub placement_error: f64,
     /// Sigma of the parked yaw error [rad].
     pub placement_yaw_error: f64,
-    /// Wheel slip: fraction of the commanded speed lost, sigma.
+    /// Wheel slip under the cables' pull, sigma of each base's fraction:
+    /// driving against the pull loses that share of the distance, driving
+    /// with it gains it (by the cosine between motion and pull); turning
+    /// loses it. The wheel encoders do not see it.
     pub slip: f64,
     /// Odometry noise: sigma of the measured speed per sqrt(Hz) fraction.
     pub odometry_noise: f64,
