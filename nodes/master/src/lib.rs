@@ -117,6 +117,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     // A received target: (from, to, start time, duration).
     let mut goal: Option<([f64; 6], [f64; 6], f64, f64)> = None;
     let mut last_reference = circle.pose(0.0);
+    let mut reported_reference = last_reference;
     let start = now();
     let mut paused = 0.0;
     // Each base's silences (wall clock, s): the fleet's record of link cuts
@@ -261,19 +262,20 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         } else if let Some(f) = frozen_since.take() {
             paused += t - f;
         }
-        // The reference due when this command's control time ends.
-        let tt = frozen_since.unwrap_or(t) - paused + control_time;
-        let (reference, progress) = match goal {
+        let tt = frozen_since.unwrap_or(t) - paused;
+        let reference_at = |time: f64| match goal {
             Some((from, to, t0, duration)) => {
-                let u = ((tt - t0) / duration).clamp(0.0, 1.0);
+                let u = ((time - t0) / duration).clamp(0.0, 1.0);
                 let s = quintic(u);
-                (
-                    std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s),
-                    Some((u, to)),
-                )
+                let r: [f64; 6] = std::array::from_fn(|k| from[k] + (to[k] - from[k]) * s);
+                (r, Some((u, to)))
             }
-            None => (circle.pose(tt - start), None),
+            None => (circle.pose(time - start), None),
         };
+        // Commanded: the reference due when this command's control time
+        // ends; reported (/ee_reference, the move's progress): today's.
+        let (reference, _) = reference_at(tt + control_time);
+        let (reference_now, progress) = reference_at(tt);
         // The exit points where the bases will be when this command's
         // control time ends (their odometry is older than now by its
         // transport; a silent base is not extrapolated past the timeout).
@@ -292,9 +294,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             Ok(plan) => {
                 last_plan = Some(plan);
                 last_reference = reference;
+                reported_reference = reference_now;
                 // The move's progress counts only once it was commanded.
                 if let Some((u, to)) = progress {
-                    let r = last_reference;
+                    let r = reference_now;
                     let err =
                         ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
                             .sqrt();
@@ -330,7 +333,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     sent += 1;
                 }
             }
-            let pose = Pose::from_zeta(&last_reference, EulerConvention::Xyz);
+            let pose = Pose::from_zeta(&reported_reference, EulerConvention::Xyz);
             let q = pose.quaternion();
             let _ = reference_pub.publish(PoseStamped {
                 header: Header::new(t, "world"),
