@@ -1,6 +1,6 @@
 # The HTLCA paper's moving experiment (Fig. 7), in kind: while the EE
 # follows its path, the four bases scatter and gather -- each drives 10 cm
-# outward along its diagonal and back, three times -- and localise by wheel
+# along its diagonal, in and back out, three times -- and localise by wheel
 # odometry + gyro (EKF) only, so wheel slip turns into localization error
 # (the paper saw ~50 mm). Cables, winches and sensors as the parked scenario.
 name: mcdpr_moving
