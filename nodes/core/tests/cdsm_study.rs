@@ -270,18 +270,19 @@ fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
     );
     let mut seen = ideal.estimate.to_vec();
     seen.extend([BACKLASH; 6]);
+    // v - w along identifiable direction a, in typical deviations.
+    let along = |a: usize, v: &[f64], w: &[f64]| -> f64 {
+        let row = result.basis.row(a);
+        (0..v.len())
+            .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
+            .sum()
+    };
     let count = |reference: &[f64]| -> (usize, f64) {
         let mut worst = 0.0f64;
         let mut n = 0;
         for a in 0..result.rank {
-            let row = result.basis.row(a);
-            let along = |v: &[f64], w: &[f64]| -> f64 {
-                (0..v.len())
-                    .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
-                    .sum()
-            };
-            let err = along(&est, reference).abs();
-            let deviation = along(reference, &nominal).abs();
+            let err = along(a, &est, reference).abs();
+            let deviation = along(a, reference, &nominal).abs();
             let sd = result.direction_sd[a];
             let ratio = err / (0.05 * deviation).max(3.0 * sd);
             worst = worst.max(ratio);
@@ -295,13 +296,7 @@ fn directions_within(r: &Cdsm, truth: &Params, seed: u64) -> Directions {
     // the normalized errors, to check that the sd are honest.
     let (mut z2, mut z2_classical, mut decided) = (0.0, 0.0, 0);
     for a in 0..result.rank {
-        let row = result.basis.row(a);
-        let along = |v: &[f64], w: &[f64]| -> f64 {
-            (0..v.len())
-                .map(|q| row[q] * (v[q] - w[q]) / result.typical[q])
-                .sum()
-        };
-        let (err, deviation) = (along(&est, &seen), along(&seen, &nominal));
+        let (err, deviation) = (along(a, &est, &seen), along(a, &seen, &nominal));
         if 3.0 * result.direction_sd[a] > 0.05 * deviation.abs() {
             decided += 1;
             z2 += (err / result.direction_sd[a]).powi(2);
