@@ -278,13 +278,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         let (reference_now, progress) = reference_at(tt);
         // The exit points where the bases will be when this command's
         // control time ends (their odometry is older than now by its
-        // transport; a silent base is not extrapolated past the timeout).
-        let predicted: Vec<PlanarPose> = bases
-            .iter()
-            .zip(&twists)
-            .map(|(pose, &(v, w, stamp))| {
+        // transport; a silent base is not extrapolated at all).
+        let predicted: Vec<PlanarPose> = (0..bases.len())
+            .map(|b| {
+                let (v, w, stamp) = twists[b];
+                if t - odom_at[b] > base_timeout {
+                    return bases[b];
+                }
                 let lead = (t - stamp).clamp(0.0, base_timeout) + control_time;
-                pose.advanced(v, w, lead)
+                bases[b].advanced(v, w, lead)
             })
             .collect();
         match planner

@@ -127,8 +127,9 @@ pub struct CableLoop {
     /// Largest target tension accepted [N] and winch speed [m/s].
     max_tension: f64,
     max_speed: f64,
-    /// The length-only set-point (start -> target over the control time);
-    /// the HTLCA correction is added on top and never fed back into it.
+    /// The length-only set-point (start -> target by the command's due
+    /// time, then on at the master's rate); the HTLCA correction is added on
+    /// top and never fed back into it.
     nominal: Vec<f64>,
     setpoint: Vec<f64>,
     start: Vec<f64>,
@@ -307,6 +308,12 @@ impl CableLoop {
                 });
             }
         }
+        if new_session {
+            self.intervals.clear();
+            if let Some(h) = self.htlca.as_mut() {
+                h.iter_mut().for_each(Htlca::reset);
+            }
+        }
         if let Some(prev) = self.last_command_at.filter(|_| !new_session) {
             if self.intervals.len() == 50 {
                 self.intervals.remove(0);
@@ -316,9 +323,12 @@ impl CableLoop {
         // The master's targets move at this rate (stamps of consecutive
         // commands; none across a silence).
         match self.previous.as_ref().filter(|_| !new_session) {
-            Some((prev, stamp)) if cmd.stamp > *stamp && cmd.stamp - stamp <= self.timeout => {
+            Some((prev, stamp))
+                if cmd.stamp - stamp >= MIN_CONTROL_TIME && cmd.stamp - stamp <= self.timeout =>
+            {
                 for c in 0..n {
-                    self.rate[c] = (target[c] - prev[c]) / (cmd.stamp - stamp);
+                    let rate = (target[c] - prev[c]) / (cmd.stamp - stamp);
+                    self.rate[c] = rate.clamp(-self.max_speed, self.max_speed);
                 }
             }
             _ => self.rate.iter_mut().for_each(|r| *r = 0.0),
@@ -364,7 +374,8 @@ impl CableLoop {
         &self.setpoint
     }
 
-    /// Advances the nominal set-point; returns the share u of the control time done.
+    /// Advances the nominal set-point; returns the share u of the
+    /// correction's scale-out done (0 while the stream holds it).
     fn advance(&mut self, dt: f64) -> f64 {
         if dt.is_finite() && dt > 0.0 {
             self.elapsed += dt;
@@ -375,13 +386,22 @@ impl CableLoop {
             1.0
         };
         let past_due = (self.elapsed - self.reach_in).clamp(0.0, MAX_EXTRAPOLATION);
+        // Never faster than the winch: a command already late on arrival
+        // must not make the set-point jump.
+        let step = if self.max_speed.is_finite() {
+            self.max_speed * dt.max(0.0)
+        } else {
+            f64::INFINITY
+        };
         for c in 0..self.nominal.len() {
-            self.nominal[c] = if self.elapsed < self.reach_in {
+            let wanted = if self.elapsed < self.reach_in {
                 let s = self.elapsed / self.reach_in;
                 self.start[c] + (self.target[c] - self.start[c]) * s
             } else {
                 self.target[c] + self.rate[c] * past_due
             };
+            let now = self.nominal[c];
+            self.nominal[c] = now + (wanted - now).clamp(-step, step);
         }
         u
     }
@@ -397,8 +417,9 @@ impl CableLoop {
     }
 
     /// Advances by dt with the measured tensions: with HTLCA on, the
-    /// set-point is the nominal one plus the tension correction scaled by the
-    /// remaining share of the control time (Eq. 13). A reading that is NaN,
+    /// set-point is the nominal one plus the tension correction, held while
+    /// commands stream and scaled out over the control time once they stop
+    /// (Eq. 13, see `command`). A reading that is NaN,
     /// above the load cell's range or clearly negative freezes the correction
     /// (the cables hold where they are) and is returned for a diagnostic.
     pub fn step_with_tensions(&mut self, dt: f64, measured: &[f64]) -> Result<&[f64], BadReading> {
@@ -427,12 +448,13 @@ impl CableLoop {
         }
         let remaining = 1.0 - u;
         for c in 0..n {
-            // No integration while the correction is scaled away (a late
-            // command): it would come back as a step.
             if remaining > 0.0 && dt > 0.0 {
                 let corr = htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
                 self.corrections[c] = corr * remaining;
             } else {
+                // Scaled out (the stream stopped): forget the integral, or
+                // the next command would bring it back as a step.
+                htlca[c].reset();
                 self.corrections[c] = 0.0;
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
@@ -638,6 +660,64 @@ mod tests {
         }
         assert_eq!(l.corrections()[0], 0.0);
         assert!((l.setpoints()[0] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_late_command_never_moves_a_cable_faster_than_its_winch() {
+        // 0.2 m/s winch; a command 0.15 s old (past its 0.1 s control time)
+        // whose target is 1.9 cm away: the set-point slews at 0.2 m/s.
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_limits(10.0, 0.2);
+        let c = |seq: u64, stamp: f64, length: f64| Command {
+            stamp,
+            sequence: seq,
+            lengths: vec![length],
+            tensions: vec![3.0],
+            control_time: 0.1,
+        };
+        l.command(&c(1, 0.0, 1.0), 0.0).unwrap();
+        l.step(0.01);
+        l.command(&c(2, 0.0105, 1.019), 0.16).unwrap();
+        let mut last = l.setpoints()[0];
+        for _ in 0..200 {
+            let sp = l.step(0.002)[0];
+            assert!((sp - last).abs() <= 0.2 * 0.002 + 1e-12, "{last} -> {sp}");
+            last = sp;
+        }
+    }
+
+    #[test]
+    fn a_stream_that_resumes_starts_its_correction_afresh() {
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let c = |seq: u64, t: f64| Command {
+            stamp: t,
+            sequence: seq,
+            lengths: vec![1.0],
+            tensions: vec![3.0],
+            control_time: 0.1,
+        };
+        for seq in 0..100u64 {
+            l.command(&c(seq + 1, seq as f64 * 0.01), seq as f64 * 0.01)
+                .unwrap();
+            for _ in 0..5 {
+                l.step_with_tensions(0.002, &[3.5]).unwrap();
+            }
+        }
+        let built = l.corrections()[0];
+        assert!(built > 1e-4, "{built}");
+        // 0.2 s without commands (hold + control time pass), then one more.
+        for _ in 0..100 {
+            l.step_with_tensions(0.002, &[3.5]).unwrap();
+        }
+        assert_eq!(l.corrections()[0], 0.0);
+        l.command(&c(101, 1.2), 1.2).unwrap();
+        let first = l.step_with_tensions(0.002, &[3.5]).unwrap()[0];
+        // The proportional share of the error and one step of integral,
+        // not the old integral.
+        let fresh = 0.3 / 1000.0 * 0.5 + 0.5 * 0.002 / (1000.0 * 0.1);
+        assert!((first - 1.0).abs() <= fresh + 1e-9, "{first}");
+        assert!(fresh < 0.5 * built);
     }
 
     #[test]

@@ -1,10 +1,10 @@
 //! HTLCA, the hybrid tension-length compensation of the HTLCA paper
 //! (Sect. 2.4, Eqs. 12-13), per cable: an incremental PID on the error
 //! between the TDA tension and the measured tension (Eq. 12) whose output
-//! corrects the absolute target length, scaled by the remaining share of the
-//! control time so that the set-point converges to the master's target
-//! length L_C at the end of the control time (Eq. 13). A plain struct given
-//! dt; it never reads a clock.
+//! corrects the absolute target length; the cable loop scales it by the
+//! remaining share of the control time once the master's commands stop, so
+//! that the set-point converges to the master's target length L_C (Eq. 13;
+//! see `cable_loop`). A plain struct given dt; it never reads a clock.
 
 /// Gains and limits. The length correction is in metres of cable paid out:
 /// a cable tighter than its TDA tension (negative error) is paid out.
