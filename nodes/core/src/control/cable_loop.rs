@@ -145,6 +145,9 @@ pub struct CableLoop {
     rate: Vec<f64>,
     /// The last accepted command's targets and stamp.
     previous: Option<(Vec<f64>, f64)>,
+    /// Share of the learned correction applied after a silence (0 -> 1 over
+    /// the control time).
+    fade_in: f64,
     /// The HTLCA correction is held this long after a command's arrival
     /// [s], then scaled out over `duration` (Eq. 13).
     hold: f64,
@@ -189,6 +192,7 @@ impl CableLoop {
             reach_in: 0.0,
             rate: vec![0.0; n],
             previous: None,
+            fade_in: 1.0,
             hold: 0.0,
             duration: 0.0,
             last_sequence: None,
@@ -308,10 +312,21 @@ impl CableLoop {
                 });
             }
         }
-        if new_session {
-            self.intervals.clear();
-            if let Some(h) = self.htlca.as_mut() {
-                h.iter_mut().for_each(Htlca::reset);
+        let scaled_out = self.elapsed >= self.hold + self.duration;
+        if let Some(h) = self.htlca.as_mut() {
+            if new_session && self.last_sequence.is_none() {
+                // A fresh loop (a restarted node) takes over winches that
+                // hold the last process's correction in their measured
+                // lengths: bumpless, that difference to the new target is
+                // its starting correction.
+                for c in 0..n {
+                    h[c].preset(self.setpoint[c] - target[c]);
+                    self.nominal[c] = target[c];
+                }
+            } else if scaled_out {
+                // Back after a silence that scaled the correction out: the
+                // learned correction fades back in over the control time.
+                self.fade_in = 0.0;
             }
         }
         if let Some(prev) = self.last_command_at.filter(|_| !new_session) {
@@ -447,14 +462,16 @@ impl CableLoop {
             });
         }
         let remaining = 1.0 - u;
+        if dt > 0.0 && self.duration > 0.0 {
+            self.fade_in = (self.fade_in + dt / self.duration).min(1.0);
+        }
         for c in 0..n {
             if remaining > 0.0 && dt > 0.0 {
                 let corr = htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
-                self.corrections[c] = corr * remaining;
+                self.corrections[c] = corr * remaining * self.fade_in;
             } else {
-                // Scaled out (the stream stopped): forget the integral, or
-                // the next command would bring it back as a step.
-                htlca[c].reset();
+                // Scaled out (the stream stopped): no integration; the
+                // integral is kept and faded back in when commands resume.
                 self.corrections[c] = 0.0;
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
@@ -663,6 +680,31 @@ mod tests {
     }
 
     #[test]
+    fn a_restarted_htlca_loop_takes_over_the_winches_bumplessly() {
+        // The winches stand 5 mm past the master's target (the previous
+        // process's correction): the first set-point stays there, and HTLCA
+        // works on from it instead of dropping it.
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        l.hold_at(&[1.005]);
+        let c = Command {
+            stamp: 0.0,
+            sequence: 1,
+            lengths: vec![1.0],
+            tensions: vec![3.0],
+            control_time: 0.1,
+        };
+        l.command(&c, 0.0).unwrap();
+        // At its target tension: the correction is what it was.
+        // (No command gaps seen yet: Eq. 13 scales from the first tick.)
+        let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
+        let expected = 0.005 * (1.0 - 0.002 / 0.1);
+        assert!((first - (1.0 + expected)).abs() < 1e-9, "{first}");
+        assert!((l.corrections()[0] - expected).abs() < 1e-9);
+    }
+
+    #[test]
     fn a_late_command_never_moves_a_cable_faster_than_its_winch() {
         // 0.2 m/s winch; a command 0.15 s old (past its 0.1 s control time)
         // whose target is 1.9 cm away: the set-point slews at 0.2 m/s.
@@ -686,7 +728,7 @@ mod tests {
     }
 
     #[test]
-    fn a_stream_that_resumes_starts_its_correction_afresh() {
+    fn a_stream_that_resumes_fades_its_correction_back_in() {
         let gains =
             HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
@@ -706,18 +748,28 @@ mod tests {
         }
         let built = l.corrections()[0];
         assert!(built > 1e-4, "{built}");
-        // 0.2 s without commands (hold + control time pass), then one more.
+        // 0.2 s without commands (hold + control time pass): scaled out.
         for _ in 0..100 {
             l.step_with_tensions(0.002, &[3.5]).unwrap();
         }
         assert_eq!(l.corrections()[0], 0.0);
+        // Commands again: no step back to the learned correction, but it
+        // returns within the control time.
         l.command(&c(101, 1.2), 1.2).unwrap();
-        let first = l.step_with_tensions(0.002, &[3.5]).unwrap()[0];
-        // The proportional share of the error and one step of integral,
-        // not the old integral.
-        let fresh = 0.3 / 1000.0 * 0.5 + 0.5 * 0.002 / (1000.0 * 0.1);
-        assert!((first - 1.0).abs() <= fresh + 1e-9, "{first}");
-        assert!(fresh < 0.5 * built);
+        let first = l.step_with_tensions(0.002, &[3.5]).unwrap()[0] - 1.0;
+        assert!(first.abs() < 0.05 * built, "{first} vs {built}");
+        for k in 0..25u64 {
+            l.command(&c(102 + k, 1.21 + 0.01 * k as f64), 1.21 + 0.01 * k as f64)
+                .unwrap();
+            for _ in 0..5 {
+                l.step_with_tensions(0.002, &[3.5]).unwrap();
+            }
+        }
+        assert!(
+            l.corrections()[0] > 0.9 * built,
+            "{} vs {built}",
+            l.corrections()[0]
+        );
     }
 
     #[test]

@@ -75,6 +75,16 @@ impl Htlca {
         (-u).clamp(-g.output_limit, g.output_limit)
     }
 
+    /// Start from this correction [m] (bumpless transfer: a loop that takes
+    /// over winches already corrected by someone else), as far as the
+    /// integral's bound allows.
+    pub fn preset(&mut self, correction: f64) {
+        let g = &self.gains;
+        let ki = g.ki.max(1e-12);
+        self.integral = (-correction / ki).clamp(-g.integral_limit / ki, g.integral_limit / ki);
+        self.previous = None;
+    }
+
     /// Forget the error history (after a fallback to length hold).
     pub fn reset(&mut self) {
         self.integral = 0.0;
