@@ -143,8 +143,8 @@ pub struct CableLoop {
     /// follows it (a late or lost command does not stop the cables while
     /// the others move on).
     rate: Vec<f64>,
-    /// The last accepted command's targets and stamp.
-    previous: Option<(Vec<f64>, f64)>,
+    /// The last accepted command's stamp (its targets are `target`).
+    last_stamp: Option<f64>,
     /// Share of the learned correction applied after a silence (0 -> 1 over
     /// the control time).
     fade_in: f64,
@@ -191,7 +191,7 @@ impl CableLoop {
             elapsed: 0.0,
             reach_in: 0.0,
             rate: vec![0.0; n],
-            previous: None,
+            last_stamp: None,
             fade_in: 1.0,
             hold: 0.0,
             duration: 0.0,
@@ -337,18 +337,18 @@ impl CableLoop {
         }
         // The master's targets move at this rate (stamps of consecutive
         // commands; none across a silence).
-        match self.previous.as_ref().filter(|_| !new_session) {
-            Some((prev, stamp))
+        match self.last_stamp.filter(|_| !new_session) {
+            Some(stamp)
                 if cmd.stamp - stamp >= MIN_CONTROL_TIME && cmd.stamp - stamp <= self.timeout =>
             {
-                for c in 0..n {
-                    let rate = (target[c] - prev[c]) / (cmd.stamp - stamp);
-                    self.rate[c] = rate.clamp(-self.max_speed, self.max_speed);
+                let (gap, max) = (cmd.stamp - stamp, self.max_speed);
+                for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(&self.target) {
+                    *rate = ((new - old) / gap).clamp(-max, max);
                 }
             }
             _ => self.rate.iter_mut().for_each(|r| *r = 0.0),
         }
-        self.previous = Some((target.clone(), cmd.stamp));
+        self.last_stamp = Some(cmd.stamp);
         // Due at stamp + control time: a command delayed by the link is
         // reached sooner, one already late is followed at its rate from
         // where it should be by now. Without a rate (the first command, or

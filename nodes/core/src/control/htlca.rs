@@ -84,12 +84,6 @@ impl Htlca {
         self.integral = (-correction / ki).clamp(-g.integral_limit / ki, g.integral_limit / ki);
         self.previous = None;
     }
-
-    /// Forget the error history (after a fallback to length hold).
-    pub fn reset(&mut self) {
-        self.integral = 0.0;
-        self.previous = None;
-    }
 }
 
 #[cfg(test)]
