@@ -8,9 +8,10 @@
 //! Synchronous moves: the `/move_to` action (taut_msgs/action/MoveTo) takes a
 //! target pose and a duration and answers when the reference has arrived.
 //!
-//! Parameters: `robot`, `rate` (100), `control_time` (s, default 10/rate:
+//! Parameters: `robot`, `rate` (100), `control_time` (s, default 2/rate:
 //! each command's target is due at its stamp + control_time, and the master
-//! plans for that moment),
+//! plans for that moment; 10/rate, as the in-process scenarios use, made a
+//! restarted base dip below T_min in the LAN fault test),
 //! `circle.centre`, `circle.radius`, `circle.period`, `circle.ramp`,
 //! `move_time` (s to reach an `/ee_target`, 2.0), `base_timeout` (s without
 //! a base's odometry before it counts as lost and the reference holds, 0.2).
@@ -48,7 +49,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     ])?;
     let robot_path = p.string_or("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
     let rate = p.positive_f64_or("rate", 100.0)?;
-    let control_time = p.positive_f64_or("control_time", 10.0 / rate)?;
+    let control_time = p.positive_f64_or("control_time", 2.0 / rate)?;
     let centre = p.f64_array_or("circle.centre", &[0.0, 0.0, 0.5])?;
     if centre.len() != 3 {
         return Err(RosError::Env(format!(
