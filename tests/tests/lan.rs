@@ -97,7 +97,8 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
                 .as_array()
                 .unwrap()
                 .iter()
-                .all(|c| f(&c["slack_time"]) == 0.0)
+                .all(|c| f(&c["slack_time"]) == 0.0),
+            "{s}"
         );
     }
 
@@ -153,14 +154,22 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
         "base 3 commanded {rejoined} s after the kill"
     );
     assert!(b3["commands_received"].as_u64().unwrap() > 300, "{b3}");
-    // Held through both: no cable ever lost its tension, and at most a
-    // brief dip below T_min when base 2 rejoins (its winches catch up with
-    // the 0.2 s the fleet moved before the master held: 0-25 ms measured);
-    // the stale commands queued during the cut refused by the winches; no
-    // tension far above the undisturbed run's.
-    for c in s["cables"].as_array().unwrap() {
-        assert!(f(&c["tension_min"]) > 0.1, "{c}");
-        assert!(f(&c["slack_time"]) <= 0.05, "{c}");
+    // Held through both: no cable below T_min (the bases freeze their
+    // HTLCA corrections while the master is silent; scaling them out let
+    // cables go slack for 5-25 ms here); the stale commands queued during
+    // the cut refused by the winches; no tension far above the undisturbed
+    // run's.
+    let cables = s["cables"].as_array().unwrap();
+    eprintln!(
+        "faults: lowest tension {:.3} N, slack {:.3} s in all",
+        cables
+            .iter()
+            .map(|c| f(&c["tension_min"]))
+            .fold(f64::INFINITY, f64::min),
+        cables.iter().map(|c| f(&c["slack_time"])).sum::<f64>()
+    );
+    for c in cables {
+        assert_eq!(f(&c["slack_time"]), 0.0, "{c}");
         assert!(f(&c["tension_max"]) < 1.5 * max_tension(single), "{c}");
     }
     assert!(s["nodes"]["sim"]["stale_commands"].as_u64().unwrap() > 0);

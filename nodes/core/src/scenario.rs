@@ -13,6 +13,7 @@ use crate::estimation::ekf::{EkfParams, PlanarEkf};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::sim::link::Link;
 use crate::sim::params::Scenario;
+use crate::sim::run::planned_pose;
 use crate::sim::{SimError, Simulator, WinchCommand};
 
 /// Control time of each command [s]: ten command periods at 100 Hz. The
@@ -255,13 +256,27 @@ pub fn run_closed_loop_traced(
         }
         if step % master_every == 0 {
             // The exit points where the bases will be when the command's
-            // control time ends, as the master node predicts them.
+            // control time ends, as the master predicts them: moved by what
+            // their planned paths do over the control time where they
+            // follow one (a reversal is foreseen), else by their twist.
             let est: Vec<PlanarPose> = ekfs
                 .iter()
-                .map(|e| {
+                .enumerate()
+                .map(|(b, e)| {
                     let (x, y, yaw) = e.pose();
-                    let (v, w) = e.twist();
-                    PlanarPose::new(x, y, yaw).advanced(v, w, control_time)
+                    let path = scenario.base_paths.get(b).map_or(&[][..], |p| &p[..]);
+                    match (planned_pose(path, t), planned_pose(path, t + control_time)) {
+                        (Some(a), Some(z)) => {
+                            let turn = (z.yaw - a.yaw + std::f64::consts::PI)
+                                .rem_euclid(std::f64::consts::TAU)
+                                - std::f64::consts::PI;
+                            PlanarPose::new(x + z.x - a.x, y + z.y - a.y, yaw + turn)
+                        }
+                        _ => {
+                            let (v, w) = e.twist();
+                            PlanarPose::new(x, y, yaw).advanced(v, w, control_time)
+                        }
+                    }
                 })
                 .collect();
             // The EE pose due when the control time ends.

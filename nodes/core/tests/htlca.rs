@@ -73,8 +73,8 @@ fn change(with: f64, without: f64) -> f64 {
 
 /// The paper's Tables 1-2 targets on the full scenarios (docs/EXPERIMENTS.md
 /// has the figures): mean error -83 % parked and -32 % moving, no cable
-/// below T_min for more than 10 ms and no tipping with HTLCA, parked,
-/// moving, and parked over a 50 ms link with 10 ms jitter and 5 % loss.
+/// below T_min for more than 10 ms and no tipping with HTLCA, parked and
+/// moving, also over a 50 ms link with 10 ms jitter and 5 % loss.
 #[test]
 fn the_papers_experiments_meet_their_targets() {
     let parked = scenario("mcdpr_parked_hold");
@@ -95,12 +95,17 @@ fn the_papers_experiments_meet_their_targets() {
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
 
-    let mut late = parked.clone();
-    late.params.link.delay = 0.05;
-    late.params.link.jitter = 0.01;
-    late.params.link.loss = 0.05;
-    let (w, _) = both(&late);
-    eprintln!("parked, 50 ms link: {w:?}");
-    assert!(w.commands_lost > 0);
-    assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+    // Over a 50 ms link with 10 ms jitter and 5 % loss, parked and while
+    // the bases drive (their reversals foreseen by the master from their
+    // paths).
+    for (name, sc) in [("parked", parked), ("moving", moving)] {
+        let mut late = sc.clone();
+        late.params.link.delay = 0.05;
+        late.params.link.jitter = 0.01;
+        late.params.link.loss = 0.05;
+        let (w, _) = both(&late);
+        eprintln!("{name}, 50 ms link: {w:?}");
+        assert!(w.commands_lost > 0);
+        assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+    }
 }

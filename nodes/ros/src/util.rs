@@ -45,6 +45,48 @@ impl Rate {
     }
 }
 
+/// A simulator's pacing: the loop's count of periods stays locked to the
+/// wall clock. A loop that fell behind (starved of CPU) does its missed
+/// periods back to back instead of dropping them, as hardware never runs
+/// slow; only a lag beyond `max_lag` is given up (counted in `resyncs`).
+pub struct RealTime {
+    period: std::time::Duration,
+    max_lag: std::time::Duration,
+    next: std::time::Instant,
+    /// The longest the loop ran behind the wall clock.
+    pub lag_max: std::time::Duration,
+    /// How often the lag passed `max_lag` and time was given up.
+    pub resyncs: u64,
+}
+
+impl RealTime {
+    pub fn new(period: std::time::Duration, max_lag: std::time::Duration) -> Self {
+        Self {
+            period,
+            max_lag,
+            next: std::time::Instant::now(),
+            lag_max: std::time::Duration::ZERO,
+            resyncs: 0,
+        }
+    }
+
+    /// Waits for the next period, or returns at once while behind.
+    pub fn sleep(&mut self) {
+        self.next += self.period;
+        let now = std::time::Instant::now();
+        if self.next >= now {
+            sleep_until(self.next);
+            return;
+        }
+        let lag = now - self.next;
+        self.lag_max = self.lag_max.max(lag);
+        if lag > self.max_lag {
+            self.next = now;
+            self.resyncs += 1;
+        }
+    }
+}
+
 /// A one-status diagnostic array.
 pub fn diagnostic(
     node: &str,

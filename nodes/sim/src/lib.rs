@@ -25,7 +25,7 @@ use serde_json::json;
 use taut_core::model::parse_robot;
 use taut_core::sim::{Simulator, WinchCommand, parse_scenario};
 use taut_msgs::{DiagnosticStatus, Header, Imu, JointState, Odometry, PoseStamped};
-use taut_ros::util::{Rate, Stats, diagnostic};
+use taut_ros::util::{RealTime, Stats, diagnostic};
 use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 
 fn input(e: impl std::fmt::Display) -> RosError {
@@ -156,6 +156,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut tracking = Stats::default();
     let mut reference: Option<[f64; 3]> = None;
     let (mut rejected, mut slack_steps) = (0u64, vec![0u64; robot.cables.len()]);
+    // When each cable was below T_min ([from, to] by the wall clock the
+    // nodes stamp with, the first few): to tie a dip to what caused it.
+    let mut slack_intervals: Vec<Vec<[f64; 2]>> = vec![Vec::new(); robot.cables.len()];
+    const SLACK_INTERVALS_KEPT: usize = 20;
+    let mut was_slack = vec![false; robot.cables.len()];
     let (mut stale_commands, mut last_stale_report) = (0u64, f64::NEG_INFINITY);
     // Published winch states, for checking recorders against.
     let mut joint_states_published = 0u64;
@@ -163,7 +168,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut calibration_publish_failures = 0u64;
     let mut t_lo = vec![f64::INFINITY; robot.cables.len()];
     let mut t_hi = vec![0.0f64; robot.cables.len()];
-    let mut rate = Rate::new(Duration::from_secs_f64(dt / rtf));
+    // Simulated time kept on the wall clock the nodes stamp with: a sim
+    // starved of CPU for a moment catches up instead of falling behind the
+    // master's plan (the bases' and winches' motion would part).
+    let mut rate = RealTime::new(
+        Duration::from_secs_f64(dt / rtf),
+        Duration::from_millis(500),
+    );
     let mut step: u64 = 0;
     while !should_stop(&stop) {
         for (b, sub) in cmd_sub.iter().enumerate() {
@@ -329,8 +340,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         for (c, &t) in sim.tensions().iter().enumerate() {
             if t < robot.cables[c].tension_min {
+                let spans = &mut slack_intervals[c];
+                if !was_slack[c] && spans.len() < SLACK_INTERVALS_KEPT {
+                    spans.push([stamp, stamp]);
+                } else if was_slack[c]
+                    && let Some(span) = spans.last_mut()
+                {
+                    span[1] = stamp;
+                }
                 slack_steps[c] += 1;
             }
+            was_slack[c] = t < robot.cables[c].tension_min;
             t_lo[c] = t_lo[c].min(t);
             t_hi[c] = t_hi[c].max(t);
         }
@@ -371,8 +391,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let summary = json!({
         "node": "sim",
         "simulated_seconds": sim.time(),
+        "realtime_lag_max": rate.lag_max.as_secs_f64(),
+        "realtime_resyncs": rate.resyncs,
         "ee_tracking_error": {"mean": tracking.mean(), "max": tracking.max, "samples": tracking.count},
         "slack_time": slack_steps.iter().map(|s| *s as f64 * dt).collect::<Vec<_>>(),
+        "slack_intervals": slack_intervals,
         "tension_min": t_lo,
         "tension_max": t_hi,
         "tipping_margin_min": sim.bases().iter().map(|b| b.tipping_margin).fold(f64::INFINITY, f64::min),

@@ -145,13 +145,9 @@ pub struct CableLoop {
     rate: Vec<f64>,
     /// The last accepted command's stamp (its targets are `target`).
     last_stamp: Option<f64>,
-    /// Share of the learned correction applied after a silence (0 -> 1 over
-    /// the control time).
-    fade_in: f64,
-    /// The HTLCA correction is held this long after a command's arrival
-    /// [s], then scaled out over `duration` (Eq. 13).
-    hold: f64,
-    duration: f64,
+    /// HTLCA works this long after a command's arrival [s] (the stream is
+    /// live); past it the correction is frozen (see `command`).
+    live_for: f64,
     last_sequence: Option<u64>,
     last_command_at: Option<f64>,
     /// Recent intervals between accepted commands [s] (newest last).
@@ -192,9 +188,7 @@ impl CableLoop {
             reach_in: 0.0,
             rate: vec![0.0; n],
             last_stamp: None,
-            fade_in: 1.0,
-            hold: 0.0,
-            duration: 0.0,
+            live_for: 0.0,
             last_sequence: None,
             last_command_at: None,
             intervals: Vec::new(),
@@ -312,7 +306,7 @@ impl CableLoop {
                 });
             }
         }
-        let scaled_out = self.elapsed >= self.hold + self.duration;
+        let frozen = self.elapsed >= self.live_for;
         if let Some(h) = self.htlca.as_mut() {
             if new_session && self.last_sequence.is_none() {
                 // A fresh loop (a restarted node) takes over winches that
@@ -323,10 +317,10 @@ impl CableLoop {
                     h[c].preset(self.setpoint[c] - target[c]);
                     self.nominal[c] = target[c];
                 }
-            } else if scaled_out {
-                // Back after a silence that scaled the correction out: the
-                // learned correction fades back in over the control time.
-                self.fade_in = 0.0;
+            } else if frozen {
+                // Back after a silence: the tension error's rate is not
+                // taken across it.
+                h.iter_mut().for_each(Htlca::resume);
             }
         }
         if let Some(prev) = self.last_command_at.filter(|_| !new_session) {
@@ -370,10 +364,14 @@ impl CableLoop {
         // arrival: the correction would saw by one gap / t_c, and with a
         // jittery link at random (measured in docs/EXPERIMENTS.md). So the
         // correction is held while the stream goes on (the next command is
-        // expected within 1.5x the longest recent gap) and scaled out over
-        // the control time once it stops: a deviation from the paper.
-        self.hold = 1.5 * self.intervals.iter().copied().fold(0.0, f64::max);
-        self.duration = cmd.control_time;
+        // expected within 1.5x the longest recent gap, at least the control
+        // time) and frozen once it stops: the cables hold where they are.
+        // Scaling it out then (converging to the master's length) moved the
+        // winches by the whole correction after the master had gone silent,
+        // in one control time: cables went slack for 5-16 ms when the fleet
+        // stopped (docs/EXPERIMENTS.md). Both are deviations from the paper.
+        self.live_for =
+            (1.5 * self.intervals.iter().copied().fold(0.0, f64::max)).max(cmd.control_time);
         Ok(())
     }
 
@@ -389,17 +387,11 @@ impl CableLoop {
         &self.setpoint
     }
 
-    /// Advances the nominal set-point; returns the share u of the
-    /// correction's scale-out done (0 while the stream holds it).
-    fn advance(&mut self, dt: f64) -> f64 {
+    /// Advances the nominal set-point.
+    fn advance(&mut self, dt: f64) {
         if dt.is_finite() && dt > 0.0 {
             self.elapsed += dt;
         }
-        let u = if self.duration > 0.0 {
-            ((self.elapsed - self.hold).max(0.0) / self.duration).min(1.0)
-        } else {
-            1.0
-        };
         let past_due = (self.elapsed - self.reach_in).clamp(0.0, MAX_EXTRAPOLATION);
         // Never faster than the winch: a command already late on arrival
         // must not make the set-point jump.
@@ -418,7 +410,6 @@ impl CableLoop {
             let now = self.nominal[c];
             self.nominal[c] = now + (wanted - now).clamp(-step, step);
         }
-        u
     }
 
     /// Advances by dt keeping the current correction as it is: for when no
@@ -432,13 +423,13 @@ impl CableLoop {
     }
 
     /// Advances by dt with the measured tensions: with HTLCA on, the
-    /// set-point is the nominal one plus the tension correction, held while
-    /// commands stream and scaled out over the control time once they stop
-    /// (Eq. 13, see `command`). A reading that is NaN,
+    /// set-point is the nominal one plus the tension correction, which
+    /// works while commands stream and is frozen once they stop (see
+    /// `command`). A reading that is NaN,
     /// above the load cell's range or clearly negative freezes the correction
     /// (the cables hold where they are) and is returned for a diagnostic.
     pub fn step_with_tensions(&mut self, dt: f64, measured: &[f64]) -> Result<&[f64], BadReading> {
-        let u = self.advance(dt);
+        self.advance(dt);
         let n = self.setpoint.len();
         let max = self.max_reading;
         let floor = -0.01 * max;
@@ -461,18 +452,14 @@ impl CableLoop {
                 value: measured.get(c).copied().unwrap_or(f64::NAN),
             });
         }
-        let remaining = 1.0 - u;
-        if dt > 0.0 && self.duration > 0.0 {
-            self.fade_in = (self.fade_in + dt / self.duration).min(1.0);
-        }
+        // The stream stopped: the target tensions are stale, the
+        // correction stays as it is (the integral too, for when commands
+        // resume).
+        let live = self.elapsed < self.live_for && dt > 0.0;
         for c in 0..n {
-            if remaining > 0.0 && dt > 0.0 {
-                let corr = htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
-                self.corrections[c] = corr * remaining * self.fade_in;
-            } else {
-                // Scaled out (the stream stopped): no integration; the
-                // integral is kept and faded back in when commands resume.
-                self.corrections[c] = 0.0;
+            if live {
+                self.corrections[c] =
+                    htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }
@@ -635,11 +622,10 @@ mod tests {
     }
 
     #[test]
-    fn a_stream_holds_the_correction_and_its_end_scales_it_out() {
+    fn a_stream_holds_the_correction_and_its_end_freezes_it() {
         // A cable 0.5 N too tight, commands every 10 ms arriving with
         // +-4 ms of jitter: the correction grows smoothly (no saw tooth at the
-        // arrivals); when the commands stop it is scaled out over the control
-        // time and the length converges to the master's (Eq. 13).
+        // arrivals); when the commands stop the cable holds where it is.
         let gains =
             HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
@@ -668,15 +654,17 @@ mod tests {
             };
             l.command(&c, now).unwrap();
         }
-        let held = l.corrections()[0];
-        assert!(held > 1e-4, "{held}");
-        // The stream ends: hold (1.5x the longest gap) + control time later
-        // the set-point is the master's length.
-        for _ in 0..((0.03 + 0.1) / dt) as usize + 2 {
+        // The stream ends: within the control time (longer than 1.5x the
+        // longest gap) HTLCA still works, then the set-point stays put
+        // though the cable is still too tight.
+        for _ in 0..(0.1 / dt) as usize - 1 {
             l.step_with_tensions(dt, &[3.5]).unwrap();
         }
-        assert_eq!(l.corrections()[0], 0.0);
-        assert!((l.setpoints()[0] - 1.0).abs() < 1e-12);
+        let held = l.setpoints()[0];
+        assert!(held > 1.0 + 1e-4, "{held}");
+        for _ in 0..500 {
+            assert_eq!(l.step_with_tensions(dt, &[3.5]).unwrap()[0], held);
+        }
     }
 
     #[test]
@@ -697,11 +685,9 @@ mod tests {
         };
         l.command(&c, 0.0).unwrap();
         // At its target tension: the correction is what it was.
-        // (No command gaps seen yet: Eq. 13 scales from the first tick.)
         let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
-        let expected = 0.005 * (1.0 - 0.002 / 0.1);
-        assert!((first - (1.0 + expected)).abs() < 1e-9, "{first}");
-        assert!((l.corrections()[0] - expected).abs() < 1e-9);
+        assert!((first - 1.005).abs() < 1e-9, "{first}");
+        assert!((l.corrections()[0] - 0.005).abs() < 1e-9);
     }
 
     #[test]
@@ -728,7 +714,7 @@ mod tests {
     }
 
     #[test]
-    fn a_stream_that_resumes_fades_its_correction_back_in() {
+    fn a_stream_that_resumes_goes_on_from_the_held_correction() {
         let gains =
             HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
@@ -748,16 +734,20 @@ mod tests {
         }
         let built = l.corrections()[0];
         assert!(built > 1e-4, "{built}");
-        // 0.2 s without commands (hold + control time pass): scaled out.
+        // 0.2 s without commands: frozen after the control time.
         for _ in 0..100 {
             l.step_with_tensions(0.002, &[3.5]).unwrap();
         }
-        assert_eq!(l.corrections()[0], 0.0);
-        // Commands again: no step back to the learned correction, but it
-        // returns within the control time.
+        let held = l.corrections()[0];
+        assert!(held >= built, "{held} vs {built}");
+        // Commands again: no step, and HTLCA pays out on from there (the
+        // cable is still too tight).
         l.command(&c(101, 1.2), 1.2).unwrap();
         let first = l.step_with_tensions(0.002, &[3.5]).unwrap()[0] - 1.0;
-        assert!(first.abs() < 0.05 * built, "{first} vs {built}");
+        assert!(
+            first > held && first - held < 0.01 * held,
+            "{first} vs {held}"
+        );
         for k in 0..25u64 {
             l.command(&c(102 + k, 1.21 + 0.01 * k as f64), 1.21 + 0.01 * k as f64)
                 .unwrap();
@@ -766,8 +756,8 @@ mod tests {
             }
         }
         assert!(
-            l.corrections()[0] > 0.9 * built,
-            "{} vs {built}",
+            l.corrections()[0] > held,
+            "{} vs {held}",
             l.corrections()[0]
         );
     }

@@ -1,10 +1,11 @@
 //! HTLCA, the hybrid tension-length compensation of the HTLCA paper
 //! (Sect. 2.4, Eqs. 12-13), per cable: an incremental PID on the error
 //! between the TDA tension and the measured tension (Eq. 12) whose output
-//! corrects the absolute target length; the cable loop scales it by the
-//! remaining share of the control time once the master's commands stop, so
-//! that the set-point converges to the master's target length L_C (Eq. 13;
-//! see `cable_loop`). A plain struct given dt; it never reads a clock.
+//! corrects the absolute target length. Eq. 13 scales it by the remaining
+//! share of the control time, so that the set-point converges to the
+//! master's target length L_C; the cable loop instead holds it while the
+//! master's commands stream and freezes it once they stop (why: see
+//! `cable_loop`). A plain struct given dt; it never reads a clock.
 
 /// Gains and limits. The length correction is in metres of cable paid out:
 /// a cable tighter than its TDA tension (negative error) is paid out.
@@ -73,6 +74,12 @@ impl Htlca {
         let u = g.kp * error + g.ki * self.integral + g.kd * derivative;
         // Tension too low (e > 0) -> reel in -> shorter paid-out length.
         (-u).clamp(-g.output_limit, g.output_limit)
+    }
+
+    /// Goes on after a pause: the next error's rate is not taken against
+    /// the one before the pause.
+    pub fn resume(&mut self) {
+        self.previous = None;
     }
 
     /// Start from this correction [m] (bumpless transfer: a loop that takes

@@ -42,6 +42,29 @@ pub struct RunSummary {
     pub bases: Vec<BaseSummary>,
 }
 
+/// Where the path puts the base at `t`: on the straight line from the
+/// waypoint before to the one after (`follow` drives it there by the
+/// next waypoint's time); at the first waypoint before it, the last after.
+pub fn planned_pose(path: &[Waypoint], t: f64) -> Option<PlanarPose> {
+    let at = |w: &Waypoint| PlanarPose::new(w.x, w.y, w.yaw);
+    let next = path.iter().position(|w| w.t > t);
+    match next {
+        None => path.last().map(at),
+        Some(0) => path.first().map(at),
+        Some(k) => {
+            let (a, b) = (&path[k - 1], &path[k]);
+            let s = (t - a.t) / (b.t - a.t);
+            let turn = (b.yaw - a.yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            Some(PlanarPose::new(
+                a.x + (b.x - a.x) * s,
+                a.y + (b.y - a.y) * s,
+                a.yaw + turn * s,
+            ))
+        }
+    }
+}
+
 /// Velocity command toward the next waypoint, from the base's own estimate.
 pub fn follow(
     path: &[Waypoint],
@@ -153,4 +176,30 @@ pub fn run_scenario(robot: &Robot, scenario: &Scenario) -> Result<RunSummary, Si
         cables,
         bases,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_planned_pose_runs_straight_between_waypoints() {
+        let wp = |t, x, y, yaw| Waypoint { t, x, y, yaw };
+        // Out and back, turning through +-pi on the way.
+        let path = [
+            wp(1.0, 0.0, 0.0, 3.0),
+            wp(3.0, 0.2, -0.1, -3.0),
+            wp(4.0, 0.0, 0.0, 3.0),
+        ];
+        let at = |t| planned_pose(&path, t).unwrap();
+        assert_eq!(at(0.0), PlanarPose::new(0.0, 0.0, 3.0));
+        let mid = at(2.5);
+        assert!((mid.x - 0.15).abs() < 1e-12 && (mid.y + 0.075).abs() < 1e-12);
+        // The short way round: 3.0 -> -3.0 is +0.283 rad, not -6 rad.
+        let turn = std::f64::consts::TAU - 6.0;
+        assert!((mid.yaw - (3.0 + 0.75 * turn)).abs() < 1e-12, "{}", mid.yaw);
+        assert!((at(3.5).x - 0.1).abs() < 1e-12);
+        assert_eq!(at(9.0), PlanarPose::new(0.0, 0.0, 3.0));
+        assert_eq!(planned_pose(&[], 1.0), None);
+    }
 }
