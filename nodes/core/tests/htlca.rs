@@ -95,6 +95,15 @@ fn the_papers_experiments_meet_their_targets() {
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
 
+    // Parked with 20 mm of placement error: before the integral's reel-in
+    // bound, a limit cycle tipped bases (31 events) here.
+    let mut far = parked.clone();
+    far.params.bases.placement_error = 0.02;
+    let (w, _) = both(&far);
+    eprintln!("parked, 20 mm: {w:?}");
+    assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+    assert!(w.max_tension < 4.5, "{w:?}");
+
     // Over a 50 ms link with 10 ms jitter and 5 % loss, parked and while
     // the bases drive (their reversals foreseen by the master from their
     // paths).

@@ -458,8 +458,7 @@ impl CableLoop {
         let live = self.elapsed < self.live_for && dt > 0.0;
         for c in 0..n {
             if live {
-                self.corrections[c] =
-                    htlca[c].step(self.target_tensions[c] - measured[c].max(0.0), dt);
+                self.corrections[c] = htlca[c].step(self.target_tensions[c], measured[c], dt);
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }

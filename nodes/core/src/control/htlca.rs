@@ -28,6 +28,12 @@ pub struct HtlcaGains {
 /// error than this is not a tension problem but a lost base.
 pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
 
+/// Largest reel-in error the integral is fed, as a share of the TDA
+/// tension (see `Htlca::step`): 0.5 cleared the limit cycle over 10-80 mm
+/// of placement error (0.75 did not; 0.3 slowed the moving MCDPR's
+/// recovery from slack).
+pub const REEL_IN_INTEGRAL_SHARE: f64 = 0.5;
+
 impl HtlcaGains {
     /// Gains for a cable of axial stiffness `k` [N/m] at the EE (EA / L):
     /// proportional share 0.3 (stable for any delay below the loop period),
@@ -60,16 +66,29 @@ impl Htlca {
         }
     }
 
-    /// Eq. 12: PID(e, dt) with e = T_TDA - T_measured [N]; returns the length
+    /// Eq. 12: PID(e, dt) with e = T_TDA - T_measured [N] (`target`,
+    /// `measured`; a negative reading counts as 0); returns the length
     /// correction [m] (positive = pay out).
-    pub fn step(&mut self, error: f64, dt: f64) -> f64 {
+    pub fn step(&mut self, target: f64, measured: f64, dt: f64) -> f64 {
         let g = &self.gains;
+        let error = target - measured.max(0.0);
+        // A slack cable reads 0 however slack it is, so its error is T_TDA
+        // while the EE swings free, and an integral fed all of it winds up
+        // reeling in and the cable catches with all of it: on the parked
+        // MCDPR with 15-40 mm placement error that became a limit cycle
+        // (slack, then 10-12 N, at ~2 Hz; docs/EXPERIMENTS.md). So the
+        // integral takes a reel-in error of at most a share of T_TDA; the
+        // proportional term sees it all, and paying out is not bounded.
+        let integrated = error.min(REEL_IN_INTEGRAL_SHARE * target.max(0.0));
         // The integral is bounded as a length (anti-windup by clamping).
-        self.integral = (self.integral + error * dt).clamp(
+        self.integral = (self.integral + integrated * dt).clamp(
             -g.integral_limit / g.ki.max(1e-12),
             g.integral_limit / g.ki.max(1e-12),
         );
-        let derivative = self.previous.map_or(0.0, |p| (error - p) / dt);
+        let derivative = match self.previous {
+            Some(p) if dt > 0.0 => (error - p) / dt,
+            _ => 0.0,
+        };
         self.previous = Some(error);
         let u = g.kp * error + g.ki * self.integral + g.kd * derivative;
         // Tension too low (e > 0) -> reel in -> shorter paid-out length.
@@ -107,7 +126,7 @@ mod tests {
         let mut t = 0.0;
         for _ in 0..1000 {
             let tension = (k * (path - (paid_out + 0.0))).max(0.0);
-            let corr = c.step(target - tension, dt);
+            let corr = c.step(target, tension, dt);
             // The loop applies the correction on top of the nominal set-point.
             paid_out = 1.0 + corr;
             t += dt;
@@ -120,6 +139,37 @@ mod tests {
     }
 
     #[test]
+    fn a_slack_cable_winds_the_integral_up_at_half_its_target() {
+        let gains = HtlcaGains {
+            kp: 0.0,
+            ki: 1.0,
+            kd: 0.0,
+            integral_limit: 10.0,
+            output_limit: 10.0,
+        };
+        // Slack (reads 0, or noise below it): the integral reels in at
+        // 0.5 x 3 N for 1 s; the proportional share would see all 3 N.
+        let mut slack = Htlca::new(gains);
+        for _ in 0..100 {
+            slack.step(3.0, -0.01, 0.01);
+        }
+        assert!((slack.step(3.0, 0.0, 0.0) + 1.5).abs() < 1e-9);
+        // Overloaded by 3 N: paid out at the full error.
+        let mut tight = Htlca::new(gains);
+        for _ in 0..100 {
+            tight.step(3.0, 6.0, 0.01);
+        }
+        assert!((tight.step(3.0, 6.0, 0.0) - 3.0).abs() < 1e-9);
+        // With the proportional term: a slack cable's P share is whole.
+        let mut p = Htlca::new(HtlcaGains {
+            kp: 0.1,
+            ki: 0.0,
+            ..gains
+        });
+        assert!((p.step(3.0, 0.0, 0.01) + 0.3).abs() < 1e-12);
+    }
+
+    #[test]
     fn anti_windup_and_output_limits() {
         let mut c = Htlca::new(HtlcaGains {
             kp: 0.0,
@@ -129,13 +179,13 @@ mod tests {
             output_limit: 0.005,
         });
         for _ in 0..10_000 {
-            let u = c.step(100.0, 0.01);
+            let u = c.step(100.0, 0.0, 0.01);
             assert!(u.abs() <= 0.005);
         }
         // The integral did not wind up beyond its bound: one step of opposite
         // error of the same size brings it back quickly.
         let mut steps = 0;
-        while c.step(-100.0, 0.01) < 0.0 {
+        while c.step(0.0, 100.0, 0.01) < 0.0 {
             steps += 1;
         }
         assert!(steps < 5, "{steps}");
