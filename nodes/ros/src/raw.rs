@@ -11,7 +11,9 @@
 use std::net::IpAddr;
 
 use rustdds::no_key::{Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter};
-use rustdds::policy::{Deadline, Durability, History, Lifespan, Liveliness, Reliability};
+use rustdds::policy::{
+    Deadline, Durability, History, Lifespan, Liveliness, Reliability, ResourceLimits,
+};
 use rustdds::{
     DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder, RTPSEntity,
     RepresentationIdentifier, Timestamp, TopicKind,
@@ -36,6 +38,10 @@ pub struct RawAdapter;
 
 #[derive(Clone, Copy)]
 pub struct RawDecoder;
+
+/// Samples a KeepAll endpoint holds before the oldest go: 10 s of a 1 kHz
+/// topic between two takes.
+const KEEP_ALL_SAMPLES: i32 = 10_000;
 
 const ENCODINGS: &[RepresentationIdentifier] = &[
     RepresentationIdentifier::CDR_LE,
@@ -186,6 +192,16 @@ impl TopicQos {
                 (true, _) | (false, None) => History::KeepAll,
                 (false, Some(d)) => History::KeepLast { depth: d as i32 },
             });
+        if reader || self.depth.is_none() {
+            // RustDDS bounds a KeepAll topic cache by the resource limits,
+            // 64 samples when none are given: a recorder starved for 64 ms
+            // lost 1 kHz samples (115 of 54 000 under load, tests/bags.rs).
+            b = b.resource_limits(ResourceLimits {
+                max_samples: KEEP_ALL_SAMPLES,
+                max_instances: 1,
+                max_samples_per_instance: KEEP_ALL_SAMPLES,
+            });
+        }
         b = if self.reliable {
             b.reliable(rustdds::Duration::from_millis(100))
         } else {
@@ -454,6 +470,18 @@ mod tests {
             TopicQos::from_dds(&TopicQos::default().to_dds(false)),
             TopicQos::default()
         );
+    }
+
+    #[test]
+    fn keep_all_readers_hold_more_than_rustdds_default_64_samples() {
+        let reader = TopicQos::default().to_dds(true);
+        assert_eq!(reader.history(), Some(History::KeepAll));
+        assert_eq!(
+            reader.resource_limits().map(|r| r.max_samples),
+            Some(KEEP_ALL_SAMPLES)
+        );
+        // A keep-last writer keeps its depth and RustDDS's own limits.
+        assert_eq!(TopicQos::default().to_dds(false).resource_limits(), None);
     }
 
     #[test]

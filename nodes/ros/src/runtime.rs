@@ -194,13 +194,16 @@ pub mod qos {
             .history(History::KeepLast { depth: 10 })
     }
 
-    /// Reliable with unbounded history: data that must all arrive (the
-    /// calibration's samples, a bag played into a node).
+    /// Reliable with a history a slow reader does not outrun: data that
+    /// must all arrive (the calibration's samples, a bag played into a
+    /// node). Not KeepAll: RustDDS bounds a KeepAll cache by resource
+    /// limits, 64 samples by default, which ros2-client cannot raise; a
+    /// keep-last depth raises it (10 s of a 1 kHz stream).
     pub fn lossless() -> QosProfile {
         QosProfile::subscription_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(100)))
             .durability(Durability::Volatile)
-            .history(History::KeepAll)
+            .history(History::KeepLast { depth: 10_000 })
     }
 
     /// Reliable with a deep history (1000 samples, 10 s at 100 Hz): sensor
