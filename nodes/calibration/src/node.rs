@@ -241,6 +241,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut latest_tensions: Option<Vec<f64>> = None;
     let mut reported_rejections = 0;
     let mut acquisition: Option<(Acquisition, SensorSet)> = None;
+    // A finished acquisition waits for its last samples to arrive (up to
+    // CATCH_UP s): estimating at once used whatever the streams had
+    // delivered by then, so on a loaded machine the live estimate lacked
+    // the samples a replay of the same bag has (tests/calibration_dds.rs).
+    let mut finishing: Option<Finishing> = None;
+    const CATCH_UP: f64 = 2.0;
     let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
         while let Ok(Some((m, _))) = cables_sub.take() {
@@ -338,8 +344,26 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 );
             }
             if acq.done() {
-                let set = *set;
+                finishing = Some(Finishing {
+                    set: *set,
+                    window: acquisition_start.zip(acquisition_end),
+                    give_up: now() + CATCH_UP,
+                });
                 acquisition = None;
+            }
+        }
+        if let Some(Finishing {
+            set,
+            window,
+            give_up,
+        }) = finishing
+        {
+            let caught_up = assembler
+                .newest_complete()
+                .zip(window)
+                .is_some_and(|(newest, (_, end))| newest >= end);
+            if caught_up || now() > give_up {
+                finishing = None;
                 output.estimate(
                     &mut goals,
                     &server,
@@ -348,7 +372,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                         ..template.clone()
                     },
                     &robot,
-                    used(&assembler, acquisition_start.zip(acquisition_end)),
+                    used(&assembler, window),
                 );
             }
         }
@@ -366,6 +390,16 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         })
     );
     Ok(())
+}
+
+/// An acquisition done, its estimate waiting for the streams to catch up.
+#[derive(Clone, Copy)]
+struct Finishing {
+    set: SensorSet,
+    /// The set-points' first and last stamps [s].
+    window: Option<(f64, f64)>,
+    /// Estimate with what has arrived by then [s].
+    give_up: f64,
 }
 
 /// The samples between the first and the last set-point, if any were seen.

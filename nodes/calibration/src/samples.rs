@@ -139,6 +139,15 @@ impl Assembler {
     }
 
     /// The complete samples so far, in time order (incomplete stamps stay).
+    /// Stamp [s] of the newest sample that has all three parts.
+    pub fn newest_complete(&self) -> Option<f64> {
+        self.partial
+            .iter()
+            .rev()
+            .find(|(_, p)| p.cables.is_some() && p.swivels.is_some() && p.rpy.is_some())
+            .map(|(t, _)| *t as f64 * 1e-9)
+    }
+
     pub fn samples(&self) -> Vec<Sample> {
         self.partial
             .iter()
@@ -208,6 +217,20 @@ mod tests {
         assert_eq!(s[0].tensions, vec![10.0, 20.0]);
         assert_eq!(s[0].swivels, vec![0.01, 0.02]);
         assert_eq!((s[0].t, s[0].roll, s[0].yaw), (1.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn the_newest_complete_sample_ignores_partial_ones() {
+        let mut a = Assembler::new(vec!["c1".into()], vec!["s1".into()]);
+        assert_eq!(a.newest_complete(), None);
+        for sec in [1, 2] {
+            a.cables(&js(sec, &["c1"], &[0.1], &[1.0]));
+            a.swivels(&js(sec, &["s1"], &[0.0], &[]));
+            a.ahrs(&imu(sec));
+        }
+        // Stamp 3 has its cables only: still in transit, not yet a sample.
+        a.cables(&js(3, &["c1"], &[0.1], &[1.0]));
+        assert_eq!(a.newest_complete(), Some(2.0));
     }
 
     #[test]

@@ -187,11 +187,16 @@ pub fn resolve_networks(
 pub mod qos {
     use super::*;
 
+    /// Best effort, keep-last 100. A best-effort writer's history is also
+    /// its send queue: with keep-last 10 a simulator whose DDS thread lagged
+    /// 10 ms behind its 1 kHz writes dropped samples it had not sent yet
+    /// (the recorder counted 8-58 lost per 5 s fleet run with both cores
+    /// loaded; 0 with 100). A reader takes everything and uses the newest.
     pub fn sensor() -> QosProfile {
         QosProfile::subscription_default()
             .reliability_best_effort()
             .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 10 })
+            .history(History::KeepLast { depth: 100 })
     }
 
     /// Reliable with a history a slow reader does not outrun: data that
