@@ -10,7 +10,7 @@ use crate::control::htlca::HtlcaGains;
 use crate::control::planner::Planner;
 use crate::control::trajectory::Circle;
 use crate::estimation::ekf::{EkfParams, PlanarEkf};
-use crate::model::{EulerConvention, PlanarPose, Robot};
+use crate::model::{EulerConvention, PlanarPose, Robot, wrap_angle};
 use crate::sim::link::Link;
 use crate::sim::params::Scenario;
 use crate::sim::run::planned_pose;
@@ -266,12 +266,11 @@ pub fn run_closed_loop_traced(
                     let (x, y, yaw) = e.pose();
                     let path = scenario.base_paths.get(b).map_or(&[][..], |p| &p[..]);
                     match (planned_pose(path, t), planned_pose(path, t + control_time)) {
-                        (Some(a), Some(z)) => {
-                            let turn = (z.yaw - a.yaw + std::f64::consts::PI)
-                                .rem_euclid(std::f64::consts::TAU)
-                                - std::f64::consts::PI;
-                            PlanarPose::new(x + z.x - a.x, y + z.y - a.y, yaw + turn)
-                        }
+                        (Some(a), Some(z)) => PlanarPose::new(
+                            x + z.x - a.x,
+                            y + z.y - a.y,
+                            yaw + wrap_angle(z.yaw - a.yaw),
+                        ),
                         _ => {
                             let (v, w) = e.twist();
                             PlanarPose::new(x, y, yaw).advanced(v, w, control_time)

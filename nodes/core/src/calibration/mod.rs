@@ -27,7 +27,7 @@ type MatG6 = SMatrix<f64, 7, 6>;
 
 use crate::error::Error;
 use crate::model::statics::direct_static;
-use crate::model::{CableState, EulerConvention, Geometry, Robot};
+use crate::model::{CableState, EulerConvention, Geometry, Robot, wrap_angle as wrap};
 use crate::solve::{LmOptions, levenberg_marquardt};
 use model::{PoseModel, evaluate};
 
@@ -160,11 +160,6 @@ pub struct Problem<'a> {
     pub initial_residuals: bool,
     /// Estimate the AHRS yaw drift rate (otherwise it is held at 0).
     pub estimate_yaw_drift: bool,
-}
-
-fn wrap(a: f64) -> f64 {
-    let t = (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI);
-    t - std::f64::consts::PI
 }
 
 const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];

@@ -452,9 +452,9 @@ impl CableLoop {
                 value: measured.get(c).copied().unwrap_or(f64::NAN),
             });
         }
-        // The stream stopped: the target tensions are stale, the
-        // correction stays as it is (the integral too, for when commands
-        // resume).
+        // HTLCA works while the stream is live; once it stops the target
+        // tensions are stale and the correction stays as it is (the
+        // integral too, for when commands resume).
         let live = self.elapsed < self.live_for && dt > 0.0;
         for c in 0..n {
             if live {
@@ -477,6 +477,24 @@ impl CableLoop {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One cable held at 1 m, HTLCA on for a 1000 N/m cable.
+    fn htlca_loop() -> CableLoop {
+        let gains =
+            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
+        CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0)
+    }
+
+    /// A one-cable command: `length` at 3 N.
+    fn one(seq: u64, stamp: f64, length: f64, control_time: f64) -> Command {
+        Command {
+            stamp,
+            sequence: seq,
+            lengths: vec![length],
+            tensions: vec![3.0],
+            control_time,
+        }
+    }
 
     fn cmd(seq: u64, stamp: f64, lengths: Vec<f64>) -> Command {
         let n = lengths.len();
@@ -521,17 +539,8 @@ mod tests {
 
     #[test]
     fn htlca_corrects_and_bad_readings_fall_back_to_length_hold() {
-        let gains =
-            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
-        let c = Command {
-            stamp: 0.0,
-            sequence: 1,
-            lengths: vec![1.0],
-            tensions: vec![3.0],
-            control_time: 1.0,
-        };
-        l.command(&c, 0.0).unwrap();
+        let mut l = htlca_loop();
+        l.command(&one(1, 0.0, 1.0, 1.0), 0.0).unwrap();
         // Tighter than the TDA tension: the cable is paid out.
         let sp = l.step_with_tensions(0.002, &[5.0]).unwrap()[0];
         assert!(sp > 1.0, "{sp}");
@@ -551,19 +560,10 @@ mod tests {
         // Commands every half control time (as the master streams them): the
         // set-point is the nominal interpolation plus the scaled correction,
         // and the nominal path reaches the target exactly.
-        let gains =
-            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let mut l = htlca_loop();
         for seq in 1..=50u64 {
             let t = seq as f64 * 0.01;
-            let c = Command {
-                stamp: t,
-                sequence: seq,
-                lengths: vec![1.0],
-                tensions: vec![3.0],
-                control_time: 0.02,
-            };
-            l.command(&c, t).unwrap();
+            l.command(&one(seq, t, 1.0, 0.02), t).unwrap();
             for _ in 0..5 {
                 l.step_with_tensions(0.002, &[3.5]).unwrap();
             }
@@ -590,14 +590,11 @@ mod tests {
         let mut now = delay;
         for seq in 0..50u64 {
             let stamp = seq as f64 * 0.01;
-            let c = Command {
-                stamp,
-                sequence: seq + 1,
-                lengths: vec![ramp(stamp + 0.02)],
-                tensions: vec![3.0],
-                control_time: 0.02,
-            };
-            l.command(&c, stamp + delay).unwrap();
+            l.command(
+                &one(seq + 1, stamp, ramp(stamp + 0.02), 0.02),
+                stamp + delay,
+            )
+            .unwrap();
             for _ in 0..5 {
                 let sp = l.step(dt)[0];
                 now += dt;
@@ -609,14 +606,7 @@ mod tests {
         // The first command (no rate yet) is not a step: it takes half its
         // control time.
         let mut first = CableLoop::new(vec![1.0], 0.0, 0.5);
-        let c = Command {
-            stamp: 0.0,
-            sequence: 1,
-            lengths: vec![1.002],
-            tensions: vec![3.0],
-            control_time: 0.02,
-        };
-        first.command(&c, 0.05).unwrap();
+        first.command(&one(1, 0.0, 1.002, 0.02), 0.05).unwrap();
         assert!((first.step(0.005)[0] - 1.001).abs() < 1e-12);
     }
 
@@ -625,9 +615,7 @@ mod tests {
         // A cable 0.5 N too tight, commands every 10 ms arriving with
         // +-4 ms of jitter: the correction grows smoothly (no saw tooth at the
         // arrivals); when the commands stop the cable holds where it is.
-        let gains =
-            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let mut l = htlca_loop();
         let jitter = [0.004, -0.003, 0.0, 0.002, -0.004, 0.001];
         let dt = 0.002;
         let mut now = 0.0;
@@ -644,14 +632,7 @@ mod tests {
                 previous = Some(sp);
                 now += dt;
             }
-            let c = Command {
-                stamp,
-                sequence: seq + 1,
-                lengths: vec![1.0],
-                tensions: vec![3.0],
-                control_time: 0.1,
-            };
-            l.command(&c, now).unwrap();
+            l.command(&one(seq + 1, stamp, 1.0, 0.1), now).unwrap();
         }
         // The stream ends: within the control time (longer than 1.5x the
         // longest gap) HTLCA still works, then the set-point stays put
@@ -671,18 +652,9 @@ mod tests {
         // The winches stand 5 mm past the master's target (the previous
         // process's correction): the first set-point stays there, and HTLCA
         // works on from it instead of dropping it.
-        let gains =
-            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
+        let mut l = htlca_loop();
         l.hold_at(&[1.005]);
-        let c = Command {
-            stamp: 0.0,
-            sequence: 1,
-            lengths: vec![1.0],
-            tensions: vec![3.0],
-            control_time: 0.1,
-        };
-        l.command(&c, 0.0).unwrap();
+        l.command(&one(1, 0.0, 1.0, 0.1), 0.0).unwrap();
         // At its target tension: the correction is what it was.
         let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
         assert!((first - 1.005).abs() < 1e-9, "{first}");
@@ -694,13 +666,7 @@ mod tests {
         // 0.2 m/s winch; a command 0.15 s old (past its 0.1 s control time)
         // whose target is 1.9 cm away: the set-point slews at 0.2 m/s.
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_limits(10.0, 0.2);
-        let c = |seq: u64, stamp: f64, length: f64| Command {
-            stamp,
-            sequence: seq,
-            lengths: vec![length],
-            tensions: vec![3.0],
-            control_time: 0.1,
-        };
+        let c = |seq: u64, stamp: f64, length: f64| one(seq, stamp, length, 0.1);
         l.command(&c(1, 0.0, 1.0), 0.0).unwrap();
         l.step(0.01);
         l.command(&c(2, 0.0105, 1.019), 0.16).unwrap();
@@ -714,16 +680,8 @@ mod tests {
 
     #[test]
     fn a_stream_that_resumes_goes_on_from_the_held_correction() {
-        let gains =
-            HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0);
-        let c = |seq: u64, t: f64| Command {
-            stamp: t,
-            sequence: seq,
-            lengths: vec![1.0],
-            tensions: vec![3.0],
-            control_time: 0.1,
-        };
+        let mut l = htlca_loop();
+        let c = |seq: u64, t: f64| one(seq, t, 1.0, 0.1);
         for seq in 0..100u64 {
             l.command(&c(seq + 1, seq as f64 * 0.01), seq as f64 * 0.01)
                 .unwrap();
@@ -764,13 +722,7 @@ mod tests {
     #[test]
     fn commands_outside_the_winch_and_tension_limits_are_refused() {
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.2).with_limits(5.0, 0.5);
-        let base = Command {
-            stamp: 0.0,
-            sequence: 1,
-            lengths: vec![1.001],
-            tensions: vec![3.0],
-            control_time: 0.02,
-        };
+        let base = one(1, 0.0, 1.001, 0.02);
         let cases = [
             (
                 Command {

@@ -30,8 +30,8 @@ pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
 
 /// Largest reel-in error the integral is fed, as a share of the TDA
 /// tension (see `Htlca::step`): 0.5 cleared the limit cycle over 10-80 mm
-/// of placement error (0.75 did not; 0.3 slowed the moving MCDPR's
-/// recovery from slack).
+/// of placement error (0.75 left 15 and 30 mm tipping; 0.3 left 60 mm
+/// 0.7 s below T_min, docs/EXPERIMENTS.md).
 pub const REEL_IN_INTEGRAL_SHARE: f64 = 0.5;
 
 impl HtlcaGains {

@@ -7,6 +7,8 @@
 
 use nalgebra::{Matrix2, Matrix5, RowVector5, SMatrix, Vector2, Vector5};
 
+use crate::model::wrap_angle as wrap;
+
 /// Noise settings (variances), as in an ekf.yaml.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfParams {
@@ -36,10 +38,6 @@ pub struct PlanarEkf {
     params: EkfParams,
     x: Vector5<f64>,
     p: Matrix5<f64>,
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl PlanarEkf {

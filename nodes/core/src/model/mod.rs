@@ -15,7 +15,7 @@ pub use kinematics::{
 };
 pub use pose::{
     EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_rate_matrix_derivatives,
-    euler_to_matrix, matrix_to_euler,
+    euler_to_matrix, matrix_to_euler, wrap_angle,
 };
 pub use robot::{Base, Cable, Coordinate, Platform, Pulley, Robot};
 

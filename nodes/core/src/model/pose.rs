@@ -169,6 +169,11 @@ impl Pose {
     }
 }
 
+/// An angle [rad] brought into [-pi, pi).
+pub fn wrap_angle(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// Planar pose of a mobile base on the floor: x, y [m], yaw [rad] about z.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlanarPose {

@@ -826,9 +826,7 @@ impl Simulator {
             r.ahrs.value = [
                 e.x + gauss(rng, 0.5 * s.ahrs_roll_pitch),
                 e.y + gauss(rng, 0.5 * s.ahrs_roll_pitch),
-                (yaw + gauss(rng, 0.5 * s.ahrs_yaw) + std::f64::consts::PI)
-                    .rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI,
+                crate::model::wrap_angle(yaw + gauss(rng, 0.5 * s.ahrs_yaw)),
             ];
         }
         r.gyro_z.fresh = imu;

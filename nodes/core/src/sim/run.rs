@@ -4,7 +4,7 @@
 
 use super::params::{Scenario, Waypoint};
 use super::{SimError, Simulator};
-use crate::model::{EulerConvention, PlanarPose, Robot};
+use crate::model::{EulerConvention, PlanarPose, Robot, wrap_angle};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CableSummary {
@@ -54,12 +54,10 @@ pub fn planned_pose(path: &[Waypoint], t: f64) -> Option<PlanarPose> {
         Some(k) => {
             let (a, b) = (&path[k - 1], &path[k]);
             let s = (t - a.t) / (b.t - a.t);
-            let turn = (b.yaw - a.yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
             Some(PlanarPose::new(
                 a.x + (b.x - a.x) * s,
                 a.y + (b.y - a.y) * s,
-                a.yaw + turn * s,
+                a.yaw + wrap_angle(b.yaw - a.yaw) * s,
             ))
         }
     }
@@ -78,20 +76,17 @@ pub fn follow(
     };
     let (dx, dy) = (wp.x - est.x, wp.y - est.y);
     let dist = dx.hypot(dy);
-    let angle = |a: f64| {
-        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-    };
     if dist < 1e-3 {
-        let turn = angle(wp.yaw - est.yaw);
+        let turn = wrap_angle(wp.yaw - est.yaw);
         return (0.0, (2.0 * turn).clamp(-max_turn, max_turn));
     }
     let remaining = (wp.t - t).max(0.05);
     // Drive forwards or backwards, whichever keeps the heading closer.
     let heading = dy.atan2(dx);
-    let mut err = angle(heading - est.yaw);
+    let mut err = wrap_angle(heading - est.yaw);
     let mut dir = 1.0;
     if err.abs() > std::f64::consts::FRAC_PI_2 {
-        err = angle(err + std::f64::consts::PI);
+        err = wrap_angle(err + std::f64::consts::PI);
         dir = -1.0;
     }
     let speed = (dist / remaining).min(max_speed) * err.cos().max(0.0);
