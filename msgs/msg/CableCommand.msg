@@ -1,5 +1,5 @@
-# Command from the master to one mobile base for its cables (HTLCA paper
-# Sect. 2.3-2.4): absolute target lengths L_C, the TDA's target tensions
+# Command from the master to one mobile base for its cables [HTLCA
+# Sect. 2.3-2.4]: absolute target lengths L_C, the TDA's target tensions
 # T_TDA and the control time t_c within which the base must reach L_C.
 # Arrays are in the order of `names`, one entry per cable of the base.
 std_msgs/Header header

@@ -1,4 +1,4 @@
-# Result of the initial-pose self-calibration (calibration paper, Eqs. 13-17).
+# Result of the initial-pose self-calibration [UACDPR Eqs. 13-17].
 std_msgs/Header header          # stamp: t0, the initial sample; frame: the robot's inertial frame
 string method                   # tlse | lse | unified
 string euler                    # xyz | zyx: how zeta0's angles compose

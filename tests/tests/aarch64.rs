@@ -32,20 +32,20 @@ fn qemu_major() -> Option<u32> {
 #[test]
 fn the_aarch64_base_node_under_qemu_takes_commands_from_an_x86_master() {
     let Some(binary) = cross_binary() else {
-        eprintln!(
-            "SKIPPED: no aarch64 build of taut (launch-scripts/build-aarch64 --profile dev makes one)"
+        common::cannot_run(
+            "no aarch64 build of taut (launch-scripts/build-aarch64 --profile dev makes one)",
         );
         return;
     };
     match qemu_major() {
         None => {
-            eprintln!("SKIPPED: qemu-aarch64 is not installed (Debian: qemu-user)");
+            common::cannot_run("qemu-aarch64 is not installed (Debian: qemu-user)");
             return;
         }
         Some(v) if v < 8 => {
-            eprintln!(
-                "SKIPPED: qemu-aarch64 {v} cannot run DDS (no IP_MULTICAST_IF); bookworm-backports has 10"
-            );
+            common::cannot_run(&format!(
+                "qemu-aarch64 {v} cannot run DDS (no IP_MULTICAST_IF); bookworm-backports has 10"
+            ));
             return;
         }
         Some(_) => {}

@@ -534,10 +534,10 @@ fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
     let data = repo().join("../shared/data/uacdpr-irma4u");
     let csv = data.join("sc_8_medium_a.csv");
     if !csv.exists() {
-        eprintln!(
-            "SKIPPED: {} is absent (the real IRMA 4U logs)",
+        common::cannot_run(&format!(
+            "{} is absent (the real IRMA 4U logs)",
             csv.display()
-        );
+        ));
         return;
     }
     let root = scratch("irma");

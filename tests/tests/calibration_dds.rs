@@ -118,10 +118,10 @@ fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
 fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
     let csv = common::repo().join("../shared/data/uacdpr-irma4u/sc_8_medium_a.csv");
     if !csv.exists() {
-        eprintln!(
-            "SKIPPED: {} is absent (the real IRMA 4U logs)",
+        common::cannot_run(&format!(
+            "{} is absent (the real IRMA 4U logs)",
             csv.display()
-        );
+        ));
         return;
     }
     if in_netns("true", &[]).is_none() {

@@ -116,7 +116,7 @@ fn the_installed_units_start_a_master_and_a_base_on_two_hosts() {
         .args(names.map(|n| verify_dir.join(n)))
         .output()
     {
-        Err(_) => eprintln!("SKIPPED systemd-analyze verify: systemd-analyze is not installed"),
+        Err(_) => common::cannot_run("systemd-analyze verify: systemd-analyze is not installed"),
         Ok(out) => {
             let err = String::from_utf8_lossy(&out.stderr);
             assert!(out.status.success() && err.trim().is_empty(), "{err}");

@@ -55,6 +55,52 @@ fn the_fleet_tracks_and_keeps_every_tension_in_bounds() {
     }
 }
 
+/// The same cores in one process and as DDS processes, the same scenario
+/// and seed: the fleet summary's `metrics` has the fields of `taut scenario
+/// run --json`, and the figures agree (mean error within 15 %, max tension
+/// within 5 %; the difference is DDS timing: docs/EXPERIMENTS.md).
+#[test]
+fn the_fleet_over_dds_gives_the_in_process_figures() {
+    let _one = serial();
+    let scenario = "params/scenarios/mcdpr_parked_hold.yaml";
+    let Some(out) = in_netns(
+        &format!("$TAUT fleet run --scenario {scenario} --duration 10"),
+        &[],
+    ) else {
+        return;
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let docs = json_lines(&out);
+    let fleet = &docs.last().expect("a summary")["metrics"];
+    let file = common::repo().join(scenario);
+    let local = common::taut(&["scenario", "run", file.to_str().unwrap(), "--json"]);
+    assert!(
+        local.status.success(),
+        "{}",
+        String::from_utf8_lossy(&local.stderr)
+    );
+    let local: Value = serde_json::from_slice(&local.stdout).unwrap();
+    let keys = |v: &Value| {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.retain(|k| k != "scenario" && k != "htlca");
+        k.sort();
+        k
+    };
+    assert_eq!(keys(fleet), keys(&local));
+    for (name, tolerance) in [("mean_abs_tension_error", 0.15), ("max_tension", 0.05)] {
+        let (a, b) = (f(&fleet[name]), f(&local[name]));
+        eprintln!("{name}: over DDS {a:.4}, in-process {b:.4}");
+        assert!((a / b - 1.0).abs() <= tolerance, "{name}: {a} vs {b}");
+    }
+    assert!(fleet["samples"].as_u64().unwrap() > 20_000, "{fleet}");
+    assert_eq!(fleet["tipping_events"], 0, "{fleet}");
+    assert_eq!(f(&fleet["longest_slack"]), 0.0, "{fleet}");
+}
+
 /// Starts sim and bases in the background, then runs `middle`, then stops
 /// everything with SIGINT and prints every node's summary.
 fn fleet_script(middle: &str) -> String {
@@ -270,8 +316,8 @@ cat master.out
         .iter()
         .find(|d| d["node"] == "master")
         .expect("master summary");
-    assert_eq!(master["move_to"]["succeeded"], 1, "{master}");
-    assert_eq!(master["move_to"]["rejected"], 1, "{master}");
+    assert_eq!(master["moves_succeeded"], 1, "{master}");
+    assert_eq!(master["moves_refused"], 1, "{master}");
     let r: Vec<f64> = master["final_reference"]
         .as_array()
         .unwrap()

@@ -62,7 +62,7 @@ fn time_file(dir: &std::path::Path, name: &str) -> f64 {
         .unwrap()
 }
 
-const FLEET_CMD: &str = "launch-scripts/sim-fleet --duration 12 --radius 0.05 --period 20";
+const FLEET_CMD: &str = "launch-scripts/sim-fleet --radius 0.05 --period 20";
 
 #[test]
 fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_restart() {
@@ -71,8 +71,11 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
         return;
     }
     let dir = scratch("lan");
-    let single = run(&format!("{FLEET_CMD} --network isolated"), &dir);
-    let lan = run(&format!("{FLEET_CMD} --network lan"), &dir);
+    let single = run(
+        &format!("{FLEET_CMD} --duration 12 --network isolated"),
+        &dir,
+    );
+    let lan = run(&format!("{FLEET_CMD} --duration 12 --network lan"), &dir);
     let (single, lan) = (fleet(&single), fleet(&lan));
     for (name, a, b) in [
         (
@@ -102,12 +105,16 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
         );
     }
 
-    // Cut base 2's link for a second at 4 s; kill base 3 (SIGKILL) at 7 s.
+    // Cut base 2's link for a second at 6 s; kill base 3 (SIGKILL) at 9 s:
+    // both while the EE circles (the master holds home for 2 s after its
+    // first command, then ramps the circle up over 2 s; a base lost during
+    // the ramp's 4.7 cm/s is noticed 0.2 s later, after 9 mm of motion
+    // against its held cables: docs/EXPERIMENTS.md).
     let d = dir.display();
     let faults = run(
         &format!(
-            "mkdir -p {d}/lan\n{FLEET_CMD} --network lan --restart > {d}/fleet.json &\nf=$!\n\
-             sleep 4\ndate +%s.%N > {d}/cut\nip link set l-base_2 down\nsleep 1\n\
+            "mkdir -p {d}/lan\n{FLEET_CMD} --network lan --restart --duration 14 > {d}/fleet.json &\nf=$!\n\
+             sleep 6\ndate +%s.%N > {d}/cut\nip link set l-base_2 down\nsleep 1\n\
              ip link set l-base_2 up\ndate +%s.%N > {d}/restored\nsleep 2\n\
              kill -KILL $(cat {d}/lan/base_3.pid)\ndate +%s.%N > {d}/killed\nwait $f\ncat {d}/fleet.json"
         ),

@@ -46,7 +46,7 @@ fn pose_arg(p: &[f64]) -> String {
 fn fixture() -> Option<Value> {
     let dir = repo().join("../shared/data/uacdpr-irma4u");
     if !dir.is_dir() {
-        eprintln!("SKIPPED: {} is absent", dir.display());
+        common::cannot_run(&format!("{} is absent", dir.display()));
         return None;
     }
     Some(

@@ -5,6 +5,7 @@
 //! measurement samples per sensor set), and the result as JSON.
 
 pub mod node;
+pub mod params;
 pub mod pipeline;
 pub mod routing;
 pub mod routing_node;

@@ -26,32 +26,21 @@ use nalgebra::{Matrix6, Vector3};
 use serde_json::json;
 use taut_core::calibration::SensorSet;
 use taut_core::calibration::acquisition::{Acquisition, in_static_workspace, order, plan_grid};
-use taut_core::calibration::extract::EquilibriumOptions;
-use taut_core::model::{EulerConvention, Geometry, Pose, euler_rate_matrix, parse_robot};
+use taut_core::model::{Geometry, Pose, euler_rate_matrix};
 use taut_msgs::{
-    CalibrateFeedback, CalibrateGoal, CalibrateResult, CalibrationResult, DiagnosticStatus, Header,
-    Imu, JointState, PoseWithCovarianceStamped,
+    Calibrate, CalibrateFeedback, CalibrateResult, CalibrationResult, DiagnosticStatus, Header,
+    Imu, JointState, PoseWithCovarianceStamped, RosAction,
 };
-use taut_ros::action::Goals;
 use taut_ros::util::{Rate, diagnostic};
-use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    ActionServer, Publisher, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
+};
 
+use crate::params::{InitialPoseParams, Mode};
 use crate::pipeline::{Pipeline, PipelineResult};
 use crate::samples::{Assembler, joint_names};
 
-type Server = ros2_client::ActionServer<CalibrateGoal, CalibrateResult, CalibrateFeedback>;
-
-fn failed(why: &str) -> CalibrateResult {
-    CalibrateResult {
-        success: false,
-        message: why.into(),
-        result: CalibrationResult::default(),
-    }
-}
-
-fn env(e: impl std::fmt::Display) -> RosError {
-    RosError::Env(e.to_string())
-}
+type Server = ActionServer<Calibrate>;
 
 /// The result message and the pose with covariance (Euler covariance mapped
 /// to rotation-vector covariance about the fixed axes: omega = H de).
@@ -112,72 +101,15 @@ pub fn messages(r: &PipelineResult, frame: &str) -> (CalibrationResult, PoseWith
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "calibration", "/")?;
-    match cfg.params.string_or("mode", "initial_pose")?.as_str() {
-        "initial_pose" => {}
-        "routing" => return crate::routing_node::run(cfg),
-        other => {
-            return Err(env(format!(
-                "mode `{other}`: expected initial_pose or routing"
-            )));
-        }
+    if crate::params::mode(&cfg.params)? == Mode::Routing {
+        return crate::routing_node::run(cfg);
     }
-    let p = &cfg.params;
-    p.reject_unknown(&[
-        "mode",
-        "robot",
-        "sensors",
-        "euler",
-        "kinematic_samples",
-        "window",
-        "ripple",
-        "home",
-        "grid_lb",
-        "grid_ub",
-        "grid_n",
-        "transition",
-        "dwell",
-        "frame_id",
-        "estimate_yaw_drift",
-    ])?;
-    let robot_path = p.string_or("robot", "params/robots/uacdpr_irma4u.yaml")?;
-    let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
-        file: robot_path.clone(),
-        message: e.to_string(),
-    })?;
-    let robot = parse_robot(&text, &robot_path)?;
-    let sensors = p.string_or("sensors", "tlse")?;
-    let default_set = SensorSet::parse(&sensors).ok_or_else(|| {
-        env(format!(
-            "sensors `{sensors}`: expected tlse, lse or unified"
-        ))
-    })?;
-    let euler = p.string_or("euler", "xyz")?;
-    let conv = EulerConvention::parse(&euler)
-        .ok_or_else(|| env(format!("euler `{euler}`: expected xyz or zyx")))?;
-    let equilibrium = EquilibriumOptions {
-        window: p.positive_f64_or("window", 2.0)?,
-        ripple: p.positive_f64_or("ripple", 5.0)?,
-        ..EquilibriumOptions::default()
-    };
-    let kinematic_samples = p.i64_or("kinematic_samples", 128)?.max(1) as usize;
-    let home = p.f64_array_or("home", &[0.0, 0.0, 0.9])?;
-    let lb = p.f64_array_or("grid_lb", &[-0.4, -0.4, 0.6])?;
-    let ub = p.f64_array_or("grid_ub", &[0.4, 0.4, 1.2])?;
-    let grid_n = p.f64_array_or("grid_n", &[3.0, 3.0, 3.0])?;
-    let transition = p.positive_f64_or("transition", 3.0)?;
-    let dwell = p.positive_f64_or("dwell", 3.0)?;
-    let frame_id = p.string_or("frame_id", "world")?;
-    let estimate_yaw_drift = p.bool_or("estimate_yaw_drift", false)?;
-    for (name, v) in [
-        ("home", &home),
-        ("grid_lb", &lb),
-        ("grid_ub", &ub),
-        ("grid_n", &grid_n),
-    ] {
-        if v.len() != 3 {
-            return Err(env(format!("{name}: expected 3 numbers, got {}", v.len())));
-        }
-    }
+    let params = InitialPoseParams::from_params(&cfg.params)?;
+    let robot = taut_ros::convert::load_robot(&params.robot)?;
+    let (default_set, conv, equilibrium) = (params.sensors, params.euler, params.equilibrium);
+    let (home, lb, ub) = (params.home, params.grid_lb, params.grid_ub);
+    let (transition, dwell) = (params.transition, params.dwell);
+    let frame_id = params.frame_id.clone();
     let geometry = Geometry::nominal(&robot);
     // Plan once at start-up: a grid outside the workspace stops the node here.
     let home_pose = in_static_workspace(
@@ -187,20 +119,20 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         Vector3::new(home[0], home[1], home[2]),
     )
     .map_err(|why| {
-        env(format!(
-            "home {home:?} is outside the static workspace: {why:?}"
+        RosError::Params(cfg.params.error(
+            "home",
+            format!("{home:?} is outside the static workspace: {why:?}"),
         ))
     })?;
-    let n_grid = [grid_n[0] as usize, grid_n[1] as usize, grid_n[2] as usize];
     let grid = plan_grid(
         &robot,
         &geometry,
         conv,
         Vector3::new(lb[0], lb[1], lb[2]),
         Vector3::new(ub[0], ub[1], ub[2]),
-        n_grid,
+        params.grid_n,
     )
-    .map_err(env)?;
+    .map_err(|e| RosError::Params(cfg.params.error("grid_lb", e.to_string())))?;
     let route: Vec<Vec<f64>> = order(&grid, &home_pose.tensions)
         .into_iter()
         .map(|i| grid[i].tensions.clone())
@@ -229,12 +161,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         conv,
         weights: Default::default(),
         equilibrium,
-        kinematic_samples,
-        estimate_yaw_drift,
+        kinematic_samples: params.kinematic_samples,
+        estimate_yaw_drift: params.estimate_yaw_drift,
     };
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
-    let server: Server = node.action_server("calibrate", "taut_msgs", "Calibrate")?;
-    let mut goals: Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback> = Goals::new(failed);
+    let mut server: Server = node.action_server("calibrate")?;
 
     let (cable_names, swivel_names) = joint_names(&robot);
     let mut assembler = Assembler::new(cable_names.clone(), swivel_names);
@@ -249,19 +180,19 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     const CATCH_UP: f64 = 2.0;
     let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
-        while let Ok(Some((m, _))) = cables_sub.take() {
+        while let Some(m) = cables_sub.take() {
             if m.effort.len() == cable_names.len() && m.effort.iter().all(|v| v.is_finite()) {
                 latest_tensions = Some(m.effort.clone());
             }
             assembler.cables(&m);
         }
-        while let Ok(Some((m, _))) = swivels_sub.take() {
+        while let Some(m) = swivels_sub.take() {
             assembler.swivels(&m);
         }
-        while let Ok(Some((m, _))) = ahrs_sub.take() {
+        while let Some(m) = ahrs_sub.take() {
             assembler.ahrs(&m);
         }
-        while let Ok(Some((m, _))) = command_sub.take() {
+        while let Some(m) = command_sub.take() {
             let t = m.header.stamp.seconds();
             if acquisition_start.is_none_or(|s| t < s) {
                 acquisition_start = Some(t);
@@ -283,19 +214,18 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 ));
             }
         }
-        while let Some((req, id, goal)) =
-            Goals::<CalibrateGoal, CalibrateResult, CalibrateFeedback>::next_request(&server)
-        {
+        while let Some(request) = server.next_goal() {
+            let goal = request.goal.clone();
             let set = if goal.sensors.is_empty() {
                 Some(default_set)
             } else {
                 SensorSet::parse(&goal.sensors)
             };
             match (set, goal.acquire, &latest_tensions) {
-                (None, _, _) => goals.reject(&server, req),
-                (Some(_), true, None) => goals.reject(&server, req),
+                (None, _, _) => server.reject(request),
+                (Some(_), true, None) => server.reject(request),
                 (Some(set), true, Some(start)) => {
-                    goals.accept(&server, req, id);
+                    server.accept(request);
                     acquisition_start = None;
                     acquisition_end = None;
                     let mut setpoints = vec![home_pose.tensions.clone()];
@@ -307,11 +237,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     ));
                 }
                 (Some(set), false, _) => {
-                    goals.accept(&server, req, id);
+                    server.accept(request);
                     acquisition = None;
                     output.estimate(
-                        &mut goals,
-                        &server,
+                        &mut server,
                         &Pipeline {
                             set,
                             ..template.clone()
@@ -334,14 +263,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     effort: sp,
                     ..Default::default()
                 });
-                goals.feedback(
-                    &server,
-                    CalibrateFeedback {
-                        phase: "acquiring".into(),
-                        samples: assembler.len() as u32,
-                        setpoints_reached: acq.reached.len() as u32,
-                    },
-                );
+                server.feedback(CalibrateFeedback {
+                    phase: "acquiring".into(),
+                    samples: assembler.len() as u32,
+                    setpoints_reached: acq.reached.len() as u32,
+                });
             }
             if acq.done() {
                 finishing = Some(Finishing {
@@ -365,8 +291,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             if caught_up || now() > give_up {
                 finishing = None;
                 output.estimate(
-                    &mut goals,
-                    &server,
+                    &mut server,
                     &Pipeline {
                         set,
                         ..template.clone()
@@ -376,7 +301,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 );
             }
         }
-        goals.serve_results(&server);
+        server.serve();
         rate.sleep();
     }
     println!(
@@ -385,7 +310,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "node": "calibration",
             "samples": assembler.len(),
             "rejected_messages": assembler.rejected.len(),
-            "goals": {"accepted": goals.accepted, "rejected": goals.rejected, "succeeded": goals.succeeded},
+            "goals": {"accepted": server.accepted, "rejected": server.rejected, "succeeded": server.succeeded},
             "estimates": output.estimates,
         })
     );
@@ -413,8 +338,8 @@ fn used(assembler: &Assembler, window: Option<(f64, f64)>) -> Vec<taut_core::cal
 
 /// Where estimates go: the two topics, the goal's result, the summary.
 struct Output {
-    pose_pub: ros2_client::Publisher<PoseWithCovarianceStamped>,
-    result_pub: ros2_client::Publisher<CalibrationResult>,
+    pose_pub: Publisher<PoseWithCovarianceStamped>,
+    result_pub: Publisher<CalibrationResult>,
     frame_id: String,
     estimates: Vec<serde_json::Value>,
 }
@@ -422,37 +347,30 @@ struct Output {
 impl Output {
     fn estimate(
         &mut self,
-        goals: &mut Goals<CalibrateGoal, CalibrateResult, CalibrateFeedback>,
-        server: &Server,
+        server: &mut Server,
         pipeline: &Pipeline,
         robot: &taut_core::model::Robot,
         samples: Vec<taut_core::calibration::Sample>,
     ) {
-        goals.feedback(
-            server,
-            CalibrateFeedback {
-                phase: "estimating".into(),
-                samples: samples.len() as u32,
-                setpoints_reached: 0,
-            },
-        );
+        server.feedback(CalibrateFeedback {
+            phase: "estimating".into(),
+            samples: samples.len() as u32,
+            setpoints_reached: 0,
+        });
         match pipeline.run(robot, &samples) {
             Ok(r) => {
                 let (result, pose) = messages(&r, &self.frame_id);
                 let _ = self.pose_pub.publish(pose);
                 let _ = self.result_pub.publish(result.clone());
                 self.estimates.push(r.to_json());
-                goals.succeed(
-                    server,
-                    CalibrateResult {
-                        success: true,
-                        message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
-                        result,
-                    },
-                );
+                server.succeed(CalibrateResult {
+                    success: true,
+                    message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
+                    result,
+                });
             }
             // Nothing is published: the reason goes back with the goal.
-            Err(e) => goals.abort(server, failed(&e.to_string())),
+            Err(e) => server.abort(Calibrate::failed(&e.to_string())),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The automatic pipeline: detect the static equilibria (tension ripple
 //! over a trailing window), take the first as the initial pose, pick the
-//! measurement samples of the sensor set, guess (Section 3.3) and solve.
+//! measurement samples of the sensor set, guess [UACDPR Sect. 3.3] and solve.
 
 use std::time::Instant;
 

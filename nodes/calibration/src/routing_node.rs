@@ -8,37 +8,22 @@
 
 use std::time::{Duration, Instant};
 
-use taut_core::cdsm::{RoutingOptions, calibrate_routing, parse_cdsm};
+use taut_core::cdsm::{calibrate_routing, parse_cdsm};
 use taut_msgs::{
-    CalibrateRoutingFeedback, CalibrateRoutingGoal, CalibrateRoutingResult, DiagnosticStatus,
-    JointState,
+    CalibrateRouting, CalibrateRoutingFeedback, CalibrateRoutingResult, DiagnosticStatus,
+    JointState, RosAction,
 };
-use taut_ros::action::Goals;
 use taut_ros::util::{Rate, diagnostic};
 use taut_ros::{NodeConfig, RosError, RosNode, qos, should_stop, shutdown_flag};
 
+use crate::params::RoutingParams;
 use crate::routing::{RoutingAssembler, report};
 
-fn failed(why: &str) -> CalibrateRoutingResult {
-    CalibrateRoutingResult {
-        success: false,
-        message: why.into(),
-        ..Default::default()
-    }
-}
-
 pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
-    cfg.params
-        .reject_unknown(&["mode", "robot", "estimate_backlash", "joint_sd"])?;
-    let opts = RoutingOptions {
-        estimate_backlash: cfg.params.bool_or("estimate_backlash", false)?,
-        // The joint encoders' noise sd [rad], for honest standard deviations.
-        joint_sd: cfg.params.non_negative_f64_or("joint_sd", 0.0)?,
-        ..RoutingOptions::default()
-    };
-    let robot_path = cfg
-        .params
-        .string_or("robot", "params/robots/cdsm_3dof_6cable.yaml")?;
+    let RoutingParams {
+        robot: robot_path,
+        options: opts,
+    } = RoutingParams::from_params(&cfg.params)?;
     let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
         file: robot_path.clone(),
         message: e.to_string(),
@@ -49,23 +34,16 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
     let motors_sub = node.subscription::<JointState>("motor_positions", qos::lossless())?;
     let joints_sub = node.subscription::<JointState>("joint_states", qos::lossless())?;
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
-    let server = node
-        .action_server::<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback>(
-            "calibrate_routing",
-            "taut_msgs",
-            "CalibrateRouting",
-        )?;
-    let mut goals: Goals<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback> =
-        Goals::new(failed);
+    let mut server = node.action_server::<CalibrateRouting>("calibrate_routing")?;
     let mut a = RoutingAssembler::new(&cdsm);
     let mut reported = 0;
     let mut reports = Vec::new();
     let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
-        while let Ok(Some((m, _))) = motors_sub.take() {
+        while let Some(m) = motors_sub.take() {
             a.motors(&m);
         }
-        while let Ok(Some((m, _))) = joints_sub.take() {
+        while let Some(m) = joints_sub.take() {
             a.joints(&m);
         }
         while reported < a.rejected.len() {
@@ -80,29 +58,18 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
                 ));
             }
         }
-        while let Some((req, id, goal)) = Goals::<
-            CalibrateRoutingGoal,
-            CalibrateRoutingResult,
-            CalibrateRoutingFeedback,
-        >::next_request(&server)
-        {
-            goals.accept(&server, req, id);
+        while let Some(request) = server.next_goal() {
+            let min_poses = request.goal.min_poses as usize;
+            server.accept(request);
             let data = a.measurements();
-            goals.feedback(
-                &server,
-                CalibrateRoutingFeedback {
-                    poses: data.len() as u32,
-                },
-            );
-            if data.len() < goal.min_poses as usize {
-                goals.abort(
-                    &server,
-                    failed(&format!(
-                        "{} poses received, the goal asks for {}",
-                        data.len(),
-                        goal.min_poses
-                    )),
-                );
+            server.feedback(CalibrateRoutingFeedback {
+                poses: data.len() as u32,
+            });
+            if data.len() < min_poses {
+                server.abort(CalibrateRouting::failed(&format!(
+                    "{} poses received, the goal asks for {min_poses}",
+                    data.len(),
+                )));
                 continue;
             }
             let started = Instant::now();
@@ -115,33 +82,30 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
                         data.len(),
                         started.elapsed().as_secs_f64(),
                     ));
-                    goals.succeed(
-                        &server,
-                        CalibrateRoutingResult {
-                            success: true,
-                            message: format!(
-                                "{} poses, {} identifiable combinations",
-                                data.len(),
-                                r.rank
-                            ),
-                            poses: data.len() as u32,
-                            rank: r.rank as u32,
-                            condition: r.condition,
-                            rms_nominal: r.rms_before,
-                            rms_calibrated: r.rms_after,
-                            names: r.names.clone(),
-                            nominal,
-                            estimate,
-                            std_dev: r.std_dev.clone(),
-                            identifiable: r.identifiable.clone(),
-                            unidentifiable: r.unidentifiable_directions.clone(),
-                        },
-                    );
+                    server.succeed(CalibrateRoutingResult {
+                        success: true,
+                        message: format!(
+                            "{} poses, {} identifiable combinations",
+                            data.len(),
+                            r.rank
+                        ),
+                        poses: data.len() as u32,
+                        rank: r.rank as u32,
+                        condition: r.condition,
+                        rms_nominal: r.rms_before,
+                        rms_calibrated: r.rms_after,
+                        names: r.names.clone(),
+                        nominal,
+                        estimate,
+                        std_dev: r.std_dev.clone(),
+                        identifiable: r.identifiable.clone(),
+                        unidentifiable: r.unidentifiable_directions.clone(),
+                    });
                 }
-                Err(e) => goals.abort(&server, failed(&e.to_string())),
+                Err(e) => server.abort(CalibrateRouting::failed(&e.to_string())),
             }
         }
-        goals.serve_results(&server);
+        server.serve();
         rate.sleep();
     }
     println!(

@@ -30,10 +30,12 @@ fn import(log: &str) -> Option<(PathBuf, String)> {
     let unique = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let csv = repo().join(format!("../shared/data/uacdpr-irma4u/{log}.csv"));
     if !csv.exists() {
-        eprintln!(
-            "SKIPPED: {} is absent (the real IRMA 4U logs)",
-            csv.display()
+        let why = format!("{} is absent (the real IRMA 4U logs)", csv.display());
+        assert!(
+            std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
+            "cannot run its real part: {why} (TAUT_REQUIRE_ALL=1)"
         );
+        eprintln!("SKIPPED: {why}");
         return None;
     }
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -178,7 +180,7 @@ fn lse_and_unified_on_the_real_logs() {
         for set in [SensorSet::Lse, SensorSet::Unified] {
             let Some(e) = run(log, set, n) else { return };
             // Without tensions the yaw about the vertical is weakly observable
-            // (paper Table III: 5.44 and 2.86 deg for lse). Bounds that fail
+            // ([UACDPR Table III]: 5.44 and 2.86 deg for lse). Bounds that fail
             // on a broken pipeline; the figures are in docs/CALIBRATION.md.
             assert!(
                 e.position_mm < 30.0,

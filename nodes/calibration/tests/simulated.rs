@@ -43,7 +43,7 @@ fn setup() -> Setup {
 fn acquire(s: &Setup, n: [usize; 3]) -> taut_core::calibration::simulated::SimulatedRun {
     let conv = EulerConvention::Xyz;
     let g = Geometry::nominal(&s.robot);
-    // Home (tau_0) near the centre; the grid inside the paper's bounds (Eq. 19).
+    // Home (tau_0) near the centre; the grid inside the bounds of [UACDPR Eq. 19].
     let home = in_static_workspace(&s.robot, &g, conv, Vector3::new(0.0, 0.0, 0.9)).unwrap();
     let grid = plan_grid(
         &s.robot,
@@ -128,7 +128,7 @@ fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
     );
 }
 
-/// The paper's Table III on the simulator: k = 8 and 27 equilibria for
+/// [UACDPR Table III] on the simulator: k = 8 and 27 equilibria for
 /// tlse, 19 and 128 kinematic samples for lse, and the unified set.
 #[test]
 fn table_iii_on_the_simulator() {

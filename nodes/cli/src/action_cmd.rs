@@ -8,12 +8,12 @@ use std::time::{Duration, Instant};
 
 use clap::Subcommand;
 use serde_json::{Value, json};
-use taut_core::model::{EulerConvention, Pose};
+use taut_core::node::PoseQ;
 use taut_msgs::{
-    CalibrateFeedback, CalibrateGoal, CalibrateResult, CalibrateRoutingFeedback,
-    CalibrateRoutingGoal, CalibrateRoutingResult, MoveToFeedback, MoveToGoal, MoveToResult,
+    Calibrate, CalibrateFeedback, CalibrateGoal, CalibrateRouting, CalibrateRoutingGoal, MoveTo,
+    MoveToGoal,
 };
-use taut_ros::{RosNode, configure};
+use taut_ros::{CallOutcome, RosNode, configure};
 
 use crate::Failure;
 
@@ -56,59 +56,28 @@ pub enum ActionCommand {
     },
 }
 
-/// Sends `goal` (again until a server answers), then waits for its result.
-fn call<G, R, F>(
+/// Sends `goal` to action `A` at `name`, waits for its result; a rejected
+/// goal prints `{"accepted": false}` and fails.
+fn call<A: taut_ros::Action>(
     name: &str,
-    type_name: &str,
-    goal: G,
+    goal: A::Goal,
     timeout: f64,
-    mut feedback: impl FnMut(F),
-) -> Result<(String, R), Failure>
-where
-    G: ros2_client::Message + Clone + 'static,
-    R: ros2_client::Message + Clone + 'static,
-    F: ros2_client::Message + 'static,
-{
+    feedback: impl FnMut(A::Feedback),
+) -> Result<(String, A::Result), Failure> {
     let (_, cfg) = configure(&[], "taut_action", "/").map_err(|e| Failure::Input(e.to_string()))?;
     let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;
     let client = node
-        .action_client::<G, R, F>(name, "taut_msgs", type_name)
+        .action_client::<A>(name)
         .map_err(|e| Failure::Compute(e.to_string()))?;
-    let started = Instant::now();
-    let expired = || started.elapsed().as_secs_f64() > timeout;
-    let (goal_id, accepted) = 'send: loop {
-        let (req, id) = client
-            .send_goal(goal.clone())
-            .map_err(|e| Failure::Compute(format!("send goal: {e:?}")))?;
-        let resend = Instant::now() + Duration::from_millis(500);
-        while Instant::now() < resend {
-            if let Ok(Some(resp)) = client.receive_goal_response(req) {
-                break 'send (id, resp.accepted);
-            }
-            std::thread::sleep(Duration::from_millis(2));
+    match client
+        .call(goal, Duration::from_secs_f64(timeout), feedback)
+        .map_err(|e| Failure::Compute(e.to_string()))?
+    {
+        CallOutcome::Rejected => {
+            println!("{}", json!({"accepted": false}));
+            Err(Failure::Compute(format!("{name} rejected the goal")))
         }
-        if expired() {
-            return Err(Failure::Compute(format!("no {name} server answered")));
-        }
-    };
-    if !accepted {
-        println!("{}", json!({"accepted": false}));
-        return Err(Failure::Compute(format!("{name} rejected the goal")));
-    }
-    let req = client
-        .request_result(goal_id)
-        .map_err(|e| Failure::Compute(format!("request result: {e:?}")))?;
-    loop {
-        while let Ok(Some(f)) = client.receive_feedback(goal_id) {
-            feedback(f);
-        }
-        if let Ok(Some((status, result))) = client.receive_result(req) {
-            return Ok((format!("{status:?}"), result));
-        }
-        if expired() {
-            return Err(Failure::Compute(format!("no result within {timeout} s")));
-        }
-        std::thread::sleep(Duration::from_millis(5));
+        CallOutcome::Done { status, result } => Ok((status, result)),
     }
 }
 
@@ -129,32 +98,17 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
             timeout,
         } => {
             let zeta = crate::pose6_raw(&pose)?;
-            let q = Pose::from_zeta(&zeta, EulerConvention::Xyz).quaternion();
+            let mut target = PoseQ::from_zeta(&zeta);
+            // Non-finite input as given: the master must refuse it.
+            target.position = [zeta[0], zeta[1], zeta[2]];
             let goal = MoveToGoal {
-                target: taut_msgs::Pose {
-                    position: taut_msgs::Point {
-                        x: zeta[0],
-                        y: zeta[1],
-                        z: zeta[2],
-                    },
-                    orientation: taut_msgs::Quaternion {
-                        x: q.i,
-                        y: q.j,
-                        z: q.k,
-                        w: q.w,
-                    },
-                },
+                target: taut_ros::convert::pose(&target),
                 duration,
             };
             let started = Instant::now();
             let mut last_progress = 0.0;
-            let (status, result) = call::<MoveToGoal, MoveToResult, MoveToFeedback>(
-                "/move_to",
-                "MoveTo",
-                goal,
-                timeout,
-                |f| last_progress = f.progress,
-            )?;
+            let (status, result) =
+                call::<MoveTo>("/move_to", goal, timeout, |f| last_progress = f.progress)?;
             let out = json!({
                 "accepted": true,
                 "status": status,
@@ -174,13 +128,10 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
         } => {
             let started = Instant::now();
             let mut last = CalibrateFeedback::default();
-            let (status, r) = call::<CalibrateGoal, CalibrateResult, CalibrateFeedback>(
-                &name,
-                "Calibrate",
-                CalibrateGoal { acquire, sensors },
-                timeout,
-                |f| last = f,
-            )?;
+            let (status, r) =
+                call::<Calibrate>(&name, CalibrateGoal { acquire, sensors }, timeout, |f| {
+                    last = f
+                })?;
             let c = &r.result;
             let out = json!({
                 "accepted": true,
@@ -206,14 +157,12 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
             min_poses,
             timeout,
         } => {
-            let (status, r) =
-                call::<CalibrateRoutingGoal, CalibrateRoutingResult, CalibrateRoutingFeedback>(
-                    &name,
-                    "CalibrateRouting",
-                    CalibrateRoutingGoal { min_poses },
-                    timeout,
-                    |_| {},
-                )?;
+            let (status, r) = call::<CalibrateRouting>(
+                &name,
+                CalibrateRoutingGoal { min_poses },
+                timeout,
+                |_| {},
+            )?;
             let nan_null = |v: &[f64]| -> Vec<Value> {
                 v.iter()
                     .map(|x| if x.is_finite() { json!(x) } else { Value::Null })

@@ -43,7 +43,7 @@ pub struct InitialPoseArgs {
 
 #[derive(Subcommand)]
 pub enum CalibrateCommand {
-    /// Estimate the initial EE pose (calibration paper, Eqs. 13-17).
+    /// Estimate the initial EE pose [UACDPR Eqs. 13-17].
     InitialPose(InitialPoseArgs),
     /// Routing self-calibration of a cable-driven serial manipulator (CDSM
     /// paper): motor and joint encoders only.

@@ -13,51 +13,78 @@ use std::time::{Duration, Instant};
 use clap::Subcommand;
 use serde_json::{Value, json};
 use taut_core::control::planner::Planner;
-use taut_core::model::EulerConvention;
+use taut_core::model::{EulerConvention, Robot};
+use taut_core::node::fleet::{FleetOptions, FleetParams, fleet_params};
+use taut_core::node::master::MasterParams;
+use taut_core::params::{ParamValue, Parameters};
 use taut_core::sim::parse_scenario;
+use taut_msgs::{CableCommand, JointState, Odometry, PoseArray, PoseStamped};
+use taut_ros::{RosNode, Subscription, configure, qos};
 
 use crate::Failure;
 use crate::model_cmd::load_robot;
+use crate::monitor::Monitor;
 
 #[derive(Subcommand, Clone)]
 pub enum FleetCommand {
     /// Run sim + bases + master for a scenario and print the summary.
-    Run {
-        #[arg(long, default_value = "params/scenarios/mcdpr_parked_hold.yaml")]
-        scenario: PathBuf,
-        /// Seconds to run.
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// Radius of the EE circle [m] (0 = hold the home pose).
-        #[arg(long, default_value_t = 0.05)]
-        radius: f64,
-        /// Seconds per revolution of the circle.
-        #[arg(long, default_value_t = 20.0)]
-        period: f64,
-        /// Length-only cable loops (the paper's "W/O HTLCA").
+    Run(RunArgs),
+    /// The fleet's metrics from its topics (what `run` starts on a host of
+    /// its own): prints them as JSON when stopped (SIGINT/SIGTERM).
+    #[command(hide = true)]
+    Monitor {
         #[arg(long)]
-        no_htlca: bool,
-        /// Directory for each node's stderr log.
+        robot: PathBuf,
+        /// The master's hold time [s] (the metrics start after it).
         #[arg(long)]
-        logs: Option<PathBuf>,
-        /// Record every topic of the run into this bag (`taut bag record -a`).
-        #[arg(long)]
-        record: Option<PathBuf>,
-        /// Start each node as `WRAPPER NAME TAUT ARGS...`
-        /// (launch-scripts/lan-host puts each node on its own host of a
-        /// simulated LAN).
-        #[arg(long)]
-        host_wrapper: Option<PathBuf>,
-        /// Start a node again when it exits before the end, as systemd's
-        /// Restart=on-failure does on a real fleet.
-        #[arg(long)]
-        restart: bool,
-        /// Run the scenario twice, with HTLCA and length-only, each recorded,
-        /// and write the HTML report of the two (as `taut scenario report`,
-        /// from what went over DDS).
-        #[arg(long)]
-        report: Option<PathBuf>,
+        hold_time: f64,
     },
+}
+
+#[derive(clap::Args, Clone)]
+pub struct RunArgs {
+    #[arg(long, default_value = "params/scenarios/mcdpr_parked_hold.yaml")]
+    scenario: PathBuf,
+    /// Seconds to run.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Radius of the EE circle [m] (0 = hold the home pose; default:
+    /// the master's, 0.05 m).
+    #[arg(long)]
+    radius: Option<f64>,
+    /// Seconds per revolution of the circle (the master's default: 10).
+    #[arg(long)]
+    period: Option<f64>,
+    /// Seconds the master holds home after its first command (the
+    /// metrics start after them; the master's default: 2).
+    #[arg(long)]
+    hold_time: Option<f64>,
+    /// Control time of each command [s] (the master's default: 10/rate).
+    #[arg(long)]
+    control_time: Option<f64>,
+    /// Length-only cable loops (the paper's "W/O HTLCA").
+    #[arg(long)]
+    no_htlca: bool,
+    /// Directory for each node's stderr log.
+    #[arg(long)]
+    logs: Option<PathBuf>,
+    /// Record every topic of the run into this bag (`taut bag record -a`).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Start each node as `WRAPPER NAME TAUT ARGS...`
+    /// (launch-scripts/lan-host puts each node on its own host of a
+    /// simulated LAN).
+    #[arg(long)]
+    host_wrapper: Option<PathBuf>,
+    /// Start a node again when it exits before the end, as systemd's
+    /// Restart=on-failure does on a real fleet.
+    #[arg(long)]
+    restart: bool,
+    /// Run the scenario twice, with HTLCA and length-only, each recorded,
+    /// and write the HTML report of the two (as `taut scenario report`,
+    /// from what went over DDS).
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 struct Proc {
@@ -173,18 +200,143 @@ fn stop_recorder(p: Proc, dir: &Path) -> Result<Value, Failure> {
     Ok(report)
 }
 
-fn list(v: &[f64]) -> String {
-    format!(
-        "[{}]",
-        v.iter()
-            .map(|x| format!("{x}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    )
+/// `--ros-args` for a node's parameters: `-p name:=value ...`.
+fn ros_args(params: &[(String, ParamValue)]) -> Vec<String> {
+    let mut args = vec!["--ros-args".to_string()];
+    for (name, value) in params {
+        args.push("-p".into());
+        args.push(format!("{name}:={}", value.to_arg()));
+    }
+    args
+}
+
+/// The master's hold time for these parameters (the metrics start after it).
+fn hold_time(params: &FleetParams) -> Result<f64, Failure> {
+    let p = Parameters::load(&[], &params.master, "/master")
+        .and_then(|p| MasterParams::from_params(&p))
+        .map_err(|e| Failure::Input(e.to_string()))?;
+    Ok(p.hold_time)
+}
+
+/// The fleet's metrics, live: the monitor's topics over DDS.
+struct LiveMonitor {
+    _node: RosNode,
+    monitor: Monitor,
+    commands: Vec<Subscription<CableCommand>>,
+    states: Vec<(String, Subscription<JointState>)>,
+    odometry: Vec<Subscription<Odometry>>,
+    tensions: Subscription<JointState>,
+    tipping: Subscription<JointState>,
+    ee: Subscription<PoseStamped>,
+    bases: Subscription<PoseArray>,
+    reference: Subscription<PoseStamped>,
+}
+
+impl LiveMonitor {
+    fn new(robot: &Robot, hold_time: f64) -> Result<Self, Failure> {
+        let dds = |e: taut_ros::RosError| Failure::Compute(format!("fleet monitor: {e}"));
+        let (_, cfg) = configure(&[], "taut_fleet_monitor", "/").map_err(dds)?;
+        let mut node = RosNode::new(cfg).map_err(dds)?;
+        let (mut commands, mut states, mut odometry) = (Vec::new(), Vec::new(), Vec::new());
+        for b in &robot.bases {
+            let ns = format!("/base_{}", b.id);
+            commands.push(
+                node.subscription(&format!("{ns}/cable_command"), qos::command())
+                    .map_err(dds)?,
+            );
+            let topic = format!("{ns}/cable_state");
+            states.push((
+                topic.clone(),
+                node.subscription(&topic, qos::sensor()).map_err(dds)?,
+            ));
+            odometry.push(
+                node.subscription(&format!("{ns}/odom"), qos::sensor())
+                    .map_err(dds)?,
+            );
+        }
+        Ok(Self {
+            tensions: node
+                .subscription("/sim/tensions", qos::sensor())
+                .map_err(dds)?,
+            tipping: node
+                .subscription("/sim/tipping_margins", qos::sensor())
+                .map_err(dds)?,
+            ee: node
+                .subscription("/sim/ee_pose", qos::sensor())
+                .map_err(dds)?,
+            bases: node
+                .subscription("/sim/base_poses", qos::sensor())
+                .map_err(dds)?,
+            reference: node
+                .subscription("/ee_reference", qos::sensor())
+                .map_err(dds)?,
+            _node: node,
+            monitor: Monitor::new(robot, hold_time, 0),
+            commands,
+            states,
+            odometry,
+        })
+    }
+
+    fn poll(&mut self) {
+        let m = &mut self.monitor;
+        for (b, sub) in self.commands.iter().enumerate() {
+            for c in sub.drain() {
+                m.cable_command(&c);
+            }
+            for o in self.odometry[b].drain() {
+                m.odometry(b, &o);
+            }
+        }
+        for (topic, sub) in &self.states {
+            for s in sub.drain() {
+                m.cable_state(topic, &s);
+            }
+        }
+        for r in self.reference.drain() {
+            m.reference(&r);
+        }
+        for t in self.tensions.drain() {
+            m.true_tensions(&t);
+        }
+        for t in self.tipping.drain() {
+            m.tipping(&t);
+        }
+        for e in self.ee.drain() {
+            m.ee_pose(&e);
+        }
+        for b in self.bases.drain() {
+            m.base_poses(&b);
+        }
+    }
 }
 
 pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
-    let FleetCommand::Run {
+    match cmd {
+        FleetCommand::Run(args) => run_fleet(args),
+        FleetCommand::Monitor { robot, hold_time } => monitor(&robot, hold_time),
+    }
+}
+
+/// `taut fleet monitor`: the monitor until SIGINT/SIGTERM, then its metrics.
+fn monitor(robot: &Path, hold_time: f64) -> Result<(), Failure> {
+    let robot = load_robot(robot)?;
+    let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
+    let mut live = LiveMonitor::new(&robot, hold_time)?;
+    while !taut_ros::should_stop(&stop) {
+        live.poll();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    live.poll();
+    println!(
+        "{}",
+        crate::scenario_cmd::metrics_json(&live.monitor.metrics())
+    );
+    Ok(())
+}
+
+fn run_fleet(cmd: RunArgs) -> Result<(), Failure> {
+    let RunArgs {
         report: Some(out), ..
     } = &cmd
     else {
@@ -199,7 +351,7 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     let mut runs = Vec::new();
     for htlca in [true, false] {
         let mut c = cmd.clone();
-        let FleetCommand::Run {
+        let RunArgs {
             no_htlca,
             record,
             report,
@@ -214,42 +366,44 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         summaries.push(run_once(c)?);
         runs.push(bag);
     }
-    let FleetCommand::Run {
-        scenario, duration, ..
-    } = &cmd;
-    let text = std::fs::read_to_string(scenario)
-        .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
-    let sc = parse_scenario(&text, &scenario.display().to_string())
-        .map_err(|e| Failure::Input(e.to_string()))?;
-    let robot = load_robot(&scenario.parent().unwrap_or(Path::new(".")).join(&sc.robot))?;
-    // Metrics from 2 s after the first command, as `taut scenario`'s warm-up.
-    let warmup = 2.0;
-    let h = crate::fleet_report::from_bag(&runs[0], &robot, 10, warmup)?;
-    let l = crate::fleet_report::from_bag(&runs[1], &robot, 10, warmup)?;
-    let tracking = |s: &Value| s["ee_tracking_error"]["max"].as_f64().unwrap_or(f64::NAN);
+    let RunArgs { duration, .. } = &cmd;
+    let (robot, params) = setup(&cmd)?;
+    let hold = hold_time(&params)?;
+    let h = crate::fleet_report::from_bag(&runs[0], &robot, 10, hold)?;
+    let l = crate::fleet_report::from_bag(&runs[1], &robot, 10, hold)?;
+    let (mh, ml) = (&h.metrics, &l.metrics);
     let rows = vec![
-        ("max tension (load cells) [N]", h.max_tension, l.max_tension),
-        ("mean |T_TDA - T| [N]", h.mean_abs_error, l.mean_abs_error),
-        ("KDE peak [1/N]", h.kde_peak, l.kde_peak),
+        (
+            "max tension (load cells) [N]",
+            mh.max_tension,
+            ml.max_tension,
+        ),
+        (
+            "mean |T_TDA - T| [N]",
+            mh.mean_abs_tension_error,
+            ml.mean_abs_tension_error,
+        ),
+        ("KDE peak [1/N]", mh.kde_peak, ml.kde_peak),
         (
             "longest time below T_min (true tension) [s]",
-            h.longest_slack,
-            l.longest_slack,
+            mh.longest_slack,
+            ml.longest_slack,
         ),
         (
             "EE tracking error, max [m]",
-            tracking(&summaries[0]),
-            tracking(&summaries[1]),
+            mh.ee_tracking_error.max,
+            ml.ee_tracking_error.max,
         ),
     ];
     let intro = format!(
-        "The fleet over DDS (sim, {} base nodes, master as processes), {duration} s per run, from the runs' bags; metrics after a {warmup} s warm-up.",
+        "The fleet over DDS (sim, {} base nodes, master as processes), {duration} s per run, from the runs' bags; metrics after the master's {hold} s hold.",
         robot.bases.len()
     );
+    let sc_name = summaries[0]["scenario"].as_str().unwrap_or("").to_string();
     let cables: Vec<u32> = robot.cables.iter().map(|c| c.id).collect();
     crate::scenario_cmd::write_report(
         &out,
-        &sc.name,
+        &sc_name,
         &intro,
         &rows,
         &cables,
@@ -260,10 +414,10 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
         "{}",
         json!({
             "report": out.display().to_string(),
-            "htlca_mean_error": h.mean_abs_error,
-            "length_only_mean_error": l.mean_abs_error,
-            "htlca_max_tension": h.max_tension,
-            "length_only_max_tension": l.max_tension,
+            "htlca_mean_error": mh.mean_abs_tension_error,
+            "length_only_mean_error": ml.mean_abs_tension_error,
+            "htlca_max_tension": mh.max_tension,
+            "length_only_max_tension": ml.max_tension,
             "htlca": summaries[0],
             "length_only": summaries[1],
         })
@@ -271,21 +425,18 @@ pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     Ok(())
 }
 
-/// One run of the fleet; returns its summary.
-fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
-    let FleetCommand::Run {
+/// The robot and every node's parameters of a run.
+fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
+    let RunArgs {
         scenario,
-        duration,
         radius,
         period,
+        hold_time,
+        control_time,
         no_htlca,
-        logs,
-        record,
-        host_wrapper,
-        restart,
-        report: _,
+        ..
     } = cmd;
-    let text = std::fs::read_to_string(&scenario)
+    let text = std::fs::read_to_string(scenario)
         .map_err(|e| Failure::Input(format!("{}: {e}", scenario.display())))?;
     let sc = parse_scenario(&text, &scenario.display().to_string())
         .map_err(|e| Failure::Input(e.to_string()))?;
@@ -298,11 +449,45 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         )));
     }
     // Refuse a home pose the fleet cannot hold before starting anything.
-    let home = sc.initial.pose;
     Planner::new(robot.clone(), EulerConvention::Xyz)
-        .plan(&home, &robot.nominal_base_poses())
+        .plan(&sc.initial.pose, &robot.nominal_base_poses())
         .map_err(|e| Failure::Compute(e.to_string()))?
         .map_err(|r| Failure::Input(format!("{}: initial pose: {r}", scenario.display())))?;
+    let opts = FleetOptions {
+        htlca: !no_htlca,
+        radius: *radius,
+        period: *period,
+        hold_time: *hold_time,
+        control_time: *control_time,
+        // The nodes run on the wall clock: the bases stay parked.
+        paths: false,
+        ..Default::default()
+    };
+    let params = fleet_params(
+        &scenario.display().to_string(),
+        &robot_path.display().to_string(),
+        &sc,
+        &robot,
+        &opts,
+    );
+    Ok((robot, params))
+}
+
+/// One run of the fleet; returns its summary.
+fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
+    let (robot, params) = setup(&cmd)?;
+    let RunArgs {
+        scenario,
+        duration,
+        logs,
+        record,
+        host_wrapper,
+        restart,
+        ..
+    } = cmd;
+    let scenario_name = parse_scenario(&std::fs::read_to_string(&scenario).unwrap_or_default(), "")
+        .map(|s| s.name)
+        .unwrap_or_default();
     if let Some(dir) = &logs {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::Input(format!("{}: {e}", dir.display())))?;
@@ -312,11 +497,27 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         wrapper: host_wrapper,
         logs: logs.clone(),
     };
-    let robot_arg = robot_path.display().to_string();
-    let ea = sc.params.cable.ea;
     let s = |v: &str| v.to_string();
     let mut fleet = Fleet(Vec::new());
-    // The recorder first, so that it sees every topic from its first message.
+    // The monitor and the recorder first, so that they see every topic from
+    // its first message.
+    let robot_path = params.bases[0]
+        .1
+        .iter()
+        .find(|(k, _)| k == "robot")
+        .map(|(_, v)| v.to_arg())
+        .unwrap_or_default();
+    let mut monitor = Fleet(vec![launcher.spawn(
+        "monitor",
+        &[
+            s("fleet"),
+            s("monitor"),
+            s("--robot"),
+            robot_path,
+            s("--hold-time"),
+            format!("{:?}", hold_time(&params)?),
+        ],
+    )?]);
     let mut recorder = Fleet(Vec::new());
     if let Some(dir) = &record {
         recorder.0.push(launcher.spawn(
@@ -332,54 +533,24 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         std::thread::sleep(Duration::from_millis(300));
     }
     let procs = &mut fleet.0;
-    procs.push(launcher.spawn(
-        "sim",
-        &[
-            s("sim"),
-            s("--ros-args"),
-            s("-p"),
-            format!("scenario:={}", scenario.display()),
-        ],
-    )?);
-    for base in &robot.bases {
-        let args = vec![
+    let mut args = vec![s("sim")];
+    args.extend(ros_args(&params.sim));
+    procs.push(launcher.spawn("sim", &args)?);
+    for (id, p) in &params.bases {
+        let mut args = vec![
             s("base"),
             s("--ros-args"),
             s("-r"),
-            format!("__ns:=/base_{}", base.id),
-            s("-p"),
-            format!("robot:={robot_arg}"),
-            s("-p"),
-            format!("base_id:={}", base.id),
-            s("-p"),
-            format!("cable_ea:={ea:?}"),
-            s("-p"),
-            format!("home_pose:={}", list(&home)),
-            s("-p"),
-            format!("htlca:={}", !no_htlca),
-            s("-p"),
-            format!(
-                "load_cell_range:={:?}",
-                sc.params.sensors.load_cell_full_scale
-            ),
+            format!("__ns:=/base_{id}"),
         ];
-        procs.push(launcher.spawn(&format!("base_{}", base.id), &args)?);
+        args.extend(ros_args(p).into_iter().skip(1));
+        procs.push(launcher.spawn(&format!("base_{id}"), &args)?);
     }
     // Let discovery settle before the master starts commanding.
     std::thread::sleep(Duration::from_millis(500));
-    let master_args = vec![
-        s("master"),
-        s("--ros-args"),
-        s("-p"),
-        format!("robot:={robot_arg}"),
-        s("-p"),
-        format!("circle.centre:={}", list(&home[..3])),
-        s("-p"),
-        format!("circle.radius:={radius:?}"),
-        s("-p"),
-        format!("circle.period:={period:?}"),
-    ];
-    procs.push(launcher.spawn("master", &master_args)?);
+    let mut args = vec![s("master")];
+    args.extend(ros_args(&params.master));
+    procs.push(launcher.spawn("master", &args)?);
     let mut restarts = std::collections::BTreeMap::<String, Vec<Value>>::new();
 
     // Ctrl-C or SIGTERM ends the run early, as cleanly as --duration does.
@@ -424,6 +595,12 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         interrupt(&p);
         summaries.push(finish(p));
     }
+    let (_, measured) = finish({
+        let p = monitor.0.pop().expect("the monitor");
+        interrupt(&p);
+        p
+    });
+    let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
     let recorded = match recorder.0.pop() {
         Some(p) => Some(stop_recorder(
             p,
@@ -449,10 +626,11 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
     }
     // Per cable, in the robot file's order.
     let mut per_cable = Vec::new();
-    let mut lost = 0;
+    let (mut lost, mut refused) = (0, 0);
     for base in &robot.bases {
         let v = &nodes[&format!("base_{}", base.id)];
         lost += v["commands_lost"].as_u64().unwrap_or(0);
+        refused += v["refused_readings"].as_u64().unwrap_or(0);
         for (k, name) in v["cables"].as_array().into_iter().flatten().enumerate() {
             per_cable.push(json!({
                 "cable": name,
@@ -467,9 +645,12 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         c["tension_min"] = sim["tension_min"][k].clone();
         c["tension_max"] = sim["tension_max"][k].clone();
     }
-    let summary = json!({
-        "scenario": sc.name,
+    metrics["commands_lost"] = json!(lost);
+    metrics["refused_readings"] = json!(refused);
+    let mut summary = json!({
+        "scenario": scenario_name,
         "duration": duration,
+        "metrics": metrics,
         "cables": per_cable,
         "ee_tracking_error": sim["ee_tracking_error"],
         "messages_lost": lost,
@@ -479,7 +660,6 @@ fn run_once(cmd: FleetCommand) -> Result<Value, Failure> {
         "restarts": restarts,
         "nodes": Value::Object(nodes),
     });
-    let mut summary = summary;
     if let Some(r) = recorded {
         summary["bag"] = r;
     }

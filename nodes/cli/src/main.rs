@@ -9,6 +9,7 @@ mod calibrate_cmd;
 mod fleet_cmd;
 mod fleet_report;
 mod model_cmd;
+mod monitor;
 mod report;
 mod scenario_cmd;
 mod sim_cmd;
@@ -83,9 +84,12 @@ enum Command {
 }
 
 fn node(result: Result<(), taut_ros::RosError>) -> Result<(), Failure> {
-    result.map_err(|e| match e {
-        taut_ros::RosError::Dds(_) => Failure::Compute(e.to_string()),
-        _ => Failure::Input(e.to_string()),
+    result.map_err(|e| {
+        if e.is_bad_input() {
+            Failure::Input(e.to_string())
+        } else {
+            Failure::Compute(e.to_string())
+        }
     })
 }
 

@@ -31,7 +31,7 @@ pub enum ModelCommand {
         #[arg(long, value_enum, default_value_t = TdaMethod::Exact)]
         method: TdaMethod,
     },
-    /// Model tensions of an underactuated robot at a pose (Eqs. 11-12).
+    /// Model tensions of an underactuated robot at a pose [UACDPR Eqs. 11-12].
     Statics(PoseArgs),
     /// Equilibrium poses: the orientation and tensions at a position (inverse
     /// geometrico-static), or the pose for given cable lengths or tensions.

@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 use serde_json::json;
+use taut_core::metrics::{Metrics, Trace, kde_curve};
 use taut_core::model::Robot;
-use taut_core::scenario::{ClosedLoopOptions, Metrics, Trace, kde_curve, run_closed_loop_traced};
+use taut_core::node::fleet::{self, FleetError, FleetOptions, FleetRun, fleet_params};
 use taut_core::sim::{Scenario, parse_scenario};
 
 use crate::Failure;
@@ -16,20 +17,22 @@ use crate::model_cmd::load_robot;
 
 #[derive(Args, Clone)]
 pub struct Overrides {
-    /// EE circle radius [m] (0 = hold the home pose) and period [s].
-    #[arg(long, default_value_t = 0.05)]
-    radius: f64,
-    #[arg(long, default_value_t = 10.0)]
-    period: f64,
-    /// Integral time constant of HTLCA [s].
-    #[arg(long, default_value_t = 0.1)]
-    htlca_tau: f64,
+    /// EE circle radius [m] (0 = hold the home pose) and period [s]
+    /// (default: the master's, 0.05 m and 10 s).
+    #[arg(long)]
+    radius: Option<f64>,
+    #[arg(long)]
+    period: Option<f64>,
+    /// Integral time constant of HTLCA [s] (the base's default: 0.1).
+    #[arg(long)]
+    htlca_tau: Option<f64>,
     /// Bound of HTLCA's length correction [m].
-    #[arg(long, default_value_t = taut_core::control::htlca::DEFAULT_MAX_CORRECTION)]
-    htlca_max_correction: f64,
-    /// Seconds holding home before the path; metrics start after them.
-    #[arg(long, default_value_t = 2.0)]
-    warmup: f64,
+    #[arg(long)]
+    htlca_max_correction: Option<f64>,
+    /// Seconds the master holds home after its first command before the
+    /// path; metrics start after them (the master's default: 2).
+    #[arg(long, alias = "warmup")]
+    hold_time: Option<f64>,
     /// Override the scenario's link delay [s], jitter [s], loss rate.
     #[arg(long)]
     delay: Option<f64>,
@@ -40,9 +43,9 @@ pub struct Overrides {
     /// Override the bases' placement error (sigma per axis) [m].
     #[arg(long)]
     placement_error: Option<f64>,
-    /// Control time of each command [s].
-    #[arg(long, default_value_t = taut_core::scenario::DEFAULT_CONTROL_TIME)]
-    control_time: f64,
+    /// Control time of each command [s] (the master's default: 10/rate).
+    #[arg(long)]
+    control_time: Option<f64>,
     /// Override the cable stiffness EA [N].
     #[arg(long)]
     ea: Option<f64>,
@@ -50,6 +53,8 @@ pub struct Overrides {
 
 #[derive(Subcommand)]
 pub enum ScenarioCommand {
+    /// The fleet in one process (the nodes' cores through the link model)
+    /// with the HTLCA paper's metrics.
     Run {
         file: PathBuf,
         /// Length-only control (the paper's "W/O HTLCA").
@@ -62,7 +67,7 @@ pub enum ScenarioCommand {
     },
     /// Runs the scenario with HTLCA and length-only and writes an HTML report
     /// with SVG charts (target vs measured tension per cable, tension error
-    /// over time, KDE of the error), like the HTLCA paper's Figs. 8-13.
+    /// over time, KDE of the error), like [HTLCA Figs. 8-13].
     Report {
         file: PathBuf,
         #[arg(long)]
@@ -79,13 +84,36 @@ pub enum ScenarioCommand {
     },
 }
 
-fn load(file: &Path) -> Result<(Robot, Scenario), Failure> {
+/// A scenario file with its robot (path and description).
+struct Loaded {
+    file: PathBuf,
+    robot_path: PathBuf,
+    robot: Robot,
+    scenario: Scenario,
+}
+
+fn load(file: &Path) -> Result<Loaded, Failure> {
     let text = std::fs::read_to_string(file)
         .map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
-    let sc = parse_scenario(&text, &file.display().to_string())
+    let scenario = parse_scenario(&text, &file.display().to_string())
         .map_err(|e| Failure::Input(e.to_string()))?;
-    let robot = load_robot(&file.parent().unwrap_or(Path::new(".")).join(&sc.robot))?;
-    Ok((robot, sc))
+    let robot_path = file
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(&scenario.robot);
+    let robot = load_robot(&robot_path)?;
+    if robot.bases.is_empty() {
+        return Err(Failure::Input(format!(
+            "{}: the fleet needs a robot with mobile bases",
+            robot_path.display()
+        )));
+    }
+    Ok(Loaded {
+        file: file.to_path_buf(),
+        robot_path,
+        robot,
+        scenario,
+    })
 }
 
 fn check(name: &str, v: Option<f64>, max: f64) -> Result<(), Failure> {
@@ -97,22 +125,23 @@ fn check(name: &str, v: Option<f64>, max: f64) -> Result<(), Failure> {
     }
 }
 
-fn simulate(robot: &Robot, sc: &Scenario, o: &Overrides, htlca: bool) -> Result<Metrics, Failure> {
-    simulate_traced(robot, sc, o, htlca, 0).map(|(m, _)| m)
+fn simulate(l: &Loaded, o: &Overrides, htlca: bool) -> Result<FleetRun, Failure> {
+    simulate_traced(l, o, htlca, 0)
 }
 
+/// The in-process fleet with the nodes' own parameters for this scenario
+/// (as `taut fleet run` gives them), overridden by the flags.
 fn simulate_traced(
-    robot: &Robot,
-    sc: &Scenario,
+    l: &Loaded,
     o: &Overrides,
     htlca: bool,
     every: usize,
-) -> Result<(Metrics, Trace), Failure> {
+) -> Result<FleetRun, Failure> {
     check("delay", o.delay, 10.0)?;
     check("jitter", o.jitter, 10.0)?;
     check("loss", o.loss, 1.0)?;
     check("placement-error", o.placement_error, 1.0)?;
-    let mut sc = sc.clone();
+    let mut sc = l.scenario.clone();
     let link = &mut sc.params.link;
     link.delay = o.delay.unwrap_or(link.delay);
     link.jitter = o.jitter.unwrap_or(link.jitter);
@@ -124,29 +153,47 @@ fn simulate_traced(
         }
         sc.params.cable.ea = ea;
     }
-    let mut opts = ClosedLoopOptions::new(htlca, &sc.initial.pose);
-    opts.circle.radius = o.radius;
-    opts.circle.period = o.period;
-    opts.warmup = o.warmup;
-    opts.htlca_tau = o.htlca_tau;
-    if !(o.htlca_max_correction.is_finite() && o.htlca_max_correction > 0.0) {
-        return Err(Failure::Input(format!(
-            "--htlca-max-correction: {} is not positive",
-            o.htlca_max_correction
-        )));
-    }
-    opts.htlca_max_correction = o.htlca_max_correction;
-    opts.control_time = o.control_time;
-    run_closed_loop_traced(robot, &sc, &opts, every).map_err(|e| Failure::Compute(e.to_string()))
+    let opts = FleetOptions {
+        htlca,
+        radius: o.radius,
+        period: o.period,
+        hold_time: o.hold_time,
+        control_time: o.control_time,
+        htlca_tau: o.htlca_tau,
+        htlca_max_correction: o.htlca_max_correction,
+        paths: true,
+    };
+    let params = fleet_params(
+        &l.file.display().to_string(),
+        &l.robot_path.display().to_string(),
+        &sc,
+        &l.robot,
+        &opts,
+    );
+    fleet::run(&sc, &l.robot, &params, every).map_err(|e| match e {
+        // A flag's value the nodes refuse is bad input, named by the node.
+        FleetError::Params(_) | FleetError::Setup { .. } => Failure::Input(e.to_string()),
+        _ => Failure::Compute(e.to_string()),
+    })
 }
 
-fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(), Failure> {
+/// The metrics as `taut scenario run --json` prints them.
+pub fn metrics_json(m: &Metrics) -> serde_json::Value {
+    serde_json::to_value(m).unwrap_or_default()
+}
+
+fn report(l: &Loaded, o: &Overrides, out: &Path) -> Result<(), Failure> {
     // Base loop at 500 Hz: every 10th sample = 50 Hz in the charts.
-    let (mh, th) = simulate_traced(robot, sc, o, true, 10)?;
-    let (ml, tl) = simulate_traced(robot, sc, o, false, 10)?;
+    let h = simulate_traced(l, o, true, 10)?;
+    let lo = simulate_traced(l, o, false, 10)?;
+    let (mh, ml) = (&h.metrics, &lo.metrics);
     let rows = vec![
         ("max tension [N]", mh.max_tension, ml.max_tension),
-        ("mean |T_TDA - T| [N]", mh.mean_abs_error, ml.mean_abs_error),
+        (
+            "mean |T_TDA - T| [N]",
+            mh.mean_abs_tension_error,
+            ml.mean_abs_tension_error,
+        ),
         ("KDE peak [1/N]", mh.kde_peak, ml.kde_peak),
         (
             "longest time below T_min [s]",
@@ -160,34 +207,35 @@ fn report(robot: &Robot, sc: &Scenario, o: &Overrides, out: &Path) -> Result<(),
         ),
         (
             "EE tracking error, max [m]",
-            mh.tracking_max,
-            ml.tracking_max,
+            mh.ee_tracking_error.max,
+            ml.ee_tracking_error.max,
         ),
     ];
+    let sc = &l.scenario;
     let intro = format!(
-        "In-process fleet (taut_core::scenario), seed {seed}, {dur} s (metrics after a {warm} s warm-up).",
+        "In-process fleet (the nodes' cores, taut_core::node::fleet), seed {seed}, {dur} s (metrics from {start:.2} s, after the master's hold).",
         seed = sc.params.seed,
         dur = sc.duration,
-        warm = o.warmup
+        start = mh.start,
     );
-    let cables: Vec<u32> = robot.cables.iter().map(|c| c.id).collect();
+    let cables: Vec<u32> = l.robot.cables.iter().map(|c| c.id).collect();
     write_report(
         out,
         &sc.name,
         &intro,
         &rows,
         &cables,
-        [(&th, &mh.errors), (&tl, &ml.errors)],
+        [(&h.trace, &h.errors), (&lo.trace, &lo.errors)],
     )?;
     println!(
         "{}",
-        json!({"report": out.display().to_string(), "htlca_mean_error": mh.mean_abs_error, "length_only_mean_error": ml.mean_abs_error})
+        json!({"report": out.display().to_string(), "htlca_mean_error": mh.mean_abs_tension_error, "length_only_mean_error": ml.mean_abs_tension_error})
     );
     Ok(())
 }
 
-/// The HTML report of an HTLCA run against a length-only one, like the
-/// HTLCA paper's Figs. 8-13: a table of `rows` (metric, HTLCA, length-only),
+/// The HTML report of an HTLCA run against a length-only one, like
+/// [HTLCA Figs. 8-13]. A table of `rows` (metric, HTLCA, length-only),
 /// target vs measured tension per cable, the error over time, the KDE of
 /// the error. `runs` = (trace, every error sample) of HTLCA, length-only.
 pub fn write_report(
@@ -334,25 +382,11 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             overrides,
             json,
         } => {
-            let (robot, sc) = load(&file)?;
-            let m = simulate(&robot, &sc, &overrides, !no_htlca)?;
-            let v = json!({
-                "scenario": sc.name,
-                "htlca": !no_htlca,
-                "max_tension": m.max_tension,
-                "mean_abs_tension_error": m.mean_abs_error,
-                "kde_peak": m.kde_peak,
-                "kde_mode": m.kde_mode,
-                "kde_bandwidth": m.bandwidth,
-                "slack_time": m.slack_time,
-                "longest_slack": m.longest_slack,
-                "tipping_events": m.tipping_events,
-                "ee_tracking_error": {"mean": m.tracking_mean, "max": m.tracking_max},
-                "samples": m.samples,
-                "commands_lost": m.commands_lost,
-                "refused_readings": m.refused_readings,
-                "localization_error_max": m.localization_error_max,
-            });
+            let l = load(&file)?;
+            let run = simulate(&l, &overrides, !no_htlca)?;
+            let mut v = metrics_json(&run.metrics);
+            v["scenario"] = json!(l.scenario.name);
+            v["htlca"] = json!(!no_htlca);
             if json {
                 println!("{v}");
             } else {
@@ -365,16 +399,16 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             out,
             overrides,
         } => {
-            let (robot, sc) = load(&file)?;
-            report(&robot, &sc, &overrides, &out)
+            let l = load(&file)?;
+            report(&l, &overrides, &out)
         }
         ScenarioCommand::Sweep { file, overrides } => {
-            let (robot, sc) = load(&file)?;
+            let l = load(&file)?;
             println!(
                 "| EA [N] | placement sigma [mm] | delay [ms] | mean err HTLCA / length-only [N] | change | max T HTLCA / length-only [N] | change | longest slack HTLCA [ms] | tipping HTLCA / length-only |"
             );
             println!("|---|---|---|---|---|---|---|---|---|");
-            let base_ea = sc.params.cable.ea;
+            let base_ea = l.scenario.params.cable.ea;
             for ea in [base_ea, 4.0 * base_ea] {
                 for placement in [0.0, 0.005, 0.02, 0.05, 0.1] {
                     for delay in [0.0, 0.01, 0.05] {
@@ -385,16 +419,13 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                             jitter: Some(if delay > 0.0 { 0.2 * delay } else { 0.0 }),
                             ..overrides.clone()
                         };
-                        let row = |r: Result<Metrics, Failure>| r.ok();
-                        let (h, l) = (
-                            row(simulate(&robot, &sc, &o, true)),
-                            row(simulate(&robot, &sc, &o, false)),
-                        );
+                        let row = |r: Result<FleetRun, Failure>| r.ok().map(|r| r.metrics);
+                        let (h, lo) = (row(simulate(&l, &o, true)), row(simulate(&l, &o, false)));
                         let cell = |m: &Option<Metrics>, f: fn(&Metrics) -> f64| {
                             m.as_ref()
                                 .map_or("fails".to_string(), |m| format!("{:.3}", f(m)))
                         };
-                        let change = |f: fn(&Metrics) -> f64| match (&h, &l) {
+                        let change = |f: fn(&Metrics) -> f64| match (&h, &lo) {
                             (Some(a), Some(b)) if f(b) > 0.0 => {
                                 format!("{:+.0} %", 100.0 * (f(a) / f(b) - 1.0))
                             }
@@ -404,17 +435,17 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                             "| {ea:.0} | {:.0} | {:.0} | {} / {} | {} | {} / {} | {} | {} | {} / {} |",
                             placement * 1e3,
                             delay * 1e3,
-                            cell(&h, |m| m.mean_abs_error),
-                            cell(&l, |m| m.mean_abs_error),
-                            change(|m| m.mean_abs_error),
+                            cell(&h, |m| m.mean_abs_tension_error),
+                            cell(&lo, |m| m.mean_abs_tension_error),
+                            change(|m| m.mean_abs_tension_error),
                             cell(&h, |m| m.max_tension),
-                            cell(&l, |m| m.max_tension),
+                            cell(&lo, |m| m.max_tension),
                             change(|m| m.max_tension),
                             h.as_ref()
                                 .map_or("-".into(), |m| format!("{:.0}", m.longest_slack * 1e3)),
                             h.as_ref()
                                 .map_or("-".into(), |m| m.tipping_events.to_string()),
-                            l.as_ref()
+                            lo.as_ref()
                                 .map_or("-".into(), |m| m.tipping_events.to_string()),
                         );
                     }

@@ -5,7 +5,6 @@
 use std::time::Duration;
 
 use clap::Subcommand;
-use taut_core::model::{EulerConvention, Pose};
 use taut_msgs::PoseStamped;
 use taut_ros::{RosNode, configure, qos};
 
@@ -72,8 +71,11 @@ pub fn run(cmd: TopicCommand) -> Result<(), Failure> {
         .publisher::<PoseStamped>(&topic, qos::command())
         .map_err(|e| Failure::Compute(e.to_string()))?;
     std::thread::sleep(Duration::from_secs_f64(wait));
-    let p = Pose::from_zeta(&zeta, EulerConvention::Xyz);
-    let mut msg = taut_sim_node::pose_msg(&p, taut_ros::now(), "world");
+    let mut msg = taut_ros::convert::pose_stamped(
+        &taut_core::node::PoseQ::from_zeta(&zeta),
+        taut_ros::now(),
+        "world",
+    );
     // Keep non-finite input as given (the rotation of a NaN angle is NaN anyway).
     msg.pose.position = taut_msgs::Point {
         x: zeta[0],
@@ -83,7 +85,7 @@ pub fn run(cmd: TopicCommand) -> Result<(), Failure> {
     for _ in 0..count {
         publisher
             .publish(msg.clone())
-            .map_err(|e| Failure::Compute(format!("publish: {e:?}")))?;
+            .map_err(|e| Failure::Compute(e.to_string()))?;
         std::thread::sleep(Duration::from_millis(100));
     }
     Ok(())

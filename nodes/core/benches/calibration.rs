@@ -1,7 +1,7 @@
 //! Initial-pose calibration solve time against the number of poses:
 //! IRMA 4U, tlse and lse, k measurement poses spread over the paper's
-//! bounds (Eq. 19), measurements with sensor-like noise; the guess of
-//! Section 3.3 and the Schur-complement LM, on one core.
+//! bounds [UACDPR Eq. 19], measurements with sensor-like noise; the guess of
+//! [UACDPR Sect. 3.3] and the Schur-complement LM, on one core.
 //!
 //!   cargo bench -p taut_core --bench calibration
 

@@ -64,6 +64,28 @@ pub enum Error {
     /// A calibration data set that cannot determine the unknowns.
     #[error("{0}")]
     NotEnoughData(String),
+    /// A calibration sample whose arrays do not fit the robot.
+    #[error("sample at t = {t} s: {got} {what} for {expected} cables")]
+    SampleSize {
+        t: f64,
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("sample at t = {t} s has a value that is not finite")]
+    SampleNotFinite { t: f64 },
+    /// Fewer measurement poses than the unknowns need.
+    #[error(
+        "`{set}` with {poses} measurement poses gives {equations} equations for {unknowns} unknowns: each pose adds {per} equations and 6 unknowns and the initial pose 6 more, so at least {needed} poses are needed"
+    )]
+    TooFewPoses {
+        set: &'static str,
+        poses: usize,
+        equations: usize,
+        unknowns: usize,
+        per: usize,
+        needed: usize,
+    },
     /// Directions of the unknowns the data cannot see (rank-deficient Jacobian).
     #[error("unobservable: {what} (reciprocal condition {rcond:.2e})")]
     Unobservable { what: String, rcond: f64 },

@@ -2,10 +2,16 @@
 //! clocks, no threads: every function maps inputs to outputs, so the same
 //! code runs in tests, benchmarks, the in-process fleet and the ROS nodes.
 //!
-//! - [`calibration`]: initial-pose self-calibration (NWLS, Schur complement).
 //! - [`model`]: robot description, pulley-aware kinematics, statics.
 //! - [`tda`]: tension distribution (closed form, exact bounded, QP).
+//! - [`control`]: the planner, the cable loop with HTLCA, paths.
+//! - [`estimation`]: the bases' EKF.
+//! - [`node`]: the nodes' cores (master, base, sim) and the in-process
+//!   fleet that wires them.
+//! - [`metrics`]: every figure of a fleet run.
 //! - [`sim`]: the physics simulator standing in for the hardware.
+//! - [`calibration`], [`cdsm`]: initial-pose and routing self-calibration.
+//! - [`params`]: ROS 2 parameters and the typed reader of the nodes'.
 //! - [`solve`]: small nonlinear least squares used by the statics.
 //! - [`yaml`]: YAML with located errors, for every params file.
 
@@ -14,8 +20,10 @@ pub mod cdsm;
 pub mod control;
 pub mod error;
 pub mod estimation;
+pub mod metrics;
 pub mod model;
-pub mod scenario;
+pub mod node;
+pub mod params;
 pub mod sim;
 pub mod solve;
 pub mod tda;

@@ -1,8 +1,8 @@
-//! The CDSM paper's simulation study: nominal = Tables 2-5's nominal values,
-//! truth = their calibrated columns (plus joint encoder offsets);
-//! measurements along a trajectory with encoder quantization, joint encoder
-//! noise and motor backlash; calibration from 30 to 100 poses (the paper's
-//! Fig. 7), then the tracking check of Sect. 4.3.
+//! The CDSM paper's simulation study: nominal = the nominal values of
+//! [CDSM Tables 2-5], truth = their calibrated columns (plus joint encoder
+//! offsets); measurements along a trajectory with encoder quantization, joint
+//! encoder noise and motor backlash; calibration from 30 to 100 poses
+//! ([CDSM Fig. 7]), then the tracking check of [CDSM Sect. 4.3].
 
 use nalgebra::DVector;
 use rand::{RngExt, SeedableRng};
@@ -334,9 +334,9 @@ fn more_poses_converge_better_as_in_fig_7() {
     assert!(rms[4] <= rms[0], "{rms:?}");
 }
 
-/// Sect. 4.3: the same controller (motor set-points from the model for the
-/// desired joints) with nominal and with calibrated parameters; the true
-/// robot goes where its cables put it.
+/// The check of [CDSM Sect. 4.3]: the same controller (motor set-points
+/// from the model for the desired joints) with nominal and with calibrated
+/// parameters; the true robot goes where its cables put it.
 #[test]
 fn tracking_with_calibrated_parameters_beats_nominal() {
     let r = robot();

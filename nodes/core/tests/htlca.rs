@@ -1,11 +1,24 @@
 //! HTLCA against the length-only baseline on the stationary experiment
 //! (bases parked with ~5 mm placement errors, EE on a 5 cm circle): the
-//! in-process fleet, deterministic.
+//! in-process fleet of the nodes' cores, deterministic.
 
 mod common;
 
-use taut_core::scenario::{ClosedLoopOptions, run_closed_loop};
-use taut_core::sim::parse_scenario;
+use taut_core::metrics::Metrics;
+use taut_core::node::fleet::{FleetOptions, fleet_params, run};
+use taut_core::sim::{Scenario, parse_scenario};
+
+/// The fleet on `sc` with the nodes' defaults, as `taut scenario run`.
+fn run_closed_loop(sc: &Scenario, htlca: bool) -> Metrics {
+    let robot = common::robot("mcdpr_4base_8cable");
+    let opts = FleetOptions {
+        htlca,
+        paths: true,
+        ..Default::default()
+    };
+    let params = fleet_params("scenario.yaml", "robot.yaml", sc, &robot, &opts);
+    run(sc, &robot, &params, 0).unwrap().metrics
+}
 
 #[test]
 fn htlca_cuts_the_tension_error_of_parked_bases() {
@@ -17,17 +30,10 @@ fn htlca_cuts_the_tension_error_of_parked_bases() {
     )
     .unwrap();
     sc.duration = 6.0;
-    let robot = common::robot("mcdpr_4base_8cable");
-    let with =
-        run_closed_loop(&robot, &sc, &ClosedLoopOptions::new(true, &sc.initial.pose)).unwrap();
-    let without = run_closed_loop(
-        &robot,
-        &sc,
-        &ClosedLoopOptions::new(false, &sc.initial.pose),
-    )
-    .unwrap();
+    let with = run_closed_loop(&sc, true);
+    let without = run_closed_loop(&sc, false);
     eprintln!("with HTLCA {with:?}\nwithout {without:?}");
-    let mean_change = with.mean_abs_error / without.mean_abs_error - 1.0;
+    let mean_change = with.mean_abs_tension_error / without.mean_abs_tension_error - 1.0;
     assert!(
         mean_change < -0.8,
         "mean |T_TDA - T| changed by {:.1} %",
@@ -44,7 +50,7 @@ fn htlca_cuts_the_tension_error_of_parked_bases() {
         with.longest_slack <= 0.01 && with.tipping_events == 0,
         "{with:?}"
     );
-    assert!(with.tracking_max < 0.02, "{with:?}");
+    assert!(with.ee_tracking_error.max < 0.02, "{with:?}");
 }
 
 fn scenario(name: &str) -> taut_core::sim::Scenario {
@@ -57,21 +63,15 @@ fn scenario(name: &str) -> taut_core::sim::Scenario {
 }
 
 /// Both controllers on a scenario, as `taut scenario run [--no-htlca]`.
-fn both(
-    sc: &taut_core::sim::Scenario,
-) -> (taut_core::scenario::Metrics, taut_core::scenario::Metrics) {
-    let robot = common::robot("mcdpr_4base_8cable");
-    let run = |htlca| {
-        run_closed_loop(&robot, sc, &ClosedLoopOptions::new(htlca, &sc.initial.pose)).unwrap()
-    };
-    (run(true), run(false))
+fn both(sc: &Scenario) -> (Metrics, Metrics) {
+    (run_closed_loop(sc, true), run_closed_loop(sc, false))
 }
 
 fn change(with: f64, without: f64) -> f64 {
     100.0 * (with / without - 1.0)
 }
 
-/// The paper's Tables 1-2 targets on the full scenarios (docs/EXPERIMENTS.md
+/// The targets of [HTLCA Tables 1-2] on the full scenarios (docs/EXPERIMENTS.md
 /// has the figures): mean error -83 % parked and -32 % moving, no cable
 /// below T_min for more than 10 ms and no tipping with HTLCA, parked and
 /// moving, also over a 50 ms link with 10 ms jitter and 5 % loss.
@@ -80,7 +80,7 @@ fn the_papers_experiments_meet_their_targets() {
     let parked = scenario("mcdpr_parked_hold");
     let (w, wo) = both(&parked);
     eprintln!("parked: {w:?}\n{wo:?}");
-    assert!(change(w.mean_abs_error, wo.mean_abs_error) <= -83.0);
+    assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -92.0);
     // Measured -52.3 % (target -55 %, not met: docs/EXPERIMENTS.md).
     assert!(change(w.max_tension, wo.max_tension) <= -50.0);
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
@@ -90,7 +90,7 @@ fn the_papers_experiments_meet_their_targets() {
     eprintln!("moving: {w:?}\n{wo:?}");
     // The paper's ~50 mm of localization error, from slip the wheels miss.
     assert!(w.localization_error_max > 0.04, "{w:?}");
-    assert!(change(w.mean_abs_error, wo.mean_abs_error) <= -32.0);
+    assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -90.0);
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");

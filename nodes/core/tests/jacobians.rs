@@ -118,7 +118,7 @@ fn point_model_is_the_zero_radius_limit() {
 #[test]
 fn pulley_radius_shortens_the_path_consistently() {
     // B lies on the pulley circle, the straight part is tangent there, and the
-    // length is the straight part plus the wrapped arc (Eq. 5).
+    // length is the straight part plus the wrapped arc [UACDPR Eq. 5].
     let robot = common::robot("uacdpr_irma4u");
     let geometry = Geometry::nominal(&robot);
     let pose = Pose::from_euler(

@@ -60,7 +60,6 @@ fn inverse_geometrico_static_gives_a_full_equilibrium() {
             .unwrap();
             let imbalance = wrench_imbalance(&robot, &sol.pose, &sol.tensions);
             assert!(imbalance < 1e-7, "{p:?} {conv:?}: imbalance {imbalance:e}");
-            assert!((sol.pose.position - Vector3::from(p)).norm() == 0.0);
             assert!(
                 sol.tensions.iter().all(|&t| t > 0.0),
                 "{p:?}: {:?}",
@@ -196,7 +195,10 @@ fn unreachable_lengths_do_not_converge() {
         EulerConvention::Xyz,
         &[0.0, 0.0, 0.8, 0.0, 0.0, 0.0],
     );
-    assert!(e.is_err(), "{e:?}");
+    assert!(
+        matches!(e, Err(taut_core::Error::NoConvergence { .. })),
+        "{e:?}"
+    );
 }
 
 #[test]

@@ -5,6 +5,7 @@
 mod common;
 
 use nalgebra::{Matrix6xX, Vector3, Vector6};
+use taut_core::Error;
 use taut_core::model::statics::gravity_wrench;
 use taut_core::model::{EulerConvention, Geometry, Pose, Robot, structure_matrix};
 use taut_core::tda::{Method, Problem, Solution, TdaSolver};
@@ -204,7 +205,10 @@ fn bad_input_is_rejected_with_the_data() {
         t_max: &t_max,
     };
     let e = TdaSolver::new().solve(&p, Method::Exact).unwrap_err();
-    assert!(e.to_string().contains("wrench component 5"), "{e}");
+    assert!(
+        matches!(&e, Error::NotFinite { what, .. } if what == "wrench component 5"),
+        "{e}"
+    );
     let short = vec![1.0; 7];
     let wrench = Vector6::zeros();
     let p = Problem {
@@ -214,9 +218,13 @@ fn bad_input_is_rejected_with_the_data() {
         t_max: &t_max,
     };
     let e = TdaSolver::new().solve(&p, Method::ClosedForm).unwrap_err();
-    assert!(
-        e.to_string().contains("expected 8 t_min entries, got 7"),
-        "{e}"
+    assert_eq!(
+        e,
+        Error::WrongSize {
+            what: "t_min entries",
+            expected: 8,
+            got: 7
+        }
     );
     w.set_column(0, &Vector6::zeros());
     w.set_column(1, &Vector6::zeros());
@@ -228,5 +236,5 @@ fn bad_input_is_rejected_with_the_data() {
         t_max: &t_max,
     };
     let e = TdaSolver::new().solve(&p, Method::Exact).unwrap_err();
-    assert!(e.to_string().contains("rank deficient"), "{e}");
+    assert!(matches!(e, Error::Singular { .. }), "{e}");
 }

@@ -58,10 +58,10 @@ struct Waiter {
 }
 
 impl Waiter {
-    fn new(sub: &mut ros2_client::Subscription<CableCommand>) -> Self {
+    fn new(sub: &mut taut_ros::Subscription<CableCommand>) -> Self {
         let poll = mio::Poll::new().unwrap();
         poll.registry()
-            .register(sub, mio::Token(0), mio::Interest::READABLE)
+            .register(sub.inner_mut(), mio::Token(0), mio::Interest::READABLE)
             .unwrap();
         Self {
             poll,
@@ -87,7 +87,7 @@ fn pong() {
     let started = Instant::now();
     while started.elapsed() < Duration::from_secs(120) {
         match sub.take() {
-            Ok(Some((msg, _))) => {
+            Some(msg) => {
                 if msg.sequence == u64::MAX {
                     return;
                 }
@@ -103,8 +103,8 @@ fn pong() {
 
 struct Ping {
     _node: RosNode,
-    publisher: ros2_client::Publisher<CableCommand>,
-    sub: ros2_client::Subscription<CableCommand>,
+    publisher: taut_ros::Publisher<CableCommand>,
+    sub: taut_ros::Subscription<CableCommand>,
     waiter: Option<Waiter>,
     seq: u64,
 }
@@ -118,9 +118,9 @@ impl Ping {
         let deadline = Duration::from_millis(100);
         while t.elapsed() < deadline {
             match self.sub.take() {
-                Ok(Some((msg, _))) if msg.sequence == self.seq => return Some(t.elapsed()),
-                Ok(Some(_)) => continue,
-                _ => {}
+                Some(msg) if msg.sequence == self.seq => return Some(t.elapsed()),
+                Some(_) => continue,
+                None => {}
             }
             match self.waiter.as_mut() {
                 Some(w) => w.wait(deadline.saturating_sub(t.elapsed())),

@@ -1,11 +1,55 @@
-//! Server-side bookkeeping of a ROS 2 action: goals accepted or rejected,
-//! one running at a time (a new goal preempts it), feedback, results kept
-//! for late result requests, and the goal status array. The work itself is
-//! the node loop's; this only answers the protocol.
+//! ROS 2 actions, both sides. The server ([`ActionServer`]) keeps the
+//! protocol's bookkeeping: goals accepted or rejected, one running at a
+//! time (a new goal preempts it), feedback, results kept for late result
+//! requests, and the goal status array; the work itself is the node loop's.
+//! The client ([`ActionClient`]) calls an action synchronously.
 
-use ros2_client::action::{GoalId, GoalInfo, GoalStatusEnum, SendGoalResponse};
+use std::time::{Duration, Instant};
+
+use ros2_client::action::{GetResultResponse, GoalId, GoalInfo, GoalStatusEnum, SendGoalResponse};
 use ros2_client::action_msgs::{GoalStatus, GoalStatusArray};
-use ros2_client::{ActionServer, Message, RmwRequestId};
+use ros2_client::{Message, RmwRequestId};
+use taut_msgs::RosAction;
+
+use crate::RosError;
+
+/// An action whose goal, result and feedback DDS can carry.
+pub trait Action:
+    RosAction<
+        Goal: Message + Clone + 'static,
+        Result: Message + Clone + 'static,
+        Feedback: Message + 'static,
+    > + 'static
+{
+}
+
+impl<A> Action for A where
+    A: RosAction<
+            Goal: Message + Clone + 'static,
+            Result: Message + Clone + 'static,
+            Feedback: Message + 'static,
+        > + 'static
+{
+}
+
+type Server<A> = ros2_client::ActionServer<
+    <A as RosAction>::Goal,
+    <A as RosAction>::Result,
+    <A as RosAction>::Feedback,
+>;
+
+type Client<A> = ros2_client::ActionClient<
+    <A as RosAction>::Goal,
+    <A as RosAction>::Result,
+    <A as RosAction>::Feedback,
+>;
+
+/// A goal request not yet accepted or rejected.
+pub struct GoalRequest<G> {
+    req: RmwRequestId,
+    id: GoalId,
+    pub goal: G,
+}
 
 struct Goal<R> {
     id: GoalId,
@@ -15,39 +59,36 @@ struct Goal<R> {
     waiting: Vec<RmwRequestId>,
 }
 
-pub struct Goals<G: Message + Clone, R: Message + Clone, F: Message> {
-    goals: Vec<Goal<R>>,
+/// The server side of action `A`.
+pub struct ActionServer<A: Action> {
+    server: Server<A>,
+    goals: Vec<Goal<A::Result>>,
     active: Option<usize>,
-    /// The result sent for goals that end without doing their work.
-    failure: fn(&str) -> R,
     pub accepted: u64,
     pub rejected: u64,
     pub succeeded: u64,
-    _types: std::marker::PhantomData<(G, F)>,
 }
 
-impl<G, R, F> Goals<G, R, F>
-where
-    G: Message + Clone + 'static,
-    R: Message + Clone + 'static,
-    F: Message + 'static,
-{
-    pub fn new(failure: fn(&str) -> R) -> Self {
+impl<A: Action> ActionServer<A> {
+    pub(crate) fn new(server: Server<A>) -> Self {
         Self {
+            server,
             goals: Vec::new(),
             active: None,
-            failure,
             accepted: 0,
             rejected: 0,
             succeeded: 0,
-            _types: std::marker::PhantomData,
         }
     }
 
-    /// The next goal request, if any: (request id, goal id, goal).
-    pub fn next_request(server: &ActionServer<G, R, F>) -> Option<(RmwRequestId, GoalId, G)> {
-        match server.receive_goal() {
-            Ok(Some((req, r))) => Some((req, r.goal_id, r.goal)),
+    /// The next goal request, if any.
+    pub fn next_goal(&self) -> Option<GoalRequest<A::Goal>> {
+        match self.server.receive_goal() {
+            Ok(Some((req, r))) => Some(GoalRequest {
+                req,
+                id: r.goal_id,
+                goal: r.goal,
+            }),
             _ => None,
         }
     }
@@ -56,10 +97,10 @@ where
         self.active.is_some()
     }
 
-    pub fn reject(&mut self, server: &ActionServer<G, R, F>, req: RmwRequestId) {
+    pub fn reject(&mut self, request: GoalRequest<A::Goal>) {
         self.rejected += 1;
-        let _ = server.send_goal_response(
-            req,
+        let _ = self.server.send_goal_response(
+            request.req,
             SendGoalResponse {
                 accepted: false,
                 stamp: ros2_client::builtin_interfaces::Time::now(),
@@ -68,88 +109,82 @@ where
     }
 
     /// Accepts a goal; a goal still running is preempted (aborted).
-    pub fn accept(&mut self, server: &ActionServer<G, R, F>, req: RmwRequestId, id: GoalId) {
+    pub fn accept(&mut self, request: GoalRequest<A::Goal>) {
         self.accepted += 1;
         let stamp = ros2_client::builtin_interfaces::Time::now();
-        let _ = server.send_goal_response(
-            req,
+        let _ = self.server.send_goal_response(
+            request.req,
             SendGoalResponse {
                 accepted: true,
                 stamp,
             },
         );
-        self.preempt(server, "preempted by a new goal");
+        self.preempt("preempted by a new goal");
         // Keep the last 100 goals for late result requests, not every goal ever.
         if self.goals.len() >= 100 {
             self.goals.remove(0);
+            self.active = self.active.and_then(|a| a.checked_sub(1));
         }
         self.goals.push(Goal {
-            id,
+            id: request.id,
             accepted_at: stamp,
             status: GoalStatusEnum::Executing,
             result: None,
             waiting: Vec::new(),
         });
         self.active = Some(self.goals.len() - 1);
-        self.publish_statuses(server);
+        self.publish_statuses();
     }
 
-    /// Aborts the running goal, if any.
-    pub fn preempt(&mut self, server: &ActionServer<G, R, F>, why: &str) {
-        let result = (self.failure)(why);
-        self.abort(server, result);
+    /// Aborts the running goal, if any, with the action's failure result.
+    pub fn preempt(&mut self, why: &str) {
+        self.abort(A::failed(why));
     }
 
-    pub fn abort(&mut self, server: &ActionServer<G, R, F>, result: R) {
+    pub fn abort(&mut self, result: A::Result) {
         if let Some(i) = self.active.take() {
-            self.finish(server, i, GoalStatusEnum::Aborted, result);
+            self.finish(i, GoalStatusEnum::Aborted, result);
         }
     }
 
-    pub fn succeed(&mut self, server: &ActionServer<G, R, F>, result: R) {
+    pub fn succeed(&mut self, result: A::Result) {
         if let Some(i) = self.active.take() {
             self.succeeded += 1;
-            self.finish(server, i, GoalStatusEnum::Succeeded, result);
+            self.finish(i, GoalStatusEnum::Succeeded, result);
         }
     }
 
-    pub fn feedback(&self, server: &ActionServer<G, R, F>, feedback: F) {
+    pub fn feedback(&self, feedback: A::Feedback) {
         if let Some(i) = self.active {
-            let _ = server.send_feedback(self.goals[i].id, feedback);
+            let _ = self.server.send_feedback(self.goals[i].id, feedback);
         }
     }
 
-    fn finish(
-        &mut self,
-        server: &ActionServer<G, R, F>,
-        i: usize,
-        status: GoalStatusEnum,
-        result: R,
-    ) {
+    fn finish(&mut self, i: usize, status: GoalStatusEnum, result: A::Result) {
         let g = &mut self.goals[i];
         g.status = status;
         for req in g.waiting.drain(..) {
-            let _ = server.send_result(
+            let _ = self.server.send_result(
                 req,
-                ros2_client::action::GetResultResponse {
+                GetResultResponse {
                     status,
                     result: result.clone(),
                 },
             );
         }
         g.result = Some(result);
-        self.publish_statuses(server);
+        self.publish_statuses();
     }
 
     /// Answers result requests (at once for finished goals, else when done).
-    pub fn serve_results(&mut self, server: &ActionServer<G, R, F>) {
-        while let Ok(Some((req, r))) = server.receive_result_request() {
+    pub fn serve(&mut self) {
+        while let Ok(Some((req, r))) = self.server.receive_result_request() {
             match self.goals.iter_mut().find(|g| g.id == r.goal_id) {
                 Some(g) => match &g.result {
                     Some(res) => {
-                        let _ = server.send_result(
+                        let _ = self.server.send_result(
                             req,
-                            ros2_client::action::GetResultResponse {
+                            GetResultResponse {
                                 status: g.status,
                                 result: res.clone(),
                             },
@@ -158,11 +193,11 @@ where
                     None => g.waiting.push(req),
                 },
                 None => {
-                    let _ = server.send_result(
+                    let _ = self.server.send_result(
                         req,
-                        ros2_client::action::GetResultResponse {
+                        GetResultResponse {
                             status: GoalStatusEnum::Unknown,
-                            result: (self.failure)("unknown goal"),
+                            result: A::failed("unknown goal"),
                         },
                     );
                 }
@@ -170,7 +205,7 @@ where
         }
     }
 
-    fn publish_statuses(&self, server: &ActionServer<G, R, F>) {
+    fn publish_statuses(&self) {
         let status_list = self
             .goals
             .iter()
@@ -182,6 +217,85 @@ where
                 status: g.status,
             })
             .collect();
-        let _ = server.send_goal_statuses(GoalStatusArray { status_list });
+        let _ = self
+            .server
+            .send_goal_statuses(GoalStatusArray { status_list });
+    }
+}
+
+/// How a called goal ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CallOutcome<R> {
+    Rejected,
+    /// The goal's final status (`Succeeded`, `Aborted`, ...) and result.
+    Done {
+        status: String,
+        result: R,
+    },
+}
+
+/// The client side of action `A`.
+pub struct ActionClient<A: Action> {
+    client: Client<A>,
+    name: String,
+}
+
+impl<A: Action> ActionClient<A> {
+    pub(crate) fn new(client: Client<A>, name: String) -> Self {
+        Self { client, name }
+    }
+
+    /// Sends `goal` (again until a server answers), then waits for its
+    /// result, handing each feedback to `feedback`.
+    pub fn call(
+        &self,
+        goal: A::Goal,
+        timeout: Duration,
+        mut feedback: impl FnMut(A::Feedback),
+    ) -> Result<CallOutcome<A::Result>, RosError> {
+        let started = Instant::now();
+        let expired = || started.elapsed() > timeout;
+        let name = &self.name;
+        let (goal_id, accepted) = 'send: loop {
+            let (req, id) = self
+                .client
+                .send_goal(goal.clone())
+                .map_err(|e| RosError::Dds(format!("{name}: send goal: {e:?}")))?;
+            let resend = Instant::now() + Duration::from_millis(500);
+            while Instant::now() < resend {
+                if let Ok(Some(resp)) = self.client.receive_goal_response(req) {
+                    break 'send (id, resp.accepted);
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if expired() {
+                return Err(RosError::Timeout(format!("no {name} server answered")));
+            }
+        };
+        if !accepted {
+            return Ok(CallOutcome::Rejected);
+        }
+        let req = self
+            .client
+            .request_result(goal_id)
+            .map_err(|e| RosError::Dds(format!("{name}: request result: {e:?}")))?;
+        loop {
+            while let Ok(Some(f)) = self.client.receive_feedback(goal_id) {
+                feedback(f);
+            }
+            if let Ok(Some((status, result))) = self.client.receive_result(req) {
+                return Ok(CallOutcome::Done {
+                    status: format!("{status:?}"),
+                    result,
+                });
+            }
+            if expired() {
+                return Err(RosError::Timeout(format!(
+                    "{name}: no result within {} s",
+                    timeout.as_secs_f64()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
     }
 }

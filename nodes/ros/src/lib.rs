@@ -4,9 +4,16 @@
 
 pub mod action;
 pub mod args;
-pub mod params;
+pub mod convert;
 pub mod raw;
 pub mod runtime;
-
-pub use runtime::{NodeConfig, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
 pub mod util;
+
+/// ROS 2 parameters (pure, in taut_core).
+pub use taut_core::params;
+
+pub use action::{Action, ActionClient, ActionServer, CallOutcome, GoalRequest};
+pub use runtime::{
+    NodeConfig, Publisher, QosProfile, RosError, RosNode, Subscription, configure, now, qos,
+    should_stop, shutdown_flag,
+};

@@ -6,15 +6,16 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+pub use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
-use ros2_client::{
-    Context, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
-};
+use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions};
 use rustdds::DomainParticipantBuilder;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use taut_msgs::RosMessage;
 use thiserror::Error;
+
+use crate::action::{Action, ActionClient, ActionServer};
 
 use crate::args::{ArgsError, split_ros_args};
 use crate::params::Parameters;
@@ -33,6 +34,87 @@ pub enum RosError {
     Dds(String),
     #[error("name `{name}`: {message}")]
     Name { name: String, message: String },
+    /// A computation that failed (no convergence, a solver): exit 1.
+    #[error("{0}")]
+    Compute(String),
+    /// No answer in time (a service, an action server): exit 1.
+    #[error("{0}")]
+    Timeout(String),
+}
+
+impl RosError {
+    /// Bad input (arguments, parameters, files) as opposed to a run that
+    /// failed: the exit status 2 vs 1.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            Self::Args(_) | Self::Params(_) | Self::File { .. } | Self::Env(_) | Self::Name { .. }
+        )
+    }
+}
+
+impl From<taut_core::Error> for RosError {
+    fn from(e: taut_core::Error) -> Self {
+        match e {
+            taut_core::Error::Params(p) => Self::Params(p),
+            other => Self::Compute(other.to_string()),
+        }
+    }
+}
+
+/// A typed publisher of message `M`.
+pub struct Publisher<M: Serialize> {
+    inner: ros2_client::Publisher<M>,
+    topic: String,
+}
+
+impl<M: Serialize> Publisher<M> {
+    pub fn publish(&self, message: M) -> Result<(), RosError> {
+        self.inner
+            .publish(message)
+            .map_err(|e| RosError::Dds(format!("publish on {}: {e}", self.topic)))
+    }
+
+    /// The resolved topic name.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+}
+
+/// A typed subscription of message `M`.
+pub struct Subscription<M: DeserializeOwned + 'static> {
+    inner: ros2_client::Subscription<M>,
+    topic: String,
+}
+
+impl<M: DeserializeOwned + 'static> Subscription<M> {
+    /// The next received message, if any (one that cannot be decoded is
+    /// skipped).
+    pub fn take(&self) -> Option<M> {
+        loop {
+            match self.inner.take() {
+                Ok(Some((m, _))) => return Some(m),
+                Ok(None) => return None,
+                Err(_) => continue,
+            }
+        }
+    }
+
+    /// Every message received since the last call.
+    pub fn drain(&self) -> Vec<M> {
+        std::iter::from_fn(|| self.take()).collect()
+    }
+
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// The ros2-client subscription, for this crate's round-trip benchmark
+    /// (it waits on the reader's readiness with mio).
+    #[doc(hidden)]
+    pub fn inner_mut(&mut self) -> &mut ros2_client::Subscription<M> {
+        &mut self.inner
+    }
 }
 
 /// Everything a node needs to come up, decided before any DDS traffic.
@@ -354,54 +436,44 @@ impl RosNode {
         qos: QosProfile,
     ) -> Result<Publisher<M>, RosError> {
         let topic = self.topic::<M>(name, &qos)?;
-        self.node
+        let inner = self
+            .node
             .create_publisher(&topic, Some(qos))
-            .map_err(|e| RosError::Dds(format!("publisher {name}: {e}")))
+            .map_err(|e| RosError::Dds(format!("publisher {name}: {e}")))?;
+        Ok(Publisher {
+            inner,
+            topic: self.resolve(name),
+        })
     }
 
-    /// An action server; `name` resolves like a topic.
-    pub fn action_server<G, R, F>(
-        &mut self,
-        name: &str,
-        package: &str,
-        type_name: &str,
-    ) -> Result<ros2_client::ActionServer<G, R, F>, RosError>
-    where
-        G: ros2_client::Message + Clone + 'static,
-        R: ros2_client::Message + Clone + 'static,
-        F: ros2_client::Message + 'static,
-    {
+    /// The server of action `A`; `name` resolves like a topic.
+    pub fn action_server<A: Action>(&mut self, name: &str) -> Result<ActionServer<A>, RosError> {
         let (full, parsed) = self.resolved_name(name)?;
-        self.node
+        let server = self
+            .node
             .create_action_server(
                 ros2_client::ServiceMapping::Enhanced,
                 &parsed,
-                &ros2_client::ActionTypeName::new(package, type_name),
+                &ros2_client::ActionTypeName::new(A::PACKAGE, A::NAME),
                 action_server_qos(),
             )
-            .map_err(|e| RosError::Dds(format!("action server {full}: {e}")))
+            .map_err(|e| RosError::Dds(format!("action server {full}: {e}")))?;
+        Ok(ActionServer::new(server))
     }
 
-    pub fn action_client<G, R, F>(
-        &mut self,
-        name: &str,
-        package: &str,
-        type_name: &str,
-    ) -> Result<ros2_client::ActionClient<G, R, F>, RosError>
-    where
-        G: ros2_client::Message + Clone + 'static,
-        R: ros2_client::Message + Clone + 'static,
-        F: ros2_client::Message + 'static,
-    {
+    /// A client of action `A`.
+    pub fn action_client<A: Action>(&mut self, name: &str) -> Result<ActionClient<A>, RosError> {
         let (full, parsed) = self.resolved_name(name)?;
-        self.node
+        let client = self
+            .node
             .create_action_client(
                 ros2_client::ServiceMapping::Enhanced,
                 &parsed,
-                &ros2_client::ActionTypeName::new(package, type_name),
+                &ros2_client::ActionTypeName::new(A::PACKAGE, A::NAME),
                 action_client_qos(),
             )
-            .map_err(|e| RosError::Dds(format!("action client {full}: {e}")))
+            .map_err(|e| RosError::Dds(format!("action client {full}: {e}")))?;
+        Ok(ActionClient::new(client, full))
     }
 
     /// Every parameter of another node, through its ROS 2 parameter services
@@ -523,9 +595,14 @@ impl RosNode {
         qos: QosProfile,
     ) -> Result<Subscription<M>, RosError> {
         let topic = self.topic::<M>(name, &qos)?;
-        self.node
+        let inner = self
+            .node
             .create_subscription(&topic, Some(qos))
-            .map_err(|e| RosError::Dds(format!("subscription {name}: {e}")))
+            .map_err(|e| RosError::Dds(format!("subscription {name}: {e}")))?;
+        Ok(Subscription {
+            inner,
+            topic: self.resolve(name),
+        })
     }
 }
 
@@ -614,7 +691,10 @@ mod tests {
         assert!(e.contains("`eth9`") && e.contains("lo, eth0, wg0"), "{e}");
         let e = resolve_networks("wg0", &ifs).unwrap_err().to_string();
         assert!(e.contains("no IPv4 address"), "{e}");
-        assert!(resolve_networks(" , ", &ifs).is_err());
+        assert!(matches!(
+            resolve_networks(" , ", &ifs),
+            Err(RosError::Env(m)) if m.contains("names nothing")
+        ));
     }
 
     #[test]

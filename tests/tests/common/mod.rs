@@ -5,6 +5,17 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+/// A test whose real part cannot run here (no network namespace, no
+/// Python peer, no ../shared data): it fails where TAUT_REQUIRE_ALL=1 (CI
+/// sets it), and elsewhere says SKIPPED and returns.
+pub fn cannot_run(why: &str) {
+    assert!(
+        std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
+        "cannot run its real part: {why} (TAUT_REQUIRE_ALL=1)"
+    );
+    eprintln!("SKIPPED: {why}");
+}
+
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -43,9 +54,9 @@ pub fn in_netns(script: &str, envs: &[(&str, &str)]) -> Option<Output> {
         .args(["--", "true"])
         .output();
     if !probe.map(|o| o.status.success()).unwrap_or(false) {
-        eprintln!(
-            "SKIPPED: cannot create a network namespace here (unshare {flags:?}); DDS tests never run on a real network"
-        );
+        cannot_run(&format!(
+            "cannot create a network namespace here (unshare {flags:?}); DDS tests never run on a real network"
+        ));
         return None;
     }
     let full = format!(
@@ -100,10 +111,10 @@ pub fn python(modules: &str) -> Option<PathBuf> {
     if ok {
         Some(candidate)
     } else {
-        eprintln!(
-            "SKIPPED: no Python with {modules} at {} (run tests/run-all, or set TAUT_PYTHON)",
+        cannot_run(&format!(
+            "no Python with {modules} at {} (run tests/run-all, or set TAUT_PYTHON)",
             candidate.display()
-        );
+        ));
         None
     }
 }

@@ -1,4 +1,4 @@
-//! Data acquisition (calibration paper Section 3.2 and Appendix A): the
+//! Data acquisition [UACDPR Sect. 3.2, Appendix A]: the
 //! static workspace on a grid, an n_x x n_y x n_z grid of equilibrium poses
 //! with their tension set-points, an order that shortens the transitions,
 //! and the force-control schedule: 5th-degree polynomial tension
@@ -10,7 +10,7 @@ use crate::error::Error;
 use crate::model::statics::inverse_geometrico_static;
 use crate::model::{EulerConvention, Geometry, Pose, Robot, euler_rate_matrix, jacobians_into};
 
-/// A planned equilibrium pose and the tensions that hold it (Eq. A2).
+/// A planned equilibrium pose and the tensions that hold it [UACDPR Eq. A2].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedPose {
     pub position: Vector3<f64>,
@@ -37,7 +37,7 @@ fn gravity_gradient(robot: &Robot, zeta: &[f64; 6], conv: EulerConvention) -> DV
     DVector::from_vec(vec![0.0, 0.0, mg, rot[0], rot[1], rot[2]])
 }
 
-/// Static stability (Eq. A4): the potential V = m g z_G + tau . (l - l*) must
+/// Static stability [UACDPR Eq. A4]: the potential V = m g z_G + tau . (l - l*) must
 /// curve upward along every motion that keeps the cable lengths (the
 /// nullspace of dl/dzeta). Returns the smallest eigenvalue of that reduced
 /// Hessian (> 0: stable). The Hessian is the central difference of the
@@ -92,8 +92,8 @@ pub fn stability_margin(
     Ok(reduced.symmetric_eigen().eigenvalues.min())
 }
 
-/// Appendix A at one position: inverse geometrico-static problem, tension
-/// bounds (Eq. A3), stability (Eq. A4).
+/// [UACDPR Appendix A] at one position: inverse geometrico-static problem,
+/// tension bounds [UACDPR Eq. A3], stability [UACDPR Eq. A4].
 pub fn in_static_workspace(
     robot: &Robot,
     geometry: &Geometry,
@@ -147,7 +147,7 @@ pub fn static_workspace(
 }
 
 /// The n_x x n_y x n_z grid of equilibrium poses between `lb` and `ub`
-/// (Section 3.2.1); every point must be in the static workspace.
+/// [UACDPR Sect. 3.2.1]; every point must be in the static workspace.
 pub fn plan_grid(
     robot: &Robot,
     geometry: &Geometry,
@@ -409,7 +409,7 @@ mod tests {
         .unwrap();
         assert_eq!(grid.len(), 8);
         for p in &grid {
-            // Equilibrium tensions of the order of Table II's (31-171 N).
+            // Equilibrium tensions of the order of [UACDPR Table II] (31-171 N).
             assert!(
                 p.tensions.iter().all(|&t| (25.0..=180.0).contains(&t)),
                 "{:?}",

@@ -1,4 +1,4 @@
-//! Automatic data extraction (Section 3.2.2): static equilibria detected
+//! Automatic data extraction [UACDPR Sect. 3.2.2]: static equilibria detected
 //! from the tension ripple over a trailing window, and uniform time
 //! sampling for the kinematic samples.
 

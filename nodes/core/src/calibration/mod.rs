@@ -1,12 +1,12 @@
 //! Initial-pose self-calibration of cable robots with swivel pulleys
-//! (calibration paper Section 3): the nonlinear weighted least squares of
-//! Eqs. 13-17 over X = [zeta_0, zeta_1, ..., zeta_k].
+//! ([UACDPR Sect. 3]): the nonlinear weighted least squares of
+//! [UACDPR Eqs. 13-17] over X = [zeta_0, zeta_1, ..., zeta_k].
 //!
 //! Each measurement pose couples only with the initial pose, so the normal
 //! equations are block-arrowhead; Levenberg-Marquardt steps are solved
 //! through the Schur complement on zeta_0 (6 x 6), and cost grows linearly
 //! with k. The covariance of zeta_0 is the inverse of that Schur complement
-//! at the solution (the residuals are already weighted, Eq. 17).
+//! at the solution (the residuals are already weighted, [UACDPR Eq. 17]).
 //!
 //! Sensor sets: `Tlse` (tensions, lengths, swivels, AHRS: every measurement
 //! pose an equilibrium), `Lse` (no tensions), `Unified` (the paper's future
@@ -57,7 +57,7 @@ impl SensorSet {
     }
 }
 
-/// Maximum expected errors (standard deviations) of Eq. 17.
+/// Maximum expected errors (standard deviations) of [UACDPR Eq. 17].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Weights {
     /// [N]
@@ -71,7 +71,7 @@ pub struct Weights {
 }
 
 impl Default for Weights {
-    /// The paper's Eq. 18: 10 N, 0.01 m, 1 deg, 2 deg.
+    /// The values of [UACDPR Eq. 18]: 10 N, 0.01 m, 1 deg, 2 deg.
     fn default() -> Self {
         Self {
             tension: 10.0,
@@ -95,7 +95,7 @@ pub struct Sample {
     pub pitch: f64,
     pub yaw: f64,
     pub tensions: Vec<f64>,
-    /// A static equilibrium: the model tensions (Eq. 10) hold here.
+    /// A static equilibrium: the model tensions [UACDPR Eq. 10] hold here.
     pub equilibrium: bool,
 }
 
@@ -137,7 +137,7 @@ pub struct Estimate {
     pub chi0: f64,
     /// Covariance of zeta_0 (6 x 6, row-major).
     pub covariance: [[f64; 6]; 6],
-    /// h(X) = 1/2 F^T W F (Eq. 14).
+    /// h(X) = 1/2 F^T W F [UACDPR Eq. 14].
     pub cost: f64,
     pub iterations: usize,
     pub rms: ResidualRms,
@@ -220,11 +220,11 @@ impl<'a> Problem<'a> {
     pub fn check(&self) -> Result<(), Error> {
         let n = self.n();
         for s in std::iter::once(self.initial).chain(self.samples) {
-            let bad = |what: &str, len: usize| {
-                Error::NotEnoughData(format!(
-                    "sample at t = {} s: {len} {what} for {n} cables",
-                    s.t
-                ))
+            let bad = |what: &'static str, got: usize| Error::SampleSize {
+                t: s.t,
+                what,
+                got,
+                expected: n,
             };
             if s.lengths.len() != n {
                 return Err(bad("cable lengths", s.lengths.len()));
@@ -240,10 +240,7 @@ impl<'a> Problem<'a> {
                 .chain([&s.roll, &s.pitch, &s.yaw, &s.t])
                 .all(|v| v.is_finite())
             {
-                return Err(Error::NotEnoughData(format!(
-                    "sample at t = {} s has a value that is not finite",
-                    s.t
-                )));
+                return Err(Error::SampleNotFinite { t: s.t });
             }
         }
         let equations: usize = self
@@ -255,12 +252,14 @@ impl<'a> Problem<'a> {
         if self.samples.is_empty() || equations < unknowns {
             let per = 2 * n + 3 + if self.set == SensorSet::Tlse { n } else { 0 };
             let needed = (6usize).div_ceil(per.saturating_sub(6).max(1)).max(1);
-            return Err(Error::NotEnoughData(format!(
-                "`{}` with {} measurement poses gives {equations} equations for {unknowns} unknowns: \
-                 each pose adds {per} equations and 6 unknowns and the initial pose 6 more, so at least {needed} poses are needed",
-                self.set.name(),
-                self.samples.len()
-            )));
+            return Err(Error::TooFewPoses {
+                set: self.set.name(),
+                poses: self.samples.len(),
+                equations,
+                unknowns,
+                per,
+                needed,
+            });
         }
         Ok(())
     }
@@ -274,8 +273,8 @@ impl<'a> Problem<'a> {
         evaluate(self.robot, self.geometry, self.conv, zeta, tensions, cables)
     }
 
-    /// Weighted residuals (Eq. 13, divided by the errors of Eq. 17) and
-    /// their Jacobians, sample by sample.
+    /// Weighted residuals ([UACDPR Eq. 13], divided by the errors of
+    /// [UACDPR Eq. 17]) and their Jacobians, sample by sample.
     fn blocks(&self, x: &[[f64; 6]], drift: f64, jacobians: bool) -> Result<Blocks, Error> {
         let n = self.n();
         let w = &self.weights;
@@ -657,7 +656,7 @@ fn schur_step(
     Some((d0, di))
 }
 
-/// Initial guess as Section 3.3: zeta_0 from the direct static problem with
+/// Initial guess as [UACDPR Sect. 3.3]: zeta_0 from the direct static problem with
 /// the initial tensions; each measurement pose by a pose estimation from
 /// l0_guess + dl, sigma0_guess + dsigma and the AHRS, in sequence (each from
 /// the previous one). Needs no ideal poses.
@@ -679,7 +678,7 @@ pub fn initial_guess(problem: &Problem) -> Result<Vec<[f64; 6]>, Error> {
             })
         } else {
             Err(Error::NotEnoughData(
-                "the initial sample has no tensions: the direct static problem (Section 3.3) needs them".into(),
+                "the initial sample has no tensions: the direct static problem [UACDPR Sect. 3.3] needs them".into(),
             ))
         };
         match attempt {
@@ -751,7 +750,7 @@ pub fn calibrate(problem: &Problem, opts: SolveOptions) -> Result<Estimate, Erro
     problem.solve(guess, opts)
 }
 
-/// Rotation angle of R(euler) (Eq. 20).
+/// Rotation angle of R(euler) [UACDPR Eq. 20].
 pub fn rotation_angle(euler: &Vector3<f64>, conv: EulerConvention) -> f64 {
     let r = crate::model::euler_to_matrix(euler, conv);
     ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos()

@@ -1,12 +1,13 @@
 //! What the calibration needs of the robot model at one pose: cable lengths
-//! (Eq. 5), swivel angles (Eq. 2), model tensions (Eqs. 11-12) and their
-//! analytic derivatives with respect to zeta = [p; euler].
+//! [UACDPR Eq. 5], swivel angles [UACDPR Eq. 2], model tensions
+//! [UACDPR Eqs. 11-12] and their analytic derivatives with respect to
+//! zeta = [p; euler].
 //!
 //! The tension derivative: tau = A^-1 b with A = S D^T W and b = -S D^T w_g
 //! (S keeps the controlled rows), so dtau/dzeta_j = A^-1 (db_j - dA_j tau).
 //! dA_j needs the derivative of each cable's unit vector: with the pulley
 //! constraint c cos(psi) + s sin(psi) = r (c = varrho.u_s - r, s = varrho.k)
-//! one gets dpsi/da = -n / (s cos psi - c sin psi), and from Eq. 1
+//! one gets dpsi/da = -n / (s cos psi - c sin psi), and from [UACDPR Eq. 1]
 //! dt = n dpsi + sin(psi) w dsigma (t = -unit).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x6, MatrixXx6, Vector3};
@@ -69,7 +70,7 @@ pub fn evaluate(
     })
 }
 
-/// Model tensions (Eqs. 11-12, the README's convention: D^T W tau = -D^T w_g
+/// Model tensions ([UACDPR Eqs. 11-12], the README's convention: D^T W tau = -D^T w_g
 /// on the controlled rows) and d tau / d zeta (n x 6).
 fn tensions_and_jacobian(
     robot: &Robot,

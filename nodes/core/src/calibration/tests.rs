@@ -29,7 +29,7 @@ fn measure(robot: &Robot, g: &Geometry, conv: EulerConvention, truth: &[[f64; 6]
         .collect()
 }
 
-/// A 2x2x2 grid like the paper's Table II, orientations small.
+/// A 2x2x2 grid like [UACDPR Table II], orientations small.
 fn grid() -> Vec<[f64; 6]> {
     let mut out = vec![[0.02, -0.03, 0.95, 0.01, -0.02, 0.04]];
     for (q, &(x, y, z)) in [
@@ -219,15 +219,26 @@ fn too_few_poses_and_unobservable_sets_are_refused() {
     let samples = measure(&robot, &g, conv, &truth);
     // lse with one measurement pose: 11 equations, 12 unknowns.
     let p = problem(&robot, &g, conv, SensorSet::Lse, &samples[..2]);
-    let e = calibrate(&p, SolveOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = calibrate(&p, SolveOptions::default()).unwrap_err();
     assert!(
-        e.contains("`lse` with 1 measurement poses") && e.contains("at least 2"),
+        matches!(
+            e,
+            Error::TooFewPoses {
+                set: "lse",
+                poses: 1,
+                equations: 11,
+                unknowns: 12,
+                needed: 2,
+                ..
+            }
+        ),
         "{e}"
     );
     let p = problem(&robot, &g, conv, SensorSet::Tlse, &samples[..1]);
-    assert!(calibrate(&p, SolveOptions::default()).is_err());
+    assert!(matches!(
+        calibrate(&p, SolveOptions::default()),
+        Err(Error::TooFewPoses { poses: 0, .. })
+    ));
     // The EE never moved: every increment is zero, the initial position is
     // not observable from kinematics alone (a small cost would be a lie).
     let still: Vec<Sample> = (0..6)
@@ -244,19 +255,20 @@ fn too_few_poses_and_unobservable_sets_are_refused() {
     let mut bad = samples.clone();
     bad[2].lengths[1] = f64::NAN;
     let p = problem(&robot, &g, conv, SensorSet::Tlse, &bad);
-    assert!(
-        calibrate(&p, SolveOptions::default())
-            .unwrap_err()
-            .to_string()
-            .contains("t = 2 s")
-    );
+    assert!(matches!(
+        calibrate(&p, SolveOptions::default()),
+        Err(Error::SampleNotFinite { t: 2.0 })
+    ));
     let mut bad = samples.clone();
     bad[3].swivels.pop();
     let p = problem(&robot, &g, conv, SensorSet::Tlse, &bad);
-    assert!(
-        calibrate(&p, SolveOptions::default())
-            .unwrap_err()
-            .to_string()
-            .contains("3 swivel angles for 4 cables")
-    );
+    assert!(matches!(
+        calibrate(&p, SolveOptions::default()),
+        Err(Error::SampleSize {
+            t: 3.0,
+            what: "swivel angles",
+            got: 3,
+            expected: 4
+        })
+    ));
 }

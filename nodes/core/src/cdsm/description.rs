@@ -1,4 +1,4 @@
-//! The cable-routing configuration struct (CDSM paper Sect. 2.3) as a robot
+//! The cable-routing configuration struct [CDSM Sect. 2.3] as a robot
 //! description: links with their parameters, cables as ordered attachment
 //! points each on a link, per value a `nominal` and optionally a
 //! `calibrated` (reference) entry. Validated like every robot file: errors

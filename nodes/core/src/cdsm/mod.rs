@@ -1,10 +1,10 @@
 //! Routing self-calibration of cable-driven serial manipulators whose
 //! cables run over several links (CDSM paper, papers/cdsm-multi-segment-
-//! self-calibration.txt): the cable-routing description (Sect. 2), the
-//! length model (Eqs. 1-3, 10), the calibration matrix with analytic partial
-//! derivatives (Eqs. 13-16, Appendix B) and the iterative least squares of
-//! Eqs. 16-18, solved in the subspace the data can see (truncated SVD of the
-//! column-scaled matrix). A CDPR is the special case of one segment per cable.
+//! self-calibration.txt): the cable-routing description [CDSM Sect. 2], the
+//! length model [CDSM Eqs. 1-3, 10], the calibration matrix with analytic
+//! partial derivatives [CDSM Eqs. 13-16, Appendix B] and the iterative least
+//! squares of [CDSM Eqs. 16-18], solved in the subspace the data can see
+//! (truncated SVD of the column-scaled matrix). A CDPR is the special case of one segment per cable.
 
 pub mod description;
 
@@ -13,14 +13,14 @@ use nalgebra::{DMatrix, DVector, Matrix4, Vector3, Vector4};
 use crate::error::Error;
 pub use description::parse_cdsm;
 
-/// Link k's parameters (Appendix A): three sub-lengths and two bends.
+/// Link k's parameters [CDSM Appendix A]: three sub-lengths and two bends.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkParams {
     pub lengths: [f64; 3],
     pub angles: [f64; 2],
 }
 
-/// Everything the calibration estimates (zeta of Eq. 15), SI units:
+/// Everything the calibration estimates (zeta of [CDSM Eq. 15]), SI units:
 /// transmission h [counts/m], initial lengths l0 [m], attachment points
 /// [m] (per cable, in their links' frames), link parameters, joint offsets
 /// [rad] (true angle = encoder + offset).
@@ -152,7 +152,7 @@ impl Cdsm {
     }
 }
 
-/// Link k's frame in link k-1's (Appendix A) at joint angle theta, and its
+/// Link k's frame in link k-1's [CDSM Appendix A] at joint angle theta, and its
 /// derivatives with respect to theta, l1, l2, l3, alpha1, alpha2.
 fn link_transform(theta: f64, lp: &LinkParams) -> (Matrix4<f64>, [Matrix4<f64>; 6]) {
     let [l1, l2, l3] = lp.lengths;
@@ -271,8 +271,8 @@ pub fn cable_lengths(
     (lengths, jac)
 }
 
-/// Motor positions the model predicts (Eq. 11 with l0 a parameter):
-/// theta_m = h (l - l0) [counts], and d theta_m / d zeta (Eq. 15's Y).
+/// Motor positions the model predicts ([CDSM Eq. 11] with l0 a parameter):
+/// theta_m = h (l - l0) [counts], and d theta_m / d zeta (Y of [CDSM Eq. 15]).
 pub fn motor_positions(
     cdsm: &Cdsm,
     params: &Params,
@@ -469,7 +469,7 @@ fn typical_deviations(cdsm: &Cdsm) -> Vec<f64> {
     t
 }
 
-/// The iterative least squares of Eqs. 16-18 from the nominal parameters.
+/// The iterative least squares of [CDSM Eqs. 16-18] from the nominal parameters.
 pub fn calibrate_routing(
     cdsm: &Cdsm,
     data: &[Measurement],
@@ -561,7 +561,7 @@ pub fn calibrate_routing(
                 b
             }
         };
-        // Levenberg-Marquardt (Eqs. 16-18 with damping) in the subspace:
+        // Levenberg-Marquardt ([CDSM Eqs. 16-18] with damping) in the subspace:
         // (A + lambda diag A) c = Yr^T r, step = B^T c.
         let yr = &ys * b.transpose();
         let a = yr.transpose() * &yr;

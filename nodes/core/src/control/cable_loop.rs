@@ -1,7 +1,7 @@
 //! The base's cable loop (length mode): takes the master's commands and turns
 //! them into winch set-points. On a new command each cable moves from its
-//! current set-point to the target over the command's control time (HTLCA
-//! paper Sect. 2.4: the target is reached at the end of the control time);
+//! current set-point to the target over the command's control time
+//! ([HTLCA Sect. 2.4]: the target is reached at the end of the control time);
 //! the set-point is the paid-out length, the geometric length shortened by
 //! the cable's stretch at the target tension. Bad or stale commands are
 //! refused and the cables hold. With HTLCA (`with_htlca`) the set-points
@@ -358,7 +358,7 @@ impl CableLoop {
         self.target = target;
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
-        // Eq. 13 scales the correction by the remaining share of the control
+        // [HTLCA Eq. 13] scales the correction by the remaining share of the control
         // time, so the length converges to the master's at its end. Applied
         // to every command of a stream, that share restarts at 1 on each
         // arrival: the correction would saw by one gap / t_c, and with a
@@ -723,47 +723,44 @@ mod tests {
     fn commands_outside_the_winch_and_tension_limits_are_refused() {
         let mut l = CableLoop::new(vec![1.0], 0.0, 0.2).with_limits(5.0, 0.5);
         let base = one(1, 0.0, 1.001, 0.02);
-        let cases = [
-            (
-                Command {
-                    tensions: vec![1e9],
-                    ..base.clone()
-                },
-                "outside [0, 5] N",
-            ),
-            (
-                Command {
-                    tensions: vec![-1.0],
-                    ..base.clone()
-                },
-                "outside",
-            ),
-            (
-                Command {
-                    lengths: vec![1.5],
-                    ..base.clone()
-                },
-                "m/s",
-            ),
-            (
-                Command {
-                    control_time: 1e-9,
-                    ..base.clone()
-                },
-                "below 1 ms",
-            ),
-            (
-                Command {
-                    stamp: 5.0,
-                    ..base.clone()
-                },
-                "off the base's clock",
-            ),
-        ];
-        for (c, msg) in &cases {
-            let e = l.command(c, 0.0).unwrap_err();
-            assert!(e.to_string().contains(msg), "{e}");
-        }
+        let with = |f: fn(&mut Command)| {
+            let mut c = base.clone();
+            f(&mut c);
+            c
+        };
+        let too_much = with(|c| c.tensions = vec![1e9]);
+        assert_eq!(
+            l.command(&too_much, 0.0),
+            Err(Rejection::TensionOutOfRange {
+                cable: 0,
+                tension: 1e9,
+                max: 5.0
+            })
+        );
+        let negative = with(|c| c.tensions = vec![-1.0]);
+        assert!(matches!(
+            l.command(&negative, 0.0),
+            Err(Rejection::TensionOutOfRange { tension: -1.0, .. })
+        ));
+        // 0.499 m in 20 ms is 25 m/s for a 0.5 m/s winch.
+        let fast = with(|c| c.lengths = vec![1.5]);
+        assert!(matches!(
+            l.command(&fast, 0.0),
+            Err(Rejection::TooFast { cable: 0, max: 0.5, speed }) if (speed - 25.0).abs() < 1e-9
+        ));
+        let instant = with(|c| c.control_time = 1e-9);
+        assert_eq!(
+            l.command(&instant, 0.0),
+            Err(Rejection::BadControlTime(1e-9))
+        );
+        let future = with(|c| c.stamp = 5.0);
+        assert_eq!(
+            l.command(&future, 0.0),
+            Err(Rejection::Stale {
+                age: -5.0,
+                timeout: 0.2
+            })
+        );
         assert_eq!(l.step(0.1), &[1.0]);
         l.command(&base, 0.0).unwrap();
         // A restarted master (sequence from 1 again) is accepted once the old one is lost.
@@ -783,18 +780,36 @@ mod tests {
     fn bad_commands_never_move_the_cables() {
         let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, 0.2);
         let bad = [
-            cmd(1, 0.0, vec![f64::NAN, 1.0]),
-            cmd(1, 0.0, vec![1.0]),
-            cmd(1, 0.0, vec![-1.0, 1.0]),
-            cmd(1, -1.0, vec![1.2, 1.2]),
+            (
+                cmd(1, 0.0, vec![f64::NAN, 1.0]),
+                Rejection::NotFinite { cable: 0 },
+            ),
+            (
+                cmd(1, 0.0, vec![1.0]),
+                Rejection::WrongSize {
+                    lengths: 1,
+                    tensions: 1,
+                    expected: 2,
+                },
+            ),
+            (
+                cmd(1, 0.0, vec![-1.0, 1.0]),
+                Rejection::NonPositiveLength {
+                    cable: 0,
+                    length: -1.0,
+                },
+            ),
+            (
+                cmd(1, -1.0, vec![1.2, 1.2]),
+                Rejection::Stale {
+                    age: 1.0,
+                    timeout: 0.2,
+                },
+            ),
         ];
-        for c in &bad {
-            assert!(l.command(c, 0.0).is_err(), "{c:?}");
+        for (c, why) in &bad {
+            assert_eq!(l.command(c, 0.0).as_ref(), Err(why), "{c:?}");
         }
-        assert!(matches!(
-            l.command(&bad[3], 0.0),
-            Err(Rejection::Stale { .. })
-        ));
         for _ in 0..100 {
             assert_eq!(l.step(0.01), &[1.0, 1.0]);
         }

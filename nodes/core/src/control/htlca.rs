@@ -1,8 +1,8 @@
 //! HTLCA, the hybrid tension-length compensation of the HTLCA paper
-//! (Sect. 2.4, Eqs. 12-13), per cable: an incremental PID on the error
-//! between the TDA tension and the measured tension (Eq. 12) whose output
-//! corrects the absolute target length. Eq. 13 scales it by the remaining
-//! share of the control time, so that the set-point converges to the
+//! [HTLCA Sect. 2.4, Eqs. 12-13], per cable: an incremental PID on the error
+//! between the TDA tension and the measured tension [HTLCA Eq. 12] whose
+//! output corrects the absolute target length. [HTLCA Eq. 13] scales it by
+//! the remaining share of the control time, so that the set-point converges to the
 //! master's target length L_C; the cable loop instead holds it while the
 //! master's commands stream and freezes it once they stop (why: see
 //! `cable_loop`). A plain struct given dt; it never reads a clock.
@@ -24,7 +24,7 @@ pub struct HtlcaGains {
 }
 
 /// Default bound of the length correction [m]: the ~50 mm localization
-/// error of driving bases (HTLCA paper Sect. 3.2) with margin. A larger
+/// error of driving bases [HTLCA Sect. 3.2] with margin. A larger
 /// error than this is not a tension problem but a lost base.
 pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
 
@@ -66,7 +66,7 @@ impl Htlca {
         }
     }
 
-    /// Eq. 12: PID(e, dt) with e = T_TDA - T_measured [N] (`target`,
+    /// The PID of [HTLCA Eq. 12], PID(e, dt), e = T_TDA - T_measured [N] (`target`,
     /// `measured`; a negative reading counts as 0); returns the length
     /// correction [m] (positive = pay out).
     pub fn step(&mut self, target: f64, measured: f64, dt: f64) -> f64 {

@@ -4,5 +4,6 @@
 
 pub mod cable_loop;
 pub mod htlca;
+pub mod path;
 pub mod planner;
 pub mod trajectory;

@@ -1,4 +1,4 @@
-//! Planar EKF of a mobile base (HTLCA paper Sect. 2.3: each mobile node fuses
+//! Planar EKF of a mobile base ([HTLCA Sect. 2.3]: each mobile node fuses
 //! its odometry with an IMU), in the spirit of robot_localization's
 //! two-dimensional mode: state [x, y, yaw, v, w] (v along the base's x
 //! axis), constant-velocity process with white acceleration noise, fused

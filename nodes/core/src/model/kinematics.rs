@@ -1,9 +1,9 @@
-//! Pulley-aware inverse kinematics (calibration paper Eqs. 1-5) and its
+//! Pulley-aware inverse kinematics [UACDPR Eqs. 1-5] and its
 //! analytic Jacobians.
 //!
 //! Sign convention: `unit` is the unit vector from the EE anchor A toward the
-//! pulley exit point B, i.e. the direction the cable pulls the EE (the HTLCA
-//! paper's u_i). The calibration paper's t_i (Eq. 1) is `-unit`. The
+//! pulley exit point B, i.e. the direction the cable pulls the EE (u_i of
+//! [HTLCA Eq. 4]). The t_i of [UACDPR Eq. 1] is `-unit`. The
 //! structure matrix W has columns [u_i; (R a'_i) x u_i], so the cable wrench
 //! on the EE is W tau and equilibrium reads W tau + w_ext = 0.
 
@@ -18,11 +18,11 @@ use crate::error::Error;
 /// Kinematic state of one cable at one EE pose.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CableState {
-    /// l_i = |rho_i| + r_i (pi - psi_i) (Eq. 5).
+    /// l_i = |rho_i| + r_i (pi - psi_i) [UACDPR Eq. 5].
     pub length: f64,
-    /// Swivel angle sigma_i (Eq. 2).
+    /// Swivel angle sigma_i [UACDPR Eq. 2].
     pub sigma: f64,
-    /// Tangency angle psi_i (Eq. 4).
+    /// Tangency angle psi_i [UACDPR Eq. 4].
     pub psi: f64,
     /// Unit vector from A toward B (= -t_i).
     pub unit: Vector3<f64>,
@@ -51,13 +51,14 @@ pub fn cable_state(
     } = *pulley;
     let varrho = a - d; // D_i -> A_i
     let (vi, vj) = (i.dot(&varrho), j.dot(&varrho));
-    let sigma = vj.atan2(vi); // Eq. 2
+    let sigma = vj.atan2(vi); // [UACDPR Eq. 2]
     let (ss, cs) = sigma.sin_cos();
-    let u = i * cs + j * ss; // Eq. 1
+    let u = i * cs + j * ss; // [UACDPR Eq. 1]
     let (rho_u, rho_k) = (varrho.dot(&u), varrho.dot(&k));
-    // Tangency (Eq. 4) in the robust form psi = beta + acos(r / |C A|): with
-    // n . rho = 0 one gets (rho_u - r) cos psi + rho_k sin psi = r. It equals
-    // Eq. 4 wherever Eq. 4 is defined and needs no division by rho_u.
+    // Tangency [UACDPR Eq. 4] in the robust form psi = beta + acos(r / |C A|):
+    // with n . rho = 0 one gets (rho_u - r) cos psi + rho_k sin psi = r. It
+    // equals [UACDPR Eq. 4] wherever that is defined and needs no division by
+    // rho_u.
     let cu = rho_u - r;
     let dist_c = cu.hypot(rho_k);
     if dist_c <= r {
@@ -70,10 +71,10 @@ pub fn cable_state(
     let psi = rho_k.atan2(cu) + (r / dist_c).acos();
     let (sp, cp) = psi.sin_cos();
     let n = u * cp + k * sp;
-    let t = u * sp - k * cp; // Eq. 1: along the cable, B -> A
+    let t = u * sp - k * cp; // [UACDPR Eq. 1]: along the cable, B -> A
     let exit = d + (u + n) * r; // b_i
-    let straight = (dist_c * dist_c - r * r).sqrt(); // |rho_i|, rho = a - b (Eq. 3)
-    let length = straight + r * (PI - psi); // Eq. 5
+    let straight = (dist_c * dist_c - r * r).sqrt(); // |rho_i|, rho = a - b [UACDPR Eq. 3]
+    let length = straight + r * (PI - psi); // [UACDPR Eq. 5]
     let q = vi * vi + vj * vj;
     let dsigma_da = if q > 0.0 {
         (j * vi - i * vj) / q

@@ -1,5 +1,5 @@
-//! Robot description, pulley-aware kinematics and statics (calibration paper
-//! Section 2 and Appendix A).
+//! Robot description, pulley-aware kinematics and statics
+//! [UACDPR Sect. 2, Appendix A].
 
 pub mod description;
 pub mod kinematics;

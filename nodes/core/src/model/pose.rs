@@ -9,7 +9,7 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EulerConvention {
     /// R = Rx(phi) Ry(theta) Rz(chi): the calibration paper's authors' code
-    /// ("Tait-Bryan" in their MATLAB) and the HTLCA paper's Eq. 2.
+    /// ("Tait-Bryan" in their MATLAB) and [HTLCA Eq. 2].
     Xyz,
     /// R = Rz(chi) Ry(theta) Rx(phi): what an AHRS reports (roll, pitch, yaw).
     Zyx,

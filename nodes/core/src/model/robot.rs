@@ -4,7 +4,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::pose::PlanarPose;
 
-/// Swivel pulley of a cable exit (calibration paper Fig. 1): the cable enters
+/// Swivel pulley of a cable exit [UACDPR Fig. 1]: the cable enters
 /// the groove at D along the swivel axis k, the pulley of radius r swivels
 /// about k; i, j, k is a right-handed orthonormal frame. Radius 0 is the
 /// point model (the cable leaves from D itself).
@@ -107,7 +107,7 @@ pub struct Robot {
     pub cables: Vec<Cable>,
     pub bases: Vec<Base>,
     /// For underactuated robots (fewer than 6 cables): the coordinates whose
-    /// equilibrium rows define the model tensions (paper Eqs. 11-12).
+    /// equilibrium rows define the model tensions [UACDPR Eqs. 11-12].
     pub controlled: Vec<Coordinate>,
 }
 

@@ -1,5 +1,6 @@
-//! Statics: gravity wrench (Eq. 6), model tensions of underactuated robots
-//! (Eqs. 11-12), and the geometrico-static problems (Appendix A).
+//! Statics: gravity wrench [UACDPR Eq. 6], model tensions of underactuated
+//! robots [UACDPR Eqs. 11-12], and the geometrico-static problems
+//! [UACDPR Appendix A].
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
 
@@ -10,7 +11,8 @@ use super::robot::Robot;
 use crate::error::Error;
 use crate::solve::{LmOptions, levenberg_marquardt};
 
-/// Gravity wrench on the EE about P (Eq. 6): [m g; (R s') x m g], g = -g e_z.
+/// Gravity wrench on the EE about P [UACDPR Eq. 6]: [m g; (R s') x m g],
+/// g = -g e_z.
 pub fn gravity_wrench(robot: &Robot, rotation: &Matrix3<f64>) -> Vector6<f64> {
     let force = Vector3::new(0.0, 0.0, -robot.platform.mass * robot.gravity);
     let moment = (rotation * robot.platform.com).cross(&force);
@@ -25,7 +27,7 @@ fn twist_map(euler: &Vector3<f64>, conv: EulerConvention) -> Matrix6<f64> {
     d
 }
 
-/// Model tensions of an underactuated robot at a pose (Eqs. 11-12), in the
+/// Model tensions of an underactuated robot at a pose [UACDPR Eqs. 11-12], in the
 /// form the authors' code uses (see ../shared/data/uacdpr-irma4u/README.md):
 /// the statics in pose coordinates, D^T W tau = -D^T w_g, keeping only the
 /// rows of `robot.controlled` (for IRMA 4U x, y, z, chi; the chi row of D^T
@@ -67,8 +69,8 @@ pub fn model_tensions(
 }
 
 /// Tensions that balance the force rows exactly and are nearest to `t_ref`:
-/// tau = t_ref + W_F^T (W_F W_F^T)^-1 (-f_g - W_F t_ref). Appendix A's
-/// Eq. A2 with the "closest to a reference" choice of lambda.
+/// tau = t_ref + W_F^T (W_F W_F^T)^-1 (-f_g - W_F t_ref): [UACDPR Eq. A2]
+/// with the "closest to a reference" choice of lambda.
 fn force_balanced_tensions(
     cables: &[CableState],
     f_grav: &Vector3<f64>,
@@ -93,11 +95,11 @@ pub struct StaticPose {
     pub tensions: DVector<f64>,
     /// Norm of the remaining wrench imbalance [N, N m].
     pub residual: f64,
-    /// Every tension within its cable's bounds (Eq. A3).
+    /// Every tension within its cable's bounds [UACDPR Eq. A3].
     pub within_bounds: bool,
 }
 
-/// Inverse geometrico-static problem (Appendix A, Eq. A1): given a position,
+/// Inverse geometrico-static problem [UACDPR Eq. A1]: given a position,
 /// find the orientation and tensions of static equilibrium. The redundancy of
 /// the force rows (n - 3) is resolved by the tensions nearest to `t_ref`
 /// (default: the middle of each cable's bounds).
@@ -259,7 +261,7 @@ pub fn direct_geometrico_static(
     })
 }
 
-/// Direct static problem (Section 3.3): the pose at which given cable
+/// Direct static problem [UACDPR Sect. 3.3]: the pose at which given cable
 /// tensions hold the EE in equilibrium, W(zeta) tau + w_g(zeta) = 0.
 pub fn direct_static(
     robot: &Robot,

@@ -1,7 +1,7 @@
 //! Simulator settings and scenario files (`params/scenarios/*.yaml`), parsed
 //! from text and validated with located errors like robot files.
 //!
-//! Defaults follow the calibration paper's sensor specifications (Sect. 4:
+//! Defaults follow the calibration paper's sensor specifications ([UACDPR Sect. 4]:
 //! 20-bit motor encoders, 16-bit swivel encoders +-0.03 deg, 100 kg load cells
 //! at 0.02 % F.S., AHRS +-0.2 deg roll/pitch and +-1 deg yaw) and the HTLCA
 //! paper's observations (5 mm placement error parked, about 50 mm of
@@ -286,14 +286,7 @@ impl SimParams {
     }
 }
 
-/// A waypoint of a base path: reach (x, y, yaw) at time t.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Waypoint {
-    pub t: f64,
-    pub x: f64,
-    pub y: f64,
-    pub yaw: f64,
-}
+pub use crate::control::path::Waypoint;
 
 /// A scenario file: which robot, where it starts, what the sim does, how long.
 #[derive(Debug, Clone, PartialEq)]

@@ -2,9 +2,10 @@
 //! its initial command, every base follows its waypoints by its own odometry
 //! (so localization error shows). The summary is what `taut sim run` prints.
 
-use super::params::{Scenario, Waypoint};
+use super::params::Scenario;
 use super::{SimError, Simulator};
-use crate::model::{EulerConvention, PlanarPose, Robot, wrap_angle};
+use crate::control::path::follow;
+use crate::model::{EulerConvention, PlanarPose, Robot};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CableSummary {
@@ -40,57 +41,6 @@ pub struct RunSummary {
     pub max_displacement: f64,
     pub cables: Vec<CableSummary>,
     pub bases: Vec<BaseSummary>,
-}
-
-/// Where the path puts the base at `t`: on the straight line from the
-/// waypoint before to the one after (`follow` drives it there by the
-/// next waypoint's time); at the first waypoint before it, the last after.
-pub fn planned_pose(path: &[Waypoint], t: f64) -> Option<PlanarPose> {
-    let at = |w: &Waypoint| PlanarPose::new(w.x, w.y, w.yaw);
-    let next = path.iter().position(|w| w.t > t);
-    match next {
-        None => path.last().map(at),
-        Some(0) => path.first().map(at),
-        Some(k) => {
-            let (a, b) = (&path[k - 1], &path[k]);
-            let s = (t - a.t) / (b.t - a.t);
-            Some(PlanarPose::new(
-                a.x + (b.x - a.x) * s,
-                a.y + (b.y - a.y) * s,
-                a.yaw + wrap_angle(b.yaw - a.yaw) * s,
-            ))
-        }
-    }
-}
-
-/// Velocity command toward the next waypoint, from the base's own estimate.
-pub fn follow(
-    path: &[Waypoint],
-    t: f64,
-    est: &PlanarPose,
-    max_speed: f64,
-    max_turn: f64,
-) -> (f64, f64) {
-    let Some(wp) = path.iter().find(|w| w.t > t).or(path.last()) else {
-        return (0.0, 0.0);
-    };
-    let (dx, dy) = (wp.x - est.x, wp.y - est.y);
-    let dist = dx.hypot(dy);
-    if dist < 1e-3 {
-        let turn = wrap_angle(wp.yaw - est.yaw);
-        return (0.0, (2.0 * turn).clamp(-max_turn, max_turn));
-    }
-    let remaining = (wp.t - t).max(0.05);
-    // Drive forwards or backwards, whichever keeps the heading closer.
-    let heading = dy.atan2(dx);
-    let mut err = wrap_angle(heading - est.yaw);
-    let mut dir = 1.0;
-    if err.abs() > std::f64::consts::FRAC_PI_2 {
-        err = wrap_angle(err + std::f64::consts::PI);
-        dir = -1.0;
-    }
-    let speed = (dist / remaining).min(max_speed) * err.cos().max(0.0);
-    (dir * speed, (3.0 * err).clamp(-max_turn, max_turn))
 }
 
 pub fn run_scenario(robot: &Robot, scenario: &Scenario) -> Result<RunSummary, SimError> {
@@ -171,30 +121,4 @@ pub fn run_scenario(robot: &Robot, scenario: &Scenario) -> Result<RunSummary, Si
         cables,
         bases,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_planned_pose_runs_straight_between_waypoints() {
-        let wp = |t, x, y, yaw| Waypoint { t, x, y, yaw };
-        // Out and back, turning through +-pi on the way.
-        let path = [
-            wp(1.0, 0.0, 0.0, 3.0),
-            wp(3.0, 0.2, -0.1, -3.0),
-            wp(4.0, 0.0, 0.0, 3.0),
-        ];
-        let at = |t| planned_pose(&path, t).unwrap();
-        assert_eq!(at(0.0), PlanarPose::new(0.0, 0.0, 3.0));
-        let mid = at(2.5);
-        assert!((mid.x - 0.15).abs() < 1e-12 && (mid.y + 0.075).abs() < 1e-12);
-        // The short way round: 3.0 -> -3.0 is +0.283 rad, not -6 rad.
-        let turn = std::f64::consts::TAU - 6.0;
-        assert!((mid.yaw - (3.0 + 0.75 * turn)).abs() < 1e-12, "{}", mid.yaw);
-        assert!((at(3.5).x - 0.1).abs() < 1e-12);
-        assert_eq!(at(9.0), PlanarPose::new(0.0, 0.0, 3.0));
-        assert_eq!(planned_pose(&[], 1.0), None);
-    }
 }

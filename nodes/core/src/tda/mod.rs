@@ -1,9 +1,9 @@
 //! Tension distribution for redundant robots (n cables > 6 DoF): find cable
 //! tensions f with W f + w = 0 and t_min <= f <= t_max, as close as possible
-//! to f_ref = (t_min + t_max) / 2 (HTLCA paper Eq. 9).
+//! to f_ref = (t_min + t_max) / 2 [HTLCA Eq. 9].
 //!
 //! Three methods:
-//! - `ClosedForm`: HTLCA paper Eqs. 8-11, f = -W^+ w + (I - W^+ W) f_ref,
+//! - `ClosedForm`: [HTLCA Eqs. 8-11], f = -W^+ w + (I - W^+ W) f_ref,
 //!   the unconstrained minimiser; it ignores the bounds and only reports them.
 //! - `Exact`: the bounded minimiser. Writing f = f_cf + N lambda (N an
 //!   orthonormal basis of ker W, and f_cf - f_ref orthogonal to it), the cost
@@ -219,7 +219,7 @@ impl TdaSolver {
         Ok(())
     }
 
-    /// f_cf = f_ref + W^T G^-1 (-w - W f_ref), G = W W^T (HTLCA Eq. 11).
+    /// f_cf = f_ref + W^T G^-1 (-w - W f_ref), G = W W^T [HTLCA Eqs. 10-11].
     fn closed_form(&mut self, p: &Problem) -> Result<Cholesky<f64, U6>, Error> {
         let w = p.structure;
         let n = w.ncols();

@@ -27,10 +27,21 @@ pub fn irma_data() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!(
-            "SKIPPED: {} is absent (the real IRMA 4U data lives in ../shared, never in the repo)",
+        cannot_run(&format!(
+            "{} is absent (the real IRMA 4U data lives in ../shared, never in the repo)",
             dir.display()
-        );
+        ));
         None
     }
+}
+
+/// A test whose real part cannot run here (no network namespace, no
+/// Python peer, no ../shared data): it fails where TAUT_REQUIRE_ALL=1 (CI
+/// sets it), and elsewhere says SKIPPED and returns.
+pub fn cannot_run(why: &str) {
+    assert!(
+        std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
+        "cannot run its real part: {why} (TAUT_REQUIRE_ALL=1)"
+    );
+    eprintln!("SKIPPED: {why}");
 }

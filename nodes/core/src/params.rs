@@ -1,13 +1,18 @@
 //! ROS 2 parameters: values, `--params-file` YAML (`node: ros__parameters:`,
 //! the `/**` wildcard, namespaced node names, nested keys joined by `.`),
 //! and `-p` overrides, with every value remembering where it came from so
-//! that a bad one is reported with file, line and field.
+//! that a bad one is reported with file, line and field. Pure: the files'
+//! texts are given (taut_ros reads them).
+//!
+//! A node's typed parameter struct is read through a [`Reader`], which
+//! declares each name as it reads it: the names a node takes are listed
+//! once, where they are typed, and [`Reader::finish`] refuses the rest.
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
 
-use taut_core::ParamsError;
-use taut_core::yaml::{Document, Node, Scalar};
+use crate::ParamsError;
+use crate::yaml::{Document, Node, Scalar};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum ParamValue {
@@ -22,6 +27,23 @@ pub enum ParamValue {
 }
 
 impl ParamValue {
+    /// The value as `-p name:=VALUE` takes it (YAML, read back the same).
+    pub fn to_arg(&self) -> String {
+        fn list<T>(v: &[T], f: impl Fn(&T) -> String) -> String {
+            format!("[{}]", v.iter().map(f).collect::<Vec<_>>().join(", "))
+        }
+        match self {
+            Self::Bool(b) => b.to_string(),
+            Self::Integer(i) => i.to_string(),
+            Self::Double(d) => format!("{d:?}"),
+            Self::String(s) => s.clone(),
+            Self::BoolArray(v) => list(v, |b| b.to_string()),
+            Self::IntegerArray(v) => list(v, |i| i.to_string()),
+            Self::DoubleArray(v) => list(v, |d| format!("{d:?}")),
+            Self::StringArray(v) => list(v, |s| s.clone()),
+        }
+    }
+
     pub fn type_name(&self) -> &'static str {
         match self {
             Self::Bool(_) => "bool",
@@ -118,6 +140,8 @@ pub enum Source {
         column: usize,
     },
     CommandLine,
+    /// Set while running (ROS 2 set_parameters).
+    Service,
     Default,
 }
 
@@ -126,6 +150,7 @@ impl std::fmt::Display for Source {
         match self {
             Self::File { file, line, column } => write!(f, "{file}:{line}:{column}"),
             Self::CommandLine => write!(f, "--ros-args -p"),
+            Self::Service => write!(f, "set_parameters"),
             Self::Default => write!(f, "default"),
         }
     }
@@ -224,6 +249,14 @@ impl Parameters {
             .or_insert((value, Source::Default));
     }
 
+    /// Sets `name` while the node runs (a set_parameters request); the
+    /// node re-reads its struct from the result to check it.
+    pub fn set(&mut self, name: &str, value: ParamValue) {
+        self.values
+            .get_mut()
+            .insert(name.to_string(), (value, Source::Service));
+    }
+
     pub fn get(&self, name: &str) -> Option<(ParamValue, Source)> {
         self.values.borrow().get(name).cloned()
     }
@@ -237,10 +270,13 @@ impl Parameters {
             .collect()
     }
 
-    fn error(&self, name: &str, message: String) -> ParamsError {
+    /// A located error for parameter `name`: its file:line:column (or
+    /// `--ros-args -p`), the name and the message.
+    pub fn error(&self, name: &str, message: String) -> ParamsError {
         let (file, line, column) = match self.values.borrow().get(name).map(|v| v.1.clone()) {
             Some(Source::File { file, line, column }) => (file, line, column),
             Some(Source::CommandLine) => ("--ros-args -p".to_string(), 0, 0),
+            Some(Source::Service) => ("set_parameters".to_string(), 0, 0),
             _ => ("<parameters>".to_string(), 0, 0),
         };
         ParamsError {
@@ -342,15 +378,172 @@ impl Parameters {
             )),
         }
     }
+}
 
-    /// Rejects parameters the node does not declare (usually typos).
-    pub fn reject_unknown(&self, known: &[&str]) -> Result<(), ParamsError> {
-        for name in self.values.borrow().keys() {
-            // Every ROS 2 node has use_sim_time.
-            if !known.contains(&name.as_str()) && name != "use_sim_time" {
-                return Err(self.error(
+/// Reads a node's typed parameters, declaring every name it reads: the
+/// node's parameter list is what its `from_params` reads, once, with the
+/// type, default and range in the same line. Every error is located at the
+/// value's file:line:column (or `--ros-args -p`) with the field's name.
+pub struct Reader<'a> {
+    params: &'a Parameters,
+    declared: RefCell<Vec<String>>,
+    /// Families of names (`base_paths.`) taken whole.
+    prefixes: RefCell<Vec<String>>,
+}
+
+impl<'a> Reader<'a> {
+    pub fn new(params: &'a Parameters) -> Self {
+        Self {
+            params,
+            declared: RefCell::new(Vec::new()),
+            prefixes: RefCell::new(Vec::new()),
+        }
+    }
+
+    fn declare(&self, name: &str) {
+        self.declared.borrow_mut().push(name.to_string());
+    }
+
+    /// A located error for `name` (cross-field checks use it too).
+    pub fn error(&self, name: &str, message: impl Into<String>) -> ParamsError {
+        self.params.error(name, message.into())
+    }
+
+    pub fn f64(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
+        self.declare(name);
+        self.params.f64_or(name, default)
+    }
+
+    /// A number in [min, max].
+    pub fn f64_in(&self, name: &str, default: f64, min: f64, max: f64) -> Result<f64, ParamsError> {
+        let v = self.f64(name, default)?;
+        if !(min..=max).contains(&v) {
+            return Err(self.error(name, format!("must be in [{min}, {max}] (got {v})")));
+        }
+        Ok(v)
+    }
+
+    pub fn positive(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
+        self.declare(name);
+        self.params.positive_f64_or(name, default)
+    }
+
+    pub fn non_negative(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
+        self.declare(name);
+        self.params.non_negative_f64_or(name, default)
+    }
+
+    pub fn i64(&self, name: &str, default: i64) -> Result<i64, ParamsError> {
+        self.declare(name);
+        self.params.i64_or(name, default)
+    }
+
+    pub fn i64_in(&self, name: &str, default: i64, min: i64, max: i64) -> Result<i64, ParamsError> {
+        let v = self.i64(name, default)?;
+        if !(min..=max).contains(&v) {
+            return Err(self.error(name, format!("must be in [{min}, {max}] (got {v})")));
+        }
+        Ok(v)
+    }
+
+    pub fn bool(&self, name: &str, default: bool) -> Result<bool, ParamsError> {
+        self.declare(name);
+        self.params.bool_or(name, default)
+    }
+
+    pub fn string(&self, name: &str, default: &str) -> Result<String, ParamsError> {
+        self.declare(name);
+        self.params.string_or(name, default)
+    }
+
+    /// One of `options` by its name; `default` is an option's name.
+    pub fn choice<T: Copy>(
+        &self,
+        name: &str,
+        default: &str,
+        options: &[(&str, T)],
+    ) -> Result<T, ParamsError> {
+        let v = self.string(name, default)?;
+        options
+            .iter()
+            .find(|(n, _)| *n == v)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| {
+                let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+                self.error(name, format!("`{v}` is not one of {}", names.join(", ")))
+            })
+    }
+
+    /// Exactly N finite numbers.
+    pub fn array<const N: usize>(
+        &self,
+        name: &str,
+        default: [f64; N],
+    ) -> Result<[f64; N], ParamsError> {
+        let v = self.list(name, &default)?;
+        v.as_slice().try_into().map_err(|_| {
+            self.error(
+                name,
+                format!("expected {N} numbers, got {} ({v:?})", v.len()),
+            )
+        })
+    }
+
+    /// A list of finite numbers of any length.
+    pub fn list(&self, name: &str, default: &[f64]) -> Result<Vec<f64>, ParamsError> {
+        self.declare(name);
+        self.params.f64_array_or(name, default)
+    }
+
+    /// A list of integers (whole numbers written as `2.0` count too).
+    pub fn integers(&self, name: &str, default: &[i64]) -> Result<Vec<i64>, ParamsError> {
+        self.declare(name);
+        match self.params.get(name) {
+            None => {
+                self.params
+                    .set_default(name, ParamValue::IntegerArray(default.to_vec()));
+                Ok(default.to_vec())
+            }
+            Some((ParamValue::IntegerArray(v), _)) => Ok(v),
+            Some((ParamValue::DoubleArray(v), _))
+                if v.iter()
+                    .all(|x| x.fract() == 0.0 && x.abs() < 2f64.powi(53)) =>
+            {
+                Ok(v.iter().map(|&x| x as i64).collect())
+            }
+            Some((v, _)) => Err(self.error(
+                name,
+                format!("expected a list of integers, found {} {v:?}", v.type_name()),
+            )),
+        }
+    }
+
+    /// Every given parameter whose name starts with `prefix`, with its value
+    /// (the family is declared whole: `base_paths.base_1`, ...).
+    pub fn family(&self, prefix: &str) -> Vec<(String, ParamValue)> {
+        self.prefixes.borrow_mut().push(prefix.to_string());
+        self.params
+            .all()
+            .into_iter()
+            .filter(|(k, _)| k.starts_with(prefix))
+            .collect()
+    }
+
+    /// Refuses every given parameter that was not read (usually a typo),
+    /// naming the ones the node takes.
+    pub fn finish(self) -> Result<(), ParamsError> {
+        let declared = self.declared.borrow();
+        let prefixes = self.prefixes.borrow();
+        for name in self.params.values.borrow().keys() {
+            let known = declared.iter().any(|d| d == name)
+                || prefixes.iter().any(|p| name.starts_with(p.as_str()))
+                || name == "use_sim_time";
+            if !known {
+                let mut list: Vec<String> = declared.clone();
+                list.extend(prefixes.iter().map(|p| format!("{p}*")));
+                return Err(self.params.error(
                     name,
-                    format!("unknown parameter (this node takes: {})", known.join(", ")),
+                    format!("unknown parameter (this node takes: {})", list.join(", ")),
                 ));
             }
         }
@@ -416,8 +609,15 @@ base_2:
             ("base.yaml", 9, "limits.max_speed"),
             "{e}"
         );
-        let e = p.reject_unknown(&["rate", "robot", "names"]).unwrap_err();
-        assert!(e.message.contains("unknown parameter"), "{e}");
+        let r = Reader::new(&p);
+        r.i64("rate", 0).unwrap();
+        let e = r.finish().unwrap_err();
+        assert_eq!(e.field, "limits.max_speed");
+        assert!(
+            e.message
+                .contains("unknown parameter (this node takes: rate)"),
+            "{e}"
+        );
         let bad = vec![(
             "b.yaml".to_string(),
             "base_2:\n  ros_parameters:\n    rate: 1\n".to_string(),

@@ -1,0 +1,823 @@
+//! A mobile base's core [HTLCA Sect. 2.3-2.4]: takes the master's cable
+//! commands (checked: sizes, finite, tension and speed limits, stale or out
+//! of order are refused and the cables hold), fuses wheel odometry and gyro
+//! (EKF), runs the cable loop (length control, with HTLCA [HTLCA Eqs.
+//! 12-13] when on) and gives the winch set-points, the cable state, the
+//! fused odometry, the drive's twist and diagnostics.
+//!
+//! Never drives a winch before knowing where it is: until the first winch
+//! state the core gives no set-point, then it holds the measured lengths
+//! until the first command (a restarted node takes over bumplessly). A
+//! reading that is stale, of the wrong size or out of the load cell's
+//! range freezes the HTLCA correction (the cables hold), with a diagnostic
+//! at most once a second.
+
+use serde::Serialize;
+
+use super::{Diagnostic, Level, Throttle};
+use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
+use crate::control::htlca::{DEFAULT_MAX_CORRECTION, HtlcaGains};
+use crate::control::path::{Waypoint, follow, waypoints_from_flat};
+use crate::control::planner::{Planner, Refusal};
+use crate::error::{Error, ParamsError};
+use crate::estimation::ekf::{EkfParams, PlanarEkf};
+use crate::model::{EulerConvention, Robot};
+use crate::params::{Parameters, Reader};
+
+/// The base node's parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseParams {
+    pub robot: String,
+    /// The base's id in the robot file.
+    pub base_id: u32,
+    /// Control rate [Hz].
+    pub rate: f64,
+    /// A command further than this from the base's clock is refused, and
+    /// the master counts as lost after this long without one [s].
+    pub command_timeout: f64,
+    /// Axial stiffness EA of the cables for the stretch compensation [N]
+    /// (0 = rigid).
+    pub cable_ea: f64,
+    /// EE pose at power-on, where the winch lengths are known [x, y, z,
+    /// roll, pitch, yaw] (R = Rx Ry Rz).
+    pub home_pose: [f64; 6],
+    /// HTLCA on (else length only, the paper's "W/O HTLCA").
+    pub htlca: bool,
+    /// Integral time constant of HTLCA [s].
+    pub htlca_tau: f64,
+    /// Bound of HTLCA's length correction [m].
+    pub htlca_max_correction: f64,
+    /// Load cell range [N]: readings above it are refused.
+    pub load_cell_range: f64,
+    pub max_winch_speed: f64,
+    /// Winch states older than this are not used (the loop holds) [s].
+    pub reading_timeout: f64,
+    pub ekf: EkfParams,
+    /// The base's planned path (empty: parked) and its drive's limits.
+    pub path: Vec<Waypoint>,
+    pub drive_max_speed: f64,
+    pub drive_max_turn_rate: f64,
+    /// Rate of the drive's twist commands [Hz].
+    pub drive_rate: f64,
+}
+
+impl BaseParams {
+    /// What may change while the node runs (set_parameters).
+    pub const LIVE: &[&str] = &["htlca_tau", "htlca_max_correction"];
+
+    pub fn from_params(p: &Parameters) -> Result<Self, ParamsError> {
+        let r = Reader::new(p);
+        let d = EkfParams::default();
+        let robot = r.string("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
+        let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
+        let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
+        let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
+        let cable_ea = r.non_negative("cable_ea", 0.0)?;
+        let home_pose = r.array("home_pose", [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
+        let htlca = r.bool("htlca", false)?;
+        if htlca && cable_ea <= 0.0 {
+            return Err(r.error(
+                "htlca",
+                "needs cable_ea > 0 (the cable stiffness sets its gains)",
+            ));
+        }
+        let non_negative = |name: &str, v: &[f64]| {
+            if v.iter().any(|x| *x < 0.0) {
+                Err(r.error(name, format!("must not be negative (got {v:?})")))
+            } else {
+                Ok(())
+            }
+        };
+        let process_noise = r.array("ekf.process_noise", d.process_noise)?;
+        non_negative("ekf.process_noise", &process_noise)?;
+        let odom_twist_variance = r.array("ekf.odom_twist_variance", d.odom_twist_variance)?;
+        non_negative("ekf.odom_twist_variance", &odom_twist_variance)?;
+        let initial_pose_variance =
+            r.array("ekf.initial_pose_variance", d.initial_pose_variance)?;
+        non_negative("ekf.initial_pose_variance", &initial_pose_variance)?;
+        let ekf = EkfParams {
+            process_noise,
+            odom_twist_variance,
+            gyro_variance: r.positive("ekf.gyro_variance", d.gyro_variance)?,
+            initial_pose_variance,
+        };
+        let flat = r.list("path", &[])?;
+        let path = waypoints_from_flat(&flat).ok_or_else(|| {
+            r.error(
+                "path",
+                format!(
+                    "expected [t, x, y, yaw, ...] with increasing t ({} numbers)",
+                    flat.len()
+                ),
+            )
+        })?;
+        let params = Self {
+            robot,
+            base_id,
+            rate,
+            command_timeout,
+            cable_ea,
+            home_pose,
+            htlca,
+            htlca_tau: r.f64_in("htlca_tau", 0.1, 1e-3, 100.0)?,
+            htlca_max_correction: r.f64_in(
+                "htlca_max_correction",
+                DEFAULT_MAX_CORRECTION,
+                1e-6,
+                1.0,
+            )?,
+            load_cell_range: r.positive("load_cell_range", 49.0)?,
+            max_winch_speed: r.positive("max_winch_speed", 0.5)?,
+            reading_timeout: r.f64_in("reading_timeout", 0.1, 1e-3, 10.0)?,
+            ekf,
+            path,
+            drive_max_speed: r.positive("drive.max_speed", 0.1)?,
+            drive_max_turn_rate: r.positive("drive.max_turn_rate", 1.0)?,
+            drive_rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
+        };
+        r.finish()?;
+        Ok(params)
+    }
+}
+
+/// Why a base cannot start with its parameters and robot.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SetupError {
+    UnknownBase {
+        base_id: u32,
+        robot: String,
+    },
+    /// The home pose cannot be held (IK or TDA refused it).
+    HomePose(Refusal),
+    Compute(Error),
+}
+
+impl SetupError {
+    /// The parameter the error is about.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::UnknownBase { .. } => "base_id",
+            Self::HomePose(_) => "home_pose",
+            Self::Compute(_) => "",
+        }
+    }
+}
+
+impl std::fmt::Display for SetupError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::UnknownBase { base_id, robot } => write!(f, "{robot} has no base {base_id}"),
+            Self::HomePose(r) => r.fmt(f),
+            Self::Compute(e) => e.fmt(f),
+        }
+    }
+}
+
+/// The winches' state (sensor_msgs/JointState from the winch drivers):
+/// paid-out length since power-on [m] and load cell [N] per cable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WinchState {
+    pub stamp: f64,
+    pub position: Vec<f64>,
+    pub effort: Vec<f64>,
+}
+
+/// The drive's wheel odometry twist.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WheelOdometry {
+    pub stamp: f64,
+    pub v: f64,
+    pub w: f64,
+}
+
+/// The base's IMU: gyro z [rad/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuIn {
+    pub stamp: f64,
+    pub gyro_z: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BaseInputs<'a> {
+    pub commands: &'a [Command],
+    pub winch: &'a [WinchState],
+    pub wheel: &'a [WheelOdometry],
+    pub imu: &'a [ImuIn],
+}
+
+/// The cables as the base sees them: geometric length (paid-out length
+/// stretched by the tension) [m], load cell [N], and the TDA tension the
+/// loop follows [N] (0 before the first command).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CableStateOut {
+    pub lengths: Vec<f64>,
+    pub tensions: Vec<f64>,
+    pub targets: Vec<f64>,
+    /// A command has been accepted (the targets are the master's).
+    pub commanded: bool,
+}
+
+/// The fused estimate (nav_msgs/Odometry on `odom`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryOut {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+    pub v: f64,
+    pub w: f64,
+    /// Pose covariance, ROS layout (6 x 6 row-major, x y z rx ry rz).
+    pub covariance: [f64; 36],
+}
+
+/// Something the base reports on /diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BaseEvent {
+    CommandRejected {
+        sequence: u64,
+        reason: Rejection,
+    },
+    WinchStateWrongSize {
+        positions: usize,
+        efforts: usize,
+        expected: usize,
+    },
+    ReadingRefused {
+        cable: u32,
+        value: f64,
+    },
+    NoWinchState {
+        age: f64,
+    },
+    MasterLost {
+        timeout: f64,
+    },
+    /// Once a second.
+    Heartbeat {
+        master_lost: bool,
+        received: u64,
+        rejected: u64,
+    },
+}
+
+impl BaseEvent {
+    pub fn diagnostic(&self) -> Diagnostic {
+        match self {
+            Self::CommandRejected { sequence, reason } => {
+                Diagnostic::new(Level::Error, format!("rejected command: {reason}"))
+                    .with("sequence", sequence)
+            }
+            Self::WinchStateWrongSize {
+                positions,
+                efforts,
+                expected,
+            } => Diagnostic::new(
+                Level::Error,
+                format!(
+                    "winch state with {positions} positions and {efforts} efforts for {expected} cables"
+                ),
+            ),
+            Self::ReadingRefused { cable, value } => Diagnostic::new(
+                Level::Error,
+                format!("refused tension reading {value} N of cable_{cable}: holding"),
+            ),
+            Self::NoWinchState { age } => Diagnostic::new(
+                Level::Error,
+                format!("no winch state for {age:.3} s: holding"),
+            ),
+            Self::MasterLost { timeout } => {
+                Diagnostic::new(Level::Warn, "master lost: holding cables")
+                    .with("timeout_s", timeout)
+            }
+            Self::Heartbeat {
+                master_lost,
+                received,
+                rejected,
+            } => {
+                let (level, message) = if *master_lost {
+                    (Level::Warn, "no command from the master: holding cables")
+                } else {
+                    (Level::Ok, "tracking")
+                };
+                Diagnostic::new(level, message)
+                    .with("received", received)
+                    .with("rejected", rejected)
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct BaseOutputs {
+    /// Winch set-points, paid-out lengths [m] (none before the winches'
+    /// state is known).
+    pub winch: Option<Vec<f64>>,
+    pub cable_state: Option<CableStateOut>,
+    /// After each step with new wheel odometry.
+    pub odometry: Option<OdometryOut>,
+    /// The drive's twist (v [m/s], w [rad/s]) at `drive.rate`.
+    pub drive: Option<(f64, f64)>,
+    pub events: Vec<BaseEvent>,
+}
+
+/// Per-cable running statistics of |T_TDA - T_load_cell| [N].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ErrorStats {
+    pub count: u64,
+    pub sum: f64,
+    pub max: f64,
+}
+
+impl ErrorStats {
+    fn add(&mut self, v: f64) {
+        self.count += 1;
+        self.sum += v;
+        self.max = self.max.max(v);
+    }
+
+    pub fn mean(&self) -> f64 {
+        self.sum / self.count.max(1) as f64
+    }
+}
+
+/// What the base did (its JSON summary).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BaseSummary {
+    pub htlca: bool,
+    pub cables: Vec<String>,
+    pub refused_readings: u64,
+    pub bad_readings: u64,
+    pub tension_error_mean: Vec<f64>,
+    pub tension_error_max: Vec<f64>,
+    /// Time each load cell read below T_min once commanded [s].
+    pub slack_time: Vec<f64>,
+    pub commands_received: u64,
+    pub commands_rejected: u64,
+    pub commands_lost: u64,
+    pub last_rejection: String,
+    pub master_lost_at_end: bool,
+    pub started_at: Option<f64>,
+    pub first_command_at: Option<f64>,
+    pub master_lost_intervals: Vec<[f64; 2]>,
+}
+
+pub struct BaseCore {
+    params: BaseParams,
+    cable_ids: Vec<u32>,
+    names: Vec<String>,
+    t_min: Vec<f64>,
+    /// Paid-out lengths at power-on (the home pose's) [m].
+    home_paid_out: Vec<f64>,
+    cable_loop: CableLoop,
+    ekf: PlanarEkf,
+    /// The latest winch state: paid-out lengths [m], tensions [N], and when
+    /// it arrived.
+    measured: Option<(Vec<f64>, Vec<f64>, f64)>,
+    last_now: Option<f64>,
+    next_drive: f64,
+    next_heartbeat: f64,
+    bad_reading: Throttle,
+    stale: Throttle,
+    master_lost_reported: bool,
+    lost_since: Option<f64>,
+    errors: Vec<ErrorStats>,
+    slack: Vec<f64>,
+    out: BaseOutputs,
+    summary: BaseSummary,
+}
+
+impl BaseCore {
+    pub fn new(params: BaseParams, robot: &Robot) -> Result<Self, SetupError> {
+        let b = robot
+            .bases
+            .iter()
+            .position(|x| x.id == params.base_id)
+            .ok_or_else(|| SetupError::UnknownBase {
+                base_id: params.base_id,
+                robot: params.robot.clone(),
+            })?;
+        let mut planner = Planner::new(robot.clone(), EulerConvention::Xyz);
+        let mine = planner.cables_of_base(b);
+        let plan = planner
+            .plan(&params.home_pose, &robot.nominal_base_poses())
+            .map_err(SetupError::Compute)?
+            .map_err(SetupError::HomePose)?;
+        let ea = params.cable_ea;
+        let home_paid_out: Vec<f64> = mine
+            .iter()
+            .map(|&c| paid_out(ea, plan.lengths[c], plan.tensions[c]))
+            .collect();
+        let max_tension = mine
+            .iter()
+            .map(|&c| robot.cables[c].tension_max)
+            .fold(0.0, f64::max);
+        let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, params.command_timeout)
+            .with_limits(max_tension, params.max_winch_speed);
+        if params.htlca {
+            // Stiffness at the EE of this base's first cable at home (EA / L).
+            let k = ea / plan.lengths[mine[0]].max(0.1);
+            cable_loop = cable_loop.with_htlca(
+                HtlcaGains::for_stiffness(k, params.htlca_tau, params.htlca_max_correction),
+                params.load_cell_range,
+            );
+        }
+        let parked = robot.bases[b].pose;
+        let ekf = PlanarEkf::new(params.ekf, parked.x, parked.y, parked.yaw);
+        let cable_ids: Vec<u32> = mine.iter().map(|&c| robot.cables[c].id).collect();
+        let names: Vec<String> = cable_ids.iter().map(|id| format!("cable_{id}")).collect();
+        let n = mine.len();
+        let summary = BaseSummary {
+            htlca: params.htlca,
+            cables: names.clone(),
+            refused_readings: 0,
+            bad_readings: 0,
+            tension_error_mean: vec![0.0; n],
+            tension_error_max: vec![0.0; n],
+            slack_time: vec![0.0; n],
+            commands_received: 0,
+            commands_rejected: 0,
+            commands_lost: 0,
+            last_rejection: String::new(),
+            master_lost_at_end: true,
+            started_at: None,
+            first_command_at: None,
+            master_lost_intervals: Vec::new(),
+        };
+        Ok(Self {
+            t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
+            params,
+            cable_ids,
+            names,
+            home_paid_out,
+            cable_loop,
+            ekf,
+            measured: None,
+            last_now: None,
+            next_drive: f64::NEG_INFINITY,
+            next_heartbeat: f64::NEG_INFINITY,
+            bad_reading: Throttle::default(),
+            stale: Throttle::default(),
+            master_lost_reported: false,
+            lost_since: None,
+            errors: vec![ErrorStats::default(); n],
+            slack: vec![0.0; n],
+            out: BaseOutputs::default(),
+            summary,
+        })
+    }
+
+    pub fn params(&self) -> &BaseParams {
+        &self.params
+    }
+
+    /// Cable names (`cable_<id>`) in the base's order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The EKF's pose estimate.
+    pub fn estimate(&self) -> crate::model::PlanarPose {
+        let (x, y, yaw) = self.ekf.pose();
+        crate::model::PlanarPose::new(x, y, yaw)
+    }
+
+    pub fn cable_loop(&self) -> &CableLoop {
+        &self.cable_loop
+    }
+
+    pub fn summary(&self, now: f64) -> BaseSummary {
+        let mut s = self.summary.clone();
+        s.tension_error_mean = self.errors.iter().map(|e| e.mean()).collect();
+        s.tension_error_max = self.errors.iter().map(|e| e.max).collect();
+        s.slack_time.clone_from(&self.slack);
+        s.refused_readings = self.cable_loop.refused_readings;
+        s.master_lost_at_end = self.cable_loop.master_lost(now);
+        s
+    }
+
+    /// A throttled diagnostic of a bad reading (counted always).
+    fn bad(&mut self, event: BaseEvent, now: f64) {
+        self.summary.bad_readings += 1;
+        if self.bad_reading.hit(now) {
+            self.out.events.push(event);
+        }
+    }
+
+    /// One control period at `now`.
+    pub fn step(&mut self, inputs: BaseInputs, now: f64) -> &BaseOutputs {
+        self.out = BaseOutputs::default();
+        let nominal = 1.0 / self.params.rate;
+        // The time since the last step, as the loop actually ran (bounded:
+        // a long stall is not integrated at once).
+        let dt = self
+            .last_now
+            .map_or(nominal, |t| (now - t).clamp(0.0, 5.0 * nominal));
+        self.last_now = Some(now);
+        self.summary.started_at.get_or_insert(now);
+        self.take_commands(inputs.commands, now);
+        self.take_winch_states(inputs.winch, now);
+        self.ekf.predict(dt);
+        for imu in inputs.imu {
+            self.ekf.update_gyro(imu.gyro_z);
+        }
+        for wheel in inputs.wheel {
+            self.ekf.update_odometry(wheel.v, wheel.w);
+        }
+        if !inputs.wheel.is_empty() {
+            let (x, y, yaw) = self.ekf.pose();
+            let (v, w) = self.ekf.twist();
+            self.out.odometry = Some(OdometryOut {
+                x,
+                y,
+                yaw,
+                v,
+                w,
+                covariance: self.ekf.pose_covariance_6x6(),
+            });
+        }
+        self.control(dt, now);
+        self.drive(now);
+        self.watch_master(now);
+        &self.out
+    }
+
+    fn take_commands(&mut self, commands: &[Command], now: f64) {
+        for cmd in commands {
+            self.summary.commands_received += 1;
+            let previous = self.cable_loop.last_sequence();
+            match self.cable_loop.command(cmd, now) {
+                Ok(()) => {
+                    if let Some(p) = previous {
+                        self.summary.commands_lost += cmd.sequence.saturating_sub(p + 1);
+                    }
+                    self.master_lost_reported = false;
+                    self.summary.first_command_at.get_or_insert(now);
+                    if let Some(since) = self.lost_since.take() {
+                        self.summary.master_lost_intervals.push([since, now]);
+                    }
+                }
+                Err(reason) => {
+                    self.summary.commands_rejected += 1;
+                    self.summary.last_rejection = reason.to_string();
+                    self.out.events.push(BaseEvent::CommandRejected {
+                        sequence: cmd.sequence,
+                        reason,
+                    });
+                }
+            }
+        }
+    }
+
+    fn take_winch_states(&mut self, states: &[WinchState], now: f64) {
+        let n = self.names.len();
+        for s in states {
+            if s.position.len() != n || s.effort.len() != n {
+                self.bad(
+                    BaseEvent::WinchStateWrongSize {
+                        positions: s.position.len(),
+                        efforts: s.effort.len(),
+                        expected: n,
+                    },
+                    now,
+                );
+                continue;
+            }
+            let lengths: Vec<f64> = (0..n)
+                .map(|k| self.home_paid_out[k] + s.position[k])
+                .collect();
+            if self.measured.is_none() {
+                // Start from where the winches are (after a restart they
+                // are not at their power-on lengths).
+                self.cable_loop.hold_at(&lengths);
+            }
+            self.measured = Some((lengths, s.effort.clone(), now));
+        }
+    }
+
+    /// The cable loop: set-points from the latest fresh winch state.
+    fn control(&mut self, dt: f64, now: f64) {
+        let Some((paid, tension, at)) = self.measured.take() else {
+            // Never drive a winch before knowing where it is.
+            return;
+        };
+        let fresh = now - at <= self.params.reading_timeout;
+        let setpoints = if fresh {
+            match self.cable_loop.step_with_tensions(dt, &tension) {
+                Ok(sp) => sp.to_vec(),
+                Err(bad) => {
+                    let event = BaseEvent::ReadingRefused {
+                        cable: self.cable_ids[bad.cable],
+                        value: bad.value,
+                    };
+                    self.bad(event, now);
+                    self.cable_loop.setpoints().to_vec()
+                }
+            }
+        } else {
+            // Not a bad reading: none came (counted by the throttle).
+            if self.stale.hit(now) {
+                self.out
+                    .events
+                    .push(BaseEvent::NoWinchState { age: now - at });
+            }
+            self.cable_loop.step_holding(dt).to_vec()
+        };
+        self.out.winch = Some(setpoints);
+        if fresh {
+            let ea = self.params.cable_ea;
+            // Geometric length = paid-out length stretched by the tension.
+            let lengths = (0..paid.len())
+                .map(|k| {
+                    if ea > 0.0 {
+                        paid[k] * (1.0 + tension[k] / ea)
+                    } else {
+                        paid[k]
+                    }
+                })
+                .collect();
+            let commanded = self.cable_loop.last_sequence().is_some();
+            if commanded {
+                for (k, &t) in tension.iter().enumerate() {
+                    self.errors[k].add((self.cable_loop.target_tensions[k] - t).abs());
+                    if t < self.t_min[k] {
+                        self.slack[k] += dt;
+                    }
+                }
+            }
+            self.out.cable_state = Some(CableStateOut {
+                lengths,
+                tensions: tension.clone(),
+                targets: self.cable_loop.target_tensions.clone(),
+                commanded,
+            });
+        }
+        self.measured = Some((paid, tension, at));
+    }
+
+    /// The drive's twist: along the path by the base's own estimate, zero
+    /// when parked.
+    fn drive(&mut self, now: f64) {
+        if now < self.next_drive {
+            return;
+        }
+        self.next_drive = now + 1.0 / self.params.drive_rate;
+        let (x, y, yaw) = self.ekf.pose();
+        let p = &self.params;
+        self.out.drive = Some(if p.path.is_empty() {
+            (0.0, 0.0)
+        } else {
+            follow(
+                &p.path,
+                now,
+                &crate::model::PlanarPose::new(x, y, yaw),
+                p.drive_max_speed,
+                p.drive_max_turn_rate,
+            )
+        });
+    }
+
+    fn watch_master(&mut self, now: f64) {
+        let lost = self.cable_loop.master_lost(now);
+        if lost && self.cable_loop.last_sequence().is_some() && !self.master_lost_reported {
+            self.master_lost_reported = true;
+            self.lost_since = Some(now);
+            self.out.events.push(BaseEvent::MasterLost {
+                timeout: self.params.command_timeout,
+            });
+        }
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + 1.0;
+            self.out.events.push(BaseEvent::Heartbeat {
+                master_lost: lost,
+                received: self.summary.commands_received,
+                rejected: self.summary.commands_rejected,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::ParamValue;
+
+    use super::super::fixtures::{given, mcdpr as robot};
+
+    fn params(g: &[(&str, ParamValue)]) -> Result<BaseParams, ParamsError> {
+        BaseParams::from_params(&given(g, "/base_1/base"))
+    }
+
+    fn state(stamp: f64, position: Vec<f64>, effort: Vec<f64>) -> WinchState {
+        WinchState {
+            stamp,
+            position,
+            effort,
+        }
+    }
+
+    #[test]
+    fn parameters_refuse_what_cannot_work_and_name_the_field() {
+        let e = params(&[("htlca", ParamValue::Bool(true))]).unwrap_err();
+        assert_eq!(e.field, "htlca");
+        let e =
+            params(&[("ekf.process_noise", ParamValue::DoubleArray(vec![1.0; 4]))]).unwrap_err();
+        assert_eq!(e.field, "ekf.process_noise");
+        assert!(e.message.contains("expected 5 numbers, got 4"), "{e}");
+        let e = params(&[("home_pose", ParamValue::DoubleArray(vec![0.0; 5]))]).unwrap_err();
+        assert_eq!(e.field, "home_pose");
+        let p = params(&[("base_id", ParamValue::Integer(9))]).unwrap();
+        let e = BaseCore::new(p, &robot()).err().unwrap();
+        assert!(matches!(e, SetupError::UnknownBase { base_id: 9, .. }));
+        assert_eq!(e.field(), "base_id");
+        let far = ParamValue::DoubleArray(vec![0.0, 0.0, 3.0, 0.0, 0.0, 0.0]);
+        let p = params(&[("home_pose", far)]).unwrap();
+        assert!(matches!(
+            BaseCore::new(p, &robot()).err().unwrap(),
+            SetupError::HomePose(Refusal::Infeasible { .. })
+        ));
+    }
+
+    #[test]
+    fn no_setpoint_before_the_winch_state_then_hold_and_refuse_bad_commands() {
+        let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
+        assert_eq!(b.step(BaseInputs::default(), 0.0).winch, None);
+        let s = [state(0.002, vec![0.01, -0.02], vec![2.0, 2.0])];
+        let held = b
+            .step(
+                BaseInputs {
+                    winch: &s,
+                    ..Default::default()
+                },
+                0.002,
+            )
+            .winch
+            .clone()
+            .unwrap();
+        let home = b.home_paid_out.clone();
+        assert!((held[0] - (home[0] + 0.01)).abs() < 1e-12);
+        assert!((held[1] - (home[1] - 0.02)).abs() < 1e-12);
+        // A NaN command is refused with its variant; the winches hold.
+        let bad = Command {
+            stamp: 0.004,
+            sequence: 1,
+            lengths: vec![f64::NAN, 1.0],
+            tensions: vec![2.0, 2.0],
+            control_time: 0.02,
+        };
+        let s = [state(0.004, vec![0.01, -0.02], vec![2.0, 2.0])];
+        let out = b.step(
+            BaseInputs {
+                commands: std::slice::from_ref(&bad),
+                winch: &s,
+                ..Default::default()
+            },
+            0.004,
+        );
+        assert!(out.events.iter().any(|e| matches!(
+            e,
+            BaseEvent::CommandRejected {
+                reason: Rejection::NotFinite { cable: 0 },
+                ..
+            }
+        )));
+        assert_eq!(out.winch.as_ref().unwrap(), &held);
+        // Winch states stop: after the reading timeout the base says so.
+        let out = b.step(BaseInputs::default(), 0.2);
+        assert!(
+            out.events
+                .iter()
+                .any(|e| matches!(e, BaseEvent::NoWinchState { .. }))
+        );
+        assert_eq!(out.winch.as_ref().unwrap(), &held);
+        // A state of the wrong size is refused.
+        let s = [state(0.3, vec![0.0], vec![2.0, 2.0])];
+        let out = b.step(
+            BaseInputs {
+                winch: &s,
+                ..Default::default()
+            },
+            1.3,
+        );
+        assert!(out.events.iter().any(|e| matches!(
+            e,
+            BaseEvent::WinchStateWrongSize {
+                positions: 1,
+                efforts: 2,
+                expected: 2
+            }
+        )));
+        assert_eq!(b.summary(1.3).bad_readings, 1);
+    }
+
+    #[test]
+    fn a_parked_base_drives_nothing_and_a_path_drives_it() {
+        let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
+        assert_eq!(b.step(BaseInputs::default(), 0.0).drive, Some((0.0, 0.0)));
+        // 50 Hz: not again within 20 ms.
+        assert_eq!(b.step(BaseInputs::default(), 0.01).drive, None);
+        let start = robot().bases[0].pose;
+        let path = ParamValue::DoubleArray(vec![1.0, start.x + 0.1, start.y, start.yaw]);
+        let mut b = BaseCore::new(params(&[("path", path)]).unwrap(), &robot()).unwrap();
+        let (v, _) = b.step(BaseInputs::default(), 0.0).drive.unwrap();
+        assert!(v.abs() > 0.01, "{v}");
+    }
+}

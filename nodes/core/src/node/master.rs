@@ -1,0 +1,824 @@
+//! The master's core [HTLCA Sect. 2.2-2.3]: the EE reference (a circle, a
+//! pose received as a target, or a timed move), every base's estimated pose
+//! as the moving exit points, IK + exact TDA [HTLCA Eqs. 9-11] for the
+//! moment the command's control time ends, and one command per base.
+//!
+//! - The reference is planned for `now + control_time`: each command is
+//!   due at its stamp + control time [HTLCA Sect. 2.4], so the master plans
+//!   for then, and each base's pose is predicted that far ahead (by its
+//!   planned path where it follows one, else by its odometry twist).
+//! - A base whose odometry is silent for `base_timeout` is lost: the
+//!   reference and the trajectory's clock stand still until it is back
+//!   (moving the others would pull against its holding winches).
+//! - A target or reference that is not finite or leaves the
+//!   wrench-feasible workspace is refused; the last good plan goes on.
+
+use serde::Serialize;
+
+use super::{Diagnostic, Level, PoseQ};
+use crate::control::path::{Waypoint, planned_pose, waypoints_from_flat};
+use crate::control::planner::{Plan, Planner, Refusal};
+use crate::control::trajectory::{Circle, quintic};
+use crate::error::{Error, ParamsError};
+use crate::model::{EulerConvention, PlanarPose, Robot, wrap_angle};
+use crate::params::{Parameters, Reader};
+
+/// The master node's parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MasterParams {
+    /// Robot description file.
+    pub robot: String,
+    /// Command rate [Hz].
+    pub rate: f64,
+    /// Control time of each command [s] [HTLCA Sect. 2.4, t_c].
+    pub control_time: f64,
+    pub circle: Circle,
+    /// The start pose is held this long after the first command before the
+    /// circle begins [s]: the settling of the hanging EE under its
+    /// controller (the metrics of a run start after it).
+    pub hold_time: f64,
+    /// Time to reach a pose received on /ee_target [s].
+    pub move_time: f64,
+    /// A base whose odometry is silent this long is lost [s].
+    pub base_timeout: f64,
+    /// Planned paths of driving bases, by base id (in the node's clock).
+    pub base_paths: Vec<(u32, Vec<Waypoint>)>,
+}
+
+impl MasterParams {
+    /// What may change while the node runs (set_parameters).
+    pub const LIVE: &[&str] = &[
+        "circle.centre",
+        "circle.radius",
+        "circle.period",
+        "circle.ramp",
+        "move_time",
+    ];
+
+    pub fn from_params(p: &Parameters) -> Result<Self, ParamsError> {
+        let r = Reader::new(p);
+        let robot = r.string("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
+        let rate = r.f64_in("rate", 100.0, 1.0, 10_000.0)?;
+        // Ten command periods: longer than a lossy link's delay, so a base
+        // gets each target before it is due (at 50 ms delay and 5 % loss
+        // two periods let a driving fleet go slack: docs/EXPERIMENTS.md);
+        // each base reaches it on time by its stamp, so a long one costs no
+        // lag in steady motion.
+        let control_time = r.f64_in("control_time", 10.0 / rate, 1e-3, 10.0)?;
+        let circle = Circle {
+            centre: r.array("circle.centre", [0.0, 0.0, 0.5])?,
+            radius: r.f64_in("circle.radius", 0.05, 0.0, 10.0)?,
+            period: r.f64_in("circle.period", 10.0, 0.1, 1e6)?,
+            ramp: r.f64_in("circle.ramp", 2.0, 1e-3, 1e6)?,
+            orientation: [0.0; 3],
+        };
+        let hold_time = r.f64_in("hold_time", 2.0, 0.0, 1e6)?;
+        let move_time = r.f64_in("move_time", 2.0, 1e-3, 1e6)?;
+        // Short: until then the other bases move on while the lost base's
+        // winches hold, which strains its cables. Odometry comes at 50 Hz.
+        let base_timeout = r.f64_in("base_timeout", 0.2, 1e-3, 60.0)?;
+        let mut base_paths = Vec::new();
+        for (name, value) in r.family("base_paths.") {
+            let id = name
+                .strip_prefix("base_paths.base_")
+                .and_then(|id| id.parse::<u32>().ok())
+                .ok_or_else(|| r.error(&name, "expected base_paths.base_<id>"))?;
+            let flat = match value {
+                crate::params::ParamValue::DoubleArray(v) => v,
+                crate::params::ParamValue::IntegerArray(v) => v.iter().map(|&x| x as f64).collect(),
+                other => {
+                    return Err(r.error(
+                        &name,
+                        format!("expected [t, x, y, yaw, ...], found {}", other.type_name()),
+                    ));
+                }
+            };
+            let path = waypoints_from_flat(&flat).ok_or_else(|| {
+                r.error(
+                    &name,
+                    format!(
+                        "expected [t, x, y, yaw, ...] with increasing t ({} numbers)",
+                        flat.len()
+                    ),
+                )
+            })?;
+            base_paths.push((id, path));
+        }
+        r.finish()?;
+        Ok(Self {
+            robot,
+            rate,
+            control_time,
+            circle,
+            hold_time,
+            move_time,
+            base_timeout,
+            base_paths,
+        })
+    }
+}
+
+/// A base's odometry (nav_msgs/Odometry of its EKF).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryIn {
+    /// Index of the base in the robot file.
+    pub base: usize,
+    pub stamp: f64,
+    pub x: f64,
+    pub y: f64,
+    /// Orientation quaternion (x, y, z, w).
+    pub orientation: [f64; 4],
+    /// Forward speed [m/s] and turn rate [rad/s].
+    pub v: f64,
+    pub w: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MasterInputs<'a> {
+    pub odometry: &'a [OdometryIn],
+    /// Poses received on /ee_target.
+    pub targets: &'a [PoseQ],
+}
+
+/// One base's command [HTLCA Sect. 2.3]: its cables' target lengths and TDA
+/// tensions, due at stamp + control time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseCommand {
+    pub base: usize,
+    pub stamp: f64,
+    pub sequence: u64,
+    /// Cable names (`cable_<id>`) in the base's order.
+    pub names: Vec<String>,
+    pub lengths: Vec<f64>,
+    pub tensions: Vec<f64>,
+    pub control_time: f64,
+}
+
+/// What became of the running move (the /move_to goal).
+#[derive(Debug, Clone, PartialEq)]
+pub enum MoveUpdate {
+    /// Share of the move's duration done.
+    Progress(f64),
+    Succeeded {
+        position_error: f64,
+    },
+    Aborted(String),
+}
+
+/// Why a move was refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MoveRefusal {
+    NotFinite,
+    BadDuration(f64),
+    Plan(Refusal),
+}
+
+impl std::fmt::Display for MoveRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotFinite => write!(f, "target pose is not finite"),
+            Self::BadDuration(d) => write!(f, "duration {d} s is not positive"),
+            Self::Plan(r) => r.fmt(f),
+        }
+    }
+}
+
+/// A diagnostic-worthy event of the master.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MasterEvent {
+    OdometryRefused { base_id: u32 },
+    BasesLost { ids: Vec<u32> },
+    BaseBack { base_id: u32, after: f64 },
+    TargetRefused { target: [f64; 6], refusal: Refusal },
+    MoveRefused(MoveRefusal),
+    ReferenceRefused(Refusal),
+}
+
+impl MasterEvent {
+    pub fn diagnostic(&self) -> Diagnostic {
+        match self {
+            Self::OdometryRefused { base_id } => Diagnostic::new(
+                Level::Error,
+                format!("refused non-finite odometry of base {base_id}"),
+            ),
+            Self::BasesLost { ids } => Diagnostic::new(
+                Level::Warn,
+                format!("no odometry from bases {ids:?}: holding the reference"),
+            ),
+            Self::BaseBack { base_id, after } => Diagnostic::new(
+                Level::Ok,
+                format!("base {base_id} is back after {after:.2} s"),
+            ),
+            Self::TargetRefused { target, refusal } => {
+                Diagnostic::new(Level::Error, format!("refused /ee_target: {refusal}"))
+                    .with("target", format!("{target:?}"))
+            }
+            Self::MoveRefused(r) => {
+                Diagnostic::new(Level::Error, format!("refused /move_to goal: {r}"))
+            }
+            Self::ReferenceRefused(r) => {
+                Diagnostic::new(Level::Error, format!("reference refused: {r}"))
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct MasterOutputs {
+    /// One per base, or none before the first good plan.
+    pub commands: Vec<BaseCommand>,
+    /// The reference of this instant (/ee_reference), once planned.
+    pub reference: Option<[f64; 6]>,
+    pub events: Vec<MasterEvent>,
+    pub move_update: Option<MoveUpdate>,
+}
+
+/// A base's silence [s, the master's clock].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LostInterval {
+    pub base: u32,
+    pub from: f64,
+    pub to: f64,
+}
+
+/// What the master did (its JSON summary).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MasterSummary {
+    pub commands_sent: u64,
+    pub references_refused: u64,
+    pub odometry_refused: u64,
+    pub targets_refused: u64,
+    pub moves_accepted: u64,
+    pub moves_refused: u64,
+    pub moves_succeeded: u64,
+    pub final_reference: [f64; 6],
+    pub bases_lost: Vec<LostInterval>,
+    pub bases_lost_at_end: Vec<u32>,
+    /// Stamp of the first command, and when the trajectory began (after
+    /// the hold) [s].
+    pub first_command: Option<f64>,
+    pub trajectory_start: Option<f64>,
+}
+
+/// What a base told the master last.
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    pose: PlanarPose,
+    v: f64,
+    w: f64,
+    stamp: f64,
+    /// When it was heard (None: not yet; the parked pose counts as fresh
+    /// for one timeout from the first step).
+    heard: Option<f64>,
+    lost_since: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Move {
+    from: [f64; 6],
+    to: [f64; 6],
+    /// Start on the trajectory's clock [s].
+    t0: f64,
+    duration: f64,
+    /// A /move_to goal (reports progress); false for an /ee_target.
+    goal: bool,
+}
+
+/// A move's share done, its target, and whether it is a /move_to goal.
+#[derive(Debug, Clone, Copy)]
+struct Progress {
+    done: f64,
+    to: [f64; 6],
+    goal: bool,
+}
+
+pub struct MasterCore {
+    params: MasterParams,
+    robot: Robot,
+    planner: Planner,
+    groups: Vec<Vec<usize>>,
+    names: Vec<Vec<String>>,
+    paths: Vec<Vec<Waypoint>>,
+    tracks: Vec<Track>,
+    /// First step [s]; the trajectory's clock counts from it.
+    started: Option<f64>,
+    /// Time the trajectory stood still (lost bases) [s].
+    paused: f64,
+    frozen_since: Option<f64>,
+    motion: Option<Move>,
+    last_reference: [f64; 6],
+    last_plan: Option<Plan>,
+    sequence: u64,
+    out: MasterOutputs,
+    /// Events between steps (refused moves), out with the next step.
+    pending: Vec<MasterEvent>,
+    summary: MasterSummary,
+}
+
+impl MasterCore {
+    pub fn new(params: MasterParams, robot: Robot) -> Result<Self, Error> {
+        let planner = Planner::new(robot.clone(), EulerConvention::Xyz);
+        let nb = robot.bases.len();
+        let groups: Vec<Vec<usize>> = (0..nb).map(|b| planner.cables_of_base(b)).collect();
+        let names = groups
+            .iter()
+            .map(|g| {
+                g.iter()
+                    .map(|&c| format!("cable_{}", robot.cables[c].id))
+                    .collect()
+            })
+            .collect();
+        let paths = robot
+            .bases
+            .iter()
+            .map(|b| {
+                params
+                    .base_paths
+                    .iter()
+                    .find(|(id, _)| *id == b.id)
+                    .map(|(_, p)| p.clone())
+                    .unwrap_or_default()
+            })
+            .collect();
+        let tracks = robot
+            .nominal_base_poses()
+            .into_iter()
+            .map(|pose| Track {
+                pose,
+                v: 0.0,
+                w: 0.0,
+                stamp: f64::NAN,
+                heard: None,
+                lost_since: None,
+            })
+            .collect();
+        let last_reference = params.circle.pose(0.0);
+        Ok(Self {
+            params,
+            robot,
+            planner,
+            groups,
+            names,
+            paths,
+            tracks,
+            started: None,
+            paused: 0.0,
+            frozen_since: None,
+            motion: None,
+            last_reference,
+            last_plan: None,
+            sequence: 0,
+            out: MasterOutputs::default(),
+            pending: Vec::new(),
+            summary: MasterSummary::default(),
+        })
+    }
+
+    pub fn params(&self) -> &MasterParams {
+        &self.params
+    }
+
+    /// Takes new parameters while running (only [`MasterParams::LIVE`] may
+    /// differ; the caller checks that).
+    pub fn set_params(&mut self, params: MasterParams) {
+        self.params = params;
+    }
+
+    pub fn summary(&self) -> MasterSummary {
+        let mut s = self.summary.clone();
+        s.final_reference = self.last_reference;
+        s.bases_lost_at_end = self
+            .tracks
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.lost_since.is_some())
+            .map(|(b, _)| self.robot.bases[b].id)
+            .collect();
+        s
+    }
+
+    /// The trajectory's clock at `now` (standing still while bases are lost).
+    fn trajectory_time(&self, now: f64) -> f64 {
+        self.frozen_since.unwrap_or(now) - self.paused - self.started.unwrap_or(now)
+    }
+
+    /// The EE reference at trajectory time `t`, and how far the move is.
+    fn reference_at(&self, t: f64) -> ([f64; 6], Option<Progress>) {
+        match self.motion {
+            Some(m) => {
+                let u = ((t - m.t0) / m.duration).clamp(0.0, 1.0);
+                let s = quintic(u);
+                let r = std::array::from_fn(|k| m.from[k] + (m.to[k] - m.from[k]) * s);
+                (
+                    r,
+                    Some(Progress {
+                        done: u,
+                        to: m.to,
+                        goal: m.goal,
+                    }),
+                )
+            }
+            None => (
+                self.params
+                    .circle
+                    .pose((t - self.params.hold_time).max(0.0)),
+                None,
+            ),
+        }
+    }
+
+    /// Where each base will be when a command sent now is due: its estimate
+    /// (older than now by its transport) moved by its planned path over
+    /// that time where it follows one, else by its twist; a silent base is
+    /// not extrapolated.
+    fn predicted(&self, now: f64) -> Vec<PlanarPose> {
+        self.tracks
+            .iter()
+            .enumerate()
+            .map(|(b, t)| {
+                if !t.stamp.is_finite() || self.silent(t, now) {
+                    return t.pose;
+                }
+                let lead =
+                    (now - t.stamp).clamp(0.0, self.params.base_timeout) + self.params.control_time;
+                let path = &self.paths[b];
+                match (
+                    planned_pose(path, t.stamp),
+                    planned_pose(path, t.stamp + lead),
+                ) {
+                    (Some(a), Some(z)) => PlanarPose::new(
+                        t.pose.x + z.x - a.x,
+                        t.pose.y + z.y - a.y,
+                        t.pose.yaw + wrap_angle(z.yaw - a.yaw),
+                    ),
+                    _ => t.pose.advanced(t.v, t.w, lead),
+                }
+            })
+            .collect()
+    }
+
+    fn silent(&self, t: &Track, now: f64) -> bool {
+        let heard = t.heard.or(self.started).unwrap_or(now);
+        now - heard > self.params.base_timeout
+    }
+
+    /// Checks a pose against the workspace with the bases where they are.
+    fn check(&mut self, target: &[f64; 6]) -> Result<Result<(), Refusal>, Error> {
+        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        Ok(self.planner.plan(target, &bases)?.map(|_| ()))
+    }
+
+    /// A /move_to goal: the reference moves to `target` within `duration`.
+    /// Accepted (the running move is replaced) or refused with the reason.
+    pub fn request_move(
+        &mut self,
+        target: &PoseQ,
+        duration: f64,
+        now: f64,
+    ) -> Result<Result<(), MoveRefusal>, Error> {
+        let refused = |s: &mut Self, r: MoveRefusal| {
+            s.summary.moves_refused += 1;
+            s.pending.push(MasterEvent::MoveRefused(r.clone()));
+            Ok(Err(r))
+        };
+        let Some(zeta) = target.zeta() else {
+            return refused(self, MoveRefusal::NotFinite);
+        };
+        if !(duration.is_finite() && duration > 0.0) {
+            return refused(self, MoveRefusal::BadDuration(duration));
+        }
+        if let Err(r) = self.check(&zeta)? {
+            return refused(self, MoveRefusal::Plan(r));
+        }
+        self.summary.moves_accepted += 1;
+        self.motion = Some(Move {
+            from: self.last_reference,
+            to: zeta,
+            t0: self.trajectory_time(now),
+            duration,
+            goal: true,
+        });
+        Ok(Ok(()))
+    }
+
+    /// One control period at `now`.
+    pub fn step(&mut self, inputs: MasterInputs, now: f64) -> Result<&MasterOutputs, Error> {
+        // Events of request_move since the last step go out with this one.
+        self.out = MasterOutputs {
+            events: std::mem::take(&mut self.pending),
+            ..Default::default()
+        };
+        self.started.get_or_insert(now);
+        self.take_odometry(inputs.odometry, now);
+        self.watch_bases(now);
+        for target in inputs.targets {
+            self.take_target(target, now)?;
+        }
+        // While bases are lost, time stands still for the trajectory.
+        let frozen = self.tracks.iter().any(|t| self.silent(t, now));
+        if frozen {
+            self.frozen_since.get_or_insert(now);
+        } else if let Some(f) = self.frozen_since.take() {
+            self.paused += now - f;
+        }
+        let tt = self.trajectory_time(now);
+        // Commanded: the reference due when this command's control time
+        // ends; reported (/ee_reference, the move's progress): today's.
+        let (reference, _) = self.reference_at(tt + self.params.control_time);
+        let (reference_now, progress) = self.reference_at(tt);
+        let predicted = self.predicted(now);
+        match self.planner.plan(&reference, &predicted)? {
+            Ok(plan) => {
+                self.last_plan = Some(plan);
+                self.last_reference = reference;
+                self.out.reference = Some(reference_now);
+                if let Some(Progress {
+                    done: u,
+                    to,
+                    goal: true,
+                }) = progress
+                {
+                    let r = reference_now;
+                    let error =
+                        ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
+                            .sqrt();
+                    self.out.move_update = Some(if u >= 1.0 {
+                        self.summary.moves_succeeded += 1;
+                        self.motion = self.motion.map(|m| Move { goal: false, ..m });
+                        MoveUpdate::Succeeded {
+                            position_error: error,
+                        }
+                    } else {
+                        MoveUpdate::Progress(u)
+                    });
+                }
+            }
+            Err(refusal) => {
+                self.summary.references_refused += 1;
+                if self.motion.is_some_and(|m| m.goal) {
+                    self.out.move_update = Some(MoveUpdate::Aborted(format!("aborted: {refusal}")));
+                    self.motion = self.motion.map(|m| Move { goal: false, ..m });
+                }
+                self.out.events.push(MasterEvent::ReferenceRefused(refusal));
+            }
+        }
+        if let Some(plan) = &self.last_plan {
+            self.sequence += 1;
+            if self.summary.first_command.is_none() {
+                self.summary.first_command = Some(now);
+                self.summary.trajectory_start = Some(now + self.params.hold_time);
+            }
+            for (b, cables) in self.groups.iter().enumerate() {
+                self.out.commands.push(BaseCommand {
+                    base: b,
+                    stamp: now,
+                    sequence: self.sequence,
+                    names: self.names[b].clone(),
+                    lengths: cables.iter().map(|&c| plan.lengths[c]).collect(),
+                    tensions: cables.iter().map(|&c| plan.tensions[c]).collect(),
+                    control_time: self.params.control_time,
+                });
+            }
+            self.summary.commands_sent += self.groups.len() as u64;
+        }
+        Ok(&self.out)
+    }
+
+    fn take_odometry(&mut self, odometry: &[OdometryIn], now: f64) {
+        for o in odometry {
+            let Some(track) = self.tracks.get_mut(o.base) else {
+                continue;
+            };
+            let yaw = super::yaw_of(o.orientation);
+            if [o.x, o.y, yaw, o.v, o.w, o.stamp]
+                .iter()
+                .all(|q| q.is_finite())
+            {
+                track.pose = PlanarPose::new(o.x, o.y, yaw);
+                (track.v, track.w, track.stamp) = (o.v, o.w, o.stamp);
+                track.heard = Some(now);
+            } else {
+                self.summary.odometry_refused += 1;
+                self.out.events.push(MasterEvent::OdometryRefused {
+                    base_id: self.robot.bases[o.base].id,
+                });
+            }
+        }
+    }
+
+    /// Lost and recovered bases: a diagnostic when the reference freezes,
+    /// and each silence's interval once it ends.
+    fn watch_bases(&mut self, now: f64) {
+        let silent: Vec<bool> = self.tracks.iter().map(|t| self.silent(t, now)).collect();
+        let newly: Vec<u32> = (0..self.tracks.len())
+            .filter(|&b| silent[b])
+            .map(|b| self.robot.bases[b].id)
+            .collect();
+        let was_frozen = self.tracks.iter().any(|t| t.lost_since.is_some());
+        if !newly.is_empty() && !was_frozen {
+            self.out
+                .events
+                .push(MasterEvent::BasesLost { ids: newly.clone() });
+        }
+        for (b, track) in self.tracks.iter_mut().enumerate() {
+            let id = self.robot.bases[b].id;
+            match (silent[b], track.lost_since) {
+                (true, None) => track.lost_since = Some(now),
+                (false, Some(since)) => {
+                    track.lost_since = None;
+                    self.summary.bases_lost.push(LostInterval {
+                        base: id,
+                        from: since,
+                        to: now,
+                    });
+                    self.out.events.push(MasterEvent::BaseBack {
+                        base_id: id,
+                        after: now - since,
+                    });
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// A pose received on /ee_target: a move there within `move_time`.
+    fn take_target(&mut self, target: &PoseQ, now: f64) -> Result<(), Error> {
+        let Some(zeta) = target.zeta() else {
+            self.summary.targets_refused += 1;
+            self.out.events.push(MasterEvent::TargetRefused {
+                target: [f64::NAN; 6],
+                refusal: Refusal::NotFinite,
+            });
+            return Ok(());
+        };
+        // A target repeated by its publisher does not restart the move.
+        if self
+            .motion
+            .is_some_and(|m| !m.goal && m.to.iter().zip(&zeta).all(|(a, b)| (a - b).abs() < 1e-9))
+        {
+            return Ok(());
+        }
+        match self.check(&zeta)? {
+            Ok(()) => {
+                if self.motion.is_some_and(|m| m.goal) {
+                    self.out.move_update =
+                        Some(MoveUpdate::Aborted("preempted by /ee_target".into()));
+                }
+                self.motion = Some(Move {
+                    from: self.last_reference,
+                    to: zeta,
+                    t0: self.trajectory_time(now),
+                    duration: self.params.move_time,
+                    goal: false,
+                });
+            }
+            Err(refusal) => {
+                self.summary.targets_refused += 1;
+                self.out.events.push(MasterEvent::TargetRefused {
+                    target: zeta,
+                    refusal,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::ParamValue;
+
+    use super::super::fixtures::{given, mcdpr as robot};
+
+    fn params(g: &[(&str, ParamValue)]) -> Result<MasterParams, ParamsError> {
+        MasterParams::from_params(&given(g, "/master"))
+    }
+
+    /// One step with this odometry and no target.
+    fn step<'a>(m: &'a mut MasterCore, odometry: &[OdometryIn], now: f64) -> &'a MasterOutputs {
+        let inputs = MasterInputs {
+            odometry,
+            targets: &[],
+        };
+        m.step(inputs, now).unwrap()
+    }
+
+    fn odometry(base: usize, stamp: f64, robot: &Robot) -> OdometryIn {
+        let p = robot.bases[base].pose;
+        OdometryIn {
+            base,
+            stamp,
+            x: p.x,
+            y: p.y,
+            orientation: super::super::yaw_quaternion(p.yaw),
+            v: 0.0,
+            w: 0.0,
+        }
+    }
+
+    #[test]
+    fn parameters_are_typed_ranged_and_located() {
+        let p = params(&[]).unwrap();
+        assert_eq!(p.rate, 100.0);
+        assert!((p.control_time - 0.1).abs() < 1e-15);
+        let e = params(&[("circle.centre", ParamValue::DoubleArray(vec![0.0, 1.0]))]).unwrap_err();
+        assert_eq!(e.field, "circle.centre");
+        assert!(e.message.contains("expected 3 numbers, got 2"), "{e}");
+        let e = params(&[("rate", ParamValue::Double(0.0))]).unwrap_err();
+        assert_eq!(e.field, "rate");
+        let e = params(&[("circle.radus", ParamValue::Double(0.1))]).unwrap_err();
+        assert!(e.message.contains("unknown parameter"), "{e}");
+        let path = ParamValue::DoubleArray(vec![1.0, 0.1, 0.2, 0.0, 2.0, 0.3, 0.2, 0.0]);
+        let p = params(&[("base_paths.base_2", path)]).unwrap();
+        assert_eq!(p.base_paths[0].0, 2);
+        assert_eq!(p.base_paths[0].1.len(), 2);
+        let bad = ParamValue::DoubleArray(vec![1.0, 0.1, 0.2]);
+        let e = params(&[("base_paths.base_2", bad)]).unwrap_err();
+        assert_eq!(e.field, "base_paths.base_2");
+    }
+
+    #[test]
+    fn commands_every_base_and_holds_the_reference_while_a_base_is_lost() {
+        let robot = robot();
+        let mut m = MasterCore::new(params(&[]).unwrap(), robot.clone()).unwrap();
+        let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, 0.0, &robot)).collect();
+        let out = step(&mut m, &all, 0.0);
+        assert_eq!(out.commands.len(), 4);
+        assert!(
+            out.commands
+                .iter()
+                .all(|c| c.lengths.len() == 2 && c.sequence == 1)
+        );
+        // Bases 1-3 keep talking, base 4 goes silent: after the timeout the
+        // reference stands still.
+        let mut t = 0.0;
+        let mut lost_at = None;
+        let mut reference = [0.0; 6];
+        for k in 1..600 {
+            t = k as f64 * 0.01;
+            let some: Vec<OdometryIn> = (0..3).map(|b| odometry(b, t, &robot)).collect();
+            let out = step(&mut m, &some, t);
+            if out.events.iter().any(
+                |e| matches!(e, MasterEvent::BasesLost { ids } if ids == &vec![robot.bases[3].id]),
+            ) {
+                lost_at = Some(t);
+                reference = out.reference.unwrap();
+            }
+        }
+        let lost_at = lost_at.expect("base 4 reported lost");
+        assert!((lost_at - 0.21).abs() < 0.015, "{lost_at}");
+        // Frozen: the reference of 5.9 s is the one of the loss.
+        let out = m.step(MasterInputs::default(), t + 0.01).unwrap();
+        assert_eq!(out.reference.unwrap(), reference);
+        // Back: the interval is reported.
+        let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+        let out = step(&mut m, &all, t + 0.02);
+        assert!(
+            out.events
+                .iter()
+                .any(|e| matches!(e, MasterEvent::BaseBack { .. }))
+        );
+        let s = m.summary();
+        assert_eq!(s.bases_lost.len(), 1, "{:?}", s.bases_lost);
+        assert_eq!(s.bases_lost[0].base, robot.bases[3].id);
+    }
+
+    #[test]
+    fn moves_are_refused_with_a_typed_reason_and_run_to_success() {
+        let robot = robot();
+        let mut m = MasterCore::new(params(&[]).unwrap(), robot.clone()).unwrap();
+        m.step(MasterInputs::default(), 0.0).unwrap();
+        let up = PoseQ::from_zeta(&[0.0, 0.0, 3.0, 0.0, 0.0, 0.0]);
+        assert!(matches!(
+            m.request_move(&up, 1.0, 0.0).unwrap(),
+            Err(MoveRefusal::Plan(Refusal::Infeasible { .. }))
+        ));
+        let nan = PoseQ {
+            position: [f64::NAN, 0.0, 0.5],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        assert_eq!(
+            m.request_move(&nan, 1.0, 0.0).unwrap(),
+            Err(MoveRefusal::NotFinite)
+        );
+        let near = PoseQ::from_zeta(&[0.03, 0.0, 0.5, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            m.request_move(&near, 0.0, 0.0).unwrap(),
+            Err(MoveRefusal::BadDuration(0.0))
+        );
+        m.request_move(&near, 0.5, 0.0).unwrap().unwrap();
+        let mut done = None;
+        for k in 1..100 {
+            let t = k as f64 * 0.01;
+            let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+            let out = step(&mut m, &all, t);
+            if let Some(MoveUpdate::Succeeded { position_error }) = out.move_update {
+                done = Some((t, position_error));
+            }
+        }
+        let (t, error) = done.expect("the move succeeded");
+        assert!((t - 0.5).abs() < 0.011 && error < 1e-9, "{t} {error}");
+        assert_eq!(m.summary().moves_refused, 3);
+    }
+}

@@ -1,0 +1,515 @@
+//! The simulator node's core: the physics simulator ([`crate::sim`])
+//! standing in for the hardware, with what the hardware's drivers would do
+//! around it. Each step takes the winch set-points (a command older than
+//! `command_timeout` by its stamp is refused: after a link cut DDS delivers
+//! the queued ones at once, and replaying them would jerk the winches),
+//! the drives' twists and the reference, advances the physics one time
+//! step and gives the sensor streams and the ground truth:
+//! - per base (a fixed-frame robot is one group): the winches' state
+//!   (paid-out length since power-on from the encoder counts, load cell),
+//!   wheel odometry and gyro;
+//! - fixed-frame robots: the self-calibration's streams (length and swivel
+//!   increments, load cells, AHRS) at the AHRS rate, one stamp;
+//! - truth: true tensions every step, EE pose, bases and tipping margins
+//!   at `truth_rate`.
+
+use serde::Serialize;
+
+use super::{Diagnostic, Level, PoseQ, Throttle};
+use crate::error::ParamsError;
+use crate::model::{PlanarPose, Robot};
+use crate::params::{Parameters, Reader};
+use crate::sim::{Scenario, SimError, Simulator, WinchCommand};
+
+/// The sim node's parameters (the world itself is the scenario file).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimNodeParams {
+    pub scenario: String,
+    /// Simulated seconds per wall-clock second.
+    pub realtime_factor: f64,
+    /// Winch commands older than this (by their stamp) are refused [s].
+    pub command_timeout: f64,
+    /// Rate of the EE pose, base poses and tipping truth [Hz].
+    pub truth_rate: f64,
+}
+
+impl SimNodeParams {
+    pub fn from_params(p: &Parameters) -> Result<Self, ParamsError> {
+        let r = Reader::new(p);
+        let params = Self {
+            scenario: r.string("scenario", "params/scenarios/mcdpr_parked_hold.yaml")?,
+            realtime_factor: r.f64_in("realtime_factor", 1.0, 1e-3, 1e3)?,
+            command_timeout: r.f64_in("command_timeout", 0.1, 1e-3, 60.0)?,
+            truth_rate: r.f64_in("truth_rate", 100.0, 0.1, 10_000.0)?,
+        };
+        r.finish()?;
+        Ok(params)
+    }
+}
+
+/// Winch set-points of one base: paid-out lengths [m].
+#[derive(Debug, Clone, PartialEq)]
+pub struct WinchCommandIn {
+    /// Group (base) index.
+    pub base: usize,
+    pub stamp: f64,
+    pub positions: Vec<f64>,
+}
+
+/// Joint-space force control of a fixed-frame robot: a tension per cable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TensionCommandIn {
+    pub stamp: f64,
+    pub efforts: Vec<f64>,
+}
+
+/// A drive's twist (geometry_msgs/Twist on the base's `cmd_vel`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveIn {
+    pub base: usize,
+    pub v: f64,
+    pub w: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimInputs<'a> {
+    pub winch: &'a [WinchCommandIn],
+    pub tension: &'a [TensionCommandIn],
+    pub drive: &'a [DriveIn],
+    /// The master's reference position (for the tracking error).
+    pub reference: Option<[f64; 3]>,
+}
+
+/// One base's winch state: per cable, paid-out length since power-on [m]
+/// and load cell [N].
+#[derive(Debug, Clone, PartialEq)]
+pub struct WinchStateOut {
+    pub base: usize,
+    pub position: Vec<f64>,
+    pub effort: Vec<f64>,
+}
+
+/// The self-calibration's streams of a fixed-frame robot, one stamp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationOut {
+    /// Length increments [m] and load cells [N], per cable.
+    pub lengths: Vec<f64>,
+    pub tensions: Vec<f64>,
+    /// Swivel increments [rad], per cable.
+    pub swivels: Vec<f64>,
+    /// AHRS orientation (R = Rz Ry Rx, yaw relative to power-on) as a
+    /// quaternion (x, y, z, w).
+    pub ahrs: [f64; 4],
+}
+
+/// A base's wheel odometry: the pose it integrated and the measured twist.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryOut {
+    pub base: usize,
+    pub pose: PlanarPose,
+    pub v: f64,
+    pub w: f64,
+}
+
+/// Ground truth at `truth_rate`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthOut {
+    pub ee: PoseQ,
+    pub bases: Vec<PlanarPose>,
+    /// Per base [m] (negative: tipping).
+    pub tipping_margins: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimEvent {
+    StaleCommand { base: usize, age: f64 },
+    RejectedWinchCommand { base: usize, positions: Vec<f64> },
+    RejectedTensionCommand { efforts: Vec<f64> },
+}
+
+impl SimEvent {
+    pub fn diagnostic(&self, group_name: &str) -> Diagnostic {
+        match self {
+            Self::StaleCommand { age, .. } => {
+                Diagnostic::new(Level::Warn, "refused stale winch command")
+                    .with("base", group_name)
+                    .with("age_s", format!("{age:.3}"))
+            }
+            Self::RejectedWinchCommand { positions, .. } => {
+                Diagnostic::new(Level::Error, "rejected winch command")
+                    .with("base", group_name)
+                    .with("positions", format!("{positions:?}"))
+            }
+            Self::RejectedTensionCommand { efforts } => {
+                Diagnostic::new(Level::Error, "rejected tension command")
+                    .with("efforts", format!("{efforts:?}"))
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct SimOutputs {
+    pub winch_states: Vec<WinchStateOut>,
+    pub calibration: Option<CalibrationOut>,
+    pub odometry: Vec<OdometryOut>,
+    /// Per base gyro z [rad/s], when fresh.
+    pub gyro: Vec<(usize, f64)>,
+    /// True tension of every cable at the EE [N], every step.
+    pub tensions: Vec<f64>,
+    pub truth: Option<TruthOut>,
+    pub events: Vec<SimEvent>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TrackingStats {
+    pub mean: f64,
+    pub max: f64,
+    pub samples: u64,
+}
+
+/// What the simulator saw (its JSON summary).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimSummary {
+    pub simulated_seconds: f64,
+    pub ee_tracking_error: TrackingStats,
+    pub slack_time: Vec<f64>,
+    /// When each cable was below T_min ([from, to] by the node's clock, the
+    /// first 20): to tie a dip to what caused it.
+    pub slack_intervals: Vec<Vec<[f64; 2]>>,
+    pub tension_min: Vec<f64>,
+    pub tension_max: Vec<f64>,
+    pub tipping_margin_min: f64,
+    pub rejected_commands: u64,
+    pub stale_commands: u64,
+}
+
+const SLACK_INTERVALS_KEPT: usize = 20;
+
+pub struct SimCore {
+    params: SimNodeParams,
+    sim: Simulator,
+    t_min: Vec<f64>,
+    groups: Vec<Vec<usize>>,
+    counts_per_metre: f64,
+    zero: Vec<i64>,
+    truth_every: u64,
+    step: u64,
+    stale: Throttle,
+    tracking_sum: f64,
+    was_slack: Vec<bool>,
+    out: SimOutputs,
+    summary: SimSummary,
+}
+
+impl SimCore {
+    pub fn new(
+        params: SimNodeParams,
+        scenario: &Scenario,
+        robot: &Robot,
+    ) -> Result<Self, SimError> {
+        let sim = Simulator::new(robot, scenario.params.clone(), &scenario.initial)?;
+        let n = robot.cables.len();
+        // Per base: the cable indices it carries (a fixed-frame robot is one
+        // group).
+        let groups: Vec<Vec<usize>> = if robot.bases.is_empty() {
+            vec![(0..n).collect()]
+        } else {
+            (0..robot.bases.len())
+                .map(|b| {
+                    (0..n)
+                        .filter(|&c| robot.cables[c].base == Some(b))
+                        .collect()
+                })
+                .collect()
+        };
+        let dt = scenario.params.time_step;
+        let truth_every = ((1.0 / (params.truth_rate * dt)).round() as u64).max(1);
+        Ok(Self {
+            zero: sim.readings().encoder_counts.value.clone(),
+            counts_per_metre: scenario.params.winch.counts_per_metre,
+            t_min: robot.cables.iter().map(|c| c.tension_min).collect(),
+            params,
+            sim,
+            groups,
+            truth_every,
+            step: 0,
+            stale: Throttle::default(),
+            tracking_sum: 0.0,
+            was_slack: vec![false; n],
+            out: SimOutputs::default(),
+            summary: SimSummary {
+                simulated_seconds: 0.0,
+                ee_tracking_error: TrackingStats::default(),
+                slack_time: vec![0.0; n],
+                slack_intervals: vec![Vec::new(); n],
+                tension_min: vec![f64::INFINITY; n],
+                tension_max: vec![0.0; n],
+                tipping_margin_min: f64::INFINITY,
+                rejected_commands: 0,
+                stale_commands: 0,
+            },
+        })
+    }
+
+    pub fn params(&self) -> &SimNodeParams {
+        &self.params
+    }
+
+    /// The simulation's time step [s].
+    pub fn time_step(&self) -> f64 {
+        self.sim.params().time_step
+    }
+
+    pub fn simulator(&self) -> &Simulator {
+        &self.sim
+    }
+
+    /// Cable indices of each group (base).
+    pub fn groups(&self) -> &[Vec<usize>] {
+        &self.groups
+    }
+
+    pub fn summary(&self) -> SimSummary {
+        let mut s = self.summary.clone();
+        s.simulated_seconds = self.sim.time();
+        s
+    }
+
+    /// One time step; `now` is the node's clock (stamps and command ages).
+    pub fn step(&mut self, inputs: SimInputs, now: f64) -> Result<&SimOutputs, SimError> {
+        self.out = SimOutputs::default();
+        for cmd in inputs.winch {
+            self.take_winch_command(cmd, now)?;
+        }
+        for cmd in inputs.tension {
+            let n = self.t_min.len();
+            if cmd.efforts.len() != n || cmd.efforts.iter().any(|v| !v.is_finite() || *v < 0.0) {
+                self.summary.rejected_commands += 1;
+                self.out.events.push(SimEvent::RejectedTensionCommand {
+                    efforts: cmd.efforts.clone(),
+                });
+                continue;
+            }
+            for (c, &t) in cmd.efforts.iter().enumerate() {
+                self.sim.command_winch(c, WinchCommand::Tension(t))?;
+            }
+        }
+        for d in inputs.drive {
+            if d.base < self.sim.bases().len() {
+                self.sim.command_base(d.base, d.v, d.w)?;
+            }
+        }
+        self.sim.step()?;
+        self.step += 1;
+        self.sensors();
+        self.truth(now, inputs.reference);
+        Ok(&self.out)
+    }
+
+    fn take_winch_command(&mut self, cmd: &WinchCommandIn, now: f64) -> Result<(), SimError> {
+        let age = now - cmd.stamp;
+        if age.abs() > self.params.command_timeout {
+            self.summary.stale_commands += 1;
+            // One diagnostic a second at most: a burst is one event.
+            if self.stale.hit(now) {
+                self.out.events.push(SimEvent::StaleCommand {
+                    base: cmd.base,
+                    age,
+                });
+            }
+            return Ok(());
+        }
+        let Some(group) = self.groups.get(cmd.base) else {
+            return Ok(());
+        };
+        if cmd.positions.len() != group.len()
+            || cmd.positions.iter().any(|v| !v.is_finite() || *v <= 0.0)
+        {
+            self.summary.rejected_commands += 1;
+            self.out.events.push(SimEvent::RejectedWinchCommand {
+                base: cmd.base,
+                positions: cmd.positions.clone(),
+            });
+            return Ok(());
+        }
+        for (k, &c) in group.iter().enumerate() {
+            self.sim
+                .command_winch(c, WinchCommand::Length(cmd.positions[k]))?;
+        }
+        Ok(())
+    }
+
+    fn sensors(&mut self) {
+        let r = self.sim.readings();
+        let paid =
+            |c: usize| (r.encoder_counts.value[c] - self.zero[c]) as f64 / self.counts_per_metre;
+        if r.encoder_counts.fresh || r.load_cells.fresh {
+            for (b, cables) in self.groups.iter().enumerate() {
+                self.out.winch_states.push(WinchStateOut {
+                    base: b,
+                    position: cables.iter().map(|&c| paid(c)).collect(),
+                    effort: cables.iter().map(|&c| r.load_cells.value[c]).collect(),
+                });
+            }
+        }
+        let fixed = self.sim.bases().is_empty();
+        if fixed && r.ahrs.fresh {
+            let n = self.t_min.len();
+            let [roll, pitch, yaw] = r.ahrs.value;
+            let q = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+            self.out.calibration = Some(CalibrationOut {
+                lengths: (0..n).map(paid).collect(),
+                tensions: r.load_cells.value.clone(),
+                swivels: r.swivel.value.clone(),
+                ahrs: [q.i, q.j, q.k, q.w],
+            });
+        }
+        if r.odometry.fresh {
+            for (b, &(pose, v, w)) in r.odometry.value.iter().enumerate() {
+                self.out.odometry.push(OdometryOut {
+                    base: b,
+                    pose,
+                    v,
+                    w,
+                });
+            }
+        }
+        if r.gyro_z.fresh {
+            self.out
+                .gyro
+                .extend(r.gyro_z.value.iter().copied().enumerate());
+        }
+    }
+
+    fn truth(&mut self, now: f64, reference: Option<[f64; 3]>) {
+        let s = &mut self.summary;
+        for (c, &t) in self.sim.tensions().iter().enumerate() {
+            let slack = t < self.t_min[c];
+            if slack {
+                let spans = &mut s.slack_intervals[c];
+                if !self.was_slack[c] && spans.len() < SLACK_INTERVALS_KEPT {
+                    spans.push([now, now]);
+                } else if self.was_slack[c]
+                    && let Some(span) = spans.last_mut()
+                {
+                    span[1] = now;
+                }
+                s.slack_time[c] += self.sim.params().time_step;
+            }
+            self.was_slack[c] = slack;
+            s.tension_min[c] = s.tension_min[c].min(t);
+            s.tension_max[c] = s.tension_max[c].max(t);
+        }
+        for b in self.sim.bases() {
+            s.tipping_margin_min = s.tipping_margin_min.min(b.tipping_margin);
+        }
+        self.out.tensions = self.sim.tensions().to_vec();
+        if !self.step.is_multiple_of(self.truth_every) {
+            return;
+        }
+        let pose = self.sim.pose();
+        let p = pose.position;
+        if let Some(r) = reference {
+            let e = ((p.x - r[0]).powi(2) + (p.y - r[1]).powi(2) + (p.z - r[2]).powi(2)).sqrt();
+            let t = &mut s.ee_tracking_error;
+            t.samples += 1;
+            self.tracking_sum += e;
+            t.mean = self.tracking_sum / t.samples as f64;
+            t.max = t.max.max(e);
+        }
+        let q = pose.quaternion();
+        self.out.truth = Some(TruthOut {
+            ee: PoseQ {
+                position: [p.x, p.y, p.z],
+                orientation: [q.i, q.j, q.k, q.w],
+            },
+            bases: self.sim.bases().iter().map(|b| b.pose).collect(),
+            tipping_margins: self.sim.bases().iter().map(|b| b.tipping_margin).collect(),
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parked() -> (Scenario, Robot) {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/scenarios/");
+        let file = format!("{dir}mcdpr_parked_hold.yaml");
+        let sc =
+            crate::sim::parse_scenario(&std::fs::read_to_string(&file).unwrap(), &file).unwrap();
+        let rfile = format!("{dir}{}", sc.robot);
+        let robot =
+            crate::model::parse_robot(&std::fs::read_to_string(&rfile).unwrap(), &rfile).unwrap();
+        (sc, robot)
+    }
+
+    fn core() -> SimCore {
+        let (sc, robot) = parked();
+        let p = SimNodeParams::from_params(&Parameters::default()).unwrap();
+        SimCore::new(p, &sc, &robot).unwrap()
+    }
+
+    #[test]
+    fn streams_every_base_and_refuses_stale_and_bad_commands() {
+        let mut s = core();
+        let out = s.step(SimInputs::default(), 0.001).unwrap();
+        assert_eq!(out.winch_states.len(), 4);
+        assert!(out.winch_states.iter().all(|w| w.position.len() == 2));
+        assert_eq!(out.tensions.len(), 8);
+        let stale = WinchCommandIn {
+            base: 0,
+            stamp: 0.0,
+            positions: vec![1.0, 1.0],
+        };
+        let out = s
+            .step(
+                SimInputs {
+                    winch: std::slice::from_ref(&stale),
+                    ..Default::default()
+                },
+                0.5,
+            )
+            .unwrap();
+        assert!(matches!(
+            out.events[..],
+            [SimEvent::StaleCommand { base: 0, .. }]
+        ));
+        let nan = WinchCommandIn {
+            base: 1,
+            stamp: 0.5,
+            positions: vec![f64::NAN, 1.0],
+        };
+        let out = s
+            .step(
+                SimInputs {
+                    winch: std::slice::from_ref(&nan),
+                    ..Default::default()
+                },
+                0.5,
+            )
+            .unwrap();
+        assert!(matches!(
+            out.events[..],
+            [SimEvent::RejectedWinchCommand { base: 1, .. }]
+        ));
+        let sum = s.summary();
+        assert_eq!((sum.stale_commands, sum.rejected_commands), (1, 1));
+    }
+
+    #[test]
+    fn truth_comes_at_its_rate() {
+        let mut s = core();
+        let truths = (0..100)
+            .filter(|k| {
+                s.step(SimInputs::default(), *k as f64 * 0.001)
+                    .unwrap()
+                    .truth
+                    .is_some()
+            })
+            .count();
+        // 1 kHz steps, 100 Hz truth.
+        assert_eq!(truths, 10);
+    }
+}
