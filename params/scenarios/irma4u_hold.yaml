@@ -14,6 +14,10 @@ cable:
   ea: 3.0e5
   damping: 2.0e3
   pulley_friction: 0.02
+  # Stick-slip capstan on the swivel pulleys; the winch drums sit 0.3 m
+  # below them.
+  pulley_model: stick_slip
+  drum_length: 0.3
 winch:
   mode: position
   counts_per_metre: 37363195.0   # 1 / 2.676436866832799e-8 (the authors' K)

@@ -11,7 +11,8 @@ initial:
   pose: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
 # Effective axial stiffness of line + winch + mast compliance (see
 # mcdpr_parked_hold.yaml).
-cable: {ea: 1000.0, damping: 2.0, pulley_friction: 0.02}
+# Exit pulleys as the parked scenario: stick-slip, mu 0.02, 0.5 m drum side.
+cable: {ea: 1000.0, damping: 2.0, pulley_friction: 0.02, pulley_model: stick_slip, drum_length: 0.5}
 sensors: {load_cell_full_scale: 49.0, load_cell_noise: 0.02, load_cell_bias: 0.01}
 winch: {mode: position, max_speed: 0.2, max_accel: 2.0, counts_per_metre: 65190.0}
 bases:

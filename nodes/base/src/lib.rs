@@ -3,8 +3,9 @@
 //! Jetson/PC). In: the master's `cable_command` (taut_msgs/CableCommand),
 //! the winches' `winch/joint_states`, the drive's `wheel_odom` and the
 //! `imu`. Out: `winch/command` (JointState positions = paid-out lengths),
-//! `cable_state` (JointState: length [m] as position, tension [N] as
-//! effort), `odom` (nav_msgs/Odometry of the EKF, with covariance), `/tf`
+//! `cable_state` (JointState: length [m] as position, load cell [N] as
+//! effort), `tension_estimate` (JointState effort: the EE side's tension
+//! the loop regulates, with `friction.estimate`), `odom` (nav_msgs/Odometry of the EKF, with covariance), `/tf`
 //! (odom -> base_<i>), `cmd_vel` (geometry_msgs/Twist to the drive) and
 //! `/diagnostics`. What the base does, and its parameters, are the core's.
 
@@ -40,6 +41,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let imu = node.subscription::<Imu>("imu", qos::sensor())?;
     let winch_command = node.publisher::<JointState>("winch/command", qos::command())?;
     let cable_state = node.publisher::<JointState>("cable_state", qos::sensor())?;
+    let estimate = core
+        .params()
+        .friction_estimate
+        .then(|| node.publisher::<JointState>("tension_estimate", qos::sensor()))
+        .transpose()?;
     let odom = node.publisher::<Odometry>("odom", qos::sensor())?;
     let cmd_vel = node.publisher::<Twist>("cmd_vel", qos::command())?;
     let tf = node.publisher::<TfMessage>("/tf", qos::sensor())?;
@@ -100,6 +106,14 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 velocity: vec![],
                 effort: s.tensions.clone(),
             });
+            if let Some(p) = &estimate {
+                let _ = p.publish(JointState {
+                    header: Header::new(t, ""),
+                    name: names.clone(),
+                    effort: s.estimates.clone(),
+                    ..Default::default()
+                });
+            }
         }
         if let Some(o) = &out.odometry {
             let pose = PoseQ {

@@ -224,6 +224,7 @@ struct LiveMonitor {
     monitor: Monitor,
     commands: Vec<Subscription<CableCommand>>,
     states: Vec<(String, Subscription<JointState>)>,
+    estimates: Vec<Subscription<JointState>>,
     odometry: Vec<Subscription<Odometry>>,
     tensions: Subscription<JointState>,
     tipping: Subscription<JointState>,
@@ -238,6 +239,7 @@ impl LiveMonitor {
         let (_, cfg) = configure(&[], "taut_fleet_monitor", "/").map_err(dds)?;
         let mut node = RosNode::new(cfg).map_err(dds)?;
         let (mut commands, mut states, mut odometry) = (Vec::new(), Vec::new(), Vec::new());
+        let mut estimates = Vec::new();
         for b in &robot.bases {
             let ns = format!("/base_{}", b.id);
             commands.push(
@@ -251,6 +253,10 @@ impl LiveMonitor {
             ));
             odometry.push(
                 node.subscription(&format!("{ns}/odom"), qos::sensor())
+                    .map_err(dds)?,
+            );
+            estimates.push(
+                node.subscription(&format!("{ns}/tension_estimate"), qos::sensor())
                     .map_err(dds)?,
             );
         }
@@ -274,6 +280,7 @@ impl LiveMonitor {
             monitor: Monitor::new(robot, hold_time, 0),
             commands,
             states,
+            estimates,
             odometry,
         })
     }
@@ -286,6 +293,9 @@ impl LiveMonitor {
             }
             for o in self.odometry[b].drain() {
                 m.odometry(b, &o);
+            }
+            for e in self.estimates[b].drain() {
+                m.tension_estimate(b, &e);
             }
         }
         for (topic, sub) in &self.states {

@@ -1,7 +1,8 @@
 //! A fleet run's metrics from its messages, as the topics carry them: the
 //! TDA targets the master sent (`/base_<i>/cable_command`), the load cells
-//! the bases report (`/base_<i>/cable_state` effort), the bases' estimates
-//! (`/base_<i>/odom`) and the simulator's truth (`/sim/tensions`,
+//! the bases report (`/base_<i>/cable_state` effort) or, where a base
+//! regulates its friction-aware estimate, that (`/base_<i>/tension_estimate`),
+//! the bases' pose estimates (`/base_<i>/odom`) and the simulator's truth (`/sim/tensions`,
 //! `/sim/tipping_margins`, `/sim/ee_pose`, `/sim/base_poses`) against the
 //! master's `/ee_reference`. Live (`taut fleet run` subscribes to them) or
 //! from a bag (the report); the figures are [`taut_core::metrics`]'s, as
@@ -17,6 +18,11 @@ pub struct Monitor {
     cable: HashMap<String, usize>,
     target: Vec<Option<f64>>,
     latest: Vec<f64>,
+    estimated: Vec<f64>,
+    /// Bases whose loop regulates a friction-aware estimate (heard on
+    /// `tension_estimate`): their load cells are not the metric's tension.
+    estimating: Vec<bool>,
+    base_of: HashMap<String, usize>,
     hold_time: f64,
     started: bool,
     recorder: Recorder,
@@ -47,6 +53,13 @@ impl Monitor {
                 .collect(),
             target: vec![None; n],
             latest: vec![f64::NAN; n],
+            estimated: vec![f64::NAN; n],
+            estimating: vec![false; robot.bases.len()],
+            base_of: robot
+                .cables
+                .iter()
+                .filter_map(|c| c.base.map(|b| (format!("cable_{}", c.id), b)))
+                .collect(),
             hold_time,
             started: false,
             recorder: Recorder::new(
@@ -85,7 +98,8 @@ impl Monitor {
                 continue;
             };
             self.latest[k] = *tau;
-            if let Some(target) = self.target[k] {
+            let estimating = self.base_of.get(name).is_some_and(|&b| self.estimating[b]);
+            if let (Some(target), false) = (self.target[k], estimating) {
                 self.recorder.tension(t, target, *tau);
             }
         }
@@ -103,18 +117,42 @@ impl Monitor {
             for k in 0..self.latest.len() {
                 self.trace.target[k].push(self.target[k].unwrap_or_default());
                 self.trace.measured[k].push(self.latest[k]);
+                let e = self.estimated[k];
+                self.trace.estimated[k].push(if e.is_finite() { e } else { self.latest[k] });
+            }
+        }
+    }
+
+    /// A base's friction-aware estimates (`tension_estimate`): from now on
+    /// the metric's tension for its cables.
+    pub fn tension_estimate(&mut self, b: usize, m: &JointState) {
+        let t = stamp(&m.header);
+        if let Some(e) = self.estimating.get_mut(b) {
+            *e = true;
+        }
+        for (name, tau) in m.name.iter().zip(&m.effort) {
+            let Some(&k) = self.cable.get(name) else {
+                continue;
+            };
+            self.estimated[k] = *tau;
+            if let Some(target) = self.target[k] {
+                self.recorder.tension(t, target, *tau);
             }
         }
     }
 
     pub fn true_tensions(&mut self, m: &JointState) {
+        let t = stamp(&m.header);
         let mut tensions = vec![f64::INFINITY; self.latest.len()];
         for (name, tau) in m.name.iter().zip(&m.effort) {
             if let Some(&k) = self.cable.get(name) {
                 tensions[k] = *tau;
+                if let Some(target) = self.target[k] {
+                    self.recorder.true_tension(t, target, *tau);
+                }
             }
         }
-        self.recorder.true_tensions(stamp(&m.header), &tensions);
+        self.recorder.true_tensions(t, &tensions);
     }
 
     pub fn tipping(&mut self, m: &JointState) {
@@ -164,6 +202,8 @@ impl Monitor {
             self.cable_state(topic, &taut_bag::cdr::decode(data).map_err(d)?);
         } else if let Some(b) = base("odom") {
             self.odometry(b, &taut_bag::cdr::decode(data).map_err(d)?);
+        } else if let Some(b) = base("tension_estimate") {
+            self.tension_estimate(b, &taut_bag::cdr::decode(data).map_err(d)?);
         } else {
             match topic {
                 "/sim/tensions" => self.true_tensions(&taut_bag::cdr::decode(data).map_err(d)?),

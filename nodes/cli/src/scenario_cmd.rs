@@ -10,7 +10,7 @@ use serde_json::json;
 use taut_core::metrics::{Metrics, Trace, kde_curve};
 use taut_core::model::Robot;
 use taut_core::node::fleet::{self, FleetError, FleetOptions, FleetRun, fleet_params};
-use taut_core::sim::{Scenario, parse_scenario};
+use taut_core::sim::{PulleyModel, Scenario, parse_scenario};
 
 use crate::Failure;
 use crate::model_cmd::load_robot;
@@ -29,6 +29,9 @@ pub struct Overrides {
     /// Bound of HTLCA's length correction [m].
     #[arg(long)]
     htlca_max_correction: Option<f64>,
+    /// HTLCA's second integral, by the time of its zero [s] (0: none).
+    #[arg(long)]
+    htlca_ramp_time: Option<f64>,
     /// Seconds the master holds home after its first command before the
     /// path; metrics start after them (the master's default: 2).
     #[arg(long, alias = "warmup")]
@@ -49,6 +52,18 @@ pub struct Overrides {
     /// Override the cable stiffness EA [N].
     #[arg(long)]
     ea: Option<f64>,
+    /// Override the exit pulleys' friction coefficient and model
+    /// (stick-slip or smooth).
+    #[arg(long)]
+    pulley_friction: Option<f64>,
+    #[arg(long)]
+    pulley_model: Option<String>,
+    /// Bases without the friction-aware tension estimate (the paper's loop).
+    #[arg(long)]
+    no_friction_estimate: bool,
+    /// The friction coefficient the bases' estimate starts from.
+    #[arg(long)]
+    friction_mu: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -64,6 +79,10 @@ pub enum ScenarioCommand {
         overrides: Overrides,
         #[arg(long)]
         json: bool,
+        /// Write the run's trace as CSV (time, then per cable TDA target,
+        /// load cell and estimate, 50 Hz).
+        #[arg(long)]
+        trace: Option<PathBuf>,
     },
     /// Runs the scenario with HTLCA and length-only and writes an HTML report
     /// with SVG charts (target vs measured tension per cable, tension error
@@ -81,6 +100,18 @@ pub enum ScenarioCommand {
         file: PathBuf,
         #[command(flatten)]
         overrides: Overrides,
+    },
+    /// HTLCA over seeds, cable stiffness, placement error and a lossy link,
+    /// for both pulley models, with and without the friction-aware estimate
+    /// and with its friction coefficient right or wrong by 2x; prints a
+    /// markdown table and a line on every run outside [T_min, T_max].
+    FrictionSweep {
+        file: PathBuf,
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Seeds 1..=N.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
     },
 }
 
@@ -153,14 +184,36 @@ fn simulate_traced(
         }
         sc.params.cable.ea = ea;
     }
+    if let Some(mu) = o.pulley_friction {
+        if !(mu.is_finite() && (0.0..=2.0).contains(&mu)) {
+            return Err(Failure::Input(format!(
+                "--pulley-friction: {mu} is outside [0, 2]"
+            )));
+        }
+        sc.params.cable.pulley_friction = mu;
+    }
+    if let Some(model) = &o.pulley_model {
+        sc.params.cable.pulley_model = match model.as_str() {
+            "stick_slip" => PulleyModel::StickSlip,
+            "smooth" => PulleyModel::Smooth,
+            other => {
+                return Err(Failure::Input(format!(
+                    "--pulley-model: `{other}` is not stick_slip or smooth"
+                )));
+            }
+        };
+    }
     let opts = FleetOptions {
         htlca,
+        friction_estimate: o.no_friction_estimate.then_some(false),
+        friction_mu: o.friction_mu,
         radius: o.radius,
         period: o.period,
         hold_time: o.hold_time,
         control_time: o.control_time,
         htlca_tau: o.htlca_tau,
         htlca_max_correction: o.htlca_max_correction,
+        htlca_ramp_time: o.htlca_ramp_time,
         paths: true,
     };
     let params = fleet_params(
@@ -175,6 +228,142 @@ fn simulate_traced(
         FleetError::Params(_) | FleetError::Setup { .. } => Failure::Input(e.to_string()),
         _ => Failure::Compute(e.to_string()),
     })
+}
+
+/// The friction sweep: per configuration the mean and worst over seeds.
+fn friction_sweep(l: &Loaded, o: &Overrides, seeds: u64) -> Result<(), Failure> {
+    let sc = &l.scenario;
+    let (ea0, mu0) = (sc.params.cable.ea, sc.params.cable.pulley_friction);
+    let t_min = l
+        .robot
+        .cables
+        .iter()
+        .map(|c| c.tension_min)
+        .fold(f64::INFINITY, f64::min);
+    let t_max = l
+        .robot
+        .cables
+        .iter()
+        .map(|c| c.tension_max)
+        .fold(0.0, f64::max);
+    println!(
+        "| pulley | estimate (mu at start) | EA [N] | placement [mm] | link | mean abs error [N] (worst seed) | true error [N] | max true T [N] (all seeds) | min true T [N] | longest slack [ms] | tipping |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut outside = 0;
+    let mut runs = 0;
+    for model in ["stick_slip", "smooth"] {
+        for (estimate, mu) in [
+            (true, mu0),
+            (true, 2.0 * mu0),
+            (true, 0.5 * mu0),
+            (false, mu0),
+        ] {
+            for ea in [ea0, 4.0 * ea0] {
+                for placement in [0.005, 0.02] {
+                    for (name, delay, loss) in [
+                        ("2 ms", None, None),
+                        ("30 ms, 5 %", Some(0.03), Some(0.05)),
+                        ("50 ms, 5 %", Some(0.05), Some(0.05)),
+                    ] {
+                        let mut worst: Option<Metrics> = None;
+                        let (mut mean, mut truth) = (0.0, 0.0);
+                        let (mut hi, mut lo, mut slack, mut tipping) =
+                            (0.0f64, f64::INFINITY, 0.0f64, 0);
+                        for seed in 1..=seeds {
+                            let mut l2 = Loaded {
+                                file: l.file.clone(),
+                                robot_path: l.robot_path.clone(),
+                                robot: l.robot.clone(),
+                                scenario: sc.clone(),
+                            };
+                            l2.scenario.params.seed = seed;
+                            let ov = Overrides {
+                                ea: Some(ea),
+                                placement_error: Some(placement),
+                                delay: delay.or(o.delay),
+                                jitter: delay.map(|d| 0.2 * d).or(o.jitter),
+                                loss: loss.or(o.loss),
+                                pulley_model: Some(model.into()),
+                                no_friction_estimate: !estimate,
+                                friction_mu: Some(mu),
+                                ..o.clone()
+                            };
+                            let m = simulate(&l2, &ov, true)?.metrics;
+                            runs += 1;
+                            hi = hi.max(m.max_true_tension);
+                            lo = lo.min(m.min_true_tension);
+                            slack = slack.max(m.longest_slack);
+                            tipping += m.tipping_events;
+                            mean += m.mean_abs_tension_error / seeds as f64;
+                            truth += m.mean_abs_true_tension_error / seeds as f64;
+                            let bad = m.longest_slack > 0.01
+                                || m.tipping_events > 0
+                                || m.max_true_tension > t_max
+                                || m.min_true_tension < t_min;
+                            if bad {
+                                outside += 1;
+                                eprintln!(
+                                    "outside: {model}, estimate {estimate} (mu {mu}), EA {ea}, {:.0} mm, {name}, seed {seed}: max {:.3} N, min {:.3} N, slack {:.3} s, tipping {}",
+                                    placement * 1e3,
+                                    m.max_true_tension,
+                                    m.min_true_tension,
+                                    m.longest_slack,
+                                    m.tipping_events
+                                );
+                            }
+                            if worst
+                                .as_ref()
+                                .is_none_or(|w| m.mean_abs_tension_error > w.mean_abs_tension_error)
+                            {
+                                worst = Some(m);
+                            }
+                        }
+                        let w = worst.expect("a seed");
+                        println!(
+                            "| {model} | {} | {ea:.0} | {:.0} | {name} | {mean:.3} ({:.3}) | {truth:.3} | {:.3} | {:.3} | {:.0} | {} |",
+                            if estimate {
+                                format!("on ({mu})")
+                            } else {
+                                "off".to_string()
+                            },
+                            placement * 1e3,
+                            w.mean_abs_tension_error,
+                            hi,
+                            lo,
+                            slack * 1e3,
+                            tipping,
+                        );
+                    }
+                }
+            }
+        }
+    }
+    println!("\n{runs} runs, {outside} outside [T_min, T_max] or with slack over 10 ms or tipping");
+    Ok(())
+}
+
+/// A run's trace as CSV.
+fn write_trace(path: &Path, t: &Trace, robot: &Robot) -> Result<(), Failure> {
+    let mut out = String::from("time");
+    for c in &robot.cables {
+        out += &format!(",target_{0},measured_{0},estimated_{0}", c.id);
+    }
+    out.push('\n');
+    for k in 0..t.time.len() {
+        out += &format!("{:.4}", t.time[k]);
+        for c in 0..t.target.len() {
+            let at = |v: &Vec<f64>| v.get(k).copied().unwrap_or(f64::NAN);
+            out += &format!(
+                ",{:.5},{:.5},{:.5}",
+                at(&t.target[c]),
+                at(&t.measured[c]),
+                at(&t.estimated[c])
+            );
+        }
+        out.push('\n');
+    }
+    std::fs::write(path, out).map_err(|e| Failure::Input(format!("{}: {e}", path.display())))
 }
 
 /// The metrics as `taut scenario run --json` prints them.
@@ -252,7 +441,7 @@ pub fn write_report(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>taut report: {name}</title>\
          <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>\
          <h1>Scenario {name}: HTLCA vs length-only</h1><p>{intro} \
-         T_measured = load cell, T_TDA = the command's tension. KDE: Gaussian, Silverman bandwidth.</p>"
+         T = the tension each base regulates (its friction-aware estimate of the EE side, or the load cell without it), T_TDA = the command's tension; the charts show the load cell and the estimate. KDE: Gaussian, Silverman bandwidth.</p>"
     );
     let row = |label: &str, a: f64, b: f64| {
         let change = if b != 0.0 {
@@ -282,11 +471,18 @@ pub fn write_report(
                     y: &th.target[c],
                 },
                 Series {
-                    label: "HTLCA",
+                    label: "HTLCA: load cell",
                     color: "#1f77b4",
                     dashed: false,
                     x: &th.time,
                     y: &th.measured[c],
+                },
+                Series {
+                    label: "HTLCA: EE-side estimate",
+                    color: "#2ca02c",
+                    dashed: false,
+                    x: &th.time,
+                    y: &th.estimated[c],
                 },
                 Series {
                     label: "length-only",
@@ -303,7 +499,7 @@ pub fn write_report(
             .map(|k| {
                 t.target
                     .iter()
-                    .zip(&t.measured)
+                    .zip(&t.estimated)
                     .map(|(a, b)| (a[k] - b[k]).abs())
                     .sum::<f64>()
                     / t.target.len() as f64
@@ -381,12 +577,24 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             no_htlca,
             overrides,
             json,
+            trace,
         } => {
             let l = load(&file)?;
-            let run = simulate(&l, &overrides, !no_htlca)?;
+            let run = simulate_traced(
+                &l,
+                &overrides,
+                !no_htlca,
+                if trace.is_some() { 10 } else { 0 },
+            )?;
+            if let Some(path) = &trace {
+                write_trace(path, &run.trace, &l.robot)?;
+            }
             let mut v = metrics_json(&run.metrics);
             v["scenario"] = json!(l.scenario.name);
             v["htlca"] = json!(!no_htlca);
+            if std::env::var_os("TAUT_SCENARIO_NODES").is_some() {
+                v["bases"] = serde_json::to_value(&run.bases).unwrap_or_default();
+            }
             if json {
                 println!("{v}");
             } else {
@@ -402,6 +610,11 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             let l = load(&file)?;
             report(&l, &overrides, &out)
         }
+        ScenarioCommand::FrictionSweep {
+            file,
+            overrides,
+            seeds,
+        } => friction_sweep(&load(&file)?, &overrides, seeds),
         ScenarioCommand::Sweep { file, overrides } => {
             let l = load(&file)?;
             println!(

@@ -7,10 +7,15 @@
 //! fleet summary's `metrics` are the same fields with the same meaning.
 //!
 //! Quantities (stated once, here):
-//! - tension error and max tension: the base's load-cell reading [N]
-//!   against the TDA tension of the command the base is executing, one
-//!   sample per cable per base control tick (what each base reports on
-//!   `cable_state`);
+//! - tension error and max tension: the tension the base measures for its
+//!   loop [N] against the TDA tension of the command the base is
+//!   executing, one sample per cable per base control tick: the load cell's
+//!   reading, or with the friction-aware estimate on (`friction.estimate`)
+//!   the estimate of the EE side's tension that HTLCA regulates (what each
+//!   base reports on `cable_state` and `tension_estimate`);
+//! - true tension error and max true tension: the simulator's tension at
+//!   the EE against the same TDA tension, at the same ticks (in-process) or
+//!   at every `/sim/tensions` sample (over DDS);
 //! - slack: the simulator's true tension at the EE below the cable's T_min,
 //!   timed between consecutive true-tension samples;
 //! - tipping: a base's tipping margin going negative (one event per entry);
@@ -28,8 +33,16 @@ use serde::Serialize;
 pub struct Metrics {
     /// Largest load-cell reading [N].
     pub max_tension: f64,
-    /// Mean |T_TDA - T_load_cell| [N].
+    /// Mean |T_TDA - T| [N], T the tension the base measures for its loop
+    /// (see the module's doc).
     pub mean_abs_tension_error: f64,
+    /// The same against the true tension at the EE (the simulator's), and
+    /// the largest true tension [N]: what the load cell or the estimate
+    /// does not show.
+    pub mean_abs_true_tension_error: f64,
+    pub max_true_tension: f64,
+    /// The smallest true tension of any cable [N].
+    pub min_true_tension: f64,
     /// Peak of the Gaussian KDE of T_TDA - T_load_cell (Silverman's
     /// bandwidth h = 1.06 sigma n^-1/5) [1/N], where it is [N], and h [N].
     pub kde_peak: f64,
@@ -69,6 +82,10 @@ pub struct Recorder {
     errors: Vec<f64>,
     abs_sum: f64,
     max_tension: f64,
+    true_abs_sum: f64,
+    true_samples: usize,
+    max_true: f64,
+    min_true: f64,
     slack_time: f64,
     /// Per cable: the time of the previous true-tension sample and the
     /// current stretch below T_min.
@@ -94,6 +111,10 @@ impl Recorder {
             errors: Vec::new(),
             abs_sum: 0.0,
             max_tension: 0.0,
+            true_abs_sum: 0.0,
+            true_samples: 0,
+            max_true: 0.0,
+            min_true: f64::INFINITY,
             slack_time: 0.0,
             last_truth: None,
             slack_run: vec![0.0; n],
@@ -137,6 +158,16 @@ impl Recorder {
         self.max_tension = self.max_tension.max(measured);
     }
 
+    /// One cable's true tension at the EE against its TDA tension.
+    pub fn true_tension(&mut self, t: f64, target: f64, truth: f64) {
+        if !(self.counts(t) && target.is_finite() && truth.is_finite()) {
+            return;
+        }
+        self.true_abs_sum += (target - truth).abs();
+        self.true_samples += 1;
+        self.max_true = self.max_true.max(truth);
+    }
+
     /// The true tensions of every cable at `t`.
     pub fn true_tensions(&mut self, t: f64, tensions: &[f64]) {
         let previous = self.last_truth.replace(t);
@@ -147,6 +178,7 @@ impl Recorder {
         // below T_min when this sample is below it.
         let dt = previous.map_or(0.0, |p| (t - p).max(0.0));
         for (c, &tau) in tensions.iter().enumerate().take(self.t_min.len()) {
+            self.min_true = self.min_true.min(tau);
             if tau < self.t_min[c] {
                 self.slack_time += dt;
                 self.slack_run[c] += dt;
@@ -204,6 +236,13 @@ impl Recorder {
         Metrics {
             max_tension: self.max_tension,
             mean_abs_tension_error: self.abs_sum / self.errors.len().max(1) as f64,
+            mean_abs_true_tension_error: self.true_abs_sum / self.true_samples.max(1) as f64,
+            max_true_tension: self.max_true,
+            min_true_tension: if self.min_true.is_finite() {
+                self.min_true
+            } else {
+                0.0
+            },
             kde_peak,
             kde_mode,
             kde_bandwidth,
@@ -285,9 +324,11 @@ pub fn kde_curve(x: &[f64], grid: &[f64]) -> Vec<f64> {
 pub struct Trace {
     /// Seconds since the metrics' start.
     pub time: Vec<f64>,
-    /// Per cable: TDA target and load cell [N].
+    /// Per cable: TDA target, load cell and the tension the loop regulates
+    /// (the friction-aware estimate, or the load cell) [N].
     pub target: Vec<Vec<f64>>,
     pub measured: Vec<Vec<f64>>,
+    pub estimated: Vec<Vec<f64>>,
 }
 
 impl Trace {
@@ -296,6 +337,7 @@ impl Trace {
             time: Vec::new(),
             target: vec![Vec::new(); cables],
             measured: vec![Vec::new(); cables],
+            estimated: vec![Vec::new(); cables],
         }
     }
 }

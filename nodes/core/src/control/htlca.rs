@@ -17,7 +17,16 @@ pub struct HtlcaGains {
     pub ki: f64,
     /// [m s/N]
     pub kd: f64,
-    /// Anti-windup: bound of the integral term's contribution [m].
+    /// Second integral [m/(N s^2)]: a ramp of the length error (a base's
+    /// localization error growing while it drives) leaves a PI loop behind
+    /// by ramp rate x tau; this integrates it away. 0 = the paper's PID.
+    pub ki2: f64,
+    /// Slack take-up speed [m/s]: a cable reading slack is reeled in at
+    /// least this fast by the integral, whatever its stiffness (the reel-in
+    /// share alone scales with 1 / k: a stiff cable slack by its placement
+    /// error took seconds to catch). 0 = none.
+    pub take_up: f64,
+    /// Anti-windup: bound of the integral terms' contribution [m].
     pub integral_limit: f64,
     /// Bound of the whole correction [m].
     pub output_limit: f64,
@@ -34,6 +43,14 @@ pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
 /// 0.7 s below T_min, docs/EXPERIMENTS.md).
 pub const REEL_IN_INTEGRAL_SHARE: f64 = 0.5;
 
+/// Slack take-up speed [m/s]: what the reel-in share gives a 1 m cable of
+/// EA 1000 N at its TDA tension (13 mm/s there; the stiffer the cable, the
+/// slower the share alone).
+pub const DEFAULT_TAKE_UP: f64 = 0.01;
+
+/// A reading below this share of the TDA tension is a slack cable.
+const SLACK_SHARE: f64 = 0.1;
+
 impl HtlcaGains {
     /// Gains for a cable of axial stiffness `k` [N/m] at the EE (EA / L):
     /// proportional share 0.3 (stable for any delay below the loop period),
@@ -43,10 +60,23 @@ impl HtlcaGains {
         Self {
             kp: 0.3 / k,
             ki: 1.0 / (k * tau),
+            ki2: 0.0,
             kd: 0.0,
+            take_up: DEFAULT_TAKE_UP,
             integral_limit: max_correction,
             output_limit: max_correction,
         }
+    }
+
+    /// With a second integral whose zero is at 1 / `ramp_time` [rad/s]
+    /// (well below the PI's crossover at ~1 / tau), 0 = none.
+    pub fn with_ramp(mut self, ramp_time: f64) -> Self {
+        self.ki2 = if ramp_time > 0.0 {
+            self.ki / ramp_time
+        } else {
+            0.0
+        };
+        self
     }
 }
 
@@ -54,6 +84,8 @@ impl HtlcaGains {
 pub struct Htlca {
     pub gains: HtlcaGains,
     integral: f64,
+    /// The integral of `integral` (with `ki2`).
+    integral2: f64,
     previous: Option<f64>,
 }
 
@@ -62,6 +94,7 @@ impl Htlca {
         Self {
             gains,
             integral: 0.0,
+            integral2: 0.0,
             previous: None,
         }
     }
@@ -79,18 +112,25 @@ impl Htlca {
         // (slack, then 10-12 N, at ~2 Hz; docs/EXPERIMENTS.md). So the
         // integral takes a reel-in error of at most a share of T_TDA; the
         // proportional term sees it all, and paying out is not bounded.
-        let integrated = error.min(REEL_IN_INTEGRAL_SHARE * target.max(0.0));
+        let mut integrated = error.min(REEL_IN_INTEGRAL_SHARE * target.max(0.0));
+        if g.take_up > 0.0 && measured < SLACK_SHARE * target && g.ki > 0.0 {
+            integrated = integrated.max(g.take_up / g.ki);
+        }
         // The integral is bounded as a length (anti-windup by clamping).
         self.integral = (self.integral + integrated * dt).clamp(
             -g.integral_limit / g.ki.max(1e-12),
             g.integral_limit / g.ki.max(1e-12),
         );
+        if g.ki2 > 0.0 {
+            let bound = g.integral_limit / g.ki2;
+            self.integral2 = (self.integral2 + self.integral * dt).clamp(-bound, bound);
+        }
         let derivative = match self.previous {
             Some(p) if dt > 0.0 => (error - p) / dt,
             _ => 0.0,
         };
         self.previous = Some(error);
-        let u = g.kp * error + g.ki * self.integral + g.kd * derivative;
+        let u = g.kp * error + g.ki * self.integral + g.ki2 * self.integral2 + g.kd * derivative;
         // Tension too low (e > 0) -> reel in -> shorter paid-out length.
         (-u).clamp(-g.output_limit, g.output_limit)
     }
@@ -108,6 +148,7 @@ impl Htlca {
         let g = &self.gains;
         let ki = g.ki.max(1e-12);
         self.integral = (-correction / ki).clamp(-g.integral_limit / ki, g.integral_limit / ki);
+        self.integral2 = 0.0;
         self.previous = None;
     }
 }
@@ -143,7 +184,9 @@ mod tests {
         let gains = HtlcaGains {
             kp: 0.0,
             ki: 1.0,
+            ki2: 0.0,
             kd: 0.0,
+            take_up: 0.0,
             integral_limit: 10.0,
             output_limit: 10.0,
         };
@@ -174,7 +217,9 @@ mod tests {
         let mut c = Htlca::new(HtlcaGains {
             kp: 0.0,
             ki: 1.0,
+            ki2: 0.0,
             kd: 0.0,
+            take_up: 0.0,
             integral_limit: 0.01,
             output_limit: 0.005,
         });

@@ -3,6 +3,7 @@
 //! commands) and the base's cable loop (commands -> winch set-points).
 
 pub mod cable_loop;
+pub mod friction;
 pub mod htlca;
 pub mod path;
 pub mod planner;

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use super::{Diagnostic, Level, Throttle};
 use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
+use crate::control::friction::{CapstanEstimate, FrictionParams};
 use crate::control::htlca::{DEFAULT_MAX_CORRECTION, HtlcaGains};
 use crate::control::path::{Waypoint, follow, waypoints_from_flat};
 use crate::control::planner::{Planner, Refusal};
@@ -47,6 +48,9 @@ pub struct BaseParams {
     pub htlca_tau: f64,
     /// Bound of HTLCA's length correction [m].
     pub htlca_max_correction: f64,
+    /// HTLCA's second integral, by the time of its zero [s] (0: the
+    /// paper's PID).
+    pub htlca_ramp_time: f64,
     /// Load cell range [N]: readings above it are refused.
     pub load_cell_range: f64,
     pub max_winch_speed: f64,
@@ -59,11 +63,34 @@ pub struct BaseParams {
     pub drive_max_turn_rate: f64,
     /// Rate of the drive's twist commands [Hz].
     pub drive_rate: f64,
+    /// The friction-aware tension estimate (`control::friction`): HTLCA
+    /// regulates the EE side's tension it gives instead of the load cell's
+    /// reading (false: the paper's loop).
+    pub friction_estimate: bool,
+    pub friction: FrictionParams,
 }
 
 impl BaseParams {
     /// What may change while the node runs (set_parameters).
-    pub const LIVE: &[&str] = &["htlca_tau", "htlca_max_correction"];
+    pub const LIVE: &[&str] = &["htlca_tau", "htlca_max_correction", "htlca_ramp_time"];
+
+    fn friction(r: &Reader) -> Result<(bool, FrictionParams), ParamsError> {
+        let d = FrictionParams::default();
+        let on = r.bool("friction.estimate", true)?;
+        let mu_max = r.f64_in("friction.mu_max", d.mu_max, 0.0, 2.0)?;
+        let mu_min = r.f64_in("friction.mu_min", d.mu_min, 0.0, mu_max)?;
+        let p = FrictionParams {
+            mu: r.f64_in("friction.mu", d.mu, mu_min, mu_max)?,
+            mu_min,
+            mu_max,
+            identify: r.bool("friction.identify", d.identify)?,
+            deadband: r.f64_in("friction.deadband", d.deadband, 0.0, 0.1)?,
+            reversal_travel: r.f64_in("friction.reversal_travel", d.reversal_travel, 1e-5, 1.0)?,
+            gain: r.f64_in("friction.gain", d.gain, 0.0, 1.0)?,
+            crossing: r.f64_in("friction.crossing", d.crossing, 0.0, 0.1)?,
+        };
+        Ok((on, p))
+    }
 
     pub fn from_params(p: &Parameters) -> Result<Self, ParamsError> {
         let r = Reader::new(p);
@@ -126,6 +153,11 @@ impl BaseParams {
                 1e-6,
                 1.0,
             )?,
+            // Off by default: with 2 s (a zero at 0.5 rad/s) it took the
+            // moving fleet from 0.18 to 0.11 N, but it winds up over a large
+            // start-up correction (EA 4000 N, 20 mm placement error: 4.2 s
+            // below T_min; docs/EXPERIMENTS.md).
+            htlca_ramp_time: r.f64_in("htlca_ramp_time", 0.0, 0.0, 1e3)?,
             load_cell_range: r.positive("load_cell_range", 49.0)?,
             max_winch_speed: r.positive("max_winch_speed", 0.5)?,
             reading_timeout: r.f64_in("reading_timeout", 0.1, 1e-3, 10.0)?,
@@ -134,6 +166,14 @@ impl BaseParams {
             drive_max_speed: r.positive("drive.max_speed", 0.1)?,
             drive_max_turn_rate: r.positive("drive.max_turn_rate", 1.0)?,
             drive_rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
+            friction_estimate: false,
+            friction: FrictionParams::default(),
+        };
+        let (friction_estimate, friction) = Self::friction(&r)?;
+        let params = Self {
+            friction_estimate,
+            friction,
+            ..params
         };
         r.finish()?;
         Ok(params)
@@ -206,12 +246,16 @@ pub struct BaseInputs<'a> {
 }
 
 /// The cables as the base sees them: geometric length (paid-out length
-/// stretched by the tension) [m], load cell [N], and the TDA tension the
+/// stretched by the tension) [m], load cell [N], the tension at the EE the
+/// loop regulates (the friction-aware estimate, or the load cell without
+/// it) [N], the identified friction coefficient, and the TDA tension the
 /// loop follows [N] (0 before the first command).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct CableStateOut {
     pub lengths: Vec<f64>,
     pub tensions: Vec<f64>,
+    pub estimates: Vec<f64>,
+    pub mu: Vec<f64>,
     pub targets: Vec<f64>,
     /// A command has been accepted (the targets are the master's).
     pub commanded: bool,
@@ -358,6 +402,10 @@ pub struct BaseSummary {
     pub started_at: Option<f64>,
     pub first_command_at: Option<f64>,
     pub master_lost_intervals: Vec<[f64; 2]>,
+    /// The friction coefficient each cable's estimate ended with, and the
+    /// reversals it was identified from (empty without the estimate).
+    pub friction_mu: Vec<f64>,
+    pub friction_reversals: Vec<u64>,
 }
 
 pub struct BaseCore {
@@ -368,6 +416,8 @@ pub struct BaseCore {
     /// Paid-out lengths at power-on (the home pose's) [m].
     home_paid_out: Vec<f64>,
     cable_loop: CableLoop,
+    /// Per cable, with `friction_estimate`.
+    friction: Option<Vec<CapstanEstimate>>,
     ekf: PlanarEkf,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
@@ -416,12 +466,36 @@ impl BaseCore {
             // Stiffness at the EE of this base's first cable at home (EA / L).
             let k = ea / plan.lengths[mine[0]].max(0.1);
             cable_loop = cable_loop.with_htlca(
-                HtlcaGains::for_stiffness(k, params.htlca_tau, params.htlca_max_correction),
+                HtlcaGains::for_stiffness(k, params.htlca_tau, params.htlca_max_correction)
+                    .with_ramp(params.htlca_ramp_time),
                 params.load_cell_range,
             );
         }
         let parked = robot.bases[b].pose;
         let ekf = PlanarEkf::new(params.ekf, parked.x, parked.y, parked.yaw);
+        // Each exit pulley's wrap angle at home (the cable comes up from the
+        // drum along -k and leaves at the tangency angle; mu is identified
+        // online, which takes the angle's change over the workspace too).
+        let friction = if params.friction_estimate {
+            let home = crate::model::Geometry::new(robot, &robot.nominal_base_poses())
+                .and_then(|g| {
+                    g.inverse_kinematics(&crate::model::Pose::from_zeta(
+                        &params.home_pose,
+                        EulerConvention::Xyz,
+                    ))
+                })
+                .map_err(SetupError::Compute)?;
+            Some(
+                mine.iter()
+                    .map(|&c| {
+                        let wrap = std::f64::consts::PI - home[c].psi + std::f64::consts::FRAC_PI_2;
+                        CapstanEstimate::new(wrap, params.friction)
+                    })
+                    .collect(),
+            )
+        } else {
+            None
+        };
         let cable_ids: Vec<u32> = mine.iter().map(|&c| robot.cables[c].id).collect();
         let names: Vec<String> = cable_ids.iter().map(|id| format!("cable_{id}")).collect();
         let n = mine.len();
@@ -441,6 +515,8 @@ impl BaseCore {
             started_at: None,
             first_command_at: None,
             master_lost_intervals: Vec::new(),
+            friction_mu: Vec::new(),
+            friction_reversals: Vec::new(),
         };
         Ok(Self {
             t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
@@ -449,6 +525,7 @@ impl BaseCore {
             names,
             home_paid_out,
             cable_loop,
+            friction,
             ekf,
             measured: None,
             last_now: None,
@@ -491,6 +568,10 @@ impl BaseCore {
         s.slack_time.clone_from(&self.slack);
         s.refused_readings = self.cable_loop.refused_readings;
         s.master_lost_at_end = self.cable_loop.master_lost(now);
+        if let Some(f) = &self.friction {
+            s.friction_mu = f.iter().map(CapstanEstimate::mu).collect();
+            s.friction_reversals = f.iter().map(|e| e.reversals).collect();
+        }
         s
     }
 
@@ -600,8 +681,13 @@ impl BaseCore {
             return;
         };
         let fresh = now - at <= self.params.reading_timeout;
+        let estimates = if fresh {
+            self.ee_tensions(&paid, &tension)
+        } else {
+            tension.clone()
+        };
         let setpoints = if fresh {
-            match self.cable_loop.step_with_tensions(dt, &tension) {
+            match self.cable_loop.step_with_tensions(dt, &estimates) {
                 Ok(sp) => sp.to_vec(),
                 Err(bad) => {
                     let event = BaseEvent::ReadingRefused {
@@ -636,21 +722,49 @@ impl BaseCore {
                 .collect();
             let commanded = self.cable_loop.last_sequence().is_some();
             if commanded {
-                for (k, &t) in tension.iter().enumerate() {
+                for (k, &t) in estimates.iter().enumerate() {
                     self.errors[k].add((self.cable_loop.target_tensions[k] - t).abs());
                     if t < self.t_min[k] {
                         self.slack[k] += dt;
                     }
                 }
             }
+            let mu = match &self.friction {
+                Some(f) => f.iter().map(CapstanEstimate::mu).collect(),
+                None => vec![0.0; tension.len()],
+            };
             self.out.cable_state = Some(CableStateOut {
                 lengths,
                 tensions: tension.clone(),
+                estimates,
+                mu,
                 targets: self.cable_loop.target_tensions.clone(),
                 commanded,
             });
         }
         self.measured = Some((paid, tension, at));
+    }
+
+    /// The tensions HTLCA regulates: the friction-aware estimate of each
+    /// cable's EE side from its load cell and winch position, or the
+    /// readings as they are (without the estimate, or when one is not a
+    /// reading: the loop then refuses them and holds).
+    fn ee_tensions(&mut self, paid: &[f64], tension: &[f64]) -> Vec<f64> {
+        let Some(f) = self.friction.as_mut() else {
+            return tension.to_vec();
+        };
+        let range = self.params.load_cell_range;
+        if tension
+            .iter()
+            .any(|t| !t.is_finite() || *t < -0.01 * range || *t > range)
+        {
+            f.iter_mut().for_each(CapstanEstimate::bad_reading);
+            return tension.to_vec();
+        }
+        f.iter_mut()
+            .zip(tension.iter().zip(paid))
+            .map(|(e, (&t, &p))| e.update(t, p))
+            .collect()
     }
 
     /// The drive's twist: along the path by the base's own estimate, zero

@@ -37,9 +37,14 @@ pub struct FleetOptions {
     pub control_time: Option<f64>,
     pub htlca_tau: Option<f64>,
     pub htlca_max_correction: Option<f64>,
+    pub htlca_ramp_time: Option<f64>,
     /// Give the bases their scenario paths (and the master their
     /// prediction): needs every node on the simulation's clock.
     pub paths: bool,
+    /// The bases' friction-aware tension estimate on or off, and the
+    /// friction coefficient it starts from (None: the base's defaults).
+    pub friction_estimate: Option<bool>,
+    pub friction_mu: Option<f64>,
 }
 
 /// Every node's parameters for a scenario.
@@ -112,9 +117,21 @@ pub fn fleet_params(
             if let Some(path) = path.filter(|p| !p.is_empty()) {
                 v.push(doubles("path", &flat(path)));
             }
+            if let Some(on) = opts.friction_estimate {
+                v.push(("friction.estimate".to_string(), ParamValue::Bool(on)));
+            }
+            // What the lab knows of its pulleys: the scenario's friction,
+            // unless the run starts the estimate from another value.
+            let mu = if p.unmodelled.pulley_friction {
+                p.cable.pulley_friction
+            } else {
+                0.0
+            };
             let optional = [
                 ("htlca_tau", opts.htlca_tau),
                 ("htlca_max_correction", opts.htlca_max_correction),
+                ("htlca_ramp_time", opts.htlca_ramp_time),
+                ("friction.mu", Some(opts.friction_mu.unwrap_or(mu))),
             ];
             v.extend(optional.iter().filter_map(|(k, x)| x.map(|x| double(k, x))));
             (base.id, v)
@@ -223,6 +240,8 @@ pub fn run(
     let mut odometry: Vec<OdometryIn> = Vec::new();
     let mut arrived: Vec<(usize, Command)> = Vec::new();
     let mut reference: Option<[f64; 3]> = None;
+    // The simulator's true tensions of its last step.
+    let mut truth: Vec<f64> = Vec::new();
     let t_min: Vec<f64> = robot.cables.iter().map(|c| c.tension_min).collect();
     let mut metrics = Recorder::new(t_min, nb, f64::INFINITY);
     let mut trace = Trace::new(robot.cables.len());
@@ -311,10 +330,14 @@ pub fn run(
             }
             if let Some(cs) = out.cable_state.as_ref().filter(|cs| cs.commanded) {
                 for (k, &c) in groups[b].iter().enumerate() {
-                    metrics.tension(t, cs.targets[k], cs.tensions[k]);
+                    metrics.tension(t, cs.targets[k], cs.estimates[k]);
+                    if let Some(&truth) = truth.get(c) {
+                        metrics.true_tension(t, cs.targets[k], truth);
+                    }
                     if record && base_ticks.is_multiple_of(trace_every) {
                         trace.target[c].push(cs.targets[k]);
                         trace.measured[c].push(cs.tensions[k]);
+                        trace.estimated[c].push(cs.estimates[k]);
                     }
                 }
             }
@@ -357,6 +380,7 @@ pub fn run(
             });
         }
         metrics.true_tensions(t, &out.tensions);
+        truth.clone_from(&out.tensions);
         if let Some(truth) = &out.truth {
             metrics.tipping(t, &truth.tipping_margins);
             if let Some(r) = reference {

@@ -10,6 +10,7 @@
 
 pub mod link;
 pub mod params;
+pub mod pulley;
 pub mod run;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -23,7 +24,7 @@ use crate::model::{
     CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, structure_matrix,
 };
 use crate::tda::{Method, Problem, TdaSolver};
-pub use params::{Scenario, SimParams, WinchMode, parse_scenario};
+pub use params::{PulleyModel, Scenario, SimParams, WinchMode, parse_scenario};
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
@@ -157,10 +158,18 @@ pub enum WinchCommand {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Winch {
-    /// Unstretched length between drum and anchor [m], and its rate.
+    /// Paid-out (unstretched) length between drum and anchor [m], the
+    /// winch's coordinate, and its rate.
     l0: f64,
     l0_dot: f64,
     command: WinchCommand,
+    /// Stick-slip pulley: the EE side's unstretched length [m] (`l0` plus
+    /// the drum segment's extra stretch) and the drum side's tension at the
+    /// start [N]; see `pulley`. With the smooth model it stays `l0`.
+    l_ee: f64,
+    t_drum0: f64,
+    /// The pulley held the cable at the last evaluation.
+    stuck: bool,
 }
 
 /// Ground truth of a mobile base.
@@ -352,6 +361,9 @@ impl Simulator {
                     l0,
                     l0_dot: 0.0,
                     command,
+                    l_ee: l0,
+                    t_drum0: t,
+                    stuck: false,
                 }
             })
             .collect();
@@ -586,19 +598,46 @@ impl Simulator {
                 0.0
             },
         );
-        for (i, (c, w)) in self.cables.iter().zip(&self.winches).enumerate() {
+        let stick_slip = self.params.cable.pulley_model == PulleyModel::StickSlip && mu > 0.0;
+        let k_drum = self.ea / self.params.cable.drum_length;
+        for (i, (c, w)) in self.cables.iter().zip(self.winches.iter_mut()).enumerate() {
             let lever = c.arm - com_w; // G -> A
             let l_dot = -c.unit.dot(&(body.v_g + body.omega.cross(&lever)));
-            let stretch = c.length - w.l0;
+            // Wrap angle over the exit pulley: the cable comes up from the
+            // drum along -k and leaves toward the EE at the tangency angle.
+            let wrap = std::f64::consts::PI - c.psi + std::f64::consts::FRAC_PI_2;
+            // The EE side's unstretched length and its rate: the winch's
+            // (smooth model), or what the stuck or slipping pulley leaves,
+            // with the drum side's tension.
+            let (l_ee, l_ee_dot, drum) = if stick_slip {
+                let capstan = pulley::Capstan {
+                    ea: self.ea,
+                    k_drum,
+                    t_drum0: w.t_drum0,
+                    q: w.l0,
+                    l: c.length,
+                    band: mu * wrap,
+                };
+                let (l_ee, slipped) = capstan.slip(w.l_ee);
+                w.l_ee = l_ee;
+                let drum = capstan.drum(l_ee);
+                w.stuck = !slipped && drum > 0.0;
+                (l_ee, if w.stuck { 0.0 } else { w.l0_dot }, Some(drum))
+            } else {
+                w.l_ee = w.l0;
+                (w.l0, w.l0_dot, None)
+            };
+            let stretch = c.length - l_ee;
             let t = if stretch > 0.0 {
-                ((self.ea * stretch + d * (l_dot - w.l0_dot)) / w.l0).max(0.0)
+                ((self.ea * stretch + d * (l_dot - l_ee_dot)) / l_ee).max(0.0)
             } else {
                 0.0
             };
             self.tension[i] = t;
-            // Capstan: reeling in (L0 shrinking) the winch pulls against friction.
-            let wrap = std::f64::consts::PI - c.psi + std::f64::consts::FRAC_PI_2;
-            self.tension_winch[i] = t * (mu * wrap * (-w.l0_dot / 1e-3).tanh()).exp();
+            // Smooth capstan: reeling in (L0 shrinking) the winch pulls
+            // against friction.
+            self.tension_winch[i] =
+                drum.unwrap_or_else(|| t * (mu * wrap * (-w.l0_dot / 1e-3).tanh()).exp());
             let f = c.unit * t;
             force += f;
             moment += lever.cross(&f);
@@ -862,8 +901,8 @@ impl Simulator {
             .iter()
             .zip(&self.winches)
             .map(|(c, w)| {
-                let s = (c.length - w.l0).max(0.0);
-                0.5 * self.ea / w.l0 * s * s
+                let s = (c.length - w.l_ee).max(0.0);
+                0.5 * self.ea / w.l_ee * s * s
             })
             .sum();
         kinetic + potential + elastic

@@ -18,9 +18,14 @@ pub struct CableParams {
     pub ea: f64,
     /// Axial damping D [N s] (per unit strain rate).
     pub damping: f64,
-    /// Capstan friction coefficient of the exit pulley: the tension on the
-    /// winch side is exp(+-mu * wrap) times the EE side, by direction of motion.
+    /// Capstan friction coefficient mu of the exit pulley (see
+    /// `pulley_model`): at slip the winch side's tension is exp(+-mu theta)
+    /// times the EE side's, theta the wrap angle from the geometry.
     pub pulley_friction: f64,
+    pub pulley_model: PulleyModel,
+    /// Free length of cable between the drum and the exit pulley [m]: the
+    /// drum-side segment whose stretch a stuck pulley keeps from the EE.
+    pub drum_length: f64,
     /// Time constant [s] of the EE's drag (air, swivel friction): force
     /// -m v / T and moment -I omega / T. Axial cable damping cannot damp the
     /// swing of an underactuated EE, this does. 0 = no drag.
@@ -37,9 +42,24 @@ impl Default for CableParams {
             ea: 3.0e5,
             damping: 2.0e3,
             pulley_friction: 0.02,
+            pulley_model: PulleyModel::StickSlip,
+            drum_length: 0.5,
             drag_time: 1.5,
         }
     }
+}
+
+/// How the exit pulley's friction acts on the cable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PulleyModel {
+    /// Coulomb stick-slip (capstan): at rest the drum-side tension T_a may
+    /// be anywhere in [T_b e^(-mu theta), T_b e^(mu theta)] of the EE side's
+    /// T_b and the pulley holds the cable; leaving the band it slips, at
+    /// the band's edge. The drum-side segment has its own stretch.
+    StickSlip,
+    /// A smooth ratio by the winch's speed: T_a = T_b exp(mu theta
+    /// tanh(-dL0/dt / 1 mm/s)) (sessions 1-5's model).
+    Smooth,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -389,6 +409,18 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
             Node::non_negative_f64,
         )?;
         c.drag_time = opt_f64(&m, "drag_time", c.drag_time, Node::non_negative_f64)?;
+        if let Some(model) = m.opt("pulley_model") {
+            c.pulley_model = match model.str()? {
+                "stick_slip" => PulleyModel::StickSlip,
+                "smooth" => PulleyModel::Smooth,
+                other => {
+                    return Err(model.error(format!(
+                        "unknown pulley model `{other}` (stick_slip or smooth)"
+                    )));
+                }
+            };
+        }
+        c.drum_length = opt_f64(&m, "drum_length", c.drum_length, Node::positive_f64)?;
         m.finish()?;
     }
     if let Some(n) = root.opt("winch") {
