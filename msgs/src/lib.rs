@@ -147,6 +147,8 @@ macro_rules! for_all_messages {
             Time,
             Duration,
             Header,
+            Bool,
+            StringMsg,
             Vector3,
             Point,
             Quaternion,

@@ -9,6 +9,14 @@ seed: 21
 duration: 22.0
 initial:
   pose: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+  # A fleet powers on holding the EE where its cables are: at rest on the
+  # true geometry (placement errors and all), no cable stretched; the master
+  # then pretensions to the TDA's tensions.
+  start: equilibrium
+  # The winches were homed against the model: the bases know their cables'
+  # lengths as well as the nominal geometry gives them (the paper's case:
+  # length-only control then overloads and slackens cables).
+  winch_zero: nominal
 # Effective axial stiffness of line + winch + mast compliance (see
 # mcdpr_parked_hold.yaml).
 # Exit pulleys as the parked scenario: stick-slip, mu 0.02, 0.5 m drum side.

@@ -7,6 +7,14 @@ seed: 11
 duration: 10.0
 initial:
   pose: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+  # A fleet powers on holding the EE where its cables are: at rest on the
+  # true geometry (placement errors and all), no cable stretched; the master
+  # then pretensions to the TDA's tensions.
+  start: equilibrium
+  # The winches were homed against the model: the bases know their cables'
+  # lengths as well as the nominal geometry gives them (the paper's case:
+  # length-only control then overloads and slackens cables).
+  winch_zero: nominal
 # Effective axial stiffness of line + winch + mast compliance: the HTLCA
 # paper's length-only runs saw peaks of ~6 N (613 gf) from ~5 mm placement
 # errors on ~1 m cables, i.e. ~700-1000 N/m per cable, so EA ~ 1000 N.

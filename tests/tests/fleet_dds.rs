@@ -86,7 +86,7 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
     let local: Value = serde_json::from_slice(&local.stdout).unwrap();
     let keys = |v: &Value| {
         let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
-        k.retain(|k| k != "scenario" && k != "htlca");
+        k.retain(|k| !["scenario", "htlca", "safety"].contains(&k.as_str()));
         k.sort();
         k
     };
@@ -99,6 +99,23 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
     assert!(fleet["samples"].as_u64().unwrap() > 20_000, "{fleet}");
     assert_eq!(fleet["tipping_events"], 0, "{fleet}");
     assert_eq!(f(&fleet["longest_slack"]), 0.0, "{fleet}");
+}
+
+/// Every true tension of the simulator's summary stayed in the robot's
+/// bounds [0.5, 5] N.
+fn assert_true_tensions_in_bounds(docs: &[Value]) {
+    let sim = docs
+        .iter()
+        .find(|d| d["node"] == "sim")
+        .expect("sim summary");
+    for (lo, hi) in sim["tension_min"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sim["tension_max"].as_array().unwrap())
+    {
+        assert!(f(lo) >= 0.5 && f(hi) <= 5.0, "{sim}");
+    }
 }
 
 /// Starts sim and bases in the background, then runs `middle`, then stops
@@ -159,10 +176,6 @@ sleep 1.5
     let Some(docs) = run_in_tmp(&script) else {
         return;
     };
-    let sim = docs
-        .iter()
-        .find(|d| d["node"] == "sim")
-        .expect("sim summary");
     let bases: Vec<&Value> = docs
         .iter()
         .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
@@ -172,15 +185,8 @@ sleep 1.5
         assert!(b["commands_received"].as_u64().unwrap() > 100, "{b}");
         assert_eq!(b["master_lost_at_end"], true, "{b}");
     }
-    // Held, not dropped: every true tension stayed within its bounds.
-    for (lo, hi) in sim["tension_min"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(sim["tension_max"].as_array().unwrap())
-    {
-        assert!(f(lo) >= 0.5 && f(hi) <= 5.0, "{sim}");
-    }
+    // Held, not dropped.
+    assert_true_tensions_in_bounds(&docs);
 }
 
 #[test]
@@ -217,18 +223,7 @@ cat master.out
         .map(f)
         .collect();
     assert!((r[2] - 0.5).abs() < 1e-9 && r[0].abs() < 1e-9, "{r:?}");
-    let sim = docs
-        .iter()
-        .find(|d| d["node"] == "sim")
-        .expect("sim summary");
-    for (lo, hi) in sim["tension_min"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(sim["tension_max"].as_array().unwrap())
-    {
-        assert!(f(lo) >= 0.5 && f(hi) <= 5.0, "{sim}");
-    }
+    assert_true_tensions_in_bounds(&docs);
 }
 
 #[test]
@@ -406,4 +401,54 @@ fn htlca_over_dds_cuts_the_tension_error_of_parked_bases_and_reports_it() {
     }
     assert!(html.contains("KDE of the tension error") && html.matches("<svg").count() == 10);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `taut estop` over DDS: every simulated base holds its winches and stops
+/// its drive until `taut estop --release`, the master freezes its
+/// trajectory, and the held cables stay within their bounds.
+#[test]
+fn the_simulated_fleet_holds_on_the_emergency_stop_until_released() {
+    let _one = serial();
+    let script = fleet_script(
+        r#"
+$TAUT master --ros-args -p robot:=$robot -p circle.centre:=[0.0,0.0,0.5] -p circle.radius:=0.03 > master.out &
+master=$!
+sleep 3
+$TAUT estop --linger 0.5
+sleep 1.5
+$TAUT estop --release --linger 0.5
+sleep 1.5
+kill -INT $master
+wait $master
+cat master.out
+"#,
+    );
+    let Some(docs) = run_in_tmp(&script) else {
+        return;
+    };
+    let bases: Vec<&Value> = docs
+        .iter()
+        .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
+        .collect();
+    assert_eq!(bases.len(), 4, "{docs:?}");
+    for b in &bases {
+        let stops = b["stops"].as_array().unwrap();
+        assert_eq!(stops.len(), 1, "{b}");
+        assert_eq!(stops[0]["cause"], "EmergencyStop", "{b}");
+        let held = f(&stops[0]["released"]) - f(&stops[0]["at"]);
+        assert!((1.0..3.0).contains(&held), "held {held} s: {b}");
+        assert_eq!(b["stopped_at_end"], false, "{b}");
+        assert!(b["commands_ignored"].as_u64().unwrap() > 50, "{b}");
+        assert_eq!(b["commands_lost"], 0, "{b}");
+    }
+    let master = docs
+        .iter()
+        .find(|d| d["node"] == "master")
+        .unwrap_or_else(|| panic!("no master summary: {docs:?}"));
+    assert_eq!(
+        master["emergency_stops"].as_array().unwrap().len(),
+        1,
+        "{master}"
+    );
+    assert_true_tensions_in_bounds(&docs);
 }

@@ -65,21 +65,42 @@ fn a_run_is_deterministic() {
 }
 
 #[test]
-fn placement_errors_disturb_held_tensions() {
+fn placement_errors_disturb_held_tensions_unless_the_fleet_starts_at_rest() {
     // Parked bases 5 mm off their nominal poses, cables held at the nominal
-    // equilibrium: the tensions leave the nominal TDA values (2.2-3.4 N).
-    let v = run_json(&scenario("mcdpr_parked_hold.yaml"));
-    let spread: f64 = v["cables"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c["max"].as_f64().unwrap())
-        .fold(0.0, f64::max);
-    assert!(spread > 4.0, "max tension {spread} N");
+    // equilibrium's lengths (`start: nominal`): stretched on the true
+    // geometry, the tensions leave the nominal TDA values (2.2-3.4 N).
+    let shipped = scenario("mcdpr_parked_hold.yaml");
+    let text = std::fs::read_to_string(&shipped).unwrap();
+    let robot = repo().join("params/robots/mcdpr_4base_8cable.yaml");
+    let nominal = text
+        .replace("start: equilibrium", "start: nominal")
+        .replace(
+            "robot: ../robots/mcdpr_4base_8cable.yaml",
+            &format!("robot: {}", robot.display()),
+        );
+    assert_ne!(nominal, text);
+    let max_tension = |v: &serde_json::Value| {
+        v["cables"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["max"].as_f64().unwrap())
+            .fold(0.0, f64::max)
+    };
+    let v = run_json(
+        &write_temp("parked_nominal.yaml", &nominal)
+            .display()
+            .to_string(),
+    );
+    assert!(max_tension(&v) > 4.0, "max tension {} N", max_tension(&v));
     for b in v["bases"].as_array().unwrap() {
         let e = b["localization_error"].as_f64().unwrap();
         assert!(e > 1e-4 && e < 0.03, "{b}");
     }
+    // The shipped scenario starts as a fleet powers on: at rest on the true
+    // geometry, nothing stretched, under T_max (5 N) from the first step.
+    let v = run_json(&shipped);
+    assert!(max_tension(&v) < 5.0, "max tension {} N", max_tension(&v));
 }
 
 fn write_temp(name: &str, text: &str) -> PathBuf {

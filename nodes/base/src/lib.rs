@@ -8,13 +8,24 @@
 //! the loop regulates, with `friction.estimate`), `odom` (nav_msgs/Odometry of the EKF, with covariance), `/tf`
 //! (odom -> base_<i>), `cmd_vel` (geometry_msgs/Twist to the drive) and
 //! `/diagnostics`. What the base does, and its parameters, are the core's.
+//!
+//! With `hardware: dynamixel` the winches are Dynamixel servos and the load
+//! cells a microcontroller's serial line (taut_hw): the node reads them and
+//! writes the goals itself each period instead of `winch/joint_states` and
+//! `winch/command`, and publishes what it read on `winch/joint_states` (for
+//! bags and tools). A trip of its own supervisor raises `/emergency_stop`
+//! for the fleet.
 
 use std::time::Duration;
 
-use taut_core::node::base::{BaseCore, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState};
+use taut_core::hw::Hardware;
+use taut_core::node::base::{
+    BaseCore, BaseEvent, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState,
+};
 use taut_core::node::{PoseQ, yaw_quaternion};
+use taut_hw::winches::{WinchEvent, Winches};
 use taut_msgs::{
-    CableCommand, DiagnosticArray, Header, Imu, JointState, Odometry, TfMessage, Twist,
+    Bool, CableCommand, DiagnosticArray, Header, Imu, JointState, Odometry, TfMessage, Twist,
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::Rate;
@@ -32,14 +43,39 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let frame = format!("base_{}", core.params().base_id);
     let names = core.names().to_vec();
 
+    // The hardware opens first: a wrong port, baud, id or model stops the
+    // node here, naming the parameter, before anything moves.
+    let mut hardware = match &core.params().hardware {
+        Hardware::Sim => None,
+        Hardware::Dynamixel { bus, load_cells } => {
+            let winch = robot.winch.as_ref().expect("checked by BaseCore::new");
+            let hw = Winches::open(bus, load_cells, winch, core.params().reading_timeout)
+                .map_err(|e| RosError::Params(cfg.params.error(e.field, e.message)))?;
+            Some(hw)
+        }
+    };
+
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
     let mut node = RosNode::new(cfg)?;
     let commands = node.subscription::<CableCommand>("cable_command", qos::command())?;
-    let winch_states = node.subscription::<JointState>("winch/joint_states", qos::sensor())?;
+    let winch_states = hardware
+        .is_none()
+        .then(|| node.subscription::<JointState>("winch/joint_states", qos::sensor()))
+        .transpose()?;
+    let hardware_states = hardware
+        .is_some()
+        .then(|| node.publisher::<JointState>("winch/joint_states", qos::sensor()))
+        .transpose()?;
+    let raise = node.publisher::<Bool>("/emergency_stop", qos::latched())?;
+    let mut raised = false;
     let wheel_odom = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
     let imu = node.subscription::<Imu>("imu", qos::sensor())?;
-    let winch_command = node.publisher::<JointState>("winch/command", qos::command())?;
+    let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
+    let winch_command = hardware
+        .is_none()
+        .then(|| node.publisher::<JointState>("winch/command", qos::command()))
+        .transpose()?;
     let cable_state = node.publisher::<JointState>("cable_state", qos::sensor())?;
     let estimate = core
         .params()
@@ -55,15 +91,39 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     while !should_stop(&stop) {
         let t = now();
         let cmds: Vec<_> = commands.drain().iter().map(convert::command).collect();
-        let states: Vec<WinchState> = winch_states
-            .drain()
-            .into_iter()
-            .map(|m| WinchState {
-                stamp: m.header.stamp.seconds(),
-                position: m.position,
-                effort: m.effort,
-            })
-            .collect();
+        let mut hw_diagnostics = Vec::new();
+        let mut bus_lost = None;
+        let states: Vec<WinchState> = match (&mut hardware, &winch_states) {
+            (Some(hw), _) => {
+                let (state, events) = hw.read(t);
+                for e in &events {
+                    if let WinchEvent::BusLost(why) = e {
+                        bus_lost = Some(why.clone());
+                    }
+                    hw_diagnostics.extend(e.diagnostics());
+                }
+                if let (Some(p), Some(s)) = (&hardware_states, &state) {
+                    let _ = p.publish(JointState {
+                        header: Header::new(t, ""),
+                        name: names.clone(),
+                        position: s.position.clone(),
+                        velocity: vec![],
+                        effort: s.effort.clone(),
+                    });
+                }
+                state.into_iter().collect()
+            }
+            (None, Some(sub)) => sub
+                .drain()
+                .into_iter()
+                .map(|m| WinchState {
+                    stamp: m.header.stamp.seconds(),
+                    position: m.position,
+                    effort: m.effort,
+                })
+                .collect(),
+            (None, None) => Vec::new(),
+        };
         let wheel: Vec<WheelOdometry> = wheel_odom
             .drain()
             .iter()
@@ -79,6 +139,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             .map(|m| ImuIn {
                 stamp: m.header.stamp.seconds(),
                 gyro_z: m.angular_velocity.z,
+                // REP-145: a covariance of -1 says there is no orientation.
+                orientation: (m.orientation_covariance[0] >= 0.0).then_some([
+                    m.orientation.x,
+                    m.orientation.y,
+                    m.orientation.z,
+                    m.orientation.w,
+                ]),
             })
             .collect();
         let out = core.step(
@@ -87,16 +154,34 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 winch: &states,
                 wheel: &wheel,
                 imu: &gyro,
+                emergency_stop: emergency_stop.drain().last().map(|m| m.data),
+                bus_lost: bus_lost.as_deref(),
             },
             t,
         );
         if let Some(sp) = &out.winch {
-            let _ = winch_command.publish(JointState {
-                header: Header::new(t, ""),
-                name: names.clone(),
-                position: sp.clone(),
-                ..Default::default()
-            });
+            match (&mut hardware, &winch_command) {
+                (Some(hw), _) => hw.write(sp),
+                (None, Some(p)) => {
+                    let _ = p.publish(JointState {
+                        header: Header::new(t, ""),
+                        name: names.clone(),
+                        position: sp.clone(),
+                        ..Default::default()
+                    });
+                }
+                (None, None) => {}
+            }
+        }
+        // A trip of this base stops the fleet; once released, this base's
+        // own sample on the latched topic says so too (late joiners get
+        // every writer's last sample).
+        if out.raise_emergency_stop {
+            let _ = raise.publish(Bool { data: true });
+            raised = true;
+        } else if raised && out.events.contains(&BaseEvent::Released) {
+            let _ = raise.publish(Bool { data: false });
+            raised = false;
         }
         if let Some(s) = &out.cable_state {
             let _ = cable_state.publish(JointState {
@@ -140,11 +225,19 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             twist.angular.z = w;
             let _ = cmd_vel.publish(twist);
         }
-        if !out.events.is_empty() {
-            let d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+        if !out.events.is_empty() || !hw_diagnostics.is_empty() {
+            let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+            d.append(&mut hw_diagnostics);
             let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
         }
         pace.sleep();
+    }
+    // Ctrl-C / SIGTERM: the servos hold where they are (torque stays on
+    // unless dynamixel.torque_off_at_exit: the EE hangs on its cables).
+    if let Some(hw) = &mut hardware
+        && let Err(e) = hw.shut_down()
+    {
+        eprintln!("{name}: holding at exit failed: {e}");
     }
     println!("{}", convert::summary(&name, &core.summary(now())));
     Ok(())

@@ -8,6 +8,7 @@ mod bag_cmd;
 mod calibrate_cmd;
 mod fleet_cmd;
 mod fleet_report;
+mod hw_cmd;
 mod model_cmd;
 mod monitor;
 mod report;
@@ -81,6 +82,21 @@ enum Command {
     /// Publish to a topic from the command line.
     #[command(subcommand)]
     Topic(topic_cmd::TopicCommand),
+    /// The hardware's tools: device emulators on pseudo-terminals, the load
+    /// cells' tare and gain calibration.
+    #[command(subcommand)]
+    Hw(hw_cmd::HwCommand),
+    /// The fleet's emergency stop: every base holds its winches and stops
+    /// its drive until `taut estop --release` (`/emergency_stop`,
+    /// std_msgs/Bool, reliable, transient local).
+    Estop {
+        /// Release the stop (and any trip latched in the bases).
+        #[arg(long)]
+        release: bool,
+        /// Seconds to stay on the topic for late joiners.
+        #[arg(long, default_value_t = 2.0)]
+        linger: f64,
+    },
 }
 
 fn node(result: Result<(), taut_ros::RosError>) -> Result<(), Failure> {
@@ -138,6 +154,8 @@ fn main() -> ExitCode {
         Command::Action(cmd) => action_cmd::run(cmd),
         Command::Bag(cmd) => bag_cmd::run(cmd),
         Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
+        Command::Hw(cmd) => hw_cmd::run(cmd),
+        Command::Estop { release, linger } => topic_cmd::estop(!release, linger),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -32,6 +32,12 @@ pub struct Overrides {
     /// HTLCA's second integral, by the time of its zero [s] (0: none).
     #[arg(long)]
     htlca_ramp_time: Option<f64>,
+    /// The fleet's emergency stop at this time [s] (as `taut estop`).
+    #[arg(long)]
+    estop_at: Option<f64>,
+    /// Its release at this time [s] (as `taut estop --release`).
+    #[arg(long, requires = "estop_at")]
+    estop_release_at: Option<f64>,
     /// Seconds the master holds home after its first command before the
     /// path; metrics start after them (the master's default: 2).
     #[arg(long, alias = "warmup")]
@@ -215,6 +221,12 @@ fn simulate_traced(
         htlca_max_correction: o.htlca_max_correction,
         htlca_ramp_time: o.htlca_ramp_time,
         paths: true,
+        emergency_stop: o
+            .estop_at
+            .map(|t| (t, true))
+            .into_iter()
+            .chain(o.estop_release_at.map(|t| (t, false)))
+            .collect(),
     };
     let params = fleet_params(
         &l.file.display().to_string(),
@@ -592,6 +604,25 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             let mut v = metrics_json(&run.metrics);
             v["scenario"] = json!(l.scenario.name);
             v["htlca"] = json!(!no_htlca);
+            // The supervisors' stops and the master's view of the e-stop
+            // (beside the metrics, which are the fleet summary's too).
+            let stops: Vec<_> = run
+                .bases
+                .iter()
+                .zip(&l.robot.bases)
+                .flat_map(|(s, b)| {
+                    s.stops.iter().map(move |st| {
+                        json!({
+                            "base": b.id, "at": st.at, "cause": st.cause.to_string(), "released": st.released
+                        })
+                    })
+                })
+                .collect();
+            v["safety"] = json!({
+                "stops": stops,
+                "commands_ignored": run.bases.iter().map(|b| b.commands_ignored).sum::<u64>(),
+                "emergency_stops": run.master.emergency_stops,
+            });
             if std::env::var_os("TAUT_SCENARIO_NODES").is_some() {
                 v["bases"] = serde_json::to_value(&run.bases).unwrap_or_default();
             }

@@ -90,3 +90,25 @@ pub fn run(cmd: TopicCommand) -> Result<(), Failure> {
     }
     Ok(())
 }
+
+/// `taut estop [--release]`: publishes the fleet's emergency stop.
+pub fn estop(engaged: bool, linger: f64) -> Result<(), Failure> {
+    if !(linger.is_finite() && linger >= 0.0) {
+        return Err(Failure::Input(format!("--linger: {linger} is not a time")));
+    }
+    let (_, cfg) = configure(&[], "taut_estop", "/").map_err(|e| Failure::Input(e.to_string()))?;
+    let mut node = RosNode::new(cfg).map_err(|e| Failure::Compute(e.to_string()))?;
+    let publisher = node
+        .publisher::<taut_msgs::Bool>("/emergency_stop", qos::latched())
+        .map_err(|e| Failure::Compute(e.to_string()))?;
+    publisher
+        .publish(taut_msgs::Bool { data: engaged })
+        .map_err(|e| Failure::Compute(e.to_string()))?;
+    eprintln!(
+        "estop: {} published; staying {linger} s for late joiners",
+        if engaged { "stop" } else { "release" }
+    );
+    std::thread::sleep(Duration::from_secs_f64(linger));
+    println!("{}", serde_json::json!({"emergency_stop": engaged}));
+    Ok(())
+}

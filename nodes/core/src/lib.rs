@@ -20,6 +20,7 @@ pub mod cdsm;
 pub mod control;
 pub mod error;
 pub mod estimation;
+pub mod hw;
 pub mod metrics;
 pub mod model;
 pub mod node;

@@ -207,6 +207,7 @@ fn energy_does_not_grow_in_a_free_undamped_run() {
         euler: XYZ,
         start: Start::Equilibrium,
         twist: [0.05, -0.03, 0.02, 0.1, 0.05, -0.1],
+        winch_zero: Default::default(),
     };
     let mut sim = Simulator::new(&robot, params, &init).unwrap();
     let e0 = sim.energy();

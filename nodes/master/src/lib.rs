@@ -7,10 +7,12 @@
 
 use std::time::Duration;
 
-use taut_core::node::master::{MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn};
+use taut_core::node::master::{
+    MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn, TensionsIn,
+};
 use taut_msgs::{
-    CableCommand, DiagnosticArray, Header, MoveTo, MoveToFeedback, MoveToResult, Odometry,
-    PoseStamped,
+    Bool, CableCommand, DiagnosticArray, Header, JointState, MoveTo, MoveToFeedback, MoveToResult,
+    Odometry, PoseStamped,
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
@@ -26,21 +28,29 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
     let mut node = RosNode::new(cfg)?;
-    let mut commands = Vec::new();
-    let mut odometry = Vec::new();
+    let (mut commands, mut odometry, mut states, mut estimates) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for base in &robot.bases {
         let ns = format!("/base_{}", base.id);
         commands
             .push(node.publisher::<CableCommand>(&format!("{ns}/cable_command"), qos::command())?);
         odometry.push(node.subscription::<Odometry>(&format!("{ns}/odom"), qos::sensor())?);
+        // The tensions each base measures for its loop: its friction-aware
+        // estimate where it sends one, else its load cells.
+        states.push(node.subscription::<JointState>(&format!("{ns}/cable_state"), qos::sensor())?);
+        estimates.push(
+            node.subscription::<JointState>(&format!("{ns}/tension_estimate"), qos::sensor())?,
+        );
     }
+    let mut estimating = vec![false; robot.bases.len()];
     let targets = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
+    let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
     let reference = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
     let mut move_to = node.action_server::<MoveTo>("/move_to")?;
 
     let mut pace = Rate::new(period);
-    let (mut heard, mut aimed) = (Vec::new(), Vec::new());
+    let (mut heard, mut aimed, mut tensions) = (Vec::new(), Vec::new(), Vec::new());
     while !should_stop(&stop) {
         let t = now();
         heard.clear();
@@ -62,6 +72,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         aimed.clear();
         aimed.extend(targets.drain().iter().map(|m| pose_q(&m.pose)));
+        tensions.clear();
+        for b in 0..robot.bases.len() {
+            let estimate = estimates[b].drain().pop();
+            estimating[b] |= estimate.is_some();
+            let state = states[b].drain().pop();
+            let lengths = state.as_ref().map(|m| m.position.clone());
+            let latest = if estimating[b] { estimate } else { state };
+            if let Some(m) = latest {
+                tensions.push(TensionsIn {
+                    base: b,
+                    tensions: m.effort,
+                    lengths: lengths.unwrap_or_default(),
+                });
+            }
+        }
         while let Some(request) = move_to.next_goal() {
             let goal = &request.goal;
             match core.request_move(&pose_q(&goal.target), goal.duration, t)? {
@@ -73,6 +98,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             MasterInputs {
                 odometry: &heard,
                 targets: &aimed,
+                tensions: &tensions,
+                emergency_stop: emergency_stop.drain().last().map(|m| m.data),
             },
             t,
         )?;

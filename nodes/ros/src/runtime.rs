@@ -304,6 +304,15 @@ pub mod qos {
             .history(History::KeepLast { depth: 1000 })
     }
 
+    /// Reliable, transient local, keep-last 1: a latched state (the
+    /// emergency stop, the robot description) a late joiner still gets.
+    pub fn latched() -> QosProfile {
+        QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(100)))
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1 })
+    }
+
     pub fn command() -> QosProfile {
         QosProfile::publisher_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))

@@ -67,6 +67,11 @@ impl Default for FrictionParams {
 /// Readings below this are taken as this [N] (a slack cable reads ~0).
 const FLOOR: f64 = 0.05;
 
+/// No hold after a reversal below this h (0.5 % of the tension, under the
+/// load cell's noise): a pulley with next to no friction never holds the
+/// cable, and holding the estimate would freeze it while the EE moves.
+const MIN_HOLD: f64 = 0.005;
+
 /// A reversal being measured.
 #[derive(Debug, Clone)]
 struct Reversal {
@@ -83,8 +88,9 @@ struct Reversal {
 pub struct CapstanEstimate {
     params: FrictionParams,
     wrap: f64,
-    /// h = mu theta [rad].
+    /// h = mu theta [rad], and the running mean of the jumps it comes from.
     h: f64,
+    h_mean: f64,
     /// +1 reeling in, -1 paying out, 0 not known yet.
     direction: f64,
     /// The winch position furthest along the current direction, and the
@@ -112,6 +118,7 @@ impl CapstanEstimate {
             params,
             wrap,
             h: params.mu * wrap,
+            h_mean: params.mu * wrap,
             direction: 0.0,
             extreme: f64::NAN,
             y_extreme: f64::NAN,
@@ -157,7 +164,7 @@ impl CapstanEstimate {
         let s = self.direction;
         let y = if s == 0.0 {
             x
-        } else if let Some(held) = self.held {
+        } else if let Some(held) = self.held.filter(|_| self.h > MIN_HOLD) {
             let travel = (position - self.turn).abs();
             if s * (x - held) >= self.h || travel >= 1.5 * self.crossing {
                 self.held = None;
@@ -230,11 +237,17 @@ impl CapstanEstimate {
         if !p.identify || r.samples.len() < 10 {
             return;
         }
-        let (jump, knee) = hinge_jump(&r.samples, p.reversal_travel);
+        let Some((jump, knee)) = hinge_jump(&r.samples, p.reversal_travel) else {
+            return;
+        };
         let (lo, hi) = (p.mu_min * self.wrap, p.mu_max * self.wrap);
         if jump.is_finite() && jump > -0.5 * hi && 0.5 * jump <= 1.5 * hi {
             self.reversals += 1;
-            self.h = (self.h + p.gain * (0.5 * jump - self.h)).clamp(lo, hi);
+            // The running mean is kept unbounded (a frictionless pulley's
+            // jumps scatter around 0: bounding each step would bias it up);
+            // the estimate uses it bounded.
+            self.h_mean += p.gain * (0.5 * jump - self.h_mean);
+            self.h = self.h_mean.clamp(lo, hi);
             // The winch travel the crossing took (the hinge's knee).
             if knee.is_finite() && jump > 0.0 {
                 self.crossing += p.gain * (knee - self.crossing);
@@ -245,9 +258,10 @@ impl CapstanEstimate {
 
 /// The jump of a hinge through the origin fitted to `samples` (travel,
 /// reading rise): r = a min(t, k) + b max(0, t - k), the knee k searched
-/// over (0, travel / 2], a and b by least squares; returns (a k, k).
-fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> (f64, f64) {
-    let mut best = (f64::INFINITY, f64::NAN, f64::NAN);
+/// over (0, travel / 2], a and b by least squares; returns (a k, k), the
+/// jump 0 where the hinge fits no better than twice a single line.
+fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> Option<(f64, f64)> {
+    let mut best = (f64::INFINITY, f64::NAN, f64::NAN, 0.0, 0.0);
     for i in 1..=60 {
         // Knees spaced geometrically from travel / 2000 to travel / 2.
         let k = 0.5 * travel * 1000f64.powf(-(60 - i) as f64 / 59.0);
@@ -271,10 +285,21 @@ fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> (f64, f64) {
             .map(|&(t, r)| (r - a * t.min(k) - b * (t - k).max(0.0)).powi(2))
             .sum();
         if sse < best.0 {
-            best = (sse, a * k, k);
+            best = (sse, a * k, k, a, b);
         }
     }
-    (best.1, best.2)
+    let (sse, jump, knee, _, _) = best;
+    // Without a knee the hinge is one line: a jump the fit cannot tell from
+    // the line's is no jump (a frictionless pulley's reversals, or noise).
+    let (stt, str_) = samples
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(t, r)| (a + t * t, b + t * r));
+    let slope = if stt > 0.0 { str_ / stt } else { 0.0 };
+    let line: f64 = samples.iter().map(|&(t, r)| (r - slope * t).powi(2)).sum();
+    if !jump.is_finite() {
+        return None;
+    }
+    Some((if line > 2.0 * sse { jump } else { 0.0 }, knee))
 }
 
 #[cfg(test)]

@@ -7,4 +7,5 @@ pub mod friction;
 pub mod htlca;
 pub mod path;
 pub mod planner;
+pub mod supervisor;
 pub mod trajectory;

@@ -15,6 +15,7 @@
 //!     base: 1                          # optional: pulley numbers in that base's frame
 //!     pulley: {d: [..], i: [..], j: [..], k: [..], radius: 0.03}
 //!     tension: {min: .., max: ..}      # optional override
+//! winch: {drum_radius: 0.01, counts_per_rev: 4096}   # optional: for hardware
 //! ```
 
 use std::collections::HashMap;
@@ -22,7 +23,7 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Vector3};
 
 use super::pose::PlanarPose;
-use super::robot::{Base, Cable, Coordinate, Platform, Pulley, Robot};
+use super::robot::{Base, Cable, Coordinate, Platform, Pulley, Robot, Winch};
 use crate::error::ParamsError;
 use crate::yaml::{Document, Map, Node};
 
@@ -39,6 +40,7 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         "controlled",
         "bases",
         "cables",
+        "winch",
     ])?;
 
     let name = root.req("name")?.str()?.to_string();
@@ -121,6 +123,17 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         None => Vec::new(),
     };
 
+    let winch = match root.opt("winch") {
+        Some(node) => {
+            let w = node.map_of(&["drum_radius", "counts_per_rev"])?;
+            Some(Winch {
+                drum_radius: w.req("drum_radius")?.positive_f64()?,
+                counts_per_rev: w.req("counts_per_rev")?.positive_f64()?,
+            })
+        }
+        None => None,
+    };
+
     Ok(Robot {
         name,
         gravity,
@@ -128,6 +141,7 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         cables,
         bases,
         controlled,
+        winch,
     })
 }
 

@@ -109,6 +109,24 @@ pub struct Robot {
     /// For underactuated robots (fewer than 6 cables): the coordinates whose
     /// equilibrium rows define the model tensions [UACDPR Eqs. 11-12].
     pub controlled: Vec<Coordinate>,
+    /// The winches' drum and encoder, for hardware that counts (optional).
+    pub winch: Option<Winch>,
+}
+
+/// A winch: cable paid out per encoder count = 2 pi r / (counts per drum
+/// revolution).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Winch {
+    /// Drum radius to the cable's centre line [m].
+    pub drum_radius: f64,
+    /// Encoder counts per drum revolution (motor counts x gear ratio).
+    pub counts_per_rev: f64,
+}
+
+impl Winch {
+    pub fn counts_per_metre(&self) -> f64 {
+        self.counts_per_rev / (std::f64::consts::TAU * self.drum_radius)
+    }
 }
 
 impl Robot {

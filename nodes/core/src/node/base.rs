@@ -20,8 +20,10 @@ use crate::control::friction::{CapstanEstimate, FrictionParams};
 use crate::control::htlca::{DEFAULT_MAX_CORRECTION, HtlcaGains};
 use crate::control::path::{Waypoint, follow, waypoints_from_flat};
 use crate::control::planner::{Planner, Refusal};
+use crate::control::supervisor::{Stop, StopCause, Supervisor, SupervisorParams};
 use crate::error::{Error, ParamsError};
 use crate::estimation::ekf::{EkfParams, PlanarEkf};
+use crate::hw::Hardware;
 use crate::model::{EulerConvention, Robot};
 use crate::params::{Parameters, Reader};
 
@@ -68,6 +70,14 @@ pub struct BaseParams {
     /// reading (false: the paper's loop).
     pub friction_estimate: bool,
     pub friction: FrictionParams,
+    /// The supervisor's trip time out of [T_min, T_max] [s] and tilt limit
+    /// [rad].
+    pub trip_time: f64,
+    pub tilt_limit: f64,
+    pub tension_trips: bool,
+    /// What drives the winches (the simulator's topics, or a Dynamixel bus
+    /// and a load-cell board).
+    pub hardware: Hardware,
 }
 
 impl BaseParams {
@@ -168,11 +178,19 @@ impl BaseParams {
             drive_rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
             friction_estimate: false,
             friction: FrictionParams::default(),
+            trip_time: 0.0,
+            tilt_limit: 0.0,
+            tension_trips: true,
+            hardware: Hardware::Sim,
         };
         let (friction_estimate, friction) = Self::friction(&r)?;
         let params = Self {
             friction_estimate,
             friction,
+            trip_time: r.f64_in("safety.trip_time", 0.2, 0.0, 60.0)?,
+            tilt_limit: r.f64_in("safety.tilt_limit", 0.26, 0.0, 1.6)?,
+            tension_trips: r.bool("safety.tension_trips", true)?,
+            hardware: Hardware::read(&r, None)?,
             ..params
         };
         r.finish()?;
@@ -189,6 +207,15 @@ pub enum SetupError {
     },
     /// The home pose cannot be held (IK or TDA refused it).
     HomePose(Refusal),
+    /// `dynamixel.ids` does not give one servo per cable of the base.
+    WinchCount {
+        cables: usize,
+        ids: usize,
+    },
+    /// The hardware needs the robot file's `winch` (drum and encoder).
+    NoWinch {
+        robot: String,
+    },
     Compute(Error),
 }
 
@@ -198,6 +225,8 @@ impl SetupError {
         match self {
             Self::UnknownBase { .. } => "base_id",
             Self::HomePose(_) => "home_pose",
+            Self::WinchCount { .. } => "dynamixel.ids",
+            Self::NoWinch { .. } => "hardware",
             Self::Compute(_) => "",
         }
     }
@@ -208,6 +237,14 @@ impl std::fmt::Display for SetupError {
         match self {
             Self::UnknownBase { base_id, robot } => write!(f, "{robot} has no base {base_id}"),
             Self::HomePose(r) => r.fmt(f),
+            Self::WinchCount { cables, ids } => write!(
+                f,
+                "one id per winch: this base has {cables} cables, got {ids} ids"
+            ),
+            Self::NoWinch { robot } => write!(
+                f,
+                "{robot} has no `winch: {{drum_radius, counts_per_rev}}`: the hardware needs it to turn counts into metres"
+            ),
             Self::Compute(e) => e.fmt(f),
         }
     }
@@ -230,11 +267,13 @@ pub struct WheelOdometry {
     pub w: f64,
 }
 
-/// The base's IMU: gyro z [rad/s].
+/// The base's IMU: gyro z [rad/s] and, where it gives one, its
+/// orientation (quaternion x, y, z, w) for the tilt.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImuIn {
     pub stamp: f64,
     pub gyro_z: f64,
+    pub orientation: Option<[f64; 4]>,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -243,6 +282,10 @@ pub struct BaseInputs<'a> {
     pub winch: &'a [WinchState],
     pub wheel: &'a [WheelOdometry],
     pub imu: &'a [ImuIn],
+    /// The fleet's emergency stop, when it changed (`/emergency_stop`).
+    pub emergency_stop: Option<bool>,
+    /// The hardware backend lost its bus this step (why).
+    pub bus_lost: Option<&'a str>,
 }
 
 /// The cables as the base sees them: geometric length (paid-out length
@@ -295,11 +338,18 @@ pub enum BaseEvent {
     MasterLost {
         timeout: f64,
     },
+    Stopped(StopCause),
+    Released,
+    /// Commands that came while stopped (the winches hold).
+    CommandsIgnored {
+        count: u64,
+    },
     /// Once a second.
     Heartbeat {
         master_lost: bool,
         received: u64,
         rejected: u64,
+        wheel_drift: Option<[f64; 2]>,
     },
 }
 
@@ -332,19 +382,35 @@ impl BaseEvent {
                 Diagnostic::new(Level::Warn, "master lost: holding cables")
                     .with("timeout_s", timeout)
             }
+            Self::Stopped(cause) => Diagnostic::new(
+                Level::Error,
+                format!("stopped: {cause}: winches hold, drive stopped, until released"),
+            ),
+            Self::Released => Diagnostic::new(Level::Ok, "released: the stop is lifted"),
+            Self::CommandsIgnored { count } => Diagnostic::new(
+                Level::Warn,
+                format!("{count} commands ignored while stopped"),
+            ),
             Self::Heartbeat {
                 master_lost,
                 received,
                 rejected,
+                wheel_drift,
             } => {
                 let (level, message) = if *master_lost {
                     (Level::Warn, "no command from the master: holding cables")
                 } else {
                     (Level::Ok, "tracking")
                 };
-                Diagnostic::new(level, message)
+                let d = Diagnostic::new(level, message)
                     .with("received", received)
-                    .with("rejected", rejected)
+                    .with("rejected", rejected);
+                match wheel_drift {
+                    Some([distance, turn]) => d
+                        .with("wheel_drift_m", format!("{distance:.4}"))
+                        .with("wheel_drift_rad", format!("{turn:.4}")),
+                    None => d,
+                }
             }
         }
     }
@@ -352,14 +418,19 @@ impl BaseEvent {
 
 #[derive(Debug, Clone, Default)]
 pub struct BaseOutputs {
-    /// Winch set-points, paid-out lengths [m] (none before the winches'
-    /// state is known).
+    /// Winch set-points: paid-out lengths since power-on, as the winch
+    /// state counts them [m] (none before the winches' state is known).
     pub winch: Option<Vec<f64>>,
     pub cable_state: Option<CableStateOut>,
     /// After each step with new wheel odometry.
     pub odometry: Option<OdometryOut>,
     /// The drive's twist (v [m/s], w [rad/s]) at `drive.rate`.
     pub drive: Option<(f64, f64)>,
+    /// The base tripped on its own (tension, tilt, bus): the fleet's
+    /// emergency stop is to be raised, so the master and the other bases
+    /// stop with it (one base holding while the others move would strain
+    /// its cables).
+    pub raise_emergency_stop: bool,
     pub events: Vec<BaseEvent>,
 }
 
@@ -406,6 +477,13 @@ pub struct BaseSummary {
     /// reversals it was identified from (empty without the estimate).
     pub friction_mu: Vec<f64>,
     pub friction_reversals: Vec<u64>,
+    /// Every stop of the supervisor, and whether one is in force at the end.
+    pub stops: Vec<Stop>,
+    pub stopped_at_end: bool,
+    pub commands_ignored: u64,
+    /// A parked base (no path, zero twist sent): how far its wheel odometry
+    /// says it moved [m] and turned [rad] since the start.
+    pub wheel_drift: Option<[f64; 2]>,
 }
 
 pub struct BaseCore {
@@ -418,6 +496,13 @@ pub struct BaseCore {
     cable_loop: CableLoop,
     /// Per cable, with `friction_estimate`.
     friction: Option<Vec<CapstanEstimate>>,
+    supervisor: Supervisor,
+    /// Commands ignored while stopped since the last one taken.
+    ignored_since: u64,
+    /// A parked base's wheel dead reckoning: (stamp, x, y, yaw).
+    wheel_track: Option<(f64, f64, f64, f64)>,
+    /// The set-points the winches hold while stopped.
+    held: Option<Vec<f64>>,
     ekf: PlanarEkf,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
@@ -447,6 +532,19 @@ impl BaseCore {
             })?;
         let mut planner = Planner::new(robot.clone(), EulerConvention::Xyz);
         let mine = planner.cables_of_base(b);
+        if let Hardware::Dynamixel { bus, .. } = &params.hardware {
+            if bus.ids.len() != mine.len() {
+                return Err(SetupError::WinchCount {
+                    cables: mine.len(),
+                    ids: bus.ids.len(),
+                });
+            }
+            if robot.winch.is_none() {
+                return Err(SetupError::NoWinch {
+                    robot: params.robot.clone(),
+                });
+            }
+        }
         let plan = planner
             .plan(&params.home_pose, &robot.nominal_base_poses())
             .map_err(SetupError::Compute)?
@@ -517,7 +615,19 @@ impl BaseCore {
             master_lost_intervals: Vec::new(),
             friction_mu: Vec::new(),
             friction_reversals: Vec::new(),
+            stops: Vec::new(),
+            stopped_at_end: false,
+            commands_ignored: 0,
+            wheel_drift: None,
         };
+        let supervisor = Supervisor::new(SupervisorParams {
+            trip_time: params.trip_time,
+            tilt_limit: params.tilt_limit,
+            tension_trips: params.tension_trips,
+            cable_ids: cable_ids.clone(),
+            t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
+            t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
+        });
         Ok(Self {
             t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
             params,
@@ -526,6 +636,10 @@ impl BaseCore {
             home_paid_out,
             cable_loop,
             friction,
+            supervisor,
+            wheel_track: None,
+            ignored_since: 0,
+            held: None,
             ekf,
             measured: None,
             last_now: None,
@@ -572,7 +686,29 @@ impl BaseCore {
             s.friction_mu = f.iter().map(CapstanEstimate::mu).collect();
             s.friction_reversals = f.iter().map(|e| e.reversals).collect();
         }
+        s.stops.clone_from(&self.supervisor.stops);
+        s.stopped_at_end = self.supervisor.stopped().is_some();
         s
+    }
+
+    /// The paid-out lengths the winch state's positions count from (the
+    /// winches' zero at power-on) [m].
+    pub fn winch_origin(&self) -> &[f64] {
+        &self.home_paid_out
+    }
+
+    /// Set-points as the winches count them: paid out since power-on.
+    fn since_power_on(&self, setpoints: &[f64]) -> Vec<f64> {
+        setpoints
+            .iter()
+            .zip(&self.home_paid_out)
+            .map(|(s, o)| s - o)
+            .collect()
+    }
+
+    /// Why the base is stopped, if it is.
+    pub fn stopped(&self) -> Option<&StopCause> {
+        self.supervisor.stopped()
     }
 
     /// A throttled diagnostic of a bad reading (counted always).
@@ -594,14 +730,21 @@ impl BaseCore {
             .map_or(nominal, |t| (now - t).clamp(0.0, 5.0 * nominal));
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now);
-        self.take_commands(inputs.commands, now);
         self.take_winch_states(inputs.winch, now);
+        self.supervise(&inputs, now);
+        if self.supervisor.stopped().is_some() {
+            self.summary.commands_ignored += inputs.commands.len() as u64;
+            self.ignored_since += inputs.commands.len() as u64;
+        } else {
+            self.take_commands(inputs.commands, now);
+        }
         self.ekf.predict(dt);
         for imu in inputs.imu {
             self.ekf.update_gyro(imu.gyro_z);
         }
         for wheel in inputs.wheel {
             self.ekf.update_odometry(wheel.v, wheel.w);
+            self.dead_reckon(wheel);
         }
         if !inputs.wheel.is_empty() {
             let (x, y, yaw) = self.ekf.pose();
@@ -615,10 +758,69 @@ impl BaseCore {
                 covariance: self.ekf.pose_covariance_6x6(),
             });
         }
-        self.control(dt, now);
-        self.drive(now);
+        if self.supervisor.stopped().is_some() {
+            // The winches hold, the drive stops.
+            self.out.winch = self.held.as_ref().map(|h| self.since_power_on(h));
+            self.out.drive = Some((0.0, 0.0));
+            self.report_state(now);
+        } else {
+            self.control(dt, now);
+            self.drive(now);
+        }
         self.watch_master(now);
         &self.out
+    }
+
+    /// The supervisor's inputs: the e-stop, the load cells, the tilt, the
+    /// bus. A stop freezes the winches' set-points where they are.
+    fn supervise(&mut self, inputs: &BaseInputs, now: f64) {
+        let was = self.supervisor.stopped().is_some();
+        if let Some(engaged) = inputs.emergency_stop
+            && self.supervisor.emergency_stop(engaged, now) == Some(false)
+        {
+            self.out.events.push(BaseEvent::Released);
+        }
+        if let Some((_, tension, _)) = &self.measured {
+            let tension = tension.clone();
+            self.supervisor.tensions(&tension, now);
+        }
+        for imu in inputs.imu {
+            if let Some(q) = imu.orientation {
+                self.supervisor.orientation(q, now);
+            }
+        }
+        if let Some(why) = inputs.bus_lost {
+            self.supervisor.bus_lost(why, now);
+        }
+        if let (false, Some(cause)) = (was, self.supervisor.stopped()) {
+            self.out.raise_emergency_stop = *cause != StopCause::EmergencyStop;
+            self.out.events.push(BaseEvent::Stopped(cause.clone()));
+            self.held = self
+                .measured
+                .as_ref()
+                .map(|_| self.cable_loop.setpoints().to_vec());
+        }
+    }
+
+    /// While stopped: the cable state still goes out (no control).
+    fn report_state(&mut self, _now: f64) {
+        let Some((paid, tension, _)) = &self.measured else {
+            return;
+        };
+        let ea = self.params.cable_ea;
+        let lengths = paid
+            .iter()
+            .zip(tension)
+            .map(|(p, t)| if ea > 0.0 { p * (1.0 + t / ea) } else { *p })
+            .collect();
+        self.out.cable_state = Some(CableStateOut {
+            lengths,
+            tensions: tension.clone(),
+            estimates: tension.clone(),
+            mu: vec![0.0; tension.len()],
+            targets: self.cable_loop.target_tensions.clone(),
+            commanded: false,
+        });
     }
 
     fn take_commands(&mut self, commands: &[Command], now: f64) {
@@ -628,8 +830,11 @@ impl BaseCore {
             match self.cable_loop.command(cmd, now) {
                 Ok(()) => {
                     if let Some(p) = previous {
-                        self.summary.commands_lost += cmd.sequence.saturating_sub(p + 1);
+                        // Those ignored while stopped came; they are not lost.
+                        let gap = cmd.sequence.saturating_sub(p + 1);
+                        self.summary.commands_lost += gap.saturating_sub(self.ignored_since);
                     }
+                    self.ignored_since = 0;
                     self.master_lost_reported = false;
                     self.summary.first_command_at.get_or_insert(now);
                     if let Some(since) = self.lost_since.take() {
@@ -707,7 +912,7 @@ impl BaseCore {
             }
             self.cable_loop.step_holding(dt).to_vec()
         };
-        self.out.winch = Some(setpoints);
+        self.out.winch = Some(self.since_power_on(&setpoints));
         if fresh {
             let ea = self.params.cable_ea;
             // Geometric length = paid-out length stretched by the tension.
@@ -769,6 +974,23 @@ impl BaseCore {
 
     /// The drive's twist: along the path by the base's own estimate, zero
     /// when parked.
+    /// A parked base integrates its wheel odometry alone (x, y, yaw from
+    /// the start): what the drive's encoders say of a base that was told
+    /// not to move.
+    fn dead_reckon(&mut self, wheel: &WheelOdometry) {
+        if !(self.params.path.is_empty() && wheel.v.is_finite() && wheel.w.is_finite()) {
+            return;
+        }
+        let (last, mut x, mut y, mut yaw) =
+            self.wheel_track.unwrap_or((wheel.stamp, 0.0, 0.0, 0.0));
+        let dt = (wheel.stamp - last).clamp(0.0, 1.0);
+        x += wheel.v * dt * (yaw + 0.5 * wheel.w * dt).cos();
+        y += wheel.v * dt * (yaw + 0.5 * wheel.w * dt).sin();
+        yaw += wheel.w * dt;
+        self.wheel_track = Some((wheel.stamp, x, y, yaw));
+        self.summary.wheel_drift = Some([x.hypot(y), yaw]);
+    }
+
     fn drive(&mut self, now: f64) {
         if now < self.next_drive {
             return;
@@ -804,6 +1026,7 @@ impl BaseCore {
                 master_lost: lost,
                 received: self.summary.commands_received,
                 rejected: self.summary.commands_rejected,
+                wheel_drift: self.summary.wheel_drift,
             });
         }
     }
@@ -866,9 +1089,9 @@ mod tests {
             .winch
             .clone()
             .unwrap();
-        let home = b.home_paid_out.clone();
-        assert!((held[0] - (home[0] + 0.01)).abs() < 1e-12);
-        assert!((held[1] - (home[1] - 0.02)).abs() < 1e-12);
+        // Held where they are, counted as the winches count (from power-on).
+        assert!((held[0] - 0.01).abs() < 1e-12);
+        assert!((held[1] + 0.02).abs() < 1e-12);
         // A NaN command is refused with its variant; the winches hold.
         let bad = Command {
             stamp: 0.004,

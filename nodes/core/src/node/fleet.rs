@@ -14,7 +14,9 @@
 use super::base::{
     BaseCore, BaseInputs, BaseParams, BaseSummary, ImuIn, WheelOdometry, WinchState,
 };
-use super::master::{MasterCore, MasterInputs, MasterParams, MasterSummary, OdometryIn};
+use super::master::{
+    MasterCore, MasterInputs, MasterParams, MasterSummary, OdometryIn, TensionsIn,
+};
 use super::sim::{DriveIn, SimCore, SimInputs, SimNodeParams, SimSummary, WinchCommandIn};
 use crate::control::cable_loop::Command;
 use crate::control::path::flat;
@@ -45,6 +47,9 @@ pub struct FleetOptions {
     /// friction coefficient it starts from (None: the base's defaults).
     pub friction_estimate: Option<bool>,
     pub friction_mu: Option<f64>,
+    /// The fleet's emergency stop: (time [s], engaged), as `taut estop
+    /// [--release]` would publish it.
+    pub emergency_stop: Vec<(f64, bool)>,
 }
 
 /// Every node's parameters for a scenario.
@@ -54,6 +59,8 @@ pub struct FleetParams {
     /// Per base (robot file order): its id and parameters.
     pub bases: Vec<(u32, Vec<(String, ParamValue)>)>,
     pub sim: Vec<(String, ParamValue)>,
+    /// `/emergency_stop` during the run: (time [s], engaged).
+    pub emergency_stop: Vec<(f64, bool)>,
 }
 
 fn double(name: &str, v: f64) -> (String, ParamValue) {
@@ -120,6 +127,12 @@ pub fn fleet_params(
             if let Some(on) = opts.friction_estimate {
                 v.push(("friction.estimate".to_string(), ParamValue::Bool(on)));
             }
+            // The length-only baseline runs as the paper's, without the
+            // supervisor's tension trips (its placement errors overload
+            // cables: a deployment would stop there).
+            if !opts.htlca {
+                v.push(("safety.tension_trips".to_string(), ParamValue::Bool(false)));
+            }
             // What the lab knows of its pulleys: the scenario's friction,
             // unless the run starts the estimate from another value.
             let mu = if p.unmodelled.pulley_friction {
@@ -141,6 +154,7 @@ pub fn fleet_params(
         master,
         bases,
         sim: vec![string("scenario", scenario_path)],
+        emergency_stop: opts.emergency_stop.clone(),
     }
 }
 
@@ -197,6 +211,12 @@ pub struct FleetRun {
     pub sim: SimSummary,
 }
 
+/// What goes from a base to the master.
+enum Up {
+    Odometry(OdometryIn),
+    Tensions(TensionsIn),
+}
+
 fn load(given: &[(String, ParamValue)], node: &str) -> Result<Parameters, ParamsError> {
     Parameters::load(&[], given, node)
 }
@@ -229,7 +249,7 @@ pub fn run(
     let groups: Vec<Vec<usize>> = sim.groups().to_vec();
     let seed = scenario.params.seed;
     let mut down: Link<(usize, Command)> = Link::new(scenario.params.link.clone(), seed ^ 0x5EED);
-    let mut up: Link<OdometryIn> = Link::new(scenario.params.link.clone(), seed ^ 0xB0A7);
+    let mut up: Link<Up> = Link::new(scenario.params.link.clone(), seed ^ 0xB0A7);
     // What waits for each base's next period.
     let mut commands: Vec<Vec<Command>> = vec![Vec::new(); nb];
     let mut winch: Vec<Vec<WinchState>> = vec![Vec::new(); nb];
@@ -238,6 +258,8 @@ pub fn run(
     let mut set_points: Vec<WinchCommandIn> = Vec::new();
     let mut drives: Vec<DriveIn> = Vec::new();
     let mut odometry: Vec<OdometryIn> = Vec::new();
+    let mut tensions: Vec<TensionsIn> = Vec::new();
+    let mut heard: Vec<Up> = Vec::new();
     let mut arrived: Vec<(usize, Command)> = Vec::new();
     let mut reference: Option<[f64; 3]> = None;
     // The simulator's true tensions of its last step.
@@ -246,16 +268,37 @@ pub fn run(
     let mut metrics = Recorder::new(t_min, nb, f64::INFINITY);
     let mut trace = Trace::new(robot.cables.len());
     let mut base_ticks = 0usize;
+    // `/emergency_stop` (reliable, latched: no link losses): each node gets
+    // the latest change at its next period.
+    let mut estop_schedule = params.emergency_stop.clone();
+    estop_schedule.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut estop_schedule = estop_schedule.into_iter().peekable();
+    let mut estop_to_master: Option<bool> = None;
+    let mut estop_to_bases: Vec<Option<bool>> = vec![None; nb];
     let steps = (scenario.duration / dt).round() as u64;
     for step in 0..steps {
         let t = step as f64 * dt;
+        while let Some((_, engaged)) = estop_schedule.next_if(|(at, _)| *at <= t) {
+            estop_to_master = Some(engaged);
+            estop_to_bases.iter_mut().for_each(|e| *e = Some(engaged));
+        }
         if step.is_multiple_of(master_every) {
+            heard.clear();
+            up.receive(t, &mut heard);
             odometry.clear();
-            up.receive(t, &mut odometry);
+            tensions.clear();
+            for h in heard.drain(..) {
+                match h {
+                    Up::Odometry(o) => odometry.push(o),
+                    Up::Tensions(m) => tensions.push(m),
+                }
+            }
             let out = master.step(
                 MasterInputs {
                     odometry: &odometry,
                     targets: &[],
+                    tensions: &tensions,
+                    emergency_stop: estop_to_master.take(),
                 },
                 t,
             )?;
@@ -297,9 +340,15 @@ pub fn run(
                     winch: &winch[b],
                     wheel: &wheel[b],
                     imu: &imu[b],
+                    emergency_stop: estop_to_bases[b].take(),
+                    bus_lost: None,
                 },
                 t,
             );
+            if out.raise_emergency_stop {
+                estop_to_master = Some(true);
+                estop_to_bases.iter_mut().for_each(|e| *e = Some(true));
+            }
             commands[b].clear();
             winch[b].clear();
             wheel[b].clear();
@@ -314,10 +363,22 @@ pub fn run(
             if let Some(&(v, w)) = out.drive.as_ref() {
                 drives.push(DriveIn { base: b, v, w });
             }
+            if let Some(cs) = &out.cable_state
+                && step.is_multiple_of(master_every)
+            {
+                up.send(
+                    t,
+                    Up::Tensions(TensionsIn {
+                        base: b,
+                        tensions: cs.estimates.clone(),
+                        lengths: cs.lengths.clone(),
+                    }),
+                );
+            }
             if let Some(o) = &out.odometry {
                 up.send(
                     t,
-                    OdometryIn {
+                    Up::Odometry(OdometryIn {
                         base: b,
                         stamp: t,
                         x: o.x,
@@ -325,7 +386,7 @@ pub fn run(
                         orientation: super::yaw_quaternion(o.yaw),
                         v: o.v,
                         w: o.w,
-                    },
+                    }),
                 );
             }
             if let Some(cs) = out.cable_state.as_ref().filter(|cs| cs.commanded) {
@@ -377,6 +438,7 @@ pub fn run(
             imu[b].push(ImuIn {
                 stamp: t,
                 gyro_z: g,
+                orientation: None,
             });
         }
         metrics.true_tensions(t, &out.tensions);

@@ -37,6 +37,12 @@ pub struct MasterParams {
     /// circle begins [s]: the settling of the hanging EE under its
     /// controller (the metrics of a run start after it).
     pub hold_time: f64,
+    /// Pretensioning [s]: the commands' tensions ramp from what the cables
+    /// carry at the start to the TDA's; the trajectory waits (within the
+    /// hold) until every cable is within [T_min, T_max], or until
+    /// `pretension_timeout` [s].
+    pub pretension_time: f64,
+    pub pretension_timeout: f64,
     /// Time to reach a pose received on /ee_target [s].
     pub move_time: f64,
     /// A base whose odometry is silent this long is lost [s].
@@ -73,6 +79,8 @@ impl MasterParams {
             orientation: [0.0; 3],
         };
         let hold_time = r.f64_in("hold_time", 2.0, 0.0, 1e6)?;
+        let pretension_time = r.f64_in("pretension_time", 1.0, 0.0, 1e3)?;
+        let pretension_timeout = r.f64_in("pretension_timeout", 10.0, pretension_time, 1e4)?;
         let move_time = r.f64_in("move_time", 2.0, 1e-3, 1e6)?;
         // Short: until then the other bases move on while the lost base's
         // winches hold, which strains its cables. Odometry comes at 50 Hz.
@@ -111,6 +119,8 @@ impl MasterParams {
             control_time,
             circle,
             hold_time,
+            pretension_time,
+            pretension_timeout,
             move_time,
             base_timeout,
             base_paths,
@@ -133,11 +143,24 @@ pub struct OdometryIn {
     pub w: f64,
 }
 
+/// What a base measures of its cables, in their order: the tensions of
+/// its loop (`tension_estimate`, or the load cells' `cable_state`) [N] and
+/// the lengths (`cable_state`) [m] (empty: not heard).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TensionsIn {
+    pub base: usize,
+    pub tensions: Vec<f64>,
+    pub lengths: Vec<f64>,
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MasterInputs<'a> {
     pub odometry: &'a [OdometryIn],
     /// Poses received on /ee_target.
     pub targets: &'a [PoseQ],
+    pub tensions: &'a [TensionsIn],
+    /// The fleet's emergency stop, when it changed (`/emergency_stop`).
+    pub emergency_stop: Option<bool>,
 }
 
 /// One base's command [HTLCA Sect. 2.3]: its cables' target lengths and TDA
@@ -186,12 +209,32 @@ impl std::fmt::Display for MoveRefusal {
 /// A diagnostic-worthy event of the master.
 #[derive(Debug, Clone, PartialEq)]
 pub enum MasterEvent {
-    OdometryRefused { base_id: u32 },
-    BasesLost { ids: Vec<u32> },
-    BaseBack { base_id: u32, after: f64 },
-    TargetRefused { target: [f64; 6], refusal: Refusal },
+    OdometryRefused {
+        base_id: u32,
+    },
+    BasesLost {
+        ids: Vec<u32>,
+    },
+    BaseBack {
+        base_id: u32,
+        after: f64,
+    },
+    TargetRefused {
+        target: [f64; 6],
+        refusal: Refusal,
+    },
     MoveRefused(MoveRefusal),
     ReferenceRefused(Refusal),
+    /// Pretensioning is over after `after` seconds; `in_band` false when it
+    /// timed out with a cable out of [T_min, T_max].
+    Pretensioned {
+        after: f64,
+        in_band: bool,
+    },
+    /// The fleet's emergency stop engaged (true) or released.
+    EmergencyStop {
+        engaged: bool,
+    },
 }
 
 impl MasterEvent {
@@ -218,6 +261,28 @@ impl MasterEvent {
             }
             Self::ReferenceRefused(r) => {
                 Diagnostic::new(Level::Error, format!("reference refused: {r}"))
+            }
+            Self::EmergencyStop { engaged: true } => Diagnostic::new(
+                Level::Error,
+                "emergency stop: the trajectory waits until it is released",
+            ),
+            Self::EmergencyStop { engaged: false } => {
+                Diagnostic::new(Level::Ok, "emergency stop released: the trajectory resumes")
+            }
+            Self::Pretensioned { after, in_band } => {
+                if *in_band {
+                    Diagnostic::new(
+                        Level::Ok,
+                        format!("pretensioned after {after:.2} s: every cable within its bounds"),
+                    )
+                } else {
+                    Diagnostic::new(
+                        Level::Warn,
+                        format!(
+                            "pretension timed out after {after:.2} s: a cable is out of its bounds"
+                        ),
+                    )
+                }
             }
         }
     }
@@ -258,6 +323,10 @@ pub struct MasterSummary {
     /// the hold) [s].
     pub first_command: Option<f64>,
     pub trajectory_start: Option<f64>,
+    /// How long pretensioning took [s].
+    pub pretensioned_after: Option<f64>,
+    /// Every emergency stop the master saw: (engaged at, released at) [s].
+    pub emergency_stops: Vec<(f64, Option<f64>)>,
 }
 
 /// What a base told the master last.
@@ -306,6 +375,16 @@ pub struct MasterCore {
     paused: f64,
     frozen_since: Option<f64>,
     motion: Option<Move>,
+    /// Per cable (robot order): the tension heard at the start (where the
+    /// pretension ramp starts) and the latest.
+    start_tensions: Vec<Option<f64>>,
+    tensions: Vec<Option<f64>>,
+    /// Per cable: the length heard before the ramp (where it starts).
+    start_lengths: Vec<Option<f64>>,
+    /// When pretensioning began (every cable heard, or none in time).
+    ramp_start: Option<f64>,
+    pretensioned: bool,
+    emergency_stop: bool,
     last_reference: [f64; 6],
     last_plan: Option<Plan>,
     sequence: u64,
@@ -317,6 +396,7 @@ pub struct MasterCore {
 
 impl MasterCore {
     pub fn new(params: MasterParams, robot: Robot) -> Result<Self, Error> {
+        let n_cables = robot.cables.len();
         let planner = Planner::new(robot.clone(), EulerConvention::Xyz);
         let nb = robot.bases.len();
         let groups: Vec<Vec<usize>> = (0..nb).map(|b| planner.cables_of_base(b)).collect();
@@ -365,6 +445,12 @@ impl MasterCore {
             paused: 0.0,
             frozen_since: None,
             motion: None,
+            start_tensions: vec![None; n_cables],
+            start_lengths: vec![None; n_cables],
+            ramp_start: None,
+            tensions: vec![None; n_cables],
+            pretensioned: false,
+            emergency_stop: false,
             last_reference,
             last_plan: None,
             sequence: 0,
@@ -508,14 +594,53 @@ impl MasterCore {
             events: std::mem::take(&mut self.pending),
             ..Default::default()
         };
-        self.started.get_or_insert(now);
+        let started = *self.started.get_or_insert(now);
         self.take_odometry(inputs.odometry, now);
+        self.take_tensions(inputs.tensions);
+        if let Some(engaged) = inputs.emergency_stop {
+            self.take_emergency_stop(engaged, now);
+        }
         self.watch_bases(now);
         for target in inputs.targets {
             self.take_target(target, now)?;
         }
-        // While bases are lost, time stands still for the trajectory.
-        let frozen = self.tracks.iter().any(|t| self.silent(t, now));
+        // Pretensioning ramps from where every cable is: it begins once all
+        // were heard; a master that hears no cable in `pretension_time`
+        // (no feedback: bases without cable_state) starts from the plan.
+        let p = &self.params;
+        let heard_all = self.start_lengths.iter().all(Option::is_some)
+            && self.start_tensions.iter().all(Option::is_some);
+        let unheard = self.tensions.iter().all(Option::is_none);
+        if self.ramp_start.is_none()
+            && (p.pretension_time == 0.0
+                || heard_all
+                || (unheard && now - started >= p.pretension_time)
+                || now - started >= p.pretension_timeout)
+        {
+            self.ramp_start = Some(now);
+        }
+        let ramp = match self.ramp_start {
+            None => 0.0,
+            Some(_) if p.pretension_time == 0.0 || !heard_all => 1.0,
+            Some(r) => ((now - r) / p.pretension_time).clamp(0.0, 1.0),
+        };
+        if !self.pretensioned && self.ramp_start.is_some() && ramp >= 1.0 {
+            let in_band = self.in_band();
+            if in_band || unheard || now - started >= self.params.pretension_timeout {
+                self.pretensioned = true;
+                self.summary.pretensioned_after = Some(now - started);
+                self.out.events.push(MasterEvent::Pretensioned {
+                    after: now - started,
+                    in_band,
+                });
+            }
+        }
+        // While bases are lost, the fleet is stopped or the cables are not
+        // tensioned yet, time stands still for the trajectory (on release
+        // it resumes where the bases hold).
+        let frozen = self.tracks.iter().any(|t| self.silent(t, now))
+            || self.emergency_stop
+            || !self.pretensioned;
         if frozen {
             self.frozen_since.get_or_insert(now);
         } else if let Some(f) = self.frozen_since.take() {
@@ -562,26 +687,84 @@ impl MasterCore {
                 self.out.events.push(MasterEvent::ReferenceRefused(refusal));
             }
         }
-        if let Some(plan) = &self.last_plan {
+        if let Some(plan) = self
+            .last_plan
+            .as_ref()
+            .filter(|_| self.ramp_start.is_some())
+        {
             self.sequence += 1;
             if self.summary.first_command.is_none() {
                 self.summary.first_command = Some(now);
                 self.summary.trajectory_start = Some(now + self.params.hold_time);
             }
+            // Pretensioning: from the lengths and tensions the cables had to
+            // the plan's, smoothly (the placement errors make them differ).
+            let s = quintic(ramp);
+            let blend = |from: Option<f64>, to: f64| match from {
+                Some(from) if s < 1.0 => from + (to - from) * s,
+                _ => to,
+            };
+            let tension = |c: usize| blend(self.start_tensions[c], plan.tensions[c]);
+            let length = |c: usize| blend(self.start_lengths[c], plan.lengths[c]);
+
             for (b, cables) in self.groups.iter().enumerate() {
                 self.out.commands.push(BaseCommand {
                     base: b,
                     stamp: now,
                     sequence: self.sequence,
                     names: self.names[b].clone(),
-                    lengths: cables.iter().map(|&c| plan.lengths[c]).collect(),
-                    tensions: cables.iter().map(|&c| plan.tensions[c]).collect(),
+                    lengths: cables.iter().map(|&c| length(c)).collect(),
+                    tensions: cables.iter().map(|&c| tension(c)).collect(),
                     control_time: self.params.control_time,
                 });
             }
             self.summary.commands_sent += self.groups.len() as u64;
         }
         Ok(&self.out)
+    }
+
+    fn take_emergency_stop(&mut self, engaged: bool, now: f64) {
+        if engaged == self.emergency_stop {
+            return;
+        }
+        self.emergency_stop = engaged;
+        if engaged {
+            self.summary.emergency_stops.push((now, None));
+        } else if let Some(last) = self.summary.emergency_stops.last_mut() {
+            last.1 = Some(now);
+        }
+        self.out.events.push(MasterEvent::EmergencyStop { engaged });
+    }
+
+    fn take_tensions(&mut self, tensions: &[TensionsIn]) {
+        for t in tensions {
+            let Some(cables) = self.groups.get(t.base) else {
+                continue;
+            };
+            let before = self.ramp_start.is_none();
+            for (&c, &v) in cables.iter().zip(&t.tensions) {
+                if v.is_finite() {
+                    self.tensions[c] = Some(v);
+                    if before {
+                        self.start_tensions[c] = Some(v.max(0.0));
+                    }
+                }
+            }
+            for (&c, &l) in cables.iter().zip(&t.lengths) {
+                if before && l.is_finite() && l > 0.0 {
+                    self.start_lengths[c] = Some(l);
+                }
+            }
+        }
+    }
+
+    /// Every cable heard and within its bounds.
+    fn in_band(&self) -> bool {
+        self.robot
+            .cables
+            .iter()
+            .zip(&self.tensions)
+            .all(|(c, t)| t.is_some_and(|t| t >= c.tension_min && t <= c.tension_max))
     }
 
     fn take_odometry(&mut self, odometry: &[OdometryIn], now: f64) {
@@ -691,15 +874,19 @@ mod tests {
 
     use super::super::fixtures::{given, mcdpr as robot};
 
+    /// The tests' master commands from its first step (no pretensioning)
+    /// unless they say otherwise.
     fn params(g: &[(&str, ParamValue)]) -> Result<MasterParams, ParamsError> {
-        MasterParams::from_params(&given(g, "/master"))
+        let mut all = vec![("pretension_time", ParamValue::Double(0.0))];
+        all.extend(g.iter().cloned());
+        MasterParams::from_params(&given(&all, "/master"))
     }
 
     /// One step with this odometry and no target.
     fn step<'a>(m: &'a mut MasterCore, odometry: &[OdometryIn], now: f64) -> &'a MasterOutputs {
         let inputs = MasterInputs {
             odometry,
-            targets: &[],
+            ..Default::default()
         };
         m.step(inputs, now).unwrap()
     }
@@ -820,5 +1007,58 @@ mod tests {
         let (t, error) = done.expect("the move succeeded");
         assert!((t - 0.5).abs() < 0.011 && error < 1e-9, "{t} {error}");
         assert_eq!(m.summary().moves_refused, 3);
+    }
+
+    #[test]
+    fn pretensioning_ramps_from_the_measured_cables_and_waits_for_the_band() {
+        let robot = robot();
+        let p = params(&[("pretension_time", ParamValue::Double(1.0))]).unwrap();
+        let mut m = MasterCore::new(p, robot.clone()).unwrap();
+        let all: Vec<_> = (0..4).map(|b| odometry(b, 0.0, &robot)).collect();
+        // Nothing heard yet: no command (the winches hold where they are).
+        assert!(step(&mut m, &all, 0.0).commands.is_empty());
+        // Every base's cables heard at 0.3 N (slack-ish) and 5 mm long.
+        let heard = |t: f64| -> Vec<TensionsIn> {
+            (0..4)
+                .map(|b| TensionsIn {
+                    base: b,
+                    tensions: vec![0.3, 0.3],
+                    lengths: vec![t, t],
+                })
+                .collect()
+        };
+        let mut first = None;
+        let mut last = None;
+        for k in 1..=30 {
+            let t = 0.1 * k as f64;
+            let tensions = heard(if k == 1 { 1.0 } else { 1.2 });
+            let out = m
+                .step(
+                    MasterInputs {
+                        odometry: &all,
+                        tensions: if k < 25 { &tensions[..] } else { &[] },
+                        ..Default::default()
+                    },
+                    t,
+                )
+                .unwrap();
+            if let Some(c) = out.commands.first() {
+                first.get_or_insert((c.lengths.clone(), c.tensions.clone()));
+                last = Some((c.lengths.clone(), c.tensions.clone()));
+            }
+        }
+        // The first command starts from what was heard before the ramp.
+        let (l0, t0) = first.unwrap();
+        assert!(
+            (l0[0] - 1.0).abs() < 1e-9 && (t0[0] - 0.3).abs() < 1e-9,
+            "{l0:?} {t0:?}"
+        );
+        let (l1, t1) = last.unwrap();
+        assert!(
+            (l1[0] - 1.0).abs() > 0.01 && (t1[0] - 0.3).abs() > 0.1,
+            "{l1:?} {t1:?}"
+        );
+        // 0.3 N is below T_min: the trajectory waits (until the timeout).
+        assert_eq!(m.summary().pretensioned_after, None);
     }
 }

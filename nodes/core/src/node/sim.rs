@@ -226,7 +226,18 @@ impl SimCore {
         let dt = scenario.params.time_step;
         let truth_every = ((1.0 / (params.truth_rate * dt)).round() as u64).max(1);
         Ok(Self {
-            zero: sim.readings().encoder_counts.value.clone(),
+            // The counts at the encoders' zero (power-on, or the nominal
+            // home the winches were homed at).
+            zero: {
+                let cpm = sim.params().winch.counts_per_metre;
+                let counts = sim.readings().encoder_counts.value.clone();
+                let paid = sim.paid_out();
+                counts
+                    .iter()
+                    .enumerate()
+                    .map(|(c, &n)| n - ((paid[c] - sim.power_on_length(c)) * cpm).round() as i64)
+                    .collect()
+            },
             counts_per_metre: scenario.params.winch.counts_per_metre,
             t_min: robot.cables.iter().map(|c| c.tension_min).collect(),
             params,
@@ -323,8 +334,13 @@ impl SimCore {
         let Some(group) = self.groups.get(cmd.base) else {
             return Ok(());
         };
+        // Positions count from power-on, as the winch state's do (and as a
+        // servo's goal counts from its start).
         if cmd.positions.len() != group.len()
-            || cmd.positions.iter().any(|v| !v.is_finite() || *v <= 0.0)
+            || group
+                .iter()
+                .zip(&cmd.positions)
+                .any(|(&c, v)| !v.is_finite() || self.sim.power_on_length(c) + v <= 0.0)
         {
             self.summary.rejected_commands += 1;
             self.out.events.push(SimEvent::RejectedWinchCommand {
@@ -334,8 +350,8 @@ impl SimCore {
             return Ok(());
         }
         for (k, &c) in group.iter().enumerate() {
-            self.sim
-                .command_winch(c, WinchCommand::Length(cmd.positions[k]))?;
+            let length = self.sim.power_on_length(c) + cmd.positions[k];
+            self.sim.command_winch(c, WinchCommand::Length(length))?;
         }
         Ok(())
     }

@@ -67,6 +67,20 @@ pub struct Initial {
     pub start: Start,
     /// Initial twist: velocity of G [m/s] and angular velocity [rad/s].
     pub twist: [f64; 6],
+    /// Where the winch encoders count from.
+    pub winch_zero: WinchZero,
+}
+
+/// The zero of the winch encoders (the winch state's "since power-on").
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum WinchZero {
+    /// Wherever the winches were at the start.
+    #[default]
+    PowerOn,
+    /// The nominal model's rest lengths at the initial pose: winches homed
+    /// against the model (a fleet whose bases are misplaced then knows
+    /// its lengths only as well as its model: the HTLCA paper's case).
+    Nominal,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,6 +157,7 @@ impl Initial {
             euler,
             start,
             twist: [0.0; 6],
+            winch_zero: WinchZero::PowerOn,
         }
     }
 }
@@ -347,6 +362,20 @@ impl Simulator {
             Start::Equilibrium => equilibrium(&robot, &geometry, &pose, euler)?,
             Start::Nominal => equilibrium(nominal, &Geometry::nominal(nominal), &pose, euler)?,
         };
+        let rest = |lengths: &[f64], tensions: &[f64]| -> Vec<f64> {
+            lengths
+                .iter()
+                .zip(tensions)
+                .map(|(c, t)| ea * c / (ea + t))
+                .collect()
+        };
+        let l0_power_on = match initial.winch_zero {
+            WinchZero::PowerOn => rest(&lengths, &tensions),
+            WinchZero::Nominal => {
+                let (_, t, l) = equilibrium(nominal, &Geometry::nominal(nominal), &pose, euler)?;
+                rest(&l, &t)
+            }
+        };
         // tau = EA (l - L0) / L0  =>  L0 = EA l / (EA + tau)
         let winches: Vec<Winch> = lengths
             .iter()
@@ -396,7 +425,7 @@ impl Simulator {
             geometry,
             body,
             accel: (Vector3::zeros(), Vector3::zeros()),
-            l0_power_on: winches.iter().map(|w| w.l0).collect(),
+            l0_power_on,
             swivel_power_on: cables.iter().map(|c| c.sigma).collect(),
             winches,
             bases,
@@ -515,6 +544,11 @@ impl Simulator {
 
     pub fn readings(&self) -> &Readings {
         &self.readings
+    }
+
+    /// A winch's paid-out length at power-on [m] (its encoder's zero).
+    pub fn power_on_length(&self, winch: usize) -> f64 {
+        self.l0_power_on[winch]
     }
 
     pub fn command_winch(&mut self, winch: usize, cmd: WinchCommand) -> Result<(), SimError> {

@@ -377,10 +377,10 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         (None, None) => super::Start::Nominal,
         (Some(n), None) => match n.str()? {
             "nominal" => super::Start::Nominal,
-            "true" => super::Start::Equilibrium,
+            "equilibrium" | "true" => super::Start::Equilibrium,
             other => {
                 return Err(n.error(format!(
-                    "unknown start `{other}` (nominal, true, or give `slack`)"
+                    "unknown start `{other}` (nominal, equilibrium, or give `slack`)"
                 )));
             }
         },
@@ -389,12 +389,23 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         Some(n) => n.f64_array::<6>()?,
         None => [0.0; 6],
     };
+    let winch_zero = match initial.opt("winch_zero") {
+        None => super::WinchZero::PowerOn,
+        Some(n) => match n.str()? {
+            "power_on" => super::WinchZero::PowerOn,
+            "nominal" => super::WinchZero::Nominal,
+            other => {
+                return Err(n.error(format!("unknown winch_zero `{other}` (power_on, nominal)")));
+            }
+        },
+    };
     initial.finish()?;
     let initial = super::Initial {
         pose: initial_pose,
         euler,
         start,
         twist,
+        winch_zero,
     };
 
     if let Some(n) = root.opt("cable") {

@@ -1,0 +1,180 @@
+//! The hardware's protocols, sans-io: the Dynamixel Protocol 2.0 (packets,
+//! control tables, and the servos' side that the emulator serves) and the
+//! load cells' line protocol; and the base's hardware parameters. The
+//! ports themselves are nodes/hw's.
+
+pub mod dynamixel;
+pub mod loadcell;
+
+use crate::error::ParamsError;
+use crate::params::Reader;
+use dynamixel::{MODELS, Mode, Model};
+
+/// What is behind a base's winches (`hardware`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Hardware {
+    /// The simulator's topics (`winch/command`, `winch/joint_states`).
+    Sim,
+    /// Dynamixel servos on a serial bus and a load-cell board.
+    Dynamixel {
+        bus: DynamixelParams,
+        load_cells: LoadCellParams,
+    },
+}
+
+/// `dynamixel.*`: the winches' bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DynamixelParams {
+    pub port: String,
+    pub baud: u32,
+    /// One servo id per winch, in the base's cable order.
+    pub ids: Vec<u8>,
+    pub model: &'static Model,
+    pub mode: Mode,
+    /// +1 or -1 per winch: the sign of paid-out length per count (how the
+    /// cable is wound on the drum).
+    pub signs: Vec<f64>,
+    /// Reboot a servo that reports a hardware error at start (else refuse
+    /// to start: the error may be real).
+    pub reboot_on_error: bool,
+    /// How long one servo may take to answer [s].
+    pub timeout: f64,
+    /// Torque off when the node exits (off by default: the cables keep
+    /// holding the EE while the servos have power).
+    pub torque_off_at_exit: bool,
+}
+
+/// `loadcell.*`: the load cells' board and calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadCellParams {
+    pub port: String,
+    pub baud: u32,
+    /// Tare [counts] and gain [counts/N] per channel, the base's cable
+    /// order (`taut hw loadcell tare|calibrate` write them).
+    pub offset: Vec<f64>,
+    pub gain: Vec<f64>,
+}
+
+impl Hardware {
+    /// Reads `hardware`, `dynamixel.*` and `loadcell.*` (declared whatever
+    /// the backend, so a hardware file can be switched to `sim` as is).
+    /// `winches`: the base's cable count, for the per-winch lists.
+    pub fn read(r: &Reader, winches: Option<usize>) -> Result<Self, ParamsError> {
+        let kind = r.choice("hardware", "sim", &[("sim", false), ("dynamixel", true)])?;
+        let port = r.string("dynamixel.port", "/dev/ttyUSB0")?;
+        let baud = r.i64("dynamixel.baud", 1_000_000)?;
+        let ids = r.integers("dynamixel.ids", &[])?;
+        let model_name = r.string("dynamixel.model", "XM430-W350")?;
+        let mode = r.choice(
+            "dynamixel.mode",
+            "extended_position",
+            &[
+                ("extended_position", Mode::ExtendedPosition),
+                ("current_based_position", Mode::CurrentBasedPosition),
+            ],
+        )?;
+        let signs = r.list("dynamixel.signs", &[])?;
+        let reboot_on_error = r.bool("dynamixel.reboot_on_error", false)?;
+        let timeout = r.f64_in("dynamixel.timeout", 0.01, 1e-4, 1.0)?;
+        let torque_off_at_exit = r.bool("dynamixel.torque_off_at_exit", false)?;
+        let lc_port = r.string("loadcell.port", "/dev/ttyACM0")?;
+        let lc_baud = r.i64_in("loadcell.baud", 115_200, 1200, 4_000_000)?;
+        let offset = r.list("loadcell.offset", &[])?;
+        let gain = r.list("loadcell.gain", &[])?;
+        if !kind {
+            return Ok(Self::Sim);
+        }
+        let baud = u32::try_from(baud)
+            .ok()
+            .filter(|b| dynamixel::baud_register(*b).is_some())
+            .ok_or_else(|| {
+                r.error(
+                    "dynamixel.baud",
+                    format!(
+                        "{baud} is not a Dynamixel X baud rate (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000, 4500000)"
+                    ),
+                )
+            })?;
+        let model = dynamixel::model(&model_name).ok_or_else(|| {
+            let known: Vec<&str> = MODELS.iter().map(|m| m.name).collect();
+            r.error(
+                "dynamixel.model",
+                format!("unknown model `{model_name}` (known: {})", known.join(", ")),
+            )
+        })?;
+        if mode == Mode::CurrentBasedPosition && model.current_unit.is_none() {
+            return Err(r.error(
+                "dynamixel.mode",
+                format!(
+                    "{} has no current sensing: current_based_position needs an XM",
+                    model.name
+                ),
+            ));
+        }
+        let n = winches.unwrap_or(ids.len());
+        if ids.len() != n {
+            return Err(r.error(
+                "dynamixel.ids",
+                format!(
+                    "one id per winch: this base has {n} cables, got {} ids",
+                    ids.len()
+                ),
+            ));
+        }
+        let mut seen = Vec::new();
+        for &id in &ids {
+            if !(0..=252).contains(&id) || seen.contains(&id) {
+                return Err(r.error(
+                    "dynamixel.ids",
+                    format!("ids are distinct, in 0..=252 (got {ids:?})"),
+                ));
+            }
+            seen.push(id);
+        }
+        let signs = if signs.is_empty() {
+            vec![1.0; n]
+        } else {
+            signs
+        };
+        if signs.len() != n || signs.iter().any(|s| s.abs() != 1.0) {
+            return Err(r.error(
+                "dynamixel.signs",
+                format!("one +1 or -1 per winch ({n}), got {signs:?}"),
+            ));
+        }
+        let per_channel = |name: &str, v: &[f64], positive: bool| {
+            if v.len() != n || v.iter().any(|x| !x.is_finite() || (positive && *x == 0.0)) {
+                Err(r.error(
+                    name,
+                    format!(
+                        "one {} number per load cell, as many as dynamixel.ids ({n}), got {v:?}: run `taut hw loadcell calibrate`",
+                        if positive { "non-zero" } else { "finite" }
+                    ),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        per_channel("loadcell.offset", &offset, false)?;
+        per_channel("loadcell.gain", &gain, true)?;
+        Ok(Self::Dynamixel {
+            bus: DynamixelParams {
+                port,
+                baud,
+                ids: ids.iter().map(|&i| i as u8).collect(),
+                model,
+                mode,
+                signs,
+                reboot_on_error,
+                timeout,
+                torque_off_at_exit,
+            },
+            load_cells: LoadCellParams {
+                port: lc_port,
+                baud: lc_baud as u32,
+                offset,
+                gain,
+            },
+        })
+    }
+}

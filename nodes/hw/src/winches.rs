@@ -1,0 +1,356 @@
+//! A base's winches on hardware: the Dynamixel servos and the load-cell
+//! board behind the base core's winch state and set-points, as the
+//! simulator's `winch/joint_states` and `winch/command` would be.
+//!
+//! Lengths: a servo's paid-out length since the node started is
+//! sign x (counts - counts at start) / counts per metre (the robot file's
+//! `winch`); a set-point goes back the same way. A bus that stops
+//! answering is reported once (the base's supervisor stops it: the servos
+//! keep their last goal, so the winches hold) and retried every half
+//! second; when it answers again the servos come back holding where they
+//! are, unless their positions jumped (a power loss resets the multi-turn
+//! count: the lengths would be wrong, so the bus stays lost).
+
+use std::time::{Duration, Instant};
+
+use taut_core::hw::dynamixel::hardware_errors;
+use taut_core::hw::loadcell::Calibration;
+use taut_core::hw::{DynamixelParams, LoadCellParams};
+use taut_core::model::Winch;
+use taut_core::node::base::WinchState;
+use taut_core::node::{Diagnostic, Level};
+
+use crate::dynamixel::{BusError, BusStats, Health, Servos};
+use crate::loadcell::LoadCells;
+
+/// What the hardware reports for /diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WinchEvent {
+    /// The bus stopped answering (why); the base stops on it.
+    BusLost(String),
+    /// It answers again (the base stays stopped until released).
+    BusBack,
+    /// Once a second: each servo's health (None: no answer).
+    Health(Vec<(u8, Option<Health>)>),
+    /// The load cells' board: frames refused or lost since the last report.
+    LoadCells {
+        frames: u64,
+        refused: u64,
+        lost: u64,
+        last_refusal: Option<String>,
+    },
+}
+
+pub struct Winches {
+    servos: Option<Servos>,
+    params: DynamixelParams,
+    load_cells: LoadCells,
+    calibration: Calibration,
+    counts_per_metre: f64,
+    /// Counts at start, per servo.
+    zero: Vec<i32>,
+    /// The latest positions read [counts].
+    last: Vec<i32>,
+    lost: Option<String>,
+    retry_at: Instant,
+    health_at: Instant,
+    /// The load cells' counters at the last report.
+    reported: (u64, u64, u64),
+    /// A frame older than this is stale [s].
+    max_age: Duration,
+    stats_before_loss: BusStats,
+    write_failed: Option<String>,
+}
+
+/// A start-up failure and the parameter it names.
+#[derive(Debug)]
+pub struct OpenError {
+    pub field: &'static str,
+    pub message: String,
+}
+
+impl Winches {
+    /// Opens both ports; the servos come up holding where they are.
+    pub fn open(
+        bus: &DynamixelParams,
+        load_cells: &LoadCellParams,
+        winch: &Winch,
+        max_age: f64,
+    ) -> Result<Self, OpenError> {
+        let (servos, zero) = Servos::open(bus).map_err(|e| OpenError {
+            field: e.field(),
+            message: e.to_string(),
+        })?;
+        let lc = LoadCells::open(std::path::Path::new(&load_cells.port), load_cells.baud).map_err(
+            |e| OpenError {
+                field: "loadcell.port",
+                message: format!("cannot open {}: {e}", load_cells.port),
+            },
+        )?;
+        let now = Instant::now();
+        Ok(Self {
+            servos: Some(servos),
+            params: bus.clone(),
+            load_cells: lc,
+            calibration: Calibration {
+                offset: load_cells.offset.clone(),
+                gain: load_cells.gain.clone(),
+            },
+            counts_per_metre: winch.counts_per_metre(),
+            last: zero.clone(),
+            zero,
+            lost: None,
+            retry_at: now,
+            health_at: now + Duration::from_secs(1),
+            reported: (0, 0, 0),
+            max_age: Duration::from_secs_f64(max_age),
+            stats_before_loss: BusStats::default(),
+            write_failed: None,
+        })
+    }
+
+    pub fn stats(&self) -> BusStats {
+        self.servos
+            .as_ref()
+            .map_or(self.stats_before_loss, |s| s.stats)
+    }
+
+    fn lose(&mut self, why: String, events: &mut Vec<WinchEvent>) {
+        if let Some(s) = self.servos.take() {
+            self.stats_before_loss = s.stats;
+        }
+        if self.lost.is_none() {
+            events.push(WinchEvent::BusLost(why.clone()));
+        }
+        self.lost = Some(why);
+        self.retry_at = Instant::now() + Duration::from_millis(500);
+    }
+
+    /// This period's winch state (`stamp`: the base's clock), or None while
+    /// the bus is lost; and what to report.
+    pub fn read(&mut self, stamp: f64) -> (Option<WinchState>, Vec<WinchEvent>) {
+        let mut events = Vec::new();
+        if let Err(e) = self.load_cells.poll() {
+            events.push(WinchEvent::LoadCells {
+                frames: 0,
+                refused: 0,
+                lost: 0,
+                last_refusal: Some(format!("{}: {e}", "load-cell port")),
+            });
+        }
+        if let Some(why) = self.write_failed.take() {
+            self.lose(why, &mut events);
+        }
+        if self.servos.is_none() && Instant::now() >= self.retry_at {
+            self.try_reconnect(&mut events);
+        }
+        let Some(servos) = self.servos.as_mut() else {
+            return (None, events);
+        };
+        let states = match servos.read_state() {
+            Ok(s) => s,
+            Err(e) => {
+                self.lose(e.to_string(), &mut events);
+                return (None, events);
+            }
+        };
+        let silent: Vec<u8> = self
+            .params
+            .ids
+            .iter()
+            .zip(&states)
+            .filter(|(_, s)| s.is_none())
+            .map(|(id, _)| *id)
+            .collect();
+        if !silent.is_empty() {
+            self.lose(
+                format!("no answer from ids {silent:?} on {}", self.params.port),
+                &mut events,
+            );
+            return (None, events);
+        }
+        let alert = states.iter().flatten().any(|s| s.alert);
+        self.last = states.iter().flatten().map(|s| s.position).collect();
+        if alert || Instant::now() >= self.health_at {
+            self.health_at = Instant::now() + Duration::from_secs(1);
+            self.report_health(&mut events);
+        }
+        let position = (0..self.zero.len())
+            .map(|k| {
+                self.params.signs[k] * f64::from(self.last[k] - self.zero[k])
+                    / self.counts_per_metre
+            })
+            .collect();
+        let effort = self
+            .load_cells
+            .tensions(&self.calibration, self.max_age)
+            // No fresh frame: not a number, which the base refuses (its
+            // loop holds) and counts.
+            .unwrap_or_else(|| vec![f64::NAN; self.zero.len()]);
+        (
+            Some(WinchState {
+                stamp,
+                position,
+                effort,
+            }),
+            events,
+        )
+    }
+
+    fn report_health(&mut self, events: &mut Vec<WinchEvent>) {
+        let Some(servos) = self.servos.as_mut() else {
+            return;
+        };
+        match servos.health() {
+            Ok(h) => events.push(WinchEvent::Health(
+                self.params.ids.iter().copied().zip(h).collect(),
+            )),
+            Err(e) => self.lose(e.to_string(), events),
+        }
+        let now = self.load_cells.stats();
+        let (f, r, l) = self.reported;
+        if now.1 > r || now.2 > l {
+            events.push(WinchEvent::LoadCells {
+                frames: now.0 - f,
+                refused: now.1 - r,
+                lost: now.2 - l,
+                last_refusal: self.load_cells.last_refusal.as_ref().map(|r| r.to_string()),
+            });
+        }
+        self.reported = now;
+    }
+
+    fn try_reconnect(&mut self, events: &mut Vec<WinchEvent>) {
+        let s = match Servos::open(&self.params) {
+            Ok((s, positions)) => {
+                // A jump of half a drum turn: the servos lost their count.
+                let jumped = positions
+                    .iter()
+                    .zip(&self.last)
+                    .any(|(p, l)| (p - l).abs() > 2048);
+                if jumped {
+                    self.lost = Some(format!(
+                        "the servos came back at other positions ({positions:?}, were {:?}): they lost power; restart the base node",
+                        self.last
+                    ));
+                    self.retry_at = Instant::now() + Duration::from_secs(5);
+                    return;
+                }
+                s
+            }
+            Err(e) => {
+                self.retry_at = Instant::now() + Duration::from_millis(500);
+                if let Some(l) = &mut self.lost
+                    && !matches!(e, BusError::NoneAnswers { .. } | BusError::Open { .. })
+                {
+                    *l = e.to_string();
+                }
+                return;
+            }
+        };
+        let mut s = s;
+        s.stats = self.stats_before_loss;
+        self.servos = Some(s);
+        self.lost = None;
+        events.push(WinchEvent::BusBack);
+    }
+
+    /// The base's set-points [m, paid out since the start] as goals.
+    pub fn write(&mut self, setpoints: &[f64]) {
+        let Some(servos) = self.servos.as_mut() else {
+            return;
+        };
+        let goals: Vec<i32> = (0..self.zero.len())
+            .map(|k| {
+                let metres = setpoints[k];
+                self.zero[k]
+                    + (self.params.signs[k] * metres * self.counts_per_metre).round() as i32
+            })
+            .collect();
+        if let Err(e) = servos.write_goals(&goals) {
+            // Reported by the next read.
+            self.write_failed = Some(e.to_string());
+        }
+    }
+
+    /// Holds and leaves (the torque policy of `dynamixel.torque_off_at_exit`).
+    pub fn shut_down(&mut self) -> Result<(), String> {
+        match self.servos.as_mut() {
+            Some(s) => s.shut_down().map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// A hardware error in words (for diagnostics).
+pub fn describe(bits: u8) -> String {
+    hardware_errors(bits).join(", ")
+}
+
+impl WinchEvent {
+    /// What goes to /diagnostics.
+    pub fn diagnostics(&self) -> Vec<Diagnostic> {
+        match self {
+            Self::BusLost(why) => vec![Diagnostic::new(
+                Level::Error,
+                format!(
+                    "winch bus lost: {why}: the servos keep their last goal (the winches hold); retrying"
+                ),
+            )],
+            Self::BusBack => vec![Diagnostic::new(
+                Level::Warn,
+                "winch bus answers again: the servos hold where they are until the stop is released",
+            )],
+            Self::Health(servos) => servos
+                .iter()
+                .map(|(id, h)| match h {
+                    None => Diagnostic::new(
+                        Level::Warn,
+                        format!("servo {id}: no answer to the health read"),
+                    ),
+                    Some(h) => {
+                        let errors = h.errors();
+                        let (level, message) = if !errors.is_empty() {
+                            (
+                                Level::Error,
+                                format!("servo {id}: hardware error: {}", errors.join(", ")),
+                            )
+                        } else if h.temperature >= HOT {
+                            (
+                                Level::Warn,
+                                format!("servo {id}: hot ({} C)", h.temperature),
+                            )
+                        } else {
+                            (Level::Ok, format!("servo {id}: ok"))
+                        };
+                        Diagnostic::new(level, message)
+                            .with("voltage_v", format!("{:.1}", h.voltage))
+                            .with("temperature_c", h.temperature)
+                            .with("hardware_error", h.hardware_error)
+                    }
+                })
+                .collect(),
+            Self::LoadCells {
+                frames,
+                refused,
+                lost,
+                last_refusal,
+            } => vec![
+                Diagnostic::new(
+                    Level::Warn,
+                    format!(
+                        "load cells: {refused} lines refused, {lost} frames lost ({frames} good){}",
+                        last_refusal
+                            .as_ref()
+                            .map_or(String::new(), |r| format!("; last: {r}"))
+                    ),
+                )
+                .with("refused", refused)
+                .with("lost", lost),
+            ],
+        }
+    }
+}
+
+/// A servo this hot is reported [deg C] (X-series shut down at 80).
+const HOT: f64 = 70.0;
