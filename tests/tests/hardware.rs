@@ -39,7 +39,11 @@ impl Emulator {
     /// SIGINT, and its JSON summary.
     fn finish(mut self) -> Value {
         let pid = self.0.id().to_string();
-        let killed = Command::new("kill").args(["-INT", &pid]).status().unwrap();
+        // The shell's own kill (no procps needed).
+        let killed = Command::new("sh")
+            .args(["-c", &format!("kill -INT {pid}")])
+            .status()
+            .unwrap();
         assert!(killed.success());
         let out = std::mem::replace(&mut self.0, Command::new("true").spawn().unwrap())
             .wait_with_output()
