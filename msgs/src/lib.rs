@@ -148,7 +148,6 @@ macro_rules! for_all_messages {
             Duration,
             Header,
             Bool,
-            StringMsg,
             Vector3,
             Point,
             Quaternion,

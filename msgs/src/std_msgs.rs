@@ -1,5 +1,5 @@
-//! std_msgs: the header of stamped messages, and the plain values taut
-//! latches (the emergency stop, the robot description).
+//! std_msgs: the header of stamped messages, and the emergency stop's
+//! Bool.
 
 use serde::{Deserialize, Serialize};
 
@@ -33,10 +33,3 @@ pub struct Bool {
     pub data: bool,
 }
 ros_message!(Bool, "std_msgs", "Bool", "bool data\n", []);
-
-/// std_msgs/String (named so not to hide Rust's `String`).
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct StringMsg {
-    pub data: String,
-}
-ros_message!(StringMsg, "std_msgs", "String", "string data\n", []);

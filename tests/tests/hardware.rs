@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 use common::{in_netns, json_lines, scratch, taut_bin};
 use serde_json::Value;
 
-/// A `taut hw emulate ...` process, stopped on drop.
-struct Emulator(Child);
+/// A `taut hw emulate ...` process, killed on drop unless finished.
+struct Emulator(Option<Child>);
 
 impl Emulator {
     fn start(args: &[&str], link: &Path) -> Self {
@@ -33,21 +33,20 @@ impl Emulator {
             assert!(Instant::now() < until, "no {}", link.display());
             std::thread::sleep(Duration::from_millis(20));
         }
-        Self(child)
+        Self(Some(child))
     }
 
     /// SIGINT, and its JSON summary.
     fn finish(mut self) -> Value {
-        let pid = self.0.id().to_string();
+        let child = self.0.take().expect("running");
+        let pid = child.id().to_string();
         // The shell's own kill (no procps needed).
         let killed = Command::new("sh")
             .args(["-c", &format!("kill -INT {pid}")])
             .status()
             .unwrap();
         assert!(killed.success());
-        let out = std::mem::replace(&mut self.0, Command::new("true").spawn().unwrap())
-            .wait_with_output()
-            .unwrap();
+        let out = child.wait_with_output().unwrap();
         assert!(
             out.status.success(),
             "{}",
@@ -59,8 +58,10 @@ impl Emulator {
 
 impl Drop for Emulator {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        if let Some(child) = &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
     }
 }
 

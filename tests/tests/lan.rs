@@ -77,21 +77,31 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
     );
     let lan = run(&format!("{FLEET_CMD} --duration 12 --network lan"), &dir);
     let (single, lan) = (fleet(&single), fleet(&lan));
-    for (name, a, b) in [
+    // Within 10 %, or within the run-to-run spread of one host against
+    // itself where the figure is that small (since the fleet pretensions
+    // at start, the mean tension error is 0.043-0.052 N and the EE's
+    // tracking 3.2-4.0 mm from one run to the next on one host: 10 % of
+    // them is under that spread).
+    for (name, a, b, floor) in [
         (
             "mean tension error",
             mean_tension_error(single),
             mean_tension_error(lan),
+            0.01,
         ),
-        ("max tension", max_tension(single), max_tension(lan)),
+        ("max tension", max_tension(single), max_tension(lan), 0.0),
         (
             "EE tracking error",
             f(&single["ee_tracking_error"]["mean"]),
             f(&lan["ee_tracking_error"]["mean"]),
+            0.0015,
         ),
     ] {
         eprintln!("{name}: one host {a:.5}, LAN {b:.5}");
-        assert!((b - a).abs() <= 0.1 * a, "{name}: one host {a}, LAN {b}");
+        assert!(
+            (b - a).abs() <= (0.1 * a).max(floor),
+            "{name}: one host {a}, LAN {b}"
+        );
     }
     for s in [single, lan] {
         assert_eq!(s["messages_lost"], 0, "{s}");

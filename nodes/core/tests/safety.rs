@@ -7,9 +7,8 @@ mod common;
 
 use taut_core::control::cable_loop::Command;
 use taut_core::control::supervisor::StopCause;
-use taut_core::node::base::{BaseCore, BaseEvent, BaseInputs, BaseParams, ImuIn, WinchState};
+use taut_core::node::base::{BaseCore, BaseEvent, BaseInputs, ImuIn, WinchState};
 use taut_core::node::fleet::{FleetOptions, FleetRun, fleet_params, run};
-use taut_core::params::Parameters;
 use taut_core::sim::{Scenario, parse_scenario};
 
 fn scenario(name: &str, duration: f64) -> Scenario {
@@ -97,10 +96,7 @@ fn base_core() -> BaseCore {
         ..Default::default()
     };
     let fp = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
-    let (_, given) = &fp.bases[0];
-    let p =
-        BaseParams::from_params(&Parameters::load(&[], given, "/base_1/base").unwrap()).unwrap();
-    BaseCore::new(p, &robot).unwrap()
+    fp.base_core(0, &robot).unwrap()
 }
 
 fn state(t: f64, tensions: [f64; 2]) -> WinchState {

@@ -17,9 +17,8 @@ use taut_core::hw::dynamixel::{
 };
 use taut_core::hw::loadcell::{Calibration, Decoder, Frame, encode};
 use taut_core::model::parse_robot;
-use taut_core::node::base::{BaseCore, BaseInputs, BaseParams, WinchState};
+use taut_core::node::base::{BaseCore, BaseInputs, WinchState};
 use taut_core::node::fleet::{FleetOptions, fleet_params};
-use taut_core::params::Parameters;
 use taut_core::sim::parse_scenario;
 
 const IDS: [u8; 2] = [11, 12];
@@ -33,11 +32,9 @@ fn base() -> BaseCore {
         htlca: true,
         ..Default::default()
     };
-    let fp = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
-    let (_, given) = &fp.bases[0];
-    let p =
-        BaseParams::from_params(&Parameters::load(&[], given, "/base_1/base").unwrap()).unwrap();
-    BaseCore::new(p, &robot).unwrap()
+    fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts)
+        .base_core(0, &robot)
+        .unwrap()
 }
 
 fn main() {

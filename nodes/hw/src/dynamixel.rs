@@ -370,17 +370,6 @@ impl Servos {
         Ok(out)
     }
 
-    /// After the bus stopped answering: reopens the port (a USB adapter
-    /// comes back as a new device) and brings the servos up again holding
-    /// where they are.
-    pub fn reconnect(&mut self) -> Result<Vec<i32>, BusError> {
-        let (fresh, positions) = Self::open(&self.params)?;
-        let stats = self.stats;
-        *self = fresh;
-        self.stats = stats;
-        Ok(positions)
-    }
-
     /// At exit: the goals stay where the servos are; torque off only if
     /// `torque_off_at_exit` (the EE would drop).
     pub fn shut_down(&mut self) -> Result<(), BusError> {

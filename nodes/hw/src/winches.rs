@@ -13,14 +13,13 @@
 
 use std::time::{Duration, Instant};
 
-use taut_core::hw::dynamixel::hardware_errors;
 use taut_core::hw::loadcell::Calibration;
 use taut_core::hw::{DynamixelParams, LoadCellParams};
 use taut_core::model::Winch;
 use taut_core::node::base::WinchState;
 use taut_core::node::{Diagnostic, Level};
 
-use crate::dynamixel::{BusError, BusStats, Health, Servos};
+use crate::dynamixel::{BusError, Health, Servos};
 use crate::loadcell::LoadCells;
 
 /// What the hardware reports for /diagnostics.
@@ -58,8 +57,9 @@ pub struct Winches {
     reported: (u64, u64, u64),
     /// A frame older than this is stale [s].
     max_age: Duration,
-    stats_before_loss: BusStats,
     write_failed: Option<String>,
+    /// The load-cell port's reads fail (reported once).
+    cells_failing: bool,
 }
 
 /// A start-up failure and the parameter it names.
@@ -104,21 +104,13 @@ impl Winches {
             health_at: now + Duration::from_secs(1),
             reported: (0, 0, 0),
             max_age: Duration::from_secs_f64(max_age),
-            stats_before_loss: BusStats::default(),
             write_failed: None,
+            cells_failing: false,
         })
     }
 
-    pub fn stats(&self) -> BusStats {
-        self.servos
-            .as_ref()
-            .map_or(self.stats_before_loss, |s| s.stats)
-    }
-
     fn lose(&mut self, why: String, events: &mut Vec<WinchEvent>) {
-        if let Some(s) = self.servos.take() {
-            self.stats_before_loss = s.stats;
-        }
+        self.servos = None;
         if self.lost.is_none() {
             events.push(WinchEvent::BusLost(why.clone()));
         }
@@ -130,13 +122,20 @@ impl Winches {
     /// the bus is lost; and what to report.
     pub fn read(&mut self, stamp: f64) -> (Option<WinchState>, Vec<WinchEvent>) {
         let mut events = Vec::new();
-        if let Err(e) = self.load_cells.poll() {
-            events.push(WinchEvent::LoadCells {
-                frames: 0,
-                refused: 0,
-                lost: 0,
-                last_refusal: Some(format!("{}: {e}", "load-cell port")),
-            });
+        // A failing load-cell port is reported once (its tensions go stale:
+        // the base holds), and again after it recovered and failed anew.
+        match self.load_cells.poll() {
+            Err(e) if !self.cells_failing => {
+                self.cells_failing = true;
+                events.push(WinchEvent::LoadCells {
+                    frames: 0,
+                    refused: 0,
+                    lost: 0,
+                    last_refusal: Some(format!("load-cell port: {e}")),
+                });
+            }
+            Err(_) => {}
+            Ok(_) => self.cells_failing = false,
         }
         if let Some(why) = self.write_failed.take() {
             self.lose(why, &mut events);
@@ -248,8 +247,6 @@ impl Winches {
                 return;
             }
         };
-        let mut s = s;
-        s.stats = self.stats_before_loss;
         self.servos = Some(s);
         self.lost = None;
         events.push(WinchEvent::BusBack);
@@ -280,11 +277,6 @@ impl Winches {
             None => Ok(()),
         }
     }
-}
-
-/// A hardware error in words (for diagnostics).
-pub fn describe(bits: u8) -> String {
-    hardware_errors(bits).join(", ")
 }
 
 impl WinchEvent {

@@ -261,7 +261,7 @@ impl CapstanEstimate {
 /// over (0, travel / 2], a and b by least squares; returns (a k, k), the
 /// jump 0 where the hinge fits no better than twice a single line.
 fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> Option<(f64, f64)> {
-    let mut best = (f64::INFINITY, f64::NAN, f64::NAN, 0.0, 0.0);
+    let mut best = (f64::INFINITY, f64::NAN, f64::NAN);
     for i in 1..=60 {
         // Knees spaced geometrically from travel / 2000 to travel / 2.
         let k = 0.5 * travel * 1000f64.powf(-(60 - i) as f64 / 59.0);
@@ -285,10 +285,13 @@ fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> Option<(f64, f64)> {
             .map(|&(t, r)| (r - a * t.min(k) - b * (t - k).max(0.0)).powi(2))
             .sum();
         if sse < best.0 {
-            best = (sse, a * k, k, a, b);
+            best = (sse, a * k, k);
         }
     }
-    let (sse, jump, knee, _, _) = best;
+    let (sse, jump, knee) = best;
+    if !jump.is_finite() {
+        return None;
+    }
     // Without a knee the hinge is one line: a jump the fit cannot tell from
     // the line's is no jump (a frictionless pulley's reversals, or noise).
     let (stt, str_) = samples
@@ -296,9 +299,6 @@ fn hinge_jump(samples: &[(f64, f64)], travel: f64) -> Option<(f64, f64)> {
         .fold((0.0, 0.0), |(a, b), &(t, r)| (a + t * t, b + t * r));
     let slope = if stt > 0.0 { str_ / stt } else { 0.0 };
     let line: f64 = samples.iter().map(|&(t, r)| (r - slope * t).powi(2)).sum();
-    if !jump.is_finite() {
-        return None;
-    }
     Some((if line > 2.0 * sse { jump } else { 0.0 }, knee))
 }
 

@@ -58,8 +58,9 @@ pub struct LoadCellParams {
 impl Hardware {
     /// Reads `hardware`, `dynamixel.*` and `loadcell.*` (declared whatever
     /// the backend, so a hardware file can be switched to `sim` as is).
-    /// `winches`: the base's cable count, for the per-winch lists.
-    pub fn read(r: &Reader, winches: Option<usize>) -> Result<Self, ParamsError> {
+    /// The per-winch lists go by `dynamixel.ids`; that it gives one id per
+    /// cable of the base is `BaseCore::new`'s check (it knows the robot).
+    pub fn read(r: &Reader) -> Result<Self, ParamsError> {
         let kind = r.choice("hardware", "sim", &[("sim", false), ("dynamixel", true)])?;
         let port = r.string("dynamixel.port", "/dev/ttyUSB0")?;
         let baud = r.i64("dynamixel.baud", 1_000_000)?;
@@ -111,16 +112,7 @@ impl Hardware {
                 ),
             ));
         }
-        let n = winches.unwrap_or(ids.len());
-        if ids.len() != n {
-            return Err(r.error(
-                "dynamixel.ids",
-                format!(
-                    "one id per winch: this base has {n} cables, got {} ids",
-                    ids.len()
-                ),
-            ));
-        }
+        let n = ids.len();
         let mut seen = Vec::new();
         for &id in &ids {
             if !(0..=252).contains(&id) || seen.contains(&id) {

@@ -190,7 +190,7 @@ impl BaseParams {
             trip_time: r.f64_in("safety.trip_time", 0.2, 0.0, 60.0)?,
             tilt_limit: r.f64_in("safety.tilt_limit", 0.26, 0.0, 1.6)?,
             tension_trips: r.bool("safety.tension_trips", true)?,
-            hardware: Hardware::read(&r, None)?,
+            hardware: Hardware::read(&r)?,
             ..params
         };
         r.finish()?;
@@ -501,8 +501,6 @@ pub struct BaseCore {
     ignored_since: u64,
     /// A parked base's wheel dead reckoning: (stamp, x, y, yaw).
     wheel_track: Option<(f64, f64, f64, f64)>,
-    /// The set-points the winches hold while stopped.
-    held: Option<Vec<f64>>,
     ekf: PlanarEkf,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
@@ -620,16 +618,17 @@ impl BaseCore {
             commands_ignored: 0,
             wheel_drift: None,
         };
+        let t_min: Vec<f64> = mine.iter().map(|&c| robot.cables[c].tension_min).collect();
         let supervisor = Supervisor::new(SupervisorParams {
             trip_time: params.trip_time,
             tilt_limit: params.tilt_limit,
             tension_trips: params.tension_trips,
             cable_ids: cable_ids.clone(),
-            t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
+            t_min: t_min.clone(),
             t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
         });
         Ok(Self {
-            t_min: mine.iter().map(|&c| robot.cables[c].tension_min).collect(),
+            t_min,
             params,
             cable_ids,
             names,
@@ -639,7 +638,6 @@ impl BaseCore {
             supervisor,
             wheel_track: None,
             ignored_since: 0,
-            held: None,
             ekf,
             measured: None,
             last_now: None,
@@ -759,10 +757,13 @@ impl BaseCore {
             });
         }
         if self.supervisor.stopped().is_some() {
-            // The winches hold, the drive stops.
-            self.out.winch = self.held.as_ref().map(|h| self.since_power_on(h));
+            // The winches hold the loop's set-points (not stepped while
+            // stopped), the drive stops.
+            if self.measured.is_some() {
+                self.out.winch = Some(self.since_power_on(self.cable_loop.setpoints()));
+            }
             self.out.drive = Some((0.0, 0.0));
-            self.report_state(now);
+            self.report_state();
         } else {
             self.control(dt, now);
             self.drive(now);
@@ -772,7 +773,7 @@ impl BaseCore {
     }
 
     /// The supervisor's inputs: the e-stop, the load cells, the tilt, the
-    /// bus. A stop freezes the winches' set-points where they are.
+    /// bus.
     fn supervise(&mut self, inputs: &BaseInputs, now: f64) {
         let was = self.supervisor.stopped().is_some();
         if let Some(engaged) = inputs.emergency_stop
@@ -781,8 +782,7 @@ impl BaseCore {
             self.out.events.push(BaseEvent::Released);
         }
         if let Some((_, tension, _)) = &self.measured {
-            let tension = tension.clone();
-            self.supervisor.tensions(&tension, now);
+            self.supervisor.tensions(tension, now);
         }
         for imu in inputs.imu {
             if let Some(q) = imu.orientation {
@@ -795,32 +795,41 @@ impl BaseCore {
         if let (false, Some(cause)) = (was, self.supervisor.stopped()) {
             self.out.raise_emergency_stop = *cause != StopCause::EmergencyStop;
             self.out.events.push(BaseEvent::Stopped(cause.clone()));
-            self.held = self
-                .measured
-                .as_ref()
-                .map(|_| self.cable_loop.setpoints().to_vec());
         }
     }
 
     /// While stopped: the cable state still goes out (no control).
-    fn report_state(&mut self, _now: f64) {
-        let Some((paid, tension, _)) = &self.measured else {
-            return;
-        };
+    fn report_state(&mut self) {
+        if let Some((paid, tension, _)) = &self.measured {
+            self.out.cable_state = Some(self.cable_state(paid, tension, tension.clone(), false));
+        }
+    }
+
+    /// The cable state: the geometric length (paid-out length stretched by
+    /// the tension), the readings, the loop's tensions and targets.
+    fn cable_state(
+        &self,
+        paid: &[f64],
+        tension: &[f64],
+        estimates: Vec<f64>,
+        commanded: bool,
+    ) -> CableStateOut {
         let ea = self.params.cable_ea;
-        let lengths = paid
-            .iter()
-            .zip(tension)
-            .map(|(p, t)| if ea > 0.0 { p * (1.0 + t / ea) } else { *p })
-            .collect();
-        self.out.cable_state = Some(CableStateOut {
-            lengths,
-            tensions: tension.clone(),
-            estimates: tension.clone(),
-            mu: vec![0.0; tension.len()],
+        CableStateOut {
+            lengths: paid
+                .iter()
+                .zip(tension)
+                .map(|(p, t)| if ea > 0.0 { p * (1.0 + t / ea) } else { *p })
+                .collect(),
+            tensions: tension.to_vec(),
+            estimates,
+            mu: match &self.friction {
+                Some(f) => f.iter().map(CapstanEstimate::mu).collect(),
+                None => vec![0.0; tension.len()],
+            },
             targets: self.cable_loop.target_tensions.clone(),
-            commanded: false,
-        });
+            commanded,
+        }
     }
 
     fn take_commands(&mut self, commands: &[Command], now: f64) {
@@ -914,17 +923,6 @@ impl BaseCore {
         };
         self.out.winch = Some(self.since_power_on(&setpoints));
         if fresh {
-            let ea = self.params.cable_ea;
-            // Geometric length = paid-out length stretched by the tension.
-            let lengths = (0..paid.len())
-                .map(|k| {
-                    if ea > 0.0 {
-                        paid[k] * (1.0 + tension[k] / ea)
-                    } else {
-                        paid[k]
-                    }
-                })
-                .collect();
             let commanded = self.cable_loop.last_sequence().is_some();
             if commanded {
                 for (k, &t) in estimates.iter().enumerate() {
@@ -934,18 +932,7 @@ impl BaseCore {
                     }
                 }
             }
-            let mu = match &self.friction {
-                Some(f) => f.iter().map(CapstanEstimate::mu).collect(),
-                None => vec![0.0; tension.len()],
-            };
-            self.out.cable_state = Some(CableStateOut {
-                lengths,
-                tensions: tension.clone(),
-                estimates,
-                mu,
-                targets: self.cable_loop.target_tensions.clone(),
-                commanded,
-            });
+            self.out.cable_state = Some(self.cable_state(&paid, &tension, estimates, commanded));
         }
         self.measured = Some((paid, tension, at));
     }
@@ -972,8 +959,6 @@ impl BaseCore {
             .collect()
     }
 
-    /// The drive's twist: along the path by the base's own estimate, zero
-    /// when parked.
     /// A parked base integrates its wheel odometry alone (x, y, yaw from
     /// the start): what the drive's encoders say of a base that was told
     /// not to move.
@@ -991,6 +976,8 @@ impl BaseCore {
         self.summary.wheel_drift = Some([x.hypot(y), yaw]);
     }
 
+    /// The drive's twist: along the path by the base's own estimate, zero
+    /// when parked.
     fn drive(&mut self, now: f64) {
         if now < self.next_drive {
             return;

@@ -217,6 +217,19 @@ enum Up {
     Tensions(TensionsIn),
 }
 
+impl FleetParams {
+    /// The core of the `k`-th base (robot file order), as `run` and the
+    /// base node built from these parameters set it up.
+    pub fn base_core(&self, k: usize, robot: &Robot) -> Result<BaseCore, FleetError> {
+        let (id, given) = &self.bases[k];
+        let p = BaseParams::from_params(&load(given, &format!("/base_{id}/base"))?)?;
+        BaseCore::new(p, robot).map_err(|error| FleetError::Setup {
+            base_id: *id,
+            error,
+        })
+    }
+}
+
 fn load(given: &[(String, ParamValue)], node: &str) -> Result<Parameters, ParamsError> {
     Parameters::load(&[], given, node)
 }
@@ -231,14 +244,9 @@ pub fn run(
 ) -> Result<FleetRun, FleetError> {
     let master_params = MasterParams::from_params(&load(&params.master, "/master")?)?;
     let mut master = MasterCore::new(master_params.clone(), robot.clone())?;
-    let mut bases = Vec::new();
-    for (id, given) in &params.bases {
-        let p = BaseParams::from_params(&load(given, &format!("/base_{id}/base"))?)?;
-        bases.push(BaseCore::new(p, robot).map_err(|error| FleetError::Setup {
-            base_id: *id,
-            error,
-        })?);
-    }
+    let mut bases: Vec<BaseCore> = (0..params.bases.len())
+        .map(|k| params.base_core(k, robot))
+        .collect::<Result<_, _>>()?;
     let sim_params = SimNodeParams::from_params(&load(&params.sim, "/sim")?)?;
     let mut sim = SimCore::new(sim_params, scenario, robot)?;
     let nb = bases.len();

@@ -1017,7 +1017,8 @@ mod tests {
         let all: Vec<_> = (0..4).map(|b| odometry(b, 0.0, &robot)).collect();
         // Nothing heard yet: no command (the winches hold where they are).
         assert!(step(&mut m, &all, 0.0).commands.is_empty());
-        // Every base's cables heard at 0.3 N (slack-ish) and 5 mm long.
+        // Every base's cables heard at 0.3 N (under T_min) and 1.0 m long,
+        // then 1.2 m: the ramp starts from the first hearing.
         let heard = |t: f64| -> Vec<TensionsIn> {
             (0..4)
                 .map(|b| TensionsIn {
