@@ -13,6 +13,10 @@
   bag_tool.py bench-writer N SIZE
       The Python mcap writer on N messages of SIZE bytes, zstd chunks of
       1 MiB: prints {"messages_per_s": ...} (median of 3 runs).
+  bag_tool.py bench-reader FILE.mcap RUNS
+      The Python mcap reader iterating every message of FILE in log-time
+      order (the raw bytes, not decoded): prints {"seconds": [...],
+      "messages": N}, one time per run.
 
 Each message line: {"topic", "log", "pub", "value"} with value the decoded
 message as plain JSON (field names as in the .msg files).
@@ -137,6 +141,18 @@ def bench_writer(n, size):
     print(json.dumps({"messages_per_s": statistics.median(rates), "runs": rates}))
 
 
+def bench_reader(path, runs):
+    from mcap.reader import make_reader
+
+    seconds, n = [], 0
+    for _ in range(runs):
+        with open(path, "rb") as f:
+            start = time.perf_counter()
+            n = sum(1 for _ in make_reader(f).iter_messages(log_time_order=True))
+            seconds.append(time.perf_counter() - start)
+    print(json.dumps({"seconds": seconds, "messages": n}))
+
+
 def main(argv):
     cmd = argv[1]
     limit = int(argv[argv.index("--max-per-topic") + 1]) if "--max-per-topic" in argv else 1 << 62
@@ -148,6 +164,8 @@ def main(argv):
         write_rosbags(argv[2], int(argv[3]))
     elif cmd == "bench-writer":
         bench_writer(int(argv[2]), int(argv[3]))
+    elif cmd == "bench-reader":
+        bench_reader(argv[2], int(argv[3]))
     else:
         sys.exit(f"unknown command {cmd}")
 

@@ -531,15 +531,9 @@ fn corrupt_and_truncated_files_are_named_with_their_offset() {
 
 #[test]
 fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
-    let data = repo().join("../shared/data/uacdpr-irma4u");
-    let csv = data.join("sc_8_medium_a.csv");
-    if !csv.exists() {
-        common::cannot_run(&format!(
-            "{} is absent (the real IRMA 4U logs)",
-            csv.display()
-        ));
+    let Some(csv) = common::irma4u_log("sc_8_medium_a.csv") else {
         return;
-    }
+    };
     let root = scratch("irma");
     let out_dir = root.join("sc8");
     let mapping = repo().join("params/import/irma4u_csv.yaml");
@@ -632,5 +626,130 @@ fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
             messages.len()
         );
     }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// `ros2 bag play`'s flags: --exclude-topics and --exclude-regex leave
+/// topics out, --start-offset and --playback-duration bound the window,
+/// --qos-profile-overrides-path changes what the player offers, and
+/// --start-paused publishes nothing until resumed.
+#[test]
+fn play_flags_choose_the_topics_the_window_and_the_qos() {
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let (dir, _) = fleet_bag();
+    let _dds = dds_lock();
+    let root = scratch("play-flags");
+    let overrides = root.join("qos.yaml");
+    std::fs::write(
+        &overrides,
+        "/sim/tensions:\n  history: keep_last\n  depth: 50\n  reliability: reliable\n  durability: transient_local\n",
+    )
+    .unwrap();
+    let (rec, paused) = (root.join("rec"), root.join("paused"));
+    let script = format!(
+        "$TAUT bag record -a -o {rec} 2> /dev/null &\nr=$!\n\
+         $TAUT bag play {src} --delay 1.5 --start-offset 1 --playback-duration 2 --exclude-topics /tf /base_1/imu --exclude-regex '^/base_[2-4]/' --qos-profile-overrides-path {overrides} 2> /dev/null\n\
+         sleep 0.5\nkill -INT $r; wait $r\n\
+         $TAUT bag record -a -o {paused} 2> /dev/null &\nr=$!\n\
+         $TAUT bag play {src} --start-paused < /dev/null 2> /dev/null &\np=$!\nsleep 3\nkill -INT $p $r; wait $p $r",
+        rec = rec.display(),
+        paused = paused.display(),
+        src = dir.display(),
+        overrides = overrides.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let source = Bag::open(dir).unwrap().messages().unwrap();
+    let got = Bag::open(&rec)
+        .unwrap_or_else(|e| panic!("{e}: {err}"))
+        .messages()
+        .unwrap();
+    let counts = counts_of(&got);
+    assert!(
+        counts.get("/sim/tensions").copied().unwrap_or(0) > 100,
+        "{counts:?}"
+    );
+    assert!(
+        counts.contains_key("/base_1/winch/joint_states"),
+        "{counts:?}"
+    );
+    for t in counts.keys() {
+        assert!(
+            t != "/tf" && t != "/base_1/imu" && !t.starts_with("/base_2/"),
+            "{t} was excluded: {counts:?}"
+        );
+    }
+    // Two seconds of the source's time from 1 s in: as many /sim/tensions
+    // as the source has there (reliable now: none lost).
+    let t0 = source[0].log_time_ns + 1_000_000_000;
+    let in_window = source
+        .iter()
+        .filter(|m| {
+            m.channel.topic == "/sim/tensions"
+                && m.log_time_ns >= t0
+                && m.log_time_ns <= t0 + 2_000_000_000
+        })
+        .count() as u64;
+    assert_eq!(counts["/sim/tensions"], in_window);
+    let tensions = got
+        .iter()
+        .find(|m| m.channel.topic == "/sim/tensions")
+        .unwrap();
+    // (Discovery carries reliability and durability, not the history.)
+    let offered = tensions.channel.qos();
+    assert!(
+        !offered.is_empty() && offered.iter().all(|q| q.reliable && q.transient_local),
+        "{offered:?}"
+    );
+    let span = got.last().unwrap().log_time_ns - got[0].log_time_ns;
+    assert!(span < 2_300_000_000, "played {span} ns");
+    // Paused from the start: the writers are there, nothing was sent.
+    let summary = Bag::open(&paused).unwrap().summary().unwrap();
+    assert!(!summary.topics.is_empty(), "the player's writers were seen");
+    assert_eq!(summary.message_count, 0);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// `ros2 bag record`'s storage flags: mcap is the only storage; a preset
+/// or a QoS file that is wrong is named before anything is recorded.
+#[test]
+fn record_refuses_other_storages_and_bad_presets_and_qos_files() {
+    let root = scratch("record-flags");
+    let out = root.join("never");
+    let o = out.to_str().unwrap();
+    let e = taut(&["bag", "record", "-a", "-s", "sqlite3", "-o", o]);
+    assert_eq!(e.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&e.stderr).contains("only mcap"));
+    let e = taut(&[
+        "bag",
+        "record",
+        "-a",
+        "--storage-preset-profile",
+        "fastest",
+        "-o",
+        o,
+    ]);
+    assert_eq!(e.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&e.stderr).contains("zstd_fast or zstd_small"));
+    let qos = root.join("qos.yaml");
+    std::fs::write(&qos, "/a:\n  durability: forever\n").unwrap();
+    let e = taut(&[
+        "bag",
+        "record",
+        "-a",
+        "--qos-profile-overrides-path",
+        qos.to_str().unwrap(),
+        "-o",
+        o,
+    ]);
+    assert_eq!(e.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        err.contains(&format!("{}:2", qos.display())) && err.contains("durability"),
+        "{err}"
+    );
+    assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -116,14 +116,9 @@ fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
 
 #[test]
 fn the_real_log_played_into_the_node_gives_the_offline_estimate() {
-    let csv = common::repo().join("../shared/data/uacdpr-irma4u/sc_8_medium_a.csv");
-    if !csv.exists() {
-        common::cannot_run(&format!(
-            "{} is absent (the real IRMA 4U logs)",
-            csv.display()
-        ));
+    let Some(csv) = common::irma4u_log("sc_8_medium_a.csv") else {
         return;
-    }
+    };
     if in_netns("true", &[]).is_none() {
         return;
     }

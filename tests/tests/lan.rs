@@ -80,8 +80,9 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
     // Within 10 %, or within the run-to-run spread of one host against
     // itself where the figure is that small (since the fleet pretensions
     // at start, the mean tension error is 0.043-0.052 N and the EE's
-    // tracking 3.2-4.0 mm from one run to the next on one host: 10 % of
-    // them is under that spread).
+    // tracking 2.9-4.5 mm from one run to the next, 13 runs of one host or
+    // the LAN on two machines: 10 % of them is under that spread; the
+    // tracking's mean depends on how much of the 12 s the start-up took).
     for (name, a, b, floor) in [
         (
             "mean tension error",
@@ -94,7 +95,7 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
             "EE tracking error",
             f(&single["ee_tracking_error"]["mean"]),
             f(&lan["ee_tracking_error"]["mean"]),
-            0.0015,
+            0.002,
         ),
     ] {
         eprintln!("{name}: one host {a:.5}, LAN {b:.5}");

@@ -287,6 +287,19 @@ pub fn import_csv(
     result
 }
 
+/// A CSV error with the line it is on.
+fn csv_error(csv_name: &str, e: &csv::Error) -> BagError {
+    let line = e.position().map_or(0, |p| p.line());
+    let what = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => format!("{len} fields, the header has {expected_len}"),
+        csv::ErrorKind::Utf8 { err, .. } => format!("not UTF-8 text: {err}"),
+        _ => e.to_string(),
+    };
+    BagError::Usage(format!("{csv_name}:{line}: {what}"))
+}
+
 fn import_into(
     mapping: &Mapping,
     csv_text: &str,
@@ -294,11 +307,34 @@ fn import_into(
     out: &Path,
     opts: WriterOptions,
 ) -> Result<BagMetadata, BagError> {
-    let mut lines = csv_text.lines().enumerate();
-    let Some((_, header_line)) = lines.next() else {
+    // The csv crate: quoted fields, CRLF line ends; a UTF-8 BOM (what
+    // spreadsheet programs write) is not part of the first column's name.
+    let text = csv_text.strip_prefix('\u{feff}').unwrap_or(csv_text);
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| csv_error(csv_name, &e))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    if header.iter().all(String::is_empty) {
         return Err(BagError::Usage(format!("{csv_name}: empty file")));
-    };
-    let header: Vec<&str> = header_line.split(',').map(str::trim).collect();
+    }
+    for (k, h) in header.iter().enumerate() {
+        if h.is_empty() {
+            return Err(BagError::Usage(format!(
+                "{csv_name}:1: column {} of the header has no name",
+                k + 1
+            )));
+        }
+        if header[..k].contains(h) {
+            return Err(BagError::Usage(format!(
+                "{csv_name}:1: column `{h}` appears twice in the header"
+            )));
+        }
+    }
     let find = |c: &Column| -> Result<usize, BagError> {
         header.iter().position(|h| *h == c.name).ok_or_else(|| {
             BagError::Usage(format!(
@@ -368,18 +404,12 @@ fn import_into(
         });
         plans.push((id, t, plan));
     }
-    for (i, line) in lines {
-        let lineno = i + 1;
-        if line.trim().is_empty() {
+    for record in reader.records() {
+        let record = record.map_err(|e| csv_error(csv_name, &e))?;
+        let lineno = record.position().map_or(0, |p| p.line());
+        let fields: Vec<&str> = record.iter().collect();
+        if fields.iter().all(|f| f.is_empty()) {
             continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != header.len() {
-            return Err(BagError::Usage(format!(
-                "{csv_name}:{lineno}: {} fields, the header has {}",
-                fields.len(),
-                header.len()
-            )));
         }
         let number = |index: usize| -> Result<f64, BagError> {
             fields[index]
@@ -543,6 +573,62 @@ mod tests {
             (js.header.stamp.sec, js.header.stamp.nanosec),
             (0, 250_000_000)
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn quoted_fields_crlf_and_a_bom_read_and_header_errors_name_the_line() {
+        let mapping = parse_mapping(
+            "time_column: t\ntopics:\n  - topic: /j\n    type: sensor_msgs/msg/JointState\n    names: [a]\n    position: [\"x y\"]\n",
+            "m.yaml",
+        )
+        .unwrap();
+        let dir = std::env::temp_dir().join(format!("taut-import-csv-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let run = |csv: &str, name: &str| {
+            import_csv(
+                &mapping,
+                csv,
+                "log.csv",
+                &dir.join(name),
+                WriterOptions::default(),
+            )
+        };
+        let meta = run(
+            "\u{feff}t,\"x y\",note\r\n0.5,1.5,\"a, quoted\r\nnote\"\r\n0.75,2.5,plain\r\n",
+            "ok",
+        )
+        .unwrap();
+        assert_eq!(meta.message_count, 2);
+        let msgs = crate::Bag::open(dir.join("ok"))
+            .unwrap()
+            .messages()
+            .unwrap();
+        let js: JointState = crate::cdr::decode(&msgs[1].data).unwrap();
+        assert_eq!(js.position, vec![2.5]);
+        assert_eq!(msgs[0].log_time_ns, 500_000_000);
+        // A row one field short, on line 4 (the quoted note spans 2-3).
+        let e = run("t,\"x y\",note\n0.5,1.5,\"a\nb\"\n0.75,2.5\n", "short")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("log.csv:4:") && e.contains("2 fields, the header has 3"),
+            "{e}"
+        );
+        let e = run("t,\"x y\",t\n0.5,1,2\n", "twice")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("log.csv:1:") && e.contains("`t` appears twice"),
+            "{e}"
+        );
+        let e = run("t,,\"x y\"\n0.5,1,2\n", "unnamed")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("log.csv:1:") && e.contains("column 2"), "{e}");
+        let e = run("t,y\n0.5,1\n", "missing").unwrap_err().to_string();
+        assert!(e.contains("m.yaml:6") && e.contains("`x y`"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,9 +1,10 @@
 //! taut_bag: rosbag2 bags in mcap storage.
 //!
 //! Files (no DDS): `write` (the rosbag2 layout: a directory with
-//! metadata.yaml and DIR_0.mcap, ...), `read` (a scanner that knows the byte
-//! offset of every record, so a truncated or corrupt file is named at the
-//! offset where it breaks), `reindex` (rebuilds a bag cut by kill -9),
+//! metadata.yaml and DIR_0.mcap, ...), `read` (streamed reads in bounded
+//! memory through the mcap crate's indexed and linear readers; a truncated
+//! or corrupt file is named at the offset where it breaks), `reindex`
+//! (rebuilds a bag cut by kill -9),
 //! `metadata`, `import` (CSV logs to bags). DDS adapters: `record`, `play`.
 
 pub mod cdr;

@@ -218,6 +218,33 @@ pub fn parse_qos_profiles(text: &str, origin: &str) -> Result<Vec<TopicQos>, Bag
     qos_list(&doc.root())
 }
 
+/// A `--qos-profile-overrides-path` file as `ros2 bag` reads it: a map
+/// from topic name to one profile (history, depth, reliability,
+/// durability, deadline, lifespan, liveliness, ...). Errors name the file,
+/// line and field.
+pub fn parse_qos_overrides(
+    text: &str,
+    origin: &str,
+) -> Result<std::collections::BTreeMap<String, TopicQos>, BagError> {
+    if text.trim().is_empty() {
+        return Ok(Default::default());
+    }
+    let doc = Document::parse(text, origin)?;
+    let root = doc.root();
+    root.map()?
+        .items()?
+        .into_iter()
+        .map(|(topic, node)| {
+            if !topic.starts_with('/') {
+                return Err(node
+                    .error(format!("topic `{topic}`: expected an absolute name (/...)"))
+                    .into());
+            }
+            Ok((topic, qos_profile(&node)?))
+        })
+        .collect()
+}
+
 impl BagMetadata {
     pub fn to_yaml(&self) -> String {
         let mut out = String::from("rosbag2_bagfile_information:\n");
@@ -423,6 +450,23 @@ mod tests {
         assert!(!q[0].reliable);
         assert!(q[0].transient_local);
         assert_eq!(q[0].deadline_ns, None);
+    }
+
+    #[test]
+    fn qos_overrides_read_as_ros2_bag_writes_them() {
+        let text = "/fast:\n  history: keep_last\n  depth: 5\n  reliability: best_effort\n  durability: volatile\n/latched:\n  reliability: reliable\n  durability: transient_local\n";
+        let o = parse_qos_overrides(text, "o.yaml").unwrap();
+        assert_eq!(o["/fast"].depth, Some(5));
+        assert!(!o["/fast"].reliable);
+        assert!(o["/latched"].transient_local && o["/latched"].reliable);
+        let e = parse_qos_overrides("/a:\n  reliability: sometimes\n", "o.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("o.yaml:2") && e.contains("reliability"), "{e}");
+        let e = parse_qos_overrides("a:\n  depth: 1\n", "o.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("o.yaml:") && e.contains("absolute"), "{e}");
     }
 
     #[test]

@@ -46,6 +46,9 @@ pub struct RecordOptions {
     /// Explicit topics (or a regex) that match no publisher after this long
     /// get a warning.
     pub warn_after: Duration,
+    /// The QoS to subscribe with per topic instead of one matching every
+    /// offered profile (`--qos-profile-overrides-path`).
+    pub qos_overrides: BTreeMap<String, TopicQos>,
 }
 
 /// What the status line shows.
@@ -260,7 +263,12 @@ fn subscribe_new(
                 "type {type_name} (topic {topic}): no message definition known; recorded with an empty schema"
             ));
         }
-        let reader = participant.reader(topic, &type_name, &subscription_qos(&offered))?;
+        let qos = opts
+            .qos_overrides
+            .get(topic)
+            .copied()
+            .unwrap_or_else(|| subscription_qos(&offered));
+        let reader = participant.reader(topic, &type_name, &qos)?;
         let id = bag.add_topic(TopicSpec {
             name: topic.to_string(),
             type_name,

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use crate::BagError;
 use crate::metadata::BagMetadata;
-use crate::read::{read_file, scan};
+use crate::read::LinearFile;
 use crate::write::{BagWriter, TopicSpec, WriterOptions, write_metadata_file};
 
 /// What reindexing found in one file.
@@ -65,32 +65,47 @@ pub fn reindex(
     let mut topic_ids: BTreeMap<(String, String), usize> = BTreeMap::new();
     let mut reports = Vec::new();
     for input in &inputs {
-        let bytes = read_file(input)?;
-        let found = scan(&bytes, &input.display().to_string(), true)?;
-        for m in &found.messages {
-            let c = &m.channel;
-            let key = (c.topic.clone(), c.type_name.clone());
-            let id = match topic_ids.get(&key) {
-                Some(id) => *id,
-                None => {
-                    let id = writer.add_topic(TopicSpec {
-                        name: c.topic.clone(),
-                        type_name: c.type_name.clone(),
-                        qos: c.qos(),
-                        type_hash: c.type_hash(),
-                        definition: (!c.definition.is_empty()).then(|| c.definition.clone()),
-                    });
-                    topic_ids.insert(key, id);
-                    id
-                }
+        // Streamed from the start of the file up to its first damage.
+        let file = std::fs::File::open(input).map_err(|e| BagError::io(input, e))?;
+        let mut found = LinearFile::new(
+            std::io::BufReader::with_capacity(1 << 16, file),
+            &input.display().to_string(),
+        );
+        let mut messages = 0u64;
+        loop {
+            let batch = match found.next_batch() {
+                Ok(Some(batch)) => batch,
+                Ok(None) => break,
+                // Not an mcap file at all: nothing to keep.
+                Err(e) if found.good_until() == 0 => return Err(e),
+                Err(_) => break,
             };
-            writer.write(id, m.log_time_ns, m.publish_time_ns, &m.data)?;
+            for m in &batch {
+                let c = &m.channel;
+                let key = (c.topic.clone(), c.type_name.clone());
+                let id = match topic_ids.get(&key) {
+                    Some(id) => *id,
+                    None => {
+                        let id = writer.add_topic(TopicSpec {
+                            name: c.topic.clone(),
+                            type_name: c.type_name.clone(),
+                            qos: c.qos(),
+                            type_hash: c.type_hash(),
+                            definition: (!c.definition.is_empty()).then(|| c.definition.clone()),
+                        });
+                        topic_ids.insert(key, id);
+                        id
+                    }
+                };
+                writer.write(id, m.log_time_ns, m.publish_time_ns, &m.data)?;
+            }
+            messages += batch.len() as u64;
         }
         writer.split()?;
         reports.push(FileReport {
             path: input.clone(),
-            messages: found.messages.len() as u64,
-            damage: found.stopped,
+            messages,
+            damage: found.damage.clone(),
         });
     }
     let metadata = writer.metadata();

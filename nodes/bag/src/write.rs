@@ -51,6 +51,51 @@ pub struct WriterOptions {
     pub max_bag_size: Option<u64>,
     /// Split once the current file spans this long (ns of log time).
     pub max_bag_duration_ns: Option<i64>,
+    /// The zstd level (None: the mcap crate's default, 3).
+    pub compression_level: Option<u32>,
+}
+
+/// `--storage-preset-profile`, as rosbag2's mcap storage names them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StoragePreset {
+    /// zstd at level 1 (zstd's fastest non-negative level), 768 KiB
+    /// chunks: for a Jetson whose cores run the nodes.
+    ZstdFast,
+    /// zstd at level 19 (its strongest without the long-window modes),
+    /// 4 MiB chunks: the smallest files, for a recorder with CPU to spare.
+    ZstdSmall,
+}
+
+impl std::str::FromStr for StoragePreset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "zstd_fast" => Ok(Self::ZstdFast),
+            "zstd_small" => Ok(Self::ZstdSmall),
+            _ => Err(format!(
+                "storage preset `{s}`: expected zstd_fast or zstd_small"
+            )),
+        }
+    }
+}
+
+impl WriterOptions {
+    pub fn with_preset(self, preset: StoragePreset) -> Self {
+        match preset {
+            StoragePreset::ZstdFast => Self {
+                compression: Compression::Zstd,
+                compression_level: Some(1),
+                chunk_size: 768 * 1024,
+                ..self
+            },
+            StoragePreset::ZstdSmall => Self {
+                compression: Compression::Zstd,
+                compression_level: Some(19),
+                chunk_size: 4 * 1024 * 1024,
+                ..self
+            },
+        }
+    }
 }
 
 impl Default for WriterOptions {
@@ -60,6 +105,7 @@ impl Default for WriterOptions {
             chunk_size: 768 * 1024,
             max_bag_size: None,
             max_bag_duration_ns: None,
+            compression_level: None,
         }
     }
 }
@@ -74,6 +120,20 @@ pub struct TopicSpec {
     /// The `ros2msg` definition; None for types the writer has none for
     /// (they are recorded with an empty schema).
     pub definition: Option<String>,
+}
+
+impl TopicSpec {
+    /// A topic as a bag's metadata lists it, with taut's definition of its
+    /// type (none for a type taut does not know).
+    pub fn of(t: &TopicInfo) -> Self {
+        Self {
+            name: t.name.clone(),
+            type_name: t.type_name.clone(),
+            qos: t.qos.clone(),
+            type_hash: t.type_hash.clone(),
+            definition: taut_msgs::definition_of(&t.type_name),
+        }
+    }
 }
 
 /// Counts the bytes that reach the file (for --max-bag-size).
@@ -267,7 +327,11 @@ impl BagWriter {
             Compression::Lz4 => Some(mcap::Compression::Lz4),
             Compression::None => None,
         };
-        let writer = mcap::WriteOptions::new()
+        let mut options = mcap::WriteOptions::new();
+        if let Some(level) = self.opts.compression_level {
+            options = options.compression_level(level);
+        }
+        let writer = options
             .profile("ros2")
             .library(concat!("taut ", env!("CARGO_PKG_VERSION")))
             .compression(compression)

@@ -306,3 +306,35 @@ fn reindex_recovers_everything_before_the_last_flush() {
     assert!(reports[0].damage.is_none());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn storage_presets_trade_speed_for_size_and_read_back() {
+    use taut_bag::write::StoragePreset;
+    let root = temp("presets");
+    let mut sizes = Vec::new();
+    for preset in [StoragePreset::ZstdFast, StoragePreset::ZstdSmall] {
+        let dir = root.join(format!("{preset:?}"));
+        let opts = WriterOptions::default().with_preset(preset);
+        let meta = write_bag(&dir, 20_000, opts);
+        let msgs = Bag::open(&dir).unwrap().messages().unwrap();
+        assert_eq!(msgs.len() as u64, meta.message_count);
+        assert!(msgs.iter().enumerate().all(|(i, m)| m.data == payload(i)));
+        sizes.push(
+            std::fs::metadata(dir.join(&meta.files[0].path))
+                .unwrap()
+                .len(),
+        );
+    }
+    assert!(
+        sizes[1] < sizes[0],
+        "zstd_small {} vs zstd_fast {}",
+        sizes[1],
+        sizes[0]
+    );
+    assert_eq!(
+        "zstd_small".parse::<StoragePreset>(),
+        Ok(StoragePreset::ZstdSmall)
+    );
+    assert!("fastwrite".parse::<StoragePreset>().is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}

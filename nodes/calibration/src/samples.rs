@@ -297,7 +297,8 @@ pub fn from_bag(
 ) -> Result<(Vec<Sample>, Vec<Rejected>), taut_bag::BagError> {
     let (cables, swivels) = joint_names(robot);
     let mut a = Assembler::new(cables, swivels);
-    for m in bag.messages()? {
+    for m in bag.stream_topics(&[&topics.cables, &topics.swivels, &topics.ahrs])? {
+        let m = m?;
         let topic = m.channel.topic.as_str();
         let undecodable = |e: String| Rejected {
             topic: "bag",

@@ -7,9 +7,12 @@ use std::time::{Duration, Instant};
 
 use clap::Subcommand;
 use regex::Regex;
-use taut_bag::play::{PlayOptions, PlayProgress};
+use std::sync::atomic::Ordering;
+
+use taut_bag::play::{PlayControl, PlayOptions, PlayProgress};
 use taut_bag::read::BagSummary;
 use taut_bag::record::{RecordOptions, RecordStatus, TopicFilter};
+use taut_bag::write::StoragePreset;
 use taut_bag::{Bag, BagError, Compression, WriterOptions};
 use taut_ros::raw::{RawParticipant, TopicQos};
 
@@ -44,6 +47,17 @@ pub enum BagCommand {
         /// Seconds between chunk flushes (what a kill -9 can lose at most).
         #[arg(long = "flush-interval", default_value_t = 1.0)]
         flush_interval: f64,
+        /// Storage plugin: taut writes mcap.
+        #[arg(short = 's', long = "storage", default_value = "mcap")]
+        storage: String,
+        /// zstd_fast (zstd level 1, 768 KiB chunks) or zstd_small (level
+        /// 19, 4 MiB chunks); overrides --compression.
+        #[arg(long = "storage-preset-profile")]
+        storage_preset_profile: Option<StoragePreset>,
+        /// A YAML file of QoS profiles per topic to subscribe with (as
+        /// `ros2 bag record` reads it).
+        #[arg(long = "qos-profile-overrides-path")]
+        qos_profile_overrides_path: Option<PathBuf>,
     },
     /// Publish a bag's messages with the recorded QoS and timing.
     Play {
@@ -68,6 +82,23 @@ pub enum BagCommand {
         /// Seconds to wait before playing (subscribers' discovery).
         #[arg(short = 'd', long, default_value_t = 0.0)]
         delay: f64,
+        /// Play only this many seconds of the bag (from the start offset).
+        #[arg(long = "playback-duration")]
+        playback_duration: Option<f64>,
+        /// Leave out these topics.
+        #[arg(long = "exclude-topics", num_args = 1..)]
+        exclude_topics: Vec<String>,
+        /// Leave out topics matching this regular expression.
+        #[arg(long = "exclude-regex")]
+        exclude_regex: Option<String>,
+        /// Start paused: space on the terminal, or the
+        /// /rosbag2_player/{resume,toggle_paused} services, start it.
+        #[arg(long = "start-paused")]
+        start_paused: bool,
+        /// A YAML file of QoS profiles per topic to offer instead of the
+        /// recorded ones (as `ros2 bag play` reads it).
+        #[arg(long = "qos-profile-overrides-path")]
+        qos_profile_overrides_path: Option<PathBuf>,
     },
     /// Duration, start and end, and per topic its type, count and QoS.
     Info {
@@ -114,6 +145,18 @@ fn seconds(flag: &str, s: f64) -> Result<Duration, Failure> {
         .map_err(|_| Failure::Input(format!("{flag} {s}: expected seconds >= 0")))
 }
 
+/// A `--qos-profile-overrides-path` file (none: no overrides).
+fn qos_overrides(
+    path: Option<&std::path::Path>,
+) -> Result<std::collections::BTreeMap<String, TopicQos>, Failure> {
+    let Some(p) = path else {
+        return Ok(Default::default());
+    };
+    let text =
+        std::fs::read_to_string(p).map_err(|e| Failure::Input(format!("{}: {e}", p.display())))?;
+    taut_bag::metadata::parse_qos_overrides(&text, &p.display().to_string()).map_err(failure)
+}
+
 pub fn mib(bytes: u64) -> String {
     format!("{:.1} MiB", bytes as f64 / (1024.0 * 1024.0))
 }
@@ -130,7 +173,24 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
             max_bag_size,
             max_bag_duration,
             flush_interval,
+            storage,
+            storage_preset_profile,
+            qos_profile_overrides_path,
         } => {
+            if storage != "mcap" {
+                return Err(Failure::Input(format!(
+                    "-s {storage}: taut records only mcap storage"
+                )));
+            }
+            let qos_overrides = qos_overrides(qos_profile_overrides_path.as_deref())?;
+            let writer = WriterOptions {
+                compression,
+                max_bag_size,
+                max_bag_duration_ns: max_bag_duration
+                    .map(|s| seconds("--max-bag-duration", s).map(|d| d.as_nanos() as i64))
+                    .transpose()?,
+                ..WriterOptions::default()
+            };
             let opts = RecordOptions {
                 filter: TopicFilter {
                     all,
@@ -138,16 +198,13 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
                     include: regex("-e", include)?,
                     exclude: regex("-x", exclude)?,
                 },
-                writer: WriterOptions {
-                    compression,
-                    max_bag_size,
-                    max_bag_duration_ns: max_bag_duration
-                        .map(|s| seconds("--max-bag-duration", s).map(|d| d.as_nanos() as i64))
-                        .transpose()?,
-                    ..WriterOptions::default()
+                writer: match storage_preset_profile {
+                    Some(p) => writer.with_preset(p),
+                    None => writer,
                 },
                 flush_every: seconds("--flush-interval", flush_interval)?,
                 warn_after: Duration::from_secs(3),
+                qos_overrides,
             };
             let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
             let dds = participant()?;
@@ -214,6 +271,11 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
             looping,
             clock,
             delay,
+            playback_duration,
+            exclude_topics,
+            exclude_regex,
+            start_paused,
+            qos_profile_overrides_path,
         } => {
             let remaps = remap
                 .iter()
@@ -223,33 +285,55 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
                         .ok_or_else(|| Failure::Input(format!("--remap `{r}`: expected FROM:=TO")))
                 })
                 .collect::<Result<Vec<_>, _>>()?;
+            let qos_overrides = qos_overrides(qos_profile_overrides_path.as_deref())?;
             let opts = PlayOptions {
                 rate,
                 topics,
+                exclude_topics,
+                exclude_regex: regex("--exclude-regex", exclude_regex)?,
                 remaps,
                 start_offset: seconds("--start-offset", start_offset)?,
+                playback_duration: playback_duration
+                    .map(|d| seconds("--playback-duration", d))
+                    .transpose()?,
                 looping,
                 clock_hz: clock,
                 delay: seconds("--delay", delay)?,
+                qos_overrides,
             };
             let opened = Bag::open(&bag).map_err(failure)?;
-            let messages = opened.messages().map_err(failure)?;
-            let known: std::collections::BTreeSet<&str> =
-                messages.iter().map(|m| m.channel.topic.as_str()).collect();
-            for t in &opts.topics {
-                if !known.contains(t.as_str()) {
-                    eprintln!("warning: --topics {t}: the bag has no such topic");
+            let summary = opened.summary().map_err(failure)?;
+            for t in opts.topics.iter().chain(opts.qos_overrides.keys()) {
+                if !summary.topics.iter().any(|k| k.name == *t) {
+                    eprintln!("warning: {t}: the bag has no such topic");
                 }
             }
             let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
+            let control = std::sync::Arc::new(PlayControl::default());
+            control.paused.store(start_paused, Ordering::Relaxed);
+            {
+                // Ctrl-C sets the process's flag; the player watches its own.
+                let control = control.clone();
+                std::thread::spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                    control.stop.store(true, Ordering::Relaxed);
+                });
+            }
             let dds = participant()?;
             let tty = std::io::stderr().is_terminal();
-            let start = messages.first().map_or(0, |m| m.log_time_ns);
-            let n = taut_bag::play::play(&dds, &messages, &opts, &stop, |p: &PlayProgress| {
+            let _keys = crate::player_keys::space_toggles_pause(control.clone());
+            if start_paused {
+                eprintln!("paused: press space to play");
+            }
+            let start = summary.start_ns + opts.start_offset.as_nanos() as i64;
+            let n = taut_bag::play::play(&dds, &opened, &opts, &control, |p: &PlayProgress| {
                 if tty {
                     let filled = (p.fraction * 30.0).round().clamp(0.0, 30.0) as usize;
                     eprint!(
-                        "\r [RUNNING] bag time {:.3} s [{}{}] {:3.0}%  {} messages",
+                        "\r [{}] bag time {:.3} s [{}{}] {:3.0}%  {} messages",
+                        if p.paused { " PAUSED" } else { "RUNNING" },
                         (p.bag_time_ns - start) as f64 * 1e-9,
                         "#".repeat(filled),
                         "-".repeat(30 - filled),

@@ -197,9 +197,10 @@ fn routing(
     let opened = taut_bag::Bag::open(bag).map_err(|e| Failure::Input(e.to_string()))?;
     let mut a = RoutingAssembler::new(&cdsm);
     for m in opened
-        .messages()
+        .stream_topics(&[motors_topic, joints_topic])
         .map_err(|e| Failure::Input(e.to_string()))?
     {
+        let m = m.map_err(|e| Failure::Input(e.to_string()))?;
         let topic = m.channel.topic.as_str();
         if topic != motors_topic && topic != joints_topic {
             continue;

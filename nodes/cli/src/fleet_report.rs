@@ -29,11 +29,12 @@ pub fn from_bag(
 ) -> Result<RecordedRun, Failure> {
     let bad = |e: String| Failure::Compute(format!("{}: {e}", bag.display()));
     let messages = taut_bag::Bag::open(bag)
-        .and_then(|b| b.messages())
+        .and_then(|b| b.stream())
         .map_err(|e| bad(e.to_string()))?;
     let bases: Vec<u32> = robot.bases.iter().map(|b| b.id).collect();
     let mut monitor = Monitor::new(robot, hold_time, every);
-    for m in &messages {
+    for m in messages {
+        let m = m.map_err(|e| bad(e.to_string()))?;
         monitor
             .feed(&m.channel.topic, &m.data, &bases)
             .map_err(bad)?;

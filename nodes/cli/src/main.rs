@@ -11,6 +11,7 @@ mod fleet_report;
 mod hw_cmd;
 mod model_cmd;
 mod monitor;
+mod player_keys;
 mod report;
 mod scenario_cmd;
 mod sim_cmd;

@@ -119,6 +119,21 @@ pub fn python(modules: &str) -> Option<PathBuf> {
     }
 }
 
+/// One of the real IRMA 4U logs in ../shared/data (None, with a message,
+/// where they are absent).
+pub fn irma4u_log(name: &str) -> Option<PathBuf> {
+    let csv = repo().join("../shared/data/uacdpr-irma4u").join(name);
+    if csv.exists() {
+        Some(csv)
+    } else {
+        cannot_run(&format!(
+            "{} is absent (the real IRMA 4U logs)",
+            csv.display()
+        ));
+        None
+    }
+}
+
 /// `taut bag import-csv --mapping MAPPING CSV OUT`.
 pub fn import_csv(
     mapping: &std::path::Path,

@@ -481,6 +481,9 @@ pub struct BaseSummary {
     pub stops: Vec<Stop>,
     pub stopped_at_end: bool,
     pub commands_ignored: u64,
+    /// Of those received, the ones that came before the first winch state
+    /// (not taken: the first one taken starts from the measured lengths).
+    pub commands_before_winch_state: u64,
     /// A parked base (no path, zero twist sent): how far its wheel odometry
     /// says it moved [m] and turned [rad] since the start.
     pub wheel_drift: Option<[f64; 2]>,
@@ -505,6 +508,8 @@ pub struct BaseCore {
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, f64)>,
+    /// A winch state has come: the loop holds the measured lengths.
+    winches_known: bool,
     last_now: Option<f64>,
     next_drive: f64,
     next_heartbeat: f64,
@@ -616,6 +621,7 @@ impl BaseCore {
             stops: Vec::new(),
             stopped_at_end: false,
             commands_ignored: 0,
+            commands_before_winch_state: 0,
             wheel_drift: None,
         };
         let t_min: Vec<f64> = mine.iter().map(|&c| robot.cables[c].tension_min).collect();
@@ -640,6 +646,7 @@ impl BaseCore {
             ignored_since: 0,
             ekf,
             measured: None,
+            winches_known: false,
             last_now: None,
             next_drive: f64::NEG_INFINITY,
             next_heartbeat: f64::NEG_INFINITY,
@@ -733,6 +740,15 @@ impl BaseCore {
         if self.supervisor.stopped().is_some() {
             self.summary.commands_ignored += inputs.commands.len() as u64;
             self.ignored_since += inputs.commands.len() as u64;
+        } else if !self.winches_known {
+            // A restarted node whose first command comes before the first
+            // winch state would take over from its power-on lengths, not
+            // from the winches' (their last process's correction lost:
+            // 9 mm of slack in the LAN test). The next command will do.
+            let n = inputs.commands.len() as u64;
+            self.summary.commands_received += n;
+            self.summary.commands_before_winch_state += n;
+            self.ignored_since += n;
         } else {
             self.take_commands(inputs.commands, now);
         }
@@ -879,10 +895,11 @@ impl BaseCore {
             let lengths: Vec<f64> = (0..n)
                 .map(|k| self.home_paid_out[k] + s.position[k])
                 .collect();
-            if self.measured.is_none() {
+            if !self.winches_known {
                 // Start from where the winches are (after a restart they
                 // are not at their power-on lengths).
                 self.cable_loop.hold_at(&lengths);
+                self.winches_known = true;
             }
             self.measured = Some((lengths, s.effort.clone(), now));
         }
@@ -1130,6 +1147,53 @@ mod tests {
             }
         )));
         assert_eq!(b.summary(1.3).bad_readings, 1);
+    }
+
+    #[test]
+    fn a_restarted_base_commanded_before_its_first_winch_state_takes_over_bumplessly() {
+        // The winches stand where the last process's HTLCA left them, 9 mm
+        // in; the first command arrives before the first winch state.
+        let p = params(&[
+            ("htlca", ParamValue::Bool(true)),
+            ("cable_ea", ParamValue::Double(1000.0)),
+        ]);
+        let mut b = BaseCore::new(p.unwrap(), &robot()).unwrap();
+        let home = b.winch_origin().to_vec();
+        let cmd = |seq: u64, stamp: f64| Command {
+            stamp,
+            sequence: seq,
+            lengths: home.clone(),
+            tensions: vec![2.0, 2.0],
+            control_time: 0.1,
+        };
+        let early = [cmd(40, 0.0)];
+        let out = b.step(
+            BaseInputs {
+                commands: &early,
+                ..Default::default()
+            },
+            0.0,
+        );
+        assert_eq!(out.winch, None);
+        let s = [state(0.002, vec![-0.009, -0.004], vec![2.0, 2.0])];
+        let next = [cmd(41, 0.002)];
+        let out = b.step(
+            BaseInputs {
+                commands: &next,
+                winch: &s,
+                ..Default::default()
+            },
+            0.002,
+        );
+        // Where the winches are, not the power-on lengths the master's
+        // target (plus stretch) would give.
+        let w = out.winch.clone().unwrap();
+        assert!((w[0] + 0.009).abs() < 1e-4, "{w:?}");
+        assert!((w[1] + 0.004).abs() < 1e-4, "{w:?}");
+        let summary = b.summary(0.002);
+        assert_eq!(summary.commands_before_winch_state, 1);
+        assert_eq!(summary.commands_received, 2);
+        assert_eq!(summary.commands_lost, 0);
     }
 
     #[test]
