@@ -753,3 +753,67 @@ fn record_refuses_other_storages_and_bad_presets_and_qos_files() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// `ros2 bag play`'s services: started paused, the player says so, sends
+/// nothing until resumed, then goes on from the bag's start; paused again,
+/// it says so.
+#[test]
+fn the_players_services_pause_and_resume_it() {
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let (dir, _) = fleet_bag();
+    let _dds = dds_lock();
+    let root = scratch("player-services");
+    let rec = root.join("rec");
+    let call = |srv: &str, ty: &str| {
+        format!(
+            "$TAUT service call /rosbag2_player/{srv} rosbag2_interfaces/srv/{ty} --timeout 10\n"
+        )
+    };
+    let script = format!(
+        "$TAUT bag record /sim/tensions -o {rec} 2> /dev/null &\nr=$!\n\
+         $TAUT bag play {src} --start-paused --topics /sim/tensions < /dev/null 2> /dev/null &\np=$!\n\
+         sleep 2\n{}echo '{{\"resume_at\": '$(date +%s%N)'}}'\n{}sleep 1.5\n{}{}\
+         kill -INT $p; wait $p\nsleep 0.5\nkill -INT $r; wait $r",
+        call("is_paused", "IsPaused"),
+        call("resume", "Resume"),
+        call("toggle_paused", "TogglePaused"),
+        call("is_paused", "IsPaused"),
+        rec = rec.display(),
+        src = dir.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let lines = json_lines(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let answers: Vec<&Value> = lines
+        .iter()
+        .filter(|l| l.get("resume_at").is_none() && l.get("bag").is_none())
+        .collect();
+    assert_eq!(answers.len(), 4, "{lines:?}\n{err}");
+    assert_eq!(answers[0]["paused"], true);
+    assert_eq!(*answers[1], serde_json::json!({}));
+    assert_eq!(answers[3]["paused"], true);
+    let resume_at = lines.iter().find_map(|l| l["resume_at"].as_i64()).unwrap();
+    let source: Vec<BagMessage> = Bag::open(dir)
+        .unwrap()
+        .messages()
+        .unwrap()
+        .into_iter()
+        .filter(|m| m.channel.topic == "/sim/tensions")
+        .collect();
+    let got = Bag::open(&rec).unwrap().messages().unwrap();
+    // Nothing before the resume; then the bag from its start, in order,
+    // until paused again (about 1.5 s of the 5 s).
+    assert!(!got.is_empty() && got[0].log_time_ns >= resume_at, "{err}");
+    assert!(
+        got.len() < source.len() * 3 / 4,
+        "{} of {}",
+        got.len(),
+        source.len()
+    );
+    for (a, b) in got.iter().zip(&source) {
+        assert_eq!(a.data, b.data);
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -261,14 +261,16 @@ pub fn play(
                     };
                     writer.write(RawCdr(crate::cdr::encode(&Clock { clock: stamp })), None)?;
                 }
-                if bag_clock.paused && last_progress.elapsed() >= Duration::from_millis(100) {
+                // Paused or between distant messages: the caller still
+                // hears every 100 ms (its status line, the pause services).
+                if last_progress.elapsed() >= Duration::from_millis(100) {
                     last_progress = now;
                     progress(&PlayProgress {
                         bag_time_ns: bag_now,
                         fraction: (bag_now - from) as f64 / span,
                         published,
                         loops,
-                        paused: true,
+                        paused: bag_clock.paused,
                     });
                 }
                 if bag_now >= m.log_time_ns {

@@ -14,6 +14,7 @@ use taut_bag::read::BagSummary;
 use taut_bag::record::{RecordOptions, RecordStatus, TopicFilter};
 use taut_bag::write::StoragePreset;
 use taut_bag::{Bag, BagError, Compression, WriterOptions};
+use taut_ros::player::{PLAYER_NODE, PlayerRequest, PlayerServices};
 use taut_ros::raw::{RawParticipant, TopicQos};
 
 use crate::Failure;
@@ -143,6 +144,20 @@ fn regex(flag: &str, r: Option<String>) -> Result<Option<Regex>, Failure> {
 fn seconds(flag: &str, s: f64) -> Result<Duration, Failure> {
     Duration::try_from_secs_f64(s)
         .map_err(|_| Failure::Input(format!("{flag} {s}: expected seconds >= 0")))
+}
+
+/// Carries out a request to the player's services; whether it is paused
+/// after.
+fn answer(request: PlayerRequest, control: &PlayControl) -> bool {
+    match request {
+        PlayerRequest::Pause => control.paused.store(true, Ordering::Relaxed),
+        PlayerRequest::Resume => control.paused.store(false, Ordering::Relaxed),
+        PlayerRequest::TogglePaused => {
+            control.toggle_pause();
+        }
+        PlayerRequest::IsPaused => {}
+    }
+    control.paused.load(Ordering::Relaxed)
 }
 
 /// A `--qos-profile-overrides-path` file (none: no overrides).
@@ -324,11 +339,18 @@ pub fn run(cmd: BagCommand) -> Result<(), Failure> {
             let dds = participant()?;
             let tty = std::io::stderr().is_terminal();
             let _keys = crate::player_keys::space_toggles_pause(control.clone());
+            let services =
+                PlayerServices::new(&dds).map_err(|e| Failure::Compute(e.to_string()))?;
             if start_paused {
-                eprintln!("paused: press space to play");
+                eprintln!(
+                    "paused: press space, or call {PLAYER_NODE}/resume (rosbag2_interfaces/srv/Resume)"
+                );
             }
             let start = summary.start_ns + opts.start_offset.as_nanos() as i64;
             let n = taut_bag::play::play(&dds, &opened, &opts, &control, |p: &PlayProgress| {
+                // Between messages, at least every 100 ms: what the
+                // services were asked.
+                services.serve(|r| answer(r, &control));
                 if tty {
                     let filled = (p.fraction * 30.0).round().clamp(0.0, 30.0) as usize;
                     eprint!(

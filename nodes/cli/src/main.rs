@@ -14,6 +14,7 @@ mod monitor;
 mod player_keys;
 mod report;
 mod scenario_cmd;
+mod service_cmd;
 mod sim_cmd;
 mod topic_cmd;
 
@@ -83,6 +84,10 @@ enum Command {
     /// Publish to a topic from the command line.
     #[command(subcommand)]
     Topic(topic_cmd::TopicCommand),
+    /// Call a service: `taut service call /rosbag2_player/pause
+    /// rosbag2_interfaces/srv/Pause` (the player's services).
+    #[command(subcommand)]
+    Service(service_cmd::ServiceCommand),
     /// The hardware's tools: device emulators on pseudo-terminals, the load
     /// cells' tare and gain calibration.
     #[command(subcommand)]
@@ -151,6 +156,7 @@ fn main() -> ExitCode {
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
         Command::Scenario(cmd) => scenario_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),
+        Command::Service(cmd) => service_cmd::run(cmd),
         Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
         Command::Bag(cmd) => bag_cmd::run(cmd),

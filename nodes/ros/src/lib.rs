@@ -5,6 +5,7 @@
 pub mod action;
 pub mod args;
 pub mod convert;
+pub mod player;
 pub mod raw;
 pub mod runtime;
 pub mod util;

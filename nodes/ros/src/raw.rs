@@ -361,6 +361,11 @@ impl RawParticipant {
         })
     }
 
+    /// The DDS participant (for ROS 2 services on it: `player`).
+    pub(crate) fn dds(&self) -> DomainParticipant {
+        self.participant.clone()
+    }
+
     /// Every ROS topic writer discovered so far, except this participant's own.
     pub fn discovered_writers(&self) -> Vec<DiscoveredWriter> {
         let own = self.participant.guid().prefix;
