@@ -817,3 +817,58 @@ fn the_players_services_pause_and_resume_it() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// A type taut does not know, from a real ROS 2 Jazzy node (rclpy over
+/// rmw_fastrtps_cpp): the recorder asks the node that owns the writer
+/// (ros_discovery_info) for the definition (its type description service,
+/// with the type's .msg source) and records it, with the RIHS01 hash the
+/// writer announced; PyPI's mcap reader then decodes every message.
+#[test]
+fn a_foreign_type_is_recorded_with_the_definition_its_node_gives() {
+    let Some(py) = python("rclpy, std_msgs.msg, mcap_ros2.decoder") else {
+        return;
+    };
+    if in_netns("true", &[]).is_none() {
+        return;
+    }
+    let _dds = dds_lock();
+    let root = scratch("foreign");
+    let rec = root.join("rec");
+    let script = format!(
+        "export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n\
+         {py} tests/interop/ros2_talker.py 9 &\nt=$!\n\
+         $TAUT bag record /chatter -o {rec} 2> {root}/rec.err &\nr=$!\n\
+         sleep 8\nkill -INT $r; wait $r; wait $t\ncat {root}/rec.err >&2",
+        py = py.display(),
+        rec = rec.display(),
+        root = root.display()
+    );
+    let out = in_netns(&script, &[]).expect("namespaces");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("no message definition"), "{err}");
+    let messages = Bag::open(&rec)
+        .unwrap_or_else(|e| panic!("{e}: {err}"))
+        .messages()
+        .unwrap();
+    assert!(messages.len() > 50, "{} messages: {err}", messages.len());
+    let c = &messages[0].channel;
+    assert_eq!(c.type_name, "std_msgs/msg/String");
+    assert_eq!(c.schema_encoding, "ros2msg");
+    assert!(
+        c.definition.lines().any(|l| l.trim() == "string data"),
+        "{}",
+        c.definition
+    );
+    let hash = c.type_hash();
+    assert!(
+        hash.len() == "RIHS01_".len() + 64 && hash.starts_with("RIHS01_"),
+        "{hash}"
+    );
+    let (lines, counts) = py_read(&py, "read-mcap", &rec.join("rec_0.mcap"));
+    assert_eq!(counts["/chatter"], messages.len() as u64);
+    for l in &lines {
+        let text = l["value"]["data"].as_str().unwrap_or_else(|| panic!("{l}"));
+        assert!(text.starts_with("hello "), "{text}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use regex::Regex;
 use taut_ros::raw::{DiscoveredWriter, RawParticipant, RawReader, TopicQos};
+use taut_ros::type_description::{Question, TypeDescriptions};
 
 use crate::write::{BagWriter, TopicId, TopicSpec, WriterOptions};
 use crate::{BagError, BagMetadata, now_ns};
@@ -107,6 +108,12 @@ struct Subscribed {
 
 /// A reader's QoS for the writers it must match: reliable only if every
 /// writer is, transient-local only if every writer is.
+/// How long the recorder waits for a node to describe a type taut does
+/// not know (once per type; the topic's reader holds what comes
+/// meanwhile). Fast DDS sends its ros_discovery_info to a reader that
+/// joins late at its next heartbeat, 3 s by default: 2 s missed it.
+const DESCRIPTION_TIMEOUT: Duration = Duration::from_secs(5);
+
 pub fn subscription_qos(offered: &[TopicQos]) -> TopicQos {
     TopicQos {
         reliable: offered.iter().all(|q| q.reliable),
@@ -136,10 +143,15 @@ pub fn record(
     }
     let mut writer = BagWriter::create(out, opts.writer.clone())?;
     let mut subscribed: BTreeMap<String, Subscribed> = BTreeMap::new();
-    let mut warned_types: BTreeSet<String> = BTreeSet::new();
+    let mut definitions = Definitions {
+        asked: TypeDescriptions::new(participant).map_err(|e| e.to_string()),
+        warned: BTreeSet::new(),
+        pending: Vec::new(),
+    };
     let start = Instant::now();
     let mut warned_missing = false;
     let mut last_discovery = Instant::now() - Duration::from_secs(1);
+    let mut last_question = Instant::now();
     let mut last_flush = Instant::now();
     let mut last_status = Instant::now();
     let mut sequences = Sequences::default();
@@ -154,13 +166,25 @@ pub fn record(
                 opts,
                 &mut writer,
                 &mut subscribed,
-                &mut warned_types,
+                &mut definitions,
                 &mut warn,
             )?;
             if !warned_missing && start.elapsed() >= opts.warn_after {
                 warned_missing = true;
                 warn_unmatched(&opts.filter, &writers, &mut warn);
             }
+        }
+        if !definitions.pending.is_empty()
+            && (stopping || last_question.elapsed() >= Duration::from_millis(20))
+        {
+            last_question = Instant::now();
+            definitions.poll(
+                participant,
+                &mut writer,
+                &mut subscribed,
+                stopping,
+                &mut warn,
+            );
         }
         let mut got = 0usize;
         for (topic, sub) in subscribed.iter_mut() {
@@ -232,13 +256,95 @@ fn dir_size(dir: &Path) -> u64 {
         .unwrap_or(0)
 }
 
+/// A topic of a type taut does not know, subscribed (its reader holds
+/// what comes) while the writer's node is asked for the definition; it is
+/// added to the bag once answered (what it held is then logged at that
+/// time: a few hundred ms late at most, the publish time kept).
+struct Pending {
+    topic: String,
+    spec: TopicSpec,
+    reader: RawReader,
+    question: Question,
+}
+
+/// The definitions of the recorded types: taut's own, or (a type taut does
+/// not know) the writer's node's through Jazzy's type description service,
+/// as `ros2 bag record` stores them; else an empty schema and a warning
+/// naming the topic, once per type.
+struct Definitions {
+    asked: Result<TypeDescriptions, String>,
+    warned: BTreeSet<String>,
+    pending: Vec<Pending>,
+}
+
+impl Definitions {
+    fn is_pending(&self, topic: &str) -> bool {
+        self.pending.iter().any(|p| p.topic == topic)
+    }
+
+    fn no_definition(
+        &mut self,
+        type_name: &str,
+        topic: &str,
+        why: &str,
+        warn: &mut impl FnMut(&str),
+    ) {
+        if self.warned.insert(type_name.to_string()) {
+            warn(&format!(
+                "type {type_name} (topic {topic}): no message definition ({why}); recorded with an empty schema"
+            ));
+        }
+    }
+
+    /// Moves every question on; adds the answered topics to the bag (all
+    /// of them, answered or not, with `finish`).
+    fn poll(
+        &mut self,
+        participant: &RawParticipant,
+        bag: &mut BagWriter,
+        subscribed: &mut BTreeMap<String, Subscribed>,
+        finish: bool,
+        warn: &mut impl FnMut(&str),
+    ) {
+        let mut k = 0;
+        while k < self.pending.len() {
+            let p = &mut self.pending[k];
+            let answer = match &mut self.asked {
+                Ok(d) => d.poll(participant, &mut p.question),
+                Err(e) => Some(Err(e.clone())),
+            };
+            let answer = match answer {
+                None if finish => Some(Err("the recording ended first".to_string())),
+                a => a,
+            };
+            let Some(answer) = answer else {
+                k += 1;
+                continue;
+            };
+            let mut p = self.pending.swap_remove(k);
+            match answer {
+                Ok(text) => p.spec.definition = Some(text),
+                Err(why) => self.no_definition(&p.spec.type_name, &p.topic, &why, warn),
+            }
+            let id = bag.add_topic(p.spec);
+            subscribed.insert(
+                p.topic,
+                Subscribed {
+                    reader: p.reader,
+                    id,
+                },
+            );
+        }
+    }
+}
+
 fn subscribe_new(
     participant: &RawParticipant,
     writers: &[DiscoveredWriter],
     opts: &RecordOptions,
     bag: &mut BagWriter,
     subscribed: &mut BTreeMap<String, Subscribed>,
-    warned_types: &mut BTreeSet<String>,
+    definitions: &mut Definitions,
     warn: &mut impl FnMut(&str),
 ) -> Result<(), BagError> {
     let mut by_topic: BTreeMap<&str, Vec<&DiscoveredWriter>> = BTreeMap::new();
@@ -246,7 +352,10 @@ fn subscribe_new(
         by_topic.entry(w.topic.as_str()).or_default().push(w);
     }
     for (topic, ws) in by_topic {
-        if subscribed.contains_key(topic) || !opts.filter.matches(topic) {
+        if subscribed.contains_key(topic)
+            || definitions.is_pending(topic)
+            || !opts.filter.matches(topic)
+        {
             continue;
         }
         let type_name = ws[0].type_name.clone();
@@ -257,25 +366,46 @@ fn subscribe_new(
             ));
         }
         let offered: Vec<TopicQos> = ws.iter().map(|w| w.qos).collect();
-        let definition = taut_msgs::definition_of(&type_name);
-        if definition.is_none() && warned_types.insert(type_name.clone()) {
-            warn(&format!(
-                "type {type_name} (topic {topic}): no message definition known; recorded with an empty schema"
-            ));
-        }
+        // Subscribed first: what comes while the definition is asked for
+        // waits in the reader.
         let qos = opts
             .qos_overrides
             .get(topic)
             .copied()
             .unwrap_or_else(|| subscription_qos(&offered));
         let reader = participant.reader(topic, &type_name, &qos)?;
-        let id = bag.add_topic(TopicSpec {
+        let spec = TopicSpec {
             name: topic.to_string(),
+            definition: taut_msgs::definition_of(&type_name),
             type_name,
             qos: offered,
             type_hash: ws[0].type_hash.clone(),
-            definition,
-        });
+        };
+        if spec.definition.is_none() {
+            let question = match &definitions.asked {
+                Ok(d) => d.ask(
+                    ws[0].guid,
+                    &spec.type_name,
+                    &spec.type_hash,
+                    DESCRIPTION_TIMEOUT,
+                ),
+                Err(why) => {
+                    let why = why.clone();
+                    definitions.no_definition(&spec.type_name, topic, &why, warn);
+                    let id = bag.add_topic(spec);
+                    subscribed.insert(topic.to_string(), Subscribed { reader, id });
+                    continue;
+                }
+            };
+            definitions.pending.push(Pending {
+                topic: topic.to_string(),
+                spec,
+                reader,
+                question,
+            });
+            continue;
+        }
+        let id = bag.add_topic(spec);
         subscribed.insert(topic.to_string(), Subscribed { reader, id });
     }
     Ok(())

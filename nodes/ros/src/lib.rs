@@ -8,6 +8,7 @@ pub mod convert;
 pub mod player;
 pub mod raw;
 pub mod runtime;
+pub mod type_description;
 pub mod util;
 
 /// ROS 2 parameters (pure, in taut_core).

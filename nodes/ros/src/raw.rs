@@ -237,6 +237,8 @@ pub struct DiscoveredWriter {
     /// RIHS01 type hash from the writer's USER_DATA ("typehash=...;"), as
     /// ROS 2 Iron and later announce it; empty when not announced.
     pub type_hash: String,
+    /// The writer's GUID (its ROS 2 GID: which node owns it).
+    pub guid: [u8; 16],
 }
 
 /// "rt/base_1/cmd" -> "/base_1/cmd"; None for services, actions' internal
@@ -266,9 +268,11 @@ pub fn dds_type_name(ros: &str) -> String {
 }
 
 fn type_hash(user_data: &[u8]) -> String {
+    // The parameter's value as sent: an octet sequence, its length first.
     let text = String::from_utf8_lossy(user_data);
     text.split(';')
-        .find_map(|kv| kv.trim().strip_prefix("typehash="))
+        .find_map(|kv| kv.find("typehash=").map(|at| &kv[at + "typehash=".len()..]))
+        .map(|h| h.trim_end_matches('\0').trim())
         .unwrap_or("")
         .to_string()
 }
@@ -366,6 +370,16 @@ impl RawParticipant {
         self.participant.clone()
     }
 
+    /// Whether some other participant has a writer on this DDS topic
+    /// (`rr/NODE/SERVICEReply`: the node serves SERVICE).
+    pub(crate) fn has_writer_on(&self, dds_topic: &str) -> bool {
+        let own = self.participant.guid().prefix;
+        self.participant.discovered_writers().iter().any(|w| {
+            w.writer_proxy.remote_writer_guid.prefix != own
+                && w.publication_topic_data.topic_name == dds_topic
+        })
+    }
+
     /// Every ROS topic writer discovered so far, except this participant's own.
     pub fn discovered_writers(&self) -> Vec<DiscoveredWriter> {
         let own = self.participant.guid().prefix;
@@ -380,6 +394,7 @@ impl RawParticipant {
                     type_name: ros_type_name(&w.publication_topic_data.type_name),
                     qos: TopicQos::from_dds(&w.publication_topic_data.qos()),
                     type_hash: type_hash(&w.user_data),
+                    guid: w.writer_proxy.remote_writer_guid.to_bytes(),
                 })
             })
             .collect()
@@ -405,9 +420,39 @@ impl RawParticipant {
     ) -> Result<RawReader, RosError> {
         let policies = qos.to_dds(true);
         let t = self.topic(topic, type_name, &policies)?;
+        self.reader_of(&t, policies, topic)
+    }
+
+    /// A reader of a DDS topic that is not a ROS topic (no "rt" prefix):
+    /// `ros_discovery_info`.
+    pub(crate) fn dds_reader(
+        &self,
+        dds_topic: &str,
+        dds_type: &str,
+        qos: &TopicQos,
+    ) -> Result<RawReader, RosError> {
+        let policies = qos.to_dds(true);
+        let t = self
+            .participant
+            .create_topic(
+                dds_topic.to_string(),
+                dds_type.to_string(),
+                &policies,
+                TopicKind::NoKey,
+            )
+            .map_err(|e| RosError::Dds(format!("topic {dds_topic}: {e}")))?;
+        self.reader_of(&t, policies, dds_topic)
+    }
+
+    fn reader_of(
+        &self,
+        t: &rustdds::Topic,
+        policies: QosPolicies,
+        topic: &str,
+    ) -> Result<RawReader, RosError> {
         let reader = self
             .subscriber
-            .create_datareader_no_key::<RawCdr, RawAdapter>(&t, Some(policies))
+            .create_datareader_no_key::<RawCdr, RawAdapter>(t, Some(policies))
             .map_err(|e| RosError::Dds(format!("reader {topic}: {e}")))?;
         Ok(RawReader { reader })
     }
@@ -450,6 +495,11 @@ mod tests {
         assert_eq!(ros_type_name("SomeDdsType"), "SomeDdsType");
         assert_eq!(type_hash(b"typehash=RIHS01_ab12;"), "RIHS01_ab12");
         assert_eq!(type_hash(b"enclave=/;"), "");
+        // As PID_USER_DATA arrives from rmw_fastrtps: an octet sequence,
+        // its length first.
+        let mut sent = 22u32.to_le_bytes().to_vec();
+        sent.extend_from_slice(b"typehash=RIHS01_ab12;\0");
+        assert_eq!(type_hash(&sent), "RIHS01_ab12");
     }
 
     #[test]
