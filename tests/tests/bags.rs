@@ -148,13 +148,30 @@ fn a_fleet_bag_reads_back_in_mcap_and_rosbags_with_the_right_values() {
         }
     }
     // Commands are reliable: every one sent after the recorder matched the
-    // master is in the bag (the first few may precede discovery).
+    // master is in the bag, so each base's sequence numbers run on without
+    // a gap (those before the match are not: how many depends on how fast
+    // discovery went, 0.3-0.6 s of the 5 s on a loaded machine).
     let sent = summary["commands_sent"].as_u64().unwrap();
-    let recorded: u64 = (1..=4)
-        .map(|b| ours[&format!("/base_{b}/cable_command")])
-        .sum();
+    let mut recorded = 0u64;
+    for b in 1..=4 {
+        let topic = format!("/base_{b}/cable_command");
+        let seqs: Vec<u64> = messages
+            .iter()
+            .filter(|m| m.channel.topic == topic)
+            .map(|m| {
+                taut_bag::cdr::decode::<taut_msgs::CableCommand>(&m.data)
+                    .unwrap()
+                    .sequence
+            })
+            .collect();
+        assert!(
+            seqs.windows(2).all(|w| w[1] == w[0] + 1),
+            "{topic}: a gap in {seqs:?}"
+        );
+        recorded += seqs.len() as u64;
+    }
     assert!(
-        recorded <= sent && recorded * 10 >= sent * 9,
+        recorded <= sent && recorded * 2 >= sent,
         "{recorded} of {sent} commands"
     );
 
@@ -647,9 +664,17 @@ fn play_flags_choose_the_topics_the_window_and_the_qos() {
         "/sim/tensions:\n  history: keep_last\n  depth: 50\n  reliability: reliable\n  durability: transient_local\n",
     )
     .unwrap();
+    // The recorder's own override: a reliable reader cannot match the
+    // player's best-effort joint states, so none are recorded.
+    let rec_qos = root.join("rec_qos.yaml");
+    std::fs::write(
+        &rec_qos,
+        "/base_1/winch/joint_states:\n  reliability: reliable\n",
+    )
+    .unwrap();
     let (rec, paused) = (root.join("rec"), root.join("paused"));
     let script = format!(
-        "$TAUT bag record -a -o {rec} 2> /dev/null &\nr=$!\n\
+        "$TAUT bag record -a -o {rec} --qos-profile-overrides-path {rec_qos} 2> /dev/null &\nr=$!\n\
          $TAUT bag play {src} --delay 1.5 --start-offset 1 --playback-duration 2 --exclude-topics /tf /base_1/imu --exclude-regex '^/base_[2-4]/' --qos-profile-overrides-path {overrides} 2> /dev/null\n\
          sleep 0.5\nkill -INT $r; wait $r\n\
          $TAUT bag record -a -o {paused} 2> /dev/null &\nr=$!\n\
@@ -657,7 +682,8 @@ fn play_flags_choose_the_topics_the_window_and_the_qos() {
         rec = rec.display(),
         paused = paused.display(),
         src = dir.display(),
-        overrides = overrides.display()
+        overrides = overrides.display(),
+        rec_qos = rec_qos.display()
     );
     let out = in_netns(&script, &[]).expect("namespaces");
     let err = String::from_utf8_lossy(&out.stderr);
@@ -671,8 +697,9 @@ fn play_flags_choose_the_topics_the_window_and_the_qos() {
         counts.get("/sim/tensions").copied().unwrap_or(0) > 100,
         "{counts:?}"
     );
+    assert!(counts.contains_key("/base_1/odom"), "{counts:?}");
     assert!(
-        counts.contains_key("/base_1/winch/joint_states"),
+        !counts.contains_key("/base_1/winch/joint_states"),
         "{counts:?}"
     );
     for t in counts.keys() {

@@ -507,8 +507,8 @@ fn read_info_summary(
         size - TAIL - footer.summary_offset_start,
     )?;
     let mut groups = BTreeMap::new();
-    for (opcode, body) in records_in(&offsets)? {
-        if let Ok(Record::SummaryOffset(o)) = mcap::parse_record(opcode, body) {
+    for record in records_in(&offsets)? {
+        if let Record::SummaryOffset(o) = record {
             groups.insert(o.group_opcode, (o.group_start, o.group_length));
         }
     }
@@ -519,8 +519,8 @@ fn read_info_summary(
             continue;
         };
         let bytes = read_at(file, start, len)?;
-        for (opcode, body) in records_in(&bytes)? {
-            match mcap::parse_record(opcode, body).ok()? {
+        for record in records_in(&bytes)? {
+            match record {
                 Record::Schema { header, data } => channels.schema(header, &data),
                 Record::Channel(c) => channels.channel(c).ok()?,
                 Record::Statistics(s) => stats = Some(s),
@@ -531,17 +531,26 @@ fn read_info_summary(
     Some((channels.by_id, stats?))
 }
 
-/// The (opcode, body) of each record in `bytes`; None if one is cut.
-fn records_in(bytes: &[u8]) -> Option<Vec<(u8, &[u8])>> {
+/// Parses each record of `bytes` (a group of the summary) with the mcap
+/// crate's linear reader; None if one is cut or does not parse.
+fn records_in(bytes: &[u8]) -> Option<Vec<Record<'static>>> {
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_record_length_limit(RECORD_LIMIT);
+    let mut reader = LinearReader::new_with_options(options);
+    let mut input = bytes;
     let mut out = Vec::new();
-    let mut at = 0usize;
-    while at < bytes.len() {
-        let header = bytes.get(at..at + RECORD_HEADER as usize)?;
-        let len = u64::from_le_bytes(header[1..9].try_into().ok()?);
-        let start = at + RECORD_HEADER as usize;
-        let end = start.checked_add(usize::try_from(len).ok()?)?;
-        out.push((header[0], bytes.get(start..end)?));
-        at = end;
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            LinearReadEvent::ReadRequest(n) => {
+                let k = input.read(reader.insert(n)).ok()?;
+                reader.notify_read(k);
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                out.push(mcap::parse_record(opcode, data).ok()?.into_owned());
+            }
+        }
     }
     Some(out)
 }
