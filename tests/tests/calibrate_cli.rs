@@ -86,6 +86,79 @@ fn bad_options_are_named() {
     let (code, err) = calibrate("opts", &csv(60, |_| 80.0), &["--sensors", "tls"]);
     assert_eq!(code, Some(2));
     assert!(err.contains("--sensors `tls`"), "{err}");
+    let (code, err) = calibrate("weights", &csv(60, |_| 80.0), &["--weights", "robust"]);
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("--weights `robust`: expected fixed or estimated"),
+        "{err}"
+    );
+}
+
+/// `unified` on a real log: the weights estimated by default, each sensor
+/// group's sigma and residual RMS in the JSON result; `--weights fixed`
+/// keeps Eq. 18's.
+#[test]
+fn the_unified_result_gives_its_sensor_groups() {
+    let Some(csv) = common::irma4u_log("sc_8_medium_a.csv") else {
+        return;
+    };
+    let dir = scratch("unified-groups");
+    let bag = dir.join("bag");
+    let mapping = repo().join("params/import/irma4u_csv.yaml");
+    assert!(common::import_csv(&mapping, &csv, &bag).status.success());
+    let robot = repo().join("params/robots/uacdpr_irma4u.yaml");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["--sensors", "unified"];
+        args.extend_from_slice(extra);
+        let out = common::calibrate("initial-pose", &robot, &bag, &args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let estimated = run(&[]);
+    assert_eq!(estimated["weights"], "estimated");
+    let groups = estimated["groups"].as_array().unwrap();
+    let names: Vec<&str> = groups
+        .iter()
+        .map(|g| g["group"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "tension",
+            "length_static",
+            "swivel_static",
+            "ahrs_static",
+            "length_kinematic",
+            "swivel_kinematic",
+            "ahrs_kinematic"
+        ]
+    );
+    let tension = &groups[0];
+    // The real tensions sit 11 N RMS from the model's: worse than Eq. 18's
+    // 10 N, so that sigma rises; the others keep their a-priori errors.
+    let rms = tension["rms"].as_f64().unwrap();
+    let sigma = tension["sigma"].as_f64().unwrap();
+    assert!((10.5..12.0).contains(&rms), "{tension}");
+    assert!((13.0..15.0).contains(&sigma), "{tension}");
+    for g in &groups[1..] {
+        assert_eq!(g["sigma"], g["sigma_prior"], "{g}");
+        assert!(
+            g["rms"].as_f64().unwrap() < g["sigma"].as_f64().unwrap(),
+            "{g}"
+        );
+    }
+    assert!(estimated["reweightings"].as_u64().unwrap() >= 2);
+    assert_eq!(estimated["warnings"].as_array().unwrap().len(), 0);
+    let fixed = run(&["--weights", "fixed"]);
+    assert_eq!(fixed["weights"], "fixed");
+    assert_eq!(fixed["reweightings"], 1);
+    assert_eq!(fixed["groups"][0]["sigma"], 10.0);
+    assert_ne!(fixed["zeta0"], estimated["zeta0"]);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

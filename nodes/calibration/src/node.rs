@@ -18,7 +18,9 @@
 //!
 //! Parameters: robot, sensors (tlse|lse|unified), euler (xyz|zyx),
 //! kinematic_samples, window, ripple, home ([x, y, z]), grid_lb, grid_ub,
-//! grid_n ([nx, ny, nz]), transition, dwell, frame_id, estimate_yaw_drift.
+//! grid_n ([nx, ny, nz]), transition, dwell, frame_id, estimate_yaw_drift,
+//! estimate_creep,
+//! weights (auto|fixed|estimated; auto: estimated for unified).
 
 use std::time::Duration;
 
@@ -163,6 +165,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         equilibrium,
         kinematic_samples: params.kinematic_samples,
         estimate_yaw_drift: params.estimate_yaw_drift,
+        estimate_creep: params.estimate_creep,
+        weighting: params.weighting,
     };
     let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
     let mut server: Server = node.action_server("calibrate")?;
@@ -363,9 +367,19 @@ impl Output {
                 let _ = self.pose_pub.publish(pose);
                 let _ = self.result_pub.publish(result.clone());
                 self.estimates.push(r.to_json());
+                let mut message = format!(
+                    "{} poses, cost {:.4}, {} weights",
+                    r.k(),
+                    r.estimate.cost,
+                    r.estimate.weighting.name()
+                );
+                for w in &r.estimate.warnings {
+                    eprintln!("calibration: warning: {w}");
+                    message += &format!("; warning: {w}");
+                }
                 server.succeed(CalibrateResult {
                     success: true,
-                    message: format!("{} poses, cost {:.4}", r.k(), r.estimate.cost),
+                    message,
                     result,
                 });
             }

@@ -2,8 +2,8 @@
 //! located errors (file:line:column: name: message).
 
 use taut_core::ParamsError;
-use taut_core::calibration::SensorSet;
 use taut_core::calibration::extract::EquilibriumOptions;
+use taut_core::calibration::{SensorSet, Weighting};
 use taut_core::cdsm::RoutingOptions;
 use taut_core::model::EulerConvention;
 use taut_core::params::{Parameters, Reader};
@@ -45,6 +45,9 @@ pub struct InitialPoseParams {
     pub dwell: f64,
     pub frame_id: String,
     pub estimate_yaw_drift: bool,
+    pub estimate_creep: bool,
+    /// None (`auto`): the sensor set's default.
+    pub weighting: Option<Weighting>,
 }
 
 impl InitialPoseParams {
@@ -93,6 +96,16 @@ impl InitialPoseParams {
             dwell: r.positive("dwell", 3.0)?,
             frame_id: r.string("frame_id", "world")?,
             estimate_yaw_drift: r.bool("estimate_yaw_drift", false)?,
+            estimate_creep: r.bool("estimate_creep", false)?,
+            weighting: r.choice(
+                "weights",
+                "auto",
+                &[
+                    ("auto", None),
+                    ("fixed", Some(Weighting::Fixed)),
+                    ("estimated", Some(Weighting::estimated())),
+                ],
+            )?,
         };
         r.finish()?;
         Ok(params)
@@ -155,6 +168,17 @@ mod tests {
         let e = InitialPoseParams::from_params(&p).unwrap_err();
         assert_eq!((e.line, e.field.as_str()), (3, "sensors"));
         assert!(e.message.contains("tlse, lse, unified"), "{e}");
+        let p =
+            load("calibration:\n  ros__parameters:\n    sensors: unified\n    weights: robust\n");
+        let e = InitialPoseParams::from_params(&p).unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (4, "weights"));
+        assert!(e.message.contains("auto, fixed, estimated"), "{e}");
+        let p = load(
+            "calibration:\n  ros__parameters:\n    weights: fixed\n    estimate_creep: true\n",
+        );
+        let ok = InitialPoseParams::from_params(&p).unwrap();
+        assert_eq!(ok.weighting, Some(Weighting::Fixed));
+        assert!(ok.estimate_creep);
         let p = load("calibration:\n  ros__parameters:\n    mode: routing\n    window: 2.0\n");
         assert_eq!(mode(&p).unwrap(), Mode::Routing);
         let e = RoutingParams::from_params(&p).unwrap_err();

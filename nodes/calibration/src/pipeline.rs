@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 use taut_core::Error;
 use taut_core::calibration::extract::{EquilibriumOptions, detect_equilibria, uniform_samples};
 use taut_core::calibration::{
-    Estimate, Problem, Sample, SensorSet, SolveOptions, Weights, calibrate,
+    Estimate, Problem, Sample, SensorSet, SolveOptions, Weighting, Weights, calibrate,
 };
 use taut_core::model::{EulerConvention, Geometry, Robot};
 
@@ -22,6 +22,11 @@ pub struct Pipeline {
     pub kinematic_samples: usize,
     /// Estimate the AHRS yaw drift rate as one more unknown.
     pub estimate_yaw_drift: bool,
+    /// Estimate each cable length's drift rate (creep) as more unknowns.
+    pub estimate_creep: bool,
+    /// None: the sensor set's default (estimated for unified, fixed for
+    /// tlse and lse).
+    pub weighting: Option<Weighting>,
 }
 
 impl Default for Pipeline {
@@ -33,6 +38,8 @@ impl Default for Pipeline {
             equilibrium: EquilibriumOptions::default(),
             kinematic_samples: 128,
             estimate_yaw_drift: false,
+            estimate_creep: false,
+            weighting: None,
         }
     }
 }
@@ -53,6 +60,14 @@ pub struct PipelineResult {
 }
 
 impl Pipeline {
+    /// The weighting the solve uses.
+    pub fn weighting(&self) -> Weighting {
+        self.weighting.unwrap_or(match self.set {
+            SensorSet::Unified => Weighting::estimated(),
+            SensorSet::Tlse | SensorSet::Lse => Weighting::Fixed,
+        })
+    }
+
     /// The samples the calibration uses: (initial, measurement, equilibria found).
     pub fn select(&self, all: &[Sample]) -> Result<(Sample, Vec<Sample>, usize), Error> {
         let times: Vec<f64> = all.iter().map(|s| s.t).collect();
@@ -109,6 +124,8 @@ impl Pipeline {
             samples: &samples,
             initial_residuals: false,
             estimate_yaw_drift: self.estimate_yaw_drift,
+            estimate_creep: self.estimate_creep,
+            weighting: self.weighting(),
         };
         let started = Instant::now();
         let estimate = calibrate(&problem, SolveOptions::default())?;
@@ -147,7 +164,21 @@ impl PipelineResult {
             "euler": self.conv.name(),
             "iterations": e.iterations,
             "yaw_drift_rad_s": e.yaw_drift,
+            "creep_m_per_n_s": e.creep,
             "equilibria_detected": self.equilibria,
+            "weights": e.weighting.name(),
+            "reweightings": e.reweightings,
+            "groups": e.groups.iter().map(|g| json!({
+                "group": g.group.name(),
+                "unit": g.group.unit(),
+                "rows": g.rows,
+                "redundancy": g.redundancy,
+                "sigma_prior": g.prior,
+                "sigma": g.sigma,
+                "rms": g.rms,
+                "downweighted_rows": g.downweighted,
+            })).collect::<Vec<_>>(),
+            "warnings": e.warnings,
             "residual_rms": {
                 "tension_n": e.rms.tension,
                 "length_m": e.rms.length,

@@ -114,6 +114,15 @@ struct Errors {
 }
 
 fn run(log: &str, set: SensorSet, samples: usize) -> Option<Errors> {
+    run_with(log, set, samples, None)
+}
+
+fn run_with(
+    log: &str,
+    set: SensorSet,
+    samples: usize,
+    weighting: Option<taut_core::calibration::Weighting>,
+) -> Option<Errors> {
     let (bag, csv) = import(log)?;
     let robot = robot();
     let opened = taut_bag::Bag::open(&bag).unwrap();
@@ -122,6 +131,7 @@ fn run(log: &str, set: SensorSet, samples: usize) -> Option<Errors> {
     let pipeline = Pipeline {
         set,
         kinematic_samples: samples,
+        weighting,
         ..Pipeline::default()
     };
     let result = pipeline.run(&robot, &all).unwrap();
@@ -152,6 +162,13 @@ fn run(log: &str, set: SensorSet, samples: usize) -> Option<Errors> {
         e.geodesic_deg,
         result.solve_time_s * 1e3
     );
+    for g in &result.estimate.groups {
+        eprintln!("  {g}");
+    }
+    for w in &result.estimate.warnings {
+        eprintln!("  warning: {w}");
+    }
+    eprintln!("  {} solves", result.estimate.reweightings);
     let _ = std::fs::remove_dir_all(Path::new(&bag).parent().unwrap());
     Some(e)
 }
@@ -194,4 +211,56 @@ fn lse_and_unified_on_the_real_logs() {
             );
         }
     }
+}
+
+/// The unified estimator with its weights estimated from the data, against
+/// its parts on the same log (lse with 128 kinematic samples, as unified):
+/// within 10 % of the better part in position and in orientation (Eq. 20's
+/// eps_r, as Table III), and better than both on at least one.
+#[test]
+fn unified_is_never_worse_than_its_best_part_on_the_real_logs() {
+    let mut failures = Vec::new();
+    for log in ["sc_8_medium_a", "sc_27_medium_a"] {
+        if let Some(f) = run_with(
+            log,
+            SensorSet::Unified,
+            128,
+            Some(taut_core::calibration::Weighting::Fixed),
+        ) {
+            eprintln!(
+                "{log}: unified with fixed weights {:.1} mm / {:.2} deg",
+                f.position_mm, f.rotation_deg
+            );
+        }
+        let Some(t) = run(log, SensorSet::Tlse, 0) else {
+            return;
+        };
+        let Some(l) = run(log, SensorSet::Lse, 128) else {
+            return;
+        };
+        let Some(u) = run(log, SensorSet::Unified, 128) else {
+            return;
+        };
+        let (best_p, best_r) = (
+            t.position_mm.min(l.position_mm),
+            t.rotation_deg.min(l.rotation_deg),
+        );
+        let parts = format!(
+            "{log}: tlse {:.1} mm / {:.2} deg, lse {:.1} / {:.2}, unified {:.1} / {:.2}",
+            t.position_mm,
+            t.rotation_deg,
+            l.position_mm,
+            l.rotation_deg,
+            u.position_mm,
+            u.rotation_deg
+        );
+        eprintln!("{parts}");
+        if u.position_mm > 1.1 * best_p
+            || u.rotation_deg > 1.1 * best_r
+            || (u.position_mm >= best_p && u.rotation_deg >= best_r)
+        {
+            failures.push(parts);
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }

@@ -5,12 +5,15 @@
 //! incremental sensors, and the estimate against the simulator's truth.
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use nalgebra::Vector3;
 use taut_calibration_node::Pipeline;
 use taut_core::calibration::acquisition::{in_static_workspace, order, plan_grid};
-use taut_core::calibration::simulated::{RunOptions, simulated_acquisition};
-use taut_core::calibration::{SensorSet, geodesic_angle};
+use taut_core::calibration::simulated::{
+    Disturbances, RunOptions, SimulatedRun, disturb, simulated_acquisition,
+};
+use taut_core::calibration::{SensorSet, Weighting, geodesic_angle};
 use taut_core::model::{EulerConvention, Geometry, parse_robot};
 use taut_core::sim::parse_scenario;
 
@@ -40,7 +43,7 @@ fn setup() -> Setup {
 }
 
 /// The planner's grid driven on the simulator: the logged samples and truth.
-fn acquire(s: &Setup, n: [usize; 3]) -> taut_core::calibration::simulated::SimulatedRun {
+fn acquire(s: &Setup, n: [usize; 3]) -> SimulatedRun {
     let conv = EulerConvention::Xyz;
     let g = Geometry::nominal(&s.robot);
     // Home (tau_0) near the centre; the grid inside the bounds of [UACDPR Eq. 19].
@@ -73,21 +76,43 @@ fn acquire(s: &Setup, n: [usize; 3]) -> taut_core::calibration::simulated::Simul
     run
 }
 
+/// The 3x3x3 acquisition, run once for the tests that share it.
+fn acquire_27(s: &Setup) -> &'static SimulatedRun {
+    static RUN: OnceLock<SimulatedRun> = OnceLock::new();
+    RUN.get_or_init(|| acquire(s, [3, 3, 3]))
+}
+
 /// (k, position error [m], rotation error [rad]) of the pipeline on a run.
 fn estimate(
     s: &Setup,
-    run: &taut_core::calibration::simulated::SimulatedRun,
+    run: &SimulatedRun,
     set: SensorSet,
     samples: usize,
     estimate_yaw_drift: bool,
 ) -> (usize, f64, f64) {
-    let pipeline = Pipeline {
-        set,
-        kinematic_samples: samples,
-        estimate_yaw_drift,
-        ..Pipeline::default()
-    };
-    let result = pipeline.run(&s.robot, &run.samples).unwrap();
+    estimate_on(
+        s,
+        run,
+        &run.samples,
+        Pipeline {
+            set,
+            kinematic_samples: samples,
+            estimate_yaw_drift,
+            ..Pipeline::default()
+        },
+    )
+    .0
+}
+
+/// As `estimate`, on the run's samples as `logged`, with the pipeline's
+/// warnings.
+fn estimate_on(
+    s: &Setup,
+    run: &SimulatedRun,
+    logged: &[taut_core::calibration::Sample],
+    pipeline: Pipeline,
+) -> ((usize, f64, f64), Vec<String>) {
+    let result = pipeline.run(&s.robot, logged).unwrap();
     let at = run.samples.iter().position(|x| x.t == result.t0).unwrap();
     let truth = run.truth[at];
     let est = result.estimate.zeta0;
@@ -98,16 +123,16 @@ fn estimate(
         &Vector3::new(est[3], est[4], est[5]),
         EulerConvention::Xyz,
     );
-    (result.k(), p_err, r_err)
+    ((result.k(), p_err, r_err), result.estimate.warnings)
 }
 
 #[test]
 fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
     let s = setup();
-    let run = acquire(&s, [3, 3, 3]);
+    let run = acquire_27(&s);
     // The simulated AHRS drifts in yaw (0.5 deg/min, as a magnetometer-less
     // unit does): its rate is estimated with the pose.
-    let (k, p_err, r_err) = estimate(&s, &run, SensorSet::Tlse, 0, true);
+    let (k, p_err, r_err) = estimate(&s, run, SensorSet::Tlse, 0, true);
     // tau_0 and the nearest grid set-point (the route starts there) differ
     // by less than the ripple threshold: one quiet run, so 27 or 28 poses
     // as the paper counts them (the initial one included).
@@ -136,13 +161,19 @@ fn table_iii_on_the_simulator() {
     println!("| grid | sensors | k | position error [mm] | rotation error [deg] |");
     println!("|---|---|---|---|---|");
     for (n, lse_samples) in [([2, 2, 2], 19), ([3, 3, 3], 128)] {
-        let run = acquire(&s, n);
+        let owned;
+        let run = if n == [3, 3, 3] {
+            acquire_27(&s)
+        } else {
+            owned = acquire(&s, n);
+            &owned
+        };
         for (set, samples) in [
             (SensorSet::Tlse, 0),
             (SensorSet::Lse, lse_samples),
             (SensorSet::Unified, lse_samples),
         ] {
-            let (k, p, r) = estimate(&s, &run, set, samples, false);
+            let (k, p, r) = estimate(&s, run, set, samples, false);
             println!(
                 "| {}x{}x{} | {} | {k} | {:.2} | {:.3} |",
                 n[0],
@@ -162,4 +193,107 @@ fn table_iii_on_the_simulator() {
             );
         }
     }
+}
+
+/// The study of the unified estimator: the 3x3x3 acquisition with each
+/// unmodelled sensor error growing (AHRS misalignment, cable creep, swivel
+/// backlash); unified (weights estimated, the default) against its parts,
+/// all with the yaw drift estimated (the simulated AHRS drifts) and, where
+/// creep is put in, the creep too. The creep rows are also printed without
+/// the creep model, the figures docs/CALIBRATION.md gives.
+#[test]
+fn unified_keeps_up_with_its_best_part_as_unmodelled_sensor_errors_grow() {
+    let s = setup();
+    let run = acquire_27(&s);
+    let deg = 1f64.to_radians();
+    let mut levels = vec![("none", 0.0, Disturbances::default(), false)];
+    for a in [1.0, 2.0, 3.0] {
+        let d = Disturbances {
+            ahrs_misalignment: a * deg,
+            ..Default::default()
+        };
+        levels.push(("AHRS misalignment [deg]", a, d, false));
+    }
+    // m per N s: the run's ~20 N per cable over 228 s make 1e-6 about 4.5 mm
+    // of creep by the end.
+    for model in [true, false] {
+        for c in [2e-7, 5e-7, 1e-6] {
+            let d = Disturbances {
+                creep: c,
+                ..Default::default()
+            };
+            levels.push((
+                if model {
+                    "creep [m/(N s)], estimated"
+                } else {
+                    "creep [m/(N s)], not modelled"
+                },
+                c,
+                d,
+                model,
+            ));
+        }
+    }
+    for b in [0.5, 1.0, 2.0] {
+        let d = Disturbances {
+            swivel_backlash: b * deg,
+            ..Default::default()
+        };
+        levels.push(("swivel backlash [deg]", b, d, false));
+    }
+    println!("| error | level | tlse [mm / deg] | lse | unified | unified, fixed weights |");
+    println!("|---|---|---|---|---|---|");
+    let (mut failures, mut better) = (Vec::new(), 0);
+    for (what, level, d, creep_model) in levels {
+        let logged = disturb(run, &d, EulerConvention::Xyz);
+        let at = |set, weighting| {
+            estimate_on(
+                &s,
+                run,
+                &logged,
+                Pipeline {
+                    set,
+                    kinematic_samples: 128,
+                    estimate_yaw_drift: true,
+                    estimate_creep: creep_model,
+                    weighting,
+                    ..Pipeline::default()
+                },
+            )
+        };
+        let ((_, tp, tr), _) = at(SensorSet::Tlse, None);
+        let ((_, lp, lr), _) = at(SensorSet::Lse, None);
+        let ((_, up, ur), warnings) = at(SensorSet::Unified, None);
+        let ((_, fp, fr), _) = at(SensorSet::Unified, Some(Weighting::Fixed));
+        println!(
+            "| {what} | {level} | {:.2} / {:.3} | {:.2} / {:.3} | {:.2} / {:.3} | {:.2} / {:.3} |",
+            tp * 1e3,
+            tr.to_degrees(),
+            lp * 1e3,
+            lr.to_degrees(),
+            up * 1e3,
+            ur.to_degrees(),
+            fp * 1e3,
+            fr.to_degrees()
+        );
+        for w in &warnings {
+            println!("  warning: {w}");
+        }
+        if what.ends_with("not modelled") {
+            continue;
+        }
+        let (best_p, best_r) = (tp.min(lp), tr.min(lr));
+        better += usize::from(up < best_p || ur < best_r);
+        if up > 1.1 * best_p || ur > 1.1 * best_r {
+            failures.push(format!(
+                "{what} {level}: unified {:.2} mm / {:.3} deg, best part {:.2} mm / {:.3} deg",
+                up * 1e3,
+                ur.to_degrees(),
+                best_p * 1e3,
+                best_r.to_degrees()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert!(better > 0, "unified better than both parts nowhere");
 }

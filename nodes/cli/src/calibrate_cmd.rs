@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Subcommand;
 use taut_calibration_node::Pipeline;
 use taut_calibration_node::samples::{Topics, from_bag};
-use taut_core::calibration::SensorSet;
+use taut_core::calibration::{SensorSet, Weighting};
 use taut_core::model::EulerConvention;
 
 use crate::Failure;
@@ -36,6 +36,15 @@ pub struct InitialPoseArgs {
     /// Also estimate the AHRS yaw drift rate (for units that drift).
     #[arg(long)]
     pub estimate_yaw_drift: bool,
+    /// Also estimate each cable length's drift rate (creep, slow slip on
+    /// the drum).
+    #[arg(long)]
+    pub estimate_creep: bool,
+    /// fixed (the a-priori errors of [UACDPR Eq. 17]) or estimated
+    /// (variance components per sensor group and a Huber loss); default:
+    /// estimated for unified, fixed for tlse and lse.
+    #[arg(long)]
+    pub weights: Option<String>,
     /// Print the result as one JSON document.
     #[arg(long)]
     pub json: bool,
@@ -110,8 +119,17 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         swivels_topic,
         ahrs_topic,
         estimate_yaw_drift,
+        estimate_creep,
+        weights,
         json,
     } = args;
+    let weighting = weights
+        .map(|w| {
+            Weighting::parse(&w).ok_or_else(|| {
+                Failure::Input(format!("--weights `{w}`: expected fixed or estimated"))
+            })
+        })
+        .transpose()?;
     let set = SensorSet::parse(&sensors).ok_or_else(|| {
         Failure::Input(format!(
             "--sensors `{sensors}`: expected tlse, lse or unified"
@@ -151,6 +169,8 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         conv,
         kinematic_samples: samples,
         estimate_yaw_drift,
+        estimate_creep,
+        weighting,
         ..Pipeline::default()
     };
     let result = pipeline.run(&robot, &all).map_err(|e| match e {
@@ -176,6 +196,12 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
             result.estimate.cost,
             result.solve_time_s * 1e3
         );
+        for g in &result.estimate.groups {
+            println!("  {g}");
+        }
+    }
+    for w in &result.estimate.warnings {
+        eprintln!("warning: {w}");
     }
     Ok(())
 }

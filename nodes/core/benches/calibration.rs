@@ -13,7 +13,7 @@ use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64;
 use taut_core::calibration::model::evaluate;
 use taut_core::calibration::{
-    Problem, Sample, SensorSet, SolveOptions, Weights, calibrate, initial_guess,
+    Problem, Sample, SensorSet, SolveOptions, Weighting, Weights, calibrate, initial_guess,
 };
 use taut_core::model::{EulerConvention, Geometry, Robot, parse_robot};
 
@@ -90,6 +90,8 @@ fn bench(c: &mut Criterion) {
                 samples: &data[1..],
                 initial_residuals: false,
                 estimate_yaw_drift: false,
+                estimate_creep: false,
+                weighting: Weighting::Fixed,
             };
             let est = calibrate(&problem, SolveOptions::default()).unwrap();
             let err = ((est.zeta0[0] - 0.02).powi(2)

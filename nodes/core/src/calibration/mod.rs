@@ -17,19 +17,23 @@ pub mod acquisition;
 pub mod extract;
 pub mod model;
 pub mod simulated;
+pub mod variance;
 
-use nalgebra::{DMatrix, DVector, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector3, Vector6};
 
-/// The global unknowns: zeta_0 and the AHRS yaw drift rate [rad/s].
-type MatG = SMatrix<f64, 7, 7>;
-type VecG = SVector<f64, 7>;
-type MatG6 = SMatrix<f64, 7, 6>;
+/// The global unknowns (G of them): zeta_0, the AHRS yaw drift rate [rad/s]
+/// and each cable's creep [m/(N s)], the last two held at 0 by a stiff prior
+/// where not estimated.
+type MatG = DMatrix<f64>;
+type VecG = DVector<f64>;
 
 use crate::error::Error;
 use crate::model::statics::direct_static;
 use crate::model::{CableState, EulerConvention, Geometry, Robot, wrap_angle as wrap};
 use crate::solve::{LmOptions, levenberg_marquardt};
 use model::{PoseModel, evaluate};
+use variance::RowWeights;
+pub use variance::{Group, GroupFit, VarianceOptions, Weighting};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SensorSet {
@@ -143,6 +147,17 @@ pub struct Estimate {
     pub rms: ResidualRms,
     /// The AHRS yaw drift rate [rad/s] (0 unless estimated).
     pub yaw_drift: f64,
+    /// Each cable's creep [m per N s]: it grows by this times the integral
+    /// of its tension, unseen by its encoder (0 unless estimated).
+    pub creep: Vec<f64>,
+    /// How the residuals were weighted.
+    pub weighting: Weighting,
+    /// Per sensor group: rows, redundancy, a-priori and used sigma, RMS.
+    pub groups: Vec<GroupFit>,
+    /// Solves with re-estimated weights (1 with fixed weights).
+    pub reweightings: usize,
+    /// What the consistency check between the groups found.
+    pub warnings: Vec<String>,
 }
 
 /// The calibration problem: robot, convention, what is measured.
@@ -160,22 +175,55 @@ pub struct Problem<'a> {
     pub initial_residuals: bool,
     /// Estimate the AHRS yaw drift rate (otherwise it is held at 0).
     pub estimate_yaw_drift: bool,
+    /// Estimate each cable's creep: linear creep, the elongation rate
+    /// proportional to the tension, so the encoder reads the length minus
+    /// c * integral of tau dt from t0 (otherwise c is held at 0). Needs the
+    /// tensions of every sample.
+    pub estimate_creep: bool,
+    /// `weights` as they are, or as the start of their estimation.
+    pub weighting: Weighting,
 }
 
-const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];
+/// The name of global unknown `i`.
+fn global_name(i: usize) -> String {
+    const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];
+    NAMES
+        .get(i)
+        .map_or_else(|| format!("cable {} creep", i - 6), |n| n.to_string())
+}
 
-/// Names the components of a weak direction.
-fn direction(v: &DVector<f64>) -> String {
+/// Names the components of a weak direction (`index`: the unknown of each).
+fn direction(v: &DVector<f64>, index: &[usize]) -> String {
     let parts: Vec<String> = (0..v.len())
         .filter(|&i| v[i].abs() > 0.3)
-        .map(|i| format!("{} {:+.2}", NAMES[i], v[i]))
+        .map(|i| format!("{} {:+.2}", global_name(index[i]), v[i]))
         .collect();
     parts.join(", ")
 }
 
 /// Smallest/largest eigenvalue ratio and the weakest direction of a
-/// symmetric matrix.
-fn conditioning(m: DMatrix<f64>) -> (f64, DVector<f64>) {
+/// symmetric matrix; rows and columns from `scaled` on (the drift rates and
+/// creeps, whose units are far from m and rad) scaled to the mean diagonal
+/// of the others first, so their units do not count as weakness.
+fn conditioning(mut m: DMatrix<f64>, scaled: usize) -> (f64, DVector<f64>) {
+    let n = m.nrows();
+    if scaled < n && scaled > 0 {
+        let reference = (0..scaled).map(|i| m[(i, i)]).sum::<f64>() / scaled as f64;
+        let factor: Vec<f64> = (0..n)
+            .map(|i| {
+                if i < scaled || m[(i, i)] <= 0.0 {
+                    1.0
+                } else {
+                    (reference / m[(i, i)]).sqrt()
+                }
+            })
+            .collect();
+        for i in 0..n {
+            for j in 0..n {
+                m[(i, j)] *= factor[i] * factor[j];
+            }
+        }
+    }
     let eig = SymmetricEigen::new(m);
     let (mut lo, mut hi, mut at) = (f64::INFINITY, 0.0f64, 0);
     for (i, &v) in eig.eigenvalues.iter().enumerate() {
@@ -194,18 +242,81 @@ const RCOND_MIN: f64 = 1e-10;
 
 struct Blocks {
     /// Rows of the global unknowns only: the initial sample's own (its
-    /// tensions and roll/pitch) and the prior on the yaw drift.
+    /// tensions and roll/pitch) and the priors on the drift rates.
     r0: DVector<f64>,
     j00: DMatrix<f64>,
-    /// Per sample: residual, d r / d zeta_i, d r / d [zeta_0, drift].
+    /// Per sample: residual, d r / d zeta_i, d r / d [zeta_0, rates].
     r: Vec<DVector<f64>>,
     jii: Vec<DMatrix<f64>>,
     j0i: Vec<DMatrix<f64>>,
 }
 
+/// A converged Levenberg-Marquardt run.
+pub(crate) struct Fit {
+    pub(crate) x: Vec<[f64; 6]>,
+    /// The yaw drift rate, then each cable's creep.
+    pub(crate) rates: Vec<f64>,
+    cost: f64,
+    iterations: usize,
+}
+
+/// The normal equations at a solution.
+pub(crate) struct Analysis {
+    covariance: [[f64; 6]; 6],
+    /// Weighted residuals and leverages, per sample and row.
+    pub(crate) residuals: Vec<DVector<f64>>,
+    pub(crate) leverage: Vec<Vec<f64>>,
+}
+
 impl<'a> Problem<'a> {
     fn n(&self) -> usize {
         self.geometry.len()
+    }
+
+    /// Global unknowns: zeta_0, the yaw drift, the creeps.
+    /// (The creeps only when estimated: held ones would cost a column each.)
+    fn globals(&self) -> usize {
+        7 + if self.estimate_creep { self.n() } else { 0 }
+    }
+
+    /// The drift rates at 0: the yaw's, then the creeps if estimated.
+    fn no_rates(&self) -> Vec<f64> {
+        vec![0.0; self.globals() - 6]
+    }
+
+    /// Per sample and cable, the integral of the tension from t0 [N s]
+    /// (trapezoids over the samples in time order; none unless the creep is
+    /// estimated).
+    fn tension_impulses(&self) -> Vec<Vec<f64>> {
+        let n = self.n();
+        if !self.estimate_creep {
+            return Vec::new();
+        }
+        let mut out = vec![vec![0.0; n]; self.samples.len()];
+        let mut order: Vec<usize> = (0..self.samples.len()).collect();
+        order.sort_by(|&a, &b| self.samples[a].t.total_cmp(&self.samples[b].t));
+        let (mut last, mut acc) = (self.initial, vec![0.0; n]);
+        for i in order {
+            let s = &self.samples[i];
+            for (c, a) in acc.iter_mut().enumerate() {
+                *a += 0.5 * (s.tensions[c] + last.tensions[c]) * (s.t - last.t);
+            }
+            out[i].clone_from(&acc);
+            last = s;
+        }
+        out
+    }
+
+    /// The global unknowns estimated (the others are held by their prior).
+    fn free_globals(&self) -> Vec<usize> {
+        let mut free: Vec<usize> = (0..6).collect();
+        if self.estimate_yaw_drift {
+            free.push(6);
+        }
+        if self.estimate_creep {
+            free.extend(7..self.globals());
+        }
+        free
     }
 
     fn has_tension_rows(&self, s: &Sample) -> bool {
@@ -232,7 +343,7 @@ impl<'a> Problem<'a> {
             if s.swivels.len() != n {
                 return Err(bad("swivel angles", s.swivels.len()));
             }
-            if self.has_tension_rows(s) && s.tensions.len() != n {
+            if (self.has_tension_rows(s) || self.estimate_creep) && s.tensions.len() != n {
                 return Err(bad("tensions", s.tensions.len()));
             }
             let values = s.lengths.iter().chain(&s.swivels).chain(&s.tensions);
@@ -273,47 +384,80 @@ impl<'a> Problem<'a> {
         evaluate(self.robot, self.geometry, self.conv, zeta, tensions, cables)
     }
 
-    /// Weighted residuals ([UACDPR Eq. 13], divided by the errors of
-    /// [UACDPR Eq. 17]) and their Jacobians, sample by sample.
-    fn blocks(&self, x: &[[f64; 6]], drift: f64, jacobians: bool) -> Result<Blocks, Error> {
+    /// The sensor group of each of a sample's rows, in the order of
+    /// `blocks`: tensions (equilibria only), lengths, swivels, AHRS.
+    pub(crate) fn row_groups(&self, s: &Sample) -> impl Iterator<Item = Group> + use<> {
         let n = self.n();
-        let w = &self.weights;
+        let at_rest = self.has_tension_rows(s);
+        let tensions = if at_rest { n } else { 0 };
+        let kinds = Group::kinematic(at_rest);
+        std::iter::repeat_n(Group::Tension, tensions)
+            .chain(std::iter::repeat_n(kinds[0], n))
+            .chain(std::iter::repeat_n(kinds[1], n))
+            .chain(std::iter::repeat_n(kinds[2], 3))
+    }
+
+    /// Weighted residuals ([UACDPR Eq. 13], divided by the errors of
+    /// [UACDPR Eq. 17], row by row as `rw` says) and their Jacobians,
+    /// sample by sample.
+    fn blocks(
+        &self,
+        x: &[[f64; 6]],
+        rates: &[f64],
+        jacobians: bool,
+        rw: &RowWeights,
+    ) -> Result<Blocks, Error> {
+        let n = self.n();
         let mut cables = Vec::with_capacity(n);
         let ini = self.initial;
         let t0_rows = self.initial_residuals && self.set != SensorSet::Lse;
         let m0 = self.model(&x[0], t0_rows, &mut cables)?;
-        let rows0 = 1 + if self.initial_residuals {
+        let own = if self.initial_residuals {
             2 + if t0_rows { n } else { 0 }
         } else {
             0
         };
+        let globals = self.globals();
+        let rows0 = own + globals - 6;
         let mut r0 = DVector::zeros(rows0);
-        let mut j00 = DMatrix::zeros(if jacobians { rows0 } else { 0 }, 7);
-        // Held at 0 unless estimated (a stiff prior keeps one code path);
-        // estimated, a prior of 1 rad/s (no information) keeps N definite.
-        let drift_sd = if self.estimate_yaw_drift { 1.0 } else { 1e-12 };
-        r0[rows0 - 1] = drift / drift_sd;
-        if jacobians {
-            j00[(rows0 - 1, 6)] = 1.0 / drift_sd;
+        let mut j00 = DMatrix::zeros(if jacobians { rows0 } else { 0 }, globals);
+        // The rates are held at 0 unless estimated (a stiff prior keeps one
+        // code path); estimated, a prior of 1 rad/s or 1 m/s (no
+        // information) keeps N definite.
+        for (q, rate) in rates.iter().enumerate() {
+            let estimated = if q == 0 {
+                self.estimate_yaw_drift
+            } else {
+                self.estimate_creep
+            };
+            let sd = if estimated { 1.0 } else { 1e-12 };
+            r0[own + q] = rate / sd;
+            if jacobians {
+                j00[(own + q, 6 + q)] = 1.0 / sd;
+            }
         }
+        let drift = rates[0];
+        let impulses = self.tension_impulses();
         if self.initial_residuals {
             let mut row = 0;
             if let Some((tau, dtau)) = &m0.tensions {
+                let f = 1.0 / rw.sigma(Group::Tension);
                 for c in 0..n {
-                    r0[row] = (tau[c] - ini.tensions[c]) / w.tension;
+                    r0[row] = (tau[c] - ini.tensions[c]) * f;
                     if jacobians {
                         for q in 0..6 {
-                            j00[(row, q)] = dtau[(c, q)] / w.tension;
+                            j00[(row, q)] = dtau[(c, q)] * f;
                         }
                     }
                     row += 1;
                 }
             }
-            r0[row] = wrap(x[0][3] - ini.roll) / w.euler;
-            r0[row + 1] = wrap(x[0][4] - ini.pitch) / w.euler;
+            let f = 1.0 / rw.sigma(Group::StaticAhrs);
+            r0[row] = wrap(x[0][3] - ini.roll) * f;
+            r0[row + 1] = wrap(x[0][4] - ini.pitch) * f;
             if jacobians {
-                j00[(row, 3)] = 1.0 / w.euler;
-                j00[(row + 1, 4)] = 1.0 / w.euler;
+                j00[(row, 3)] = f;
+                j00[(row + 1, 4)] = f;
             }
         }
         let mut out = Blocks {
@@ -326,56 +470,67 @@ impl<'a> Problem<'a> {
         for (i, s) in self.samples.iter().enumerate() {
             let z = &x[i + 1];
             let with_t = self.has_tension_rows(s);
+            let [g_length, g_swivel, g_ahrs] = Group::kinematic(with_t);
             let mi = self.model(z, with_t, &mut cables)?;
             let rows = 2 * n + 3 + if with_t { n } else { 0 };
             let mut r = DVector::zeros(rows);
             let mut jii = DMatrix::zeros(if jacobians { rows } else { 0 }, 6);
-            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, 7);
+            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, globals);
+            let dt = s.t - ini.t;
+            let impulse = impulses.get(i);
             let mut row = 0;
             if let Some((tau, dtau)) = &mi.tensions {
                 for c in 0..n {
-                    r[row] = (tau[c] - s.tensions[c]) / w.tension;
+                    let f = rw.factor(i, row, Group::Tension);
+                    r[row] = (tau[c] - s.tensions[c]) * f;
                     if jacobians {
                         for q in 0..6 {
-                            jii[(row, q)] = dtau[(c, q)] / w.tension;
+                            jii[(row, q)] = dtau[(c, q)] * f;
                         }
                     }
                     row += 1;
                 }
             }
             for c in 0..n {
-                let dl = s.lengths[c] - ini.lengths[c];
-                r[row] = (mi.lengths[c] - m0.lengths[c] - dl) / w.length;
+                let f = rw.factor(i, row, g_length);
+                // The encoder misses the creep: true increment = read + creep.
+                let creep = impulse.map_or(0.0, |e| rates[1 + c] * e[c]);
+                let dl = s.lengths[c] - ini.lengths[c] + creep;
+                r[row] = (mi.lengths[c] - m0.lengths[c] - dl) * f;
                 if jacobians {
                     for q in 0..6 {
-                        jii[(row, q)] = mi.dl[(c, q)] / w.length;
-                        j0i[(row, q)] = -m0.dl[(c, q)] / w.length;
+                        jii[(row, q)] = mi.dl[(c, q)] * f;
+                        j0i[(row, q)] = -m0.dl[(c, q)] * f;
+                    }
+                    if let Some(e) = impulse {
+                        j0i[(row, 7 + c)] = -e[c] * f;
                     }
                 }
                 row += 1;
             }
             for c in 0..n {
+                let f = rw.factor(i, row, g_swivel);
                 let ds = s.swivels[c] - ini.swivels[c];
-                r[row] = wrap(mi.sigma[c] - m0.sigma[c] - ds) / w.swivel;
+                r[row] = wrap(mi.sigma[c] - m0.sigma[c] - ds) * f;
                 if jacobians {
                     for q in 0..6 {
-                        jii[(row, q)] = mi.dsigma[(c, q)] / w.swivel;
-                        j0i[(row, q)] = -m0.dsigma[(c, q)] / w.swivel;
+                        jii[(row, q)] = mi.dsigma[(c, q)] * f;
+                        j0i[(row, q)] = -m0.dsigma[(c, q)] * f;
                     }
                 }
                 row += 1;
             }
-            r[row] = wrap(z[3] - s.roll) / w.euler;
-            r[row + 1] = wrap(z[4] - s.pitch) / w.euler;
+            let f: [f64; 3] = std::array::from_fn(|a| rw.factor(i, row + a, g_ahrs));
+            r[row] = wrap(z[3] - s.roll) * f[0];
+            r[row + 1] = wrap(z[4] - s.pitch) * f[1];
             // The AHRS yaw increment drifts: true increment = measured - drift dt.
-            let dt = s.t - ini.t;
-            r[row + 2] = wrap(z[5] - x[0][5] - (s.yaw - ini.yaw) + drift * dt) / w.euler;
+            r[row + 2] = wrap(z[5] - x[0][5] - (s.yaw - ini.yaw) + drift * dt) * f[2];
             if jacobians {
-                jii[(row, 3)] = 1.0 / w.euler;
-                jii[(row + 1, 4)] = 1.0 / w.euler;
-                jii[(row + 2, 5)] = 1.0 / w.euler;
-                j0i[(row + 2, 5)] = -1.0 / w.euler;
-                j0i[(row + 2, 6)] = dt / w.euler;
+                jii[(row, 3)] = f[0];
+                jii[(row + 1, 4)] = f[1];
+                jii[(row + 2, 5)] = f[2];
+                j0i[(row + 2, 5)] = -f[2];
+                j0i[(row + 2, 6)] = dt * f[2];
             }
             out.r.push(r);
             if jacobians {
@@ -386,13 +541,14 @@ impl<'a> Problem<'a> {
         Ok(out)
     }
 
-    fn cost(&self, x: &[[f64; 6]], drift: f64) -> Option<f64> {
-        self.blocks(x, drift, false).ok().map(|b| {
+    fn cost(&self, x: &[[f64; 6]], rates: &[f64], rw: &RowWeights) -> Option<f64> {
+        self.blocks(x, rates, false, rw).ok().map(|b| {
             0.5 * (b.r0.norm_squared() + b.r.iter().map(|r| r.norm_squared()).sum::<f64>())
         })
     }
 
-    /// Levenberg-Marquardt from `guess` = [zeta_0, zeta_1..zeta_k].
+    /// Levenberg-Marquardt from `guess` = [zeta_0, zeta_1..zeta_k], the
+    /// residuals weighted as `self.weighting` says.
     pub fn solve(&self, guess: Vec<[f64; 6]>, opts: SolveOptions) -> Result<Estimate, Error> {
         self.check()?;
         if guess.len() != self.samples.len() + 1 {
@@ -402,10 +558,28 @@ impl<'a> Problem<'a> {
                 got: guess.len(),
             });
         }
+        match self.weighting {
+            Weighting::Fixed => {
+                let rw = RowWeights::prior(&self.weights);
+                let fit = self.fit(guess, self.no_rates(), opts, &rw)?;
+                let at = self.analyse(&fit, &rw)?;
+                self.estimate(fit, &at, &rw, 1, Vec::new())
+            }
+            Weighting::Estimated(v) => variance::solve(self, guess, opts, &v),
+        }
+    }
+
+    /// The Levenberg-Marquardt iteration with the row weights `rw`.
+    fn fit(
+        &self,
+        guess: Vec<[f64; 6]>,
+        rates: Vec<f64>,
+        opts: SolveOptions,
+        rw: &RowWeights,
+    ) -> Result<Fit, Error> {
         let k = self.samples.len();
-        let mut x = guess;
-        let mut drift = 0.0;
-        let mut cost = self.cost(&x, drift).ok_or(Error::NoConvergence {
+        let (mut x, mut rates) = (guess, rates);
+        let mut cost = self.cost(&x, &rates, rw).ok_or(Error::NoConvergence {
             problem: "initial-pose calibration (the initial guess is outside the model's domain)",
             iterations: 0,
             residual: f64::INFINITY,
@@ -413,34 +587,26 @@ impl<'a> Problem<'a> {
         let mut lambda = 1e-3;
         let mut nu = 2.0;
         let mut iterations = 0;
-        let mut normal = None;
         let mut converged = false;
         while iterations < opts.max_iterations {
             iterations += 1;
-            let b = self.blocks(&x, drift, true)?;
+            let b = self.blocks(&x, &rates, true, rw)?;
             // Block-arrowhead normal equations.
-            let mut n00 = MatG::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
-            let mut g0 = VecG::from_iterator((b.j00.transpose() * &b.r0).iter().copied());
+            let mut n00: MatG = b.j00.tr_mul(&b.j00);
+            let mut g0: VecG = b.j00.tr_mul(&b.r0);
             let mut nii = Vec::with_capacity(k);
             let mut n0i = Vec::with_capacity(k);
             let mut gi = Vec::with_capacity(k);
             for i in 0..k {
                 let (jii, j0i, r) = (&b.jii[i], &b.j0i[i], &b.r[i]);
-                n00 += MatG::from_iterator((j0i.transpose() * j0i).iter().copied());
-                g0 += VecG::from_iterator((j0i.transpose() * r).iter().copied());
-                nii.push(Matrix6::from_iterator(
-                    (jii.transpose() * jii).iter().copied(),
-                ));
-                n0i.push(MatG6::from_iterator(
-                    (j0i.transpose() * jii).iter().copied(),
-                ));
-                gi.push(Vector6::from_iterator(
-                    (jii.transpose() * r).iter().copied(),
-                ));
+                n00 += j0i.tr_mul(j0i);
+                g0 += j0i.tr_mul(r);
+                nii.push(Matrix6::from_iterator(jii.tr_mul(jii).iter().copied()));
+                n0i.push(j0i.tr_mul(jii));
+                gi.push(Vector6::from_iterator(jii.tr_mul(r).iter().copied()));
             }
             let gmax = gi.iter().map(|g| g.amax()).fold(g0.amax(), f64::max);
             if gmax < 1e-12 {
-                normal = Some((n00, nii, n0i));
                 converged = true;
                 break;
             }
@@ -461,20 +627,28 @@ impl<'a> Problem<'a> {
                 for q in 0..6 {
                     trial[0][q] += d0[q];
                 }
-                let trial_drift = drift + d0[6];
+                let trial_rates: Vec<f64> = rates
+                    .iter()
+                    .enumerate()
+                    .map(|(q, r)| r + d0[6 + q])
+                    .collect();
                 for (i, d) in di.iter().enumerate() {
                     for q in 0..6 {
                         trial[i + 1][q] += d[q];
                     }
                 }
-                match self.cost(&trial, trial_drift) {
+                match self.cost(&trial, &trial_rates, rw) {
                     Some(c) if c <= cost => {
                         // Gain ratio: predicted = -(d.g) - 1/2 d^T N d.
                         let mut dg = d0.dot(&g0);
-                        let mut dnd = d0.dot(&(n00 * d0));
+                        let mut dnd = d0.dot(&(&n00 * &d0));
                         for i in 0..k {
                             dg += di[i].dot(&gi[i]);
-                            dnd += di[i].dot(&(nii[i] * di[i])) + 2.0 * d0.dot(&(n0i[i] * di[i]));
+                            dnd += di[i].dot(&(nii[i] * di[i]))
+                                + 2.0
+                                    * d0.dot(
+                                        &(&n0i[i] * DVector::from_column_slice(di[i].as_slice())),
+                                    );
                         }
                         let predicted = -dg - 0.5 * dnd;
                         let rho = if predicted > 0.0 {
@@ -486,7 +660,7 @@ impl<'a> Problem<'a> {
                         nu = 2.0;
                         let relative = (cost - c) / cost.max(f64::MIN_POSITIVE);
                         x = trial;
-                        drift = trial_drift;
+                        rates = trial_rates;
                         cost = c;
                         accepted = true;
                         if small || relative < opts.cost_tol {
@@ -519,51 +693,64 @@ impl<'a> Problem<'a> {
                 residual: (2.0 * cost).sqrt(),
             });
         }
-        // Undamped normal equations at the solution: observability and the
-        // covariance of zeta_0.
-        let (n00, nii, n0i) = match normal {
-            Some(n) => n,
-            None => {
-                let b = self.blocks(&x, drift, true)?;
-                let mut n00 = MatG::from_iterator((b.j00.transpose() * &b.j00).iter().copied());
-                let mut nii = Vec::with_capacity(k);
-                let mut n0i = Vec::with_capacity(k);
-                for i in 0..k {
-                    let (jii, j0i) = (&b.jii[i], &b.j0i[i]);
-                    n00 += MatG::from_iterator((j0i.transpose() * j0i).iter().copied());
-                    nii.push(Matrix6::from_iterator(
-                        (jii.transpose() * jii).iter().copied(),
-                    ));
-                    n0i.push(MatG6::from_iterator(
-                        (j0i.transpose() * jii).iter().copied(),
-                    ));
-                }
-                (n00, nii, n0i)
-            }
-        };
-        let mut schur = n00;
+        Ok(Fit {
+            x,
+            rates,
+            cost,
+            iterations,
+        })
+    }
+
+    /// The undamped normal equations at a solution: observability, the
+    /// covariance of zeta_0, each row's weighted residual and leverage.
+    fn analyse(&self, fit: &Fit, rw: &RowWeights) -> Result<Analysis, Error> {
+        let k = self.samples.len();
+        let b = self.blocks(&fit.x, &fit.rates, true, rw)?;
+        let mut n00: MatG = b.j00.tr_mul(&b.j00);
+        let mut nii = Vec::with_capacity(k);
+        let mut n0i = Vec::with_capacity(k);
         for i in 0..k {
-            let (rcond, dir) = conditioning(DMatrix::from_iterator(6, 6, nii[i].iter().copied()));
+            let (jii, j0i) = (&b.jii[i], &b.j0i[i]);
+            n00 += j0i.tr_mul(j0i);
+            nii.push(Matrix6::from_iterator(jii.tr_mul(jii).iter().copied()));
+            n0i.push(j0i.tr_mul(jii));
+        }
+        let mut schur = n00;
+        let mut inverses = Vec::with_capacity(k);
+        for i in 0..k {
+            let (rcond, dir) =
+                conditioning(DMatrix::from_iterator(6, 6, nii[i].iter().copied()), 6);
             if rcond < RCOND_MIN {
                 return Err(Error::Unobservable {
                     what: format!(
                         "measurement pose {} (t = {} s) along {}",
                         i + 1,
                         self.samples[i].t,
-                        direction(&dir)
+                        direction(&dir, &[0, 1, 2, 3, 4, 5])
                     ),
                     rcond,
                 });
             }
-            let inv = nii[i].try_inverse().expect("checked well-conditioned");
-            schur -= n0i[i] * inv * n0i[i].transpose();
+            let inv = DMatrix::from_iterator(
+                6,
+                6,
+                nii[i]
+                    .try_inverse()
+                    .expect("checked well-conditioned")
+                    .iter()
+                    .copied(),
+            );
+            let y = &n0i[i] * &inv;
+            schur -= &y * n0i[i].transpose();
+            inverses.push(inv);
         }
-        // Without drift estimation its row is the stiff prior: leave it out.
-        let g = if self.estimate_yaw_drift { 7 } else { 6 };
-        let (rcond, dir) = conditioning(schur.view((0, 0), (g, g)).into_owned().resize(g, g, 0.0));
+        // The held rates' rows are their stiff priors: leave them out.
+        let free = self.free_globals();
+        let schur = schur.select_rows(&free).select_columns(&free);
+        let (rcond, dir) = conditioning(schur.clone(), 6);
         if rcond < RCOND_MIN {
             return Err(Error::Unobservable {
-                what: format!("initial pose along {}", direction(&dir)),
+                what: format!("initial pose along {}", direction(&dir, &free)),
                 rcond,
             });
         }
@@ -574,26 +761,76 @@ impl<'a> Problem<'a> {
                 *v = cov[(r, c)];
             }
         }
-        let mut cables = Vec::new();
-        let m0 = self.model(&x[0], false, &mut cables)?;
-        let rms = self.rms(&x, drift)?;
-        Ok(Estimate {
-            zeta0: x[0],
-            poses: x[1..].to_vec(),
-            l0: m0.lengths.iter().copied().collect(),
-            sigma0: m0.sigma.iter().copied().collect(),
-            chi0: x[0][5],
+        // Leverage of a row with Jacobian [a (global), b (its pose)]: with
+        // N^-1 of the block-arrowhead N, h = u^T S^-1 u + b^T N_ii^-1 b,
+        // u = a - N_0i N_ii^-1 b (S the Schur complement, on the free
+        // globals).
+        let leverage = (0..k)
+            .map(|i| {
+                (0..b.r[i].len())
+                    .map(|row| {
+                        let bj = b.jii[i].row(row).transpose();
+                        let aj = b.j0i[i].row(row).transpose();
+                        let y = &inverses[i] * &bj;
+                        let u = (aj - &n0i[i] * &y).select_rows(&free);
+                        u.dot(&(&cov * &u)) + bj.dot(&y)
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Analysis {
             covariance,
-            cost,
-            iterations,
-            rms,
-            yaw_drift: drift,
+            residuals: b.r,
+            leverage,
         })
     }
 
-    fn rms(&self, x: &[[f64; 6]], drift: f64) -> Result<ResidualRms, Error> {
+    /// The result of a fit with the row weights `rw`.
+    fn estimate(
+        &self,
+        fit: Fit,
+        at: &Analysis,
+        rw: &RowWeights,
+        reweightings: usize,
+        warnings: Vec<String>,
+    ) -> Result<Estimate, Error> {
+        let mut cables = Vec::new();
+        let m0 = self.model(&fit.x[0], false, &mut cables)?;
+        let rms = self.rms(&fit.x, &fit.rates)?;
+        Ok(Estimate {
+            zeta0: fit.x[0],
+            poses: fit.x[1..].to_vec(),
+            l0: m0.lengths.iter().copied().collect(),
+            sigma0: m0.sigma.iter().copied().collect(),
+            chi0: fit.x[0][5],
+            covariance: at.covariance,
+            cost: fit.cost,
+            iterations: fit.iterations,
+            rms,
+            yaw_drift: fit.rates[0],
+            creep: if self.estimate_creep {
+                fit.rates[1..].to_vec()
+            } else {
+                vec![0.0; self.n()]
+            },
+            weighting: self.weighting,
+            groups: variance::group_fits(
+                self,
+                at,
+                rw,
+                match self.weighting {
+                    Weighting::Estimated(v) => v.huber,
+                    Weighting::Fixed => None,
+                },
+            ),
+            reweightings,
+            warnings,
+        })
+    }
+
+    fn rms(&self, x: &[[f64; 6]], rates: &[f64]) -> Result<ResidualRms, Error> {
         let n = self.n();
-        let b = self.blocks(x, drift, false)?;
+        let b = self.blocks(x, rates, false, &RowWeights::prior(&self.weights))?;
         let (mut t, mut nt, mut l, mut s, mut e) = (0.0, 0usize, 0.0, 0.0, 0.0);
         for (i, r) in b.r.iter().enumerate() {
             let mut row = 0;
@@ -618,12 +855,13 @@ impl<'a> Problem<'a> {
 }
 
 /// One damped step: (N + lambda diag(N)) d = -g solved through the Schur
-/// complement on zeta_0. None when a block is not positive definite.
+/// complement on the global unknowns. None when a block is not positive
+/// definite.
 fn schur_step(
     n00: &MatG,
     g0: &VecG,
     nii: &[Matrix6<f64>],
-    n0i: &[MatG6],
+    n0i: &[MatG],
     gi: &[Vector6<f64>],
     lambda: f64,
 ) -> Option<(VecG, Vec<Vector6<f64>>)> {
@@ -634,24 +872,28 @@ fn schur_step(
         }
         d
     };
-    let mut s = *n00;
-    for q in 0..7 {
+    let mut s = n00.clone();
+    for q in 0..s.nrows() {
         s[(q, q)] += lambda * n00[(q, q)].max(1e-9);
     }
     let mut rhs = -g0;
     let mut chols = Vec::with_capacity(nii.len());
     for i in 0..nii.len() {
         let chol = damp(&nii[i]).cholesky()?;
-        let y = chol.solve(&n0i[i].transpose());
-        s -= n0i[i] * y;
-        rhs += n0i[i] * chol.solve(&gi[i]);
+        let inv = DMatrix::from_iterator(6, 6, chol.inverse().iter().copied());
+        let y = &n0i[i] * &inv;
+        s -= &y * n0i[i].transpose();
+        rhs += &n0i[i] * DVector::from_column_slice(chol.solve(&gi[i]).as_slice());
         chols.push(chol);
     }
     let d0 = s.cholesky()?.solve(&rhs);
     let di = chols
         .iter()
         .enumerate()
-        .map(|(i, c)| c.solve(&(-gi[i] - n0i[i].transpose() * d0)))
+        .map(|(i, c)| {
+            let coupling = n0i[i].tr_mul(&d0);
+            c.solve(&(-gi[i] - Vector6::from_column_slice(coupling.as_slice())))
+        })
         .collect();
     Some((d0, di))
 }

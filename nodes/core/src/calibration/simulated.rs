@@ -119,3 +119,55 @@ pub fn simulated_acquisition(
     out.timeouts = acq.timeouts;
     Ok(out)
 }
+
+/// Sensor errors the calibration model does not have, put on a logged run
+/// (the simulator study of the unified calibration): each is what the real
+/// sensor does that white noise does not.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Disturbances {
+    /// The AHRS mounted turned by this angle [rad] about the EE's x and y
+    /// axes each: it reads R_ee R_x(a) R_y(a).
+    pub ahrs_misalignment: f64,
+    /// Cable creep [m per N s]: each cable grows by this times the integral
+    /// of its tension, which its encoder does not see.
+    pub creep: f64,
+    /// Swivel backlash [rad]: a dead band; the reading moves only once the
+    /// pulley has turned half of it past the reading (a play operator).
+    pub swivel_backlash: f64,
+}
+
+/// The run's samples as sensors with `d` would have logged them.
+pub fn disturb(run: &SimulatedRun, d: &Disturbances, conv: EulerConvention) -> Vec<Sample> {
+    use crate::model::{euler_to_matrix, matrix_to_euler};
+    use nalgebra::{Rotation3, Vector3};
+    let mount = (Rotation3::from_axis_angle(&Vector3::x_axis(), d.ahrs_misalignment)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), d.ahrs_misalignment))
+    .into_inner();
+    let mut out = run.samples.clone();
+    let Some(first) = run.samples.first() else {
+        return out;
+    };
+    let n = first.lengths.len();
+    let mut creep = vec![0.0; n];
+    let mut reading = first.swivels.clone();
+    let half = d.swivel_backlash / 2.0;
+    for (i, s) in out.iter_mut().enumerate() {
+        if i > 0 {
+            let (now, before) = (&run.samples[i], &run.samples[i - 1]);
+            for (c, acc) in creep.iter_mut().enumerate() {
+                let mean = 0.5 * (now.tensions[c] + before.tensions[c]);
+                *acc += d.creep * mean * (now.t - before.t);
+            }
+        }
+        for c in 0..n {
+            s.lengths[c] -= creep[c];
+            let x = s.swivels[c];
+            reading[c] = reading[c].clamp(x - half, x + half);
+            s.swivels[c] = reading[c];
+        }
+        let r = euler_to_matrix(&Vector3::new(s.roll, s.pitch, s.yaw), conv) * mount;
+        let e = matrix_to_euler(&r, conv);
+        (s.roll, s.pitch, s.yaw) = (e.x, e.y, e.z);
+    }
+    out
+}

@@ -68,6 +68,8 @@ fn problem<'a>(
         samples: &samples[1..],
         initial_residuals: false,
         estimate_yaw_drift: false,
+        estimate_creep: false,
+        weighting: Weighting::Fixed,
     }
 }
 
@@ -97,27 +99,39 @@ fn block_jacobians_match_central_differences() {
                     ]
                 })
                 .collect();
-            let b = p.blocks(&x, 0.0, true).unwrap();
+            let b = p
+                .blocks(&x, &[0.0], true, &RowWeights::prior(&p.weights))
+                .unwrap();
             let h = 1e-6;
             for q in 0..6 {
-                // The yaw drift column (global unknown 7).
+                // The drift rates' columns: yaw (global unknown 7), then
+                // each cable's length.
                 {
                     let p = Problem {
                         estimate_yaw_drift: true,
+                        estimate_creep: true,
+                        weighting: Weighting::Fixed,
                         ..problem(&robot, &g, conv, set, &samples)
                     };
-                    let b = p.blocks(&x, 1e-3, true).unwrap();
-                    let (bp, bm) = (
-                        p.blocks(&x, 1e-3 + h, false).unwrap(),
-                        p.blocks(&x, 1e-3 - h, false).unwrap(),
-                    );
-                    for i in 0..b.r.len() {
-                        let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
-                        let err = (&fd - b.j0i[i].column(6)).amax();
-                        assert!(
-                            err < 1e-4 * (1.0 + fd.amax()),
-                            "{conv:?} {set:?} sample {i} d/d drift"
+                    let rw = RowWeights::prior(&p.weights);
+                    let rates = [1e-3, 2e-4, -1e-4, 3e-4, 5e-5];
+                    let b = p.blocks(&x, &rates, true, &rw).unwrap();
+                    for q in 0..rates.len() {
+                        let (mut up, mut down) = (rates, rates);
+                        up[q] += h;
+                        down[q] -= h;
+                        let (bp, bm) = (
+                            p.blocks(&x, &up, false, &rw).unwrap(),
+                            p.blocks(&x, &down, false, &rw).unwrap(),
                         );
+                        for i in 0..b.r.len() {
+                            let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
+                            let err = (&fd - b.j0i[i].column(6 + q)).amax();
+                            assert!(
+                                err < 1e-4 * (1.0 + fd.amax()),
+                                "{conv:?} {set:?} sample {i} d/d rate {q}"
+                            );
+                        }
                     }
                 }
                 for (which, at) in [(0usize, "zeta_0"), (2, "zeta_2")] {
@@ -125,8 +139,10 @@ fn block_jacobians_match_central_differences() {
                     xp[which][q] += h;
                     xm[which][q] -= h;
                     let (bp, bm) = (
-                        p.blocks(&xp, 0.0, false).unwrap(),
-                        p.blocks(&xm, 0.0, false).unwrap(),
+                        p.blocks(&xp, &[0.0], false, &RowWeights::prior(&p.weights))
+                            .unwrap(),
+                        p.blocks(&xm, &[0.0], false, &RowWeights::prior(&p.weights))
+                            .unwrap(),
                     );
                     for i in 0..b.r.len() {
                         let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
@@ -162,6 +178,8 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
         }
         let p = Problem {
             estimate_yaw_drift: true,
+            estimate_creep: false,
+            weighting: Weighting::Fixed,
             ..problem(&robot, &g, conv, SensorSet::Tlse, &samples)
         };
         let est = calibrate(&p, SolveOptions::default()).unwrap();
@@ -171,6 +189,32 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
             est.yaw_drift
         );
         assert!((est.zeta0[5] - truth[0][5]).abs() < 1e-7);
+        // Creeping cables: each encoder misses c times the integral of its
+        // tension; estimated, the c are recovered with the pose, for both
+        // sensor sets.
+        let creep = [2e-6, -1e-6, 5e-7, 3e-6];
+        let mut creeping = measure(&robot, &g, conv, &truth);
+        let mut impulse = [0.0; 4];
+        for i in 1..creeping.len() {
+            let dt = creeping[i].t - creeping[i - 1].t;
+            for c in 0..4 {
+                impulse[c] += 0.5 * (creeping[i].tensions[c] + creeping[i - 1].tensions[c]) * dt;
+                creeping[i].lengths[c] -= creep[c] * impulse[c];
+            }
+        }
+        for set in [SensorSet::Tlse, SensorSet::Lse] {
+            let p = Problem {
+                estimate_creep: true,
+                ..problem(&robot, &g, conv, set, &creeping)
+            };
+            let est = calibrate(&p, SolveOptions::default()).unwrap();
+            for (got, want) in est.creep.iter().zip(creep) {
+                assert!((got - want).abs() < 1e-10, "{set:?}: {:?}", est.creep);
+            }
+            for (got, want) in est.zeta0.iter().zip(truth[0]) {
+                assert!((got - want).abs() < 1e-6, "{set:?}: {:?}", est.zeta0);
+            }
+        }
         let samples = measure(&robot, &g, conv, &truth);
         for (set, initial_residuals) in [
             (SensorSet::Tlse, false),
@@ -271,4 +315,299 @@ fn too_few_poses_and_unobservable_sets_are_refused() {
             expected: 4
         })
     ));
+}
+
+/// Random poses over the bounds of [UACDPR Eq. 19], every `static_every`-th
+/// an equilibrium, the others moving; Gaussian noise with the given sigmas
+/// (kinematic lengths with their own).
+struct Noisy {
+    tension: f64,
+    length_static: f64,
+    length_kinematic: f64,
+    swivel: f64,
+    ahrs: f64,
+}
+
+impl Noisy {
+    /// Sensor-like noise, the same in motion as at rest.
+    fn typical() -> Self {
+        Self {
+            tension: 1.0,
+            length_static: 5e-4,
+            length_kinematic: 5e-4,
+            swivel: 0.05f64.to_radians(),
+            ahrs: 0.1f64.to_radians(),
+        }
+    }
+}
+
+fn noisy_samples(
+    robot: &Robot,
+    g: &Geometry,
+    k: usize,
+    static_every: usize,
+    sd: &Noisy,
+    seed: u64,
+) -> (Vec<Sample>, [f64; 6]) {
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let gauss = |sd: f64| Normal::new(0.0, sd).unwrap();
+    let conv = EulerConvention::Xyz;
+    let z0 = [0.02, -0.03, 0.95, 0.01, -0.02, 0.04];
+    let mut truth = vec![z0];
+    for _ in 0..k {
+        truth.push([
+            rng.random_range(-0.4..0.4),
+            rng.random_range(-0.4..0.4),
+            rng.random_range(0.6..1.2),
+            rng.random_range(-0.1..0.1),
+            rng.random_range(-0.1..0.1),
+            rng.random_range(-0.05..0.05),
+        ]);
+    }
+    let mut samples = measure(robot, g, conv, &truth);
+    for (i, s) in samples.iter_mut().enumerate() {
+        s.equilibrium = i % static_every == 0;
+        // The reference reading exact: its noise would be common to every
+        // increment of a cable and add to each group's sigma.
+        if i == 0 {
+            continue;
+        }
+        let length_sd = if s.equilibrium {
+            sd.length_static
+        } else {
+            sd.length_kinematic
+        };
+        for v in &mut s.tensions {
+            *v += gauss(sd.tension).sample(&mut rng);
+        }
+        for v in &mut s.lengths {
+            *v += gauss(length_sd).sample(&mut rng);
+        }
+        for v in &mut s.swivels {
+            *v += gauss(sd.swivel).sample(&mut rng);
+        }
+        for v in [&mut s.roll, &mut s.pitch, &mut s.yaw] {
+            *v += gauss(sd.ahrs).sample(&mut rng);
+        }
+    }
+    (samples, z0)
+}
+
+/// A-priori errors below the noise put in: the data shows every group
+/// worse than that, and the estimated sigmas rise to the noise.
+fn optimistic() -> Weights {
+    Weights {
+        tension: 0.2,
+        length: 1e-4,
+        swivel: 0.01f64.to_radians(),
+        euler: 0.02f64.to_radians(),
+    }
+}
+
+/// The unified problem on `samples` with the weights given.
+fn unified<'a>(
+    robot: &'a Robot,
+    g: &'a Geometry,
+    samples: &'a [Sample],
+    weighting: Weighting,
+    weights: Weights,
+) -> Problem<'a> {
+    Problem {
+        weighting,
+        weights,
+        ..problem(robot, g, EulerConvention::Xyz, SensorSet::Unified, samples)
+    }
+}
+
+fn position_error(est: &Estimate, truth: &[f64; 6]) -> f64 {
+    (0..3)
+        .map(|q| (est.zeta0[q] - truth[q]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[test]
+fn the_leverages_sum_to_the_unknowns() {
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    let sd = Noisy::typical();
+    let (samples, _) = noisy_samples(&robot, &g, 30, 3, &sd, 3);
+    for set in [SensorSet::Tlse, SensorSet::Lse, SensorSet::Unified] {
+        let p = problem(&robot, &g, EulerConvention::Xyz, set, &samples);
+        let rw = RowWeights::prior(&p.weights);
+        let fit = p
+            .fit(
+                initial_guess(&p).unwrap(),
+                vec![0.0],
+                SolveOptions::default(),
+                &rw,
+            )
+            .unwrap();
+        let at = p.analyse(&fit, &rw).unwrap();
+        let total: f64 = at.leverage.iter().flatten().sum();
+        assert!(
+            (total - 6.0 * 31.0).abs() < 1e-6,
+            "{set:?}: sum of leverages {total}"
+        );
+        assert!(
+            at.leverage
+                .iter()
+                .flatten()
+                .all(|h| (-1e-9..=1.0 + 1e-9).contains(h))
+        );
+    }
+}
+
+#[test]
+fn estimated_weights_find_each_groups_noise_and_flag_noisy_kinematics() {
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    let sd = Noisy {
+        length_kinematic: 4e-3,
+        ..Noisy::typical()
+    };
+    let (mut fixed_err, mut estimated_err) = (0.0, 0.0);
+    for seed in 1..=4 {
+        let (samples, z0) = noisy_samples(&robot, &g, 60, 3, &sd, seed);
+        let base = Problem {
+            weights: optimistic(),
+            ..problem(
+                &robot,
+                &g,
+                EulerConvention::Xyz,
+                SensorSet::Unified,
+                &samples,
+            )
+        };
+        let fixed = calibrate(&base, SolveOptions::default()).unwrap();
+        let p = Problem {
+            weighting: Weighting::estimated(),
+            ..base
+        };
+        let est = calibrate(&p, SolveOptions::default()).unwrap();
+        fixed_err += position_error(&fixed, &z0);
+        estimated_err += position_error(&est, &z0);
+        assert!(
+            est.reweightings > 1 && est.reweightings < 40,
+            "{}",
+            est.reweightings
+        );
+        // Each estimated group's sigma within 25 % of the noise put in
+        // (roll, pitch and yaw share one).
+        for f in est.groups.iter().filter(|f| f.estimated.is_some()) {
+            let truth = match f.group {
+                Group::Tension => sd.tension,
+                Group::StaticLength => sd.length_static,
+                Group::KinematicLength => sd.length_kinematic,
+                Group::StaticSwivel | Group::KinematicSwivel => sd.swivel,
+                Group::StaticAhrs | Group::KinematicAhrs => sd.ahrs,
+            };
+            assert!(
+                (f.sigma / truth - 1.0).abs() < 0.25,
+                "seed {seed} {}: sigma {} against {truth}: {:#?}",
+                f.group.name(),
+                f.sigma,
+                est.groups
+            );
+        }
+        // Those that can be estimated are.
+        for g in [
+            Group::Tension,
+            Group::StaticLength,
+            Group::KinematicLength,
+            Group::KinematicSwivel,
+        ] {
+            assert!(
+                est.groups
+                    .iter()
+                    .any(|f| f.group == g && f.estimated.is_some()),
+                "{g:?}: {:#?}",
+                est.groups
+            );
+        }
+        assert_eq!(est.warnings.len(), 1, "{:?}", est.warnings);
+        assert!(
+            est.warnings[0].contains("lengths") || est.warnings[0].contains("length"),
+            "{:?}",
+            est.warnings
+        );
+        // Consistent data: no warning.
+        let calm = Noisy {
+            length_kinematic: sd.length_static,
+            ..sd
+        };
+        let (samples, _) = noisy_samples(&robot, &g, 60, 3, &calm, seed);
+        let p = unified(&robot, &g, &samples, Weighting::estimated(), optimistic());
+        let est = calibrate(&p, SolveOptions::default()).unwrap();
+        assert!(est.warnings.is_empty(), "{:?}", est.warnings);
+        // Realistic a-priori errors (Eq. 18's, above the noise) stay.
+        let p = unified(
+            &robot,
+            &g,
+            &samples,
+            Weighting::estimated(),
+            Weights::default(),
+        );
+        let est = calibrate(&p, SolveOptions::default()).unwrap();
+        assert!(
+            est.groups.iter().all(|f| f.sigma == f.prior),
+            "{:?}",
+            est.groups
+        );
+    }
+    assert!(
+        estimated_err < 0.8 * fixed_err,
+        "position error, estimated weights {:.3} mm, fixed {:.3} mm",
+        estimated_err / 4.0 * 1e3,
+        fixed_err / 4.0 * 1e3
+    );
+}
+
+#[test]
+fn the_huber_loss_bounds_a_blunder() {
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    let sd = Noisy::typical();
+    let (mut samples, z0) = noisy_samples(&robot, &g, 60, 3, &sd, 11);
+    // Three equilibria where the first load cell read 30 N high (a knock).
+    for i in [6, 21, 39] {
+        samples[i].tensions[0] += 30.0;
+    }
+    let solve = |huber| {
+        let p = unified(
+            &robot,
+            &g,
+            &samples,
+            Weighting::Estimated(VarianceOptions {
+                huber,
+                ..VarianceOptions::default()
+            }),
+            optimistic(),
+        );
+        let est = calibrate(&p, SolveOptions::default()).unwrap();
+        let tension = est
+            .groups
+            .iter()
+            .find(|f| f.group == Group::Tension)
+            .unwrap()
+            .clone();
+        (position_error(&est, &z0), tension)
+    };
+    let (robust, with) = solve(Some(1.5));
+    let (plain, without) = solve(None);
+    // The blunders' rows weigh less, and inflate the tension sigma half as
+    // much as without the loss (Huber's influence is bounded, not zero).
+    assert!(with.downweighted >= 3, "{with:?}");
+    assert!(
+        with.sigma < 0.6 * without.sigma,
+        "{with:?} against {without:?}"
+    );
+    assert!(
+        robust < 1e-3 && plain < 1e-3,
+        "position error with Huber {:.3} mm, without {:.3} mm",
+        robust * 1e3,
+        plain * 1e3
+    );
 }
