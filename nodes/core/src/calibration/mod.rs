@@ -390,7 +390,7 @@ impl<'a> Problem<'a> {
         let n = self.n();
         let at_rest = self.has_tension_rows(s);
         let tensions = if at_rest { n } else { 0 };
-        let kinds = Group::kinematic(at_rest);
+        let kinds = Group::of_sample(at_rest);
         std::iter::repeat_n(Group::Tension, tensions)
             .chain(std::iter::repeat_n(kinds[0], n))
             .chain(std::iter::repeat_n(kinds[1], n))
@@ -470,7 +470,7 @@ impl<'a> Problem<'a> {
         for (i, s) in self.samples.iter().enumerate() {
             let z = &x[i + 1];
             let with_t = self.has_tension_rows(s);
-            let [g_length, g_swivel, g_ahrs] = Group::kinematic(with_t);
+            let [g_length, g_swivel, g_ahrs] = Group::of_sample(with_t);
             let mi = self.model(z, with_t, &mut cables)?;
             let rows = 2 * n + 3 + if with_t { n } else { 0 };
             let mut r = DVector::zeros(rows);

@@ -11,6 +11,11 @@
 //! their variance estimated they weigh what their residuals show. Static
 //! (equilibrium) and kinematic samples are separate groups, and a
 //! kinematic group far noisier than its static one is reported.
+//!
+//! Eq. 18's errors stay the floor of each sigma: residuals show a group
+//! worse than its a-priori error, never better (on the real IRMA 4U logs the
+//! kinematic poses absorb the lengths' model errors, and without the floor
+//! the lengths took over: docs/CALIBRATION.md).
 
 use super::{Analysis, Estimate, Problem, SolveOptions, Weights};
 use crate::error::Error;
@@ -52,7 +57,7 @@ impl Group {
 
     /// The length, swivel and AHRS groups of a sample at an equilibrium
     /// (`at_rest`, where its tensions are rows too) or in motion.
-    pub(crate) fn kinematic(at_rest: bool) -> [Group; 3] {
+    pub(crate) fn of_sample(at_rest: bool) -> [Group; 3] {
         if at_rest {
             [Self::StaticLength, Self::StaticSwivel, Self::StaticAhrs]
         } else {
