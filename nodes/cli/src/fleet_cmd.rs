@@ -158,9 +158,13 @@ fn interrupt(p: &Proc) {
     }
 }
 
-/// Waits for a child (SIGKILL after 5 s) and parses the JSON it printed.
-fn finish(mut p: Proc) -> (String, Result<Value, String>) {
-    let deadline = Instant::now() + Duration::from_secs(5);
+/// How long a stopped node may take to exit before SIGKILL.
+const NODE_GRACE: Duration = Duration::from_secs(5);
+const RECORDER_GRACE: Duration = Duration::from_secs(30);
+
+/// Waits for a child (SIGKILL after `grace`) and parses the JSON it printed.
+fn finish(mut p: Proc, grace: Duration) -> (String, Result<Value, String>) {
+    let deadline = Instant::now() + grace;
     let status = loop {
         match p.child.try_wait() {
             Ok(Some(s)) => break Some(s),
@@ -187,7 +191,10 @@ fn finish(mut p: Proc) -> (String, Result<Value, String>) {
 /// recorded, per topic.
 fn stop_recorder(p: Proc, dir: &Path) -> Result<Value, Failure> {
     interrupt(&p);
-    let (_, result) = finish(p);
+    // Longer than a node's: a recorder that fell behind on a loaded machine
+    // takes what its readers hold, then finishes the bag (killed, the bag
+    // would have no summary).
+    let (_, result) = finish(p, RECORDER_GRACE);
     let mut report = result.map_err(|e| Failure::Compute(format!("recorder: {e}")))?;
     let bag = taut_bag::Bag::open(dir).map_err(|e| Failure::Compute(e.to_string()))?;
     let s = bag.summary().map_err(|e| Failure::Compute(e.to_string()))?;
@@ -603,13 +610,16 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
     let mut summaries = Vec::new();
     while let Some(p) = procs.pop() {
         interrupt(&p);
-        summaries.push(finish(p));
+        summaries.push(finish(p, NODE_GRACE));
     }
-    let (_, measured) = finish({
-        let p = monitor.0.pop().expect("the monitor");
-        interrupt(&p);
-        p
-    });
+    let (_, measured) = finish(
+        {
+            let p = monitor.0.pop().expect("the monitor");
+            interrupt(&p);
+            p
+        },
+        NODE_GRACE,
+    );
     let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
     let recorded = match recorder.0.pop() {
         Some(p) => Some(stop_recorder(
