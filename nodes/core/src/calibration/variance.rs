@@ -224,8 +224,7 @@ impl RowWeights {
     }
 
     pub(crate) fn factor(&self, sample: usize, row: usize, g: Group) -> f64 {
-        let robust = self.robust.get(sample).map_or(1.0, |w| w[row]);
-        robust.sqrt() / self.sigma[g as usize]
+        self.robust(sample, row).sqrt() / self.sigma[g as usize]
     }
 
     fn robust(&self, sample: usize, row: usize) -> f64 {
