@@ -106,14 +106,14 @@ struct Subscribed {
     id: TopicId,
 }
 
-/// A reader's QoS for the writers it must match: reliable only if every
-/// writer is, transient-local only if every writer is.
 /// How long the recorder waits for a node to describe a type taut does
 /// not know (once per type; the topic's reader holds what comes
 /// meanwhile). Fast DDS sends its ros_discovery_info to a reader that
 /// joins late at its next heartbeat, 3 s by default: 2 s missed it.
 const DESCRIPTION_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// A reader's QoS for the writers it must match: reliable only if every
+/// writer is, transient-local only if every writer is.
 pub fn subscription_qos(offered: &[TopicQos]) -> TopicQos {
     TopicQos {
         reliable: offered.iter().all(|q| q.reliable),

@@ -5,9 +5,11 @@
 //! `imu`. Out: `winch/command` (JointState positions = paid-out lengths),
 //! `cable_state` (JointState: length [m] as position, load cell [N] as
 //! effort), `tension_estimate` (JointState effort: the EE side's tension
-//! the loop regulates, with `friction.estimate`), `odom` (nav_msgs/Odometry of the EKF, with covariance), `/tf`
-//! (odom -> base_<i>), `cmd_vel` (geometry_msgs/Twist to the drive) and
-//! `/diagnostics`. What the base does, and its parameters, are the core's.
+//! the loop regulates, with `friction.estimate`), `odom` (nav_msgs/Odometry
+//! of the EKF in the world frame, with covariance), `/tf` (base_<i>_odom
+//! -> base_<i>), `/tf_static` (world -> base_<i>_odom, base_<i> -> its
+//! pulleys; [`taut_core::node::frames`]), `cmd_vel` (geometry_msgs/Twist
+//! to the drive) and `/diagnostics`. What the base does, and its parameters, are the core's.
 //!
 //! With `hardware: dynamixel` the winches are Dynamixel servos and the load
 //! cells a microcontroller's serial line (taut_hw): the node reads them and
@@ -19,10 +21,11 @@
 use std::time::Duration;
 
 use taut_core::hw::Hardware;
+use taut_core::model::PlanarPose;
 use taut_core::node::base::{
     BaseCore, BaseEvent, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState,
 };
-use taut_core::node::{PoseQ, yaw_quaternion};
+use taut_core::node::frames;
 use taut_hw::winches::{WinchEvent, Winches};
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, Imu, JointState, Odometry, TfMessage, Twist,
@@ -40,7 +43,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         taut_core::node::base::SetupError::Compute(e) => RosError::from(e),
         e => RosError::Params(cfg.params.error(e.field(), e.to_string())),
     })?;
-    let frame = format!("base_{}", core.params().base_id);
+    let frames = core.params().frames.clone();
+    let fixed_frames = frames::base_static(&robot, core.params().base_id, &frames)
+        .expect("checked by BaseCore::new");
+    let parked = robot
+        .bases
+        .iter()
+        .find(|b| b.id == core.params().base_id)
+        .expect("checked by BaseCore::new")
+        .pose;
     let names = core.names().to_vec();
 
     // The hardware opens first: a wrong port, baud, id or model stops the
@@ -84,7 +95,14 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .transpose()?;
     let odom = node.publisher::<Odometry>("odom", qos::sensor())?;
     let cmd_vel = node.publisher::<Twist>("cmd_vel", qos::command())?;
-    let tf = node.publisher::<TfMessage>("/tf", qos::sensor())?;
+    let tf = node.publisher::<TfMessage>("/tf", qos::tf())?;
+    let tf_static = node.publisher::<TfMessage>("/tf_static", qos::tf_static())?;
+    let _ = tf_static.publish(convert::tf(
+        fixed_frames
+            .iter()
+            .map(|f| convert::transform(&f.pose, now(), &f.parent, &f.child))
+            .collect(),
+    ));
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
 
     let mut pace = Rate::new(period);
@@ -201,13 +219,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }
         }
         if let Some(o) = &out.odometry {
-            let pose = PoseQ {
-                position: [o.x, o.y, 0.0],
-                orientation: yaw_quaternion(o.yaw),
-            };
+            // The EKF runs in world coordinates (it starts at the parked
+            // pose); TF hangs the base from where it started.
+            let world_pose = PlanarPose::new(o.x, o.y, o.yaw);
+            let pose = frames::planar(&world_pose);
             let mut msg = Odometry {
-                header: Header::new(t, "odom"),
-                child_frame_id: frame.clone(),
+                header: Header::new(t, &frames.world),
+                child_frame_id: frames.base.clone(),
                 ..Default::default()
             };
             msg.pose.pose = convert::pose(&pose);
@@ -215,7 +233,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             msg.twist.twist.linear.x = o.v;
             msg.twist.twist.angular.z = o.w;
             let _ = tf.publish(convert::tf(vec![convert::transform(
-                &pose, t, "odom", &frame,
+                &frames::planar(&frames::relative(&parked, &world_pose)),
+                t,
+                &frames.odom,
+                &frames.base,
             )]));
             let _ = odom.publish(msg);
         }

@@ -2,7 +2,8 @@
 //! ([`taut_core::node::master`]): every base's odometry (`/base_<i>/odom`)
 //! and the targets (`/ee_target`, geometry_msgs/PoseStamped; the `/move_to`
 //! action, taut_msgs/action/MoveTo) in, one `cable_command` per base out
-//! at `rate` Hz, with `/ee_reference` and `/diagnostics`. What the master
+//! at `rate` Hz, with `/ee_reference`, `/tf` (world -> ee) and
+//! `/diagnostics`. What the master
 //! does, and its parameters, are the core's.
 
 use std::time::Duration;
@@ -12,7 +13,7 @@ use taut_core::node::master::{
 };
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, JointState, MoveTo, MoveToFeedback, MoveToResult,
-    Odometry, PoseStamped,
+    Odometry, PoseStamped, TfMessage,
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
@@ -46,6 +47,11 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let targets = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
     let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
     let reference = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
+    let tf = node.publisher::<TfMessage>("/tf", qos::tf())?;
+    let (world, ee) = (
+        core.params().frame_world.clone(),
+        core.params().frame_ee.clone(),
+    );
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
     let mut move_to = node.action_server::<MoveTo>("/move_to")?;
 
@@ -105,7 +111,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         )?;
         for c in &out.commands {
             let _ = commands[c.base].publish(CableCommand {
-                header: Header::new(c.stamp, "world"),
+                header: Header::new(c.stamp, &world),
                 sequence: c.sequence,
                 names: c.names.clone(),
                 target_lengths: c.lengths.clone(),
@@ -115,7 +121,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         if let Some(r) = &out.reference {
             let pose = taut_core::node::PoseQ::from_zeta(r);
-            let _ = reference.publish(convert::pose_stamped(&pose, t, "world"));
+            let _ = reference.publish(convert::pose_stamped(&pose, t, &world));
+            // The master's EE: where its IK puts it (length control holds
+            // the EE there; the sim's ee_true says how well).
+            let _ = tf.publish(convert::tf(vec![convert::transform(&pose, t, &world, &ee)]));
         }
         match &out.move_update {
             Some(MoveUpdate::Progress(progress)) => move_to.feedback(MoveToFeedback {

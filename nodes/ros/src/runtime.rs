@@ -313,6 +313,23 @@ pub mod qos {
             .history(History::KeepLast { depth: 1 })
     }
 
+    /// /tf as tf2_ros's broadcaster and listener use it: reliable,
+    /// volatile, keep-last 100 (a best-effort writer is not heard by a
+    /// tf2 listener at all).
+    pub fn tf() -> QosProfile {
+        QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 100 })
+    }
+
+    /// /tf_static as tf2_ros's static broadcaster: reliable, transient
+    /// local, keep-last 1 (each writer sends all its fixed frames in one
+    /// message, which a late listener still gets).
+    pub fn tf_static() -> QosProfile {
+        latched()
+    }
+
     pub fn command() -> QosProfile {
         QosProfile::publisher_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))

@@ -47,6 +47,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .join(&scenario.robot);
     let robot = load_robot(&robot_path.display().to_string())?;
     let rtf = params.realtime_factor;
+    let (world, ee_true) = (params.frame_world.clone(), params.frame_ee_true.clone());
     let mut core = SimCore::new(params, &scenario, &robot).map_err(input)?;
     let dt = core.time_step();
 
@@ -105,7 +106,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         None
     };
     let pose_pub = node.publisher::<PoseStamped>("/sim/ee_pose", qos::sensor())?;
-    let tf_pub = node.publisher::<TfMessage>("/tf", qos::sensor())?;
+    let tf_pub = node.publisher::<TfMessage>("/tf", qos::tf())?;
     let tension_pub = node.publisher::<JointState>("/sim/tensions", qos::sensor())?;
     let bases_pub = node.publisher::<PoseArray>("/sim/base_poses", qos::sensor())?;
     let tipping_pub = node.publisher::<JointState>("/sim/tipping_margins", qos::sensor())?;
@@ -174,7 +175,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }
         }
         if let (Some((cables, swivels, ahrs, _)), Some(c)) = (&calib, &out.calibration) {
-            let header = Header::new(t, "world");
+            let header = Header::new(t, &world);
             let sent = [
                 cables.publish(JointState {
                     header: header.clone(),
@@ -204,7 +205,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         for o in &out.odometry {
             let mut msg = Odometry {
-                header: Header::new(t, "odom"),
+                // Dead reckoning from the parked pose, in world coordinates.
+                header: Header::new(t, &world),
                 child_frame_id: base_names[o.base].clone(),
                 ..Default::default()
             };
@@ -226,19 +228,19 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             let _ = imu_pub[b].publish(imu);
         }
         let _ = tension_pub.publish(JointState {
-            header: Header::new(t, "world"),
+            header: Header::new(t, &world),
             name: names.clone(),
             effort: out.tensions.clone(),
             ..Default::default()
         });
         if let Some(truth) = &out.truth {
             let _ = tf_pub.publish(convert::tf(vec![convert::transform(
-                &truth.ee, t, "world", "ee_true",
+                &truth.ee, t, &world, &ee_true,
             )]));
-            let _ = pose_pub.publish(convert::pose_stamped(&truth.ee, t, "world"));
+            let _ = pose_pub.publish(convert::pose_stamped(&truth.ee, t, &world));
             if !fixed {
                 let _ = bases_pub.publish(PoseArray {
-                    header: Header::new(t, "world"),
+                    header: Header::new(t, &world),
                     poses: truth
                         .bases
                         .iter()
@@ -251,7 +253,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                         .collect(),
                 });
                 let _ = tipping_pub.publish(JointState {
-                    header: Header::new(t, "world"),
+                    header: Header::new(t, &world),
                     name: base_names.clone(),
                     position: truth.tipping_margins.clone(),
                     ..Default::default()

@@ -14,6 +14,7 @@
 
 use serde::Serialize;
 
+use super::frames::BaseFrames;
 use super::{Diagnostic, Level, Throttle};
 use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
 use crate::control::friction::{CapstanEstimate, FrictionParams};
@@ -78,6 +79,8 @@ pub struct BaseParams {
     /// What drives the winches (the simulator's topics, or a Dynamixel bus
     /// and a load-cell board).
     pub hardware: Hardware,
+    /// Its TF frames (`frames.world`, `frames.odom`, `frames.base`).
+    pub frames: BaseFrames,
 }
 
 impl BaseParams {
@@ -182,6 +185,11 @@ impl BaseParams {
             tilt_limit: 0.0,
             tension_trips: true,
             hardware: Hardware::Sim,
+            frames: BaseFrames {
+                world: String::new(),
+                odom: String::new(),
+                base: String::new(),
+            },
         };
         let (friction_estimate, friction) = Self::friction(&r)?;
         let params = Self {
@@ -191,6 +199,7 @@ impl BaseParams {
             tilt_limit: r.f64_in("safety.tilt_limit", 0.26, 0.0, 1.6)?,
             tension_trips: r.bool("safety.tension_trips", true)?,
             hardware: Hardware::read(&r)?,
+            frames: BaseFrames::read(&r, params.base_id)?,
             ..params
         };
         r.finish()?;

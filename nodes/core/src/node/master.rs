@@ -15,6 +15,7 @@
 
 use serde::Serialize;
 
+use super::frames::frame_name;
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::path::{Waypoint, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
@@ -49,6 +50,9 @@ pub struct MasterParams {
     pub base_timeout: f64,
     /// Planned paths of driving bases, by base id (in the node's clock).
     pub base_paths: Vec<(u32, Vec<Waypoint>)>,
+    /// TF: the fixed frame and the EE's (`frames.world`, `frames.ee`).
+    pub frame_world: String,
+    pub frame_ee: String,
 }
 
 impl MasterParams {
@@ -112,6 +116,8 @@ impl MasterParams {
             })?;
             base_paths.push((id, path));
         }
+        let frame_world = frame_name(&r, "frames.world", "world")?;
+        let frame_ee = frame_name(&r, "frames.ee", "ee")?;
         r.finish()?;
         Ok(Self {
             robot,
@@ -124,6 +130,8 @@ impl MasterParams {
             move_time,
             base_timeout,
             base_paths,
+            frame_world,
+            frame_ee,
         })
     }
 }

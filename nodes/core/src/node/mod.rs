@@ -11,7 +11,8 @@
 //!   and lost-master states, winch set-points, the drive, diagnostics;
 //! - [`sim`]: the simulator as the hardware's stand-in (command intake,
 //!   sensor streams, ground truth);
-//! - [`fleet`]: all of them in one process, with [`crate::metrics`].
+//! - [`fleet`]: all of them in one process, with [`crate::metrics`];
+//! - [`frames`]: the TF tree they publish.
 //!
 //! Each core has one typed parameter struct, read from the node's ROS 2
 //! parameters with located errors ([`crate::params::Reader`]); `now` is the
@@ -19,6 +20,7 @@
 
 pub mod base;
 pub mod fleet;
+pub mod frames;
 pub mod master;
 pub mod sim;
 

@@ -15,6 +15,7 @@
 
 use serde::Serialize;
 
+use super::frames::frame_name;
 use super::{Diagnostic, Level, PoseQ, Throttle};
 use crate::error::ParamsError;
 use crate::model::{PlanarPose, Robot};
@@ -31,6 +32,10 @@ pub struct SimNodeParams {
     pub command_timeout: f64,
     /// Rate of the EE pose, base poses and tipping truth [Hz].
     pub truth_rate: f64,
+    /// TF: the fixed frame and the true EE's (`frames.world`,
+    /// `frames.ee_true`).
+    pub frame_world: String,
+    pub frame_ee_true: String,
 }
 
 impl SimNodeParams {
@@ -41,6 +46,8 @@ impl SimNodeParams {
             realtime_factor: r.f64_in("realtime_factor", 1.0, 1e-3, 1e3)?,
             command_timeout: r.f64_in("command_timeout", 0.1, 1e-3, 60.0)?,
             truth_rate: r.f64_in("truth_rate", 100.0, 0.1, 10_000.0)?,
+            frame_world: frame_name(&r, "frames.world", "world")?,
+            frame_ee_true: frame_name(&r, "frames.ee_true", "ee_true")?,
         };
         r.finish()?;
         Ok(params)
