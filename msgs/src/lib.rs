@@ -14,6 +14,7 @@ pub mod builtin_interfaces;
 pub mod diagnostic_msgs;
 pub mod geometry_msgs;
 pub mod nav_msgs;
+pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
@@ -24,6 +25,7 @@ pub use builtin_interfaces::*;
 pub use diagnostic_msgs::*;
 pub use geometry_msgs::*;
 pub use nav_msgs::*;
+pub use rcl_interfaces::*;
 pub use rosgraph_msgs::*;
 pub use sensor_msgs::*;
 pub use std_msgs::*;
@@ -171,6 +173,7 @@ macro_rules! for_all_messages {
             TfMessage,
             CableCommand,
             Clock,
+            Log,
             CalibrationResult
         )
     };

@@ -118,3 +118,102 @@ echo "{\"fleet_exit\": $?}"
     let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
     assert!(d < 0.005, "ee {a:?} vs ee_true {b:?}");
 }
+
+/// The fleet as rclpy sees it: its nodes in the graph, standard types on
+/// the standard topics, and /rosout lines from every node at the level
+/// `--log-level` gives.
+#[test]
+fn rclpy_sees_the_graph_and_each_nodes_rosout() {
+    let Some(py) = common::python("rclpy, rcl_interfaces.msg") else {
+        return;
+    };
+    // Base 2 logs at warn only: its start-up line (info) must not appear.
+    let script = r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+robot=params/robots/mcdpr_4base_8cable.yaml
+tmp=$(mktemp -d)
+$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml > $tmp/sim.out 2>&1 &
+for b in 1 2 3 4; do
+  level=info; [ $b = 2 ] && level=warn
+  $TAUT base --ros-args -r __ns:=/base_$b -r __node:=base -p robot:=$robot -p base_id:=$b -p cable_ea:=1000.0 --log-level $level > $tmp/base_$b.out 2>&1 &
+done
+$TAUT master --ros-args -p robot:=$robot -p circle.radius:=0.0 > $tmp/master.out 2>&1 &
+sleep 2
+$PY tests/interop/ros2_peer.py watch 3
+echo "{\"peer_exit\": $?}"
+kill -INT $(jobs -p); wait
+cat $tmp/base_1.out >&2
+"#;
+    let py = py.display().to_string();
+    let Some(out) = in_netns(script, &[("PY", &py)]) else {
+        return;
+    };
+    let docs = json_lines(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(docs.iter().any(|d| d["peer_exit"] == 0), "{docs:?}\n{err}");
+    let seen = docs
+        .iter()
+        .find(|d| d.get("nodes").is_some())
+        .expect("the peer's view");
+    let nodes: Vec<&str> = seen["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for n in [
+        "/sim",
+        "/master",
+        "/base_1/base",
+        "/base_2/base",
+        "/base_3/base",
+        "/base_4/base",
+    ] {
+        assert!(nodes.contains(&n), "{n} not in {nodes:?}");
+    }
+    let types = |t: &str| seen["topics"][t].as_array().cloned().unwrap_or_default();
+    for (topic, ty) in [
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/tf_static", "tf2_msgs/msg/TFMessage"),
+        ("/rosout", "rcl_interfaces/msg/Log"),
+        ("/base_1/cable_state", "sensor_msgs/msg/JointState"),
+        ("/base_1/odom", "nav_msgs/msg/Odometry"),
+        ("/base_1/cable_command", "taut_msgs/msg/CableCommand"),
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    ] {
+        assert_eq!(types(topic), [Value::from(ty)], "{topic}");
+    }
+    let rosout = seen["rosout"].as_array().unwrap();
+    let from = |name: &str| {
+        rosout
+            .iter()
+            .filter(|l| l["name"] == name)
+            .collect::<Vec<_>>()
+    };
+    let base_1 = from("base_1.base");
+    assert!(
+        base_1.iter().any(|l| l["level"] == 20
+            && l["msg"]
+                .as_str()
+                .unwrap()
+                .starts_with("base 1: cables [\"cable_1\", \"cable_2\"]")),
+        "{rosout:?}"
+    );
+    assert!(
+        from("master").iter().any(|l| l["level"] == 20),
+        "{rosout:?}"
+    );
+    // --log-level warn: nothing below warn from base 2.
+    assert!(
+        from("base_2.base")
+            .iter()
+            .all(|l| l["level"].as_u64().unwrap() >= 30),
+        "{rosout:?}"
+    );
+    // And the same line on the console, in ROS 2's format.
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("[INFO] [") && l.contains("] [base_1.base]: base 1: cables")),
+        "{err}"
+    );
+}

@@ -105,6 +105,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     ));
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
 
+    log::info!(
+        "base {}: cables {:?}, {} Hz, HTLCA {}, hardware {}",
+        core.params().base_id,
+        names,
+        core.params().rate,
+        if core.params().htlca { "on" } else { "off" },
+        match core.params().hardware {
+            Hardware::Sim => "sim",
+            Hardware::Dynamixel { .. } => "dynamixel",
+        }
+    );
     let mut pace = Rate::new(period);
     while !should_stop(&stop) {
         let t = now();
@@ -249,6 +260,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         if !out.events.is_empty() || !hw_diagnostics.is_empty() {
             let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
             d.append(&mut hw_diagnostics);
+            taut_ros::logging::diagnostics(&d);
             let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
         }
         pace.sleep();
@@ -258,7 +270,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     if let Some(hw) = &mut hardware
         && let Err(e) = hw.shut_down()
     {
-        eprintln!("{name}: holding at exit failed: {e}");
+        log::error!("holding at exit failed: {e}");
     }
     println!("{}", convert::summary(&name, &core.summary(now())));
     Ok(())

@@ -374,9 +374,10 @@ impl Output {
                     r.estimate.weighting.name()
                 );
                 for w in &r.estimate.warnings {
-                    eprintln!("calibration: warning: {w}");
+                    log::warn!("{w}");
                     message += &format!("; warning: {w}");
                 }
+                log::info!("estimated: {message}");
                 server.succeed(CalibrateResult {
                     success: true,
                     message,
@@ -384,7 +385,10 @@ impl Output {
                 });
             }
             // Nothing is published: the reason goes back with the goal.
-            Err(e) => server.abort(Calibrate::failed(&e.to_string())),
+            Err(e) => {
+                log::error!("estimate failed: {e}");
+                server.abort(Calibrate::failed(&e.to_string()))
+            }
         }
     }
 }

@@ -55,6 +55,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
     let mut move_to = node.action_server::<MoveTo>("/move_to")?;
 
+    log::info!(
+        "{} bases, {} Hz, control time {} s",
+        robot.bases.len(),
+        core.params().rate,
+        core.params().control_time
+    );
     let mut pace = Rate::new(period);
     let (mut heard, mut aimed, mut tensions) = (Vec::new(), Vec::new(), Vec::new());
     while !should_stop(&stop) {
@@ -143,6 +149,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         if !out.events.is_empty() {
             let d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+            taut_ros::logging::diagnostics(&d);
             let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
         }
         move_to.serve();

@@ -5,6 +5,7 @@
 pub mod action;
 pub mod args;
 pub mod convert;
+pub mod logging;
 pub mod player;
 pub mod raw;
 pub mod runtime;

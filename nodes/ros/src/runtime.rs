@@ -129,6 +129,8 @@ pub struct NodeConfig {
     /// Bind discovery and multicast to these addresses only (localhost-only
     /// mode gives 127.0.0.1); None = every interface.
     pub networks: Option<Vec<IpAddr>>,
+    /// `--log-level` (default info).
+    pub log_level: log::LevelFilter,
 }
 
 impl NodeConfig {
@@ -179,6 +181,13 @@ pub fn configure(
         format!("{namespace}/{name}")
     };
     let params = Parameters::load(&files, &ros.params, &fqn)?;
+    let log_level = match &ros.log_level {
+        None => log::LevelFilter::Info,
+        Some(text) => crate::logging::parse_level(text, &crate::logging::logger_name(&fqn))
+            .map_err(|e| RosError::Args(ArgsError::BadValue(e)))?
+            .unwrap_or(log::LevelFilter::Info),
+    };
+    crate::logging::init(&fqn, log_level, Box::new(now));
     let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
     let domain_id = match env("ROS_DOMAIN_ID") {
         None => 0,
@@ -208,6 +217,7 @@ pub fn configure(
             params,
             domain_id,
             networks,
+            log_level,
         },
     ))
 }
@@ -330,6 +340,16 @@ pub mod qos {
         latched()
     }
 
+    /// /rosout as rcl writes it: reliable, transient local, keep-last
+    /// 1000, lifespan 10 s (a late `ros2 topic echo` sees the start-up).
+    pub fn rosout() -> QosProfile {
+        QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast { depth: 1000 })
+            .lifespan(Some(std::time::Duration::from_secs(10)))
+    }
+
     pub fn command() -> QosProfile {
         QosProfile::publisher_default()
             .reliability_reliable(WhenFull::Wait(std::time::Duration::from_millis(5)))
@@ -405,11 +425,14 @@ impl RosNode {
                 let _ = futures::executor::block_on(spinner.spin());
             })
             .map_err(|e| RosError::Dds(format!("spinner thread: {e}")))?;
-        Ok(Self {
+        let mut node = Self {
             config,
             node,
             _context: context,
-        })
+        };
+        let rosout = node.publisher::<taut_msgs::Log>("/rosout", qos::rosout())?;
+        crate::logging::attach(rosout, Box::new(now));
+        Ok(node)
     }
 
     /// Resolves a topic name as ROS does (relative to the namespace, `~` to

@@ -275,6 +275,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     e.diagnostic(group)
                 })
                 .collect();
+            taut_ros::logging::diagnostics(&d);
             let _ = diag_pub.publish(convert::diagnostics("sim", t, &d));
         }
         rate.sleep();
