@@ -6,6 +6,13 @@ ROS 2's own tools do, for tests/tests/ros2_tools.rs.
         graph: /ns/name), "topics" ({name: [types]}) and "rosout" (every
         rcl_interfaces/msg/Log line: name, level, msg)
 
+    ros2_peer.py set NODE NAME=JSON...
+        sets each parameter of NODE (/ns/name) through its set_parameters
+        service, one request each, then reads them back with get_parameters;
+        prints {"results": [{"name", "successful", "reason"}], "values":
+        {name: value}, "events": [{"node", "changed": {name: value}}]} with
+        the /parameter_events seen meanwhile
+
 Runs only inside the private network namespace the test creates.
 """
 import json
@@ -35,12 +42,74 @@ def watch(node, seconds):
     return 0
 
 
+def param_value(v):
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    p = ParameterValue()
+    if isinstance(v, bool):
+        p.type, p.bool_value = ParameterType.PARAMETER_BOOL, v
+    elif isinstance(v, int):
+        p.type, p.integer_value = ParameterType.PARAMETER_INTEGER, v
+    elif isinstance(v, float):
+        p.type, p.double_value = ParameterType.PARAMETER_DOUBLE, v
+    elif isinstance(v, str):
+        p.type, p.string_value = ParameterType.PARAMETER_STRING, v
+    elif all(isinstance(x, float) for x in v):
+        p.type, p.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, v
+    else:
+        raise ValueError(f"no parameter type for {v!r}")
+    return p
+
+
+def plain(p):
+    from rclpy.parameter import parameter_value_to_python
+    return parameter_value_to_python(p)
+
+
+def call(node, client, request):
+    if not client.wait_for_service(timeout_sec=10.0):
+        raise RuntimeError(f"{client.srv_name}: no service")
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+    if future.result() is None:
+        raise RuntimeError(f"{client.srv_name}: no answer")
+    return future.result()
+
+
+def set_params(node, target, assignments):
+    from rcl_interfaces.msg import Parameter, ParameterEvent
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    events = []
+
+    def heard(m):
+        if m.node == target:
+            events.append({"node": m.node, "changed": {p.name: plain(p.value) for p in m.changed_parameters}})
+
+    node.create_subscription(ParameterEvent, "/parameter_events", heard, 100)
+    setter = node.create_client(SetParameters, f"{target}/set_parameters")
+    getter = node.create_client(GetParameters, f"{target}/get_parameters")
+    results, names = [], []
+    for a in assignments:
+        name, text = a.split("=", 1)
+        names.append(name)
+        r = call(node, setter, SetParameters.Request(parameters=[Parameter(name=name, value=param_value(json.loads(text)))]))
+        results.append({"name": name, "successful": r.results[0].successful, "reason": r.results[0].reason})
+    got = call(node, getter, GetParameters.Request(names=sorted(set(names))))
+    values = {n: plain(v) for n, v in zip(sorted(set(names)), got.values)}
+    end = time.time() + 1.0
+    while time.time() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(json.dumps({"results": results, "values": values, "events": events}), flush=True)
+    return 0
+
+
 if __name__ == "__main__":
     rclpy.init()
     peer = rclpy.create_node("taut_peer")
     mode = sys.argv[1]
     if mode == "watch":
         code = watch(peer, float(sys.argv[2]))
+    elif mode == "set":
+        code = set_params(peer, sys.argv[2], sys.argv[3:])
     else:
         code = f"unknown mode {mode}"
     peer.destroy_node()

@@ -60,7 +60,7 @@ fn the_aarch64_base_node_under_qemu_takes_commands_from_an_x86_master() {
         "export QEMU_LD_PREFIX=/usr/aarch64-linux-gnu\n\
          qemu-aarch64 {bin} base --ros-args -r __ns:=/base_2 -p base_id:=2 -p robot:=params/robots/mcdpr_4base_8cable.yaml > {d}/base.json 2> {d}/base.err &\nb=$!\n\
          $TAUT master > /dev/null 2>&1 &\nm=$!\nsleep 3\n\
-         $TAUT param dump /base_2/base --timeout 10\necho \"{{\\\"dump_rc\\\": $?}}\"\nsleep 1\n\
+         $TAUT param dump /base_2/base --json --timeout 10\necho \"{{\\\"dump_rc\\\": $?}}\"\nsleep 1\n\
          kill -TERM $m $b\nwait $m $b\ncat {d}/base.json",
         bin = binary.display(),
         d = d.display()
@@ -85,7 +85,7 @@ fn the_aarch64_base_node_under_qemu_takes_commands_from_an_x86_master() {
         .iter()
         .find(|l| l.get("base_id").is_some())
         .unwrap_or_else(|| panic!("no parameters from the aarch64 base: {lines:?}"));
-    assert_eq!(dump["base_id"], "Integer(2)");
+    assert_eq!(dump["base_id"], 2);
     assert!(lines.iter().any(|l| l["dump_rc"] == 0));
     let _ = std::fs::remove_dir_all(&d);
 }

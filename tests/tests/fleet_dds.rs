@@ -341,7 +341,7 @@ fn parameters_are_served_over_the_ros_parameter_services() {
     let script = r#"
 $TAUT base --ros-args -r __ns:=/base_2 -p robot:=params/robots/mcdpr_4base_8cable.yaml -p base_id:=2 -p rate:=250 > /dev/null &
 sleep 0.5
-$TAUT param dump /base_2/base
+$TAUT param dump /base_2/base --json
 kill -INT %1; wait
 "#;
     let Some(out) = in_netns(script, &[]) else {
@@ -352,13 +352,10 @@ kill -INT %1; wait
         .first()
         .unwrap_or_else(|| panic!("no dump: {}", String::from_utf8_lossy(&out.stderr)));
     // Given values and the defaults the node read are all there.
-    assert_eq!(p["rate"], "Integer(250)", "{p}");
-    assert_eq!(p["base_id"], "Integer(2)", "{p}");
-    assert_eq!(p["command_timeout"], "Double(0.25)", "{p}");
-    assert!(
-        p["home_pose"].as_str().unwrap().starts_with("DoubleArray"),
-        "{p}"
-    );
+    assert_eq!(p["rate"], 250, "{p}");
+    assert_eq!(p["base_id"], 2, "{p}");
+    assert_eq!(p["command_timeout"], 0.25, "{p}");
+    assert_eq!(p["home_pose"].as_array().map(Vec::len), Some(6), "{p}");
 }
 
 #[test]

@@ -214,7 +214,7 @@ fn dds_is_restricted_to_the_networks_named_in_taut_networks() {
          export TAUT_LAN_BRIDGE=taut-lan\n\
          for nets in lo eth0 10.77.0.2; do\n\
            LAN_HOST_NETWORKS=$nets launch-scripts/lan-host sim $TAUT sim > /dev/null 2>&1 &\nsim=$!\n\
-           launch-scripts/lan-host probe $TAUT param dump /sim --timeout 4 > {d}/dump 2> /dev/null\n\
+           launch-scripts/lan-host probe $TAUT param dump /sim --json --timeout 4 > {d}/dump 2> /dev/null\n\
            echo \"{{\\\"nets\\\": \\\"$nets\\\", \\\"rc\\\": $?, \\\"params\\\": $(cat {d}/dump | head -c 2000 | grep . || echo null)}}\"\n\
            kill -TERM $sim; wait $sim\n\
          done"

@@ -21,6 +21,20 @@ fn yaw(q: &[f64]) -> f64 {
     (2.0 * (q[3] * q[2] + q[0] * q[1])).atan2(1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
 }
 
+/// Runs `script` in a private network namespace with `$PY` the venv's
+/// Python; each of `exits` is a `{"<name>": $?}` line the script prints,
+/// which must be 0. The JSON lines printed, and stderr.
+fn run(py: &std::path::Path, script: &str, exits: &[&str]) -> Option<(Vec<Value>, String)> {
+    let py = py.display().to_string();
+    let out = in_netns(script, &[("PY", &py)])?;
+    let docs = json_lines(&out);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    for e in exits {
+        assert!(docs.iter().any(|d| d[*e] == 0), "{e}: {docs:?}\n{err}");
+    }
+    Some((docs, err))
+}
+
 #[test]
 fn a_tf2_listener_hears_one_connected_tree() {
     let Some(py) = common::python("cyclonedds.domain") else {
@@ -38,17 +52,9 @@ echo "{\"listener_exit\": $?}"
 wait $fleet
 echo "{\"fleet_exit\": $?}"
 "#;
-    let py = py.display().to_string();
-    let Some(out) = in_netns(script, &[("PY", &py)]) else {
+    let Some((docs, _)) = run(&py, script, &["listener_exit", "fleet_exit"]) else {
         return;
     };
-    let docs = json_lines(&out);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        docs.iter().any(|d| d["listener_exit"] == 0),
-        "{docs:?}\n{err}"
-    );
-    assert!(docs.iter().any(|d| d["fleet_exit"] == 0), "{docs:?}\n{err}");
     let tree = docs
         .iter()
         .find(|d| d.get("static").is_some())
@@ -144,13 +150,9 @@ echo "{\"peer_exit\": $?}"
 kill -INT $(jobs -p); wait
 cat $tmp/base_1.out >&2
 "#;
-    let py = py.display().to_string();
-    let Some(out) = in_netns(script, &[("PY", &py)]) else {
+    let Some((docs, err)) = run(&py, script, &["peer_exit"]) else {
         return;
     };
-    let docs = json_lines(&out);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(docs.iter().any(|d| d["peer_exit"] == 0), "{docs:?}\n{err}");
     let seen = docs
         .iter()
         .find(|d| d.get("nodes").is_some())
@@ -216,4 +218,105 @@ cat $tmp/base_1.out >&2
             .any(|l| l.starts_with("[INFO] [") && l.contains("] [base_1.base]: base 1: cables")),
         "{err}"
     );
+}
+
+/// Live parameters through rclpy's set_parameters: a live value in range
+/// is taken (and announced on /parameter_events), one out of range, of the
+/// wrong type or read only at start-up is refused with the reason and
+/// nothing changes; `taut param set` does the same, and `taut param dump`
+/// writes a params file a new node loads back to the same values.
+#[test]
+fn set_parameters_takes_live_values_and_refuses_the_rest_with_a_reason() {
+    let Some(py) = common::python("rclpy, rcl_interfaces.srv") else {
+        return;
+    };
+    let script = r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+robot=params/robots/mcdpr_4base_8cable.yaml
+tmp=$(mktemp -d)
+$TAUT base --ros-args -r __ns:=/base_1 -r __node:=base -p robot:=$robot -p base_id:=1 -p cable_ea:=1000.0 -p htlca:=true 2> $tmp/base.err > /dev/null &
+sleep 1
+$PY tests/interop/ros2_peer.py set /base_1/base htlca_tau=0.3 htlca_tau=-1.0 htlca_tau='"fast"' rate=100.0 htlca_max_correction=0.02
+echo "{\"peer_exit\": $?}"
+$TAUT param set /base_1/base htlca_ramp_time 2.5
+echo "{\"set_exit\": $?}"
+$TAUT param set /base_1/base htlca_ramp_time -3.0 2> $tmp/refused
+echo "{\"refused_exit\": $(( $? == 1 ? 0 : 1 ))}"
+printf '{"refusal": %s}\n' "$(head -c 400 $tmp/refused | python3 -c 'import json,sys; print(json.dumps(sys.stdin.read()))')"
+$TAUT param dump /base_1/base -o $tmp/dump.yaml
+echo "{\"dump_exit\": $?}"
+$TAUT param dump /base_1/base --json
+kill -INT %1; wait
+# The dump loads back: a second node from it alone.
+sed -i 's|^/base_1/base:|/base_9/base:|' $tmp/dump.yaml
+$TAUT base --ros-args -r __ns:=/base_9 -r __node:=base --params-file $tmp/dump.yaml > /dev/null 2> $tmp/reload.err &
+sleep 1
+$TAUT param dump /base_9/base --json
+kill -INT %1; wait
+echo "{\"reload_exit\": $?}"
+cat $tmp/base.err $tmp/reload.err >&2
+"#;
+    let Some((docs, err)) = run(
+        &py,
+        script,
+        &[
+            "peer_exit",
+            "set_exit",
+            "refused_exit",
+            "dump_exit",
+            "reload_exit",
+        ],
+    ) else {
+        return;
+    };
+    let peer = docs
+        .iter()
+        .find(|d| d.get("results").is_some())
+        .expect("the peer's sets");
+    let results = peer["results"].as_array().unwrap();
+    let ok: Vec<bool> = results
+        .iter()
+        .map(|r| r["successful"].as_bool().unwrap())
+        .collect();
+    assert_eq!(ok, [true, false, false, false, true], "{results:?}");
+    let reason = |k: usize| results[k]["reason"].as_str().unwrap().to_string();
+    assert!(reason(1).contains("htlca_tau"), "{}", reason(1));
+    assert!(reason(2).to_lowercase().contains("type"), "{}", reason(2));
+    assert!(reason(3).contains("read at start-up"), "{}", reason(3));
+    // The refused values changed nothing.
+    assert_eq!(peer["values"]["htlca_tau"], 0.3, "{peer}");
+    assert_eq!(peer["values"]["rate"], 500.0, "{peer}");
+    // Each accepted set is announced, the refused ones not.
+    let events: Vec<&Value> = peer["events"].as_array().unwrap().iter().collect();
+    assert!(
+        events.iter().any(|e| e["changed"]["htlca_tau"] == 0.3),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .any(|e| e["changed"]["htlca_max_correction"] == 0.02),
+        "{events:?}"
+    );
+    assert!(
+        !events.iter().any(|e| e["changed"]["htlca_tau"] == -1.0),
+        "{events:?}"
+    );
+    assert!(
+        docs.iter().any(|d| d["refusal"]
+            .as_str()
+            .is_some_and(|r| r.contains("htlca_ramp_time"))),
+        "{docs:?}"
+    );
+    // The node took them: its log says so.
+    assert!(err.contains("HTLCA retuned: tau 0.3 s"), "{err}");
+    // The dump of the running node and of the node loaded from it agree.
+    let dumps: Vec<&Value> = docs.iter().filter(|d| d.get("base_id").is_some()).collect();
+    assert_eq!(dumps.len(), 2, "{docs:?}\n{err}");
+    let (a, b) = (dumps[0].as_object().unwrap(), dumps[1].as_object().unwrap());
+    assert_eq!(a["htlca_ramp_time"], 2.5, "{a:?}");
+    for (k, v) in a {
+        assert_eq!(b.get(k), Some(v), "{k}");
+    }
+    assert_eq!(a.len(), b.len());
 }

@@ -32,7 +32,9 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::Rate;
-use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    LiveParameters, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
+};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "base", "/")?;
@@ -68,7 +70,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
 
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
-    let mut node = RosNode::new(cfg)?;
+    let mut node = RosNode::with_live(
+        cfg,
+        Some(LiveParameters {
+            names: BaseParams::LIVE,
+            check: Box::new(|p| {
+                BaseParams::from_params(p)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }),
+        }),
+    )?;
     let commands = node.subscription::<CableCommand>("cable_command", qos::command())?;
     let winch_states = hardware
         .is_none()
@@ -119,6 +131,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut pace = Rate::new(period);
     while !should_stop(&stop) {
         let t = now();
+        if let Some(p) = node.parameter_changes() {
+            // Checked by the validator; a failure here is a bug, not input.
+            match BaseParams::from_params(&p) {
+                Ok(p) => {
+                    core.set_live(&p);
+                    log::info!(
+                        "HTLCA retuned: tau {} s, max correction {} m, ramp {} s",
+                        p.htlca_tau,
+                        p.htlca_max_correction,
+                        p.htlca_ramp_time
+                    );
+                }
+                Err(e) => log::error!("parameters refused after the check: {e}"),
+            }
+        }
         let cmds: Vec<_> = commands.drain().iter().map(convert::command).collect();
         let mut hw_diagnostics = Vec::new();
         let mut bus_lost = None;

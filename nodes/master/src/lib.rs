@@ -17,7 +17,9 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
-use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    LiveParameters, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
+};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "master", "/")?;
@@ -28,7 +30,17 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
 
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
-    let mut node = RosNode::new(cfg)?;
+    let mut node = RosNode::with_live(
+        cfg,
+        Some(LiveParameters {
+            names: MasterParams::LIVE,
+            check: Box::new(|p| {
+                MasterParams::from_params(p)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }),
+        }),
+    )?;
     let (mut commands, mut odometry, mut states, mut estimates) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for base in &robot.bases {
@@ -65,6 +77,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (mut heard, mut aimed, mut tensions) = (Vec::new(), Vec::new(), Vec::new());
     while !should_stop(&stop) {
         let t = now();
+        if let Some(p) = node.parameter_changes() {
+            match MasterParams::from_params(&p) {
+                Ok(p) => {
+                    core.set_live(&p, t);
+                    log::info!(
+                        "circle centre {:?} radius {} m period {} s, move time {} s",
+                        p.circle.centre,
+                        p.circle.radius,
+                        p.circle.period,
+                        p.move_time
+                    );
+                }
+                Err(e) => log::error!("parameters refused after the check: {e}"),
+            }
+        }
         heard.clear();
         for (b, sub) in odometry.iter().enumerate() {
             heard.extend(sub.drain().into_iter().map(|o| OdometryIn {

@@ -6,6 +6,7 @@ pub mod action;
 pub mod args;
 pub mod convert;
 pub mod logging;
+pub mod param_client;
 pub mod player;
 pub mod raw;
 pub mod runtime;
@@ -17,6 +18,6 @@ pub use taut_core::params;
 
 pub use action::{Action, ActionClient, ActionServer, CallOutcome, GoalRequest};
 pub use runtime::{
-    NodeConfig, Publisher, QosProfile, RosError, RosNode, Subscription, configure, now, qos,
-    should_stop, shutdown_flag,
+    LiveParameters, NodeConfig, Publisher, QosProfile, RosError, RosNode, Subscription, configure,
+    now, qos, should_stop, shutdown_flag,
 };

@@ -372,15 +372,46 @@ pub fn should_stop(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
 }
 
+/// The parameters a running node takes (ROS 2 set_parameters): their
+/// names, and the check of a whole new set (the node's `from_params`; its
+/// error is the reason the caller gets).
+pub struct LiveParameters {
+    pub names: &'static [&'static str],
+    pub check: ParamsCheck,
+}
+
+/// Reads a whole parameter set as the node would: Err is the reason.
+pub type ParamsCheck = Box<dyn Fn(&Parameters) -> Result<(), String> + Send + Sync>;
+
 pub struct RosNode {
     pub config: NodeConfig,
     node: ros2_client::Node,
+    /// The parameters with every accepted set applied, and whether one
+    /// came since [`RosNode::parameter_changes`] last looked.
+    current: Arc<std::sync::Mutex<Parameters>>,
+    changed: Arc<AtomicBool>,
     // Keeps the participant alive as long as the node.
     _context: Context,
 }
 
 impl RosNode {
+    /// A node whose parameters are all read at start-up.
     pub fn new(config: NodeConfig) -> Result<Self, RosError> {
+        Self::with_live(config, None)
+    }
+
+    /// The parameters after sets accepted since the last call (None if
+    /// there were none): the node re-reads its struct from them.
+    pub fn parameter_changes(&self) -> Option<Parameters> {
+        if self.changed.swap(false, Ordering::SeqCst) {
+            self.current.lock().ok().map(|p| p.clone())
+        } else {
+            None
+        }
+    }
+
+    /// A node that takes sets of its `live` parameters while it runs.
+    pub fn with_live(config: NodeConfig, live: Option<LiveParameters>) -> Result<Self, RosError> {
         let dds = |e: &dyn std::fmt::Display| RosError::Dds(e.to_string());
         let mut builder = DomainParticipantBuilder::new(config.domain_id);
         if let Some(nets) = &config.networks {
@@ -393,31 +424,59 @@ impl RosNode {
                 name: config.fqn(),
                 message: format!("{e:?}"),
             })?;
-        // Parameter services (ros2 param list/get/describe) show every effective
-        // value; sets are refused: taut nodes read their parameters once.
-        // The validator also sees the declared values: those pass.
+        // Parameter services (ros2 param list/get/describe/set) show every
+        // effective value. A set is taken only for the node's live
+        // parameters and only if the node's whole parameter struct still
+        // reads (ranges, types: the reason goes back to the caller); the
+        // others are read at start-up. The validator also sees the
+        // declared values: those pass.
         let declared: std::collections::BTreeMap<String, String> = config
             .params
             .all()
             .iter()
             .map(|(k, v)| (k.clone(), format!("{:?}", to_ros_value(v))))
             .collect();
+        let current = Arc::new(std::sync::Mutex::new(config.params.clone()));
+        let changed = Arc::new(AtomicBool::new(false));
+        let (names, check) = match live {
+            Some(l) => (l.names, Some(l.check)),
+            None => (&[][..], None),
+        };
+        let validate_with = current.clone();
+        let validator = move |name: &str, value: &ros2_client::ParameterValue| {
+            if declared.get(name) == Some(&format!("{value:?}")) {
+                return Ok(());
+            }
+            let (Some(check), true) = (&check, names.contains(&name)) else {
+                return Err(format!(
+                    "`{name}` is read at start-up: restart the node with -p {name}:=VALUE"
+                ));
+            };
+            let v = from_ros_value(value)
+                .ok_or_else(|| format!("`{name}`: {value:?} is not a value taut reads"))?;
+            let mut p = validate_with.lock().map_err(|e| e.to_string())?.clone();
+            p.set(name, v);
+            check(&p)
+        };
+        let (apply_to, flag) = (current.clone(), changed.clone());
+        let set_action = move |name: &str, value: &ros2_client::ParameterValue| {
+            if let (Some(v), Ok(mut p)) = (from_ros_value(value), apply_to.lock()) {
+                p.set(name, v);
+                flag.store(true, Ordering::SeqCst);
+            }
+            Ok(())
+        };
         let mut options = NodeOptions::new()
             .enable_rosout(false)
             .start_parameter_services(true)
-            .parameter_validator(Box::new(move |name, value| {
-                if name == "use_sim_time" || declared.get(name) == Some(&format!("{value:?}")) {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "`{name}` is read at start-up: restart the node with -p {name}:=VALUE"
-                    ))
-                }
-            }));
+            .parameter_validator(Box::new(validator))
+            .parameter_set_action(Box::new(set_action));
         for (name, value) in config.params.all() {
             options = options.declare_parameter(&name, to_ros_value(&value));
         }
         let mut node = context.new_node(node_name, options).map_err(|e| dds(&e))?;
+        // Declaring runs the set action too: those are not changes.
+        changed.store(false, Ordering::SeqCst);
         let spinner = node.spinner().map_err(|e| dds(&e))?;
         std::thread::Builder::new()
             .name("ros-spinner".into())
@@ -428,6 +487,8 @@ impl RosNode {
         let mut node = Self {
             config,
             node,
+            current,
+            changed,
             _context: context,
         };
         let rosout = node.publisher::<taut_msgs::Log>("/rosout", qos::rosout())?;
@@ -525,117 +586,9 @@ impl RosNode {
         Ok(ActionClient::new(client, full))
     }
 
-    /// Every parameter of another node, through its ROS 2 parameter services
-    /// (list_parameters, then get_parameters): what `ros2 param dump` shows.
-    pub fn remote_parameters(
-        &mut self,
-        node_fqn: &str,
-        timeout: std::time::Duration,
-    ) -> Result<Vec<(String, String)>, RosError> {
-        use ros2_client::rcl_interfaces::{
-            GetParametersRequest, GetParametersResponse, ListParametersRequest,
-            ListParametersResponse,
-        };
-        let name = |service: &str| {
-            let full = format!("{}/{service}", node_fqn.trim_end_matches('/'));
-            Name::parse(&full).map_err(|e| RosError::Name {
-                name: full.clone(),
-                message: format!("{e:?}"),
-            })
-        };
-        let q = QosProfile::publisher_default()
-            .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 10 });
-        let dds = |e: &dyn std::fmt::Display| RosError::Dds(e.to_string());
-        let list = self
-            .node
-            .create_client::<ListParametersRequest, ListParametersResponse>(
-                ros2_client::ServiceMapping::Enhanced,
-                &name("list_parameters")?,
-                &ros2_client::ServiceTypeName::new("rcl_interfaces", "ListParameters"),
-                q.clone(),
-                q.clone(),
-            )
-            .map_err(|e| dds(&e))?;
-        let get = self
-            .node
-            .create_client::<GetParametersRequest, GetParametersResponse>(
-                ros2_client::ServiceMapping::Enhanced,
-                &name("get_parameters")?,
-                &ros2_client::ServiceTypeName::new("rcl_interfaces", "GetParameters"),
-                q.clone(),
-                q,
-            )
-            .map_err(|e| dds(&e))?;
-        let deadline = std::time::Instant::now() + timeout;
-        // Resend until the service is discovered and answers.
-        let call = |send: &dyn Fn() -> Option<ros2_client::RmwRequestId>,
-                    recv: &mut dyn FnMut(ros2_client::RmwRequestId) -> bool| {
-            while std::time::Instant::now() < deadline {
-                if let Some(id) = send() {
-                    let resend = std::time::Instant::now() + std::time::Duration::from_millis(300);
-                    while std::time::Instant::now() < resend {
-                        if recv(id) {
-                            return true;
-                        }
-                        std::thread::sleep(std::time::Duration::from_millis(2));
-                    }
-                }
-            }
-            false
-        };
-        let mut names = Vec::new();
-        let ok = call(
-            &|| {
-                list.send_request(ListParametersRequest {
-                    prefixes: vec![],
-                    depth: 0,
-                })
-                .ok()
-            },
-            &mut |id| {
-                while let Ok(Some((rid, resp))) = list.receive_response() {
-                    if rid == id {
-                        names = resp.result.names;
-                        return true;
-                    }
-                }
-                false
-            },
-        );
-        if !ok {
-            return Err(RosError::Dds(format!(
-                "{node_fqn}: no answer from list_parameters"
-            )));
-        }
-        let mut values = Vec::new();
-        let ok = call(
-            &|| {
-                get.send_request(GetParametersRequest {
-                    names: names.clone(),
-                })
-                .ok()
-            },
-            &mut |id| {
-                while let Ok(Some((rid, resp))) = get.receive_response() {
-                    if rid == id {
-                        values = resp
-                            .values
-                            .into_iter()
-                            .map(|v| format!("{:?}", ros2_client::ParameterValue::from(v)))
-                            .collect();
-                        return true;
-                    }
-                }
-                false
-            },
-        );
-        if !ok {
-            return Err(RosError::Dds(format!(
-                "{node_fqn}: no answer from get_parameters"
-            )));
-        }
-        Ok(names.into_iter().zip(values).collect())
+    /// The ros2-client node, for the clients in this crate.
+    pub(crate) fn inner(&mut self) -> &mut ros2_client::Node {
+        &mut self.node
     }
 
     pub fn subscription<M: RosMessage + DeserializeOwned + 'static>(
@@ -686,7 +639,7 @@ pub fn action_client_qos() -> ros2_client::action::ActionClientQosPolicies {
     }
 }
 
-fn to_ros_value(v: &crate::params::ParamValue) -> ros2_client::ParameterValue {
+pub(crate) fn to_ros_value(v: &crate::params::ParamValue) -> ros2_client::ParameterValue {
     use crate::params::ParamValue as P;
     use ros2_client::ParameterValue as R;
     match v {
@@ -699,6 +652,22 @@ fn to_ros_value(v: &crate::params::ParamValue) -> ros2_client::ParameterValue {
         P::DoubleArray(a) => R::DoubleArray(a.clone()),
         P::StringArray(a) => R::StringArray(a.clone()),
     }
+}
+
+pub(crate) fn from_ros_value(v: &ros2_client::ParameterValue) -> Option<crate::params::ParamValue> {
+    use crate::params::ParamValue as P;
+    use ros2_client::ParameterValue as R;
+    Some(match v {
+        R::Boolean(b) => P::Bool(*b),
+        R::Integer(i) => P::Integer(*i),
+        R::Double(d) => P::Double(*d),
+        R::String(s) => P::String(s.clone()),
+        R::BooleanArray(a) => P::BoolArray(a.clone()),
+        R::IntegerArray(a) => P::IntegerArray(a.clone()),
+        R::DoubleArray(a) => P::DoubleArray(a.clone()),
+        R::StringArray(a) => P::StringArray(a.clone()),
+        _ => return None,
+    })
 }
 
 /// Wall-clock time [s since the epoch] for header stamps.

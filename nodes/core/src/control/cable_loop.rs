@@ -216,6 +216,13 @@ impl CableLoop {
         self
     }
 
+    /// New HTLCA gains while running (bumpless, [`Htlca::retune`]).
+    pub fn retune_htlca(&mut self, gains: HtlcaGains) {
+        for h in self.htlca.iter_mut().flatten() {
+            h.retune(gains);
+        }
+    }
+
     /// Holds the winches at these paid-out lengths (their measured state at
     /// start-up: a base node that restarts mid-run must not drive them back
     /// to its power-on lengths). Ignored once a command was accepted.

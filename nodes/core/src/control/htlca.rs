@@ -135,6 +135,23 @@ impl Htlca {
         (-u).clamp(-g.output_limit, g.output_limit)
     }
 
+    /// New gains while running, bumpless: the integral terms keep the
+    /// correction they give (the stored integrals are rescaled to the new
+    /// ki and ki2, within the new bound).
+    pub fn retune(&mut self, gains: HtlcaGains) {
+        let term = self.gains.ki * self.integral;
+        let term2 = self.gains.ki2 * self.integral2;
+        self.gains = gains;
+        let ki = gains.ki.max(1e-12);
+        self.integral = (term / ki).clamp(-gains.integral_limit / ki, gains.integral_limit / ki);
+        self.integral2 = if gains.ki2 > 0.0 {
+            let bound = gains.integral_limit / gains.ki2;
+            (term2 / gains.ki2).clamp(-bound, bound)
+        } else {
+            0.0
+        };
+    }
+
     /// Goes on after a pause: the next error's rate is not taken against
     /// the one before the pause.
     pub fn resume(&mut self) {
@@ -156,6 +173,27 @@ impl Htlca {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn retuning_keeps_the_correction_and_takes_the_new_bound() {
+        let mut h = Htlca::new(HtlcaGains::for_stiffness(1000.0, 0.1, 0.01));
+        for _ in 0..50 {
+            h.step(2.0, 1.8, 0.002);
+        }
+        // The next step's correction with the error gone is the integral's.
+        let mut same = h;
+        let before = same.step(2.0, 2.0, 0.0);
+        h.retune(HtlcaGains::for_stiffness(1000.0, 0.3, 0.01).with_ramp(2.0));
+        let mut retuned = h;
+        let after = retuned.step(2.0, 2.0, 0.0);
+        assert!(
+            before < 0.0 && (after - before).abs() < 1e-12,
+            "{before} -> {after}"
+        );
+        // A tighter bound cuts the integral to it.
+        h.retune(HtlcaGains::for_stiffness(1000.0, 0.3, 1e-4));
+        assert!((h.step(2.0, 2.0, 0.0) + 1e-4).abs() < 1e-12);
+    }
 
     #[test]
     fn drives_a_spring_to_its_target_tension() {

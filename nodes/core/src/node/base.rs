@@ -500,6 +500,8 @@ pub struct BaseSummary {
 
 pub struct BaseCore {
     params: BaseParams,
+    /// k of [`HtlcaGains::for_stiffness`] [N/m].
+    htlca_stiffness: f64,
     cable_ids: Vec<u32>,
     names: Vec<String>,
     t_min: Vec<f64>,
@@ -530,6 +532,11 @@ pub struct BaseCore {
     slack: Vec<f64>,
     out: BaseOutputs,
     summary: BaseSummary,
+}
+
+fn htlca_gains(stiffness: f64, p: &BaseParams) -> HtlcaGains {
+    HtlcaGains::for_stiffness(stiffness, p.htlca_tau, p.htlca_max_correction)
+        .with_ramp(p.htlca_ramp_time)
 }
 
 impl BaseCore {
@@ -572,12 +579,11 @@ impl BaseCore {
             .fold(0.0, f64::max);
         let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, params.command_timeout)
             .with_limits(max_tension, params.max_winch_speed);
+        // Stiffness at the EE of this base's first cable at home (EA / L).
+        let htlca_stiffness = ea / plan.lengths[mine[0]].max(0.1);
         if params.htlca {
-            // Stiffness at the EE of this base's first cable at home (EA / L).
-            let k = ea / plan.lengths[mine[0]].max(0.1);
             cable_loop = cable_loop.with_htlca(
-                HtlcaGains::for_stiffness(k, params.htlca_tau, params.htlca_max_correction)
-                    .with_ramp(params.htlca_ramp_time),
+                htlca_gains(htlca_stiffness, &params),
                 params.load_cell_range,
             );
         }
@@ -645,6 +651,7 @@ impl BaseCore {
         Ok(Self {
             t_min,
             params,
+            htlca_stiffness,
             cable_ids,
             names,
             home_paid_out,
@@ -668,6 +675,17 @@ impl BaseCore {
             out: BaseOutputs::default(),
             summary,
         })
+    }
+
+    /// Takes the [`BaseParams::LIVE`] values of `p` while running: HTLCA's
+    /// time constant, bound and ramp, retuned bumplessly. The rest of `p`
+    /// is not looked at.
+    pub fn set_live(&mut self, p: &BaseParams) {
+        self.params.htlca_tau = p.htlca_tau;
+        self.params.htlca_max_correction = p.htlca_max_correction;
+        self.params.htlca_ramp_time = p.htlca_ramp_time;
+        self.cable_loop
+            .retune_htlca(htlca_gains(self.htlca_stiffness, &self.params));
     }
 
     pub fn params(&self) -> &BaseParams {

@@ -350,6 +350,17 @@ struct Track {
     lost_since: Option<f64>,
 }
 
+/// A live change of the circle, faded in with a quintic over `duration`
+/// (the move time): a new centre or radius must not step the reference
+/// the cables follow.
+#[derive(Debug, Clone, Copy)]
+struct Fade {
+    to: Circle,
+    /// Start on the trajectory's clock [s].
+    t0: f64,
+    duration: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Move {
     from: [f64; 6],
@@ -383,6 +394,10 @@ pub struct MasterCore {
     paused: f64,
     frozen_since: Option<f64>,
     motion: Option<Move>,
+    /// Live changes of the circle still fading in, oldest first, from
+    /// `faded_from`; the last one's circle is `params.circle`.
+    fades: Vec<Fade>,
+    faded_from: Circle,
     /// Per cable (robot order): the tension heard at the start (where the
     /// pretension ramp starts) and the latest.
     start_tensions: Vec<Option<f64>>,
@@ -441,6 +456,7 @@ impl MasterCore {
             })
             .collect();
         let last_reference = params.circle.pose(0.0);
+        let faded_from = params.circle;
         Ok(Self {
             params,
             robot,
@@ -453,6 +469,8 @@ impl MasterCore {
             paused: 0.0,
             frozen_since: None,
             motion: None,
+            fades: Vec::new(),
+            faded_from,
             start_tensions: vec![None; n_cables],
             start_lengths: vec![None; n_cables],
             ramp_start: None,
@@ -472,10 +490,32 @@ impl MasterCore {
         &self.params
     }
 
-    /// Takes new parameters while running (only [`MasterParams::LIVE`] may
-    /// differ; the caller checks that).
-    pub fn set_params(&mut self, params: MasterParams) {
-        self.params = params;
+    /// Takes the [`MasterParams::LIVE`] values of `p` at `now`: the move
+    /// time for the next move, and a new circle, which the reference fades
+    /// into over the move time. The rest of `p` is not looked at.
+    pub fn set_live(&mut self, p: &MasterParams, now: f64) {
+        self.params.move_time = p.move_time;
+        if p.circle != self.params.circle {
+            let t0 = self.trajectory_time(now);
+            self.drop_faded(t0);
+            if self.fades.is_empty() {
+                self.faded_from = self.params.circle;
+            }
+            self.fades.push(Fade {
+                to: p.circle,
+                t0,
+                duration: p.move_time,
+            });
+            self.params.circle = p.circle;
+        }
+    }
+
+    /// Fades done by trajectory time `t` become the circle they start from.
+    fn drop_faded(&mut self, t: f64) {
+        while let Some(f) = self.fades.first().filter(|f| t >= f.t0 + f.duration) {
+            self.faded_from = f.to;
+            self.fades.remove(0);
+        }
     }
 
     pub fn summary(&self) -> MasterSummary {
@@ -512,12 +552,19 @@ impl MasterCore {
                     }),
                 )
             }
-            None => (
-                self.params
-                    .circle
-                    .pose((t - self.params.hold_time).max(0.0)),
-                None,
-            ),
+            None => {
+                let tc = (t - self.params.hold_time).max(0.0);
+                let mut r = self.faded_from.pose(tc);
+                if self.fades.is_empty() {
+                    r = self.params.circle.pose(tc);
+                }
+                for f in &self.fades {
+                    let s = quintic((t - f.t0) / f.duration);
+                    let to = f.to.pose(tc);
+                    r = std::array::from_fn(|k| r[k] + (to[k] - r[k]) * s);
+                }
+                (r, None)
+            }
         }
     }
 
@@ -655,6 +702,7 @@ impl MasterCore {
             self.paused += now - f;
         }
         let tt = self.trajectory_time(now);
+        self.drop_faded(tt);
         // Commanded: the reference due when this command's control time
         // ends; reported (/ee_reference, the move's progress): today's.
         let (reference, _) = self.reference_at(tt + self.params.control_time);
@@ -977,6 +1025,58 @@ mod tests {
         let s = m.summary();
         assert_eq!(s.bases_lost.len(), 1, "{:?}", s.bases_lost);
         assert_eq!(s.bases_lost[0].base, robot.bases[3].id);
+    }
+
+    #[test]
+    fn a_live_circle_fades_in_over_the_move_time_without_a_step() {
+        let robot = robot();
+        let start = [
+            ("hold_time", ParamValue::Double(0.0)),
+            ("circle.radius", ParamValue::Double(0.02)),
+        ];
+        let mut m = MasterCore::new(params(&start).unwrap(), robot.clone()).unwrap();
+        let mut live = params(&[
+            ("hold_time", ParamValue::Double(0.0)),
+            ("circle.radius", ParamValue::Double(0.06)),
+            ("move_time", ParamValue::Double(1.0)),
+        ])
+        .unwrap();
+        let (dt, mut last, mut max_step) = (0.01, None::<[f64; 6]>, 0.0f64);
+        let at = |m: &mut MasterCore, k: usize, last: &mut Option<[f64; 6]>| {
+            let t = k as f64 * dt;
+            let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+            let r = step(m, &all, t).reference.unwrap();
+            let moved = last.map_or(0.0, |l| {
+                ((r[0] - l[0]).powi(2) + (r[1] - l[1]).powi(2)).sqrt()
+            });
+            *last = Some(r);
+            (r, moved)
+        };
+        for k in 0..300 {
+            if k == 150 {
+                m.set_live(&live, k as f64 * dt);
+            }
+            // A second change in the middle of the fade.
+            if k == 200 {
+                live.circle.centre[0] = 0.01;
+                m.set_live(&live, k as f64 * dt);
+            }
+            let (_, moved) = at(&mut m, k, &mut last);
+            if k > 0 {
+                max_step = max_step.max(moved);
+            }
+        }
+        // The reference moves at most as fast as on the largest circle
+        // (0.06 m x 2 pi / 10 s x 10 ms = 0.38 mm a step), plus the fade.
+        assert!(max_step < 1.2e-3, "a step of {max_step} m");
+        // After the fades: on the new circle (radius 0.06 about x = 0.01).
+        for k in 300..420 {
+            at(&mut m, k, &mut last);
+        }
+        let (r, _) = at(&mut m, 420, &mut last);
+        let radius = ((r[0] - 0.01).powi(2) + r[1].powi(2)).sqrt();
+        assert!((radius - 0.06).abs() < 1e-3, "radius {radius} at {r:?}");
+        assert_eq!(m.params().move_time, 1.0);
     }
 
     #[test]
