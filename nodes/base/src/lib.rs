@@ -72,14 +72,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let name = cfg.fqn();
     let mut node = RosNode::with_live(
         cfg,
-        Some(LiveParameters {
-            names: BaseParams::LIVE,
-            check: Box::new(|p| {
-                BaseParams::from_params(p)
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            }),
-        }),
+        Some(LiveParameters::new(
+            BaseParams::LIVE,
+            BaseParams::from_params,
+        )),
     )?;
     let commands = node.subscription::<CableCommand>("cable_command", qos::command())?;
     let winch_states = hardware

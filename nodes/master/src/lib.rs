@@ -32,14 +32,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let name = cfg.fqn();
     let mut node = RosNode::with_live(
         cfg,
-        Some(LiveParameters {
-            names: MasterParams::LIVE,
-            check: Box::new(|p| {
-                MasterParams::from_params(p)
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            }),
-        }),
+        Some(LiveParameters::new(
+            MasterParams::LIVE,
+            MasterParams::from_params,
+        )),
     )?;
     let (mut commands, mut odometry, mut states, mut estimates) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());

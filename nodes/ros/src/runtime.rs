@@ -380,6 +380,19 @@ pub struct LiveParameters {
     pub check: ParamsCheck,
 }
 
+impl LiveParameters {
+    /// `names`, checked by the node's own reader (`from_params`).
+    pub fn new<T: 'static, E: std::fmt::Display + 'static>(
+        names: &'static [&'static str],
+        read: fn(&Parameters) -> Result<T, E>,
+    ) -> Self {
+        Self {
+            names,
+            check: Box::new(move |p| read(p).map(|_| ()).map_err(|e| e.to_string())),
+        }
+    }
+}
+
 /// Reads a whole parameter set as the node would: Err is the reason.
 pub type ParamsCheck = Box<dyn Fn(&Parameters) -> Result<(), String> + Send + Sync>;
 
