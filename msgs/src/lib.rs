@@ -20,6 +20,7 @@ pub mod sensor_msgs;
 pub mod std_msgs;
 pub mod taut;
 pub mod tf2_msgs;
+pub mod visualization_msgs;
 
 pub use builtin_interfaces::*;
 pub use diagnostic_msgs::*;
@@ -31,6 +32,7 @@ pub use sensor_msgs::*;
 pub use std_msgs::*;
 pub use taut::*;
 pub use tf2_msgs::*;
+pub use visualization_msgs::*;
 
 /// A ROS 2 message type.
 pub trait RosMessage {
@@ -174,6 +176,13 @@ macro_rules! for_all_messages {
             CableCommand,
             Clock,
             Log,
+            StdString,
+            ColorRGBA,
+            CompressedImage,
+            UVCoordinate,
+            MeshFile,
+            Marker,
+            MarkerArray,
             CalibrationResult
         )
     };

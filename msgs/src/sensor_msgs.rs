@@ -39,3 +39,18 @@ ros_message!(
     "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n",
     [Header, Quaternion, Vector3]
 );
+
+/// An image in a Marker's texture (taut sends none).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CompressedImage {
+    pub header: Header,
+    pub format: String,
+    pub data: Vec<u8>,
+}
+ros_message!(
+    CompressedImage,
+    "sensor_msgs",
+    "CompressedImage",
+    "std_msgs/Header header\nstring format\nuint8[] data\n",
+    [Header]
+);

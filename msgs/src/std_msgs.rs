@@ -1,5 +1,5 @@
-//! std_msgs: the header of stamped messages, and the emergency stop's
-//! Bool.
+//! std_msgs: the header of stamped messages, the emergency stop's Bool,
+//! the robot description's String and the markers' colours.
 
 use serde::{Deserialize, Serialize};
 
@@ -33,3 +33,25 @@ pub struct Bool {
     pub data: bool,
 }
 ros_message!(Bool, "std_msgs", "Bool", "bool data\n", []);
+
+/// `/robot_description`: the URDF.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StdString {
+    pub data: String,
+}
+ros_message!(StdString, "std_msgs", "String", "string data\n", []);
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ColorRGBA {
+    pub r: f32,
+    pub g: f32,
+    pub b: f32,
+    pub a: f32,
+}
+ros_message!(
+    ColorRGBA,
+    "std_msgs",
+    "ColorRGBA",
+    "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
+    []
+);

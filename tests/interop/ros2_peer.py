@@ -13,6 +13,11 @@ ROS 2's own tools do, for tests/tests/ros2_tools.rs.
         {name: value}, "events": [{"node", "changed": {name: value}}]} with
         the /parameter_events seen meanwhile
 
+    ros2_peer.py scene SECONDS
+        prints {"markers": [{"ns", "id", "type", "frame", "points", "colors",
+        "text"}] of the last /robot_markers, "marker_arrays": N, and
+        "links": the link names of /robot_description's URDF}
+
 Runs only inside the private network namespace the test creates.
 """
 import json
@@ -102,12 +107,49 @@ def set_params(node, target, assignments):
     return 0
 
 
+def scene(node, seconds):
+    import xml.etree.ElementTree as ET
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+    got = {"arrays": 0, "last": None, "urdf": None}
+
+    def markers(m):
+        got["arrays"] += 1
+        got["last"] = m
+
+    def description(m):
+        got["urdf"] = m.data
+
+    node.create_subscription(MarkerArray, "/robot_markers", markers, 10)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(String, "/robot_description", description, latched)
+    end = time.time() + seconds
+    while time.time() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    out = {"marker_arrays": got["arrays"], "markers": [], "links": []}
+    if got["last"] is not None:
+        for m in got["last"].markers:
+            out["markers"].append({
+                "ns": m.ns, "id": m.id, "type": m.type, "frame": m.header.frame_id,
+                "points": [[p.x, p.y, p.z] for p in m.points],
+                "colors": [[c.r, c.g, c.b, c.a] for c in m.colors],
+                "text": m.text,
+            })
+    if got["urdf"] is not None:
+        out["links"] = [l.get("name") for l in ET.fromstring(got["urdf"]).iter("link")]
+    print(json.dumps(out), flush=True)
+    return 0
+
+
 if __name__ == "__main__":
     rclpy.init()
     peer = rclpy.create_node("taut_peer")
     mode = sys.argv[1]
     if mode == "watch":
         code = watch(peer, float(sys.argv[2]))
+    elif mode == "scene":
+        code = scene(peer, float(sys.argv[2]))
     elif mode == "set":
         code = set_params(peer, sys.argv[2], sys.argv[3:])
     else:

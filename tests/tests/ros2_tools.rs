@@ -212,6 +212,54 @@ cat $tmp/base_1.out >&2
             .all(|l| l["level"].as_u64().unwrap() >= 30),
         "{rosout:?}"
     );
+    // The RViz config and the Foxglove layout name topics the fleet has.
+    let rviz = std::fs::read_to_string(repo().join("params/viz/taut.rviz")).unwrap();
+    let rviz_topics: Vec<&str> = rviz
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("Value: /"))
+        .collect();
+    assert_eq!(rviz_topics, ["robot_description", "robot_markers"]);
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(repo().join("params/viz/foxglove_layout.json")).unwrap(),
+    )
+    .unwrap();
+    let mut layout_topics: Vec<String> = layout["configById"]["3D!taut"]["topics"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.trim_start_matches('/').to_string())
+        .collect();
+    for p in layout["configById"]["Plot!tensions"]["paths"]
+        .as_array()
+        .unwrap()
+    {
+        let path = p["value"].as_str().unwrap();
+        layout_topics.push(
+            path.split('.')
+                .next()
+                .unwrap()
+                .trim_start_matches('/')
+                .to_string(),
+        );
+    }
+    for t in rviz_topics
+        .iter()
+        .map(|t| t.to_string())
+        .chain(layout_topics)
+    {
+        assert!(
+            !types(&format!("/{t}")).is_empty(),
+            "/{t} is not in the graph"
+        );
+    }
+    assert_eq!(
+        types("/robot_markers"),
+        [Value::from("visualization_msgs/msg/MarkerArray")]
+    );
+    assert_eq!(
+        types("/robot_description"),
+        [Value::from("std_msgs/msg/String")]
+    );
     // And the same line on the console, in ROS 2's format.
     assert!(
         err.lines()
@@ -319,4 +367,113 @@ cat $tmp/base.err $tmp/reload.err >&2
         assert_eq!(b.get(k), Some(v), "{k}");
     }
     assert_eq!(a.len(), b.len());
+}
+
+/// The robot as RViz or Foxglove would draw it, through rclpy: the URDF
+/// names every frame of the TF tree, and the markers show each cable from
+/// its pulley to the EE coloured by a tension inside its band, with its
+/// label, the pulleys, the EE and the bases.
+#[test]
+fn rclpy_gets_the_robot_description_and_its_markers() {
+    let Some(py) = common::python("rclpy, visualization_msgs.msg, std_msgs.msg") else {
+        return;
+    };
+    let script = r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+tmp=$(mktemp -d)
+$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 8 > $tmp/fleet.out &
+fleet=$!
+sleep 4
+$PY tests/interop/ros2_peer.py scene 2
+echo "{\"peer_exit\": $?}"
+wait $fleet
+echo "{\"fleet_exit\": $?}"
+"#;
+    let Some((docs, _)) = run(&py, script, &["peer_exit", "fleet_exit"]) else {
+        return;
+    };
+    let seen = docs
+        .iter()
+        .find(|d| d.get("markers").is_some())
+        .expect("the peer's scene");
+    // 10 Hz for 2 s.
+    let arrays = seen["marker_arrays"].as_u64().unwrap();
+    assert!((12..=25).contains(&arrays), "{arrays} marker arrays in 2 s");
+    let links: Vec<&str> = seen["links"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for b in 1..=4 {
+        assert!(links.contains(&format!("base_{b}").as_str()), "{links:?}");
+    }
+    for (b, c) in [
+        (1, 1),
+        (1, 2),
+        (2, 3),
+        (2, 4),
+        (3, 5),
+        (3, 6),
+        (4, 7),
+        (4, 8),
+    ] {
+        let l = format!("base_{b}_pulley_{c}");
+        assert!(links.contains(&l.as_str()), "{l} not in {links:?}");
+    }
+    assert!(
+        links.contains(&"ee") && links.contains(&"world"),
+        "{links:?}"
+    );
+
+    let markers = seen["markers"].as_array().unwrap();
+    let of = |ns: &str| markers.iter().filter(|m| m["ns"] == ns).collect::<Vec<_>>();
+    assert!(markers.iter().all(|m| m["frame"] == "world"), "{markers:?}");
+    let cables = of("cables");
+    assert_eq!(cables.len(), 1);
+    let points = cables[0]["points"].as_array().unwrap();
+    let colors = cables[0]["colors"].as_array().unwrap();
+    assert_eq!((points.len(), colors.len()), (16, 16));
+    let ee = of("ee")[0]["points"].clone();
+    assert!(ee.as_array().unwrap().is_empty());
+    for k in 0..8 {
+        let (p, a) = (&points[2 * k], &points[2 * k + 1]);
+        // Pulleys at 1.0 or 0.1 m on the masts, anchors on the EE near 0.5 m.
+        let pz = p[2].as_f64().unwrap();
+        assert!((pz - 1.0).abs() < 0.01 || (pz - 0.1).abs() < 0.01, "{p}");
+        assert!((a[2].as_f64().unwrap() - 0.5).abs() < 0.08, "{a}");
+        // Parked under HTLCA every tension is inside [T_min, T_max]: not
+        // red, not grey.
+        let c = &colors[2 * k];
+        assert!(
+            c != &serde_json::json!([1.0, 0.0, 0.0, 1.0]),
+            "cable {}: {c}",
+            k + 1
+        );
+        assert!(
+            c != &serde_json::json!([
+                0.6000000238418579,
+                0.6000000238418579,
+                0.6000000238418579,
+                1.0
+            ]),
+            "cable {}: {c}",
+            k + 1
+        );
+    }
+    let labels = of("tensions");
+    assert_eq!(labels.len(), 8);
+    for l in labels {
+        let t = l["text"].as_str().unwrap();
+        let n: f64 = t
+            .rsplit(": ")
+            .next()
+            .and_then(|v| v.strip_suffix(" N"))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{t}"));
+        assert!((0.5..=5.0).contains(&n), "{t}");
+    }
+    assert_eq!(of("pulleys")[0]["points"].as_array().unwrap().len(), 8);
+    assert_eq!(of("bases").len(), 4);
+    assert_eq!(of("ee").len(), 1);
 }

@@ -2,8 +2,9 @@
 //! ([`taut_core::node::master`]): every base's odometry (`/base_<i>/odom`)
 //! and the targets (`/ee_target`, geometry_msgs/PoseStamped; the `/move_to`
 //! action, taut_msgs/action/MoveTo) in, one `cable_command` per base out
-//! at `rate` Hz, with `/ee_reference`, `/tf` (world -> ee) and
-//! `/diagnostics`. What the master
+//! at `rate` Hz, with `/ee_reference`, `/tf` (world -> ee), the robot's
+//! picture (`/robot_description`, URDF, latched; `/robot_markers`,
+//! visualization_msgs/MarkerArray at 10 Hz) and `/diagnostics`. What the master
 //! does, and its parameters, are the core's.
 
 use std::time::Duration;
@@ -12,14 +13,17 @@ use taut_core::node::master::{
     MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn, TensionsIn,
 };
 use taut_msgs::{
-    Bool, CableCommand, DiagnosticArray, Header, JointState, MoveTo, MoveToFeedback, MoveToResult,
-    Odometry, PoseStamped, TfMessage,
+    Bool, CableCommand, DiagnosticArray, Header, JointState, MarkerArray, MoveTo, MoveToFeedback,
+    MoveToResult, Odometry, PoseStamped, StdString, TfMessage,
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
 use taut_ros::{
     LiveParameters, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
 };
+
+/// /robot_markers [Hz]: what a viewer needs, at little cost.
+const MARKER_RATE: f64 = 10.0;
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "master", "/")?;
@@ -56,6 +60,16 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
     let reference = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
     let tf = node.publisher::<TfMessage>("/tf", qos::tf())?;
+    let description = node.publisher::<StdString>("/robot_description", qos::latched())?;
+    let _ = description.publish(StdString {
+        data: taut_core::node::scene::urdf(
+            &robot,
+            &core.params().frame_world,
+            &core.params().frame_ee,
+        ),
+    });
+    let markers = node.publisher::<MarkerArray>("/robot_markers", qos::command())?;
+    let mut next_markers = 0.0;
     let (world, ee) = (
         core.params().frame_world.clone(),
         core.params().frame_ee.clone(),
@@ -174,6 +188,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             let d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
             taut_ros::logging::diagnostics(&d);
             let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
+        }
+        if t >= next_markers {
+            next_markers = t + 1.0 / MARKER_RATE;
+            let _ = markers.publish(convert::markers(&core.scene(), t, &world));
         }
         move_to.serve();
         pace.sleep();

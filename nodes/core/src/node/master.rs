@@ -486,6 +486,13 @@ impl MasterCore {
         })
     }
 
+    /// The robot as the master sees it: the EE at its last reference, the
+    /// bases at their estimates, the tensions last heard.
+    pub fn scene(&self) -> super::scene::Scene {
+        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        super::scene::scene(&self.robot, &self.last_reference, &bases, &self.tensions)
+    }
+
     pub fn params(&self) -> &MasterParams {
         &self.params
     }

@@ -12,7 +12,8 @@
 //! - [`sim`]: the simulator as the hardware's stand-in (command intake,
 //!   sensor streams, ground truth);
 //! - [`fleet`]: all of them in one process, with [`crate::metrics`];
-//! - [`frames`]: the TF tree they publish.
+//! - [`frames`]: the TF tree they publish;
+//! - [`scene`]: the robot as a picture (markers, the report).
 //!
 //! Each core has one typed parameter struct, read from the node's ROS 2
 //! parameters with located errors ([`crate::params::Reader`]); `now` is the
@@ -22,6 +23,7 @@ pub mod base;
 pub mod fleet;
 pub mod frames;
 pub mod master;
+pub mod scene;
 pub mod sim;
 
 use serde::Serialize;
