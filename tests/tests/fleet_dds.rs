@@ -406,7 +406,13 @@ fn htlca_over_dds_cuts_the_tension_error_of_parked_bases_and_reports_it() {
             "no chart for cable {c}"
         );
     }
-    assert!(html.contains("KDE of the tension error") && html.matches("<svg").count() == 10);
+    // The scene, once a second of the 5 s run: a top and a side view, each
+    // with the 8 cables; the 10 charts besides.
+    let frames = html.matches("class=\"scene-frame\"").count();
+    assert!((4..=7).contains(&frames), "{frames} scene frames");
+    assert_eq!(html.matches("class=\"cable\"").count(), frames * 2 * 8);
+    assert!(html.contains("KDE of the tension error"));
+    assert_eq!(html.matches("<svg").count(), 10 + 2 * frames);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -425,6 +425,9 @@ fn run_fleet(cmd: RunArgs) -> Result<(), Failure> {
         &rows,
         &cables,
         [(&h.trace, &h.errors), (&l.trace, &l.errors)],
+        Some(&crate::scene_view::scene_html(
+            &crate::scene_view::frames_from_bag(&runs[0])?,
+        )),
     )?;
     let _ = std::fs::remove_dir_all(&scratch);
     println!(

@@ -14,6 +14,7 @@ mod monitor;
 mod player_keys;
 mod report;
 mod scenario_cmd;
+mod scene_view;
 mod service_cmd;
 mod sim_cmd;
 mod topic_cmd;

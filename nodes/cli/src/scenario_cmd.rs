@@ -427,6 +427,7 @@ fn report(l: &Loaded, o: &Overrides, out: &Path) -> Result<(), Failure> {
         &rows,
         &cables,
         [(&h.trace, &h.errors), (&lo.trace, &lo.errors)],
+        None,
     )?;
     println!(
         "{}",
@@ -446,6 +447,7 @@ pub fn write_report(
     rows: &[(&str, f64, f64)],
     cables: &[u32],
     runs: [(&Trace, &Vec<f64>); 2],
+    scene: Option<&str>,
 ) -> Result<(), Failure> {
     use crate::report::{Series, line_chart};
     let [(th, errors_h), (tl, errors_l)] = runs;
@@ -468,6 +470,9 @@ pub fn write_report(
         html += &row(label, *a, *b);
     }
     html += "</table>";
+    if let Some(scene) = scene {
+        html += scene;
+    }
     html += "<h2>Target vs measured tension</h2>";
     for (c, id) in cables.iter().enumerate() {
         html += &line_chart(
