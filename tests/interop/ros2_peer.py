@@ -36,7 +36,8 @@ def watch(node, seconds):
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(
         Log, "/rosout",
-        lambda m: lines.append({"name": m.name, "level": m.level, "msg": m.msg}), qos)
+        lambda m: lines.append({"name": m.name, "level": m.level, "msg": m.msg,
+                                "stamp": m.stamp.sec + m.stamp.nanosec * 1e-9}), qos)
     end = time.time() + seconds
     while time.time() < end:
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -25,6 +25,9 @@ fn yaw(q: &[f64]) -> f64 {
 /// Python; each of `exits` is a `{"<name>": $?}` line the script prints,
 /// which must be 0. The JSON lines printed, and stderr.
 fn run(py: &std::path::Path, script: &str, exits: &[&str]) -> Option<(Vec<Value>, String)> {
+    // One at a time: the nodes run in real time on two cores.
+    static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
     let py = py.display().to_string();
     let out = in_netns(script, &[("PY", &py)])?;
     let docs = json_lines(&out);
@@ -476,4 +479,85 @@ echo "{\"fleet_exit\": $?}"
     assert_eq!(of("pulleys")[0]["points"].as_array().unwrap().len(), 8);
     assert_eq!(of("bases").len(), 4);
     assert_eq!(of("ee").len(), 1);
+}
+
+/// use_sim_time: a real log played with `--clock` into the calibration
+/// node runs it on the bag's time (its log lines are stamped with the
+/// bag's last /clock, not today), its estimate is the offline one, and the
+/// only /clock type in the graph is rosgraph_msgs/msg/Clock.
+#[test]
+fn a_bag_played_with_clock_runs_the_calibration_node_on_the_bags_time() {
+    let Some(py) = common::python("rclpy, rcl_interfaces.msg") else {
+        return;
+    };
+    let Some(csv) = common::irma4u_log("sc_8_medium_a.csv") else {
+        return;
+    };
+    let root = common::scratch("sim-time");
+    let bag = root.join("sc8");
+    let out = common::import_csv(&repo().join("params/import/irma4u_csv.yaml"), &csv, &bag);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info = common::taut(&["bag", "info", &bag.display().to_string(), "--json"]);
+    let info: Value = serde_json::from_slice(&info.stdout).unwrap();
+    let end =
+        (info["start_ns"].as_i64().unwrap() + (f(&info["duration_s"]) * 1e9) as i64) as f64 * 1e-9;
+    let script = format!(
+        "export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n\
+         $TAUT calibration --ros-args -r __ns:=/irma4u -p robot:=params/robots/uacdpr_irma4u.yaml -p use_sim_time:=true > /dev/null 2>&1 &\ncal=$!\n\
+         $PY tests/interop/ros2_peer.py watch 14 > {root}/peer.json &\npeer=$!\nsleep 1\n\
+         $TAUT bag play {bag} --rate 25 --clock 100 --delay 1.5 2>/dev/null\nsleep 0.5\n\
+         $TAUT action calibrate --name /irma4u/calibrate --timeout 30\n\
+         $TAUT param dump /irma4u/calibration --json\n\
+         wait $peer\necho \"{{\\\"peer_exit\\\": $?}}\"\ncat {root}/peer.json\nkill -INT $cal; wait $cal",
+        root = root.display(),
+        bag = bag.display()
+    );
+    let Some((docs, err)) = run(&py, &script, &["peer_exit"]) else {
+        return;
+    };
+    assert!(
+        docs.iter().any(|d| d.get("zeta0").is_some()),
+        "no estimate: {docs:?}\n{err}"
+    );
+    let params = docs
+        .iter()
+        .find(|d| d.get("use_sim_time").is_some())
+        .expect("the node's parameters");
+    assert_eq!(params["use_sim_time"], true);
+    let seen = docs
+        .iter()
+        .find(|d| d.get("rosout").is_some())
+        .expect("the peer's view");
+    assert_eq!(
+        seen["topics"]["/clock"],
+        serde_json::json!(["rosgraph_msgs/msg/Clock"])
+    );
+    let estimated = seen["rosout"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| {
+            l["name"] == "irma4u.calibration"
+                && l["msg"].as_str().unwrap().starts_with("estimated:")
+        })
+        .unwrap_or_else(|| panic!("no estimate in /rosout: {seen}"));
+    // The bag's last /clock (100 Hz) is its end; today is far from it.
+    let stamp = f(&estimated["stamp"]);
+    assert!(
+        (stamp - end).abs() < 0.1,
+        "stamped {stamp}, the bag ends at {end}"
+    );
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64();
+    assert!(
+        (wall - end).abs() > 3600.0,
+        "the bag's time is today's: the test shows nothing"
+    );
+    let _ = std::fs::remove_dir_all(&root);
 }

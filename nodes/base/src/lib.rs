@@ -32,9 +32,7 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::Rate;
-use taut_ros::{
-    LiveParameters, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
-};
+use taut_ros::{LiveParameters, RosError, RosNode, configure, qos, should_stop, shutdown_flag};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "base", "/")?;
@@ -108,7 +106,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let _ = tf_static.publish(convert::tf(
         fixed_frames
             .iter()
-            .map(|f| convert::transform(&f.pose, now(), &f.parent, &f.child))
+            .map(|f| convert::transform(&f.pose, node.now(), &f.parent, &f.child))
             .collect(),
     ));
     let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
@@ -126,7 +124,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     );
     let mut pace = Rate::new(period);
     while !should_stop(&stop) {
-        let t = now();
+        let t = node.now();
         if let Some(p) = node.parameter_changes() {
             // Checked by the validator; a failure here is a bug, not input.
             match BaseParams::from_params(&p) {
@@ -295,6 +293,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     {
         log::error!("holding at exit failed: {e}");
     }
-    println!("{}", convert::summary(&name, &core.summary(now())));
+    println!("{}", convert::summary(&name, &core.summary(node.now())));
     Ok(())
 }

@@ -35,7 +35,7 @@ use taut_msgs::{
 };
 use taut_ros::util::{Rate, diagnostic};
 use taut_ros::{
-    ActionServer, Publisher, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
+    ActionServer, Publisher, RosError, RosNode, configure, qos, should_stop, shutdown_flag,
 };
 
 use crate::params::{InitialPoseParams, Mode};
@@ -257,7 +257,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         if let Some((acq, set)) = &mut acquisition {
             if let Some(measured) = &latest_tensions {
-                let stamp = now();
+                let stamp = node.now();
                 let sp = acq.step(stamp, measured);
                 acquisition_start.get_or_insert(stamp);
                 acquisition_end = Some(stamp);
@@ -277,7 +277,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 finishing = Some(Finishing {
                     set: *set,
                     window: acquisition_start.zip(acquisition_end),
-                    give_up: now() + CATCH_UP,
+                    give_up: node.now() + CATCH_UP,
                 });
                 acquisition = None;
             }
@@ -292,7 +292,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 .newest_complete()
                 .zip(window)
                 .is_some_and(|(newest, (_, end))| newest >= end);
-            if caught_up || now() > give_up {
+            if caught_up || node.now() > give_up {
                 finishing = None;
                 output.estimate(
                     &mut server,

@@ -18,9 +18,7 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
-use taut_ros::{
-    LiveParameters, RosError, RosNode, configure, now, qos, should_stop, shutdown_flag,
-};
+use taut_ros::{LiveParameters, RosError, RosNode, configure, qos, should_stop, shutdown_flag};
 
 /// /robot_markers [Hz]: what a viewer needs, at little cost.
 const MARKER_RATE: f64 = 10.0;
@@ -86,7 +84,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut pace = Rate::new(period);
     let (mut heard, mut aimed, mut tensions) = (Vec::new(), Vec::new(), Vec::new());
     while !should_stop(&stop) {
-        let t = now();
+        let t = node.now();
         if let Some(p) = node.parameter_changes() {
             match MasterParams::from_params(&p) {
                 Ok(p) => {

@@ -7,6 +7,7 @@ pub mod args;
 pub mod convert;
 pub mod logging;
 pub mod param_client;
+pub mod param_server;
 pub mod player;
 pub mod raw;
 pub mod runtime;

@@ -340,6 +340,15 @@ pub mod qos {
         latched()
     }
 
+    /// /clock as rclcpp's time source reads it: best effort (it matches
+    /// any writer), the newest only.
+    pub fn clock() -> QosProfile {
+        QosProfile::subscription_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 1 })
+    }
+
     /// /rosout as rcl writes it: reliable, transient local, keep-last
     /// 1000, lifespan 10 s (a late `ros2 topic echo` sees the start-up).
     pub fn rosout() -> QosProfile {
@@ -396,13 +405,34 @@ impl LiveParameters {
 /// Reads a whole parameter set as the node would: Err is the reason.
 pub type ParamsCheck = Box<dyn Fn(&Parameters) -> Result<(), String> + Send + Sync>;
 
+/// Simulated time: the newest /clock (rosgraph_msgs/Clock), 0 until one
+/// arrives, as in rclcpp. Whoever reads the time takes what has arrived.
+struct SimClock {
+    sub: std::sync::Mutex<Subscription<taut_msgs::Clock>>,
+    time: std::sync::atomic::AtomicU64,
+}
+
+impl SimClock {
+    fn now(&self) -> f64 {
+        if let Ok(sub) = self.sub.try_lock()
+            && let Some(c) = sub.drain().last()
+        {
+            self.time
+                .store(c.clock.seconds().to_bits(), Ordering::Relaxed);
+        }
+        f64::from_bits(self.time.load(Ordering::Relaxed))
+    }
+}
+
 pub struct RosNode {
     pub config: NodeConfig,
     node: ros2_client::Node,
-    /// The parameters with every accepted set applied, and whether one
-    /// came since [`RosNode::parameter_changes`] last looked.
-    current: Arc<std::sync::Mutex<Parameters>>,
-    changed: Arc<AtomicBool>,
+    /// The parameters, with every set taken (served by param_server).
+    store: Arc<std::sync::Mutex<crate::param_server::Store>>,
+    /// Stops the parameter thread when the node goes.
+    stop: Arc<AtomicBool>,
+    /// With use_sim_time: /clock.
+    sim_clock: Option<Arc<SimClock>>,
     // Keeps the participant alive as long as the node.
     _context: Context,
 }
@@ -416,11 +446,32 @@ impl RosNode {
     /// The parameters after sets accepted since the last call (None if
     /// there were none): the node re-reads its struct from them.
     pub fn parameter_changes(&self) -> Option<Parameters> {
-        if self.changed.swap(false, Ordering::SeqCst) {
-            self.current.lock().ok().map(|p| p.clone())
-        } else {
-            None
+        self.store.lock().ok()?.take_changed()
+    }
+
+    /// The node's clock [s]: the newest /clock with `use_sim_time` (0
+    /// before the first), else the wall clock. Stamps and the cores' `now`.
+    pub fn now(&self) -> f64 {
+        match &self.sim_clock {
+            None => now(),
+            Some(c) => c.now(),
         }
+    }
+
+    /// [`RosNode::now`] for the threads that stamp (logger, parameters).
+    fn clock(&self) -> crate::logging::Clock {
+        match &self.sim_clock {
+            None => Box::new(now),
+            Some(c) => {
+                let c = c.clone();
+                Box::new(move || c.now())
+            }
+        }
+    }
+
+    /// Whether the node runs on /clock (`use_sim_time`).
+    pub fn sim_time(&self) -> bool {
+        self.sim_clock.is_some()
     }
 
     /// A node that takes sets of its `live` parameters while it runs.
@@ -437,75 +488,44 @@ impl RosNode {
                 name: config.fqn(),
                 message: format!("{e:?}"),
             })?;
-        // Parameter services (ros2 param list/get/describe/set) show every
-        // effective value. A set is taken only for the node's live
-        // parameters and only if the node's whole parameter struct still
-        // reads (ranges, types: the reason goes back to the caller); the
-        // others are read at start-up. The validator also sees the
-        // declared values: those pass.
-        let declared: std::collections::BTreeMap<String, String> = config
-            .params
-            .all()
-            .iter()
-            .map(|(k, v)| (k.clone(), format!("{:?}", to_ros_value(v))))
-            .collect();
-        let current = Arc::new(std::sync::Mutex::new(config.params.clone()));
-        let changed = Arc::new(AtomicBool::new(false));
+        // taut serves the parameter services itself (param_server): no
+        // ros2-client spinner, whose /clock reader has the wrong type.
+        let options = NodeOptions::new()
+            .enable_rosout(false)
+            .start_parameter_services(false);
+        let node = context.new_node(node_name, options).map_err(|e| dds(&e))?;
+        let use_sim_time = config.params.bool_or("use_sim_time", false)?;
         let (names, check) = match live {
             Some(l) => (l.names, Some(l.check)),
             None => (&[][..], None),
         };
-        let validate_with = current.clone();
-        let validator = move |name: &str, value: &ros2_client::ParameterValue| {
-            if declared.get(name) == Some(&format!("{value:?}")) {
-                return Ok(());
-            }
-            let (Some(check), true) = (&check, names.contains(&name)) else {
-                return Err(format!(
-                    "`{name}` is read at start-up: restart the node with -p {name}:=VALUE"
-                ));
-            };
-            let v = from_ros_value(value)
-                .ok_or_else(|| format!("`{name}`: {value:?} is not a value taut reads"))?;
-            let mut p = validate_with.lock().map_err(|e| e.to_string())?.clone();
-            p.set(name, v);
-            check(&p)
-        };
-        let (apply_to, flag) = (current.clone(), changed.clone());
-        let set_action = move |name: &str, value: &ros2_client::ParameterValue| {
-            if let (Some(v), Ok(mut p)) = (from_ros_value(value), apply_to.lock()) {
-                p.set(name, v);
-                flag.store(true, Ordering::SeqCst);
-            }
-            Ok(())
-        };
-        let mut options = NodeOptions::new()
-            .enable_rosout(false)
-            .start_parameter_services(true)
-            .parameter_validator(Box::new(validator))
-            .parameter_set_action(Box::new(set_action));
-        for (name, value) in config.params.all() {
-            options = options.declare_parameter(&name, to_ros_value(&value));
-        }
-        let mut node = context.new_node(node_name, options).map_err(|e| dds(&e))?;
-        // Declaring runs the set action too: those are not changes.
-        changed.store(false, Ordering::SeqCst);
-        let spinner = node.spinner().map_err(|e| dds(&e))?;
-        std::thread::Builder::new()
-            .name("ros-spinner".into())
-            .spawn(move || {
-                let _ = futures::executor::block_on(spinner.spin());
-            })
-            .map_err(|e| RosError::Dds(format!("spinner thread: {e}")))?;
+        let store = Arc::new(std::sync::Mutex::new(crate::param_server::Store::new(
+            config.params.clone(),
+            names,
+            check,
+        )));
+        let stop = Arc::new(AtomicBool::new(false));
         let mut node = Self {
             config,
             node,
-            current,
-            changed,
-            _context: context,
+            store: store.clone(),
+            stop: stop.clone(),
+            sim_clock: None,
+            _context: context.clone(),
         };
+        if use_sim_time {
+            let sub = node.subscription::<taut_msgs::Clock>("/clock", qos::clock())?;
+            node.sim_clock = Some(Arc::new(SimClock {
+                sub: std::sync::Mutex::new(sub),
+                time: std::sync::atomic::AtomicU64::new(0f64.to_bits()),
+            }));
+        }
+        let fqn = node.config.fqn();
+        let clock = node.clock();
+        crate::param_server::serve(node.inner(), &context, &fqn, store, stop, clock)?;
         let rosout = node.publisher::<taut_msgs::Log>("/rosout", qos::rosout())?;
-        crate::logging::attach(rosout, Box::new(now));
+        let clock = node.clock();
+        crate::logging::attach(rosout, clock);
         Ok(node)
     }
 
@@ -618,6 +638,12 @@ impl RosNode {
             inner,
             topic: self.resolve(name),
         })
+    }
+}
+
+impl Drop for RosNode {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
     }
 }
 

@@ -27,7 +27,7 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::RealTime;
-use taut_ros::{RosError, RosNode, configure, now, qos, should_stop, shutdown_flag};
+use taut_ros::{RosError, RosNode, configure, qos, should_stop, shutdown_flag};
 
 fn input(e: impl std::fmt::Display) -> RosError {
     RosError::Compute(e.to_string())
@@ -124,7 +124,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         Duration::from_millis(500),
     );
     while !should_stop(&stop) {
-        let t = now();
+        let t = node.now();
         winch.clear();
         tension.clear();
         drive.clear();
