@@ -10,7 +10,7 @@ use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
     SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{Client, Message, Name, ServiceMapping, ServiceTypeName};
+use ros2_client::{Client, Message, ServiceMapping, ServiceTypeName};
 
 use crate::params::ParamValue;
 use crate::runtime::{from_ros_value, to_ros_value};
@@ -37,11 +37,7 @@ impl ParamClient {
             ty: &str,
             qos: &QosProfile,
         ) -> Result<Client<Req, Resp>, RosError> {
-            let full = format!("{target}/{service}");
-            let name = Name::parse(&full).map_err(|e| RosError::Name {
-                name: full.clone(),
-                message: format!("{e:?}"),
-            })?;
+            let (full, name) = crate::param_server::parameter_service(target, service)?;
             node.inner()
                 .create_client::<Req, Resp>(
                     ServiceMapping::Enhanced,

@@ -164,6 +164,16 @@ impl Store {
     }
 }
 
+/// `/ns/node/<service>`, parsed: a parameter service's name.
+pub(crate) fn parameter_service(node: &str, service: &str) -> Result<(String, Name), RosError> {
+    let full = format!("{}/{service}", node.trim_end_matches('/'));
+    let name = Name::parse(&full).map_err(|e| RosError::Name {
+        name: full.clone(),
+        message: format!("{e:?}"),
+    })?;
+    Ok((full, name))
+}
+
 fn raw_value(v: Option<ParamValue>) -> raw::ParameterValue {
     match v {
         Some(v) => to_ros_value(&v).into(),
@@ -209,11 +219,7 @@ pub fn serve(
         ty: &str,
         qos: &QosProfile,
     ) -> Result<ros2_client::Server<Req, Resp>, RosError> {
-        let full = format!("{fqn}/{service}");
-        let name = Name::parse(&full).map_err(|e| RosError::Name {
-            name: full.clone(),
-            message: format!("{e:?}"),
-        })?;
+        let (full, name) = parameter_service(fqn, service)?;
         node.create_server::<Req, Resp>(
             ServiceMapping::Enhanced,
             &name,
