@@ -86,6 +86,8 @@ def read_cable_state(topic, count, timeout):
     deadline = time.time() + timeout
     while got < count and time.time() < deadline:
         for s in reader.take(N=16):
+            if not hasattr(s, "position"):
+                continue  # a writer went away: no data
             print(json.dumps({"name": list(s.name), "position": list(s.position), "effort": list(s.effort)}), flush=True)
             got += 1
         time.sleep(0.01)

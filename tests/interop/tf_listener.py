@@ -78,12 +78,13 @@ def main(seconds):
     fixed, moving = {}, {}
     end = time.time() + seconds
     while time.time() < end:
+        # Skip the notices of writers that went away (no data).
         for m in static.take(N=64):
-            for t in m.transforms:
+            for t in getattr(m, "transforms", []):
                 d = as_dict(t)
                 fixed[(d["parent"], d["child"])] = d
         for m in dynamic.take(N=256):
-            for t in m.transforms:
+            for t in getattr(m, "transforms", []):
                 d = as_dict(t)
                 e = moving.setdefault(f'{d["parent"]}>{d["child"]}', {"count": 0})
                 e["count"] += 1

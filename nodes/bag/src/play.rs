@@ -273,7 +273,10 @@ pub fn play(
                         paused: bag_clock.paused,
                     });
                 }
-                if bag_now >= m.log_time_ns {
+                // Paused: nothing goes, not even the message due at the
+                // very start (a late-joining reader of a transient-local
+                // topic would get it).
+                if !bag_clock.paused && bag_now >= m.log_time_ns {
                     break;
                 }
                 let wait = if bag_clock.paused {

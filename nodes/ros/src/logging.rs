@@ -3,8 +3,10 @@
 //! and as rcl_interfaces/msg/Log to /rosout once the node is up. The level
 //! comes from `--ros-args --log-level LEVEL` (or `NAME:=LEVEL` for this
 //! node's logger), default info. Only taut's own records go out; those of
-//! the DDS stack (RustDDS, ros2-client) reach stderr at error level only,
-//! and never /rosout (a record logged while publishing must not publish).
+//! the DDS stack (RustDDS, ros2-client) reach stderr only at debug level
+//! (their errors at shutdown, entities dropped after the participant, are
+//! noise), and never /rosout (a record logged while publishing must not
+//! publish).
 
 use std::io::Write;
 use std::sync::{Mutex, OnceLock};
@@ -89,7 +91,7 @@ impl Log for NodeLogger {
         if ours(m.target()) {
             m.level() <= log::max_level()
         } else {
-            m.level() == Level::Error
+            log::max_level() >= LevelFilter::Debug && m.level() <= Level::Warn
         }
     }
 
@@ -99,7 +101,12 @@ impl Log for NodeLogger {
         }
         let Ok(sink) = self.sink.lock() else { return };
         let Some(sink) = sink.as_ref() else { return };
-        if ours(r.target()) && r.level() > sink.level {
+        let level_ok = if ours(r.target()) {
+            r.level() <= sink.level
+        } else {
+            sink.level >= LevelFilter::Debug && r.level() <= Level::Warn
+        };
+        if !level_ok {
             return;
         }
         let t = (sink.clock)();
