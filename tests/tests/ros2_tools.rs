@@ -561,3 +561,82 @@ fn a_bag_played_with_clock_runs_the_calibration_node_on_the_bags_time() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Foxglove live: `taut fleet run --foxglove` serves the fleet's topics
+/// over the Foxglove WebSocket protocol with their ros2msg schemas, and a
+/// client that speaks it decodes the cable states, the markers and TF; a
+/// node's own `--foxglove` does the same.
+#[test]
+fn a_foxglove_client_gets_the_fleets_topics_with_their_schemas() {
+    let Some(py) = common::python("websockets, mcap_ros2._dynamic") else {
+        return;
+    };
+    let script = r#"
+tmp=$(mktemp -d)
+$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 8 --foxglove 127.0.0.1:8765 > $tmp/fleet.out &
+fleet=$!
+sleep 3
+$PY tests/interop/foxglove_client.py ws://127.0.0.1:8765 3 /base_1/cable_state /robot_markers /tf
+echo "{\"client_exit\": $?}"
+wait $fleet
+echo "{\"fleet_exit\": $?}"
+$TAUT sim --foxglove 127.0.0.1:8766 --ros-args -p scenario:=params/scenarios/mcdpr_parked_hold.yaml > /dev/null 2>&1 &
+sleep 2
+$PY tests/interop/foxglove_client.py ws://127.0.0.1:8766 2 /base_1/winch/joint_states
+echo "{\"node_client_exit\": $?}"
+kill -INT %1; wait
+"#;
+    let Some((docs, _)) = run(
+        &py,
+        script,
+        &["client_exit", "fleet_exit", "node_client_exit"],
+    ) else {
+        return;
+    };
+    let views: Vec<&Value> = docs
+        .iter()
+        .filter(|d| d.get("channels").is_some())
+        .collect();
+    assert_eq!(views.len(), 2, "{docs:?}");
+    let fleet = views[0];
+    assert_eq!(fleet["server"], "taut");
+    for (topic, ty) in [
+        ("/base_1/cable_state", "sensor_msgs/msg/JointState"),
+        ("/robot_markers", "visualization_msgs/msg/MarkerArray"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/base_1/cable_command", "taut_msgs/msg/CableCommand"),
+    ] {
+        let c = &fleet["channels"][topic];
+        assert_eq!(c["schemaName"], ty, "{topic}: {c}");
+        assert_eq!(
+            (c["encoding"].as_str(), c["schemaEncoding"].as_str()),
+            (Some("cdr"), Some("ros2msg")),
+            "{topic}"
+        );
+    }
+    let m = &fleet["messages"];
+    // cable_state at the base's 500 Hz, the markers at 10 Hz, for ~2-3 s.
+    assert!(
+        m["/base_1/cable_state"]["count"].as_u64().unwrap() > 300,
+        "{m}"
+    );
+    assert!(m["/robot_markers"]["count"].as_u64().unwrap() >= 10, "{m}");
+    assert!(m["/tf"]["count"].as_u64().unwrap() > 100, "{m}");
+    let state = &m["/base_1/cable_state"]["last"];
+    assert_eq!(
+        state["name"],
+        serde_json::json!(["cable_1", "cable_2"]),
+        "{state}"
+    );
+    for t in state["effort"].as_array().unwrap() {
+        assert!((0.5..=5.0).contains(&f(t)), "{state}");
+    }
+    let node = views[1];
+    assert!(
+        node["messages"]["/base_1/winch/joint_states"]["count"]
+            .as_u64()
+            .unwrap()
+            > 100,
+        "{node}"
+    );
+}

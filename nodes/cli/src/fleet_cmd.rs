@@ -71,6 +71,9 @@ pub struct RunArgs {
     /// Record every topic of the run into this bag (`taut bag record -a`).
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Serve the run live in Foxglove at HOST:PORT (`taut foxglove`).
+    #[arg(long)]
+    foxglove: Option<String>,
     /// Start each node as `WRAPPER NAME TAUT ARGS...`
     /// (launch-scripts/lan-host puts each node on its own host of a
     /// simulated LAN).
@@ -503,6 +506,7 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         record,
         host_wrapper,
         restart,
+        foxglove,
         ..
     } = cmd;
     let scenario_name = parse_scenario(&std::fs::read_to_string(&scenario).unwrap_or_default(), "")
@@ -551,6 +555,13 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
             ],
         )?);
         std::thread::sleep(Duration::from_millis(300));
+    }
+    let mut bridge = Fleet(Vec::new());
+    if let Some(bind) = &foxglove {
+        crate::foxglove_cmd::parse_bind(bind)?;
+        bridge
+            .0
+            .push(launcher.spawn("foxglove", &[s("foxglove"), s("--bind"), bind.clone()])?);
     }
     let procs = &mut fleet.0;
     let mut args = vec![s("sim")];
@@ -624,6 +635,10 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         NODE_GRACE,
     );
     let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
+    for p in bridge.0.drain(..) {
+        interrupt(&p);
+        let _ = finish(p, NODE_GRACE);
+    }
     let recorded = match recorder.0.pop() {
         Some(p) => Some(stop_recorder(
             p,

@@ -8,6 +8,7 @@ mod bag_cmd;
 mod calibrate_cmd;
 mod fleet_cmd;
 mod fleet_report;
+mod foxglove_cmd;
 mod hw_cmd;
 mod model_cmd;
 mod monitor;
@@ -93,6 +94,17 @@ enum Command {
     /// cells' tare and gain calibration.
     #[command(subcommand)]
     Hw(hw_cmd::HwCommand),
+    /// The graph live in Foxglove: every topic of a known type over the
+    /// Foxglove WebSocket protocol (ros2msg schemas, CDR). Nodes take
+    /// `--foxglove HOST:PORT` before `--ros-args` to serve it themselves.
+    Foxglove {
+        /// HOST:PORT to listen on, e.g. 127.0.0.1:8765.
+        #[arg(long, default_value = "127.0.0.1:8765")]
+        bind: String,
+        /// Only these topics (default: every one discovered).
+        #[arg(long, num_args = 1..)]
+        topics: Option<Vec<String>>,
+    },
     /// The fleet's emergency stop: every base holds its winches and stops
     /// its drive until `taut estop --release` (`/emergency_stop`,
     /// std_msgs/Bool, reliable, transient local).
@@ -104,6 +116,40 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         linger: f64,
     },
+}
+
+/// Runs a node, with a Foxglove bridge beside it when its arguments
+/// (before `--ros-args`) have `--foxglove HOST:PORT`.
+fn with_foxglove(
+    args: Vec<String>,
+    run: impl FnOnce(&[String]) -> Result<(), taut_ros::RosError>,
+) -> Result<(), Failure> {
+    let ros = args
+        .iter()
+        .position(|a| a == "--ros-args")
+        .unwrap_or(args.len());
+    let Some(at) = args[..ros].iter().position(|a| a == "--foxglove") else {
+        return node(run(&args));
+    };
+    let bind = args
+        .get(at + 1)
+        .filter(|_| at + 1 < ros)
+        .cloned()
+        .ok_or_else(|| Failure::Input("--foxglove needs HOST:PORT".into()))?;
+    foxglove_cmd::parse_bind(&bind)?;
+    let mut rest = args;
+    rest.drain(at..at + 2);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let bridge = {
+        let stop = stop.clone();
+        std::thread::spawn(move || foxglove_cmd::bridge(&bind, None, Some(stop)))
+    };
+    let result = node(run(&rest));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    match bridge.join() {
+        Ok(Err(e)) if result.is_ok() => Err(e),
+        _ => result,
+    }
 }
 
 fn node(result: Result<(), taut_ros::RosError>) -> Result<(), Failure> {
@@ -133,6 +179,7 @@ pub fn pose6_raw(s: &str) -> Result<[f64; 6], Failure> {
 }
 
 /// A failure with the exit status it maps to.
+#[derive(Debug)]
 pub enum Failure {
     /// Bad input: exit 2.
     Input(String),
@@ -150,10 +197,13 @@ fn main() -> ExitCode {
         Command::Sim {
             action: None,
             ros_args,
-        } => node(taut_sim_node::run(&ros_args)),
-        Command::Master { ros_args } => node(taut_master_node::run(&ros_args)),
-        Command::Base { ros_args } => node(taut_base_node::run(&ros_args)),
-        Command::Calibration { ros_args } => node(taut_calibration_node::node::run(&ros_args)),
+        } => with_foxglove(ros_args, taut_sim_node::run),
+        Command::Master { ros_args } => with_foxglove(ros_args, taut_master_node::run),
+        Command::Base { ros_args } => with_foxglove(ros_args, taut_base_node::run),
+        Command::Calibration { ros_args } => {
+            with_foxglove(ros_args, taut_calibration_node::node::run)
+        }
+        Command::Foxglove { bind, topics } => foxglove_cmd::bridge(&bind, topics, None),
         Command::Fleet(cmd) => fleet_cmd::run(cmd),
         Command::Scenario(cmd) => scenario_cmd::run(cmd),
         Command::Topic(cmd) => topic_cmd::run(cmd),
