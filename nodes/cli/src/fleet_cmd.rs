@@ -164,6 +164,8 @@ fn interrupt(p: &Proc) {
 /// How long a stopped node may take to exit before SIGKILL.
 const NODE_GRACE: Duration = Duration::from_secs(5);
 const RECORDER_GRACE: Duration = Duration::from_secs(30);
+/// The recorder's nice value (the nodes run at 0).
+const RECORDER_NICE: i32 = -5;
 
 /// Waits for a child (SIGKILL after `grace`) and parses the JSON it printed.
 fn finish(mut p: Proc, grace: Duration) -> (String, Result<Value, String>) {
@@ -554,6 +556,16 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
                 dir.display().to_string(),
             ],
         )?);
+        // The recorder first when the cores are short: starved, its
+        // sockets overflow and best-effort streams lose samples (kernel
+        // RcvbufErrors under two busy loops). Root only; else as it was.
+        if let Some(pid) = recorder
+            .0
+            .last()
+            .and_then(|p| rustix::process::Pid::from_raw(p.child.id() as i32))
+        {
+            let _ = rustix::process::setpriority_process(Some(pid), RECORDER_NICE);
+        }
         std::thread::sleep(Duration::from_millis(300));
     }
     let mut bridge = Fleet(Vec::new());
