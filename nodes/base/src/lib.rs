@@ -294,5 +294,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         log::error!("holding at exit failed: {e}");
     }
     println!("{}", convert::summary(&name, &core.summary(node.now())));
+    taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }

@@ -318,6 +318,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "estimates": output.estimates,
         })
     );
+    taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }
 

@@ -195,5 +195,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         pace.sleep();
     }
     println!("{}", convert::summary("master", &core.summary()));
+    taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }

@@ -19,6 +19,6 @@ pub use taut_core::params;
 
 pub use action::{Action, ActionClient, ActionServer, CallOutcome, GoalRequest};
 pub use runtime::{
-    LiveParameters, NodeConfig, Publisher, QosProfile, RosError, RosNode, Subscription, configure,
-    now, qos, should_stop, shutdown_flag,
+    LiveParameters, NodeConfig, Publisher, QosProfile, RosError, RosNode, Subscription,
+    TEARDOWN_GRACE, configure, exit_within, now, qos, should_stop, shutdown_flag,
 };

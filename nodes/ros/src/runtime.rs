@@ -367,6 +367,28 @@ pub mod qos {
     }
 }
 
+/// Once a node has done its work and printed its summary: if tearing
+/// down DDS (RustDDS joins its discovery and event-loop threads) takes
+/// longer than `grace`, the process exits anyway, with status 0. Seen
+/// once: a base that took over 5 s to exit after SIGTERM and was killed,
+/// its summary lost. A teardown cut short costs peers a lease period.
+pub fn exit_within(grace: std::time::Duration) {
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let _ = std::thread::Builder::new()
+        .name("exit-guard".into())
+        .spawn(move || {
+            std::thread::sleep(grace);
+            // Not through the logger: /rosout may be what hangs.
+            eprintln!("DDS teardown took over {grace:?}: exiting without it");
+            let _ = std::io::stdout().flush();
+            std::process::exit(0);
+        });
+}
+
+/// How long a finished node waits for DDS to tear down ([`exit_within`]).
+pub const TEARDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// Set by SIGINT or SIGTERM; nodes poll it and shut down cleanly.
 pub fn shutdown_flag() -> Result<Arc<AtomicBool>, RosError> {
     let flag = Arc::new(AtomicBool::new(false));

@@ -286,5 +286,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     summary["joint_states_published"] = joint_states_published.into();
     summary["calibration_publish_failures"] = calibration_publish_failures.into();
     println!("{summary}");
+    taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }
