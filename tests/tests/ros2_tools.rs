@@ -545,10 +545,11 @@ fn a_bag_played_with_clock_runs_the_calibration_node_on_the_bags_time() {
                 && l["msg"].as_str().unwrap().starts_with("estimated:")
         })
         .unwrap_or_else(|| panic!("no estimate in /rosout: {seen}"));
-    // The bag's last /clock (100 Hz) is its end; today is far from it.
+    // The bag's last /clock is at most one tick before its end: at --rate
+    // 25 a 100 Hz clock steps 0.25 s of bag time. Today is far from it.
     let stamp = f(&estimated["stamp"]);
     assert!(
-        (stamp - end).abs() < 0.1,
+        stamp <= end + 1e-6 && stamp > end - 0.25 - 0.05,
         "stamped {stamp}, the bag ends at {end}"
     );
     let wall = std::time::SystemTime::now()
