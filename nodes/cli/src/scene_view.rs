@@ -117,7 +117,7 @@ fn view(markers: &MarkerArray, axes: (usize, usize), bounds: [[f64; 2]; 2], titl
                     svg,
                     r#"<text x="{x:.1}" y="{y:.1}" fill="{}">{}</text>"#,
                     rgb(&m.color),
-                    m.text
+                    crate::report::escape(&m.text)
                 );
             }
             _ => {}

@@ -71,7 +71,6 @@ pub type Clock = Box<dyn Fn() -> f64 + Send + Sync>;
 
 struct Sink {
     name: String,
-    level: LevelFilter,
     rosout: Option<Publisher<taut_msgs::Log>>,
     clock: Clock,
 }
@@ -87,11 +86,14 @@ fn ours(target: &str) -> bool {
 }
 
 impl Log for NodeLogger {
+    /// taut's records at the node's level (`log::max_level`); the DDS
+    /// stack's warnings and errors only at debug.
     fn enabled(&self, m: &Metadata) -> bool {
+        let filter = log::max_level();
         if ours(m.target()) {
-            m.level() <= log::max_level()
+            m.level() <= filter
         } else {
-            log::max_level() >= LevelFilter::Debug && m.level() <= Level::Warn
+            filter >= LevelFilter::Debug && m.level() <= Level::Warn
         }
     }
 
@@ -101,14 +103,6 @@ impl Log for NodeLogger {
         }
         let Ok(sink) = self.sink.lock() else { return };
         let Some(sink) = sink.as_ref() else { return };
-        let level_ok = if ours(r.target()) {
-            r.level() <= sink.level
-        } else {
-            sink.level >= LevelFilter::Debug && r.level() <= Level::Warn
-        };
-        if !level_ok {
-            return;
-        }
         let t = (sink.clock)();
         let text = r.args().to_string();
         let _ = writeln!(
@@ -143,11 +137,10 @@ pub fn init(fqn: &str, level: LevelFilter, clock: Clock) {
     });
     // Fails only if another logger is installed: then that one logs.
     let _ = log::set_logger(logger);
-    log::set_max_level(level.max(LevelFilter::Error));
+    log::set_max_level(level);
     if let Ok(mut s) = logger.sink.lock() {
         *s = Some(Sink {
             name: logger_name(fqn),
-            level,
             rosout: None,
             clock,
         });
@@ -182,14 +175,6 @@ pub fn diagnostics(d: &[taut_core::node::Diagnostic]) {
             log::log!(level, "{} ({})", x.message, values.join(", "));
         }
     }
-}
-
-/// The level set by [`init`] (Off before).
-pub fn level() -> LevelFilter {
-    LOGGER
-        .get()
-        .and_then(|l| l.sink.lock().ok()?.as_ref().map(|s| s.level))
-        .unwrap_or(LevelFilter::Off)
 }
 
 #[cfg(test)]

@@ -129,8 +129,6 @@ pub struct NodeConfig {
     /// Bind discovery and multicast to these addresses only (localhost-only
     /// mode gives 127.0.0.1); None = every interface.
     pub networks: Option<Vec<IpAddr>>,
-    /// `--log-level` (default info).
-    pub log_level: log::LevelFilter,
 }
 
 impl NodeConfig {
@@ -217,7 +215,6 @@ pub fn configure(
             params,
             domain_id,
             networks,
-            log_level,
         },
     ))
 }
@@ -489,11 +486,6 @@ impl RosNode {
                 Box::new(move || c.now())
             }
         }
-    }
-
-    /// Whether the node runs on /clock (`use_sim_time`).
-    pub fn sim_time(&self) -> bool {
-        self.sim_clock.is_some()
     }
 
     /// A node that takes sets of its `live` parameters while it runs.

@@ -17,10 +17,10 @@
 use std::path::Path;
 use std::time::Duration;
 
+use taut_core::node::frames;
 use taut_core::node::sim::{
     DriveIn, SimCore, SimInputs, SimNodeParams, TensionCommandIn, WinchCommandIn,
 };
-use taut_core::node::{PoseQ, yaw_quaternion};
 use taut_core::sim::parse_scenario;
 use taut_msgs::{
     DiagnosticArray, Header, Imu, JointState, Odometry, PoseArray, PoseStamped, TfMessage, Twist,
@@ -210,10 +210,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 child_frame_id: base_names[o.base].clone(),
                 ..Default::default()
             };
-            msg.pose.pose = convert::pose(&PoseQ {
-                position: [o.pose.x, o.pose.y, 0.0],
-                orientation: yaw_quaternion(o.pose.yaw),
-            });
+            msg.pose.pose = convert::pose(&frames::planar(&o.pose));
             msg.twist.twist.linear.x = o.v;
             msg.twist.twist.angular.z = o.w;
             let _ = odom_pub[o.base].publish(msg);
@@ -244,12 +241,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     poses: truth
                         .bases
                         .iter()
-                        .map(|p| {
-                            convert::pose(&PoseQ {
-                                position: [p.x, p.y, 0.0],
-                                orientation: yaw_quaternion(p.yaw),
-                            })
-                        })
+                        .map(|p| convert::pose(&frames::planar(p)))
                         .collect(),
                 });
                 let _ = tipping_pub.publish(JointState {

@@ -66,16 +66,10 @@ pub fn scene(
             }
         })
         .collect();
-    let mut size = [0.0f64; 3];
-    for c in &robot.cables {
-        for (k, s) in size.iter_mut().enumerate() {
-            *s = s.max(2.0 * c.anchor[k].abs());
-        }
-    }
     Scene {
         cables,
         ee: PoseQ::from_zeta(ee),
-        ee_size: size.map(|s| s.max(0.01)),
+        ee_size: ee_size(robot),
         bases: robot
             .bases
             .iter()
@@ -87,6 +81,17 @@ pub fn scene(
             })
             .collect(),
     }
+}
+
+/// Edge lengths of the box around the EE's anchors [m] (1 cm at least).
+pub fn ee_size(robot: &Robot) -> [f64; 3] {
+    let mut size = [0.01f64; 3];
+    for c in &robot.cables {
+        for (k, s) in size.iter_mut().enumerate() {
+            *s = s.max(2.0 * c.anchor[k].abs());
+        }
+    }
+    size
 }
 
 /// A cable's colour (r, g, b, a in 0-1): blue at T_min through green to
@@ -116,8 +121,7 @@ pub fn tension_colour(tension: Option<f64>, t_min: f64, t_max: f64) -> [f32; 4] 
 /// places each link by TF.
 pub fn urdf(robot: &Robot, world: &str, ee: &str) -> String {
     use std::fmt::Write;
-    let s = scene(robot, &[0.0; 6], &robot.nominal_base_poses(), &[]);
-    let [sx, sy, sz] = s.ee_size;
+    let [sx, sy, sz] = ee_size(robot);
     let p = &robot.platform;
     let i = &p.inertia;
     let mut out = String::new();
