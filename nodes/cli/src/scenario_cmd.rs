@@ -32,6 +32,10 @@ pub struct Overrides {
     /// HTLCA's second integral, by the time of its zero [s] (0: none).
     #[arg(long)]
     htlca_ramp_time: Option<f64>,
+    /// HTLCA's drive feed-forward, by its memory of driving time [s] (0:
+    /// none; the base's default: 5).
+    #[arg(long)]
+    htlca_drive_memory: Option<f64>,
     /// The fleet's emergency stop at this time [s] (as `taut estop`).
     #[arg(long)]
     estop_at: Option<f64>,
@@ -220,6 +224,7 @@ fn simulate_traced(
         htlca_tau: o.htlca_tau,
         htlca_max_correction: o.htlca_max_correction,
         htlca_ramp_time: o.htlca_ramp_time,
+        htlca_drive_memory: o.htlca_drive_memory,
         paths: true,
         emergency_stop: o
             .estop_at

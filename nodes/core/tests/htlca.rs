@@ -94,9 +94,9 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.mean_abs_tension_error <= 0.05, "{w:?}");
     assert!(w.mean_abs_true_tension_error <= 0.05, "{w:?}");
     assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -92.0);
-    // Measured -38.3 % (target -55 %, not met: with stick-slip pulleys
-    // the length-only peak itself is 6.2 N, and the TDA's own peak along
-    // the circle is 3.56 N: docs/EXPERIMENTS.md).
+    // Measured -38.1 % (target -55 %, not met: the length-only peak is
+    // 5.86 N, and the TDA's own peak along the circle is 3.56 N, so a
+    // perfect loop would reach -39 %: docs/EXPERIMENTS.md).
     assert!(change(w.max_tension, wo.max_tension) <= -35.0);
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     assert!(
@@ -113,18 +113,46 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
-    // Measured 0.18 N (target 0.06 N, not met: the error is the growing
-    // localization error, not friction: docs/EXPERIMENTS.md).
-    assert!(w.mean_abs_tension_error <= 0.2, "{w:?}");
+    // Measured 0.10 N (target 0.06 N, not met; docs/EXPERIMENTS.md): the
+    // drive feed-forward follows the localization error that slip grows
+    // with the distance driven, which left the paper's PID at 0.18 N.
+    assert!(w.mean_abs_tension_error <= 0.12, "{w:?}");
+    let pid = run_with(
+        &moving,
+        FleetOptions {
+            htlca: true,
+            htlca_drive_memory: Some(0.0),
+            ..Default::default()
+        },
+    );
+    eprintln!("moving, no drive feed-forward: {pid:?}");
+    assert!(
+        pid.mean_abs_tension_error >= 1.5 * w.mean_abs_tension_error,
+        "{} vs {}",
+        pid.mean_abs_tension_error,
+        w.mean_abs_tension_error
+    );
 
-    // Parked with 20 mm of placement error: before the integral's reel-in
-    // bound, a limit cycle tipped bases (31 events) here.
+    // Parked with 20 mm of placement error, and with cables 4x as stiff
+    // too: before the integral's reel-in bound a limit cycle tipped bases
+    // (31 events); before pretensioning ramped only the tensions (the
+    // lengths at once, taken into HTLCA's correction) the supervisor
+    // stopped the fleet on a slack cable at start-up (docs/EXPERIMENTS.md).
     let mut far = parked.clone();
     far.params.bases.placement_error = 0.02;
-    let (w, _) = both(&far);
-    eprintln!("parked, 20 mm: {w:?}");
-    assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
-    assert!(w.max_true_tension <= 5.0, "{w:?}");
+    let mut stiff = far.clone();
+    stiff.params.cable.ea *= 4.0;
+    for (name, sc) in [("20 mm", far), ("20 mm, EA x4", stiff)] {
+        let w = run_closed_loop(&sc, true);
+        eprintln!("parked, {name}: {w:?}");
+        assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+        assert!(
+            w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
+            "{name}: {w:?}"
+        );
+        // Measured 0.047 and 0.088 N.
+        assert!(w.mean_abs_tension_error <= 0.1, "{name}: {w:?}");
+    }
 
     // Over a 50 ms link with 10 ms jitter and 5 % loss, parked and while
     // the bases drive (their reversals foreseen by the master from their
@@ -160,11 +188,11 @@ fn the_friction_estimate_is_safe_where_its_model_is_wrong() {
         },
     );
     eprintln!("frictionless: {with:?}\n{without:?}");
-    // Measured 0.032 vs 0.026 N (the target, nothing lost, is not met: the
-    // identification's first reversals on a frictionless pulley scatter;
-    // docs/EXPERIMENTS.md). A lab without friction turns the estimate off.
+    // Nothing lost (the 0.025 N): measured 0.0238 N with the
+    // estimate and without.
+    assert!(with.mean_abs_tension_error <= 0.025, "{with:?}");
     assert!(
-        with.mean_abs_tension_error <= 1.3 * without.mean_abs_tension_error,
+        with.mean_abs_tension_error <= 1.05 * without.mean_abs_tension_error,
         "{} vs {}",
         with.mean_abs_tension_error,
         without.mean_abs_tension_error

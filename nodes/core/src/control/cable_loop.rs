@@ -160,6 +160,8 @@ pub struct CableLoop {
     max_reading: f64,
     /// The correction currently applied on top of the nominal set-point [m].
     corrections: Vec<f64>,
+    /// The base's wheel speed [m/s], for HTLCA's drive feed-forward.
+    drive_speed: f64,
     /// Tension readings refused so far (the loop then held its lengths).
     pub refused_readings: u64,
 }
@@ -196,6 +198,7 @@ impl CableLoop {
             htlca: None,
             max_reading: f64::INFINITY,
             corrections: vec![0.0; n],
+            drive_speed: 0.0,
             refused_readings: 0,
         }
     }
@@ -238,6 +241,11 @@ impl CableLoop {
         ] {
             v.copy_from_slice(paid_out);
         }
+    }
+
+    /// The base's wheel speed [m/s] from now on (0: parked or unknown).
+    pub fn set_drive_speed(&mut self, speed: f64) {
+        self.drive_speed = speed;
     }
 
     pub fn corrections(&self) -> &[f64] {
@@ -303,7 +311,15 @@ impl CableLoop {
         let target: Vec<f64> = (0..n)
             .map(|c| self.paid_out_for(cmd.lengths[c], cmd.tensions[c]))
             .collect();
-        for (c, t) in target.iter().enumerate() {
+        // A fresh HTLCA loop takes the distance from where its winches
+        // stand to the first target as its correction (below), if within
+        // the correction's bound: they do not move, so it is no speed.
+        let bumpless = new_session
+            && self.last_sequence.is_none()
+            && self.htlca.as_ref().is_some_and(|h| {
+                (0..n).all(|c| (self.setpoint[c] - target[c]).abs() <= h[c].gains.output_limit)
+            });
+        for (c, t) in target.iter().enumerate().filter(|_| !bumpless) {
             let speed = (t - self.nominal[c]).abs() / cmd.control_time;
             if speed > self.max_speed {
                 return Err(Rejection::TooFast {
@@ -315,11 +331,14 @@ impl CableLoop {
         }
         let frozen = self.elapsed >= self.live_for;
         if let Some(h) = self.htlca.as_mut() {
-            if new_session && self.last_sequence.is_none() {
-                // A fresh loop (a restarted node) takes over winches that
-                // hold the last process's correction in their measured
-                // lengths: bumpless, that difference to the new target is
-                // its starting correction.
+            if bumpless {
+                // A fresh loop takes over winches where they stand: a
+                // restarted node's hold the last process's correction, and
+                // at the fleet's start-up the master sends the plan's
+                // lengths (off the measured ones by the bases' placement
+                // errors) and ramps only the tensions. Bumpless, that
+                // difference to the first target is its starting
+                // correction.
                 for c in 0..n {
                     h[c].preset(self.setpoint[c] - target[c]);
                     self.nominal[c] = target[c];
@@ -465,7 +484,12 @@ impl CableLoop {
         let live = self.elapsed < self.live_for && dt > 0.0;
         for c in 0..n {
             if live {
-                self.corrections[c] = htlca[c].step(self.target_tensions[c], measured[c], dt);
+                self.corrections[c] = htlca[c].step_driving(
+                    self.target_tensions[c],
+                    measured[c],
+                    self.drive_speed,
+                    dt,
+                );
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }
@@ -666,6 +690,32 @@ mod tests {
         let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
         assert!((first - 1.005).abs() < 1e-9, "{first}");
         assert!((l.corrections()[0] - 0.005).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_fresh_htlca_loop_takes_a_first_target_beyond_the_winch_speed_bumplessly() {
+        // Start-up: the plan's length is 30 mm off where the winch stands,
+        // 0.3 m/s in one control time for a 0.2 m/s winch. With HTLCA the
+        // winch stays and the 30 mm is the correction; length-only refuses.
+        let gains = HtlcaGains::for_stiffness(1000.0, 0.1, 0.08);
+        let fresh = || CableLoop::new(vec![1.03], 0.0, 0.5).with_limits(10.0, 0.2);
+        let mut l = fresh().with_htlca(gains, 49.0);
+        l.command(&one(1, 0.0, 1.0, 0.1), 0.0).unwrap();
+        let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
+        assert!((first - 1.03).abs() < 1e-9, "{first}");
+        assert!(matches!(
+            fresh().command(&one(1, 0.0, 1.0, 0.1), 0.0),
+            Err(Rejection::TooFast { .. })
+        ));
+        // Past the correction's bound (100 mm against 80 mm) the winch
+        // would have to move: the speed limit applies again.
+        let mut far = CableLoop::new(vec![1.1], 0.0, 0.5)
+            .with_limits(10.0, 0.2)
+            .with_htlca(gains, 49.0);
+        assert!(matches!(
+            far.command(&one(1, 0.0, 1.0, 0.1), 0.0),
+            Err(Rejection::TooFast { .. })
+        ));
     }
 
     #[test]

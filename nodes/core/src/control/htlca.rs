@@ -26,6 +26,17 @@ pub struct HtlcaGains {
     /// share alone scales with 1 / k: a stiff cable slack by its placement
     /// error took seconds to catch). 0 = none.
     pub take_up: f64,
+    /// Drive feed-forward's memory [s] (0 = none): a driving base's wheel
+    /// slip grows its localization error, and so each cable's length
+    /// error, with the distance it drives, in the same direction whichever
+    /// way it drives (the wheels creep toward the cables' pull). The PI
+    /// follows that ramp a lag behind (ramp rate x tau: 0.1 N on the moving
+    /// MCDPR) and a time-based second integral overshoots at every stop.
+    /// So the correction's rate is regressed on the base's wheel speed,
+    /// over this memory of driving time, and that slope x speed is fed
+    /// forward: it works only while the base drives and keeps what it
+    /// learned while parked.
+    pub drive_memory: f64,
     /// Anti-windup: bound of the integral terms' contribution [m].
     pub integral_limit: f64,
     /// Bound of the whole correction [m].
@@ -36,6 +47,9 @@ pub struct HtlcaGains {
 /// error of driving bases [HTLCA Sect. 3.2] with margin. A larger
 /// error than this is not a tension problem but a lost base.
 pub const DEFAULT_MAX_CORRECTION: f64 = 0.08;
+
+/// Default memory of the drive feed-forward [s] of driving.
+pub const DEFAULT_DRIVE_MEMORY: f64 = 5.0;
 
 /// Largest reel-in error the integral is fed, as a share of the TDA
 /// tension (see `Htlca::step`): 0.5 cleared the limit cycle over 10-80 mm
@@ -51,6 +65,17 @@ pub const DEFAULT_TAKE_UP: f64 = 0.01;
 /// A reading below this share of the TDA tension is a slack cable.
 const SLACK_SHARE: f64 = 0.1;
 
+/// The drive feed-forward learns only above this wheel speed [m/s] (the
+/// encoders' noise at rest is no drive).
+const DRIVE_MIN_SPEED: f64 = 1e-3;
+
+/// Its prior: the slope starts at 0 as if learned over this much driving,
+/// (speed [m/s], time [s]), so the first noisy samples do not set it.
+const DRIVE_PRIOR: (f64, f64) = (0.01, 0.5);
+
+/// Largest slope it takes [m of cable per m driven]: a 20 % slip.
+const DRIVE_MAX_SLOPE: f64 = 0.2;
+
 impl HtlcaGains {
     /// Gains for a cable of axial stiffness `k` [N/m] at the EE (EA / L):
     /// proportional share 0.3 (stable for any delay below the loop period),
@@ -63,9 +88,16 @@ impl HtlcaGains {
             ki2: 0.0,
             kd: 0.0,
             take_up: DEFAULT_TAKE_UP,
+            drive_memory: 0.0,
             integral_limit: max_correction,
             output_limit: max_correction,
         }
+    }
+
+    /// With the drive feed-forward over `memory` [s] of driving (0 = none).
+    pub fn with_drive_memory(mut self, memory: f64) -> Self {
+        self.drive_memory = memory;
+        self
     }
 
     /// With a second integral whose zero is at 1 / `ramp_time` [rad/s]
@@ -87,6 +119,12 @@ pub struct Htlca {
     /// The integral of `integral` (with `ki2`).
     integral2: f64,
     previous: Option<f64>,
+    /// The drive feed-forward: the weighted sums of the correction's rate
+    /// x speed and of speed^2 (their ratio is the slope), and the
+    /// correction it has fed forward [m].
+    drive_rate_speed: f64,
+    drive_speed2: f64,
+    drive_term: f64,
 }
 
 impl Htlca {
@@ -96,13 +134,30 @@ impl Htlca {
             integral: 0.0,
             integral2: 0.0,
             previous: None,
+            drive_rate_speed: 0.0,
+            drive_speed2: 0.0,
+            drive_term: 0.0,
         }
+    }
+
+    /// The drive feed-forward's slope [m of correction per m driven, reel
+    /// in positive].
+    pub fn drive_slope(&self) -> f64 {
+        let (v0, t0) = DRIVE_PRIOR;
+        (self.drive_rate_speed / (self.drive_speed2 + v0 * v0 * t0))
+            .clamp(-DRIVE_MAX_SLOPE, DRIVE_MAX_SLOPE)
     }
 
     /// The PID of [HTLCA Eq. 12], PID(e, dt), e = T_TDA - T_measured [N] (`target`,
     /// `measured`; a negative reading counts as 0); returns the length
     /// correction [m] (positive = pay out).
     pub fn step(&mut self, target: f64, measured: f64, dt: f64) -> f64 {
+        self.step_driving(target, measured, 0.0, dt)
+    }
+
+    /// [`Htlca::step`] on a base driving at `speed` [m/s] (its wheels'),
+    /// with the drive feed-forward (`HtlcaGains::drive_memory`).
+    pub fn step_driving(&mut self, target: f64, measured: f64, speed: f64, dt: f64) -> f64 {
         let g = &self.gains;
         let error = target - measured.max(0.0);
         // A slack cable reads 0 however slack it is, so its error is T_TDA
@@ -125,12 +180,28 @@ impl Htlca {
             let bound = g.integral_limit / g.ki2;
             self.integral2 = (self.integral2 + self.integral * dt).clamp(-bound, bound);
         }
+        let speed = if speed.is_finite() { speed.abs() } else { 0.0 };
+        if g.drive_memory > 0.0 && speed > DRIVE_MIN_SPEED && dt > 0.0 {
+            // Least squares of the correction's rate (integral and
+            // feed-forward, not the noisy proportional term) on the speed,
+            // forgetting over the memory.
+            let rate = g.ki * integrated + self.drive_slope() * speed;
+            let keep = (-dt / g.drive_memory).exp();
+            self.drive_rate_speed = keep * self.drive_rate_speed + rate * speed * dt;
+            self.drive_speed2 = keep * self.drive_speed2 + speed * speed * dt;
+            self.drive_term = (self.drive_term + self.drive_slope() * speed * dt)
+                .clamp(-g.integral_limit, g.integral_limit);
+        }
         let derivative = match self.previous {
             Some(p) if dt > 0.0 => (error - p) / dt,
             _ => 0.0,
         };
         self.previous = Some(error);
-        let u = g.kp * error + g.ki * self.integral + g.ki2 * self.integral2 + g.kd * derivative;
+        let u = g.kp * error
+            + g.ki * self.integral
+            + g.ki2 * self.integral2
+            + self.drive_term
+            + g.kd * derivative;
         // Tension too low (e > 0) -> reel in -> shorter paid-out length.
         (-u).clamp(-g.output_limit, g.output_limit)
     }
@@ -166,6 +237,7 @@ impl Htlca {
         let ki = g.ki.max(1e-12);
         self.integral = (-correction / ki).clamp(-g.integral_limit / ki, g.integral_limit / ki);
         self.integral2 = 0.0;
+        self.drive_term = 0.0;
         self.previous = None;
     }
 }
@@ -218,6 +290,54 @@ mod tests {
     }
 
     #[test]
+    fn the_drive_feed_forward_follows_slip_that_grows_with_the_distance_driven() {
+        // A base drives 0.1 m out and back at 0.05 m/s (2 s legs, 0.5 s
+        // stops), four times; its wheels slip 3 % toward the pull, so the
+        // cable's path shortens by 3 % of the distance driven, whichever
+        // way it drives. Mean tension error over the last three round
+        // trips, with the feed-forward and without (the paper's PID).
+        let k = 1000.0;
+        let run = |memory: f64| {
+            let gains =
+                HtlcaGains::for_stiffness(k, 0.1, DEFAULT_MAX_CORRECTION).with_drive_memory(memory);
+            let mut c = Htlca::new(gains);
+            let (target, dt) = (3.0, 0.002);
+            let (mut paid_out, mut driven, mut error, mut n) = (1.0, 0.0, 0.0, 0);
+            for step in 0..(4.0 * 5.0 / dt) as usize {
+                let t = step as f64 * dt;
+                let speed = if t % 2.5 < 2.0 { 0.05 } else { 0.0 };
+                driven += speed * dt;
+                let path = 1.0 + 0.003 - 0.03 * driven;
+                let tension = (k * (path - paid_out)).max(0.0);
+                paid_out = 1.0 + c.step_driving(target, tension, speed, dt);
+                if t >= 5.0 {
+                    error += (target - tension).abs();
+                    n += 1;
+                }
+            }
+            (error / n as f64, c.drive_slope())
+        };
+        let (with, slope) = run(DEFAULT_DRIVE_MEMORY);
+        let (without, _) = run(0.0);
+        // The PI lags by rate x tau: 1.5 mm/s x 1000 N/m x 0.1 s = 0.15 N
+        // while driving.
+        assert!(without > 0.09, "{without}");
+        assert!(with < 0.2 * without, "{with} vs {without}");
+        // It learned the slip: 3 % reeled in per metre driven.
+        assert!((slope - 0.03).abs() < 0.003, "{slope}");
+        // Parked (speed 0) it is the paper's loop, step for step.
+        let gains = HtlcaGains::for_stiffness(k, 0.1, DEFAULT_MAX_CORRECTION);
+        let (mut a, mut b) = (Htlca::new(gains), Htlca::new(gains.with_drive_memory(5.0)));
+        for i in 0..500 {
+            let tension = 2.5 + 0.001 * i as f64;
+            assert_eq!(
+                a.step(3.0, tension, 0.002),
+                b.step_driving(3.0, tension, 0.0, 0.002)
+            );
+        }
+    }
+
+    #[test]
     fn a_slack_cable_winds_the_integral_up_at_half_its_target() {
         let gains = HtlcaGains {
             kp: 0.0,
@@ -225,6 +345,7 @@ mod tests {
             ki2: 0.0,
             kd: 0.0,
             take_up: 0.0,
+            drive_memory: 0.0,
             integral_limit: 10.0,
             output_limit: 10.0,
         };
@@ -258,6 +379,7 @@ mod tests {
             ki2: 0.0,
             kd: 0.0,
             take_up: 0.0,
+            drive_memory: 0.0,
             integral_limit: 0.01,
             output_limit: 0.005,
         });

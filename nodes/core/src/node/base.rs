@@ -18,7 +18,7 @@ use super::frames::BaseFrames;
 use super::{Diagnostic, Level, Throttle};
 use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
 use crate::control::friction::{CapstanEstimate, FrictionParams};
-use crate::control::htlca::{DEFAULT_MAX_CORRECTION, HtlcaGains};
+use crate::control::htlca::{DEFAULT_DRIVE_MEMORY, DEFAULT_MAX_CORRECTION, HtlcaGains};
 use crate::control::path::{Waypoint, follow, waypoints_from_flat};
 use crate::control::planner::{Planner, Refusal};
 use crate::control::supervisor::{Stop, StopCause, Supervisor, SupervisorParams};
@@ -54,6 +54,9 @@ pub struct BaseParams {
     /// HTLCA's second integral, by the time of its zero [s] (0: the
     /// paper's PID).
     pub htlca_ramp_time: f64,
+    /// HTLCA's drive feed-forward, by its memory of driving time [s] (0:
+    /// none; `HtlcaGains::drive_memory`).
+    pub htlca_drive_memory: f64,
     /// Load cell range [N]: readings above it are refused.
     pub load_cell_range: f64,
     pub max_winch_speed: f64,
@@ -85,7 +88,12 @@ pub struct BaseParams {
 
 impl BaseParams {
     /// What may change while the node runs (set_parameters).
-    pub const LIVE: &[&str] = &["htlca_tau", "htlca_max_correction", "htlca_ramp_time"];
+    pub const LIVE: &[&str] = &[
+        "htlca_tau",
+        "htlca_max_correction",
+        "htlca_ramp_time",
+        "htlca_drive_memory",
+    ];
 
     fn friction(r: &Reader) -> Result<(bool, FrictionParams), ParamsError> {
         let d = FrictionParams::default();
@@ -171,6 +179,7 @@ impl BaseParams {
             // start-up correction (EA 4000 N, 20 mm placement error: 4.2 s
             // below T_min; docs/EXPERIMENTS.md).
             htlca_ramp_time: r.f64_in("htlca_ramp_time", 0.0, 0.0, 1e3)?,
+            htlca_drive_memory: r.f64_in("htlca_drive_memory", DEFAULT_DRIVE_MEMORY, 0.0, 1e4)?,
             load_cell_range: r.positive("load_cell_range", 49.0)?,
             max_winch_speed: r.positive("max_winch_speed", 0.5)?,
             reading_timeout: r.f64_in("reading_timeout", 0.1, 1e-3, 10.0)?,
@@ -515,6 +524,8 @@ pub struct BaseCore {
     ignored_since: u64,
     /// A parked base's wheel dead reckoning: (stamp, x, y, yaw).
     wheel_track: Option<(f64, f64, f64, f64)>,
+    /// The latest wheel speed [m/s] and when it came.
+    wheel_speed: Option<(f64, f64)>,
     ekf: PlanarEkf,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
@@ -537,6 +548,7 @@ pub struct BaseCore {
 fn htlca_gains(stiffness: f64, p: &BaseParams) -> HtlcaGains {
     HtlcaGains::for_stiffness(stiffness, p.htlca_tau, p.htlca_max_correction)
         .with_ramp(p.htlca_ramp_time)
+        .with_drive_memory(p.htlca_drive_memory)
 }
 
 impl BaseCore {
@@ -659,6 +671,7 @@ impl BaseCore {
             friction,
             supervisor,
             wheel_track: None,
+            wheel_speed: None,
             ignored_since: 0,
             ekf,
             measured: None,
@@ -684,6 +697,7 @@ impl BaseCore {
         self.params.htlca_tau = p.htlca_tau;
         self.params.htlca_max_correction = p.htlca_max_correction;
         self.params.htlca_ramp_time = p.htlca_ramp_time;
+        self.params.htlca_drive_memory = p.htlca_drive_memory;
         self.cable_loop
             .retune_htlca(htlca_gains(self.htlca_stiffness, &self.params));
     }
@@ -786,7 +800,17 @@ impl BaseCore {
         for wheel in inputs.wheel {
             self.ekf.update_odometry(wheel.v, wheel.w);
             self.dead_reckon(wheel);
+            if wheel.v.is_finite() {
+                self.wheel_speed = Some((wheel.v.abs(), now));
+            }
         }
+        // HTLCA's drive feed-forward takes the wheels' speed while it is
+        // fresh; without odometry the base counts as parked.
+        let speed = self
+            .wheel_speed
+            .filter(|&(_, at)| now - at <= self.params.reading_timeout)
+            .map_or(0.0, |(v, _)| v);
+        self.cable_loop.set_drive_speed(speed);
         if !inputs.wheel.is_empty() {
             let (x, y, yaw) = self.ekf.pose();
             let (v, w) = self.ekf.twist();

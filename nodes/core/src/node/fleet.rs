@@ -40,6 +40,7 @@ pub struct FleetOptions {
     pub htlca_tau: Option<f64>,
     pub htlca_max_correction: Option<f64>,
     pub htlca_ramp_time: Option<f64>,
+    pub htlca_drive_memory: Option<f64>,
     /// Give the bases their scenario paths (and the master their
     /// prediction): needs every node on the simulation's clock.
     pub paths: bool,
@@ -89,6 +90,7 @@ pub fn fleet_params(
     let mut master = vec![
         string("robot", robot_path),
         doubles("circle.centre", &home[..3]),
+        ("htlca".to_string(), ParamValue::Bool(opts.htlca)),
     ];
     let optional = [
         ("circle.radius", opts.radius),
@@ -144,6 +146,7 @@ pub fn fleet_params(
                 ("htlca_tau", opts.htlca_tau),
                 ("htlca_max_correction", opts.htlca_max_correction),
                 ("htlca_ramp_time", opts.htlca_ramp_time),
+                ("htlca_drive_memory", opts.htlca_drive_memory),
                 ("friction.mu", Some(opts.friction_mu.unwrap_or(mu))),
             ];
             v.extend(optional.iter().filter_map(|(k, x)| x.map(|x| double(k, x))));

@@ -44,6 +44,12 @@ pub struct MasterParams {
     /// `pretension_timeout` [s].
     pub pretension_time: f64,
     pub pretension_timeout: f64,
+    /// The bases run HTLCA (`htlca`, as theirs): pretensioning then sends
+    /// the plan's lengths from the first command and ramps only the
+    /// tensions, each base taking the difference to where its winches stand
+    /// (the placement errors) as its starting correction. Length-only
+    /// bases (false) get lengths ramped from the measured ones too.
+    pub htlca: bool,
     /// Time to reach a pose received on /ee_target [s].
     pub move_time: f64,
     /// A base whose odometry is silent this long is lost [s].
@@ -85,6 +91,7 @@ impl MasterParams {
         let hold_time = r.f64_in("hold_time", 2.0, 0.0, 1e6)?;
         let pretension_time = r.f64_in("pretension_time", 1.0, 0.0, 1e3)?;
         let pretension_timeout = r.f64_in("pretension_timeout", 10.0, pretension_time, 1e4)?;
+        let htlca = r.bool("htlca", true)?;
         let move_time = r.f64_in("move_time", 2.0, 1e-3, 1e6)?;
         // Short: until then the other bases move on while the lost base's
         // winches hold, which strains its cables. Odometry comes at 50 Hz.
@@ -127,6 +134,7 @@ impl MasterParams {
             hold_time,
             pretension_time,
             pretension_timeout,
+            htlca,
             move_time,
             base_timeout,
             base_paths,
@@ -760,15 +768,22 @@ impl MasterCore {
                 self.summary.first_command = Some(now);
                 self.summary.trajectory_start = Some(now + self.params.hold_time);
             }
-            // Pretensioning: from the lengths and tensions the cables had to
-            // the plan's, smoothly (the placement errors make them differ).
+            // Pretensioning: from the tensions the cables had to the plan's,
+            // smoothly. Length-only bases get their lengths ramped too (the
+            // placement errors make them differ); HTLCA bases take the
+            // plan's at once (see `MasterParams::htlca`): a length ramp
+            // would be a disturbance their loops lag behind, and with 15 mm
+            // of placement error it slackened cables (docs/EXPERIMENTS.md).
             let s = quintic(ramp);
             let blend = |from: Option<f64>, to: f64| match from {
                 Some(from) if s < 1.0 => from + (to - from) * s,
                 _ => to,
             };
             let tension = |c: usize| blend(self.start_tensions[c], plan.tensions[c]);
-            let length = |c: usize| blend(self.start_lengths[c], plan.lengths[c]);
+            let length = |c: usize| match self.params.htlca {
+                true => plan.lengths[c],
+                false => blend(self.start_lengths[c], plan.lengths[c]),
+            };
 
             for (b, cables) in self.groups.iter().enumerate() {
                 self.out.commands.push(BaseCommand {
@@ -1126,8 +1141,18 @@ mod tests {
 
     #[test]
     fn pretensioning_ramps_from_the_measured_cables_and_waits_for_the_band() {
+        for htlca in [false, true] {
+            pretensioning(htlca);
+        }
+    }
+
+    fn pretensioning(htlca: bool) {
         let robot = robot();
-        let p = params(&[("pretension_time", ParamValue::Double(1.0))]).unwrap();
+        let p = params(&[
+            ("pretension_time", ParamValue::Double(1.0)),
+            ("htlca", ParamValue::Bool(htlca)),
+        ])
+        .unwrap();
         let mut m = MasterCore::new(p, robot.clone()).unwrap();
         let all: Vec<_> = (0..4).map(|b| odometry(b, 0.0, &robot)).collect();
         // Nothing heard yet: no command (the winches hold where they are).
@@ -1163,13 +1188,17 @@ mod tests {
                 last = Some((c.lengths.clone(), c.tensions.clone()));
             }
         }
-        // The first command starts from what was heard before the ramp.
+        // The first command starts from the tensions heard before the ramp,
+        // and for length-only bases from their lengths; HTLCA bases get the
+        // plan's lengths at once.
         let (l0, t0) = first.unwrap();
-        assert!(
-            (l0[0] - 1.0).abs() < 1e-9 && (t0[0] - 0.3).abs() < 1e-9,
-            "{l0:?} {t0:?}"
-        );
         let (l1, t1) = last.unwrap();
+        assert!((t0[0] - 0.3).abs() < 1e-9, "{t0:?}");
+        if htlca {
+            assert!((l0[0] - l1[0]).abs() < 1e-9, "{l0:?} {l1:?}");
+        } else {
+            assert!((l0[0] - 1.0).abs() < 1e-9, "{l0:?}");
+        }
         assert!(
             (l1[0] - 1.0).abs() > 0.01 && (t1[0] - 0.3).abs() > 0.1,
             "{l1:?} {t1:?}"
