@@ -1,11 +1,13 @@
 //! The base's cable loop (length mode): takes the master's commands and turns
-//! them into winch set-points. On a new command each cable moves from its
-//! current set-point to the target over the command's control time
-//! ([HTLCA Sect. 2.4]: the target is reached at the end of the control time);
-//! the set-point is the paid-out length, the geometric length shortened by
+//! them into winch set-points. Each command's target is reached at the end
+//! of its control time ([HTLCA Sect. 2.4]): from where the cables are for a
+//! first command, and through the earlier targets at their due times in a
+//! stream; the set-point is the paid-out length, the geometric length shortened by
 //! the cable's stretch at the target tension. Bad or stale commands are
 //! refused and the cables hold. With HTLCA (`with_htlca`) the set-points
 //! also follow the TDA tensions (see `htlca`).
+
+use std::collections::VecDeque;
 
 use super::htlca::{Htlca, HtlcaGains};
 
@@ -127,12 +129,26 @@ pub struct CableLoop {
     /// Largest target tension accepted [N] and winch speed [m/s].
     max_tension: f64,
     max_speed: f64,
-    /// The length-only set-point (start -> target by the command's due
-    /// time, then on at the master's rate); the HTLCA correction is added on
-    /// top and never fed back into it.
+    /// The length-only set-point: through the targets at their due times,
+    /// then on at the master's rate; the HTLCA correction is added on top
+    /// and never fed back into it.
     nominal: Vec<f64>,
     setpoint: Vec<f64>,
-    start: Vec<f64>,
+    /// The loop's own time (the sum of its steps' dt) [s].
+    clock: f64,
+    /// Where the set-point's current segment starts (clock time, lengths):
+    /// the last target passed at its due time, or where the cables were
+    /// when a fresh stream began.
+    from: (f64, Vec<f64>),
+    /// The targets not yet due, by due time (clock time, lengths). A stream
+    /// of commands, each due a control time after its stamp, is played back
+    /// target by target. Restarting the interpolation of [HTLCA Sect. 2.4]
+    /// from the set-point on every command made a first-order lag of one
+    /// control time, which rounded every reversal of a driving base
+    /// (docs/EXPERIMENTS.md).
+    pending: VecDeque<(f64, Vec<f64>)>,
+    /// Time constant of the playback's smoothing [s] (0 = exact).
+    smoothing: f64,
     target: Vec<f64>,
     elapsed: f64,
     /// Time after the command's arrival until its target is due (stamp +
@@ -182,7 +198,10 @@ impl CableLoop {
             timeout,
             max_tension: f64::INFINITY,
             max_speed: f64::INFINITY,
-            start: initial.clone(),
+            clock: 0.0,
+            from: (0.0, initial.clone()),
+            pending: VecDeque::new(),
+            smoothing: 0.0,
             target: initial.clone(),
             nominal: initial.clone(),
             setpoint: initial,
@@ -211,6 +230,13 @@ impl CableLoop {
         self
     }
 
+    /// Plays the stream back looking `smoothing` [s] ahead through a
+    /// low-pass of that time constant (0 = exactly).
+    pub fn with_smoothing(mut self, smoothing: f64) -> Self {
+        self.smoothing = smoothing.max(0.0);
+        self
+    }
+
     /// Turns on HTLCA with these gains; readings above `max_reading` [N]
     /// (the load cell's full scale) are refused.
     pub fn with_htlca(mut self, gains: HtlcaGains, max_reading: f64) -> Self {
@@ -233,14 +259,11 @@ impl CableLoop {
         if self.last_sequence.is_some() || paid_out.len() != self.setpoint.len() {
             return;
         }
-        for v in [
-            &mut self.start,
-            &mut self.target,
-            &mut self.nominal,
-            &mut self.setpoint,
-        ] {
+        for v in [&mut self.target, &mut self.nominal, &mut self.setpoint] {
             v.copy_from_slice(paid_out);
         }
+        self.from = (self.clock, paid_out.to_vec());
+        self.pending.clear();
     }
 
     /// The base's wheel speed [m/s] from now on (0: parked or unknown).
@@ -357,7 +380,7 @@ impl CableLoop {
         }
         // The master's targets move at this rate (stamps of consecutive
         // commands; none across a silence).
-        match self.last_stamp.filter(|_| !new_session) {
+        let streaming = match self.last_stamp.filter(|_| !new_session) {
             Some(stamp)
                 if cmd.stamp - stamp >= MIN_CONTROL_TIME && cmd.stamp - stamp <= self.timeout =>
             {
@@ -365,9 +388,13 @@ impl CableLoop {
                 for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(&self.target) {
                     *rate = ((new - old) / gap).clamp(-max, max);
                 }
+                true
             }
-            _ => self.rate.iter_mut().for_each(|r| *r = 0.0),
-        }
+            _ => {
+                self.rate.iter_mut().for_each(|r| *r = 0.0);
+                false
+            }
+        };
         self.last_stamp = Some(cmd.stamp);
         // Due at stamp + control time: a command delayed by the link is
         // reached sooner, one already late is followed at its rate from
@@ -380,7 +407,18 @@ impl CableLoop {
         }
         self.last_sequence = Some(cmd.sequence);
         self.last_command_at = Some(now);
-        self.start.clone_from(&self.nominal);
+        // A stream's target joins the queue (superseding any due later);
+        // a first command, or one after every target has passed (a
+        // silence), starts from where the set-point is now.
+        let due = self.clock + self.reach_in;
+        while self.pending.back().is_some_and(|(t, _)| *t >= due) {
+            self.pending.pop_back();
+        }
+        if !streaming || self.pending.is_empty() {
+            self.pending.clear();
+            self.from = (self.clock, self.nominal.clone());
+        }
+        self.pending.push_back((due, target.clone()));
         self.target = target;
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
@@ -417,8 +455,21 @@ impl CableLoop {
     fn advance(&mut self, dt: f64) {
         if dt.is_finite() && dt > 0.0 {
             self.elapsed += dt;
+            self.clock += dt;
         }
-        let past_due = (self.elapsed - self.reach_in).clamp(0.0, MAX_EXTRAPOLATION);
+        // Looking `smoothing` ahead through a low-pass of that time
+        // constant: a corner is rounded by it and the targets' noise is
+        // filtered. The low-pass below, stepped by dt, lags a ramp by
+        // tau - dt, so the set-point leads by one step: the step the winch
+        // takes to act on it (over seeds 1-4, 11 and 21 this gave 0.025 N
+        // parked against 0.028 N with no lead).
+        let tau = self.smoothing;
+        let look = self.clock + tau;
+        while self.pending.front().is_some_and(|(t, _)| *t <= look) {
+            self.from = self.pending.pop_front().expect("a pending target");
+        }
+        let (t0, from) = (self.from.0, &self.from.1);
+        let past_due = (look - t0).clamp(0.0, MAX_EXTRAPOLATION);
         // Never faster than the winch: a command already late on arrival
         // must not make the set-point jump.
         let step = if self.max_speed.is_finite() {
@@ -427,13 +478,20 @@ impl CableLoop {
             f64::INFINITY
         };
         for c in 0..self.nominal.len() {
-            let wanted = if self.elapsed < self.reach_in {
-                let s = self.elapsed / self.reach_in;
-                self.start[c] + (self.target[c] - self.start[c]) * s
-            } else {
-                self.target[c] + self.rate[c] * past_due
+            let wanted = match self.pending.front() {
+                Some((t1, to)) if *t1 > t0 => {
+                    let s = ((look - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                    from[c] + (to[c] - from[c]) * s
+                }
+                Some((_, to)) => to[c],
+                None => from[c] + self.rate[c] * past_due,
             };
             let now = self.nominal[c];
+            let wanted = if tau > 0.0 && dt > 0.0 {
+                now + (wanted - now) * (dt / tau).min(1.0)
+            } else {
+                wanted
+            };
             self.nominal[c] = now + (wanted - now).clamp(-step, step);
         }
     }
@@ -546,6 +604,73 @@ mod tests {
         assert!((half[0] - 1.05).abs() < 1e-12 && (half[1] - 0.95).abs() < 1e-12);
         let end = l.step(0.1).to_vec();
         assert_eq!(end, vec![1.1, 0.9]);
+    }
+
+    #[test]
+    fn a_stream_is_played_back_through_its_targets_due_times() {
+        // A base that drives out and back: the cable's length L(t) ramps
+        // at 20 mm/s and reverses at 1 s. The master streams at 100 Hz,
+        // each command due 0.1 s after its stamp (L then).
+        let path = |t: f64| 1.0 + 0.02 * t.min(2.0 - t);
+        let run = |smoothing: f64| {
+            let mut l = CableLoop::new(vec![path(0.1)], 0.0, 0.5).with_smoothing(smoothing);
+            let (dt, mut worst_corner, mut worst_ramp) = (0.002, 0.0f64, 0.0f64);
+            for k in 0..1000 {
+                let t = k as f64 * dt;
+                if k % 5 == 0 {
+                    let c = Command {
+                        stamp: t,
+                        sequence: k as u64 / 5 + 1,
+                        lengths: vec![path(t + 0.1)],
+                        tensions: vec![0.0],
+                        control_time: 0.1,
+                    };
+                    l.command(&c, t).unwrap();
+                }
+                // With smoothing the set-point leads by one step.
+                let lead = if smoothing > 0.0 { 2.0 * dt } else { dt };
+                let error = (l.step(dt)[0] - path(t + lead)).abs();
+                if t > 0.5 {
+                    if (t - 1.0).abs() < 0.5 {
+                        worst_corner = worst_corner.max(error);
+                    } else {
+                        worst_ramp = worst_ramp.max(error);
+                    }
+                }
+            }
+            (worst_corner, worst_ramp)
+        };
+        // Exactly on the path, corner and all.
+        let (corner, ramp) = run(0.0);
+        assert!(corner < 1e-9 && ramp < 1e-9, "{corner} {ramp}");
+        // Smoothed over 60 ms: no lag on the ramps, the corner rounded by
+        // the rate's change x the time constant / e (0.9 mm; restarting on
+        // every command rounded it by a control time: 1.5 mm).
+        let (corner, ramp) = run(0.06);
+        assert!(ramp < 1e-6, "{ramp}");
+        assert!(corner < 0.4 * 0.04 * 0.06, "{corner}");
+    }
+
+    #[test]
+    fn a_stream_resumed_after_a_silence_starts_from_the_set_point() {
+        // 0.3 s without commands (under the 0.5 s timeout), then a target
+        // 2 mm on: the set-point goes there over the control time from
+        // where it stands, not from the last target's due time (0.3 s
+        // back, which would jump it most of the way).
+        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5);
+        for k in 0..50u64 {
+            let t = k as f64 * 0.01;
+            l.command(&one(k + 1, t, 1.0, 0.1), t).unwrap();
+            for _ in 0..5 {
+                l.step(0.002);
+            }
+        }
+        for _ in 0..150 {
+            l.step(0.002);
+        }
+        l.command(&one(51, 0.8, 1.002, 0.1), 0.8).unwrap();
+        let first = l.step(0.002)[0];
+        assert!(first - 1.0 < 0.002 * 0.002 / 0.05, "{first}");
     }
 
     #[test]

@@ -45,6 +45,8 @@ pub struct BaseParams {
     /// EE pose at power-on, where the winch lengths are known [x, y, z,
     /// roll, pitch, yaw] (R = Rx Ry Rz).
     pub home_pose: [f64; 6],
+    /// The command stream's playback smoothing [s] (`CableLoop::with_smoothing`).
+    pub command_smoothing: f64,
     /// HTLCA on (else length only, the paper's "W/O HTLCA").
     pub htlca: bool,
     /// Integral time constant of HTLCA [s].
@@ -120,6 +122,11 @@ impl BaseParams {
         let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
         let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
         let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
+        // 60 ms: on the MCDPR over seeds 1-4, 11 and 21 it kept the parked
+        // error (0.025 N) and took the moving one from 0.102 to 0.079 N; 0
+        // (exact playback) passes the plan's noise through (0.048 N parked,
+        // seed 11), 0.1 s rounds the reversals again (docs/EXPERIMENTS.md).
+        let command_smoothing = r.f64_in("command_smoothing", 0.06, 0.0, 1.0)?;
         let cable_ea = r.non_negative("cable_ea", 0.0)?;
         let home_pose = r.array("home_pose", [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
         let htlca = r.bool("htlca", false)?;
@@ -164,6 +171,7 @@ impl BaseParams {
             base_id,
             rate,
             command_timeout,
+            command_smoothing,
             cable_ea,
             home_pose,
             htlca,
@@ -590,7 +598,8 @@ impl BaseCore {
             .map(|&c| robot.cables[c].tension_max)
             .fold(0.0, f64::max);
         let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, params.command_timeout)
-            .with_limits(max_tension, params.max_winch_speed);
+            .with_limits(max_tension, params.max_winch_speed)
+            .with_smoothing(params.command_smoothing);
         // Stiffness at the EE of this base's first cable at home (EA / L).
         let htlca_stiffness = ea / plan.lengths[mine[0]].max(0.1);
         if params.htlca {

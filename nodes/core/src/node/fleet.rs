@@ -91,6 +91,8 @@ pub fn fleet_params(
         string("robot", robot_path),
         doubles("circle.centre", &home[..3]),
         ("htlca".to_string(), ParamValue::Bool(opts.htlca)),
+        double("drive.max_speed", scenario.params.bases.max_speed),
+        double("drive.max_turn_rate", scenario.params.bases.max_turn_rate),
     ];
     let optional = [
         ("circle.radius", opts.radius),

@@ -17,11 +17,11 @@ use serde::Serialize;
 
 use super::frames::frame_name;
 use super::{Diagnostic, Level, PoseQ};
-use crate::control::path::{Waypoint, planned_pose, waypoints_from_flat};
+use crate::control::path::{Waypoint, follow, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
-use crate::model::{EulerConvention, PlanarPose, Robot, wrap_angle};
+use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
 
 /// The master node's parameters.
@@ -56,6 +56,15 @@ pub struct MasterParams {
     pub base_timeout: f64,
     /// Planned paths of driving bases, by base id (in the node's clock).
     pub base_paths: Vec<(u32, Vec<Waypoint>)>,
+    /// The driving bases' follower, as theirs (`drive.max_speed` [m/s],
+    /// `drive.max_turn_rate` [rad/s], `drive.rate` [Hz]): the master
+    /// predicts a driving base by running its path follower from its last
+    /// odometry. Predicting by the planned path alone missed how the
+    /// follower takes each reversal: with 4x stiffer cables the fleet
+    /// tripped on slack at the first one (docs/EXPERIMENTS.md).
+    pub drive_max_speed: f64,
+    pub drive_max_turn_rate: f64,
+    pub drive_rate: f64,
     /// TF: the fixed frame and the EE's (`frames.world`, `frames.ee`).
     pub frame_world: String,
     pub frame_ee: String,
@@ -123,6 +132,9 @@ impl MasterParams {
             })?;
             base_paths.push((id, path));
         }
+        let drive_max_speed = r.positive("drive.max_speed", 0.1)?;
+        let drive_max_turn_rate = r.positive("drive.max_turn_rate", 1.0)?;
+        let drive_rate = r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?;
         let frame_world = frame_name(&r, "frames.world", "world")?;
         let frame_ee = frame_name(&r, "frames.ee", "ee")?;
         r.finish()?;
@@ -138,6 +150,9 @@ impl MasterParams {
             move_time,
             base_timeout,
             base_paths,
+            drive_max_speed,
+            drive_max_turn_rate,
+            drive_rate,
             frame_world,
             frame_ee,
         })
@@ -598,17 +613,19 @@ impl MasterCore {
                 let lead =
                     (now - t.stamp).clamp(0.0, self.params.base_timeout) + self.params.control_time;
                 let path = &self.paths[b];
-                match (
-                    planned_pose(path, t.stamp),
-                    planned_pose(path, t.stamp + lead),
-                ) {
-                    (Some(a), Some(z)) => PlanarPose::new(
-                        t.pose.x + z.x - a.x,
-                        t.pose.y + z.y - a.y,
-                        t.pose.yaw + wrap_angle(z.yaw - a.yaw),
-                    ),
-                    _ => t.pose.advanced(t.v, t.w, lead),
+                if path.is_empty() {
+                    return t.pose.advanced(t.v, t.w, lead);
                 }
+                // The base's own follower, stepped at its drive rate.
+                let p = &self.params;
+                let (mut pose, mut at, end) = (t.pose, t.stamp, t.stamp + lead);
+                while at < end - 1e-9 {
+                    let h = (1.0 / p.drive_rate).min(end - at);
+                    let (v, w) = follow(path, at, &pose, p.drive_max_speed, p.drive_max_turn_rate);
+                    pose = pose.advanced(v, w, h);
+                    at += h;
+                }
+                pose
             })
             .collect()
     }
@@ -1001,6 +1018,56 @@ mod tests {
         let bad = ParamValue::DoubleArray(vec![1.0, 0.1, 0.2]);
         let e = params(&[("base_paths.base_2", bad)]).unwrap_err();
         assert_eq!(e.field, "base_paths.base_2");
+    }
+
+    #[test]
+    fn a_driving_base_is_predicted_by_its_own_follower_through_a_reversal() {
+        // Base 1 drives 0.1 m out along its diagonal and back (waypoints at
+        // 1 s and 2 s); the "true" base runs the follower at 50 Hz, and
+        // its odometry reaches the master every 20 ms. The master's
+        // prediction one lead ahead is where the base then is; by the
+        // planned path alone it was off by up to the follower's catch-up
+        // at the reversal.
+        let robot = robot();
+        let start = robot.bases[0].pose;
+        let out = (start.x + 0.0707, start.y - 0.0707);
+        let flat = vec![
+            1.0, out.0, out.1, start.yaw, 2.0, start.x, start.y, start.yaw,
+        ];
+        let p = params(&[("base_paths.base_1", ParamValue::DoubleArray(flat))]).unwrap();
+        let path = p.base_paths[0].1.clone();
+        let mut m = MasterCore::new(p, robot.clone()).unwrap();
+        let dt = 0.02;
+        let truth: Vec<PlanarPose> = (0..=150)
+            .scan(start, |pose, k| {
+                let now = *pose;
+                let (v, w) = follow(&path, k as f64 * dt, pose, 0.1, 1.0);
+                *pose = pose.advanced(v, w, dt);
+                Some(now)
+            })
+            .collect();
+        let (mut worst, mut worst_planned) = (0.0f64, 0.0f64);
+        for k in 0..140 {
+            let (now, pose) = (k as f64 * dt, truth[k]);
+            let mut all: Vec<_> = (0..4).map(|b| odometry(b, now, &robot)).collect();
+            all[0] = OdometryIn {
+                x: pose.x,
+                y: pose.y,
+                orientation: super::super::yaw_quaternion(pose.yaw),
+                ..all[0]
+            };
+            step(&mut m, &all, now);
+            // Lead = the control time (0.1 s, odometry fresh): 5 steps.
+            let predicted = m.predicted(now)[0];
+            let then = truth[k + 5];
+            worst = worst.max((predicted.x - then.x).hypot(predicted.y - then.y));
+            let planned = |t: f64| crate::control::path::planned_pose(&path, t).unwrap();
+            let (a, z) = (planned(now), planned(now + 0.1));
+            let by_plan = (pose.x + z.x - a.x - then.x).hypot(pose.y + z.y - a.y - then.y);
+            worst_planned = worst_planned.max(by_plan);
+        }
+        assert!(worst < 1e-9, "{worst}");
+        assert!(worst_planned > 1e-3, "{worst_planned}");
     }
 
     #[test]
