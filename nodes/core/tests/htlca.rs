@@ -94,7 +94,7 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.mean_abs_tension_error <= 0.05, "{w:?}");
     assert!(w.mean_abs_true_tension_error <= 0.05, "{w:?}");
     assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -92.0);
-    // Measured -37.9 % (target -55 %, not met: the length-only peak is
+    // Measured -37.3 % (target -55 %, not met: the length-only peak is
     // 5.86 N, and the TDA's own peak along the circle is 3.56 N, so a
     // perfect loop would reach -39 %: docs/EXPERIMENTS.md).
     assert!(change(w.max_tension, wo.max_tension) <= -35.0);
@@ -113,12 +113,12 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
-    // Measured 0.066 N (target 0.06 N, not met; docs/EXPERIMENTS.md): the
+    // The target, 0.06 N (measured 0.058 N; docs/EXPERIMENTS.md): the
     // drive feed-forward follows the localization error that slip grows
-    // with the distance driven, which left the paper's PID at 0.17 N; the
+    // with the distance driven, which left the paper's PID at 0.16 N; the
     // bases play the master's stream back by due time, and the master
     // predicts them by their own follower.
-    assert!(w.mean_abs_tension_error <= 0.08, "{w:?}");
+    assert!(w.mean_abs_tension_error <= 0.06, "{w:?}");
     let pid = run_with(
         &moving,
         FleetOptions {
@@ -152,7 +152,7 @@ fn the_papers_experiments_meet_their_targets() {
             w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
             "{name}: {w:?}"
         );
-        // Measured 0.042 and 0.088 N.
+        // Measured 0.043 and 0.090 N.
         assert!(w.mean_abs_tension_error <= 0.1, "{name}: {w:?}");
     }
 

@@ -122,11 +122,13 @@ impl BaseParams {
         let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
         let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
         let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
-        // 60 ms: on the MCDPR over seeds 1-4, 11 and 21 it kept the parked
-        // error (0.025 N) and took the moving one from 0.102 to 0.079 N; 0
-        // (exact playback) passes the plan's noise through (0.048 N parked,
-        // seed 11), 0.1 s rounds the reversals again (docs/EXPERIMENTS.md).
-        let command_smoothing = r.f64_in("command_smoothing", 0.06, 0.0, 1.0)?;
+        // 50 ms: on the MCDPR over seeds 1-4, 11 and 21 (with the master
+        // predicting the bases by their follower) parked 0.029 N, moving
+        // 0.057 N, frictionless parked 0.022 N; 30 ms gave 0.033 / 0.047 N,
+        // 80 ms 0.029 / 0.083 N; 0 (exact playback) passes the plan's noise
+        // through (0.048 N parked, seed 11); restarting on every command
+        // (before) was a 0.1 s lag (docs/EXPERIMENTS.md).
+        let command_smoothing = r.f64_in("command_smoothing", 0.05, 0.0, 1.0)?;
         let cable_ea = r.non_negative("cable_ea", 0.0)?;
         let home_pose = r.array("home_pose", [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
         let htlca = r.bool("htlca", false)?;
