@@ -255,9 +255,13 @@ pub fn play(
                     && now.duration_since(last_clock) >= *period
                 {
                     last_clock = now;
+                    // Never past the message still to come (the sleep's
+                    // step is up to 5 ms of wall time, x the rate of bag
+                    // time): the last /clock is then the bag's end at most.
+                    let at = bag_now.min(m.log_time_ns);
                     let stamp = Time {
-                        sec: (bag_now / 1_000_000_000) as i32,
-                        nanosec: (bag_now % 1_000_000_000) as u32,
+                        sec: (at / 1_000_000_000) as i32,
+                        nanosec: (at % 1_000_000_000) as u32,
                     };
                     writer.write(RawCdr(crate::cdr::encode(&Clock { clock: stamp })), None)?;
                 }

@@ -36,6 +36,10 @@ pub struct Overrides {
     /// none; the base's default: 5).
     #[arg(long)]
     htlca_drive_memory: Option<f64>,
+    /// The bases' playback smoothing of the command stream [s] (0: exact;
+    /// the base's default: 0.05).
+    #[arg(long)]
+    command_smoothing: Option<f64>,
     /// The fleet's emergency stop at this time [s] (as `taut estop`).
     #[arg(long)]
     estop_at: Option<f64>,
@@ -225,6 +229,7 @@ fn simulate_traced(
         htlca_max_correction: o.htlca_max_correction,
         htlca_ramp_time: o.htlca_ramp_time,
         htlca_drive_memory: o.htlca_drive_memory,
+        command_smoothing: o.command_smoothing,
         paths: true,
         emergency_stop: o
             .estop_at

@@ -149,17 +149,14 @@ pub struct CableLoop {
     pending: VecDeque<(f64, Vec<f64>)>,
     /// Time constant of the playback's smoothing [s] (0 = exact).
     smoothing: f64,
-    target: Vec<f64>,
     elapsed: f64,
-    /// Time after the command's arrival until its target is due (stamp +
-    /// control time, on the master's clock) [s].
-    reach_in: f64,
     /// Rate of the master's targets between the last two commands [m/s]:
     /// once a target is due and no newer command has come, the set-point
     /// follows it (a late or lost command does not stop the cables while
     /// the others move on).
     rate: Vec<f64>,
-    /// The last accepted command's stamp (its targets are `target`).
+    /// The last accepted command's stamp (its targets: the queue's last, or
+    /// `from` once all are passed).
     last_stamp: Option<f64>,
     /// HTLCA works this long after a command's arrival [s] (the stream is
     /// live); past it the correction is frozen (see `command`).
@@ -202,11 +199,9 @@ impl CableLoop {
             from: (0.0, initial.clone()),
             pending: VecDeque::new(),
             smoothing: 0.0,
-            target: initial.clone(),
             nominal: initial.clone(),
             setpoint: initial,
             elapsed: 0.0,
-            reach_in: 0.0,
             rate: vec![0.0; n],
             last_stamp: None,
             live_for: 0.0,
@@ -259,7 +254,7 @@ impl CableLoop {
         if self.last_sequence.is_some() || paid_out.len() != self.setpoint.len() {
             return;
         }
-        for v in [&mut self.target, &mut self.nominal, &mut self.setpoint] {
+        for v in [&mut self.nominal, &mut self.setpoint] {
             v.copy_from_slice(paid_out);
         }
         self.from = (self.clock, paid_out.to_vec());
@@ -385,7 +380,8 @@ impl CableLoop {
                 if cmd.stamp - stamp >= MIN_CONTROL_TIME && cmd.stamp - stamp <= self.timeout =>
             {
                 let (gap, max) = (cmd.stamp - stamp, self.max_speed);
-                for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(&self.target) {
+                let last = self.pending.back().map_or(&self.from.1, |(_, t)| t);
+                for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(last) {
                     *rate = ((new - old) / gap).clamp(-max, max);
                 }
                 true
@@ -401,16 +397,16 @@ impl CableLoop {
         // where it should be by now. Without a rate (the first command, or
         // after a silence) it is never reached in under half its control
         // time.
-        self.reach_in = cmd.control_time - age;
+        let mut reach_in = cmd.control_time - age;
         if self.rate.iter().all(|r| *r == 0.0) {
-            self.reach_in = self.reach_in.max(0.5 * cmd.control_time);
+            reach_in = reach_in.max(0.5 * cmd.control_time);
         }
         self.last_sequence = Some(cmd.sequence);
         self.last_command_at = Some(now);
         // A stream's target joins the queue (superseding any due later);
         // a first command, or one after every target has passed (a
         // silence), starts from where the set-point is now.
-        let due = self.clock + self.reach_in;
+        let due = self.clock + reach_in;
         while self.pending.back().is_some_and(|(t, _)| *t >= due) {
             self.pending.pop_back();
         }
@@ -418,8 +414,7 @@ impl CableLoop {
             self.pending.clear();
             self.from = (self.clock, self.nominal.clone());
         }
-        self.pending.push_back((due, target.clone()));
-        self.target = target;
+        self.pending.push_back((due, target));
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
         // [HTLCA Eq. 13] scales the correction by the remaining share of the control
@@ -461,8 +456,8 @@ impl CableLoop {
         // constant: a corner is rounded by it and the targets' noise is
         // filtered. The low-pass below, stepped by dt, lags a ramp by
         // tau - dt, so the set-point leads by one step: the step the winch
-        // takes to act on it (over seeds 1-4, 11 and 21 this gave 0.025 N
-        // parked against 0.028 N with no lead).
+        // takes to act on it (at 60 ms, over seeds 1-4, 11 and 21, this
+        // gave 0.025 N parked against 0.028 N with no lead).
         let tau = self.smoothing;
         let look = self.clock + tau;
         while self.pending.front().is_some_and(|(t, _)| *t <= look) {

@@ -58,6 +58,26 @@ pub fn planned_pose(path: &[Waypoint], t: f64) -> Option<PlanarPose> {
     }
 }
 
+/// A driving base's follower: its drive's limits and the rate of its twist
+/// commands (`drive.*`). The base drives by it; the master predicts the
+/// base by running the same follower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    /// [m/s]
+    pub max_speed: f64,
+    /// [rad/s]
+    pub max_turn_rate: f64,
+    /// [Hz]
+    pub rate: f64,
+}
+
+impl Drive {
+    /// The twist toward the next waypoint of `path` at `t` from `est`.
+    pub fn follow(&self, path: &[Waypoint], t: f64, est: &PlanarPose) -> (f64, f64) {
+        follow(path, t, est, self.max_speed, self.max_turn_rate)
+    }
+}
+
 /// Velocity command toward the next waypoint, from the base's own estimate.
 pub fn follow(
     path: &[Waypoint],

@@ -19,7 +19,7 @@ use super::{Diagnostic, Level, Throttle};
 use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
 use crate::control::friction::{CapstanEstimate, FrictionParams};
 use crate::control::htlca::{DEFAULT_DRIVE_MEMORY, DEFAULT_MAX_CORRECTION, HtlcaGains};
-use crate::control::path::{Waypoint, follow, waypoints_from_flat};
+use crate::control::path::{Drive, Waypoint, waypoints_from_flat};
 use crate::control::planner::{Planner, Refusal};
 use crate::control::supervisor::{Stop, StopCause, Supervisor, SupervisorParams};
 use crate::error::{Error, ParamsError};
@@ -67,10 +67,7 @@ pub struct BaseParams {
     pub ekf: EkfParams,
     /// The base's planned path (empty: parked) and its drive's limits.
     pub path: Vec<Waypoint>,
-    pub drive_max_speed: f64,
-    pub drive_max_turn_rate: f64,
-    /// Rate of the drive's twist commands [Hz].
-    pub drive_rate: f64,
+    pub drive: Drive,
     /// The friction-aware tension estimate (`control::friction`): HTLCA
     /// regulates the EE side's tension it gives instead of the load cell's
     /// reading (false: the paper's loop).
@@ -195,9 +192,7 @@ impl BaseParams {
             reading_timeout: r.f64_in("reading_timeout", 0.1, 1e-3, 10.0)?,
             ekf,
             path,
-            drive_max_speed: r.positive("drive.max_speed", 0.1)?,
-            drive_max_turn_rate: r.positive("drive.max_turn_rate", 1.0)?,
-            drive_rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
+            drive: super::drive_params(&r)?,
             friction_estimate: false,
             friction: FrictionParams::default(),
             trip_time: 0.0,
@@ -1061,19 +1056,14 @@ impl BaseCore {
         if now < self.next_drive {
             return;
         }
-        self.next_drive = now + 1.0 / self.params.drive_rate;
+        self.next_drive = now + 1.0 / self.params.drive.rate;
         let (x, y, yaw) = self.ekf.pose();
         let p = &self.params;
         self.out.drive = Some(if p.path.is_empty() {
             (0.0, 0.0)
         } else {
-            follow(
-                &p.path,
-                now,
-                &crate::model::PlanarPose::new(x, y, yaw),
-                p.drive_max_speed,
-                p.drive_max_turn_rate,
-            )
+            p.drive
+                .follow(&p.path, now, &crate::model::PlanarPose::new(x, y, yaw))
         });
     }
 

@@ -41,6 +41,7 @@ pub struct FleetOptions {
     pub htlca_max_correction: Option<f64>,
     pub htlca_ramp_time: Option<f64>,
     pub htlca_drive_memory: Option<f64>,
+    pub command_smoothing: Option<f64>,
     /// Give the bases their scenario paths (and the master their
     /// prediction): needs every node on the simulation's clock.
     pub paths: bool,
@@ -149,6 +150,7 @@ pub fn fleet_params(
                 ("htlca_max_correction", opts.htlca_max_correction),
                 ("htlca_ramp_time", opts.htlca_ramp_time),
                 ("htlca_drive_memory", opts.htlca_drive_memory),
+                ("command_smoothing", opts.command_smoothing),
                 ("friction.mu", Some(opts.friction_mu.unwrap_or(mu))),
             ];
             v.extend(optional.iter().filter_map(|(k, x)| x.map(|x| double(k, x))));

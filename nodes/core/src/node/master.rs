@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use super::frames::frame_name;
 use super::{Diagnostic, Level, PoseQ};
-use crate::control::path::{Waypoint, follow, waypoints_from_flat};
+use crate::control::path::{Drive, Waypoint, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
@@ -56,15 +56,12 @@ pub struct MasterParams {
     pub base_timeout: f64,
     /// Planned paths of driving bases, by base id (in the node's clock).
     pub base_paths: Vec<(u32, Vec<Waypoint>)>,
-    /// The driving bases' follower, as theirs (`drive.max_speed` [m/s],
-    /// `drive.max_turn_rate` [rad/s], `drive.rate` [Hz]): the master
-    /// predicts a driving base by running its path follower from its last
-    /// odometry. Predicting by the planned path alone missed how the
-    /// follower takes each reversal: with 4x stiffer cables the fleet
-    /// tripped on slack at the first one (docs/EXPERIMENTS.md).
-    pub drive_max_speed: f64,
-    pub drive_max_turn_rate: f64,
-    pub drive_rate: f64,
+    /// The driving bases' follower, as theirs (`drive.*`): the master
+    /// predicts a driving base by running it from the base's last odometry.
+    /// The planned path alone missed how the follower takes each reversal
+    /// (0.072 against 0.066 N moving; with 4x stiffer cables, seed 1, the
+    /// fleet tripped on slack at the first one: docs/EXPERIMENTS.md).
+    pub drive: Drive,
     /// TF: the fixed frame and the EE's (`frames.world`, `frames.ee`).
     pub frame_world: String,
     pub frame_ee: String,
@@ -132,9 +129,7 @@ impl MasterParams {
             })?;
             base_paths.push((id, path));
         }
-        let drive_max_speed = r.positive("drive.max_speed", 0.1)?;
-        let drive_max_turn_rate = r.positive("drive.max_turn_rate", 1.0)?;
-        let drive_rate = r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?;
+        let drive = super::drive_params(&r)?;
         let frame_world = frame_name(&r, "frames.world", "world")?;
         let frame_ee = frame_name(&r, "frames.ee", "ee")?;
         r.finish()?;
@@ -150,9 +145,7 @@ impl MasterParams {
             move_time,
             base_timeout,
             base_paths,
-            drive_max_speed,
-            drive_max_turn_rate,
-            drive_rate,
+            drive,
             frame_world,
             frame_ee,
         })
@@ -617,11 +610,11 @@ impl MasterCore {
                     return t.pose.advanced(t.v, t.w, lead);
                 }
                 // The base's own follower, stepped at its drive rate.
-                let p = &self.params;
+                let drive = &self.params.drive;
                 let (mut pose, mut at, end) = (t.pose, t.stamp, t.stamp + lead);
                 while at < end - 1e-9 {
-                    let h = (1.0 / p.drive_rate).min(end - at);
-                    let (v, w) = follow(path, at, &pose, p.drive_max_speed, p.drive_max_turn_rate);
+                    let h = (1.0 / drive.rate).min(end - at);
+                    let (v, w) = drive.follow(path, at, &pose);
                     pose = pose.advanced(v, w, h);
                     at += h;
                 }
@@ -797,9 +790,12 @@ impl MasterCore {
                 _ => to,
             };
             let tension = |c: usize| blend(self.start_tensions[c], plan.tensions[c]);
-            let length = |c: usize| match self.params.htlca {
-                true => plan.lengths[c],
-                false => blend(self.start_lengths[c], plan.lengths[c]),
+            let length = |c: usize| {
+                if self.params.htlca {
+                    plan.lengths[c]
+                } else {
+                    blend(self.start_lengths[c], plan.lengths[c])
+                }
             };
 
             for (b, cables) in self.groups.iter().enumerate() {
@@ -1035,13 +1031,13 @@ mod tests {
             1.0, out.0, out.1, start.yaw, 2.0, start.x, start.y, start.yaw,
         ];
         let p = params(&[("base_paths.base_1", ParamValue::DoubleArray(flat))]).unwrap();
-        let path = p.base_paths[0].1.clone();
+        let (path, drive) = (p.base_paths[0].1.clone(), p.drive);
         let mut m = MasterCore::new(p, robot.clone()).unwrap();
         let dt = 0.02;
         let truth: Vec<PlanarPose> = (0..=150)
             .scan(start, |pose, k| {
                 let now = *pose;
-                let (v, w) = follow(&path, k as f64 * dt, pose, 0.1, 1.0);
+                let (v, w) = drive.follow(&path, k as f64 * dt, pose);
                 *pose = pose.advanced(v, w, dt);
                 Some(now)
             })

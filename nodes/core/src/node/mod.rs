@@ -28,6 +28,20 @@ pub mod sim;
 
 use serde::Serialize;
 
+use crate::control::path::Drive;
+use crate::error::ParamsError;
+use crate::params::Reader;
+
+/// `drive.*`: the follower's limits and rate, read alike by the base that
+/// drives and the master that predicts it.
+fn drive_params(r: &Reader) -> Result<Drive, ParamsError> {
+    Ok(Drive {
+        max_speed: r.positive("drive.max_speed", 0.1)?,
+        max_turn_rate: r.positive("drive.max_turn_rate", 1.0)?,
+        rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
+    })
+}
+
 /// Severity of a diagnostic (diagnostic_msgs/DiagnosticStatus levels).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Level {
