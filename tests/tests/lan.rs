@@ -174,9 +174,10 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
     assert!(b3["commands_received"].as_u64().unwrap() > 300, "{b3}");
     // Held through both: no cable below T_min (the bases freeze their
     // HTLCA corrections while the master is silent; scaling them out let
-    // cables go slack for 5-25 ms here); the stale commands queued during
-    // the cut refused by the winches; no tension far above the undisturbed
-    // run's.
+    // cables go slack for 5-25 ms here); no tension far above the
+    // undisturbed run's. (The winch goals are best effort: a cut leaves no
+    // backlog to arrive stale after it, as the reliable stream did; the
+    // sim's refusal of stale goals is `taut_core::node::sim`'s unit test.)
     let cables = s["cables"].as_array().unwrap();
     eprintln!(
         "faults: lowest tension {:.3} N, slack {:.3} s in all",
@@ -190,7 +191,6 @@ fn on_separate_hosts_the_fleet_behaves_as_on_one_and_survives_a_link_cut_and_a_r
         assert_eq!(f(&c["slack_time"]), 0.0, "{c}");
         assert!(f(&c["tension_max"]) < 1.5 * max_tension(single), "{c}");
     }
-    assert!(s["nodes"]["sim"]["stale_commands"].as_u64().unwrap() > 0);
     assert_eq!(
         s["nodes"]["master"]["bases_lost_at_end"],
         serde_json::json!([])

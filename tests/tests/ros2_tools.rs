@@ -399,9 +399,10 @@ echo "{\"fleet_exit\": $?}"
         .iter()
         .find(|d| d.get("markers").is_some())
         .expect("the peer's scene");
-    // 10 Hz for 2 s.
+    // 10 Hz for 2 s: a stream, not one latched sample. The Python peer
+    // spins on cores the fleet keeps busy: 11 once in a full test run.
     let arrays = seen["marker_arrays"].as_u64().unwrap();
-    assert!((12..=25).contains(&arrays), "{arrays} marker arrays in 2 s");
+    assert!((8..=25).contains(&arrays), "{arrays} marker arrays in 2 s");
     let links: Vec<&str> = seen["links"]
         .as_array()
         .unwrap()

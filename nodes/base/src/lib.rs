@@ -89,9 +89,14 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let wheel_odom = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
     let imu = node.subscription::<Imu>("imu", qos::sensor())?;
     let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
+    // The winch goals are a 500 Hz stream: best effort, as a servo bus
+    // would drop a frame rather than resend it. Reliable, each loss waited
+    // for a repair a few ms later; between hosts (the LAN rehearsal) goals
+    // reached the sim 3-13 ms late on average, and the fleet's mean tension
+    // error rose with that delay from 0.024 to 0.043 N (docs/EXPERIMENTS.md).
     let winch_command = hardware
         .is_none()
-        .then(|| node.publisher::<JointState>("winch/command", qos::command()))
+        .then(|| node.publisher::<JointState>("winch/command", qos::sensor()))
         .transpose()?;
     let cable_state = node.publisher::<JointState>("cable_state", qos::sensor())?;
     let estimate = core

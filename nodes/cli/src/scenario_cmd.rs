@@ -37,7 +37,7 @@ pub struct Overrides {
     #[arg(long)]
     htlca_drive_memory: Option<f64>,
     /// The bases' playback smoothing of the command stream [s] (0: exact;
-    /// the base's default: 0.05).
+    /// the base's default: 0.03).
     #[arg(long)]
     command_smoothing: Option<f64>,
     /// The fleet's emergency stop at this time [s] (as `taut estop`).
@@ -60,6 +60,10 @@ pub struct Overrides {
     /// Override the bases' placement error (sigma per axis) [m].
     #[arg(long)]
     placement_error: Option<f64>,
+    /// Override the scenario's seed (its placement, geometry and sensor
+    /// draws).
+    #[arg(long)]
+    seed: Option<u32>,
     /// Control time of each command [s] (the master's default: 10/rate).
     #[arg(long)]
     control_time: Option<f64>,
@@ -192,6 +196,7 @@ fn simulate_traced(
     link.jitter = o.jitter.unwrap_or(link.jitter);
     link.loss = o.loss.unwrap_or(link.loss);
     sc.params.bases.placement_error = o.placement_error.unwrap_or(sc.params.bases.placement_error);
+    sc.params.seed = o.seed.map_or(sc.params.seed, u64::from);
     if let Some(ea) = o.ea {
         if !(ea.is_finite() && ea > 0.0) {
             return Err(Failure::Input(format!("--ea: {ea} is not positive")));
@@ -254,6 +259,11 @@ fn simulate_traced(
 
 /// The friction sweep: per configuration the mean and worst over seeds.
 fn friction_sweep(l: &Loaded, o: &Overrides, seeds: u64) -> Result<(), Failure> {
+    if o.seed.is_some() {
+        return Err(Failure::Input(
+            "--seed: the sweep runs seeds 1 to --seeds".to_string(),
+        ));
+    }
     let sc = &l.scenario;
     let (ea0, mu0) = (sc.params.cable.ea, sc.params.cable.pulley_friction);
     let t_min = l

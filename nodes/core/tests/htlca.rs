@@ -91,12 +91,15 @@ fn the_papers_experiments_meet_their_targets() {
     let parked = scenario("mcdpr_parked_hold");
     let (w, wo) = both(&parked);
     eprintln!("parked: {w:?}\n{wo:?}");
-    assert!(w.mean_abs_tension_error <= 0.05, "{w:?}");
-    assert!(w.mean_abs_true_tension_error <= 0.05, "{w:?}");
+    // The target is 0.05 N; measured 0.0239 N, 1.2x the load cells' noise,
+    // since a parked base stands still in its EKF (the master's plan
+    // carried the gyro's noise: 0.0296 N before).
+    assert!(w.mean_abs_tension_error <= 0.03, "{w:?}");
+    assert!(w.mean_abs_true_tension_error <= 0.03, "{w:?}");
     assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -92.0);
-    // Measured -37.3 % (target -55 %, not met: the length-only peak is
-    // 5.86 N, and the TDA's own peak along the circle is 3.56 N, so a
-    // perfect loop would reach -39 %: docs/EXPERIMENTS.md).
+    // Measured -38.9 % (target -55 %, not met: the length-only peak is
+    // 5.94 N, and the TDA's own peak along the circle is 3.56 N, so a
+    // perfect loop would reach -40 %: docs/EXPERIMENTS.md).
     assert!(change(w.max_tension, wo.max_tension) <= -35.0);
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     assert!(
@@ -113,7 +116,7 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
-    // The target, 0.06 N (measured 0.058 N; docs/EXPERIMENTS.md): the
+    // The target, 0.06 N (measured 0.049 N; docs/EXPERIMENTS.md): the
     // drive feed-forward follows the localization error that slip grows
     // with the distance driven, which left the paper's PID at 0.16 N; the
     // bases play the master's stream back by due time, and the master
@@ -152,7 +155,7 @@ fn the_papers_experiments_meet_their_targets() {
             w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
             "{name}: {w:?}"
         );
-        // Measured 0.043 and 0.090 N.
+        // Measured 0.040 and 0.081 N.
         assert!(w.mean_abs_tension_error <= 0.1, "{name}: {w:?}");
     }
 
@@ -190,7 +193,7 @@ fn the_friction_estimate_is_safe_where_its_model_is_wrong() {
         },
     );
     eprintln!("frictionless: {with:?}\n{without:?}");
-    // Nothing lost (the 0.025 N): measured 0.0238 N with the
+    // Nothing lost (the 0.025 N): measured 0.0237 N with the
     // estimate and without.
     assert!(with.mean_abs_tension_error <= 0.025, "{with:?}");
     assert!(

@@ -91,7 +91,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         odom_pub.push(node.publisher::<Odometry>(&format!("{n}/wheel_odom"), qos::sensor())?);
         imu_pub.push(node.publisher::<Imu>(&format!("{n}/imu"), qos::sensor())?);
         cmd_sub
-            .push(node.subscription::<JointState>(&format!("{n}/winch/command"), qos::command())?);
+            .push(node.subscription::<JointState>(&format!("{n}/winch/command"), qos::sensor())?);
         drive_sub.push(node.subscription::<Twist>(&format!("{n}/cmd_vel"), qos::command())?);
     }
     // The self-calibration's sensors and force control (fixed-frame robots).

@@ -3,6 +3,15 @@
 //! two-dimensional mode: state [x, y, yaw, v, w] (v along the base's x
 //! axis), constant-velocity process with white acceleration noise, fused
 //! measurements: the wheel odometry twist (v, w) and the gyro rate w.
+//! Wheels that turn no encoder tick read exactly zero: the base stands, and
+//! that twist is fused as a zero-velocity update (ZUPT, as inertial
+//! navigation does at standstill) with `standstill_variance`; until the
+//! wheels turn again the gyro, whose noise and bias are then all it
+//! reads, is not fused. Otherwise the
+//! EKF's w follows the gyro's noise (sd 0.004 rad/s at the defaults), and
+//! the master, predicting a parked base by its twist over a control time,
+//! turned that into pulley motion of 0.1-0.2 mm: 0.1-0.2 N on a 1000 N/m
+//! cable (docs/EXPERIMENTS.md).
 //! Pure: time enters only as the dt given to `predict`.
 
 use nalgebra::{Matrix2, Matrix5, RowVector5, SMatrix, Vector2, Vector5};
@@ -18,6 +27,9 @@ pub struct EkfParams {
     pub odom_twist_variance: [f64; 2],
     /// Variance of the gyro's w [rad^2/s^2].
     pub gyro_variance: f64,
+    /// Variance of v [m^2/s^2] and w [rad^2/s^2] when the wheel odometry
+    /// reads exactly zero (0: no zero-velocity update, the odometry's own).
+    pub standstill_variance: f64,
     /// Initial pose variances [m^2, m^2, rad^2] (e.g. the parking error).
     pub initial_pose_variance: [f64; 3],
 }
@@ -28,6 +40,7 @@ impl Default for EkfParams {
             process_noise: [1e-6, 1e-6, 1e-6, 0.05, 0.05],
             odom_twist_variance: [1e-4, 1e-3],
             gyro_variance: 2.5e-5,
+            standstill_variance: 1e-8,
             initial_pose_variance: [2.5e-5, 2.5e-5, 2.5e-5],
         }
     }
@@ -38,6 +51,8 @@ pub struct PlanarEkf {
     params: EkfParams,
     x: Vector5<f64>,
     p: Matrix5<f64>,
+    /// The last wheel odometry read exactly zero (with the update on).
+    standing: bool,
 }
 
 impl PlanarEkf {
@@ -48,6 +63,7 @@ impl PlanarEkf {
             params,
             x: Vector5::new(x, y, yaw, 0.0, 0.0),
             p,
+            standing: false,
         }
     }
 
@@ -100,7 +116,8 @@ impl PlanarEkf {
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
     }
 
-    /// Wheel odometry twist (v, w). Non-finite values are ignored (false).
+    /// Wheel odometry twist (v, w); exactly zero is a standstill.
+    /// Non-finite values are ignored (false).
     pub fn update_odometry(&mut self, v: f64, w: f64) -> bool {
         if !(v.is_finite() && w.is_finite()) {
             return false;
@@ -108,15 +125,25 @@ impl PlanarEkf {
         let mut h = SMatrix::<f64, 2, 5>::zeros();
         h[(0, 3)] = 1.0;
         h[(1, 4)] = 1.0;
-        let [rv, rw] = self.params.odom_twist_variance;
+        let standstill = self.params.standstill_variance;
+        self.standing = v == 0.0 && w == 0.0 && standstill > 0.0;
+        let [rv, rw] = if self.standing {
+            [standstill; 2]
+        } else {
+            self.params.odom_twist_variance
+        };
         self.update(h, Vector2::new(v, w), Matrix2::new(rv, 0.0, 0.0, rw));
         true
     }
 
-    /// Gyro yaw rate. Non-finite values are ignored (false).
+    /// Gyro yaw rate. Non-finite values are ignored (false), and a
+    /// standing base's are not fused.
     pub fn update_gyro(&mut self, w: f64) -> bool {
         if !w.is_finite() {
             return false;
+        }
+        if self.standing {
+            return true;
         }
         let h = RowVector5::new(0.0, 0.0, 0.0, 0.0, 1.0);
         self.update(
@@ -190,6 +217,42 @@ mod tests {
         assert!(
             err_fused < 0.3 * err_odom,
             "fused {err_fused} vs odometry only {err_odom}"
+        );
+    }
+
+    #[test]
+    fn a_standing_base_holds_still_against_the_gyros_noise() {
+        // Parked: the wheels read exactly zero, the gyro 0.005 rad/s of
+        // noise (sd, the default's variance) around a 0.002 rad/s bias.
+        let run = |standstill_variance: f64| {
+            let params = EkfParams {
+                standstill_variance,
+                ..Default::default()
+            };
+            let mut ekf = PlanarEkf::new(params, 0.0, 0.0, 0.0);
+            let mut noise = 0.0f64;
+            let mut w_max = 0.0f64;
+            for k in 0..2000 {
+                ekf.predict(0.002);
+                // A deterministic spread of +-0.0087 rad/s (uniform, sd 0.005).
+                noise = (noise + 0.618_034) % 1.0;
+                ekf.update_gyro(0.002 + 0.0087 * (2.0 * noise - 1.0));
+                if k % 10 == 0 {
+                    ekf.update_odometry(0.0, 0.0);
+                }
+                w_max = w_max.max(ekf.twist().1.abs());
+            }
+            (w_max, ekf.pose().2.abs())
+        };
+        let (w_zupt, yaw_zupt) = run(1e-8);
+        let (w_free, yaw_free) = run(0.0);
+        assert!(
+            w_zupt < 2e-4 && yaw_zupt < 1e-4,
+            "{w_zupt} rad/s, {yaw_zupt} rad"
+        );
+        assert!(
+            w_free > 3e-3 && yaw_free > 3e-3,
+            "{w_free} rad/s, {yaw_free} rad"
         );
     }
 

@@ -119,13 +119,13 @@ impl BaseParams {
         let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
         let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
         let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
-        // 50 ms: on the MCDPR over seeds 1-4, 11 and 21 (with the master
-        // predicting the bases by their follower) parked 0.029 N, moving
-        // 0.057 N, frictionless parked 0.022 N; 30 ms gave 0.033 / 0.047 N,
-        // 80 ms 0.029 / 0.083 N; 0 (exact playback) passes the plan's noise
-        // through (0.048 N parked, seed 11); restarting on every command
-        // (before) was a 0.1 s lag (docs/EXPERIMENTS.md).
-        let command_smoothing = r.f64_in("command_smoothing", 0.05, 0.0, 1.0)?;
+        // 30 ms: on the MCDPR over seeds 1-4, 11 and 21, since parked
+        // bases stand still in the EKF (its zero-velocity update), worst
+        // parked 0.027 N and moving 0.049 N; 50 ms gave 0.024 / 0.059 N,
+        // 20 ms 0.024 / 0.049 N. Before the update, the master's plan
+        // carried the gyro's noise and needed 50 ms; restarting on every
+        // command (before that) was a 0.1 s lag (docs/EXPERIMENTS.md).
+        let command_smoothing = r.f64_in("command_smoothing", 0.03, 0.0, 1.0)?;
         let cable_ea = r.non_negative("cable_ea", 0.0)?;
         let home_pose = r.array("home_pose", [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
         let htlca = r.bool("htlca", false)?;
@@ -153,6 +153,12 @@ impl BaseParams {
             process_noise,
             odom_twist_variance,
             gyro_variance: r.positive("ekf.gyro_variance", d.gyro_variance)?,
+            standstill_variance: r.f64_in(
+                "ekf.standstill_variance",
+                d.standstill_variance,
+                0.0,
+                1.0,
+            )?,
             initial_pose_variance,
         };
         let flat = r.list("path", &[])?;

@@ -168,6 +168,7 @@ pub struct SimOutputs {
     pub events: Vec<SimEvent>,
 }
 
+/// Mean, max and count of a quantity over a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct TrackingStats {
     pub mean: f64,
@@ -189,6 +190,9 @@ pub struct SimSummary {
     pub tipping_margin_min: f64,
     pub rejected_commands: u64,
     pub stale_commands: u64,
+    /// Winch goals by how long after their stamp they arrived [s]: over
+    /// DDS, the delivery between the base and sim processes.
+    pub winch_command_age: TrackingStats,
 }
 
 const SLACK_INTERVALS_KEPT: usize = 20;
@@ -266,6 +270,7 @@ impl SimCore {
                 tipping_margin_min: f64::INFINITY,
                 rejected_commands: 0,
                 stale_commands: 0,
+                winch_command_age: TrackingStats::default(),
             },
         })
     }
@@ -356,6 +361,10 @@ impl SimCore {
             });
             return Ok(());
         }
+        let stats = &mut self.summary.winch_command_age;
+        stats.samples += 1;
+        stats.mean += (age - stats.mean) / stats.samples as f64;
+        stats.max = stats.max.max(age);
         for (k, &c) in group.iter().enumerate() {
             let length = self.sim.power_on_length(c) + cmd.positions[k];
             self.sim.command_winch(c, WinchCommand::Length(length))?;
@@ -517,8 +526,32 @@ mod tests {
             out.events[..],
             [SimEvent::RejectedWinchCommand { base: 1, .. }]
         ));
+        // Two goals taken, 1 ms and 3 ms after their stamps: the summary
+        // has their delivery ages (refused ones do not count).
+        for (stamp, now) in [(0.5, 0.501), (0.6, 0.603)] {
+            let ok = WinchCommandIn {
+                base: 2,
+                stamp,
+                positions: vec![0.0, 0.0],
+            };
+            let winch = std::slice::from_ref(&ok);
+            let out = s.step(
+                SimInputs {
+                    winch,
+                    ..Default::default()
+                },
+                now,
+            );
+            assert!(out.unwrap().events.is_empty());
+        }
         let sum = s.summary();
         assert_eq!((sum.stale_commands, sum.rejected_commands), (1, 1));
+        let age = sum.winch_command_age;
+        assert_eq!(age.samples, 2);
+        assert!(
+            (age.mean - 0.002).abs() < 1e-9 && (age.max - 0.003).abs() < 1e-9,
+            "{age:?}"
+        );
     }
 
     #[test]
