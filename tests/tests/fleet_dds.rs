@@ -61,11 +61,11 @@ fn the_fleet_tracks_and_keeps_every_tension_in_bounds() {
 /// seeds 1-12, widened by 15 % or, for the mean error, near the load
 /// cells' noise (sd 0.02 N), by 0.006 N if more; the max tension, a run's
 /// extreme, by 8 %. Measured on 2 vCPU (docs/EXPERIMENTS.md): in-process
-/// 0.0190-0.0239 N and 3.62-3.66 N; nine DDS runs 0.0244-0.0277 N and
-/// 3.63-3.85 N, the highest where winch goals reached the sim up to 28-43
-/// ms late on the saturated cores. One DDS run against one seed's figure within 15 %
-/// failed in CI (0.0350 against 0.0296 N, when the master's plan still
-/// carried the gyro's noise).
+/// 0.0186-0.0242 N and 3.62-3.67 N; DDS 0.0241-0.0248 N and 3.63-3.64 N
+/// (three runs; 0.0244-0.0277 N before the winch goals were best effort,
+/// the highest where they reached the sim 28-43 ms late). One DDS run
+/// against one seed's figure within 15 % failed in CI (0.0350 against
+/// 0.0296 N, when the master's plan still carried the gyro's noise).
 #[test]
 fn the_fleet_over_dds_gives_the_in_process_figures() {
     let _one = serial();

@@ -37,7 +37,7 @@ pub struct Overrides {
     #[arg(long)]
     htlca_drive_memory: Option<f64>,
     /// The bases' playback smoothing of the command stream [s] (0: exact;
-    /// the base's default: 0.03).
+    /// the base's default: 0.02).
     #[arg(long)]
     command_smoothing: Option<f64>,
     /// The fleet's emergency stop at this time [s] (as `taut estop`).

@@ -91,13 +91,13 @@ fn the_papers_experiments_meet_their_targets() {
     let parked = scenario("mcdpr_parked_hold");
     let (w, wo) = both(&parked);
     eprintln!("parked: {w:?}\n{wo:?}");
-    // The target is 0.05 N; measured 0.0239 N, 1.2x the load cells' noise,
+    // The target is 0.05 N; measured 0.0242 N, 1.2x the load cells' noise,
     // since a parked base stands still in its EKF (the master's plan
     // carried the gyro's noise: 0.0296 N before).
     assert!(w.mean_abs_tension_error <= 0.03, "{w:?}");
     assert!(w.mean_abs_true_tension_error <= 0.03, "{w:?}");
     assert!(change(w.mean_abs_tension_error, wo.mean_abs_tension_error) <= -92.0);
-    // Measured -38.9 % (target -55 %, not met: the length-only peak is
+    // Measured -38.3 % (target -55 %, not met: the length-only peak is
     // 5.94 N, and the TDA's own peak along the circle is 3.56 N, so a
     // perfect loop would reach -40 %: docs/EXPERIMENTS.md).
     assert!(change(w.max_tension, wo.max_tension) <= -35.0);
@@ -116,11 +116,12 @@ fn the_papers_experiments_meet_their_targets() {
     assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
     // Length-only lets cables go slack for seconds.
     assert!(wo.longest_slack > 1.0, "{wo:?}");
-    // The target, 0.06 N (measured 0.049 N; docs/EXPERIMENTS.md): the
+    // The target, 0.06 N (measured 0.040 N; docs/EXPERIMENTS.md): the
     // drive feed-forward follows the localization error that slip grows
     // with the distance driven, which left the paper's PID at 0.16 N; the
     // bases play the master's stream back by due time, and the master
-    // predicts them by their own follower.
+    // predicts them by their own follower; the set-points lead by the
+    // winch servo's lag.
     assert!(w.mean_abs_tension_error <= 0.06, "{w:?}");
     let pid = run_with(
         &moving,
@@ -155,7 +156,7 @@ fn the_papers_experiments_meet_their_targets() {
             w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
             "{name}: {w:?}"
         );
-        // Measured 0.040 and 0.081 N.
+        // Measured 0.040 and 0.082 N.
         assert!(w.mean_abs_tension_error <= 0.1, "{name}: {w:?}");
     }
 
@@ -193,7 +194,7 @@ fn the_friction_estimate_is_safe_where_its_model_is_wrong() {
         },
     );
     eprintln!("frictionless: {with:?}\n{without:?}");
-    // Nothing lost (the 0.025 N): measured 0.0237 N with the
+    // Nothing lost (the 0.025 N): measured 0.0235 N with the
     // estimate and without.
     assert!(with.mean_abs_tension_error <= 0.025, "{with:?}");
     assert!(

@@ -149,6 +149,8 @@ pub struct CableLoop {
     pending: VecDeque<(f64, Vec<f64>)>,
     /// Time constant of the playback's smoothing [s] (0 = exact).
     smoothing: f64,
+    /// How far the set-point leads the stream [s]: the winch servo's lag.
+    lead: f64,
     elapsed: f64,
     /// Rate of the master's targets between the last two commands [m/s]:
     /// once a target is due and no newer command has come, the set-point
@@ -199,6 +201,7 @@ impl CableLoop {
             from: (0.0, initial.clone()),
             pending: VecDeque::new(),
             smoothing: 0.0,
+            lead: 0.0,
             nominal: initial.clone(),
             setpoint: initial,
             elapsed: 0.0,
@@ -229,6 +232,16 @@ impl CableLoop {
     /// low-pass of that time constant (0 = exactly).
     pub fn with_smoothing(mut self, smoothing: f64) -> Self {
         self.smoothing = smoothing.max(0.0);
+        self
+    }
+
+    /// Leads the set-point by the winch's position servo lag [s]. A
+    /// first-order servo trails a ramp by its time constant: each cable
+    /// would lag its target by rate x lag, and the error flips with every
+    /// reversal of a driving base. At 0.1 m/s and 10 ms that is 1 mm, 4 N
+    /// on a 4000 N/m cable (docs/EXPERIMENTS.md).
+    pub fn with_lead(mut self, lag: f64) -> Self {
+        self.lead = lag.max(0.0);
         self
     }
 
@@ -459,7 +472,7 @@ impl CableLoop {
         // takes to act on it (at 60 ms, over seeds 1-4, 11 and 21, this
         // gave 0.025 N parked against 0.028 N with no lead).
         let tau = self.smoothing;
-        let look = self.clock + tau;
+        let look = self.clock + tau + self.lead;
         while self.pending.front().is_some_and(|(t, _)| *t <= look) {
             self.from = self.pending.pop_front().expect("a pending target");
         }
@@ -607,8 +620,10 @@ mod tests {
         // at 20 mm/s and reverses at 1 s. The master streams at 100 Hz,
         // each command due 0.1 s after its stamp (L then).
         let path = |t: f64| 1.0 + 0.02 * t.min(2.0 - t);
-        let run = |smoothing: f64| {
-            let mut l = CableLoop::new(vec![path(0.1)], 0.0, 0.5).with_smoothing(smoothing);
+        let run = |smoothing: f64, lag: f64| {
+            let mut l = CableLoop::new(vec![path(0.1)], 0.0, 0.5)
+                .with_smoothing(smoothing)
+                .with_lead(lag);
             let (dt, mut worst_corner, mut worst_ramp) = (0.002, 0.0f64, 0.0f64);
             for k in 0..1000 {
                 let t = k as f64 * dt;
@@ -622,8 +637,9 @@ mod tests {
                     };
                     l.command(&c, t).unwrap();
                 }
-                // With smoothing the set-point leads by one step.
-                let lead = if smoothing > 0.0 { 2.0 * dt } else { dt };
+                // With smoothing the set-point leads by one step, and by
+                // the servo's lag.
+                let lead = if smoothing > 0.0 { 2.0 * dt } else { dt } + lag;
                 let error = (l.step(dt)[0] - path(t + lead)).abs();
                 if t > 0.5 {
                     if (t - 1.0).abs() < 0.5 {
@@ -636,14 +652,19 @@ mod tests {
             (worst_corner, worst_ramp)
         };
         // Exactly on the path, corner and all.
-        let (corner, ramp) = run(0.0);
+        let (corner, ramp) = run(0.0, 0.0);
+        assert!(corner < 1e-9 && ramp < 1e-9, "{corner} {ramp}");
+        // Ahead by a 10 ms servo lag, corner and all.
+        let (corner, ramp) = run(0.0, 0.01);
         assert!(corner < 1e-9 && ramp < 1e-9, "{corner} {ramp}");
         // Smoothed over 60 ms: no lag on the ramps, the corner rounded by
         // the rate's change x the time constant / e (0.9 mm; restarting on
         // every command rounded it by a control time: 1.5 mm).
-        let (corner, ramp) = run(0.06);
+        let (corner, ramp) = run(0.06, 0.0);
         assert!(ramp < 1e-6, "{ramp}");
         assert!(corner < 0.4 * 0.04 * 0.06, "{corner}");
+        let (_, ramp) = run(0.02, 0.01);
+        assert!(ramp < 1e-6, "{ramp}");
     }
 
     #[test]

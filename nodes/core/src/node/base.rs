@@ -47,6 +47,10 @@ pub struct BaseParams {
     pub home_pose: [f64; 6],
     /// The command stream's playback smoothing [s] (`CableLoop::with_smoothing`).
     pub command_smoothing: f64,
+    /// The winches' position servo lag [s], which the set-points lead by
+    /// (`CableLoop::with_lead`; 0 = none): the time constant of a step
+    /// response of the servo.
+    pub winch_lag: f64,
     /// HTLCA on (else length only, the paper's "W/O HTLCA").
     pub htlca: bool,
     /// Integral time constant of HTLCA [s].
@@ -119,13 +123,15 @@ impl BaseParams {
         let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
         let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
         let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
-        // 30 ms: on the MCDPR over seeds 1-4, 11 and 21, since parked
-        // bases stand still in the EKF (its zero-velocity update), worst
-        // parked 0.027 N and moving 0.049 N; 50 ms gave 0.024 / 0.059 N,
-        // 20 ms 0.024 / 0.049 N. Before the update, the master's plan
-        // carried the gyro's noise and needed 50 ms; restarting on every
-        // command (before that) was a 0.1 s lag (docs/EXPERIMENTS.md).
-        let command_smoothing = r.f64_in("command_smoothing", 0.03, 0.0, 1.0)?;
+        // 20 ms: on the MCDPR over seeds 1-4, 11 and 21, with parked
+        // bases standing still in the EKF (its zero-velocity update) and
+        // the set-points leading by the servo's lag, worst parked 0.024 N
+        // and moving 0.044 N; 10 ms gave 0.024 / 0.051 N, 30 ms 0.024 /
+        // 0.045 N, 50 ms moving 0.059 N. Before the update the master's
+        // plan carried the gyro's noise and needed 50 ms; restarting on
+        // every command (before that) was a 0.1 s lag (docs/EXPERIMENTS.md).
+        let command_smoothing = r.f64_in("command_smoothing", 0.02, 0.0, 1.0)?;
+        let winch_lag = r.f64_in("winch_lag", 0.0, 0.0, 1.0)?;
         let cable_ea = r.non_negative("cable_ea", 0.0)?;
         let home_pose = r.array("home_pose", [0.0, 0.0, 0.5, 0.0, 0.0, 0.0])?;
         let htlca = r.bool("htlca", false)?;
@@ -177,6 +183,7 @@ impl BaseParams {
             rate,
             command_timeout,
             command_smoothing,
+            winch_lag,
             cable_ea,
             home_pose,
             htlca,
@@ -602,7 +609,8 @@ impl BaseCore {
             .fold(0.0, f64::max);
         let mut cable_loop = CableLoop::new(home_paid_out.clone(), ea, params.command_timeout)
             .with_limits(max_tension, params.max_winch_speed)
-            .with_smoothing(params.command_smoothing);
+            .with_smoothing(params.command_smoothing)
+            .with_lead(params.winch_lag);
         // Stiffness at the EE of this base's first cable at home (EA / L).
         let htlca_stiffness = ea / plan.lengths[mine[0]].max(0.1);
         if params.htlca {

@@ -123,6 +123,9 @@ pub fn fleet_params(
                 ("htlca".to_string(), ParamValue::Bool(opts.htlca)),
                 double("load_cell_range", p.sensors.load_cell_full_scale),
                 double("max_winch_speed", p.winch.max_speed),
+                // The simulated servo's lag, as a lab would measure it from
+                // a step response.
+                double("winch_lag", p.winch.lag),
                 double("drive.max_speed", p.bases.max_speed),
                 double("drive.max_turn_rate", p.bases.max_turn_rate),
             ];
