@@ -9,6 +9,10 @@
     # Axial stiffness EA of the cables [N] (stretch compensation, HTLCA gains):
     # measure yours; 1000 N is the simulated prototype's (params/scenarios).
     cable_ea: 1000.0
+    # The winches' position servo lag [s], which the set-points lead by: the
+    # time constant of one winch's response to a small step (63 %). Measure
+    # yours; 10 ms is the simulated prototype's (0 = no lead).
+    winch_lag: 0.01
     htlca: true
     load_cell_range: 49.0
     command_timeout: 0.25
