@@ -470,7 +470,8 @@ impl CableLoop {
         // filtered. The low-pass below, stepped by dt, lags a ramp by
         // tau - dt, so the set-point leads by one step: the step the winch
         // takes to act on it (at 60 ms, over seeds 1-4, 11 and 21, this
-        // gave 0.025 N parked against 0.028 N with no lead).
+        // gave 0.025 N parked against 0.028 N with no lead), and by `lead`,
+        // the servo's lag (`with_lead`).
         let tau = self.smoothing;
         let look = self.clock + tau + self.lead;
         while self.pending.front().is_some_and(|(t, _)| *t <= look) {

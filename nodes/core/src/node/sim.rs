@@ -176,6 +176,14 @@ pub struct TrackingStats {
     pub samples: u64,
 }
 
+impl TrackingStats {
+    fn add(&mut self, v: f64) {
+        self.samples += 1;
+        self.mean += (v - self.mean) / self.samples as f64;
+        self.max = self.max.max(v);
+    }
+}
+
 /// What the simulator saw (its JSON summary).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimSummary {
@@ -207,7 +215,6 @@ pub struct SimCore {
     truth_every: u64,
     step: u64,
     stale: Throttle,
-    tracking_sum: f64,
     was_slack: Vec<bool>,
     out: SimOutputs,
     summary: SimSummary,
@@ -257,7 +264,6 @@ impl SimCore {
             truth_every,
             step: 0,
             stale: Throttle::default(),
-            tracking_sum: 0.0,
             was_slack: vec![false; n],
             out: SimOutputs::default(),
             summary: SimSummary {
@@ -361,10 +367,7 @@ impl SimCore {
             });
             return Ok(());
         }
-        let stats = &mut self.summary.winch_command_age;
-        stats.samples += 1;
-        stats.mean += (age - stats.mean) / stats.samples as f64;
-        stats.max = stats.max.max(age);
+        self.summary.winch_command_age.add(age);
         for (k, &c) in group.iter().enumerate() {
             let length = self.sim.power_on_length(c) + cmd.positions[k];
             self.sim.command_winch(c, WinchCommand::Length(length))?;
@@ -444,11 +447,7 @@ impl SimCore {
         let p = pose.position;
         if let Some(r) = reference {
             let e = ((p.x - r[0]).powi(2) + (p.y - r[1]).powi(2) + (p.z - r[2]).powi(2)).sqrt();
-            let t = &mut s.ee_tracking_error;
-            t.samples += 1;
-            self.tracking_sum += e;
-            t.mean = self.tracking_sum / t.samples as f64;
-            t.max = t.max.max(e);
+            s.ee_tracking_error.add(e);
         }
         let q = pose.quaternion();
         self.out.truth = Some(TruthOut {
