@@ -8,3 +8,6 @@ string[] names
 float64[] target_lengths    # [m]
 float64[] target_tensions   # [N]
 builtin_interfaces/Duration control_time
+# Bases that follow a path drive it from this time on (the master sets it
+# once the cables are pretensioned); zero: not yet, hold.
+builtin_interfaces/Time drive_from

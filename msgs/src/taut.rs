@@ -14,13 +14,14 @@ pub struct CableCommand {
     pub target_lengths: Vec<f64>,
     pub target_tensions: Vec<f64>,
     pub control_time: Duration,
+    pub drive_from: Time,
 }
 ros_message!(
     CableCommand,
     "taut_msgs",
     "CableCommand",
     include_str!("../msg/CableCommand.msg"),
-    [Header, Duration]
+    [Header, Duration, Time]
 );
 
 /// `msg/CalibrationResult.msg`.

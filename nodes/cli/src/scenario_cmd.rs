@@ -23,7 +23,7 @@ pub struct Overrides {
     radius: Option<f64>,
     #[arg(long)]
     period: Option<f64>,
-    /// Integral time constant of HTLCA [s] (the base's default: 0.1).
+    /// Integral time constant of HTLCA [s] (the base's default: 0.05).
     #[arg(long)]
     htlca_tau: Option<f64>,
     /// Bound of HTLCA's length correction [m].

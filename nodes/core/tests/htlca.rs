@@ -160,6 +160,27 @@ fn the_papers_experiments_meet_their_targets() {
         assert!(w.mean_abs_tension_error <= 0.1, "{name}: {w:?}");
     }
 
+    // Cables 4x as stiff on driving bases over a 30 ms link with 5 % loss
+    // (seed 2): when the bases drove from power-on, through the
+    // pretensioning, cable_2 read 0.25 N at 0.9 s and the supervisor
+    // stopped the fleet for the whole run. They drive from the master's
+    // `drive_from` (0.5 s after pretensioning): measured 1.22-4.54 N,
+    // 0.130 N mean error (docs/EXPERIMENTS.md).
+    let mut stiff_late = moving.clone();
+    stiff_late.params.cable.ea *= 4.0;
+    stiff_late.params.link.delay = 0.03;
+    stiff_late.params.link.jitter = 0.006;
+    stiff_late.params.link.loss = 0.05;
+    stiff_late.params.seed = 2;
+    let w = run_closed_loop(&stiff_late, true);
+    eprintln!("moving, EA x4, 30 ms link: {w:?}");
+    assert!(w.samples > 0 && w.mean_abs_tension_error <= 0.2, "{w:?}");
+    assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+    assert!(
+        w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
+        "{w:?}"
+    );
+
     // Over a 50 ms link with 10 ms jitter and 5 % loss, parked and while
     // the bases drive (their reversals foreseen by the master from their
     // paths).

@@ -114,6 +114,7 @@ fn command(core: &BaseCore, t: f64, sequence: u64, offset: f64) -> Command {
         lengths: core.winch_origin().iter().map(|l| l + offset).collect(),
         tensions: vec![2.0, 2.0],
         control_time: 0.1,
+        drive_from: None,
     }
 }
 

@@ -122,6 +122,7 @@ fn main() {
                 lengths: origin.clone(),
                 tensions: vec![2.5, 2.6],
                 control_time: 0.1,
+                drive_from: None,
             }];
             let out = core.step(
                 BaseInputs {

@@ -158,6 +158,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 target_lengths: c.lengths.clone(),
                 target_tensions: c.tensions.clone(),
                 control_time: taut_msgs::Duration::from_seconds(c.control_time),
+                drive_from: c
+                    .drive_from
+                    .map(taut_msgs::Time::from_seconds)
+                    .unwrap_or_default(),
             });
         }
         if let Some(r) = &out.reference {

@@ -31,6 +31,7 @@ fn command(seq: u64) -> CableCommand {
         target_lengths: vec![1.17, 1.13],
         target_tensions: vec![3.38, 2.21],
         control_time: taut_msgs::Duration::from_seconds(0.02),
+        drive_from: taut_msgs::Time::default(),
     }
 }
 

@@ -101,6 +101,8 @@ pub fn command(m: &CableCommand) -> Command {
         lengths: m.target_lengths.clone(),
         tensions: m.target_tensions.clone(),
         control_time: m.control_time.seconds(),
+        // Zero (unset): not yet.
+        drive_from: Some(m.drive_from.seconds()).filter(|&t| t > 0.0),
     }
 }
 

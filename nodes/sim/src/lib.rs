@@ -149,7 +149,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             }));
         }
         if let Some(m) = reference_sub.drain().last() {
-            reference = Some([m.pose.position.x, m.pose.position.y, m.pose.position.z]);
+            let p = &m.pose.position;
+            reference = Some((m.header.stamp.seconds(), [p.x, p.y, p.z]));
         }
         let out = core
             .step(

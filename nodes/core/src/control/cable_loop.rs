@@ -19,6 +19,9 @@ pub struct Command {
     pub lengths: Vec<f64>,
     pub tensions: Vec<f64>,
     pub control_time: f64,
+    /// The master's time from which a base drives its path [s] (None:
+    /// not yet; see `MasterParams::drive_settle_time`).
+    pub drive_from: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -591,6 +594,7 @@ mod tests {
             lengths: vec![length],
             tensions: vec![3.0],
             control_time,
+            drive_from: None,
         }
     }
 
@@ -602,6 +606,7 @@ mod tests {
             lengths,
             tensions: vec![2.0; n],
             control_time: 0.1,
+            drive_from: None,
         }
     }
 
@@ -635,6 +640,7 @@ mod tests {
                         lengths: vec![path(t + 0.1)],
                         tensions: vec![0.0],
                         control_time: 0.1,
+                        drive_from: None,
                     };
                     l.command(&c, t).unwrap();
                 }

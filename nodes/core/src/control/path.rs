@@ -4,7 +4,9 @@
 
 use crate::model::{PlanarPose, wrap_angle};
 
-/// A waypoint: reach (x, y, yaw) by time t [s, the node's clock].
+/// A waypoint: reach (x, y, yaw) by time t [s]. In a fleet t counts from
+/// the master's `drive_from` (once the cables are pretensioned); the
+/// simulator alone (`sim::run`) counts from its start.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Waypoint {
     pub t: f64,

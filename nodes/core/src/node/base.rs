@@ -187,7 +187,10 @@ impl BaseParams {
             cable_ea,
             home_pose,
             htlca,
-            htlca_tau: r.f64_in("htlca_tau", 0.1, 1e-3, 100.0)?,
+            // 0.05 s: stable down to 0.01 s in the sweeps (session 13, with the
+            // reel-in bound); 0.1 s left stiff driving cables 0.2-0.5 N
+            // behind their ramps (docs/EXPERIMENTS.md).
+            htlca_tau: r.f64_in("htlca_tau", 0.05, 1e-3, 100.0)?,
             htlca_max_correction: r.f64_in(
                 "htlca_max_correction",
                 DEFAULT_MAX_CORRECTION,
@@ -551,6 +554,9 @@ pub struct BaseCore {
     /// A winch state has come: the loop holds the measured lengths.
     winches_known: bool,
     last_now: Option<f64>,
+    /// The master's `drive_from` (latest accepted command): a path is
+    /// driven from then on, while the master commands.
+    drive_from: Option<f64>,
     next_drive: f64,
     next_heartbeat: f64,
     bad_reading: Throttle,
@@ -697,6 +703,7 @@ impl BaseCore {
             measured: None,
             winches_known: false,
             last_now: None,
+            drive_from: None,
             next_drive: f64::NEG_INFINITY,
             next_heartbeat: f64::NEG_INFINITY,
             bad_reading: Throttle::default(),
@@ -931,6 +938,7 @@ impl BaseCore {
                         self.summary.commands_lost += gap.saturating_sub(self.ignored_since);
                     }
                     self.ignored_since = 0;
+                    self.drive_from = cmd.drive_from;
                     self.master_lost_reported = false;
                     self.summary.first_command_at.get_or_insert(now);
                     if let Some(since) = self.lost_since.take() {
@@ -1064,8 +1072,11 @@ impl BaseCore {
         self.summary.wheel_drift = Some([x.hypot(y), yaw]);
     }
 
-    /// The drive's twist: along the path by the base's own estimate, zero
-    /// when parked.
+    /// The drive's twist: along the path (its times count from the
+    /// master's `drive_from`) by the base's own estimate, zero when parked,
+    /// before `drive_from`, and once
+    /// the master is lost (its winches hold: driving on would strain the
+    /// cables the master no longer plans for).
     fn drive(&mut self, now: f64) {
         if now < self.next_drive {
             return;
@@ -1073,11 +1084,16 @@ impl BaseCore {
         self.next_drive = now + 1.0 / self.params.drive.rate;
         let (x, y, yaw) = self.ekf.pose();
         let p = &self.params;
-        self.out.drive = Some(if p.path.is_empty() {
-            (0.0, 0.0)
-        } else {
-            p.drive
-                .follow(&p.path, now, &crate::model::PlanarPose::new(x, y, yaw))
+        let from = self
+            .drive_from
+            .filter(|&t| now >= t && !self.cable_loop.master_lost(now));
+        self.out.drive = Some(match from {
+            Some(from) if !p.path.is_empty() => p.drive.follow(
+                &p.path,
+                now - from,
+                &crate::model::PlanarPose::new(x, y, yaw),
+            ),
+            _ => (0.0, 0.0),
         });
     }
 
@@ -1169,6 +1185,7 @@ mod tests {
             lengths: vec![f64::NAN, 1.0],
             tensions: vec![2.0, 2.0],
             control_time: 0.02,
+            drive_from: None,
         };
         let s = [state(0.004, vec![0.01, -0.02], vec![2.0, 2.0])];
         let out = b.step(
@@ -1231,6 +1248,7 @@ mod tests {
             lengths: home.clone(),
             tensions: vec![2.0, 2.0],
             control_time: 0.1,
+            drive_from: None,
         };
         let early = [cmd(40, 0.0)];
         let out = b.step(
@@ -1271,7 +1289,33 @@ mod tests {
         let start = robot().bases[0].pose;
         let path = ParamValue::DoubleArray(vec![1.0, start.x + 0.1, start.y, start.yaw]);
         let mut b = BaseCore::new(params(&[("path", path)]).unwrap(), &robot()).unwrap();
-        let (v, _) = b.step(BaseInputs::default(), 0.0).drive.unwrap();
+        // A path is driven from the master's drive_from on (it comes once
+        // the cables are pretensioned), while the master commands.
+        assert_eq!(b.step(BaseInputs::default(), 0.0).drive, Some((0.0, 0.0)));
+        let home = b.winch_origin().to_vec();
+        let cmd = |sequence: u64, stamp: f64, drive_from: Option<f64>| Command {
+            stamp,
+            sequence,
+            lengths: home.clone(),
+            tensions: vec![2.0, 2.0],
+            control_time: 0.1,
+            drive_from,
+        };
+        let mut speed = |c: &Command, now: f64| {
+            let winch = [state(now, vec![0.0, 0.0], vec![2.0, 2.0])];
+            let inputs = BaseInputs {
+                commands: std::slice::from_ref(c),
+                winch: &winch,
+                ..Default::default()
+            };
+            b.step(inputs, now).drive.unwrap().0
+        };
+        assert_eq!(speed(&cmd(1, 0.1, None), 0.1), 0.0);
+        assert_eq!(speed(&cmd(2, 0.2, Some(0.3)), 0.2), 0.0);
+        let v = speed(&cmd(3, 0.3, Some(0.3)), 0.3);
         assert!(v.abs() > 0.01, "{v}");
+        // The master lost (nothing within the command timeout): it stops.
+        let lost = 0.3 + b.params().command_timeout + 0.05;
+        assert_eq!(b.step(BaseInputs::default(), lost).drive, Some((0.0, 0.0)));
     }
 }

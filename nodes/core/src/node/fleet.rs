@@ -279,7 +279,7 @@ pub fn run(
     let mut tensions: Vec<TensionsIn> = Vec::new();
     let mut heard: Vec<Up> = Vec::new();
     let mut arrived: Vec<(usize, Command)> = Vec::new();
-    let mut reference: Option<[f64; 3]> = None;
+    let mut reference: Option<(f64, [f64; 3])> = None;
     // The simulator's true tensions of its last step.
     let mut truth: Vec<f64> = Vec::new();
     let t_min: Vec<f64> = robot.cables.iter().map(|c| c.tension_min).collect();
@@ -327,11 +327,12 @@ pub fn run(
                     lengths: c.lengths.clone(),
                     tensions: c.tensions.clone(),
                     control_time: c.control_time,
+                    drive_from: c.drive_from,
                 };
                 down.send(t, (c.base, cmd));
             }
             if let Some(r) = out.reference {
-                reference = Some([r[0], r[1], r[2]]);
+                reference = Some((t, [r[0], r[1], r[2]]));
             }
             if let (Some(start), true) = (
                 master.summary().trajectory_start,
@@ -463,7 +464,7 @@ pub fn run(
         truth.clone_from(&out.tensions);
         if let Some(truth) = &out.truth {
             metrics.tipping(t, &truth.tipping_margins);
-            if let Some(r) = reference {
+            if let Some((_, r)) = reference {
                 metrics.tracking(t, truth.ee.position, r);
             }
             for (b, pose) in truth.bases.iter().enumerate() {

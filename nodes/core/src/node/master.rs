@@ -44,6 +44,12 @@ pub struct MasterParams {
     /// `pretension_timeout` [s].
     pub pretension_time: f64,
     pub pretension_timeout: f64,
+    /// Bases with a path drive it from this long after pretensioning [s]
+    /// (the commands' `drive_from`; the master predicts them parked until
+    /// then): a base driving while its cables are still pretensioned
+    /// strained them past what its loop catches (stiff cables, a lossy
+    /// link: the fleet stopped on a slack cable, docs/EXPERIMENTS.md).
+    pub drive_settle_time: f64,
     /// The bases run HTLCA (`htlca`, as theirs): pretensioning then sends
     /// the plan's lengths from the first command and ramps only the
     /// tensions, each base taking the difference to where its winches stand
@@ -54,7 +60,7 @@ pub struct MasterParams {
     pub move_time: f64,
     /// A base whose odometry is silent this long is lost [s].
     pub base_timeout: f64,
-    /// Planned paths of driving bases, by base id (in the node's clock).
+    /// Planned paths of driving bases, by base id (times from `drive_from`).
     pub base_paths: Vec<(u32, Vec<Waypoint>)>,
     /// The driving bases' follower, as theirs (`drive.*`): the master
     /// predicts a driving base by running it from the base's last odometry.
@@ -97,6 +103,7 @@ impl MasterParams {
         let hold_time = r.f64_in("hold_time", 2.0, 0.0, 1e6)?;
         let pretension_time = r.f64_in("pretension_time", 1.0, 0.0, 1e3)?;
         let pretension_timeout = r.f64_in("pretension_timeout", 10.0, pretension_time, 1e4)?;
+        let drive_settle_time = r.f64_in("drive_settle_time", 0.5, 0.0, 1e3)?;
         let htlca = r.bool("htlca", true)?;
         let move_time = r.f64_in("move_time", 2.0, 1e-3, 1e6)?;
         // Short: until then the other bases move on while the lost base's
@@ -141,6 +148,7 @@ impl MasterParams {
             hold_time,
             pretension_time,
             pretension_timeout,
+            drive_settle_time,
             htlca,
             move_time,
             base_timeout,
@@ -199,6 +207,8 @@ pub struct BaseCommand {
     pub lengths: Vec<f64>,
     pub tensions: Vec<f64>,
     pub control_time: f64,
+    /// Bases with a path drive it from this time on [s] (None: hold).
+    pub drive_from: Option<f64>,
 }
 
 /// What became of the running move (the /move_to goal).
@@ -423,6 +433,8 @@ pub struct MasterCore {
     /// When pretensioning began (every cable heard, or none in time).
     ramp_start: Option<f64>,
     pretensioned: bool,
+    /// When the bases may drive their paths (`MasterParams::drive_settle_time`).
+    drive_from: Option<f64>,
     emergency_stop: bool,
     last_reference: [f64; 6],
     last_plan: Option<Plan>,
@@ -492,6 +504,7 @@ impl MasterCore {
             ramp_start: None,
             tensions: vec![None; n_cables],
             pretensioned: false,
+            drive_from: None,
             emergency_stop: false,
             last_reference,
             last_plan: None,
@@ -609,12 +622,17 @@ impl MasterCore {
                 if path.is_empty() {
                     return t.pose.advanced(t.v, t.w, lead);
                 }
-                // The base's own follower, stepped at its drive rate.
+                // The base's own follower, stepped at its drive rate, from
+                // when the bases may drive (the paths' time zero).
                 let drive = &self.params.drive;
-                let (mut pose, mut at, end) = (t.pose, t.stamp, t.stamp + lead);
+                let (mut pose, end) = (t.pose, t.stamp + lead);
+                let Some(from) = self.drive_from else {
+                    return pose;
+                };
+                let mut at = from.max(t.stamp);
                 while at < end - 1e-9 {
                     let h = (1.0 / drive.rate).min(end - at);
-                    let (v, w) = drive.follow(path, at, &pose);
+                    let (v, w) = drive.follow(path, at - from, &pose);
                     pose = pose.advanced(v, w, h);
                     at += h;
                 }
@@ -708,6 +726,7 @@ impl MasterCore {
             let in_band = self.in_band();
             if in_band || unheard || now - started >= self.params.pretension_timeout {
                 self.pretensioned = true;
+                self.drive_from = Some(now + self.params.drive_settle_time);
                 self.summary.pretensioned_after = Some(now - started);
                 self.out.events.push(MasterEvent::Pretensioned {
                     after: now - started,
@@ -807,6 +826,7 @@ impl MasterCore {
                     lengths: cables.iter().map(|&c| length(c)).collect(),
                     tensions: cables.iter().map(|&c| tension(c)).collect(),
                     control_time: self.params.control_time,
+                    drive_from: self.drive_from,
                 });
             }
             self.summary.commands_sent += self.groups.len() as u64;
@@ -1030,7 +1050,12 @@ mod tests {
         let flat = vec![
             1.0, out.0, out.1, start.yaw, 2.0, start.x, start.y, start.yaw,
         ];
-        let p = params(&[("base_paths.base_1", ParamValue::DoubleArray(flat))]).unwrap();
+        let p = params(&[
+            ("base_paths.base_1", ParamValue::DoubleArray(flat)),
+            // The base drives from the start (no pretensioning here).
+            ("drive_settle_time", ParamValue::Double(0.0)),
+        ])
+        .unwrap();
         let (path, drive) = (p.base_paths[0].1.clone(), p.drive);
         let mut m = MasterCore::new(p, robot.clone()).unwrap();
         let dt = 0.02;
@@ -1268,5 +1293,63 @@ mod tests {
         );
         // 0.3 N is below T_min: the trajectory waits (until the timeout).
         assert_eq!(m.summary().pretensioned_after, None);
+    }
+
+    #[test]
+    fn driving_bases_wait_for_the_pretension_and_the_plan_knows() {
+        let robot = robot();
+        let b0 = robot.bases[0].pose;
+        let path = ParamValue::DoubleArray(vec![3.0, b0.x + 0.1, b0.y, b0.yaw]);
+        let key = format!("base_paths.base_{}", robot.bases[0].id);
+        let p = params(&[
+            ("pretension_time", ParamValue::Double(0.5)),
+            ("drive_settle_time", ParamValue::Double(0.5)),
+            (key.as_str(), path),
+        ])
+        .unwrap();
+        let mut m = MasterCore::new(p, robot.clone()).unwrap();
+        let in_band: Vec<TensionsIn> = (0..4)
+            .map(|b| TensionsIn {
+                base: b,
+                tensions: vec![2.0, 2.0],
+                lengths: vec![1.0, 1.0],
+            })
+            .collect();
+        // Heard at 0.1 s, the 0.5 s ramp ends at 0.6 s in the band: the
+        // bases may drive from 1.1 s.
+        let mut sent = Vec::new();
+        for k in 1..=14 {
+            let t = 0.1 * k as f64;
+            let all: Vec<_> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+            let out = m
+                .step(
+                    MasterInputs {
+                        odometry: &all,
+                        tensions: &in_band,
+                        ..Default::default()
+                    },
+                    t,
+                )
+                .unwrap();
+            let c = &out.commands[0];
+            sent.push((t, c.drive_from, c.lengths.clone()));
+        }
+        for (t, from, _) in &sent {
+            let want = if *t < 0.6 - 1e-9 { None } else { Some(1.1) };
+            assert!(
+                from.zip(want).is_some_and(|(a, b)| (a - b).abs() < 1e-9) || from == &want,
+                "at {t}: {from:?}, want {want:?}"
+            );
+        }
+        // The plan predicts the driving base parked until then (a command
+        // at t is planned for t + 0.1 s), and on its path after.
+        let lengths = |t: f64| &sent.iter().find(|s| (s.0 - t).abs() < 1e-9).unwrap().2;
+        assert!((lengths(1.0)[0] - lengths(0.3)[0]).abs() < 1e-9);
+        assert!(
+            (lengths(1.4)[0] - lengths(0.3)[0]).abs() > 1e-4,
+            "{:?} {:?}",
+            lengths(1.4),
+            lengths(0.3)
+        );
     }
 }

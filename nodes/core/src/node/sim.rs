@@ -13,6 +13,8 @@
 //! - truth: true tensions every step, EE pose, bases and tipping margins
 //!   at `truth_rate`.
 
+use std::collections::VecDeque;
+
 use serde::Serialize;
 
 use super::frames::frame_name;
@@ -83,8 +85,9 @@ pub struct SimInputs<'a> {
     pub winch: &'a [WinchCommandIn],
     pub tension: &'a [TensionCommandIn],
     pub drive: &'a [DriveIn],
-    /// The master's reference position (for the tracking error).
-    pub reference: Option<[f64; 3]>,
+    /// The master's reference position and its stamp (for the tracking
+    /// error; one already taken is not taken again).
+    pub reference: Option<(f64, [f64; 3])>,
 }
 
 /// One base's winch state: per cable, paid-out length since power-on [m]
@@ -216,6 +219,14 @@ pub struct SimCore {
     step: u64,
     stale: Throttle,
     was_slack: Vec<bool>,
+    /// The EE's true position at the last second's truth ticks, and the
+    /// references not yet compared: the tracking error takes the EE where
+    /// it was at each reference's stamp, not when the reference arrived
+    /// (over DDS a best-effort /ee_reference 0.1 s late counted 3 mm at
+    /// the circle's 31 mm/s).
+    ee_history: VecDeque<(f64, [f64; 3])>,
+    references: VecDeque<(f64, [f64; 3])>,
+    last_reference: f64,
     out: SimOutputs,
     summary: SimSummary,
 }
@@ -265,6 +276,9 @@ impl SimCore {
             step: 0,
             stale: Throttle::default(),
             was_slack: vec![false; n],
+            ee_history: VecDeque::new(),
+            references: VecDeque::new(),
+            last_reference: f64::NEG_INFINITY,
             out: SimOutputs::default(),
             summary: SimSummary {
                 simulated_seconds: 0.0,
@@ -417,7 +431,13 @@ impl SimCore {
         }
     }
 
-    fn truth(&mut self, now: f64, reference: Option<[f64; 3]>) {
+    fn truth(&mut self, now: f64, reference: Option<(f64, [f64; 3])>) {
+        if let Some((stamp, r)) = reference.filter(|(t, _)| *t > self.last_reference)
+            && stamp.is_finite()
+        {
+            self.last_reference = stamp;
+            self.references.push_back((stamp, r));
+        }
         let s = &mut self.summary;
         for (c, &t) in self.sim.tensions().iter().enumerate() {
             let slack = t < self.t_min[c];
@@ -445,8 +465,25 @@ impl SimCore {
         }
         let pose = self.sim.pose();
         let p = pose.position;
-        if let Some(r) = reference {
-            let e = ((p.x - r[0]).powi(2) + (p.y - r[1]).powi(2) + (p.z - r[2]).powi(2)).sqrt();
+        let h = &mut self.ee_history;
+        h.push_back((now, [p.x, p.y, p.z]));
+        while h.front().is_some_and(|(t, _)| now - t > 1.0) {
+            h.pop_front();
+        }
+        while let Some(&(stamp, r)) = self.references.front().filter(|(t, _)| *t <= now) {
+            self.references.pop_front();
+            // Between the ticks around the stamp (one older than the
+            // history is dropped).
+            let k = h.partition_point(|(t, _)| *t < stamp);
+            let at = match (k.checked_sub(1).and_then(|i| h.get(i)), h.get(k)) {
+                (Some(&(t0, a)), Some(&(t1, b))) if t1 > t0 => {
+                    let u = (stamp - t0) / (t1 - t0);
+                    std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
+                }
+                (_, Some(&(t1, b))) if t1 == stamp => b,
+                _ => continue,
+            };
+            let e = (0..3).map(|i| (at[i] - r[i]).powi(2)).sum::<f64>().sqrt();
             s.ee_tracking_error.add(e);
         }
         let q = pose.quaternion();
@@ -480,6 +517,47 @@ mod tests {
         let (sc, robot) = parked();
         let p = SimNodeParams::from_params(&Parameters::default()).unwrap();
         SimCore::new(p, &sc, &robot).unwrap()
+    }
+
+    #[test]
+    fn the_tracking_error_takes_the_ee_where_it_was_at_the_references_stamp() {
+        let mut c = core();
+        let dt = c.sim.params().time_step;
+        let p = c.sim.pose().position;
+        // 5 mm off the resting EE, stamped at 0.3 s, arriving from 0.5 s
+        // on and repeated every step: one sample, of 5 mm.
+        let off = [p.x + 0.005, p.y, p.z];
+        let steps = (0.6 / dt).round() as usize;
+        for k in 0..steps {
+            let now = k as f64 * dt;
+            let reference = (now >= 0.5).then_some((0.3, off));
+            c.step(
+                SimInputs {
+                    reference,
+                    ..Default::default()
+                },
+                now,
+            )
+            .unwrap();
+        }
+        let e = c.summary().ee_tracking_error;
+        assert_eq!(e.samples, 1, "{e:?}");
+        assert!((e.max - 0.005).abs() < 5e-4, "{e:?}");
+        // One stamped before the history (a second) is not counted.
+        let mut late = core();
+        for k in 0..steps {
+            let now = 1.0 + k as f64 * dt;
+            let reference = (k == steps - 1).then_some((now - 1.5, off));
+            late.step(
+                SimInputs {
+                    reference,
+                    ..Default::default()
+                },
+                now,
+            )
+            .unwrap();
+        }
+        assert_eq!(late.summary().ee_tracking_error.samples, 0);
     }
 
     #[test]
