@@ -164,8 +164,8 @@ fn the_papers_experiments_meet_their_targets() {
     // (seed 2): when the bases drove from power-on, through the
     // pretensioning, cable_2 read 0.25 N at 0.9 s and the supervisor
     // stopped the fleet for the whole run. They drive from the master's
-    // `drive_from` (0.5 s after pretensioning): measured 1.22-4.54 N,
-    // 0.130 N mean error (docs/EXPERIMENTS.md).
+    // `drive_from` (0.5 s after pretensioning): measured 1.15-4.58 N,
+    // 0.098 N mean error (docs/EXPERIMENTS.md).
     let mut stiff_late = moving.clone();
     stiff_late.params.cable.ea *= 4.0;
     stiff_late.params.link.delay = 0.03;

@@ -1335,11 +1335,11 @@ mod tests {
             sent.push((t, c.drive_from, c.lengths.clone()));
         }
         for (t, from, _) in &sent {
-            let want = if *t < 0.6 - 1e-9 { None } else { Some(1.1) };
-            assert!(
-                from.zip(want).is_some_and(|(a, b)| (a - b).abs() < 1e-9) || from == &want,
-                "at {t}: {from:?}, want {want:?}"
-            );
+            let ok = match from {
+                None => *t < 0.6 - 1e-9,
+                Some(f) => *t >= 0.6 - 1e-9 && (f - 1.1).abs() < 1e-9,
+            };
+            assert!(ok, "at {t}: drive_from {from:?}");
         }
         // The plan predicts the driving base parked until then (a command
         // at t is planned for t + 0.1 s), and on its path after.
