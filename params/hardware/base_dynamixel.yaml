@@ -29,6 +29,9 @@
       reboot_on_error: false
       # Per servo, the longest answer [s].
       timeout: 0.01
+      # The bus is lost (the base stops) once the servos have not answered
+      # for this long [s]; shorter silences skip those periods' state.
+      lost_after: 0.1
       # false: the servos keep their torque at exit (the EE hangs on its
       # cables while they have power).
       torque_off_at_exit: false

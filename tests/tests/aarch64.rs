@@ -11,11 +11,15 @@ use std::process::Command;
 
 use common::{in_netns, json_lines, repo};
 
+/// The newest of the profiles' aarch64 builds (tests/run-all makes the
+/// cross-test one).
 fn cross_binary() -> Option<PathBuf> {
-    ["debug", "release"]
+    ["cross-test", "debug", "release"]
         .iter()
         .map(|p| repo().join(format!("target/aarch64-unknown-linux-gnu/{p}/taut")))
-        .find(|p| p.exists())
+        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
+        .max()
+        .map(|(_, p)| p)
 }
 
 /// qemu-aarch64's major version, if it is installed.
@@ -33,7 +37,7 @@ fn qemu_major() -> Option<u32> {
 fn the_aarch64_base_node_under_qemu_takes_commands_from_an_x86_master() {
     let Some(binary) = cross_binary() else {
         common::cannot_run(
-            "no aarch64 build of taut (launch-scripts/build-aarch64 --profile dev makes one)",
+            "no aarch64 build of taut (launch-scripts/build-aarch64 --profile cross-test makes one)",
         );
         return;
     };
@@ -75,6 +79,7 @@ fn the_aarch64_base_node_under_qemu_takes_commands_from_an_x86_master() {
         .iter()
         .find(|l| l["node"] == "/base_2/base")
         .unwrap_or_else(|| panic!("no summary from the aarch64 base: {lines:?}\n{err}"));
+    eprintln!("{base}");
     // The master commands at 100 Hz for the few seconds both run (after
     // discovery and qemu's start): CI's quiet machine passed > 150; qemu with
     // both cores loaded received 113.

@@ -181,6 +181,40 @@ fn the_papers_experiments_meet_their_targets() {
         "{w:?}"
     );
 
+    // Stiff cables over smooth pulleys while the four bases reverse
+    // together, 20 mm placement error: session 13's worst of the sweep
+    // (5.52 N over a 50 ms link, seed 3, the estimate's mu 0.01 at start)
+    // and a run without the estimate (5.12 N, 2 ms link, seed 2). The
+    // drive's speed now ramps through a reversal (`drive.max_accel`) on
+    // ticks the master's plan shares: measured 4.64 and 4.62 N.
+    for (delay, jitter, loss, seed, estimate) in
+        [(0.05, 0.01, 0.05, 3, true), (0.002, 0.0004, 0.0, 2, false)]
+    {
+        let mut sc = moving.clone();
+        sc.params.cable.ea *= 4.0;
+        sc.params.cable.pulley_model = taut_core::sim::PulleyModel::Smooth;
+        sc.params.bases.placement_error = 0.02;
+        sc.params.link.delay = delay;
+        sc.params.link.jitter = jitter;
+        sc.params.link.loss = loss;
+        sc.params.seed = seed;
+        let w = run_with(
+            &sc,
+            FleetOptions {
+                htlca: true,
+                friction_estimate: Some(estimate),
+                friction_mu: estimate.then_some(0.01),
+                ..Default::default()
+            },
+        );
+        eprintln!("moving, smooth, EA x4, {delay} s link, seed {seed}: {w:?}");
+        assert!(w.longest_slack <= 0.01 && w.tipping_events == 0, "{w:?}");
+        assert!(
+            w.max_true_tension <= 5.0 && w.min_true_tension >= 0.5,
+            "{w:?}"
+        );
+    }
+
     // Over a 50 ms link with 10 ms jitter and 5 % loss, parked and while
     // the bases drive (their reversals foreseen by the master from their
     // paths).

@@ -4,8 +4,8 @@
 //!
 //! Lengths: a servo's paid-out length since the node started is
 //! sign x (counts - counts at start) / counts per metre (the robot file's
-//! `winch`); a set-point goes back the same way. A bus that stops
-//! answering is reported once (the base's supervisor stops it: the servos
+//! `winch`); a set-point goes back the same way. A bus silent for
+//! `dynamixel.lost_after` is reported once (the base's supervisor stops it: the servos
 //! keep their last goal, so the winches hold) and retried every half
 //! second; when it answers again the servos come back holding where they
 //! are, unless their positions jumped (a power loss resets the multi-turn
@@ -51,6 +51,8 @@ pub struct Winches {
     /// The latest positions read [counts].
     last: Vec<i32>,
     lost: Option<String>,
+    /// Since when the servos have not answered (under `lost_after`).
+    silent_since: Option<Instant>,
     retry_at: Instant,
     health_at: Instant,
     /// The load cells' counters at the last report.
@@ -100,6 +102,7 @@ impl Winches {
             last: zero.clone(),
             zero,
             lost: None,
+            silent_since: None,
             retry_at: now,
             health_at: now + Duration::from_secs(1),
             reported: (0, 0, 0),
@@ -111,6 +114,7 @@ impl Winches {
 
     fn lose(&mut self, why: String, events: &mut Vec<WinchEvent>) {
         self.servos = None;
+        self.silent_since = None;
         if self.lost.is_none() {
             events.push(WinchEvent::BusLost(why.clone()));
         }
@@ -162,12 +166,17 @@ impl Winches {
             .map(|(id, _)| *id)
             .collect();
         if !silent.is_empty() {
-            self.lose(
-                format!("no answer from ids {silent:?} on {}", self.params.port),
-                &mut events,
-            );
+            let now = Instant::now();
+            let since = *self.silent_since.get_or_insert(now);
+            if now.duration_since(since).as_secs_f64() >= self.params.lost_after {
+                self.lose(
+                    format!("no answer from ids {silent:?} on {}", self.params.port),
+                    &mut events,
+                );
+            }
             return (None, events);
         }
+        self.silent_since = None;
         let alert = states.iter().flatten().any(|s| s.alert);
         self.last = states.iter().flatten().map(|s| s.position).collect();
         if alert || Instant::now() >= self.health_at {

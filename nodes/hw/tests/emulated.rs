@@ -77,6 +77,7 @@ fn params(path: &std::path::Path, ids: &[u8]) -> DynamixelParams {
         signs: vec![1.0; ids.len()],
         reboot_on_error: false,
         timeout: 0.01,
+        lost_after: 0.1,
         torque_off_at_exit: false,
     }
 }
@@ -217,6 +218,7 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     });
     let mut bus = params(&emu.path, &[1, 2]);
     bus.signs = vec![1.0, -1.0];
+    bus.lost_after = 0.3;
     let lc = LoadCellParams {
         port: cell_path.display().to_string(),
         baud: 115_200,
@@ -249,14 +251,32 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     let last = *emu.goals.lock().unwrap().last().unwrap();
     assert_eq!(last, (2, (-0.020 * cpm).round() as i32));
 
-    // Pulled: one BusLost, no state, and the servos keep their goal.
+    // Silent for less than lost_after: no state those periods, no loss.
     emu.unplugged.store(true, Ordering::Relaxed);
+    let silent_from = Instant::now();
+    while silent_from.elapsed() < Duration::from_millis(100) {
+        let (s, e) = winches.read(0.0);
+        assert!(s.is_none(), "{s:?}");
+        assert!(e.is_empty(), "{e:?}");
+    }
+    emu.unplugged.store(false, Ordering::Relaxed);
+    let (s, e) = winches.read(0.0);
+    assert!(s.is_some() && e.is_empty(), "{s:?} {e:?}");
+
+    // Pulled: one BusLost once silent for lost_after, no state, and the
+    // servos keep their goal.
+    emu.unplugged.store(true, Ordering::Relaxed);
+    let silent_from = Instant::now();
     let written = emu.goals.lock().unwrap().len();
     let mut events = Vec::new();
-    for _ in 0..20 {
+    let mut lost_at = None;
+    for _ in 0..40 {
         winches.write(&[0.5, 0.5]);
         let (s, e) = winches.read(0.0);
-        assert!(s.is_none() || events.is_empty());
+        assert!(s.is_none());
+        if lost_at.is_none() && !e.is_empty() {
+            lost_at = Some(silent_from.elapsed().as_secs_f64());
+        }
         events.extend(e);
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -265,6 +285,8 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
         .filter(|e| matches!(e, WinchEvent::BusLost(_)))
         .count();
     assert_eq!(lost, 1, "{events:?}");
+    let lost_at = lost_at.unwrap();
+    assert!((0.3..0.5).contains(&lost_at), "lost after {lost_at} s");
     assert_eq!(
         emu.goals.lock().unwrap().len(),
         written,

@@ -69,14 +69,41 @@ pub struct Drive {
     pub max_speed: f64,
     /// [rad/s]
     pub max_turn_rate: f64,
+    /// The speed's rate of change [m/s^2]: a base reversing at a waypoint
+    /// ramps through zero instead of flipping within a tick, slowly enough
+    /// for the winches' commands, which lag the master's plan by their
+    /// smoothing, to follow.
+    pub max_accel: f64,
     /// [Hz]
     pub rate: f64,
 }
 
 impl Drive {
-    /// The twist toward the next waypoint of `path` at `t` from `est`.
-    pub fn follow(&self, path: &[Waypoint], t: f64, est: &PlanarPose) -> (f64, f64) {
-        follow(path, t, est, self.max_speed, self.max_turn_rate)
+    /// The drive's tick at or before `t` [s from `drive_from`], k / rate.
+    /// The base commands a new twist on each tick, and the master's
+    /// prediction steps on the same ticks: a twist that flips (a base
+    /// reversing at a waypoint) then flips at the same time in both, where
+    /// a phase apart they would differ by up to a period's travel at twice
+    /// the speed (1.3 mm at 33 mm/s and 50 Hz: 3 N on a 1.5 m cable of
+    /// EA 4000 N).
+    pub fn tick(&self, t: f64) -> f64 {
+        // The margin (2 us at 50 Hz): a tick computed as a difference of
+        // Unix times lands up to their rounding (0.24 us) below k / rate.
+        (t * self.rate + 1e-4).floor() / self.rate
+    }
+
+    /// The twist toward the next waypoint of `path` at `t` from `est`, its
+    /// speed within a tick's `max_accel` of the last one's (`last_speed`).
+    pub fn follow(
+        &self,
+        path: &[Waypoint],
+        t: f64,
+        est: &PlanarPose,
+        last_speed: f64,
+    ) -> (f64, f64) {
+        let (v, w) = follow(path, t, est, self.max_speed, self.max_turn_rate);
+        let dv = self.max_accel / self.rate;
+        (v.clamp(last_speed - dv, last_speed + dv), w)
     }
 }
 
@@ -133,5 +160,55 @@ mod tests {
         assert!((at(3.5).x - 0.1).abs() < 1e-12);
         assert_eq!(at(9.0), PlanarPose::new(0.0, 0.0, 3.0));
         assert_eq!(planned_pose(&[], 1.0), None);
+    }
+
+    #[test]
+    fn the_drive_ramps_through_a_reversal_on_its_ticks() {
+        let drive = Drive {
+            max_speed: 0.1,
+            max_turn_rate: 1.0,
+            max_accel: 0.5,
+            rate: 50.0,
+        };
+        // 10 cm out along x in 3 s, back in 3 s (33 mm/s each way).
+        let path = [
+            Waypoint {
+                t: 3.0,
+                x: 0.1,
+                y: 0.0,
+                yaw: 0.0,
+            },
+            Waypoint {
+                t: 6.0,
+                x: 0.0,
+                y: 0.0,
+                yaw: 0.0,
+            },
+        ];
+        let (mut pose, mut speed) = (PlanarPose::new(0.0, 0.0, 0.0), 0.0);
+        let mut speeds = Vec::new();
+        for k in 0..400 {
+            let (v, w) = drive.follow(&path, drive.tick(k as f64 * 0.02), &pose, speed);
+            assert!(
+                (v - speed).abs() <= 0.5 / 50.0 + 1e-12,
+                "tick {k}: {speed} -> {v}"
+            );
+            pose = pose.advanced(v, w, 0.02);
+            speed = v;
+            speeds.push(v);
+        }
+        // Out at 33 mm/s, through zero, back at -33 mm/s: the reversal
+        // takes 0.067 / 0.5 = 0.13 s, not a tick.
+        let at = |t: f64| speeds[(t * 50.0) as usize];
+        assert!((at(2.0) - 0.0333).abs() < 1e-3 && (at(4.5) + 0.0333).abs() < 2e-3);
+        let ramp = speeds[125..175].iter().filter(|v| v.abs() < 0.03).count();
+        assert!((6..=14).contains(&ramp), "{ramp} ticks under 30 mm/s");
+        // It still ends where the path does.
+        assert!(pose.x.hypot(pose.y) < 2e-3, "{pose:?}");
+        // A tick computed from times a rounding error apart is the same.
+        let from = 1_797_924_845.503_931_3;
+        assert_eq!(drive.tick((from + 8.0) - from), 8.0);
+        assert_eq!(drive.tick(7.999_999_999_99), 8.0);
+        assert_eq!(drive.tick(8.019), 8.0);
     }
 }

@@ -558,6 +558,8 @@ pub struct BaseCore {
     /// driven from then on, while the master commands.
     drive_from: Option<f64>,
     next_drive: f64,
+    /// The drive's last commanded speed [m/s] (its ramp's start).
+    last_speed: f64,
     next_heartbeat: f64,
     bad_reading: Throttle,
     stale: Throttle,
@@ -705,6 +707,7 @@ impl BaseCore {
             last_now: None,
             drive_from: None,
             next_drive: f64::NEG_INFINITY,
+            last_speed: 0.0,
             next_heartbeat: f64::NEG_INFINITY,
             bad_reading: Throttle::default(),
             stale: Throttle::default(),
@@ -852,11 +855,12 @@ impl BaseCore {
         }
         if self.supervisor.stopped().is_some() {
             // The winches hold the loop's set-points (not stepped while
-            // stopped), the drive stops.
+            // stopped), the drive stops at once (a ramp is for driving).
             if self.measured.is_some() {
                 self.out.winch = Some(self.since_power_on(self.cable_loop.setpoints()));
             }
             self.out.drive = Some((0.0, 0.0));
+            self.last_speed = 0.0;
             self.report_state();
         } else {
             self.control(dt, now);
@@ -1081,20 +1085,27 @@ impl BaseCore {
         if now < self.next_drive {
             return;
         }
-        self.next_drive = now + 1.0 / self.params.drive.rate;
         let (x, y, yaw) = self.ekf.pose();
         let p = &self.params;
         let from = self
             .drive_from
             .filter(|&t| now >= t && !self.cable_loop.master_lost(now));
-        self.out.drive = Some(match from {
-            Some(from) if !p.path.is_empty() => p.drive.follow(
-                &p.path,
-                now - from,
-                &crate::model::PlanarPose::new(x, y, yaw),
-            ),
-            _ => (0.0, 0.0),
-        });
+        let (twist, next) = match from {
+            // On the drive's ticks from drive_from (the master's plan steps
+            // on the same ones: `Drive::tick`).
+            Some(from) if !p.path.is_empty() => {
+                let tick = p.drive.tick(now - from);
+                let pose = crate::model::PlanarPose::new(x, y, yaw);
+                (
+                    p.drive.follow(&p.path, tick, &pose, self.last_speed),
+                    from + tick + 1.0 / p.drive.rate,
+                )
+            }
+            _ => ((0.0, 0.0), now + 1.0 / p.drive.rate),
+        };
+        self.next_drive = next;
+        self.last_speed = twist.0;
+        self.out.drive = Some(twist);
     }
 
     fn watch_master(&mut self, now: f64) {
@@ -1312,8 +1323,9 @@ mod tests {
         };
         assert_eq!(speed(&cmd(1, 0.1, None), 0.1), 0.0);
         assert_eq!(speed(&cmd(2, 0.2, Some(0.3)), 0.2), 0.0);
+        // From rest its speed ramps: one tick's drive.max_accel.
         let v = speed(&cmd(3, 0.3, Some(0.3)), 0.3);
-        assert!(v.abs() > 0.01, "{v}");
+        assert!((v.abs() - 0.5 / 50.0).abs() < 1e-12, "{v}");
         // The master lost (nothing within the command timeout): it stops.
         let lost = 0.3 + b.params().command_timeout + 0.05;
         assert_eq!(b.step(BaseInputs::default(), lost).drive, Some((0.0, 0.0)));

@@ -94,6 +94,7 @@ pub fn fleet_params(
         ("htlca".to_string(), ParamValue::Bool(opts.htlca)),
         double("drive.max_speed", scenario.params.bases.max_speed),
         double("drive.max_turn_rate", scenario.params.bases.max_turn_rate),
+        double("drive.max_accel", scenario.params.bases.max_accel),
     ];
     let optional = [
         ("circle.radius", opts.radius),
@@ -128,6 +129,7 @@ pub fn fleet_params(
                 double("winch_lag", p.winch.lag),
                 double("drive.max_speed", p.bases.max_speed),
                 double("drive.max_turn_rate", p.bases.max_turn_rate),
+                double("drive.max_accel", p.bases.max_accel),
             ];
             if let Some(path) = path.filter(|p| !p.is_empty()) {
                 v.push(doubles("path", &flat(path)));

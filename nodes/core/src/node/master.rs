@@ -414,6 +414,11 @@ pub struct MasterCore {
     names: Vec<Vec<String>>,
     paths: Vec<Vec<Waypoint>>,
     tracks: Vec<Track>,
+    /// Per base, the speed the last prediction gave each of its drive
+    /// ticks (tick index from drive_from, speed): where the next one picks
+    /// up the drive's speed ramp (`Drive::max_accel`): the odometry's
+    /// filtered speed lags a ramp.
+    ramps: Vec<Vec<(i64, f64)>>,
     /// First step [s]; the trajectory's clock counts from it.
     started: Option<f64>,
     /// Time the trajectory stood still (lost bases) [s].
@@ -471,7 +476,7 @@ impl MasterCore {
                     .unwrap_or_default()
             })
             .collect();
-        let tracks = robot
+        let tracks: Vec<Track> = robot
             .nominal_base_poses()
             .into_iter()
             .map(|pose| Track {
@@ -492,6 +497,7 @@ impl MasterCore {
             groups,
             names,
             paths,
+            ramps: vec![Vec::new(); tracks.len()],
             tracks,
             started: None,
             paused: 0.0,
@@ -608,11 +614,14 @@ impl MasterCore {
     /// (older than now by its transport) moved by its planned path over
     /// that time where it follows one, else by its twist; a silent base is
     /// not extrapolated.
-    fn predicted(&self, now: f64) -> Vec<PlanarPose> {
-        self.tracks
+    fn predicted(&mut self, now: f64) -> Vec<PlanarPose> {
+        let mut ramps = std::mem::take(&mut self.ramps);
+        let poses = self
+            .tracks
             .iter()
+            .zip(&mut ramps)
             .enumerate()
-            .map(|(b, t)| {
+            .map(|(b, (t, ramp))| {
                 if !t.stamp.is_finite() || self.silent(t, now) {
                     return t.pose;
                 }
@@ -622,23 +631,39 @@ impl MasterCore {
                 if path.is_empty() {
                     return t.pose.advanced(t.v, t.w, lead);
                 }
-                // The base's own follower, stepped at its drive rate, from
-                // when the bases may drive (the paths' time zero).
+                // The base's own follower on its drive ticks, in time from
+                // when the bases may drive (the paths' time zero); the
+                // twist at the estimate's stamp is the one of the tick
+                // before, from the pose then.
                 let drive = &self.params.drive;
-                let (mut pose, end) = (t.pose, t.stamp + lead);
+                let mut pose = t.pose;
                 let Some(from) = self.drive_from else {
                     return pose;
                 };
-                let mut at = from.max(t.stamp);
+                let (mut at, end) = ((t.stamp - from).max(0.0), t.stamp + lead - from);
+                let index = |tick: f64| (tick * drive.rate).round() as i64;
+                // Its speed ramps on from the tick before, as the last
+                // prediction had it (the odometry's where it had none).
+                let first = index(drive.tick(at));
+                let mut speed = ramp
+                    .iter()
+                    .find(|(k, _)| *k == first - 1)
+                    .map_or(t.v, |&(_, v)| v);
+                ramp.clear();
                 while at < end - 1e-9 {
-                    let h = (1.0 / drive.rate).min(end - at);
-                    let (v, w) = drive.follow(path, at - from, &pose);
-                    pose = pose.advanced(v, w, h);
-                    at += h;
+                    let tick = drive.tick(at);
+                    let next = (tick + 1.0 / drive.rate).min(end);
+                    let (v, w) = drive.follow(path, tick, &pose, speed);
+                    ramp.push((index(tick), v));
+                    pose = pose.advanced(v, w, next - at);
+                    speed = v;
+                    at = next;
                 }
                 pose
             })
-            .collect()
+            .collect();
+        self.ramps = ramps;
+        poses
     }
 
     fn silent(&self, t: &Track, now: f64) -> bool {
@@ -1059,28 +1084,30 @@ mod tests {
         let (path, drive) = (p.base_paths[0].1.clone(), p.drive);
         let mut m = MasterCore::new(p, robot.clone()).unwrap();
         let dt = 0.02;
-        let truth: Vec<PlanarPose> = (0..=150)
-            .scan(start, |pose, k| {
-                let now = *pose;
-                let (v, w) = drive.follow(&path, k as f64 * dt, pose);
+        let truth: Vec<(PlanarPose, f64)> = (0..=150)
+            .scan((start, 0.0), |(pose, speed), k| {
+                let now = (*pose, *speed);
+                let (v, w) = drive.follow(&path, k as f64 * dt, pose, *speed);
                 *pose = pose.advanced(v, w, dt);
+                *speed = v;
                 Some(now)
             })
             .collect();
         let (mut worst, mut worst_planned) = (0.0f64, 0.0f64);
         for k in 0..140 {
-            let (now, pose) = (k as f64 * dt, truth[k]);
+            let (now, (pose, speed)) = (k as f64 * dt, truth[k]);
             let mut all: Vec<_> = (0..4).map(|b| odometry(b, now, &robot)).collect();
             all[0] = OdometryIn {
                 x: pose.x,
                 y: pose.y,
                 orientation: super::super::yaw_quaternion(pose.yaw),
+                v: speed,
                 ..all[0]
             };
             step(&mut m, &all, now);
             // Lead = the control time (0.1 s, odometry fresh): 5 steps.
             let predicted = m.predicted(now)[0];
-            let then = truth[k + 5];
+            let then = truth[k + 5].0;
             worst = worst.max((predicted.x - then.x).hypot(predicted.y - then.y));
             let planned = |t: f64| crate::control::path::planned_pose(&path, t).unwrap();
             let (a, z) = (planned(now), planned(now + 0.1));

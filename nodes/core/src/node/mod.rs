@@ -38,6 +38,7 @@ fn drive_params(r: &Reader) -> Result<Drive, ParamsError> {
     Ok(Drive {
         max_speed: r.positive("drive.max_speed", 0.1)?,
         max_turn_rate: r.positive("drive.max_turn_rate", 1.0)?,
+        max_accel: r.positive("drive.max_accel", 0.5)?,
         rate: r.f64_in("drive.rate", 50.0, 1.0, 1000.0)?,
     })
 }

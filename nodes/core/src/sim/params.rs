@@ -171,6 +171,9 @@ pub struct BaseParams {
     /// Speed limits [m/s], [rad/s].
     pub max_speed: f64,
     pub max_turn_rate: f64,
+    /// The speed's rate limit of the bases' drive [m/s^2] (their
+    /// `drive.max_accel` in a fleet).
+    pub max_accel: f64,
     /// Height of the base's centre of mass above the floor [m].
     pub com_height: f64,
 }
@@ -184,6 +187,7 @@ impl Default for BaseParams {
             odometry_noise: 0.01,
             max_speed: 0.3,
             max_turn_rate: 1.0,
+            max_accel: 0.5,
             com_height: 0.1,
         }
     }
@@ -544,6 +548,7 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         )?;
         b.max_speed = opt_f64(&m, "max_speed", b.max_speed, Node::positive_f64)?;
         b.max_turn_rate = opt_f64(&m, "max_turn_rate", b.max_turn_rate, Node::positive_f64)?;
+        b.max_accel = opt_f64(&m, "max_accel", b.max_accel, Node::positive_f64)?;
         b.com_height = opt_f64(&m, "com_height", b.com_height, Node::non_negative_f64)?;
         if let Some(paths) = m.opt("paths") {
             for path in paths.seq()? {
