@@ -11,9 +11,12 @@ use std::process::Command;
 
 use common::{in_netns, json_lines, repo};
 
-/// The newest of the profiles' aarch64 builds (tests/run-all makes the
-/// cross-test one).
+/// The build tests/run-all made (`TAUT_AARCH64_BINARY`; empty: it could
+/// not build one), else the newest of the profiles' builds.
 fn cross_binary() -> Option<PathBuf> {
+    if let Ok(path) = std::env::var("TAUT_AARCH64_BINARY") {
+        return Some(PathBuf::from(path)).filter(|p| p.is_file());
+    }
     ["cross-test", "debug", "release"]
         .iter()
         .map(|p| repo().join(format!("target/aarch64-unknown-linux-gnu/{p}/taut")))

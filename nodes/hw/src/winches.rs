@@ -150,6 +150,8 @@ impl Winches {
         let Some(servos) = self.servos.as_mut() else {
             return (None, events);
         };
+        // Silence counts from when the first unanswered read was sent.
+        let asked = Instant::now();
         let states = match servos.read_state() {
             Ok(s) => s,
             Err(e) => {
@@ -166,9 +168,8 @@ impl Winches {
             .map(|(id, _)| *id)
             .collect();
         if !silent.is_empty() {
-            let now = Instant::now();
-            let since = *self.silent_since.get_or_insert(now);
-            if now.duration_since(since).as_secs_f64() >= self.params.lost_after {
+            let since = *self.silent_since.get_or_insert(asked);
+            if since.elapsed().as_secs_f64() >= self.params.lost_after {
                 self.lose(
                     format!("no answer from ids {silent:?} on {}", self.params.port),
                     &mut events,

@@ -10,7 +10,8 @@
 //! In log space (x = ln reading, y = ln estimate, h = mu theta):
 //! - slipping in direction s (+1 reeling in, -1 paying out): y = x - s h;
 //! - after a reversal the pulley holds the cable while the reading crosses
-//!   the band (2 h): y stays where it was until s (x - y) reaches h.
+//!   the band (2 h): y stays where it was until s (x - y) reaches h, and is
+//!   pushed along by the band's far edge if the reading leaves it there.
 //!
 //! mu is identified online from the reversal jumps. After a reversal the
 //! reading climbs steeply while the pulley holds (the winch stretches only
@@ -170,7 +171,12 @@ impl CapstanEstimate {
                 self.held = None;
                 x - s * self.h
             } else {
-                held
+                // A reading out of the band on the far side: the EE side's
+                // tension moved (the cable slips as before the reversal),
+                // and the held estimate goes with the band's edge.
+                let y = held.clamp(x - self.h, x + self.h);
+                self.held = Some(y);
+                y
             }
         } else {
             x - s * self.h
@@ -387,5 +393,39 @@ mod tests {
         let dither: Vec<f64> = (0..2000).map(|k| l0 + 1e-5 * ((k % 2) as f64)).collect();
         let (_, _, e) = run(&dither, 0.03, FrictionParams::default());
         assert_eq!(e.reversals, 0);
+    }
+
+    #[test]
+    fn a_reading_that_leaves_the_band_on_the_far_side_takes_the_held_estimate_along() {
+        let params = FrictionParams {
+            mu: 0.04,
+            identify: false,
+            ..Default::default()
+        };
+        let (wrap, h) = (2.0, 0.08_f64);
+        let mut est = CapstanEstimate::new(wrap, params);
+        // Reeling in at 3 N on the EE side: the drum side reads e^h more.
+        let mut q = 1.0;
+        for _ in 0..100 {
+            q -= 1e-6;
+            est.update(3.0 * h.exp(), q);
+        }
+        // It turns to pay out and the EE side's tension rises meanwhile
+        // (the EE pulled): the reading climbs past the band's top, e^h
+        // above the held 3 N, within the crossing's travel (0.45 mm).
+        let mut last = 0.0;
+        for k in 0..200 {
+            q += 1e-6;
+            let reading = 3.0 * h.exp() * (1.0 + 0.002 * k as f64);
+            last = est.update(reading, q);
+            // Never below what the band allows the reading to mean.
+            assert!(
+                last >= reading * (-h).exp() - 1e-9,
+                "{k}: {last} under {reading}"
+            );
+        }
+        // Held, it would still say 3 N; the band's edge says 4.2 N.
+        let reading = 3.0 * h.exp() * (1.0 + 0.002 * 199.0);
+        assert!((last - reading * (-h).exp()).abs() < 1e-9, "{last}");
     }
 }

@@ -87,9 +87,9 @@ impl Drive {
     /// the speed (1.3 mm at 33 mm/s and 50 Hz: 3 N on a 1.5 m cable of
     /// EA 4000 N).
     pub fn tick(&self, t: f64) -> f64 {
-        // The margin (2 us at 50 Hz): a tick computed as a difference of
-        // Unix times lands up to their rounding (0.24 us) below k / rate.
-        (t * self.rate + 1e-4).floor() / self.rate
+        // The margin (1 us): a tick computed as a difference of Unix times
+        // lands up to their rounding (0.24 us) below k / rate.
+        ((t + 1e-6) * self.rate).floor() / self.rate
     }
 
     /// The twist toward the next waypoint of `path` at `t` from `est`, its

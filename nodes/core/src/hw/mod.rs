@@ -43,7 +43,7 @@ pub struct DynamixelParams {
     /// base stops [s]. A shorter silence (a busy host, a noisy frame) skips
     /// those periods' state; the base holds once its last reading is older
     /// than `reading_timeout` (also 0.1 s by default). 0: the first silent
-    /// read loses the bus.
+    /// read loses the bus; at most 0.5 s (the base drives on meanwhile).
     pub lost_after: f64,
     /// Torque off when the node exits (off by default: the cables keep
     /// holding the EE while the servos have power).
@@ -83,7 +83,7 @@ impl Hardware {
         let signs = r.list("dynamixel.signs", &[])?;
         let reboot_on_error = r.bool("dynamixel.reboot_on_error", false)?;
         let timeout = r.f64_in("dynamixel.timeout", 0.01, 1e-4, 1.0)?;
-        let lost_after = r.f64_in("dynamixel.lost_after", 0.1, 0.0, 5.0)?;
+        let lost_after = r.f64_in("dynamixel.lost_after", 0.1, 0.0, 0.5)?;
         let torque_off_at_exit = r.bool("dynamixel.torque_off_at_exit", false)?;
         let lc_port = r.string("loadcell.port", "/dev/ttyACM0")?;
         let lc_baud = r.i64_in("loadcell.baud", 115_200, 1200, 4_000_000)?;

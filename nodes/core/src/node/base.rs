@@ -1101,7 +1101,12 @@ impl BaseCore {
                     from + tick + 1.0 / p.drive.rate,
                 )
             }
-            _ => ((0.0, 0.0), now + 1.0 / p.drive.rate),
+            // Parked: the next tick, or drive_from's if it comes first.
+            _ => {
+                let next = now + 1.0 / p.drive.rate;
+                let first = self.drive_from.filter(|&t| t > now).unwrap_or(next);
+                ((0.0, 0.0), next.min(first))
+            }
         };
         self.next_drive = next;
         self.last_speed = twist.0;

@@ -414,11 +414,11 @@ pub struct MasterCore {
     names: Vec<Vec<String>>,
     paths: Vec<Vec<Waypoint>>,
     tracks: Vec<Track>,
-    /// Per base, the speed the last prediction gave each of its drive
-    /// ticks (tick index from drive_from, speed): where the next one picks
-    /// up the drive's speed ramp (`Drive::max_accel`): the odometry's
-    /// filtered speed lags a ramp.
-    ramps: Vec<Vec<(i64, f64)>>,
+    /// Per base, the twist the last prediction gave each of its drive ticks
+    /// (tick index from drive_from, v, w): where the next one picks up the
+    /// drive's speed ramp (`Drive::max_accel`; the odometry's filtered
+    /// speed lags a ramp) and the twist in effect between ticks.
+    ramps: Vec<Vec<(i64, f64, f64)>>,
     /// First step [s]; the trajectory's clock counts from it.
     started: Option<f64>,
     /// Time the trajectory stood still (lost bases) [s].
@@ -632,9 +632,7 @@ impl MasterCore {
                     return t.pose.advanced(t.v, t.w, lead);
                 }
                 // The base's own follower on its drive ticks, in time from
-                // when the bases may drive (the paths' time zero); the
-                // twist at the estimate's stamp is the one of the tick
-                // before, from the pose then.
+                // when the bases may drive (the paths' time zero).
                 let drive = &self.params.drive;
                 let mut pose = t.pose;
                 let Some(from) = self.drive_from else {
@@ -642,23 +640,34 @@ impl MasterCore {
                 };
                 let (mut at, end) = ((t.stamp - from).max(0.0), t.stamp + lead - from);
                 let index = |tick: f64| (tick * drive.rate).round() as i64;
-                // Its speed ramps on from the tick before, as the last
-                // prediction had it (the odometry's where it had none).
+                // What the last prediction gave a tick, unless the odometry
+                // says otherwise by more than two ticks' change (the base
+                // stopped, or nothing was predicted): then the odometry's.
+                let remembered = |k: i64| {
+                    ramp.iter()
+                        .find(|e| e.0 == k)
+                        .filter(|e| (e.1 - t.v).abs() <= 2.0 * drive.max_accel / drive.rate)
+                        .map(|&(_, v, w)| (v, w))
+                };
                 let first = index(drive.tick(at));
-                let mut speed = ramp
-                    .iter()
-                    .find(|(k, _)| *k == first - 1)
-                    .map_or(t.v, |&(_, v)| v);
-                ramp.clear();
+                // The ramp goes on from the tick before's speed.
+                let mut speed = remembered(first - 1).map_or(t.v, |(v, _)| v);
+                // Between ticks, the twist the base set at the tick (from
+                // its pose then, not the estimate's now).
+                let mut carried = remembered(first).filter(|_| at - drive.tick(at) > 1e-9);
+                let mut fresh = vec![(first - 1, speed, 0.0)];
                 while at < end - 1e-9 {
                     let tick = drive.tick(at);
                     let next = (tick + 1.0 / drive.rate).min(end);
-                    let (v, w) = drive.follow(path, tick, &pose, speed);
-                    ramp.push((index(tick), v));
+                    let (v, w) = carried
+                        .take()
+                        .unwrap_or_else(|| drive.follow(path, tick, &pose, speed));
+                    fresh.push((index(tick), v, w));
                     pose = pose.advanced(v, w, next - at);
                     speed = v;
                     at = next;
                 }
+                *ramp = fresh;
                 pose
             })
             .collect();
@@ -1116,6 +1125,40 @@ mod tests {
         }
         assert!(worst < 1e-9, "{worst}");
         assert!(worst_planned > 1e-3, "{worst_planned}");
+
+        // Odometry every 10 ms, half of it between drive ticks, its speed a
+        // tick behind the ramp's (as a filtered speed lags): the master
+        // carries the ramp from its own last prediction.
+        let mut m = MasterCore::new(m.params.clone(), robot.clone()).unwrap();
+        let at = |k: usize, half: bool| {
+            let (pose, _) = truth[k];
+            let twist = drive.follow(&path, k as f64 * dt, &pose, truth[k].1);
+            if half {
+                pose.advanced(twist.0, twist.1, dt / 2.0)
+            } else {
+                pose
+            }
+        };
+        let mut worst = 0.0f64;
+        for j in 0..280 {
+            let (k, half) = (j / 2, j % 2 == 1);
+            let now = j as f64 * dt / 2.0;
+            let pose = at(k, half);
+            let mut all: Vec<_> = (0..4).map(|b| odometry(b, now, &robot)).collect();
+            all[0] = OdometryIn {
+                x: pose.x,
+                y: pose.y,
+                orientation: super::super::yaw_quaternion(pose.yaw),
+                v: truth[k.saturating_sub(1)].1,
+                ..all[0]
+            };
+            step(&mut m, &all, now);
+            let predicted = m.predicted(now)[0];
+            let then = at(k + 5, half);
+            let e = (predicted.x - then.x).hypot(predicted.y - then.y);
+            worst = worst.max(e);
+        }
+        assert!(worst < 1e-6, "{worst}");
     }
 
     #[test]
