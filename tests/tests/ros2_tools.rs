@@ -119,13 +119,22 @@ echo "{\"fleet_exit\": $?}"
             assert!((a - want).abs() < 1e-9, "{t}");
         }
     }
-    // The master's EE and the simulator's agree within 5 mm.
+    // The master's EE and the simulator's agree within 5 mm, plus what the
+    // EE travels between their last samples' stamps (the master's circle,
+    // 5 cm in 10 s: 31 mm/s; a loaded machine delivers them apart).
     let (ee, truth) = (&moving["world>ee"], &moving["world>ee_true"]);
     assert!(ee["count"].as_u64().unwrap() >= 100, "{ee}");
     assert!(truth["count"].as_u64().unwrap() >= 100, "{truth}");
     let (a, b) = (vec_of(&ee["last"]["t"]), vec_of(&truth["last"]["t"]));
+    let apart =
+        (ee["last"]["stamp"].as_f64().unwrap() - truth["last"]["stamp"].as_f64().unwrap()).abs();
     let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-    assert!(d < 0.005, "ee {a:?} vs ee_true {b:?}");
+    let speed = std::f64::consts::TAU * 0.05 / 10.0;
+    assert!(apart < 0.5, "stamps {apart} s apart");
+    assert!(
+        d < 0.005 + speed * apart,
+        "ee {a:?} vs ee_true {b:?}, {apart} s apart"
+    );
 }
 
 /// The fleet as rclpy sees it: its nodes in the graph, standard types on

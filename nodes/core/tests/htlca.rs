@@ -186,7 +186,9 @@ fn the_papers_experiments_meet_their_targets() {
     // (5.52 N over a 50 ms link, seed 3, the estimate's mu 0.01 at start)
     // and a run without the estimate (5.12 N, 2 ms link, seed 2). The
     // drive's speed now ramps through a reversal (`drive.max_accel`) on
-    // ticks the master's plan shares: measured 4.64 and 4.62 N.
+    // ticks the master's plan shares, and the bases' EKF takes their own
+    // twist command: measured 4.23 and 4.31 N at most, 1.44 and 0.95 N at
+    // least.
     for (delay, jitter, loss, seed, estimate) in
         [(0.05, 0.01, 0.05, 3, true), (0.002, 0.0004, 0.0, 2, false)]
     {

@@ -1110,6 +1110,7 @@ impl BaseCore {
         };
         self.next_drive = next;
         self.last_speed = twist.0;
+        self.ekf.command(twist.0, twist.1);
         self.out.drive = Some(twist);
     }
 
