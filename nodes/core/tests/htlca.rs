@@ -187,7 +187,7 @@ fn the_papers_experiments_meet_their_targets() {
     // and a run without the estimate (5.12 N, 2 ms link, seed 2). The
     // drive's speed now ramps through a reversal (`drive.max_accel`) on
     // ticks the master's plan shares, and the bases' EKF takes their own
-    // twist command: measured 4.23 and 4.31 N at most, 1.44 and 0.95 N at
+    // twist command: measured 4.23 and 4.31 N at most, 1.44 and 0.94 N at
     // least.
     for (delay, jitter, loss, seed, estimate) in
         [(0.05, 0.01, 0.05, 3, true), (0.002, 0.0004, 0.0, 2, false)]

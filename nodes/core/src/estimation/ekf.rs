@@ -53,6 +53,8 @@ pub struct PlanarEkf {
     p: Matrix5<f64>,
     /// The last wheel odometry read exactly zero (with the update on).
     standing: bool,
+    /// The last twist command given (`command`).
+    commanded: (f64, f64),
 }
 
 impl PlanarEkf {
@@ -64,6 +66,7 @@ impl PlanarEkf {
             x: Vector5::new(x, y, yaw, 0.0, 0.0),
             p,
             standing: false,
+            commanded: (0.0, 0.0),
         }
     }
 
@@ -116,18 +119,22 @@ impl PlanarEkf {
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
     }
 
-    /// The base's own twist command as the process's control input (as
-    /// robot_localization's `use_control`): the velocity states take it
-    /// when it is given, and the odometry and gyro then correct them. Left
-    /// to the odometry alone they lag each change of command by up to its
+    /// The base's own twist command as a control input (robot_localization
+    /// moves its velocity toward the command within acceleration limits;
+    /// here the drive itself ramps): a change of command changes the
+    /// velocity states by as much, keeping what the odometry and gyro have
+    /// corrected them by (a slipping turn's rate, a wheel that does not
+    /// turn). Left to the odometry alone they lag each change by up to its
     /// period, and the pose integrates that lag (0.64 mm over a reversal at
     /// 33 mm/s, the unit test). Non-finite commands are ignored (false).
     pub fn command(&mut self, v: f64, w: f64) -> bool {
         if !(v.is_finite() && w.is_finite()) {
             return false;
         }
-        self.x[3] = v;
-        self.x[4] = w;
+        let (v0, w0) = self.commanded;
+        self.x[3] += v - v0;
+        self.x[4] += w - w0;
+        self.commanded = (v, w);
         true
     }
 
@@ -238,6 +245,29 @@ mod tests {
         // By the odometry alone: 18 ms at -v, then the filter's catch-up:
         // 0.64 mm short.
         assert!(truth - run(false) > 5e-4, "{}", run(false));
+    }
+
+    #[test]
+    fn a_command_held_keeps_what_the_gyro_corrected() {
+        // Commanded 0.3 rad/s, turning 0.27 (slip); the drive repeats its
+        // command every 10 steps, the gyro reads the truth.
+        let (dt, w_cmd, w_true) = (0.002, 0.3, 0.27);
+        let mut e = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+        for k in 0..1000 {
+            if k % 10 == 0 {
+                e.command(0.05, w_cmd);
+            }
+            e.predict(dt);
+            e.update_gyro(w_true);
+        }
+        assert!((e.twist().1 - w_true).abs() < 1e-3, "{:?}", e.twist());
+        // A new command moves it by the change: 0.27 + 0.1.
+        e.command(0.05, w_cmd + 0.1);
+        assert!(
+            (e.twist().1 - (w_true + 0.1)).abs() < 1e-3,
+            "{:?}",
+            e.twist()
+        );
     }
 
     #[test]

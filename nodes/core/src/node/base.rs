@@ -861,6 +861,7 @@ impl BaseCore {
             }
             self.out.drive = Some((0.0, 0.0));
             self.last_speed = 0.0;
+            self.ekf.command(0.0, 0.0);
             self.report_state();
         } else {
             self.control(dt, now);
