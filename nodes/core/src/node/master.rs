@@ -655,19 +655,20 @@ impl MasterCore {
                 // Between ticks, the twist the base set at the tick (from
                 // its pose then, not the estimate's now).
                 let mut carried = remembered(first).filter(|_| at - drive.tick(at) > 1e-9);
-                let mut fresh = vec![(first - 1, speed, 0.0)];
+                // Refilled in place: its buffer serves every cycle.
+                ramp.clear();
+                ramp.push((first - 1, speed, 0.0));
                 while at < end - 1e-9 {
                     let tick = drive.tick(at);
                     let next = (tick + 1.0 / drive.rate).min(end);
                     let (v, w) = carried
                         .take()
                         .unwrap_or_else(|| drive.follow(path, tick, &pose, speed));
-                    fresh.push((index(tick), v, w));
+                    ramp.push((index(tick), v, w));
                     pose = pose.advanced(v, w, next - at);
                     speed = v;
                     at = next;
                 }
-                *ramp = fresh;
                 pose
             })
             .collect();
