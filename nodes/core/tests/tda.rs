@@ -1,10 +1,11 @@
 //! Tension distribution: the exact bounded method and clarabel agree
 //! everywhere; all three agree where the closed form is feasible; every
-//! feasible answer balances the wrench and respects the bounds.
+//! feasible answer balances the wrench and respects the bounds. On the parked
+//! MCDPR's circle, the paper's peak tension against the least possible.
 
 mod common;
 
-use nalgebra::{Matrix6xX, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
 use taut_core::Error;
 use taut_core::model::statics::gravity_wrench;
 use taut_core::model::{EulerConvention, Geometry, Pose, Robot, structure_matrix};
@@ -237,4 +238,88 @@ fn bad_input_is_rejected_with_the_data() {
     };
     let e = TdaSolver::new().solve(&p, Method::Exact).unwrap_err();
     assert!(matches!(e, Error::Singular { .. }), "{e}");
+}
+
+/// The least largest tension any distribution can have at one pose: the
+/// linear program min t over f = f0 + N lambda (N a basis of ker W), with
+/// t_min <= f <= t, for two degrees of redundancy. Its optimum is a vertex
+/// of three of the constraints in (lambda_1, lambda_2, t): all are tried.
+fn least_peak(w: &Matrix6xX<f64>, f0: &[f64], t_min: &[f64]) -> f64 {
+    let eig = (w.transpose() * w).symmetric_eigen();
+    let mut order: Vec<usize> = (0..f0.len()).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (n1, n2) = (
+        eig.eigenvectors.column(order[0]),
+        eig.eigenvectors.column(order[1]),
+    );
+    // a . (lambda_1, lambda_2, t) <= b
+    let mut rows = Vec::new();
+    for i in 0..f0.len() {
+        rows.push((Vector3::new(n1[i], n2[i], -1.0), -f0[i]));
+        rows.push((Vector3::new(-n1[i], -n2[i], 0.0), f0[i] - t_min[i]));
+    }
+    let mut best = f64::INFINITY;
+    for a in 0..rows.len() {
+        for b in a + 1..rows.len() {
+            for c in b + 1..rows.len() {
+                let m = Matrix3::from_rows(&[
+                    rows[a].0.transpose(),
+                    rows[b].0.transpose(),
+                    rows[c].0.transpose(),
+                ]);
+                let Some(x) = m.lu().solve(&Vector3::new(rows[a].1, rows[b].1, rows[c].1)) else {
+                    continue;
+                };
+                if rows.iter().all(|(r, lim)| r.dot(&x) <= lim + 1e-9) {
+                    best = best.min(x[2]);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The parked experiment's 5 cm circle (docs/EXPERIMENTS.md, issue 18's
+/// max-tension target): the paper's distribution [HTLCA Eq. 9] peaks at
+/// 3.565 N along it with the robot's bounds [0.5, 5] N, lower with a lower
+/// T_max (so a lower f_ref), and no distribution keeping every cable at
+/// t_min or more can peak below 2.071 N.
+#[test]
+fn the_parked_circles_peak_tension_against_the_least_any_distribution_has() {
+    let robot = common::robot("mcdpr_4base_8cable");
+    let geometry = Geometry::nominal(&robot);
+    let t_min = robot.tension_min();
+    let mut solver = TdaSolver::new();
+    let mut least = 0.0f64;
+    for (t_max, expected) in [(5.0, 3.565), (4.0, 3.077), (3.5, 2.833), (3.0, 2.589)] {
+        let t_max = vec![t_max; t_min.len()];
+        let mut paper = 0.0f64;
+        for k in 0..360 {
+            let angle = (k as f64).to_radians();
+            let pose = Pose {
+                position: Vector3::new(0.05 * angle.cos(), 0.05 * angle.sin(), 0.5),
+                rotation: Matrix3::identity(),
+            };
+            let w = structure_matrix(&geometry.inverse_kinematics(&pose).unwrap());
+            let wrench = gravity_wrench(&robot, &pose.rotation);
+            let p = Problem {
+                structure: &w,
+                wrench: &wrench,
+                t_min: &t_min,
+                t_max: &t_max,
+            };
+            let sol = solver.solve(&p, Method::Exact).unwrap();
+            check_solution(&sol, &p);
+            let peak = sol.tensions.iter().cloned().fold(0.0, f64::max);
+            let bound = least_peak(&w, &sol.tensions, &t_min);
+            assert!(bound <= peak + 1e-9, "at {k} deg: {bound} above {peak}");
+            paper = paper.max(peak);
+            least = least.max(bound);
+        }
+        assert!(
+            (paper - expected).abs() < 5e-4,
+            "Eq. 9 peak {paper} for T_max {t_max:?}"
+        );
+    }
+    assert!((least - 2.071).abs() < 5e-4, "least peak {least}");
 }
