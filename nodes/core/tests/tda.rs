@@ -291,7 +291,13 @@ fn the_parked_circles_peak_tension_against_the_least_any_distribution_has() {
     let t_min = robot.tension_min();
     let mut solver = TdaSolver::new();
     let mut least = 0.0f64;
-    for (t_max, expected) in [(5.0, 3.565), (4.0, 3.077), (3.5, 2.833), (3.0, 2.589)] {
+    for (t_max, expected) in [
+        (5.0, 3.565),
+        (4.0, 3.077),
+        (3.5, 2.833),
+        (3.0, 2.589),
+        (2.5, 2.345),
+    ] {
         let t_max = vec![t_max; t_min.len()];
         let mut paper = 0.0f64;
         for k in 0..360 {
