@@ -232,6 +232,17 @@ impl BaseParams {
             frames: BaseFrames::read(&r, params.base_id)?,
             ..params
         };
+        // One control step at least per drive tick: a skipped tick ramps
+        // the speed a step less than the master's prediction does.
+        if params.drive.rate > rate {
+            return Err(r.error(
+                "drive.rate",
+                format!(
+                    "must not exceed the base's rate ({rate} Hz; got {} Hz)",
+                    params.drive.rate
+                ),
+            ));
+        }
         r.finish()?;
         Ok(params)
     }
@@ -1083,7 +1094,10 @@ impl BaseCore {
     /// the master is lost (its winches hold: driving on would strain the
     /// cables the master no longer plans for).
     fn drive(&mut self, now: f64) {
-        if now < self.next_drive {
+        // The margin of `Drive::tick`: a step that lands a rounding below
+        // its tick is that tick's (else it would wait a period, skip the
+        // tick and ramp one step less than the master predicts).
+        if now + 1e-6 < self.next_drive {
             return;
         }
         let (x, y, yaw) = self.ekf.pose();
@@ -1165,6 +1179,11 @@ mod tests {
         assert!(e.message.contains("expected 5 numbers, got 4"), "{e}");
         let e = params(&[("home_pose", ParamValue::DoubleArray(vec![0.0; 5]))]).unwrap_err();
         assert_eq!(e.field, "home_pose");
+        // A drive tick without a control step would be skipped.
+        let e = params(&[("rate", ParamValue::Double(30.0))]).unwrap_err();
+        assert_eq!(e.field, "drive.rate");
+        assert!(e.message.contains("base's rate (30 Hz; got 50 Hz)"), "{e}");
+        assert!(params(&[("rate", ParamValue::Double(50.0))]).is_ok());
         let p = params(&[("base_id", ParamValue::Integer(9))]).unwrap();
         let e = BaseCore::new(p, &robot()).err().unwrap();
         assert!(matches!(e, SetupError::UnknownBase { base_id: 9, .. }));
