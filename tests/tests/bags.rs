@@ -16,7 +16,8 @@ use common::{in_netns, json_lines, python, repo, scratch, taut};
 use serde_json::Value;
 use taut_bag::{Bag, BagMessage};
 
-/// DDS-heavy tests one at a time: on two cores, parallel fleets starve.
+/// DDS-heavy tests one at a time, and the heavy others not beside them: on
+/// two cores, parallel fleets starve.
 static DDS: Mutex<()> = Mutex::new(());
 
 fn dds_lock() -> std::sync::MutexGuard<'static, ()> {
@@ -459,6 +460,7 @@ fn an_unknown_topic_warns_and_nothing_to_record_is_refused() {
     if in_netns("true", &[]).is_none() {
         return;
     }
+    let _dds = dds_lock();
     let root = scratch("unknown");
     let rec = root.join("empty");
     let script = format!(
@@ -551,6 +553,9 @@ fn the_real_irma4u_logs_import_with_exact_stamps_and_incremental_values() {
     let Some(csv) = common::irma4u_log("sc_8_medium_a.csv") else {
         return;
     };
+    // Not beside a recording: on two cores, its import would starve the
+    // fleet's best-effort writers.
+    let _dds = dds_lock();
     let root = scratch("irma");
     let out_dir = root.join("sc8");
     let mapping = repo().join("params/import/irma4u_csv.yaml");

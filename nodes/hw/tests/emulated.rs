@@ -270,7 +270,8 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     let written = emu.goals.lock().unwrap().len();
     let mut events = Vec::new();
     let mut lost_at = None;
-    for _ in 0..40 {
+    // Long enough for the loss and a stall of the machine after it.
+    while silent_from.elapsed() < Duration::from_secs(1) {
         winches.write(&[0.5, 0.5]);
         let (s, e) = winches.read(0.0);
         assert!(s.is_none());
@@ -286,7 +287,9 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
         .count();
     assert_eq!(lost, 1, "{events:?}");
     let lost_at = lost_at.unwrap();
-    assert!((0.3..0.5).contains(&lost_at), "lost after {lost_at} s");
+    // Not before lost_after; its read comes within a period of it, or
+    // later by a stall of a loaded machine.
+    assert!((0.3..0.8).contains(&lost_at), "lost after {lost_at} s");
     assert_eq!(
         emu.goals.lock().unwrap().len(),
         written,

@@ -654,10 +654,13 @@ impl MasterCore {
                 let mut speed = remembered(first - 1).map_or(t.v, |(v, _)| v);
                 // Between ticks, the twist the base set at the tick (from
                 // its pose then, not the estimate's now).
-                let mut carried = remembered(first).filter(|_| at - drive.tick(at) > 1e-9);
-                // Refilled in place: its buffer serves every cycle.
+                let mut carried =
+                    remembered(first).filter(|&(_, w)| w.is_finite() && at - drive.tick(at) > 1e-9);
+                // Refilled in place: its buffer serves every cycle. The tick
+                // before's entry has its speed only (no twist to carry, if
+                // an older estimate comes in next).
                 ramp.clear();
-                ramp.push((first - 1, speed, 0.0));
+                ramp.push((first - 1, speed, f64::NAN));
                 while at < end - 1e-9 {
                     let tick = drive.tick(at);
                     let next = (tick + 1.0 / drive.rate).min(end);
