@@ -5,8 +5,9 @@
 //! Lengths: a servo's paid-out length since the node started is
 //! sign x (counts - counts at start) / counts per metre (the robot file's
 //! `winch`); a set-point goes back the same way. A bus silent for
-//! `dynamixel.lost_after` is reported once (the base's supervisor stops it: the servos
-//! keep their last goal, so the winches hold) and retried every half
+//! `dynamixel.lost_after` is reported once (the base's supervisor stops
+//! it: the servos keep their last goal, so the winches hold) and retried
+//! every half
 //! second; when it answers again the servos come back holding where they
 //! are, unless their positions jumped (a power loss resets the multi-turn
 //! count: the lengths would be wrong, so the bus stays lost).

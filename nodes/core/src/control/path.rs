@@ -78,6 +78,11 @@ pub struct Drive {
     pub rate: f64,
 }
 
+/// A time within this of a drive tick is on it [s]: a tick computed as a
+/// difference of Unix times lands up to their rounding (0.24 us) below
+/// k / rate.
+pub const TICK_MARGIN: f64 = 1e-6;
+
 impl Drive {
     /// The drive's tick at or before `t` [s from `drive_from`], k / rate.
     /// The base commands a new twist on each tick, and the master's
@@ -87,9 +92,7 @@ impl Drive {
     /// the speed (1.3 mm at 33 mm/s and 50 Hz: 3 N on a 1.5 m cable of
     /// EA 4000 N).
     pub fn tick(&self, t: f64) -> f64 {
-        // The margin (1 us): a tick computed as a difference of Unix times
-        // lands up to their rounding (0.24 us) below k / rate.
-        ((t + 1e-6) * self.rate).floor() / self.rate
+        ((t + TICK_MARGIN) * self.rate).floor() / self.rate
     }
 
     /// The twist toward the next waypoint of `path` at `t` from `est`, its

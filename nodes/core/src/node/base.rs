@@ -1094,10 +1094,10 @@ impl BaseCore {
     /// the master is lost (its winches hold: driving on would strain the
     /// cables the master no longer plans for).
     fn drive(&mut self, now: f64) {
-        // The margin of `Drive::tick`: a step that lands a rounding below
-        // its tick is that tick's (else it would wait a period, skip the
-        // tick and ramp one step less than the master predicts).
-        if now + 1e-6 < self.next_drive {
+        // A step a rounding below its tick is that tick's (else it would
+        // wait a step, or at rate = drive.rate skip the tick the master's
+        // prediction ramps on).
+        if now + crate::control::path::TICK_MARGIN < self.next_drive {
             return;
         }
         let (x, y, yaw) = self.ekf.pose();
