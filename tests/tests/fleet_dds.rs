@@ -133,6 +133,16 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
 
 /// Every true tension of the simulator's summary stayed in the robot's
 /// bounds [0.5, 5] N.
+/// The four bases' summaries.
+fn base_summaries(docs: &[Value]) -> Vec<&Value> {
+    let bases: Vec<&Value> = docs
+        .iter()
+        .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
+        .collect();
+    assert_eq!(bases.len(), 4, "{docs:?}");
+    bases
+}
+
 fn assert_true_tensions_in_bounds(docs: &[Value]) {
     let sim = docs
         .iter()
@@ -206,11 +216,7 @@ sleep 1.5
     let Some(docs) = run_in_tmp(&script) else {
         return;
     };
-    let bases: Vec<&Value> = docs
-        .iter()
-        .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
-        .collect();
-    assert_eq!(bases.len(), 4, "{docs:?}");
+    let bases = base_summaries(&docs);
     for b in bases {
         assert!(b["commands_received"].as_u64().unwrap() > 100, "{b}");
         assert_eq!(b["master_lost_at_end"], true, "{b}");
@@ -459,11 +465,7 @@ cat master.out
     let Some(docs) = run_in_tmp(&script) else {
         return;
     };
-    let bases: Vec<&Value> = docs
-        .iter()
-        .filter(|d| d["node"].as_str().is_some_and(|n| n.ends_with("/base")))
-        .collect();
-    assert_eq!(bases.len(), 4, "{docs:?}");
+    let bases = base_summaries(&docs);
     for b in &bases {
         let stops = b["stops"].as_array().unwrap();
         assert_eq!(stops.len(), 1, "{b}");
@@ -483,5 +485,79 @@ cat master.out
         1,
         "{master}"
     );
+    assert_true_tensions_in_bounds(&docs);
+}
+
+/// A base's own trip over DDS, as in process
+/// (nodes/core/tests/safety.rs): cable 3's load cell reads 6 N high for
+/// 0.5 s, its base trips and raises `/emergency_stop`, every base and the
+/// master stop; after `taut estop --release` every base resumes.
+#[test]
+fn a_base_s_own_trip_stops_the_fleet_over_dds_until_released() {
+    let _one = serial();
+    let scenario = std::fs::read_to_string(
+        common::repo().join("params/scenarios/mcdpr_exact_geometry.yaml"),
+    )
+    .unwrap()
+    .replace(
+        "sensors: {load_cell_full_scale: 49.0, load_cell_noise: 0.02, load_cell_bias: 0.0}",
+        "sensors:\n  {load_cell_full_scale: 49.0, load_cell_noise: 0.02, load_cell_bias: 0.0,\n   load_cell_faults: [{cable: 3, from: 4.0, until: 4.5, add: 6.0}]}",
+    )
+    .replace("../robots/", "params/robots/");
+    assert!(scenario.contains("load_cell_faults"));
+    let script = fleet_script(
+        r#"
+$TAUT master --ros-args -p robot:=$robot -p circle.centre:=[0.0,0.0,0.5] -p circle.radius:=0.03 > master.out &
+master=$!
+sleep 6
+$TAUT estop --release --linger 0.5
+sleep 2
+kill -INT $master
+wait $master
+cat master.out
+"#,
+    )
+    .replace(
+        "params/scenarios/mcdpr_exact_geometry.yaml",
+        "faulty.yaml",
+    );
+    let script = format!("cat > faulty.yaml <<'YAML'\n{scenario}YAML\n{script}");
+    let Some(docs) = run_in_tmp(&script) else {
+        return;
+    };
+    let bases = base_summaries(&docs);
+    let own: Vec<&&Value> = bases
+        .iter()
+        .filter(|b| {
+            b["stops"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|s| s["cause"]["TensionHigh"]["cable"] == 3)
+        })
+        .collect();
+    assert_eq!(own.len(), 1, "{bases:?}");
+    let tripped = f(&own[0]["stops"][0]["at"]);
+    for b in &bases {
+        let stops = b["stops"].as_array().unwrap();
+        assert!(!stops.is_empty(), "{b}");
+        // Every base stopped with the raise (its DDS delay) and was
+        // released by the one `estop --release`.
+        let at = f(&stops[0]["at"]);
+        assert!(
+            (tripped - 0.01..tripped + 0.3).contains(&at),
+            "{at} {tripped}: {b}"
+        );
+        let released: Vec<f64> = stops.iter().map(|s| f(&s["released"])).collect();
+        assert!(released.iter().all(|r| *r > tripped + 1.0), "{b}");
+        assert_eq!(b["stopped_at_end"], false, "{b}");
+    }
+    let master = docs
+        .iter()
+        .find(|d| d["node"] == "master")
+        .unwrap_or_else(|| panic!("no master summary: {docs:?}"));
+    let stops = master["emergency_stops"].as_array().unwrap();
+    assert_eq!(stops.len(), 1, "{master}");
+    assert!(stops[0][1].is_number(), "released: {master}");
     assert_true_tensions_in_bounds(&docs);
 }

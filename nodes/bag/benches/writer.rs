@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use taut_bag::{BagWriter, Compression, TopicSpec, WriterOptions};
-use taut_ros::raw::TopicQos;
+use taut_core::qos::TopicQos;
 
 const N: usize = 200_000;
 const SIZE: usize = 120;

@@ -7,9 +7,9 @@
 
 use std::path::Path;
 
+use taut_core::qos::TopicQos;
 use taut_core::yaml::{Document, Node};
 use taut_msgs::{Header, Imu, JointState, Quaternion, RosMessage, Time};
-use taut_ros::raw::TopicQos;
 
 use crate::write::{BagWriter, TopicSpec, WriterOptions};
 use crate::{BagError, BagMetadata};

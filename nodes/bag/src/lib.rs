@@ -5,13 +5,16 @@
 //! memory through the mcap crate's indexed and linear readers; a truncated
 //! or corrupt file is named at the offset where it breaks), `reindex`
 //! (rebuilds a bag cut by kill -9),
-//! `metadata`, `import` (CSV logs to bags). DDS adapters: `record`, `play`.
+//! `metadata`, `import` (CSV logs to bags). DDS adapters, with the feature
+//! `dds`: `record`, `play`.
 
 pub mod cdr;
 pub mod import;
 pub mod metadata;
+#[cfg(feature = "dds")]
 pub mod play;
 pub mod read;
+#[cfg(feature = "dds")]
 pub mod record;
 pub mod reindex;
 pub mod write;
@@ -37,6 +40,7 @@ pub enum BagError {
     Usage(String),
     #[error("mcap: {0}")]
     Mcap(String),
+    #[cfg(feature = "dds")]
     #[error(transparent)]
     Ros(#[from] taut_ros::RosError),
 }

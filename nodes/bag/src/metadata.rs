@@ -4,8 +4,8 @@
 
 use std::fmt::Write as _;
 
+use taut_core::qos::TopicQos;
 use taut_core::yaml::{Document, Node};
-use taut_ros::raw::TopicQos;
 
 use crate::BagError;
 

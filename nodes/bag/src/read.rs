@@ -22,7 +22,7 @@ use mcap::sans_io::indexed_reader::{
 };
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
-use taut_ros::raw::TopicQos;
+use taut_core::qos::TopicQos;
 
 use crate::BagError;
 use crate::metadata::{BagMetadata, METADATA_FILE, TopicInfo, parse_qos_profiles};

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use mcap::records::MessageHeader;
-use taut_ros::raw::TopicQos;
+use taut_core::qos::TopicQos;
 
 use crate::BagError;
 use crate::metadata::{

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use taut_bag::read::scan;
 use taut_bag::reindex::reindex;
 use taut_bag::{Bag, BagError, BagWriter, Compression, TopicSpec, WriterOptions};
+use taut_core::qos::TopicQos;
 use taut_msgs::{JointState, RosMessage};
-use taut_ros::raw::TopicQos;
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("taut-bag-test-{}-{name}", std::process::id()));
@@ -337,4 +337,40 @@ fn storage_presets_trade_speed_for_size_and_read_back() {
     );
     assert!("fastwrite".parse::<StoragePreset>().is_err());
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Bag files need no DDS: the crate without its `dds` feature (record,
+/// play) depends on no DDS implementation, as `cargo tree` resolves it.
+#[test]
+fn reading_and_writing_bag_files_links_no_dds() {
+    let tree = |features: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO"))
+            .args([
+                "tree",
+                "-p",
+                "taut_bag",
+                "-e",
+                "normal",
+                "--prefix",
+                "none",
+                "--offline",
+            ])
+            .args(features)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let files = tree(&[]);
+    assert!(files.contains("mcap v"), "{files}");
+    for dds in ["rustdds", "ros2-client", "taut_ros"] {
+        assert!(!files.contains(&format!("{dds} v")), "{dds} in:\n{files}");
+    }
+    // The DDS adapters do bring it.
+    assert!(tree(&["-F", "dds"]).contains("rustdds v"));
 }

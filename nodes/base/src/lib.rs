@@ -22,16 +22,14 @@ use std::time::Duration;
 
 use taut_core::hw::Hardware;
 use taut_core::model::PlanarPose;
-use taut_core::node::base::{
-    BaseCore, BaseEvent, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState,
-};
-use taut_core::node::frames;
+use taut_core::node::base::{BaseCore, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState};
+use taut_core::node::{Throttle, frames};
 use taut_hw::winches::{WinchEvent, Winches};
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, Imu, JointState, Odometry, TfMessage, Twist,
 };
 use taut_ros::convert::{self, load_robot};
-use taut_ros::util::Rate;
+use taut_ros::util::{LatchedFlag, Rate};
 use taut_ros::{LiveParameters, RosError, RosNode, configure, qos, should_stop, shutdown_flag};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
@@ -85,7 +83,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .then(|| node.publisher::<JointState>("winch/joint_states", qos::sensor()))
         .transpose()?;
     let raise = node.publisher::<Bool>("/emergency_stop", qos::latched())?;
-    let mut raised = false;
+    let (mut raised, mut raise_failed) = (LatchedFlag::default(), Throttle::default());
     let wheel_odom = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
     let imu = node.subscription::<Imu>("imu", qos::sensor())?;
     let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
@@ -228,15 +226,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 (None, None) => {}
             }
         }
-        // A trip of this base stops the fleet; once released, this base's
-        // own sample on the latched topic says so too (late joiners get
-        // every writer's last sample).
-        if out.raise_emergency_stop {
-            let _ = raise.publish(Bool { data: true });
-            raised = true;
-        } else if raised && out.events.contains(&BaseEvent::Released) {
-            let _ = raise.publish(Bool { data: false });
-            raised = false;
+        // The core's word on the fleet's stop (late joiners get every
+        // writer's last sample); a failed publish is tried again next step.
+        if let Err(e) = raised.update(out.raised_stop, |data| raise.publish(Bool { data }))
+            && raise_failed.hit(t)
+        {
+            log::error!("/emergency_stop: {e}");
         }
         if let Some(s) = &out.cable_state {
             let _ = cable_state.publish(JointState {
@@ -283,6 +278,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             twist.angular.z = w;
             let _ = cmd_vel.publish(twist);
         }
+        hw_diagnostics.extend(node.undecodable_diagnostics(t));
         if !out.events.is_empty() || !hw_diagnostics.is_empty() {
             let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
             d.append(&mut hw_diagnostics);
@@ -298,7 +294,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     {
         log::error!("holding at exit failed: {e}");
     }
-    println!("{}", convert::summary(&name, &core.summary(node.now())));
+    let mut summary = convert::summary(&name, &core.summary(node.now()));
+    summary["undecodable"] = serde_json::json!(node.undecodable());
+    println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }

@@ -218,6 +218,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 ));
             }
         }
+        let undecodable = node.undecodable_diagnostics(node.now());
+        if !undecodable.is_empty() {
+            taut_ros::logging::diagnostics(&undecodable);
+            let d = taut_ros::convert::diagnostics("calibration", node.now(), &undecodable);
+            let _ = diag_pub.publish(d);
+        }
         while let Some(request) = server.next_goal() {
             let goal = request.goal.clone();
             let set = if goal.sensors.is_empty() {
@@ -314,6 +320,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             "node": "calibration",
             "samples": assembler.len(),
             "rejected_messages": assembler.rejected.len(),
+            "undecodable": node.undecodable(),
             "goals": {"accepted": server.accepted, "rejected": server.rejected, "succeeded": server.succeeded},
             "estimates": output.estimates,
         })

@@ -12,6 +12,7 @@
 //! - [`sim`]: the physics simulator standing in for the hardware.
 //! - [`calibration`], [`cdsm`]: initial-pose and routing self-calibration.
 //! - [`params`]: ROS 2 parameters and the typed reader of the nodes'.
+//! - [`qos`]: QoS as plain data (bags, ports).
 //! - [`solve`]: small nonlinear least squares used by the statics.
 //! - [`yaml`]: YAML with located errors, for every params file.
 
@@ -25,6 +26,7 @@ pub mod metrics;
 pub mod model;
 pub mod node;
 pub mod params;
+pub mod qos;
 pub mod sim;
 pub mod solve;
 pub mod tda;

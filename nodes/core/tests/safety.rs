@@ -7,8 +7,9 @@ mod common;
 
 use taut_core::control::cable_loop::Command;
 use taut_core::control::supervisor::StopCause;
-use taut_core::node::base::{BaseCore, BaseEvent, BaseInputs, ImuIn, WinchState};
+use taut_core::node::base::{BaseCore, BaseEvent, BaseInputs, BaseSummary, ImuIn, WinchState};
 use taut_core::node::fleet::{FleetOptions, FleetRun, fleet_params, run};
+use taut_core::sim::params::LoadCellFault;
 use taut_core::sim::{Scenario, parse_scenario};
 
 fn scenario(name: &str, duration: f64) -> Scenario {
@@ -76,7 +77,12 @@ fn the_emergency_stop_holds_the_fleet_until_released() {
         assert!(b.commands_ignored > 15, "{}", b.commands_ignored);
         assert_eq!(b.commands_lost, 0);
     }
-    // Held, the cables stay inside their bounds, and the circle resumes.
+    assert_held_in_bounds_and_resumed(&r);
+}
+
+/// Held, the cables stay inside their bounds ([0.5, 5] N), and the circle
+/// resumes.
+fn assert_held_in_bounds_and_resumed(r: &FleetRun) {
     let t_max = r.sim.tension_max.iter().fold(0.0, |a: f64, &b| a.max(b));
     let t_min = r
         .sim
@@ -85,6 +91,45 @@ fn the_emergency_stop_holds_the_fleet_until_released() {
         .fold(f64::MAX, |a: f64, &b| a.min(b));
     assert!(t_max <= 5.0 && t_min >= 0.5, "{t_min}..{t_max}");
     assert!(r.metrics.ee_tracking_error.max < 0.02, "{:?}", r.metrics);
+}
+
+#[test]
+fn a_base_s_own_trip_stops_the_fleet_until_released_then_every_base_resumes() {
+    // Cable 3's load cell reads 6 N high for 0.5 s (T_max 5 N, trip after
+    // 0.2 s out of band); `taut estop --release` at 7 s.
+    let mut sc = scenario("mcdpr_parked_hold", 10.0);
+    sc.params.sensors.load_cell_faults.push(LoadCellFault {
+        cable: 3,
+        from: 5.0,
+        until: 5.5,
+        add: 6.0,
+    });
+    let r = fleet(&sc, vec![(7.0, false)]);
+    let own = |b: &&BaseSummary| {
+        b.stops
+            .iter()
+            .any(|s| matches!(s.cause, StopCause::TensionHigh { cable: 3, .. }))
+    };
+    assert_eq!(r.bases.iter().filter(own).count(), 1, "{:?}", r.bases);
+    let tripped = r.bases.iter().find(own).unwrap().stops[0].at;
+    assert!((5.2..5.25).contains(&tripped), "{tripped}");
+    // The master stopped with the base's raise, within the link's delay.
+    let [(at, released)] = r.master.emergency_stops[..] else {
+        panic!("{:?}", r.master.emergency_stops)
+    };
+    assert!((tripped..tripped + 0.2).contains(&at), "{at}");
+    assert_eq!(released, Some(7.0));
+    for b in &r.bases {
+        assert!(
+            !b.stops.is_empty() && b.stops[0].at < tripped + 0.01,
+            "{b:?}"
+        );
+        assert!(b.stops.iter().all(|s| s.released == Some(7.0)), "{b:?}");
+        assert!(!b.stopped_at_end);
+        assert!(b.commands_ignored > 10, "{}", b.commands_ignored);
+    }
+    // Held on the faulty reading, the true tensions stayed in bounds.
+    assert_held_in_bounds_and_resumed(&r);
 }
 
 /// Base 1 of the parked scenario, its params as `taut fleet run` gives.
@@ -150,7 +195,7 @@ fn a_stopped_base_holds_its_winches_and_ignores_commands() {
                     .contains(&BaseEvent::Stopped(StopCause::EmergencyStop))
             );
             // Its own e-stop is not raised again.
-            assert!(!out.raise_emergency_stop);
+            assert!(!out.raised_stop);
         }
         if (500..1500).contains(&k) {
             assert_eq!(out.drive, Some((0.0, 0.0)), "step {k}");
@@ -188,7 +233,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
             },
             t,
         );
-        if out.raise_emergency_stop {
+        if out.raised_stop {
             tripped = Some((t, out.events.clone()));
             break;
         }
@@ -216,7 +261,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
         },
         0.0,
     );
-    assert!(out.raise_emergency_stop);
+    assert!(out.raised_stop);
     assert!(
         out.events
             .iter()
@@ -236,12 +281,23 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
         0.1,
     );
     assert!(core.stopped().is_some());
-    core.step(
+    // The base holds the fleet's stop raised until the release lowers it.
+    let out = core.step(
+        BaseInputs {
+            imu: &[level],
+            ..Default::default()
+        },
+        0.15,
+    );
+    assert!(out.raised_stop);
+    let out = core.step(
         BaseInputs {
             emergency_stop: Some(false),
             ..Default::default()
         },
         0.2,
     );
+    assert!(!out.raised_stop);
+    assert!(out.events.contains(&BaseEvent::Released));
     assert!(core.stopped().is_none());
 }

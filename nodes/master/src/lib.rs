@@ -10,7 +10,7 @@
 use std::time::Duration;
 
 use taut_core::node::master::{
-    MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn, TensionsIn,
+    CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn,
 };
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, JointState, MarkerArray, MoveTo, MoveToFeedback,
@@ -46,14 +46,13 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         commands
             .push(node.publisher::<CableCommand>(&format!("{ns}/cable_command"), qos::command())?);
         odometry.push(node.subscription::<Odometry>(&format!("{ns}/odom"), qos::sensor())?);
-        // The tensions each base measures for its loop: its friction-aware
-        // estimate where it sends one, else its load cells.
+        // The core takes both: a base's tension is its estimate where it
+        // sends one.
         states.push(node.subscription::<JointState>(&format!("{ns}/cable_state"), qos::sensor())?);
         estimates.push(
             node.subscription::<JointState>(&format!("{ns}/tension_estimate"), qos::sensor())?,
         );
     }
-    let mut estimating = vec![false; robot.bases.len()];
     let targets = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
     let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
     let reference = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
@@ -82,7 +81,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         core.params().control_time
     );
     let mut pace = Rate::new(period);
-    let (mut heard, mut aimed, mut tensions) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut heard, mut aimed) = (Vec::new(), Vec::new());
+    let (mut cable_states, mut estimated) = (Vec::new(), Vec::new());
     while !should_stop(&stop) {
         let t = node.now();
         if let Some(p) = node.parameter_changes() {
@@ -119,18 +119,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         }
         aimed.clear();
         aimed.extend(targets.drain().iter().map(|m| pose_q(&m.pose)));
-        tensions.clear();
+        cable_states.clear();
+        estimated.clear();
         for b in 0..robot.bases.len() {
-            let estimate = estimates[b].drain().pop();
-            estimating[b] |= estimate.is_some();
-            let state = states[b].drain().pop();
-            let lengths = state.as_ref().map(|m| m.position.clone());
-            let latest = if estimating[b] { estimate } else { state };
-            if let Some(m) = latest {
-                tensions.push(TensionsIn {
+            // The newest of the period: the core samples, it does not filter.
+            if let Some(m) = states[b].drain().pop() {
+                cable_states.push(CableStateIn {
                     base: b,
                     tensions: m.effort,
-                    lengths: lengths.unwrap_or_default(),
+                    lengths: m.position,
+                });
+            }
+            if let Some(m) = estimates[b].drain().pop() {
+                estimated.push(EstimateIn {
+                    base: b,
+                    tensions: m.effort,
                 });
             }
         }
@@ -145,7 +148,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             MasterInputs {
                 odometry: &heard,
                 targets: &aimed,
-                tensions: &tensions,
+                cable_states: &cable_states,
+                estimates: &estimated,
                 emergency_stop: emergency_stop.drain().last().map(|m| m.data),
             },
             t,
@@ -186,8 +190,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             Some(MoveUpdate::Aborted(why)) => move_to.preempt(why),
             None => {}
         }
-        if !out.events.is_empty() {
-            let d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+        let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+        d.extend(node.undecodable_diagnostics(t));
+        if !d.is_empty() {
             taut_ros::logging::diagnostics(&d);
             let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
         }
@@ -198,7 +203,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         move_to.serve();
         pace.sleep();
     }
-    println!("{}", convert::summary("master", &core.summary()));
+    let mut summary = convert::summary("master", &core.summary());
+    summary["undecodable"] = serde_json::json!(node.undecodable());
+    println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
 }

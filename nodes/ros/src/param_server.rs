@@ -89,7 +89,9 @@ impl Store {
             Self::check_one(self, &mut candidate, name, value.clone())?;
         }
         self.params = candidate;
-        self.changed = !params.is_empty();
+        // An empty set changes nothing: it must not hide an earlier set
+        // the node has not taken yet.
+        self.changed |= !params.is_empty();
         Ok(())
     }
 
@@ -425,6 +427,22 @@ mod tests {
         ];
         assert!(s.set_all(&both).is_err());
         assert_eq!(s.get("htlca_tau"), Some(ParamValue::Double(0.3)));
+    }
+
+    #[test]
+    fn an_empty_atomic_set_keeps_an_earlier_set_for_the_node() {
+        let mut s = store();
+        assert_eq!(s.set("htlca_tau", ParamValue::Double(0.3)), Ok(()));
+        assert_eq!(s.set_all(&[]), Ok(()));
+        let taken = s.take_changed().expect("the first set is still to take");
+        assert_eq!(
+            taken.get("htlca_tau").map(|(v, _)| v),
+            Some(ParamValue::Double(0.3))
+        );
+        assert!(s.take_changed().is_none());
+        // And an empty set alone is no change.
+        assert_eq!(s.set_all(&[]), Ok(()));
+        assert!(s.take_changed().is_none());
     }
 
     #[test]

@@ -108,35 +108,7 @@ pub fn check_cdr_le(bytes: &[u8]) -> Result<(), RawError> {
     Ok(())
 }
 
-/// QoS as rosbag2 records it (`offered_qos_profiles`). Durations in ns,
-/// None = unspecified (infinite).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TopicQos {
-    pub reliable: bool,
-    pub transient_local: bool,
-    /// None = keep all.
-    pub depth: Option<u32>,
-    pub deadline_ns: Option<i64>,
-    pub lifespan_ns: Option<i64>,
-    /// false = automatic, true = manual by topic.
-    pub liveliness_manual: bool,
-    pub lease_ns: Option<i64>,
-}
-
-impl Default for TopicQos {
-    /// ROS 2's default profile: reliable, volatile, keep last 10.
-    fn default() -> Self {
-        Self {
-            reliable: true,
-            transient_local: false,
-            depth: Some(10),
-            deadline_ns: None,
-            lifespan_ns: None,
-            liveliness_manual: false,
-            lease_ns: None,
-        }
-    }
-}
+pub use taut_core::qos::TopicQos;
 
 fn finite_ns(d: rustdds::Duration) -> Option<i64> {
     // RTPS durations are 32.32 fixed point: ns -> fraction -> ns truncates
@@ -148,8 +120,17 @@ fn finite_ns(d: rustdds::Duration) -> Option<i64> {
     })
 }
 
-impl TopicQos {
-    pub fn from_dds(q: &QosPolicies) -> Self {
+/// [`TopicQos`] to and from RustDDS's policies.
+pub trait DdsQos: Sized {
+    fn from_dds(q: &QosPolicies) -> Self;
+    /// The policies a writer offering this QoS (or a reader requesting it)
+    /// uses. Readers get a deep history so that a burst is never dropped
+    /// between two polls.
+    fn to_dds(&self, reader: bool) -> QosPolicies;
+}
+
+impl DdsQos for TopicQos {
+    fn from_dds(q: &QosPolicies) -> Self {
         let (liveliness_manual, lease_ns) = match q.liveliness() {
             Some(Liveliness::Automatic { lease_duration }) => (false, finite_ns(lease_duration)),
             Some(
@@ -176,10 +157,7 @@ impl TopicQos {
         }
     }
 
-    /// The policies a writer offering this QoS (or a reader requesting it)
-    /// uses. Readers get a deep history so that a burst is never dropped
-    /// between two polls.
-    pub fn to_dds(&self, reader: bool) -> QosPolicies {
+    fn to_dds(&self, reader: bool) -> QosPolicies {
         let ns =
             |v: Option<i64>| v.map_or(rustdds::Duration::INFINITE, rustdds::Duration::from_nanos);
         let mut b = QosPolicyBuilder::new()

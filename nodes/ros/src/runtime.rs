@@ -2,9 +2,10 @@
 //! (ROS_DOMAIN_ID, localhost-only), typed publishers and subscriptions with
 //! ROS name resolution and remaps, QoS presets, and SIGINT/SIGTERM.
 
+use std::collections::BTreeMap;
 use std::net::{IpAddr, Ipv4Addr};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 pub use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -85,17 +86,22 @@ impl<M: Serialize> Publisher<M> {
 pub struct Subscription<M: DeserializeOwned + 'static> {
     inner: ros2_client::Subscription<M>,
     topic: String,
+    /// Samples that could not be read or decoded (the node's
+    /// [`Undecodable`] shares the count).
+    undecodable: Arc<AtomicU64>,
 }
 
 impl<M: DeserializeOwned + 'static> Subscription<M> {
     /// The next received message, if any (one that cannot be decoded is
-    /// skipped).
+    /// skipped and counted).
     pub fn take(&self) -> Option<M> {
         loop {
             match self.inner.take() {
                 Ok(Some((m, _))) => return Some(m),
                 Ok(None) => return None,
-                Err(_) => continue,
+                Err(_) => {
+                    self.undecodable.fetch_add(1, Ordering::Relaxed);
+                }
             }
         }
     }
@@ -452,6 +458,8 @@ pub struct RosNode {
     stop: Arc<AtomicBool>,
     /// With use_sim_time: /clock.
     sim_clock: Option<Arc<SimClock>>,
+    /// Every subscription's count of samples it could not decode.
+    undecodable: Undecodable,
     // Keeps the participant alive as long as the node.
     _context: Context,
 }
@@ -525,6 +533,7 @@ impl RosNode {
             store: store.clone(),
             stop: stop.clone(),
             sim_clock: None,
+            undecodable: Undecodable::default(),
             _context: context.clone(),
         };
         if use_sim_time {
@@ -648,10 +657,79 @@ impl RosNode {
             .node
             .create_subscription(&topic, Some(qos))
             .map_err(|e| RosError::Dds(format!("subscription {name}: {e}")))?;
+        let topic = self.resolve(name);
+        let undecodable = self.undecodable.counter(&topic);
         Ok(Subscription {
             inner,
-            topic: self.resolve(name),
+            topic,
+            undecodable,
         })
+    }
+
+    /// Samples each topic's subscriptions could not decode (topics with
+    /// any), for the node's summary.
+    pub fn undecodable(&self) -> BTreeMap<String, u64> {
+        self.undecodable.counts()
+    }
+
+    /// A warning for /diagnostics when a topic's undecodable count rose,
+    /// at most once a second.
+    pub fn undecodable_diagnostics(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
+        self.undecodable.news(now)
+    }
+}
+
+/// Per topic, the samples a node's subscriptions could not decode: a peer
+/// sending a wrong type or a broken encoding is named, not silently lost.
+#[derive(Default)]
+pub struct Undecodable {
+    counters: Vec<(String, Arc<AtomicU64>)>,
+    /// What the last diagnostic reported, per topic.
+    reported: BTreeMap<String, u64>,
+    throttle: taut_core::node::Throttle,
+}
+
+impl Undecodable {
+    /// The counter of one more subscription on `topic`.
+    pub fn counter(&mut self, topic: &str) -> Arc<AtomicU64> {
+        let c = Arc::new(AtomicU64::new(0));
+        self.counters.push((topic.to_string(), c.clone()));
+        c
+    }
+
+    pub fn counts(&self) -> BTreeMap<String, u64> {
+        let mut counts = BTreeMap::new();
+        for (topic, c) in &self.counters {
+            let n = c.load(Ordering::Relaxed);
+            if n > 0 {
+                *counts.entry(topic.clone()).or_insert(0) += n;
+            }
+        }
+        counts
+    }
+
+    /// One WARN per topic whose count rose since the last report; nothing
+    /// within a second of the last report (the rise waits for the next).
+    pub fn news(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
+        use taut_core::node::{Diagnostic, Level};
+        let counts = self.counts();
+        let rose: Vec<_> = counts
+            .iter()
+            .filter(|(t, n)| self.reported.get(*t).is_none_or(|r| r < *n))
+            .collect();
+        if rose.is_empty() || !self.throttle.hit(now) {
+            return Vec::new();
+        }
+        let news = rose
+            .iter()
+            .map(|(topic, n)| {
+                Diagnostic::new(Level::Warn, format!("undecodable samples on {topic}"))
+                    .with("topic", topic)
+                    .with("undecodable", n)
+            })
+            .collect();
+        self.reported = counts;
+        news
     }
 }
 
@@ -737,6 +815,28 @@ mod tests {
 
     fn argv(s: &str) -> Vec<String> {
         s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn undecodable_samples_are_counted_per_topic_and_reported_once_a_second() {
+        let mut u = Undecodable::default();
+        let (a, a2, b) = (u.counter("/a"), u.counter("/a"), u.counter("/b"));
+        assert!(u.counts().is_empty() && u.news(0.0).is_empty());
+        a.fetch_add(2, Ordering::Relaxed);
+        a2.fetch_add(1, Ordering::Relaxed);
+        assert_eq!(u.counts(), BTreeMap::from([("/a".to_string(), 3)]));
+        let news = u.news(1.0);
+        assert_eq!(news.len(), 1);
+        assert_eq!(news[0].message, "undecodable samples on /a");
+        assert!(news[0].values.contains(&("undecodable".into(), "3".into())));
+        // No rise, no news; a rise within the second waits for the next.
+        assert!(u.news(1.5).is_empty());
+        b.fetch_add(1, Ordering::Relaxed);
+        assert!(u.news(1.9).is_empty());
+        let news = u.news(2.0);
+        assert_eq!(news.len(), 1);
+        assert_eq!(news[0].message, "undecodable samples on /b");
+        assert_eq!(u.counts().len(), 2);
     }
 
     #[test]

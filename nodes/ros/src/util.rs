@@ -135,3 +135,53 @@ impl Stats {
         }
     }
 }
+
+/// A writer's word on a latched flag topic (`/emergency_stop`): the level
+/// goes out when it changes, and again at the next call after a publish
+/// that failed, so that the topic never says other than the core means. A
+/// writer that never raised the flag says nothing.
+#[derive(Debug, Default)]
+pub struct LatchedFlag {
+    /// The level last published successfully.
+    sent: bool,
+}
+
+impl LatchedFlag {
+    /// Publishes `level` through `publish` unless it is already what this
+    /// writer last said; the publish's error, if it failed.
+    pub fn update<E>(
+        &mut self,
+        level: bool,
+        publish: impl FnOnce(bool) -> Result<(), E>,
+    ) -> Result<(), E> {
+        if level != self.sent {
+            publish(level)?;
+            self.sent = level;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_latched_flag_publishes_changes_and_retries_a_failed_one() {
+        let mut flag = LatchedFlag::default();
+        let sent = std::cell::RefCell::new(Vec::new());
+        let ok = |v: bool| -> Result<(), &str> {
+            sent.borrow_mut().push(v);
+            Ok(())
+        };
+        // Lowered from the start: nothing to say.
+        assert_eq!(flag.update(false, ok), Ok(()));
+        assert!(sent.borrow().is_empty());
+        // The raise fails once: it goes out at the next call, once.
+        assert_eq!(flag.update(true, |_| Err("no writer")), Err("no writer"));
+        assert_eq!(flag.update(true, ok), Ok(()));
+        assert_eq!(flag.update(true, ok), Ok(()));
+        assert_eq!(flag.update(false, ok), Ok(()));
+        assert_eq!(*sent.borrow(), [true, false]);
+    }
+}

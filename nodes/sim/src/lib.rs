@@ -253,8 +253,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                 });
             }
         }
-        if !out.events.is_empty() {
-            let d: Vec<_> = out
+        let undecodable = node.undecodable_diagnostics(t);
+        if !out.events.is_empty() || !undecodable.is_empty() {
+            let mut d: Vec<_> = out
                 .events
                 .iter()
                 .map(|e| {
@@ -268,6 +269,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
                     e.diagnostic(group)
                 })
                 .collect();
+            d.extend(undecodable);
             taut_ros::logging::diagnostics(&d);
             let _ = diag_pub.publish(convert::diagnostics("sim", t, &d));
         }
@@ -278,6 +280,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     summary["realtime_resyncs"] = rate.resyncs.into();
     summary["joint_states_published"] = joint_states_published.into();
     summary["calibration_publish_failures"] = calibration_publish_failures.into();
+    summary["undecodable"] = serde_json::json!(node.undecodable());
     println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())

@@ -476,11 +476,15 @@ pub struct BaseOutputs {
     pub odometry: Option<OdometryOut>,
     /// The drive's twist (v [m/s], w [rad/s]) at `drive.rate`.
     pub drive: Option<(f64, f64)>,
-    /// The base tripped on its own (tension, tilt, bus): the fleet's
-    /// emergency stop is to be raised, so the master and the other bases
-    /// stop with it (one base holding while the others move would strain
-    /// its cables).
-    pub raise_emergency_stop: bool,
+    /// This base holds the fleet's emergency stop raised: it tripped on its
+    /// own (tension, tilt, bus) and the stop has not been released since,
+    /// so the master and the other bases stop with it (one base holding
+    /// while the others move would strain its cables). A level, every
+    /// step: its writer on the latched `/emergency_stop` publishes each
+    /// change (true at the trip, false at the release, so that a late
+    /// joiner hears this writer's last word right) and retries one that
+    /// failed.
+    pub raised_stop: bool,
     pub events: Vec<BaseEvent>,
 }
 
@@ -552,6 +556,8 @@ pub struct BaseCore {
     /// Per cable, with `friction_estimate`.
     friction: Option<Vec<CapstanEstimate>>,
     supervisor: Supervisor,
+    /// See [`BaseOutputs::raised_stop`].
+    raised_stop: bool,
     /// Commands ignored while stopped since the last one taken.
     ignored_since: u64,
     /// A parked base's wheel dead reckoning: (stamp, x, y, yaw).
@@ -709,6 +715,7 @@ impl BaseCore {
             cable_loop,
             friction,
             supervisor,
+            raised_stop: false,
             wheel_track: None,
             wheel_speed: None,
             ignored_since: 0,
@@ -890,6 +897,7 @@ impl BaseCore {
             && self.supervisor.emergency_stop(engaged, now) == Some(false)
         {
             self.out.events.push(BaseEvent::Released);
+            self.raised_stop = false;
         }
         if let Some((_, tension, _)) = &self.measured {
             self.supervisor.tensions(tension, now);
@@ -903,9 +911,10 @@ impl BaseCore {
             self.supervisor.bus_lost(why, now);
         }
         if let (false, Some(cause)) = (was, self.supervisor.stopped()) {
-            self.out.raise_emergency_stop = *cause != StopCause::EmergencyStop;
+            self.raised_stop |= *cause != StopCause::EmergencyStop;
             self.out.events.push(BaseEvent::Stopped(cause.clone()));
         }
+        self.out.raised_stop = self.raised_stop;
     }
 
     /// While stopped: the cable state still goes out (no control).

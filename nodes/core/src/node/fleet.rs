@@ -15,7 +15,7 @@ use super::base::{
     BaseCore, BaseInputs, BaseParams, BaseSummary, ImuIn, WheelOdometry, WinchState,
 };
 use super::master::{
-    MasterCore, MasterInputs, MasterParams, MasterSummary, OdometryIn, TensionsIn,
+    CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterParams, MasterSummary, OdometryIn,
 };
 use super::sim::{DriveIn, SimCore, SimInputs, SimNodeParams, SimSummary, WinchCommandIn};
 use crate::control::cable_loop::Command;
@@ -226,7 +226,8 @@ pub struct FleetRun {
 /// What goes from a base to the master.
 enum Up {
     Odometry(OdometryIn),
-    Tensions(TensionsIn),
+    CableState(CableStateIn),
+    Estimate(EstimateIn),
 }
 
 impl FleetParams {
@@ -266,6 +267,7 @@ pub fn run(
     let every = |rate: f64| ((1.0 / (rate * dt)).round() as u64).max(1);
     let master_every = every(master_params.rate);
     let base_every: Vec<u64> = bases.iter().map(|b| every(b.params().rate)).collect();
+    let estimating: Vec<bool> = bases.iter().map(|b| b.params().friction_estimate).collect();
     let groups: Vec<Vec<usize>> = sim.groups().to_vec();
     let seed = scenario.params.seed;
     let mut down: Link<(usize, Command)> = Link::new(scenario.params.link.clone(), seed ^ 0x5EED);
@@ -278,7 +280,8 @@ pub fn run(
     let mut set_points: Vec<WinchCommandIn> = Vec::new();
     let mut drives: Vec<DriveIn> = Vec::new();
     let mut odometry: Vec<OdometryIn> = Vec::new();
-    let mut tensions: Vec<TensionsIn> = Vec::new();
+    let mut cable_states: Vec<CableStateIn> = Vec::new();
+    let mut estimates: Vec<EstimateIn> = Vec::new();
     let mut heard: Vec<Up> = Vec::new();
     let mut arrived: Vec<(usize, Command)> = Vec::new();
     let mut reference: Option<(f64, [f64; 3])> = None;
@@ -295,6 +298,7 @@ pub fn run(
     let mut estop_schedule = estop_schedule.into_iter().peekable();
     let mut estop_to_master: Option<bool> = None;
     let mut estop_to_bases: Vec<Option<bool>> = vec![None; nb];
+    let mut raised = vec![false; nb];
     let steps = (scenario.duration / dt).round() as u64;
     for step in 0..steps {
         let t = step as f64 * dt;
@@ -306,18 +310,21 @@ pub fn run(
             heard.clear();
             up.receive(t, &mut heard);
             odometry.clear();
-            tensions.clear();
+            cable_states.clear();
+            estimates.clear();
             for h in heard.drain(..) {
                 match h {
                     Up::Odometry(o) => odometry.push(o),
-                    Up::Tensions(m) => tensions.push(m),
+                    Up::CableState(m) => cable_states.push(m),
+                    Up::Estimate(m) => estimates.push(m),
                 }
             }
             let out = master.step(
                 MasterInputs {
                     odometry: &odometry,
                     targets: &[],
-                    tensions: &tensions,
+                    cable_states: &cable_states,
+                    estimates: &estimates,
                     emergency_stop: estop_to_master.take(),
                 },
                 t,
@@ -366,9 +373,14 @@ pub fn run(
                 },
                 t,
             );
-            if out.raise_emergency_stop {
-                estop_to_master = Some(true);
-                estop_to_bases.iter_mut().for_each(|e| *e = Some(true));
+            // A base's own trip raises the fleet's stop, its release lowers
+            // this base's word on it again (as its latched DDS writer does).
+            if out.raised_stop != raised[b] {
+                raised[b] = out.raised_stop;
+                estop_to_master = Some(out.raised_stop);
+                estop_to_bases
+                    .iter_mut()
+                    .for_each(|e| *e = Some(out.raised_stop));
             }
             commands[b].clear();
             winch[b].clear();
@@ -384,17 +396,23 @@ pub fn run(
             if let Some(&(v, w)) = out.drive.as_ref() {
                 drives.push(DriveIn { base: b, v, w });
             }
+            // As the base node publishes them: its cable state, and its
+            // estimate where it makes one (the master samples the newest).
             if let Some(cs) = &out.cable_state
                 && step.is_multiple_of(master_every)
             {
                 up.send(
                     t,
-                    Up::Tensions(TensionsIn {
+                    Up::CableState(CableStateIn {
                         base: b,
-                        tensions: cs.estimates.clone(),
+                        tensions: cs.tensions.clone(),
                         lengths: cs.lengths.clone(),
                     }),
                 );
+                if estimating[b] {
+                    let tensions = cs.estimates.clone();
+                    up.send(t, Up::Estimate(EstimateIn { base: b, tensions }));
+                }
             }
             if let Some(o) = &out.odometry {
                 up.send(

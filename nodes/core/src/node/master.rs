@@ -175,14 +175,20 @@ pub struct OdometryIn {
     pub w: f64,
 }
 
-/// What a base measures of its cables, in their order: the tensions of
-/// its loop (`tension_estimate`, or the load cells' `cable_state`) [N] and
-/// the lengths (`cable_state`) [m] (empty: not heard).
+/// A base's `cable_state`, its cables in their order: the lengths [m]
+/// and the load cells' tensions [N].
 #[derive(Debug, Clone, PartialEq)]
-pub struct TensionsIn {
+pub struct CableStateIn {
     pub base: usize,
     pub tensions: Vec<f64>,
     pub lengths: Vec<f64>,
+}
+
+/// A base's `tension_estimate` (friction-aware, the EE side's) [N].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateIn {
+    pub base: usize,
+    pub tensions: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -190,7 +196,10 @@ pub struct MasterInputs<'a> {
     pub odometry: &'a [OdometryIn],
     /// Poses received on /ee_target.
     pub targets: &'a [PoseQ],
-    pub tensions: &'a [TensionsIn],
+    pub cable_states: &'a [CableStateIn],
+    /// The tension that counts for a base is its loop's: its estimate once
+    /// it has sent one, else its load cells.
+    pub estimates: &'a [EstimateIn],
     /// The fleet's emergency stop, when it changed (`/emergency_stop`).
     pub emergency_stop: Option<bool>,
 }
@@ -433,6 +442,8 @@ pub struct MasterCore {
     /// pretension ramp starts) and the latest.
     start_tensions: Vec<Option<f64>>,
     tensions: Vec<Option<f64>>,
+    /// Per base: it sends a tension estimate (see [`MasterInputs::estimates`]).
+    estimating: Vec<bool>,
     /// Per cable: the length heard before the ramp (where it starts).
     start_lengths: Vec<Option<f64>>,
     /// When pretensioning began (every cable heard, or none in time).
@@ -509,6 +520,7 @@ impl MasterCore {
             start_lengths: vec![None; n_cables],
             ramp_start: None,
             tensions: vec![None; n_cables],
+            estimating: vec![false; nb],
             pretensioned: false,
             drive_from: None,
             emergency_stop: false,
@@ -732,7 +744,7 @@ impl MasterCore {
         };
         let started = *self.started.get_or_insert(now);
         self.take_odometry(inputs.odometry, now);
-        self.take_tensions(inputs.tensions);
+        self.take_tensions(inputs.cable_states, inputs.estimates);
         if let Some(engaged) = inputs.emergency_stop {
             self.take_emergency_stop(engaged, now);
         }
@@ -885,23 +897,36 @@ impl MasterCore {
         self.out.events.push(MasterEvent::EmergencyStop { engaged });
     }
 
-    fn take_tensions(&mut self, tensions: &[TensionsIn]) {
-        for t in tensions {
-            let Some(cables) = self.groups.get(t.base) else {
-                continue;
-            };
-            let before = self.ramp_start.is_none();
-            for (&c, &v) in cables.iter().zip(&t.tensions) {
-                if v.is_finite() {
-                    self.tensions[c] = Some(v);
-                    if before {
-                        self.start_tensions[c] = Some(v.max(0.0));
-                    }
-                }
+    /// The tensions each base regulates: its friction-aware estimate from
+    /// the first one it sends, else its load cells; the lengths from its
+    /// cable state.
+    fn take_tensions(&mut self, states: &[CableStateIn], estimates: &[EstimateIn]) {
+        let before = self.ramp_start.is_none();
+        for e in estimates {
+            if let Some(seen) = self.estimating.get_mut(e.base) {
+                *seen = true;
+                self.take_base_tensions(e.base, &e.tensions, before);
             }
-            for (&c, &l) in cables.iter().zip(&t.lengths) {
+        }
+        let nb = self.groups.len();
+        for s in states.iter().filter(|s| s.base < nb) {
+            if !self.estimating[s.base] {
+                self.take_base_tensions(s.base, &s.tensions, before);
+            }
+            for (&c, &l) in self.groups[s.base].iter().zip(&s.lengths) {
                 if before && l.is_finite() && l > 0.0 {
                     self.start_lengths[c] = Some(l);
+                }
+            }
+        }
+    }
+
+    fn take_base_tensions(&mut self, base: usize, tensions: &[f64], before_ramp: bool) {
+        for (&c, &v) in self.groups[base].iter().zip(tensions) {
+            if v.is_finite() {
+                self.tensions[c] = Some(v);
+                if before_ramp {
+                    self.start_tensions[c] = Some(v.max(0.0));
                 }
             }
         }
@@ -1321,9 +1346,9 @@ mod tests {
         assert!(step(&mut m, &all, 0.0).commands.is_empty());
         // Every base's cables heard at 0.3 N (under T_min) and 1.0 m long,
         // then 1.2 m: the ramp starts from the first hearing.
-        let heard = |t: f64| -> Vec<TensionsIn> {
+        let heard = |t: f64| -> Vec<CableStateIn> {
             (0..4)
-                .map(|b| TensionsIn {
+                .map(|b| CableStateIn {
                     base: b,
                     tensions: vec![0.3, 0.3],
                     lengths: vec![t, t],
@@ -1339,7 +1364,7 @@ mod tests {
                 .step(
                     MasterInputs {
                         odometry: &all,
-                        tensions: if k < 25 { &tensions[..] } else { &[] },
+                        cable_states: if k < 25 { &tensions[..] } else { &[] },
                         ..Default::default()
                     },
                     t,
@@ -1370,6 +1395,56 @@ mod tests {
     }
 
     #[test]
+    fn a_base_s_tension_is_its_estimate_once_it_sends_one() {
+        let robot = robot();
+        let p = params(&[("pretension_time", ParamValue::Double(1.0))]).unwrap();
+        let mut m = MasterCore::new(p, robot.clone()).unwrap();
+        let all: Vec<_> = (0..4).map(|b| odometry(b, 0.0, &robot)).collect();
+        let states: Vec<CableStateIn> = (0..4)
+            .map(|b| CableStateIn {
+                base: b,
+                tensions: vec![1.5, 1.5],
+                lengths: vec![1.0, 1.0],
+            })
+            .collect();
+        let estimate = [EstimateIn {
+            base: 1,
+            tensions: vec![2.5, 2.6],
+        }];
+        let groups = m.groups.clone();
+        let mut heard = |estimates: &[EstimateIn], t: f64| {
+            m.step(
+                MasterInputs {
+                    odometry: &all,
+                    cable_states: &states,
+                    estimates,
+                    ..Default::default()
+                },
+                t,
+            )
+            .unwrap();
+            m.tensions.clone()
+        };
+        // Load cells only: every base's cables at 1.5 N.
+        assert!(heard(&[], 0.0).iter().all(|t| *t == Some(1.5)));
+        // Base 1's estimate counts for its cables, then and after, even in
+        // a period that brings only its load cells.
+        for t in [0.1, 0.2] {
+            let estimates = if t < 0.15 { &estimate[..] } else { &[] };
+            let tensions = heard(estimates, t);
+            for (b, g) in groups.iter().enumerate() {
+                let want: Vec<_> = if b == 1 {
+                    vec![Some(2.5), Some(2.6)]
+                } else {
+                    vec![Some(1.5); 2]
+                };
+                let got: Vec<_> = g.iter().map(|&c| tensions[c]).collect();
+                assert_eq!(got, want, "base {b} at {t}");
+            }
+        }
+    }
+
+    #[test]
     fn driving_bases_wait_for_the_pretension_and_the_plan_knows() {
         let robot = robot();
         let b0 = robot.bases[0].pose;
@@ -1382,8 +1457,8 @@ mod tests {
         ])
         .unwrap();
         let mut m = MasterCore::new(p, robot.clone()).unwrap();
-        let in_band: Vec<TensionsIn> = (0..4)
-            .map(|b| TensionsIn {
+        let in_band: Vec<CableStateIn> = (0..4)
+            .map(|b| CableStateIn {
                 base: b,
                 tensions: vec![2.0, 2.0],
                 lengths: vec![1.0, 1.0],
@@ -1399,7 +1474,7 @@ mod tests {
                 .step(
                     MasterInputs {
                         odometry: &all,
-                        tensions: &in_band,
+                        cable_states: &in_band,
                         ..Default::default()
                     },
                     t,

@@ -280,6 +280,8 @@ pub struct Simulator {
     swivel_power_on: Vec<f64>,
     yaw_power_on: f64,
     load_cell_bias: Vec<f64>,
+    /// `sensors.load_cell_faults` by cable index: (cable, from, until, add).
+    load_cell_faults: Vec<(usize, f64, f64, f64)>,
     gyro_bias: Vec<f64>,
     rng_sensors: Pcg64,
     rng_bases: Pcg64,
@@ -417,6 +419,19 @@ impl Simulator {
             .iter()
             .map(|_| rng_sensors.random_range(-1.0..=1.0) * s.gyro_bias)
             .collect();
+        let load_cell_faults = s
+            .load_cell_faults
+            .iter()
+            .map(
+                |f| match robot.cables.iter().position(|c| c.id == f.cable) {
+                    Some(c) => Ok((c, f.from, f.until, f.add)),
+                    None => Err(SimError::Initial(format!(
+                        "sensors.load_cell_faults: the robot has no cable {}",
+                        f.cable
+                    ))),
+                },
+            )
+            .collect::<Result<_, _>>()?;
         let yaw_power_on = crate::model::matrix_to_euler(&pose.rotation, EulerConvention::Zyx).z;
 
         let nb = bases.len();
@@ -440,6 +455,7 @@ impl Simulator {
             encoder_zero,
             yaw_power_on,
             load_cell_bias,
+            load_cell_faults,
             gyro_bias,
             rng_sensors,
             rng_bases,
@@ -869,9 +885,20 @@ impl Simulator {
         r.load_cells.fresh = lc;
         if lc {
             r.load_cells.value.clear();
-            for (t, b) in self.tension_winch.iter().zip(&self.load_cell_bias) {
+            for (c, (t, b)) in self
+                .tension_winch
+                .iter()
+                .zip(&self.load_cell_bias)
+                .enumerate()
+            {
+                let fault: f64 = self
+                    .load_cell_faults
+                    .iter()
+                    .filter(|f| f.0 == c && (f.1..f.2).contains(&r.time))
+                    .map(|f| f.3)
+                    .sum();
                 r.load_cells.value.push(
-                    (t + b + gauss(rng, s.load_cell_noise))
+                    (t + b + gauss(rng, s.load_cell_noise) + fault)
                         .clamp(-s.load_cell_full_scale, s.load_cell_full_scale),
                 );
             }

@@ -129,6 +129,20 @@ pub struct SensorParams {
     pub gyro_noise: f64,
     pub gyro_bias: f64,
     pub odometry_rate: f64,
+    /// Load cells driven off their true reading for a while (a knock, a
+    /// loose connector): `load_cell_faults: [{cable: ID, from: S, until: S,
+    /// add: N}]`.
+    pub load_cell_faults: Vec<LoadCellFault>,
+}
+
+/// A load cell reading `add` [N] off its true value in [from, until) [s].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadCellFault {
+    /// The cable's id in the robot file.
+    pub cable: u32,
+    pub from: f64,
+    pub until: f64,
+    pub add: f64,
 }
 
 impl Default for SensorParams {
@@ -151,6 +165,7 @@ impl Default for SensorParams {
             gyro_noise: 0.005,
             gyro_bias: 0.002,
             odometry_rate: 50.0,
+            load_cell_faults: Vec::new(),
         }
     }
 }
@@ -521,6 +536,24 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
             / 60.0;
         s.gyro_noise = opt_f64(&m, "gyro_noise", s.gyro_noise, Node::non_negative_f64)?;
         s.gyro_bias = opt_f64(&m, "gyro_bias", s.gyro_bias, Node::non_negative_f64)?;
+        if let Some(faults) = m.opt("load_cell_faults") {
+            for f in faults.seq()? {
+                let fm = f.map_of(&["cable", "from", "until", "add"])?;
+                let fault = LoadCellFault {
+                    cable: fm.req("cable")?.u32()?,
+                    from: fm.req("from")?.non_negative_f64()?,
+                    until: fm.req("until")?.f64()?,
+                    add: fm.req("add")?.f64()?,
+                };
+                if fault.until <= fault.from {
+                    return Err(f.error(format!(
+                        "until ({}) must come after from ({})",
+                        fault.until, fault.from
+                    )));
+                }
+                s.load_cell_faults.push(fault);
+            }
+        }
         m.finish()?;
     }
     let mut base_paths = Vec::new();
