@@ -11,26 +11,31 @@
 //! pulleys; [`taut_core::node::frames`]), `cmd_vel` (geometry_msgs/Twist
 //! to the drive) and `/diagnostics`. What the base does, and its parameters, are the core's.
 //!
-//! With `hardware: dynamixel` the winches are Dynamixel servos and the load
-//! cells a microcontroller's serial line (taut_hw): the node reads them and
-//! writes the goals itself each period instead of `winch/joint_states` and
-//! `winch/command`, and publishes what it read on `winch/joint_states` (for
-//! bags and tools). A trip of its own supervisor raises `/emergency_stop`
-//! for the fleet.
+//! The winches are a [`WinchInterface`]: the simulator's topics
+//! ([`SimWinches`]), or with `hardware: dynamixel` Dynamixel servos and the
+//! load cells' serial line (taut_hw), which the node reads and writes
+//! itself each period, publishing what it read on `winch/joint_states`
+//! (for bags and tools). A trip of its own supervisor raises
+//! `/emergency_stop` for the fleet.
 
 use std::time::Duration;
 
-use taut_core::hw::Hardware;
-use taut_core::model::PlanarPose;
-use taut_core::node::base::{BaseCore, BaseInputs, BaseParams, ImuIn, WheelOdometry, WinchState};
-use taut_core::node::{Throttle, frames};
-use taut_hw::winches::{WinchEvent, Winches};
+use taut_core::hw::{Hardware, WinchInterface, WinchRead};
+use taut_core::model::{PlanarPose, Robot};
+use taut_core::node::base::{
+    BaseCore, BaseInputs, BaseOutputs, BaseParams, ImuIn, WheelOdometry, WinchState,
+};
+use taut_core::node::{Diagnostic, Throttle, frames};
+use taut_hw::winches::Winches;
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, Imu, JointState, Odometry, TfMessage, Twist,
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::{LatchedFlag, Rate};
-use taut_ros::{LiveParameters, RosError, RosNode, configure, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    LiveParameters, Publisher, RosError, RosNode, Subscription, configure, qos, should_stop,
+    shutdown_flag,
+};
 
 pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "base", "/")?;
@@ -41,20 +46,9 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         taut_core::node::base::SetupError::Compute(e) => RosError::from(e),
         e => RosError::Params(cfg.params.error(e.field(), e.to_string())),
     })?;
-    let frames = core.params().frames.clone();
-    let fixed_frames = frames::base_static(&robot, core.params().base_id, &frames)
-        .expect("checked by BaseCore::new");
-    let parked = robot
-        .bases
-        .iter()
-        .find(|b| b.id == core.params().base_id)
-        .expect("checked by BaseCore::new")
-        .pose;
-    let names = core.names().to_vec();
-
     // The hardware opens first: a wrong port, baud, id or model stops the
     // node here, naming the parameter, before anything moves.
-    let mut hardware = match &core.params().hardware {
+    let hardware = match &core.params().hardware {
         Hardware::Sim => None,
         Hardware::Dynamixel { bus, load_cells } => {
             let winch = robot.winch.as_ref().expect("checked by BaseCore::new");
@@ -63,7 +57,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             Some(hw)
         }
     };
-
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
     let mut node = RosNode::with_live(
@@ -73,51 +66,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             BaseParams::from_params,
         )),
     )?;
-    let commands = node.subscription::<CableCommand>("cable_command", qos::command())?;
-    let winch_states = hardware
-        .is_none()
-        .then(|| node.subscription::<JointState>("winch/joint_states", qos::sensor()))
-        .transpose()?;
-    let hardware_states = hardware
-        .is_some()
-        .then(|| node.publisher::<JointState>("winch/joint_states", qos::sensor()))
-        .transpose()?;
-    let raise = node.publisher::<Bool>("/emergency_stop", qos::latched())?;
-    let (mut raised, mut raise_failed) = (LatchedFlag::default(), Throttle::default());
-    let wheel_odom = node.subscription::<Odometry>("wheel_odom", qos::sensor())?;
-    let imu = node.subscription::<Imu>("imu", qos::sensor())?;
-    let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
-    // The winch goals are a 500 Hz stream: best effort, as a servo bus
-    // would drop a frame rather than resend it. Reliable, each loss waited
-    // for a repair a few ms later; between hosts (the LAN rehearsal) goals
-    // reached the sim 3-13 ms late on average, and the fleet's mean tension
-    // error rose with that delay from 0.024 to 0.043 N (docs/EXPERIMENTS.md).
-    let winch_command = hardware
-        .is_none()
-        .then(|| node.publisher::<JointState>("winch/command", qos::sensor()))
-        .transpose()?;
-    let cable_state = node.publisher::<JointState>("cable_state", qos::sensor())?;
-    let estimate = core
-        .params()
-        .friction_estimate
-        .then(|| node.publisher::<JointState>("tension_estimate", qos::sensor()))
-        .transpose()?;
-    let odom = node.publisher::<Odometry>("odom", qos::sensor())?;
-    let cmd_vel = node.publisher::<Twist>("cmd_vel", qos::command())?;
-    let tf = node.publisher::<TfMessage>("/tf", qos::tf())?;
-    let tf_static = node.publisher::<TfMessage>("/tf_static", qos::tf_static())?;
-    let _ = tf_static.publish(convert::tf(
-        fixed_frames
-            .iter()
-            .map(|f| convert::transform(&f.pose, node.now(), &f.parent, &f.child))
-            .collect(),
-    ));
-    let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
-
+    let mut winches: Box<dyn WinchInterface> = match hardware {
+        Some(hw) => Box::new(hw),
+        None => Box::new(SimWinches::open(&mut node, core.names())?),
+    };
+    let mut ports = Ports::open(&mut node, &core, &robot)?;
     log::info!(
         "base {}: cables {:?}, {} Hz, HTLCA {}, hardware {}",
         core.params().base_id,
-        names,
+        core.names(),
         core.params().rate,
         if core.params().htlca { "on" } else { "off" },
         match core.params().hardware {
@@ -128,170 +85,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut pace = Rate::new(period);
     while !should_stop(&stop) {
         let t = node.now();
-        if let Some(p) = node.parameter_changes() {
-            // Checked by the validator; a failure here is a bug, not input.
-            match BaseParams::from_params(&p) {
-                Ok(p) => {
-                    core.set_live(&p);
-                    log::info!(
-                        "HTLCA retuned: tau {} s, max correction {} m, ramp {} s",
-                        p.htlca_tau,
-                        p.htlca_max_correction,
-                        p.htlca_ramp_time
-                    );
-                }
-                Err(e) => log::error!("parameters refused after the check: {e}"),
-            }
-        }
-        let cmds: Vec<_> = commands.drain().iter().map(convert::command).collect();
-        let mut hw_diagnostics = Vec::new();
-        let mut bus_lost = None;
-        let states: Vec<WinchState> = match (&mut hardware, &winch_states) {
-            (Some(hw), _) => {
-                let (state, events) = hw.read(t);
-                for e in &events {
-                    if let WinchEvent::BusLost(why) = e {
-                        bus_lost = Some(why.clone());
-                    }
-                    hw_diagnostics.extend(e.diagnostics());
-                }
-                if let (Some(p), Some(s)) = (&hardware_states, &state) {
-                    let _ = p.publish(JointState {
-                        header: Header::new(t, ""),
-                        name: names.clone(),
-                        position: s.position.clone(),
-                        velocity: vec![],
-                        effort: s.effort.clone(),
-                    });
-                }
-                state.into_iter().collect()
-            }
-            (None, Some(sub)) => sub
-                .drain()
-                .into_iter()
-                .map(|m| WinchState {
-                    stamp: m.header.stamp.seconds(),
-                    position: m.position,
-                    effort: m.effort,
-                })
-                .collect(),
-            (None, None) => Vec::new(),
-        };
-        let wheel: Vec<WheelOdometry> = wheel_odom
-            .drain()
-            .iter()
-            .map(|m| WheelOdometry {
-                stamp: m.header.stamp.seconds(),
-                v: m.twist.twist.linear.x,
-                w: m.twist.twist.angular.z,
-            })
-            .collect();
-        let gyro: Vec<ImuIn> = imu
-            .drain()
-            .iter()
-            .map(|m| ImuIn {
-                stamp: m.header.stamp.seconds(),
-                gyro_z: m.angular_velocity.z,
-                // REP-145: a covariance of -1 says there is no orientation.
-                orientation: (m.orientation_covariance[0] >= 0.0).then_some([
-                    m.orientation.x,
-                    m.orientation.y,
-                    m.orientation.z,
-                    m.orientation.w,
-                ]),
-            })
-            .collect();
-        let out = core.step(
-            BaseInputs {
-                commands: &cmds,
-                winch: &states,
-                wheel: &wheel,
-                imu: &gyro,
-                emergency_stop: emergency_stop.drain().last().map(|m| m.data),
-                bus_lost: bus_lost.as_deref(),
-            },
-            t,
-        );
+        retune(&node, &mut core);
+        let read = winches.read(t);
+        let inputs = ports.take();
+        let out = core.step(inputs.with(&read), t);
         if let Some(sp) = &out.winch {
-            match (&mut hardware, &winch_command) {
-                (Some(hw), _) => hw.write(sp),
-                (None, Some(p)) => {
-                    let _ = p.publish(JointState {
-                        header: Header::new(t, ""),
-                        name: names.clone(),
-                        position: sp.clone(),
-                        ..Default::default()
-                    });
-                }
-                (None, None) => {}
-            }
+            winches.write(sp, t);
         }
-        // The core's word on the fleet's stop (late joiners get every
-        // writer's last sample); a failed publish is tried again next step.
-        if let Err(e) = raised.update(out.raised_stop, |data| raise.publish(Bool { data }))
-            && raise_failed.hit(t)
-        {
-            log::error!("/emergency_stop: {e}");
-        }
-        if let Some(s) = &out.cable_state {
-            let _ = cable_state.publish(JointState {
-                header: Header::new(t, ""),
-                name: names.clone(),
-                position: s.lengths.clone(),
-                velocity: vec![],
-                effort: s.tensions.clone(),
-            });
-            if let Some(p) = &estimate {
-                let _ = p.publish(JointState {
-                    header: Header::new(t, ""),
-                    name: names.clone(),
-                    effort: s.estimates.clone(),
-                    ..Default::default()
-                });
-            }
-        }
-        if let Some(o) = &out.odometry {
-            // The EKF runs in world coordinates (it starts at the parked
-            // pose); TF hangs the base from where it started.
-            let world_pose = PlanarPose::new(o.x, o.y, o.yaw);
-            let pose = frames::planar(&world_pose);
-            let mut msg = Odometry {
-                header: Header::new(t, &frames.world),
-                child_frame_id: frames.base.clone(),
-                ..Default::default()
-            };
-            msg.pose.pose = convert::pose(&pose);
-            msg.pose.covariance = o.covariance;
-            msg.twist.twist.linear.x = o.v;
-            msg.twist.twist.angular.z = o.w;
-            let _ = tf.publish(convert::tf(vec![convert::transform(
-                &frames::planar(&frames::relative(&parked, &world_pose)),
-                t,
-                &frames.odom,
-                &frames.base,
-            )]));
-            let _ = odom.publish(msg);
-        }
-        if let Some((v, w)) = out.drive {
-            let mut twist = Twist::default();
-            twist.linear.x = v;
-            twist.angular.z = w;
-            let _ = cmd_vel.publish(twist);
-        }
+        let mut hw_diagnostics = read.diagnostics;
         hw_diagnostics.extend(node.undecodable_diagnostics(t));
-        if !out.events.is_empty() || !hw_diagnostics.is_empty() {
-            let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
-            d.append(&mut hw_diagnostics);
-            taut_ros::logging::diagnostics(&d);
-            let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
-        }
+        ports.publish(out, &hw_diagnostics, &name, t);
         pace.sleep();
     }
     // Ctrl-C / SIGTERM: the servos hold where they are (torque stays on
     // unless dynamixel.torque_off_at_exit: the EE hangs on its cables).
-    if let Some(hw) = &mut hardware
-        && let Err(e) = hw.shut_down()
-    {
+    if let Err(e) = winches.shut_down() {
         log::error!("holding at exit failed: {e}");
     }
     let mut summary = convert::summary(&name, &core.summary(node.now()));
@@ -299,4 +107,277 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
+}
+
+/// Takes a parameter set the node accepted since the last period.
+fn retune(node: &RosNode, core: &mut BaseCore) {
+    let Some(p) = node.parameter_changes() else {
+        return;
+    };
+    // Checked by the validator; a failure here is a bug, not input.
+    match BaseParams::from_params(&p) {
+        Ok(p) => {
+            core.set_live(&p);
+            log::info!(
+                "HTLCA retuned: tau {} s, max correction {} m, ramp {} s",
+                p.htlca_tau,
+                p.htlca_max_correction,
+                p.htlca_ramp_time
+            );
+        }
+        Err(e) => log::error!("parameters refused after the check: {e}"),
+    }
+}
+
+/// The simulator's winches: its `winch/joint_states` in (position =
+/// paid-out length since power-on, effort = load cell), `winch/command`
+/// out. The winch goals are a 500 Hz stream: best effort, as a servo bus
+/// would drop a frame rather than resend it. Reliable, each loss waited
+/// for a repair a few ms later; between hosts (the LAN rehearsal) goals
+/// reached the sim 3-13 ms late on average, and the fleet's mean tension
+/// error rose with that delay from 0.024 to 0.043 N (docs/EXPERIMENTS.md).
+pub struct SimWinches {
+    states: Subscription<JointState>,
+    command: Publisher<JointState>,
+    names: Vec<String>,
+}
+
+impl SimWinches {
+    pub fn open(node: &mut RosNode, names: &[String]) -> Result<Self, RosError> {
+        Ok(Self {
+            states: node.subscription("winch/joint_states", qos::sensor())?,
+            command: node.publisher("winch/command", qos::sensor())?,
+            names: names.to_vec(),
+        })
+    }
+}
+
+impl WinchInterface for SimWinches {
+    fn read(&mut self, _now: f64) -> WinchRead {
+        let states = self.states.drain().into_iter().map(winch_state).collect();
+        WinchRead {
+            states,
+            ..Default::default()
+        }
+    }
+
+    fn write(&mut self, setpoints: &[f64], now: f64) {
+        let _ = self.command.publish(JointState {
+            header: Header::new(now, ""),
+            name: self.names.clone(),
+            position: setpoints.to_vec(),
+            ..Default::default()
+        });
+    }
+}
+
+/// sensor_msgs/JointState -> the core's winch state.
+pub fn winch_state(m: JointState) -> WinchState {
+    WinchState {
+        stamp: m.header.stamp.seconds(),
+        position: m.position,
+        effort: m.effort,
+    }
+}
+
+/// nav_msgs/Odometry (the drive's) -> the core's wheel odometry.
+pub fn wheel_odometry(m: &Odometry) -> WheelOdometry {
+    WheelOdometry {
+        stamp: m.header.stamp.seconds(),
+        v: m.twist.twist.linear.x,
+        w: m.twist.twist.angular.z,
+    }
+}
+
+/// sensor_msgs/Imu -> the core's gyro and (REP-145: a covariance of -1
+/// says there is none) orientation.
+pub fn imu(m: &Imu) -> ImuIn {
+    ImuIn {
+        stamp: m.header.stamp.seconds(),
+        gyro_z: m.angular_velocity.z,
+        orientation: (m.orientation_covariance[0] >= 0.0).then_some([
+            m.orientation.x,
+            m.orientation.y,
+            m.orientation.z,
+            m.orientation.w,
+        ]),
+    }
+}
+
+/// The base's topics other than the winches'.
+struct Ports {
+    commands: Subscription<CableCommand>,
+    wheel_odom: Subscription<Odometry>,
+    imu: Subscription<Imu>,
+    emergency_stop: Subscription<Bool>,
+    /// Its word on `/emergency_stop`, and failures to say it.
+    raise: Publisher<Bool>,
+    raised: LatchedFlag,
+    raise_failed: Throttle,
+    /// A hardware base shows what it read where the simulator's state
+    /// would be; a simulated one leaves that topic to the sim.
+    hardware_states: Option<Publisher<JointState>>,
+    cable_state: Publisher<JointState>,
+    estimate: Option<Publisher<JointState>>,
+    odom: Publisher<Odometry>,
+    cmd_vel: Publisher<Twist>,
+    tf: Publisher<TfMessage>,
+    diagnostics: Publisher<DiagnosticArray>,
+    /// Latched: kept for the late joiners of /tf_static.
+    _tf_static: Publisher<TfMessage>,
+    names: Vec<String>,
+    frames: frames::BaseFrames,
+    parked: PlanarPose,
+    /// This period's messages, as the core's inputs.
+    taken: Taken,
+}
+
+#[derive(Default)]
+struct Taken {
+    commands: Vec<taut_core::control::cable_loop::Command>,
+    wheel: Vec<WheelOdometry>,
+    imu: Vec<ImuIn>,
+    emergency_stop: Option<bool>,
+}
+
+impl Taken {
+    fn with<'a>(&'a self, winches: &'a WinchRead) -> BaseInputs<'a> {
+        BaseInputs {
+            commands: &self.commands,
+            winch: &winches.states,
+            wheel: &self.wheel,
+            imu: &self.imu,
+            emergency_stop: self.emergency_stop,
+            bus_lost: winches.bus_lost.as_deref(),
+        }
+    }
+}
+
+impl Ports {
+    fn open(node: &mut RosNode, core: &BaseCore, robot: &Robot) -> Result<Self, RosError> {
+        let p = core.params();
+        let fixed =
+            frames::base_static(robot, p.base_id, &p.frames).expect("checked by BaseCore::new");
+        let tf_static = node.publisher::<TfMessage>("/tf_static", qos::tf_static())?;
+        let _ = tf_static.publish(convert::tf(
+            fixed
+                .iter()
+                .map(|f| convert::transform(&f.pose, node.now(), &f.parent, &f.child))
+                .collect(),
+        ));
+        let parked = robot
+            .bases
+            .iter()
+            .find(|b| b.id == p.base_id)
+            .expect("checked by BaseCore::new")
+            .pose;
+        let hardware = matches!(p.hardware, Hardware::Dynamixel { .. });
+        Ok(Self {
+            commands: node.subscription("cable_command", qos::command())?,
+            wheel_odom: node.subscription("wheel_odom", qos::sensor())?,
+            imu: node.subscription("imu", qos::sensor())?,
+            emergency_stop: node.subscription("/emergency_stop", qos::latched())?,
+            raise: node.publisher("/emergency_stop", qos::latched())?,
+            raised: LatchedFlag::default(),
+            raise_failed: Throttle::default(),
+            hardware_states: hardware
+                .then(|| node.publisher("winch/joint_states", qos::sensor()))
+                .transpose()?,
+            cable_state: node.publisher("cable_state", qos::sensor())?,
+            estimate: p
+                .friction_estimate
+                .then(|| node.publisher("tension_estimate", qos::sensor()))
+                .transpose()?,
+            odom: node.publisher("odom", qos::sensor())?,
+            cmd_vel: node.publisher("cmd_vel", qos::command())?,
+            tf: node.publisher("/tf", qos::tf())?,
+            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            _tf_static: tf_static,
+            names: core.names().to_vec(),
+            frames: p.frames.clone(),
+            parked,
+            taken: Taken::default(),
+        })
+    }
+
+    /// Everything that came since the last period.
+    fn take(&mut self) -> &Taken {
+        let t = &mut self.taken;
+        t.commands = self.commands.drain().iter().map(convert::command).collect();
+        t.wheel = self.wheel_odom.drain().iter().map(wheel_odometry).collect();
+        t.imu = self.imu.drain().iter().map(imu).collect();
+        t.emergency_stop = self.emergency_stop.drain().last().map(|m| m.data);
+        &self.taken
+    }
+
+    fn publish(&mut self, out: &BaseOutputs, hw: &[Diagnostic], name: &str, t: f64) {
+        if let (Some(p), Some(s)) = (&self.hardware_states, &out.hardware_state) {
+            let _ = p.publish(self.joints(t, &s.position, &s.effort));
+        }
+        // The core's word on the fleet's stop (late joiners get every
+        // writer's last sample); a failed publish is tried again next step.
+        let raise = &self.raise;
+        if let Err(e) = self
+            .raised
+            .update(out.raised_stop, |data| raise.publish(Bool { data }))
+            && self.raise_failed.hit(t)
+        {
+            log::error!("/emergency_stop: {e}");
+        }
+        if let Some(s) = &out.cable_state {
+            let _ = self
+                .cable_state
+                .publish(self.joints(t, &s.lengths, &s.tensions));
+            if let Some(p) = &self.estimate {
+                let _ = p.publish(self.joints(t, &[], &s.estimates));
+            }
+        }
+        if let Some(o) = &out.odometry {
+            self.odometry(o, t);
+        }
+        if let Some((v, w)) = out.drive {
+            let mut twist = Twist::default();
+            twist.linear.x = v;
+            twist.angular.z = w;
+            let _ = self.cmd_vel.publish(twist);
+        }
+        let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
+        d.extend_from_slice(hw);
+        if !d.is_empty() {
+            taut_ros::logging::diagnostics(&d);
+            let _ = self.diagnostics.publish(convert::diagnostics(name, t, &d));
+        }
+    }
+
+    fn joints(&self, t: f64, position: &[f64], effort: &[f64]) -> JointState {
+        JointState {
+            header: Header::new(t, ""),
+            name: self.names.clone(),
+            position: position.to_vec(),
+            velocity: vec![],
+            effort: effort.to_vec(),
+        }
+    }
+
+    /// The EKF runs in world coordinates (it starts at the parked pose); TF
+    /// hangs the base from where it started.
+    fn odometry(&self, o: &taut_core::node::base::OdometryOut, t: f64) {
+        let world_pose = PlanarPose::new(o.x, o.y, o.yaw);
+        let mut msg = Odometry {
+            header: Header::new(t, &self.frames.world),
+            child_frame_id: self.frames.base.clone(),
+            ..Default::default()
+        };
+        msg.pose.pose = convert::pose(&frames::planar(&world_pose));
+        msg.pose.covariance = o.covariance;
+        msg.twist.twist.linear.x = o.v;
+        msg.twist.twist.angular.z = o.w;
+        let _ = self.tf.publish(convert::tf(vec![convert::transform(
+            &frames::planar(&frames::relative(&self.parked, &world_pose)),
+            t,
+            &self.frames.odom,
+            &self.frames.base,
+        )]));
+        let _ = self.odom.publish(msg);
+    }
 }

@@ -11,8 +11,8 @@ use taut_core::hw::loadcell::{Calibration, Decoder, Frame, Refused};
 pub struct LoadCells {
     port: SerialPort,
     decoder: Decoder,
-    /// The latest good frame and when it came.
-    pub latest: Option<(Frame, Instant)>,
+    /// The latest good frame and when it came [s, the caller's clock].
+    pub latest: Option<(Frame, f64)>,
     /// The latest refusal, for a diagnostic.
     pub last_refusal: Option<Refused>,
 }
@@ -29,9 +29,9 @@ impl LoadCells {
         })
     }
 
-    /// Reads what has come (never blocks long); returns whether a new
-    /// frame came.
-    pub fn poll(&mut self) -> std::io::Result<bool> {
+    /// Reads what has come (never blocks long) at `now` [s]; returns
+    /// whether a new frame came.
+    pub fn poll(&mut self, now: f64) -> std::io::Result<bool> {
         let mut buf = [0u8; 1024];
         let mut fresh = false;
         loop {
@@ -41,7 +41,7 @@ impl LoadCells {
                     for r in self.decoder.feed(&buf[..n]) {
                         match r {
                             Ok(f) => {
-                                self.latest = Some((f, Instant::now()));
+                                self.latest = Some((f, now));
                                 fresh = true;
                             }
                             Err(why) => self.last_refusal = Some(why),
@@ -63,18 +63,19 @@ impl LoadCells {
         (self.decoder.frames, self.decoder.refused, self.decoder.lost)
     }
 
-    /// The latest tensions [N] if no older than `max_age`.
-    pub fn tensions(&self, cal: &Calibration, max_age: Duration) -> Option<Vec<f64>> {
+    /// The latest tensions [N] if no older than `max_age` [s] at `now`.
+    pub fn tensions(&self, cal: &Calibration, max_age: f64, now: f64) -> Option<Vec<f64>> {
         let (f, at) = self.latest.as_ref()?;
-        (at.elapsed() <= max_age).then(|| cal.tensions(f)).flatten()
+        (now - at <= max_age).then(|| cal.tensions(f)).flatten()
     }
 
     /// Frames for `duration` (tare and calibration).
     pub fn collect(&mut self, duration: Duration) -> std::io::Result<Vec<Frame>> {
-        let end = Instant::now() + duration;
+        // A command's helper (tare, calibration): the wall clock is its own.
+        let start = Instant::now();
         let mut frames = Vec::new();
-        while Instant::now() < end {
-            if self.poll()? {
+        while start.elapsed() < duration {
+            if self.poll(start.elapsed().as_secs_f64())? {
                 frames.push(self.latest.as_ref().expect("a frame").0.clone());
             }
             std::thread::sleep(Duration::from_millis(2));

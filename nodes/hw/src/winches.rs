@@ -7,15 +7,12 @@
 //! `winch`); a set-point goes back the same way. A bus silent for
 //! `dynamixel.lost_after` is reported once (the base's supervisor stops
 //! it: the servos keep their last goal, so the winches hold) and retried
-//! every half
-//! second; when it answers again the servos come back holding where they
+//! every half second (times are the base's clock, passed in by each read); when it answers again the servos come back holding where they
 //! are, unless their positions jumped (a power loss resets the multi-turn
 //! count: the lengths would be wrong, so the bus stays lost).
 
-use std::time::{Duration, Instant};
-
 use taut_core::hw::loadcell::Calibration;
-use taut_core::hw::{DynamixelParams, LoadCellParams};
+use taut_core::hw::{DynamixelParams, LoadCellParams, WinchInterface, WinchRead};
 use taut_core::model::Winch;
 use taut_core::node::base::WinchState;
 use taut_core::node::{Diagnostic, Level};
@@ -52,14 +49,17 @@ pub struct Winches {
     /// The latest positions read [counts].
     last: Vec<i32>,
     lost: Option<String>,
-    /// Since when the servos have not answered (under `lost_after`).
-    silent_since: Option<Instant>,
-    retry_at: Instant,
-    health_at: Instant,
+    /// Times are the base's clock [s], passed in by each read: since when
+    /// the servos have not answered (under `lost_after`).
+    silent_since: Option<f64>,
+    /// The next reconnection attempt (None: at the next read).
+    retry_at: Option<f64>,
+    /// The next health report (None: a second after the first read).
+    health_at: Option<f64>,
     /// The load cells' counters at the last report.
     reported: (u64, u64, u64),
     /// A frame older than this is stale [s].
-    max_age: Duration,
+    max_age: f64,
     write_failed: Option<String>,
     /// The load-cell port's reads fail (reported once).
     cells_failing: bool,
@@ -90,7 +90,6 @@ impl Winches {
                 message: format!("cannot open {}: {e}", load_cells.port),
             },
         )?;
-        let now = Instant::now();
         Ok(Self {
             servos: Some(servos),
             params: bus.clone(),
@@ -104,32 +103,32 @@ impl Winches {
             zero,
             lost: None,
             silent_since: None,
-            retry_at: now,
-            health_at: now + Duration::from_secs(1),
+            retry_at: None,
+            health_at: None,
             reported: (0, 0, 0),
-            max_age: Duration::from_secs_f64(max_age),
+            max_age,
             write_failed: None,
             cells_failing: false,
         })
     }
 
-    fn lose(&mut self, why: String, events: &mut Vec<WinchEvent>) {
+    fn lose(&mut self, why: String, now: f64, events: &mut Vec<WinchEvent>) {
         self.servos = None;
         self.silent_since = None;
         if self.lost.is_none() {
             events.push(WinchEvent::BusLost(why.clone()));
         }
         self.lost = Some(why);
-        self.retry_at = Instant::now() + Duration::from_millis(500);
+        self.retry_at = Some(now + RETRY);
     }
 
-    /// This period's winch state (`stamp`: the base's clock), or None while
-    /// the bus is lost; and what to report.
-    pub fn read(&mut self, stamp: f64) -> (Option<WinchState>, Vec<WinchEvent>) {
+    /// This period's winch state at `now` (the base's clock [s], its
+    /// stamp), or None while the bus is lost; and what to report.
+    pub fn read_events(&mut self, now: f64) -> (Option<WinchState>, Vec<WinchEvent>) {
         let mut events = Vec::new();
         // A failing load-cell port is reported once (its tensions go stale:
         // the base holds), and again after it recovered and failed anew.
-        match self.load_cells.poll() {
+        match self.load_cells.poll(now) {
             Err(e) if !self.cells_failing => {
                 self.cells_failing = true;
                 events.push(WinchEvent::LoadCells {
@@ -143,20 +142,19 @@ impl Winches {
             Ok(_) => self.cells_failing = false,
         }
         if let Some(why) = self.write_failed.take() {
-            self.lose(why, &mut events);
+            self.lose(why, now, &mut events);
         }
-        if self.servos.is_none() && Instant::now() >= self.retry_at {
-            self.try_reconnect(&mut events);
+        if self.servos.is_none() && self.retry_at.is_none_or(|at| now >= at) {
+            self.try_reconnect(now, &mut events);
         }
         let Some(servos) = self.servos.as_mut() else {
             return (None, events);
         };
-        // Silence counts from when the first unanswered read was sent.
-        let asked = Instant::now();
+        // Silence counts from the period of the first unanswered read.
         let states = match servos.read_state() {
             Ok(s) => s,
             Err(e) => {
-                self.lose(e.to_string(), &mut events);
+                self.lose(e.to_string(), now, &mut events);
                 return (None, events);
             }
         };
@@ -169,10 +167,11 @@ impl Winches {
             .map(|(id, _)| *id)
             .collect();
         if !silent.is_empty() {
-            let since = *self.silent_since.get_or_insert(asked);
-            if since.elapsed().as_secs_f64() >= self.params.lost_after {
+            let since = *self.silent_since.get_or_insert(now);
+            if now - since >= self.params.lost_after {
                 self.lose(
                     format!("no answer from ids {silent:?} on {}", self.params.port),
+                    now,
                     &mut events,
                 );
             }
@@ -181,9 +180,10 @@ impl Winches {
         self.silent_since = None;
         let alert = states.iter().flatten().any(|s| s.alert);
         self.last = states.iter().flatten().map(|s| s.position).collect();
-        if alert || Instant::now() >= self.health_at {
-            self.health_at = Instant::now() + Duration::from_secs(1);
-            self.report_health(&mut events);
+        let health_at = *self.health_at.get_or_insert(now + HEALTH_PERIOD);
+        if alert || now >= health_at {
+            self.health_at = Some(now + HEALTH_PERIOD);
+            self.report_health(now, &mut events);
         }
         let position = (0..self.zero.len())
             .map(|k| {
@@ -193,13 +193,13 @@ impl Winches {
             .collect();
         let effort = self
             .load_cells
-            .tensions(&self.calibration, self.max_age)
+            .tensions(&self.calibration, self.max_age, now)
             // No fresh frame: not a number, which the base refuses (its
             // loop holds) and counts.
             .unwrap_or_else(|| vec![f64::NAN; self.zero.len()]);
         (
             Some(WinchState {
-                stamp,
+                stamp: now,
                 position,
                 effort,
             }),
@@ -207,7 +207,7 @@ impl Winches {
         )
     }
 
-    fn report_health(&mut self, events: &mut Vec<WinchEvent>) {
+    fn report_health(&mut self, now: f64, events: &mut Vec<WinchEvent>) {
         let Some(servos) = self.servos.as_mut() else {
             return;
         };
@@ -215,22 +215,22 @@ impl Winches {
             Ok(h) => events.push(WinchEvent::Health(
                 self.params.ids.iter().copied().zip(h).collect(),
             )),
-            Err(e) => self.lose(e.to_string(), events),
+            Err(e) => self.lose(e.to_string(), now, events),
         }
-        let now = self.load_cells.stats();
+        let counts = self.load_cells.stats();
         let (f, r, l) = self.reported;
-        if now.1 > r || now.2 > l {
+        if counts.1 > r || counts.2 > l {
             events.push(WinchEvent::LoadCells {
-                frames: now.0 - f,
-                refused: now.1 - r,
-                lost: now.2 - l,
+                frames: counts.0 - f,
+                refused: counts.1 - r,
+                lost: counts.2 - l,
                 last_refusal: self.load_cells.last_refusal.as_ref().map(|r| r.to_string()),
             });
         }
-        self.reported = now;
+        self.reported = counts;
     }
 
-    fn try_reconnect(&mut self, events: &mut Vec<WinchEvent>) {
+    fn try_reconnect(&mut self, now: f64, events: &mut Vec<WinchEvent>) {
         let s = match Servos::open(&self.params) {
             Ok((s, positions)) => {
                 // A jump of half a drum turn: the servos lost their count.
@@ -243,13 +243,13 @@ impl Winches {
                         "the servos came back at other positions ({positions:?}, were {:?}): they lost power; restart the base node",
                         self.last
                     ));
-                    self.retry_at = Instant::now() + Duration::from_secs(5);
+                    self.retry_at = Some(now + 10.0 * RETRY);
                     return;
                 }
                 s
             }
             Err(e) => {
-                self.retry_at = Instant::now() + Duration::from_millis(500);
+                self.retry_at = Some(now + RETRY);
                 if let Some(l) = &mut self.lost
                     && !matches!(e, BusError::NoneAnswers { .. } | BusError::Open { .. })
                 {
@@ -264,7 +264,7 @@ impl Winches {
     }
 
     /// The base's set-points [m, paid out since the start] as goals.
-    pub fn write(&mut self, setpoints: &[f64]) {
+    pub fn write_goals(&mut self, setpoints: &[f64]) {
         let Some(servos) = self.servos.as_mut() else {
             return;
         };
@@ -357,3 +357,31 @@ impl WinchEvent {
 
 /// A servo this hot is reported [deg C] (X-series shut down at 80).
 const HOT: f64 = 70.0;
+
+/// A lost bus is tried again this often [s].
+const RETRY: f64 = 0.5;
+
+/// The servos' health is read this often [s], and at once on an alert.
+const HEALTH_PERIOD: f64 = 1.0;
+
+impl WinchInterface for Winches {
+    fn read(&mut self, now: f64) -> WinchRead {
+        let (state, events) = self.read_events(now);
+        WinchRead {
+            states: state.into_iter().collect(),
+            bus_lost: events.iter().find_map(|e| match e {
+                WinchEvent::BusLost(why) => Some(why.clone()),
+                _ => None,
+            }),
+            diagnostics: events.iter().flat_map(WinchEvent::diagnostics).collect(),
+        }
+    }
+
+    fn write(&mut self, setpoints: &[f64], _now: f64) {
+        self.write_goals(setpoints);
+    }
+
+    fn shut_down(&mut self) -> Result<(), String> {
+        Winches::shut_down(self)
+    }
+}

@@ -229,13 +229,21 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     let mut winches = Winches::open(&bus, &lc, &w, 0.1).expect("opens");
     let cpm = w.counts_per_metre();
 
+    // The base's clock, passed in: 10 ms a period, whatever the machine's
+    // load (the bus's timing is the reads' times, not the wall clock's).
+    let clock = std::cell::Cell::new(0.0);
+    let period = || {
+        clock.set(clock.get() + 0.01);
+        clock.get()
+    };
+
     // Paid out 10 mm on winch 0, 20 mm on winch 1 (wound the other way).
     let target = [0.010, 0.020];
     let until = Instant::now() + Duration::from_secs(3);
     let state = loop {
-        winches.write(&target);
+        winches.write_goals(&target);
         std::thread::sleep(Duration::from_millis(5));
-        let (s, _) = winches.read(0.0);
+        let (s, _) = winches.read_events(period());
         let there = s.as_ref().is_some_and(|s| {
             (s.position[0] - target[0]).abs() < 1.0 / cpm
                 && (s.position[1] - target[1]).abs() < 1.0 / cpm
@@ -251,62 +259,64 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     let last = *emu.goals.lock().unwrap().last().unwrap();
     assert_eq!(last, (2, (-0.020 * cpm).round() as i32));
 
-    // Silent for less than lost_after: no state those periods, no loss.
+    // Silent for 29 periods, less than lost_after (0.3 s): no state those
+    // periods, no loss.
     emu.unplugged.store(true, Ordering::Relaxed);
-    let silent_from = Instant::now();
-    while silent_from.elapsed() < Duration::from_millis(100) {
-        let (s, e) = winches.read(0.0);
+    for _ in 0..29 {
+        let (s, e) = winches.read_events(period());
         assert!(s.is_none(), "{s:?}");
         assert!(e.is_empty(), "{e:?}");
     }
     emu.unplugged.store(false, Ordering::Relaxed);
-    let (s, e) = winches.read(0.0);
+    let (s, e) = winches.read_events(period());
     assert!(s.is_some() && e.is_empty(), "{s:?} {e:?}");
 
-    // Pulled: one BusLost once silent for lost_after, no state, and the
-    // servos keep their goal.
+    // Pulled: one BusLost at the read 0.3 s after the first silent one, no
+    // state, and the servos keep their goal.
     emu.unplugged.store(true, Ordering::Relaxed);
-    let silent_from = Instant::now();
     let written = emu.goals.lock().unwrap().len();
     let mut events = Vec::new();
-    let mut lost_at = None;
-    // Long enough for the loss and a stall of the machine after it.
-    while silent_from.elapsed() < Duration::from_secs(1) {
-        winches.write(&[0.5, 0.5]);
-        let (s, e) = winches.read(0.0);
+    let (mut silent_from, mut lost_at) = (None, None);
+    for _ in 0..100 {
+        let t = period();
+        winches.write_goals(&[0.5, 0.5]);
+        let (s, e) = winches.read_events(t);
         assert!(s.is_none());
+        silent_from.get_or_insert(t);
         if lost_at.is_none() && !e.is_empty() {
-            lost_at = Some(silent_from.elapsed().as_secs_f64());
+            lost_at = Some(t);
         }
         events.extend(e);
-        std::thread::sleep(Duration::from_millis(10));
     }
     let lost = events
         .iter()
         .filter(|e| matches!(e, WinchEvent::BusLost(_)))
         .count();
     assert_eq!(lost, 1, "{events:?}");
-    let lost_at = lost_at.unwrap();
-    // Not before lost_after; its read comes within a period of it, or
-    // later by a stall of a loaded machine.
-    assert!((0.3..0.8).contains(&lost_at), "lost after {lost_at} s");
+    let after = lost_at.unwrap() - silent_from.unwrap();
+    assert!((after - 0.3).abs() < 1e-9, "lost after {after} s");
     assert_eq!(
         emu.goals.lock().unwrap().len(),
         written,
         "no goal while unplugged"
     );
 
-    // Plugged back: BusBack within the retry period, holding where it is.
+    // Plugged back: BusBack at the first read a retry period (0.5 s) after
+    // the last attempt, holding where it is.
     emu.unplugged.store(false, Ordering::Relaxed);
-    let until = Instant::now() + Duration::from_secs(3);
-    let mut back = false;
-    while !back && Instant::now() < until {
-        let (_, e) = winches.read(0.0);
-        back = e.contains(&WinchEvent::BusBack);
-        std::thread::sleep(Duration::from_millis(10));
+    let plugged = clock.get();
+    let mut back = None;
+    for _ in 0..100 {
+        let t = period();
+        let (_, e) = winches.read_events(t);
+        if e.contains(&WinchEvent::BusBack) {
+            back = Some(t);
+            break;
+        }
     }
-    assert!(back, "the bus came back");
-    let (s, _) = winches.read(0.0);
+    let back = back.expect("the bus came back") - plugged;
+    assert!(back > 0.0 && back <= 0.5 + 1e-9, "back after {back} s");
+    let (s, _) = winches.read_events(period());
     let s = s.expect("reads again");
     assert!((s.position[0] - 0.010).abs() <= 1.0 / cpm, "{s:?}");
     winches.shut_down().unwrap();
@@ -329,7 +339,7 @@ fn stale_load_cells_give_no_tension() {
         gain: vec![1.0],
     };
     let mut winches = Winches::open(&params(&emu.path, &[1]), &lc, &winch(), 0.1).unwrap();
-    let (s, _) = winches.read(0.0);
+    let (s, _) = winches.read_events(0.0);
     let s = s.expect("the servo answers");
     assert_eq!(s.position, vec![0.0]);
     assert!(s.effort[0].is_nan(), "no frame: no tension");

@@ -1,14 +1,45 @@
 //! The hardware's protocols, sans-io: the Dynamixel Protocol 2.0 (packets,
 //! control tables, and the servos' side that the emulator serves) and the
-//! load cells' line protocol; and the base's hardware parameters. The
-//! ports themselves are nodes/hw's.
+//! load cells' line protocol; the base's hardware parameters; and the
+//! interface a base's winches present to its node, whatever drives them.
+//! The ports themselves are nodes/hw's.
 
 pub mod dynamixel;
 pub mod loadcell;
 
 use crate::error::ParamsError;
+use crate::node::Diagnostic;
+use crate::node::base::WinchState;
 use crate::params::Reader;
 use dynamixel::{MODELS, Mode, Model};
+
+/// A base's winches as its node drives them: the simulator's topics or a
+/// Dynamixel bus with its load-cell board, behind one interface, as
+/// ros2_control splits a hardware interface into read and write. The time
+/// is passed in (the node's clock [s]); no implementation reads a clock.
+pub trait WinchInterface {
+    /// What came since the last read.
+    fn read(&mut self, now: f64) -> WinchRead;
+    /// This period's set-points [m, paid out since power-on, the base's
+    /// cable order].
+    fn write(&mut self, setpoints: &[f64], now: f64);
+    /// Leaves holding (Ctrl-C, SIGTERM): the policy of the hardware's
+    /// parameters.
+    fn shut_down(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// One [`WinchInterface::read`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WinchRead {
+    /// Winch states, oldest first (none: nothing new, or the bus is lost).
+    pub states: Vec<WinchState>,
+    /// The bus stopped answering (why): the base's supervisor stops it.
+    pub bus_lost: Option<String>,
+    /// What the hardware reports for /diagnostics.
+    pub diagnostics: Vec<Diagnostic>,
+}
 
 /// What is behind a base's winches (`hardware`).
 #[derive(Debug, Clone, PartialEq)]
