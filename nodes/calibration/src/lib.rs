@@ -4,6 +4,7 @@
 //! detected from the tension ripple, initial pose = first equilibrium,
 //! measurement samples per sensor set), and the result as JSON.
 
+pub mod calibrator;
 pub mod node;
 pub mod params;
 pub mod pipeline;
@@ -11,5 +12,6 @@ pub mod routing;
 pub mod routing_node;
 pub mod samples;
 
+pub use calibrator::{CalibrationCore, CalibrationInputs, CalibrationOutputs, Estimated};
 pub use pipeline::{Pipeline, PipelineResult};
 pub use samples::{Assembler, Rejected};

@@ -65,52 +65,61 @@ pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
             server.feedback(CalibrateRoutingFeedback {
                 poses: data.len() as u32,
             });
-            if data.len() < min_poses {
-                server.abort(CalibrateRouting::failed(&format!(
-                    "{} poses received, the goal asks for {min_poses}",
-                    data.len(),
-                )));
-                continue;
-            }
-            let started = Instant::now();
-            match calibrate_routing(&cdsm, &data, opts) {
-                Ok(r) => {
-                    let (nominal, estimate) = crate::routing::values(&cdsm, &r);
-                    reports.push(report(
-                        &cdsm,
-                        &r,
-                        data.len(),
-                        started.elapsed().as_secs_f64(),
-                    ));
-                    server.succeed(CalibrateRoutingResult {
-                        success: true,
-                        message: format!(
-                            "{} poses, {} identifiable combinations",
-                            data.len(),
-                            r.rank
-                        ),
-                        poses: data.len() as u32,
-                        rank: r.rank as u32,
-                        condition: r.condition,
-                        rms_nominal: r.rms_before,
-                        rms_calibrated: r.rms_after,
-                        names: r.names.clone(),
-                        nominal,
-                        estimate,
-                        std_dev: r.std_dev.clone(),
-                        identifiable: r.identifiable.clone(),
-                        unidentifiable: r.unidentifiable_directions.clone(),
-                    });
+            match calibrate(&cdsm, &data, opts, min_poses) {
+                Ok((result, r)) => {
+                    reports.push(r);
+                    server.succeed(result);
                 }
-                Err(e) => server.abort(CalibrateRouting::failed(&e.to_string())),
+                Err(why) => server.abort(CalibrateRouting::failed(&why)),
             }
+        }
+        let undecodable = node.undecodable_diagnostics(node.now());
+        if !undecodable.is_empty() {
+            let d = taut_ros::convert::diagnostics("calibration", node.now(), &undecodable);
+            let _ = diag_pub.publish(d);
         }
         server.serve();
         rate.sleep();
     }
     println!(
         "{}",
-        serde_json::json!({"node": "calibration", "mode": "routing", "measurements": a.measurements().len(), "rejected_messages": a.rejected.len(), "reports": reports})
+        serde_json::json!({"node": "calibration", "mode": "routing", "measurements": a.measurements().len(), "rejected_messages": a.rejected.len(), "undecodable": node.undecodable(), "reports": reports})
     );
     Ok(())
+}
+
+/// A goal's calibration on the pairs received: the result and the report
+/// for the summary, or why not.
+fn calibrate(
+    cdsm: &taut_core::cdsm::Cdsm,
+    data: &[taut_core::cdsm::Measurement],
+    opts: taut_core::cdsm::RoutingOptions,
+    min_poses: usize,
+) -> Result<(CalibrateRoutingResult, serde_json::Value), String> {
+    if data.len() < min_poses {
+        return Err(format!(
+            "{} poses received, the goal asks for {min_poses}",
+            data.len(),
+        ));
+    }
+    let started = Instant::now();
+    let r = calibrate_routing(cdsm, data, opts).map_err(|e| e.to_string())?;
+    let (nominal, estimate) = crate::routing::values(cdsm, &r);
+    let summary = report(cdsm, &r, data.len(), started.elapsed().as_secs_f64());
+    let result = CalibrateRoutingResult {
+        success: true,
+        message: format!("{} poses, {} identifiable combinations", data.len(), r.rank),
+        poses: data.len() as u32,
+        rank: r.rank as u32,
+        condition: r.condition,
+        rms_nominal: r.rms_before,
+        rms_calibrated: r.rms_after,
+        names: r.names.clone(),
+        nominal,
+        estimate,
+        std_dev: r.std_dev.clone(),
+        identifiable: r.identifiable.clone(),
+        unidentifiable: r.unidentifiable_directions.clone(),
+    };
+    Ok((result, summary))
 }

@@ -9,16 +9,22 @@
 
 use std::time::Duration;
 
+use taut_core::model::Robot;
 use taut_core::node::master::{
-    CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterParams, MoveUpdate, OdometryIn,
+    CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterOutputs, MasterParams, MoveUpdate,
+    OdometryIn,
 };
+use taut_core::node::{Diagnostic, PoseQ};
 use taut_msgs::{
     Bool, CableCommand, DiagnosticArray, Header, JointState, MarkerArray, MoveTo, MoveToFeedback,
     MoveToResult, Odometry, PoseStamped, StdString, TfMessage,
 };
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
-use taut_ros::{LiveParameters, RosError, RosNode, configure, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    ActionServer, LiveParameters, Publisher, RosError, RosNode, Subscription, configure, qos,
+    should_stop, shutdown_flag,
+};
 
 /// /robot_markers [Hz]: what a viewer needs, at little cost.
 const MARKER_RATE: f64 = 10.0;
@@ -29,7 +35,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let robot = load_robot(&params.robot)?;
     let period = Duration::from_secs_f64(1.0 / params.rate);
     let mut core = MasterCore::new(params, robot.clone())?;
-
     let stop = shutdown_flag()?;
     let name = cfg.fqn();
     let mut node = RosNode::with_live(
@@ -39,41 +44,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
             MasterParams::from_params,
         )),
     )?;
-    let (mut commands, mut odometry, mut states, mut estimates) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for base in &robot.bases {
-        let ns = format!("/base_{}", base.id);
-        commands
-            .push(node.publisher::<CableCommand>(&format!("{ns}/cable_command"), qos::command())?);
-        odometry.push(node.subscription::<Odometry>(&format!("{ns}/odom"), qos::sensor())?);
-        // The core takes both: a base's tension is its estimate where it
-        // sends one.
-        states.push(node.subscription::<JointState>(&format!("{ns}/cable_state"), qos::sensor())?);
-        estimates.push(
-            node.subscription::<JointState>(&format!("{ns}/tension_estimate"), qos::sensor())?,
-        );
-    }
-    let targets = node.subscription::<PoseStamped>("/ee_target", qos::command())?;
-    let emergency_stop = node.subscription::<Bool>("/emergency_stop", qos::latched())?;
-    let reference = node.publisher::<PoseStamped>("/ee_reference", qos::sensor())?;
-    let tf = node.publisher::<TfMessage>("/tf", qos::tf())?;
-    let description = node.publisher::<StdString>("/robot_description", qos::latched())?;
-    let _ = description.publish(StdString {
-        data: taut_core::node::scene::urdf(
-            &robot,
-            &core.params().frame_world,
-            &core.params().frame_ee,
-        ),
-    });
-    let markers = node.publisher::<MarkerArray>("/robot_markers", qos::command())?;
-    let mut next_markers = 0.0;
-    let (world, ee) = (
-        core.params().frame_world.clone(),
-        core.params().frame_ee.clone(),
-    );
-    let diagnostics = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
-    let mut move_to = node.action_server::<MoveTo>("/move_to")?;
-
+    let mut ports = Ports::open(&mut node, &core, &robot)?;
     log::info!(
         "{} bases, {} Hz, control time {} s",
         robot.bases.len(),
@@ -81,126 +52,29 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         core.params().control_time
     );
     let mut pace = Rate::new(period);
-    let (mut heard, mut aimed) = (Vec::new(), Vec::new());
-    let (mut cable_states, mut estimated) = (Vec::new(), Vec::new());
     while !should_stop(&stop) {
         let t = node.now();
-        if let Some(p) = node.parameter_changes() {
-            match MasterParams::from_params(&p) {
-                Ok(p) => {
-                    core.set_live(&p, t);
-                    log::info!(
-                        "circle centre {:?} radius {} m period {} s, move time {} s",
-                        p.circle.centre,
-                        p.circle.radius,
-                        p.circle.period,
-                        p.move_time
-                    );
-                }
-                Err(e) => log::error!("parameters refused after the check: {e}"),
-            }
-        }
-        heard.clear();
-        for (b, sub) in odometry.iter().enumerate() {
-            heard.extend(sub.drain().into_iter().map(|o| OdometryIn {
-                base: b,
-                stamp: o.header.stamp.seconds(),
-                x: o.pose.pose.position.x,
-                y: o.pose.pose.position.y,
-                orientation: [
-                    o.pose.pose.orientation.x,
-                    o.pose.pose.orientation.y,
-                    o.pose.pose.orientation.z,
-                    o.pose.pose.orientation.w,
-                ],
-                v: o.twist.twist.linear.x,
-                w: o.twist.twist.angular.z,
-            }));
-        }
-        aimed.clear();
-        aimed.extend(targets.drain().iter().map(|m| pose_q(&m.pose)));
-        cable_states.clear();
-        estimated.clear();
-        for b in 0..robot.bases.len() {
-            // The newest of the period: the core samples, it does not filter.
-            if let Some(m) = states[b].drain().pop() {
-                cable_states.push(CableStateIn {
-                    base: b,
-                    tensions: m.effort,
-                    lengths: m.position,
-                });
-            }
-            if let Some(m) = estimates[b].drain().pop() {
-                estimated.push(EstimateIn {
-                    base: b,
-                    tensions: m.effort,
-                });
-            }
-        }
-        while let Some(request) = move_to.next_goal() {
+        retune(&node, &mut core, t);
+        ports.take();
+        // Goals first: an accepted move starts in this period.
+        while let Some(request) = ports.move_to.next_goal() {
             let goal = &request.goal;
             match core.request_move(&pose_q(&goal.target), goal.duration, t)? {
-                Ok(()) => move_to.accept(request),
-                Err(_) => move_to.reject(request),
+                Ok(()) => ports.move_to.accept(request),
+                Err(_) => ports.move_to.reject(request),
             }
         }
-        let out = core.step(
-            MasterInputs {
-                odometry: &heard,
-                targets: &aimed,
-                cable_states: &cable_states,
-                estimates: &estimated,
-                emergency_stop: emergency_stop.drain().last().map(|m| m.data),
-            },
-            t,
-        )?;
-        for c in &out.commands {
-            let _ = commands[c.base].publish(CableCommand {
-                header: Header::new(c.stamp, &world),
-                sequence: c.sequence,
-                names: c.names.clone(),
-                target_lengths: c.lengths.clone(),
-                target_tensions: c.tensions.clone(),
-                control_time: taut_msgs::Duration::from_seconds(c.control_time),
-                drive_from: c
-                    .drive_from
-                    .map(taut_msgs::Time::from_seconds)
-                    .unwrap_or_default(),
-            });
-        }
-        if let Some(r) = &out.reference {
-            let pose = taut_core::node::PoseQ::from_zeta(r);
-            let _ = reference.publish(convert::pose_stamped(&pose, t, &world));
-            // The master's EE: where its IK puts it (length control holds
-            // the EE there; the sim's ee_true says how well).
-            let _ = tf.publish(convert::tf(vec![convert::transform(&pose, t, &world, &ee)]));
-        }
-        match &out.move_update {
-            Some(MoveUpdate::Progress(progress)) => move_to.feedback(MoveToFeedback {
-                progress: *progress,
-            }),
-            Some(MoveUpdate::Succeeded { position_error }) => {
-                move_to.feedback(MoveToFeedback { progress: 1.0 });
-                move_to.succeed(MoveToResult {
-                    success: true,
-                    message: format!("reached within {position_error:.2e} m"),
-                    position_error: *position_error,
-                });
-            }
-            Some(MoveUpdate::Aborted(why)) => move_to.preempt(why),
-            None => {}
-        }
+        let out = core.step(ports.taken.inputs(), t)?;
         let mut d: Vec<_> = out.events.iter().map(|e| e.diagnostic()).collect();
         d.extend(node.undecodable_diagnostics(t));
-        if !d.is_empty() {
-            taut_ros::logging::diagnostics(&d);
-            let _ = diagnostics.publish(convert::diagnostics(&name, t, &d));
+        ports.publish(out, &d, &name, t);
+        if t >= ports.next_markers {
+            ports.next_markers = t + 1.0 / MARKER_RATE;
+            let _ = ports
+                .markers
+                .publish(convert::markers(&core.scene(), t, &ports.world));
         }
-        if t >= next_markers {
-            next_markers = t + 1.0 / MARKER_RATE;
-            let _ = markers.publish(convert::markers(&core.scene(), t, &world));
-        }
-        move_to.serve();
+        ports.move_to.serve();
         pace.sleep();
     }
     let mut summary = convert::summary("master", &core.summary());
@@ -208,4 +82,216 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
+}
+
+/// Takes a parameter set the node accepted since the last period.
+fn retune(node: &RosNode, core: &mut MasterCore, t: f64) {
+    let Some(p) = node.parameter_changes() else {
+        return;
+    };
+    match MasterParams::from_params(&p) {
+        Ok(p) => {
+            core.set_live(&p, t);
+            log::info!(
+                "circle centre {:?} radius {} m period {} s, move time {} s",
+                p.circle.centre,
+                p.circle.radius,
+                p.circle.period,
+                p.move_time
+            );
+        }
+        Err(e) => log::error!("parameters refused after the check: {e}"),
+    }
+}
+
+/// nav_msgs/Odometry of base `b` -> the core's odometry.
+pub fn odometry(b: usize, o: &Odometry) -> OdometryIn {
+    let q = &o.pose.pose.orientation;
+    OdometryIn {
+        base: b,
+        stamp: o.header.stamp.seconds(),
+        x: o.pose.pose.position.x,
+        y: o.pose.pose.position.y,
+        orientation: [q.x, q.y, q.z, q.w],
+        v: o.twist.twist.linear.x,
+        w: o.twist.twist.angular.z,
+    }
+}
+
+/// A base command of the core -> taut_msgs/CableCommand.
+pub fn cable_command(c: &taut_core::node::master::BaseCommand, world: &str) -> CableCommand {
+    CableCommand {
+        header: Header::new(c.stamp, world),
+        sequence: c.sequence,
+        names: c.names.clone(),
+        target_lengths: c.lengths.clone(),
+        target_tensions: c.tensions.clone(),
+        control_time: taut_msgs::Duration::from_seconds(c.control_time),
+        drive_from: c
+            .drive_from
+            .map(taut_msgs::Time::from_seconds)
+            .unwrap_or_default(),
+    }
+}
+
+/// One base's topics, in `/base_<i>`.
+struct BasePorts {
+    command: Publisher<CableCommand>,
+    odom: Subscription<Odometry>,
+    cable_state: Subscription<JointState>,
+    estimate: Subscription<JointState>,
+}
+
+/// This period's messages, as the core's inputs.
+#[derive(Default)]
+struct Taken {
+    odometry: Vec<OdometryIn>,
+    targets: Vec<PoseQ>,
+    cable_states: Vec<CableStateIn>,
+    estimates: Vec<EstimateIn>,
+    emergency_stop: Option<bool>,
+}
+
+impl Taken {
+    fn inputs(&self) -> MasterInputs<'_> {
+        MasterInputs {
+            odometry: &self.odometry,
+            targets: &self.targets,
+            cable_states: &self.cable_states,
+            estimates: &self.estimates,
+            emergency_stop: self.emergency_stop,
+        }
+    }
+}
+
+struct Ports {
+    bases: Vec<BasePorts>,
+    targets: Subscription<PoseStamped>,
+    emergency_stop: Subscription<Bool>,
+    reference: Publisher<PoseStamped>,
+    tf: Publisher<TfMessage>,
+    /// Latched: kept for the late joiners.
+    _description: Publisher<StdString>,
+    markers: Publisher<MarkerArray>,
+    next_markers: f64,
+    diagnostics: Publisher<DiagnosticArray>,
+    move_to: ActionServer<MoveTo>,
+    world: String,
+    ee: String,
+    taken: Taken,
+}
+
+impl Ports {
+    fn open(node: &mut RosNode, core: &MasterCore, robot: &Robot) -> Result<Self, RosError> {
+        let mut bases = Vec::new();
+        for base in &robot.bases {
+            let ns = format!("/base_{}", base.id);
+            // The core takes both: a base's tension is its estimate where
+            // it sends one.
+            bases.push(BasePorts {
+                command: node.publisher(&format!("{ns}/cable_command"), qos::command())?,
+                odom: node.subscription(&format!("{ns}/odom"), qos::sensor())?,
+                cable_state: node.subscription(&format!("{ns}/cable_state"), qos::sensor())?,
+                estimate: node.subscription(&format!("{ns}/tension_estimate"), qos::sensor())?,
+            });
+        }
+        let (world, ee) = (
+            core.params().frame_world.clone(),
+            core.params().frame_ee.clone(),
+        );
+        let description = node.publisher::<StdString>("/robot_description", qos::latched())?;
+        let _ = description.publish(StdString {
+            data: taut_core::node::scene::urdf(robot, &world, &ee),
+        });
+        Ok(Self {
+            bases,
+            targets: node.subscription("/ee_target", qos::command())?,
+            emergency_stop: node.subscription("/emergency_stop", qos::latched())?,
+            reference: node.publisher("/ee_reference", qos::sensor())?,
+            tf: node.publisher("/tf", qos::tf())?,
+            _description: description,
+            markers: node.publisher("/robot_markers", qos::command())?,
+            next_markers: 0.0,
+            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            move_to: node.action_server("/move_to")?,
+            world,
+            ee,
+            taken: Taken::default(),
+        })
+    }
+
+    /// Everything that came since the last period; of a base's cable
+    /// states and estimates the newest (the core samples, it does not
+    /// filter).
+    fn take(&mut self) {
+        let t = &mut self.taken;
+        t.odometry.clear();
+        t.cable_states.clear();
+        t.estimates.clear();
+        for (b, base) in self.bases.iter().enumerate() {
+            t.odometry
+                .extend(base.odom.drain().iter().map(|o| odometry(b, o)));
+            if let Some(m) = base.cable_state.drain().pop() {
+                t.cable_states.push(CableStateIn {
+                    base: b,
+                    tensions: m.effort,
+                    lengths: m.position,
+                });
+            }
+            if let Some(m) = base.estimate.drain().pop() {
+                t.estimates.push(EstimateIn {
+                    base: b,
+                    tensions: m.effort,
+                });
+            }
+        }
+        t.targets = self
+            .targets
+            .drain()
+            .iter()
+            .map(|m| pose_q(&m.pose))
+            .collect();
+        t.emergency_stop = self.emergency_stop.drain().last().map(|m| m.data);
+    }
+
+    fn publish(&mut self, out: &MasterOutputs, d: &[Diagnostic], name: &str, t: f64) {
+        for c in &out.commands {
+            let _ = self.bases[c.base]
+                .command
+                .publish(cable_command(c, &self.world));
+        }
+        if let Some(r) = &out.reference {
+            let pose = PoseQ::from_zeta(r);
+            let _ = self
+                .reference
+                .publish(convert::pose_stamped(&pose, t, &self.world));
+            // The master's EE: where its IK puts it (length control holds
+            // the EE there; the sim's ee_true says how well).
+            let _ = self.tf.publish(convert::tf(vec![convert::transform(
+                &pose,
+                t,
+                &self.world,
+                &self.ee,
+            )]));
+        }
+        match &out.move_update {
+            Some(MoveUpdate::Progress(progress)) => self.move_to.feedback(MoveToFeedback {
+                progress: *progress,
+            }),
+            Some(MoveUpdate::Succeeded { position_error }) => {
+                self.move_to.feedback(MoveToFeedback { progress: 1.0 });
+                self.move_to.succeed(MoveToResult {
+                    success: true,
+                    message: format!("reached within {position_error:.2e} m"),
+                    position_error: *position_error,
+                });
+            }
+            Some(MoveUpdate::Aborted(why)) => self.move_to.preempt(why),
+            None => {}
+        }
+        if !d.is_empty() {
+            taut_ros::logging::diagnostics(d);
+            let _ = self.diagnostics.publish(convert::diagnostics(name, t, d));
+        }
+    }
 }

@@ -17,9 +17,11 @@
 use std::path::Path;
 use std::time::Duration;
 
+use taut_core::model::Robot;
 use taut_core::node::frames;
 use taut_core::node::sim::{
-    DriveIn, SimCore, SimInputs, SimNodeParams, TensionCommandIn, WinchCommandIn,
+    DriveIn, SimCore, SimEvent, SimInputs, SimNodeParams, SimOutputs, TensionCommandIn,
+    WinchCommandIn,
 };
 use taut_core::sim::parse_scenario;
 use taut_msgs::{
@@ -27,7 +29,9 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::RealTime;
-use taut_ros::{RosError, RosNode, configure, qos, should_stop, shutdown_flag};
+use taut_ros::{
+    Publisher, RosError, RosNode, Subscription, configure, qos, should_stop, shutdown_flag,
+};
 
 fn input(e: impl std::fmt::Display) -> RosError {
     RosError::Compute(e.to_string())
@@ -47,75 +51,12 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .join(&scenario.robot);
     let robot = load_robot(&robot_path.display().to_string())?;
     let rtf = params.realtime_factor;
-    let (world, ee_true) = (params.frame_world.clone(), params.frame_ee_true.clone());
+    let frames = (params.frame_world.clone(), params.frame_ee_true.clone());
     let mut core = SimCore::new(params, &scenario, &robot).map_err(input)?;
     let dt = core.time_step();
-
     let stop = shutdown_flag()?;
     let mut node = RosNode::new(cfg)?;
-    let fixed = robot.bases.is_empty();
-    let groups = core.groups().to_vec();
-    let ns: Vec<String> = if fixed {
-        vec!["/winches".to_string()]
-    } else {
-        robot
-            .bases
-            .iter()
-            .map(|b| format!("/base_{}", b.id))
-            .collect()
-    };
-    let names: Vec<String> = robot
-        .cables
-        .iter()
-        .map(|c| format!("cable_{}", c.id))
-        .collect();
-    let group_names: Vec<Vec<String>> = groups
-        .iter()
-        .map(|g| g.iter().map(|&c| names[c].clone()).collect())
-        .collect();
-    let swivel_names: Vec<String> = robot
-        .cables
-        .iter()
-        .map(|c| format!("swivel_{}", c.id))
-        .collect();
-    let base_names: Vec<String> = robot
-        .bases
-        .iter()
-        .map(|b| format!("base_{}", b.id))
-        .collect();
-    let (mut winch_pub, mut odom_pub, mut imu_pub, mut cmd_sub, mut drive_sub) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for n in &ns {
-        winch_pub
-            .push(node.publisher::<JointState>(&format!("{n}/winch/joint_states"), qos::sensor())?);
-        odom_pub.push(node.publisher::<Odometry>(&format!("{n}/wheel_odom"), qos::sensor())?);
-        imu_pub.push(node.publisher::<Imu>(&format!("{n}/imu"), qos::sensor())?);
-        cmd_sub
-            .push(node.subscription::<JointState>(&format!("{n}/winch/command"), qos::sensor())?);
-        drive_sub.push(node.subscription::<Twist>(&format!("{n}/cmd_vel"), qos::command())?);
-    }
-    // The self-calibration's sensors and force control (fixed-frame robots).
-    let calib = if fixed {
-        Some((
-            node.publisher::<JointState>("/winches/cable_joints", qos::stream())?,
-            node.publisher::<JointState>("/winches/swivel_joints", qos::stream())?,
-            node.publisher::<Imu>("/winches/ahrs", qos::stream())?,
-            node.subscription::<JointState>("/winches/tension_command", qos::command())?,
-        ))
-    } else {
-        None
-    };
-    let pose_pub = node.publisher::<PoseStamped>("/sim/ee_pose", qos::sensor())?;
-    let tf_pub = node.publisher::<TfMessage>("/tf", qos::tf())?;
-    let tension_pub = node.publisher::<JointState>("/sim/tensions", qos::sensor())?;
-    let bases_pub = node.publisher::<PoseArray>("/sim/base_poses", qos::sensor())?;
-    let tipping_pub = node.publisher::<JointState>("/sim/tipping_margins", qos::sensor())?;
-    let diag_pub = node.publisher::<DiagnosticArray>("/diagnostics", qos::command())?;
-    let reference_sub = node.subscription::<PoseStamped>("/ee_reference", qos::sensor())?;
-
-    let (mut joint_states_published, mut calibration_publish_failures) = (0u64, 0u64);
-    let mut reference = None;
-    let (mut winch, mut tension, mut drive) = (Vec::new(), Vec::new(), Vec::new());
+    let mut ports = Ports::open(&mut node, &core, &robot, frames)?;
     // Simulated time kept on the wall clock the nodes stamp with: a sim
     // starved of CPU for a moment catches up instead of falling behind the
     // master's plan (the bases' and winches' motion would part).
@@ -125,163 +66,327 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     );
     while !should_stop(&stop) {
         let t = node.now();
-        winch.clear();
-        tension.clear();
-        drive.clear();
-        for (b, sub) in cmd_sub.iter().enumerate() {
-            winch.extend(sub.drain().into_iter().map(|m| WinchCommandIn {
-                base: b,
-                stamp: m.header.stamp.seconds(),
-                positions: m.position,
-            }));
-        }
-        for (b, sub) in drive_sub.iter().enumerate() {
-            drive.extend(sub.drain().iter().map(|m| DriveIn {
-                base: b,
-                v: m.linear.x,
-                w: m.angular.z,
-            }));
-        }
-        if let Some((_, _, _, sub)) = &calib {
-            tension.extend(sub.drain().into_iter().map(|m| TensionCommandIn {
-                stamp: m.header.stamp.seconds(),
-                efforts: m.effort,
-            }));
-        }
-        if let Some(m) = reference_sub.drain().last() {
-            let p = &m.pose.position;
-            reference = Some((m.header.stamp.seconds(), [p.x, p.y, p.z]));
-        }
-        let out = core
-            .step(
-                SimInputs {
-                    winch: &winch,
-                    tension: &tension,
-                    drive: &drive,
-                    reference,
-                },
-                t,
-            )
-            .map_err(input)?;
-        for w in &out.winch_states {
-            let msg = JointState {
-                header: Header::new(t, &ns[w.base]),
-                name: group_names[w.base].clone(),
-                position: w.position.clone(),
-                velocity: vec![],
-                effort: w.effort.clone(),
-            };
-            if winch_pub[w.base].publish(msg).is_ok() {
-                joint_states_published += 1;
-            }
-        }
-        if let (Some((cables, swivels, ahrs, _)), Some(c)) = (&calib, &out.calibration) {
-            let header = Header::new(t, &world);
-            let sent = [
-                cables.publish(JointState {
-                    header: header.clone(),
-                    name: names.clone(),
-                    position: c.lengths.clone(),
-                    velocity: vec![],
-                    effort: c.tensions.clone(),
-                }),
-                swivels.publish(JointState {
-                    header: header.clone(),
-                    name: swivel_names.clone(),
-                    position: c.swivels.clone(),
-                    ..Default::default()
-                }),
-                ahrs.publish({
-                    let mut imu = Imu {
-                        header,
-                        orientation: convert::quaternion(c.ahrs),
-                        ..Default::default()
-                    };
-                    imu.angular_velocity_covariance[0] = -1.0; // orientation only (REP-145)
-                    imu.linear_acceleration_covariance[0] = -1.0;
-                    imu
-                }),
-            ];
-            calibration_publish_failures += sent.iter().filter(|r| r.is_err()).count() as u64;
-        }
-        for o in &out.odometry {
-            let mut msg = Odometry {
-                // Dead reckoning from the parked pose, in world coordinates.
-                header: Header::new(t, &world),
-                child_frame_id: base_names[o.base].clone(),
-                ..Default::default()
-            };
-            msg.pose.pose = convert::pose(&frames::planar(&o.pose));
-            msg.twist.twist.linear.x = o.v;
-            msg.twist.twist.angular.z = o.w;
-            let _ = odom_pub[o.base].publish(msg);
-        }
-        for &(b, g) in &out.gyro {
-            let mut imu = Imu {
-                header: Header::new(t, &base_names[b]),
-                ..Default::default()
-            };
-            imu.orientation_covariance[0] = -1.0; // no orientation (REP-145)
-            imu.angular_velocity.z = g;
-            let _ = imu_pub[b].publish(imu);
-        }
-        let _ = tension_pub.publish(JointState {
-            header: Header::new(t, &world),
-            name: names.clone(),
-            effort: out.tensions.clone(),
-            ..Default::default()
-        });
-        if let Some(truth) = &out.truth {
-            let _ = tf_pub.publish(convert::tf(vec![convert::transform(
-                &truth.ee, t, &world, &ee_true,
-            )]));
-            let _ = pose_pub.publish(convert::pose_stamped(&truth.ee, t, &world));
-            if !fixed {
-                let _ = bases_pub.publish(PoseArray {
-                    header: Header::new(t, &world),
-                    poses: truth
-                        .bases
-                        .iter()
-                        .map(|p| convert::pose(&frames::planar(p)))
-                        .collect(),
-                });
-                let _ = tipping_pub.publish(JointState {
-                    header: Header::new(t, &world),
-                    name: base_names.clone(),
-                    position: truth.tipping_margins.clone(),
-                    ..Default::default()
-                });
-            }
-        }
+        ports.take();
+        let out = core.step(ports.taken.inputs(), t).map_err(input)?;
         let undecodable = node.undecodable_diagnostics(t);
-        if !out.events.is_empty() || !undecodable.is_empty() {
-            let mut d: Vec<_> = out
-                .events
-                .iter()
-                .map(|e| {
-                    let group = match e {
-                        taut_core::node::sim::SimEvent::StaleCommand { base, .. }
-                        | taut_core::node::sim::SimEvent::RejectedWinchCommand { base, .. } => {
-                            ns[*base].as_str()
-                        }
-                        _ => "",
-                    };
-                    e.diagnostic(group)
-                })
-                .collect();
-            d.extend(undecodable);
-            taut_ros::logging::diagnostics(&d);
-            let _ = diag_pub.publish(convert::diagnostics("sim", t, &d));
-        }
+        ports.publish(out, t, undecodable);
         rate.sleep();
     }
     let mut summary = convert::summary("sim", &core.summary());
     summary["realtime_lag_max"] = rate.lag_max.as_secs_f64().into();
     summary["realtime_resyncs"] = rate.resyncs.into();
-    summary["joint_states_published"] = joint_states_published.into();
-    summary["calibration_publish_failures"] = calibration_publish_failures.into();
+    summary["joint_states_published"] = ports.joint_states_published.into();
+    summary["calibration_publish_failures"] = ports.calibration_publish_failures.into();
     summary["undecodable"] = serde_json::json!(node.undecodable());
     println!("{summary}");
     taut_ros::exit_within(taut_ros::TEARDOWN_GRACE);
     Ok(())
+}
+
+/// One group's hardware topics: a base's (`/base_<i>`), or a fixed-frame
+/// robot's winches (`/winches`).
+struct GroupPorts {
+    ns: String,
+    names: Vec<String>,
+    joint_states: Publisher<JointState>,
+    wheel_odom: Publisher<Odometry>,
+    imu: Publisher<Imu>,
+    command: Subscription<JointState>,
+    cmd_vel: Subscription<Twist>,
+}
+
+/// The self-calibration's sensors and force control (fixed-frame robots).
+struct CalibrationPorts {
+    cables: Publisher<JointState>,
+    swivels: Publisher<JointState>,
+    ahrs: Publisher<Imu>,
+    tension_command: Subscription<JointState>,
+}
+
+/// This period's messages, as the core's inputs.
+#[derive(Default)]
+struct Taken {
+    winch: Vec<WinchCommandIn>,
+    tension: Vec<TensionCommandIn>,
+    drive: Vec<DriveIn>,
+    reference: Option<(f64, [f64; 3])>,
+}
+
+impl Taken {
+    fn inputs(&self) -> SimInputs<'_> {
+        SimInputs {
+            winch: &self.winch,
+            tension: &self.tension,
+            drive: &self.drive,
+            reference: self.reference,
+        }
+    }
+}
+
+struct Ports {
+    groups: Vec<GroupPorts>,
+    calibration: Option<CalibrationPorts>,
+    ee_pose: Publisher<PoseStamped>,
+    tf: Publisher<TfMessage>,
+    tensions: Publisher<JointState>,
+    base_poses: Publisher<PoseArray>,
+    tipping: Publisher<JointState>,
+    diagnostics: Publisher<DiagnosticArray>,
+    reference: Subscription<PoseStamped>,
+    cable_names: Vec<String>,
+    swivel_names: Vec<String>,
+    base_names: Vec<String>,
+    world: String,
+    ee_true: String,
+    taken: Taken,
+    joint_states_published: u64,
+    calibration_publish_failures: u64,
+}
+
+impl Ports {
+    fn open(
+        node: &mut RosNode,
+        core: &SimCore,
+        robot: &Robot,
+        (world, ee_true): (String, String),
+    ) -> Result<Self, RosError> {
+        let fixed = robot.bases.is_empty();
+        let ns: Vec<String> = if fixed {
+            vec!["/winches".to_string()]
+        } else {
+            robot
+                .bases
+                .iter()
+                .map(|b| format!("/base_{}", b.id))
+                .collect()
+        };
+        let names = |p: &str| -> Vec<String> {
+            robot
+                .cables
+                .iter()
+                .map(|c| format!("{p}_{}", c.id))
+                .collect()
+        };
+        let cable_names = names("cable");
+        let mut groups = Vec::new();
+        for (n, g) in ns.into_iter().zip(core.groups()) {
+            groups.push(GroupPorts {
+                names: g.iter().map(|&c| cable_names[c].clone()).collect(),
+                joint_states: node.publisher(&format!("{n}/winch/joint_states"), qos::sensor())?,
+                wheel_odom: node.publisher(&format!("{n}/wheel_odom"), qos::sensor())?,
+                imu: node.publisher(&format!("{n}/imu"), qos::sensor())?,
+                command: node.subscription(&format!("{n}/winch/command"), qos::sensor())?,
+                cmd_vel: node.subscription(&format!("{n}/cmd_vel"), qos::command())?,
+                ns: n,
+            });
+        }
+        let calibration = fixed
+            .then(|| -> Result<_, RosError> {
+                Ok(CalibrationPorts {
+                    cables: node.publisher("/winches/cable_joints", qos::stream())?,
+                    swivels: node.publisher("/winches/swivel_joints", qos::stream())?,
+                    ahrs: node.publisher("/winches/ahrs", qos::stream())?,
+                    tension_command: node
+                        .subscription("/winches/tension_command", qos::command())?,
+                })
+            })
+            .transpose()?;
+        Ok(Self {
+            groups,
+            calibration,
+            ee_pose: node.publisher("/sim/ee_pose", qos::sensor())?,
+            tf: node.publisher("/tf", qos::tf())?,
+            tensions: node.publisher("/sim/tensions", qos::sensor())?,
+            base_poses: node.publisher("/sim/base_poses", qos::sensor())?,
+            tipping: node.publisher("/sim/tipping_margins", qos::sensor())?,
+            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            reference: node.subscription("/ee_reference", qos::sensor())?,
+            swivel_names: names("swivel"),
+            cable_names,
+            base_names: robot
+                .bases
+                .iter()
+                .map(|b| format!("base_{}", b.id))
+                .collect(),
+            world,
+            ee_true,
+            taken: Taken::default(),
+            joint_states_published: 0,
+            calibration_publish_failures: 0,
+        })
+    }
+
+    /// Everything that came since the last step.
+    fn take(&mut self) {
+        let t = &mut self.taken;
+        t.winch.clear();
+        t.tension.clear();
+        t.drive.clear();
+        for (b, g) in self.groups.iter().enumerate() {
+            t.winch
+                .extend(g.command.drain().into_iter().map(|m| WinchCommandIn {
+                    base: b,
+                    stamp: m.header.stamp.seconds(),
+                    positions: m.position,
+                }));
+            t.drive.extend(g.cmd_vel.drain().iter().map(|m| DriveIn {
+                base: b,
+                v: m.linear.x,
+                w: m.angular.z,
+            }));
+        }
+        if let Some(c) = &self.calibration {
+            t.tension.extend(
+                c.tension_command
+                    .drain()
+                    .into_iter()
+                    .map(|m| TensionCommandIn {
+                        stamp: m.header.stamp.seconds(),
+                        efforts: m.effort,
+                    }),
+            );
+        }
+        // The newest; one already taken stays (the tracking's reference).
+        if let Some(m) = self.reference.drain().last() {
+            let p = &m.pose.position;
+            t.reference = Some((m.header.stamp.seconds(), [p.x, p.y, p.z]));
+        }
+    }
+
+    fn publish(
+        &mut self,
+        out: &SimOutputs,
+        t: f64,
+        mut diagnostics: Vec<taut_core::node::Diagnostic>,
+    ) {
+        self.hardware(out, t);
+        self.calibration_streams(out, t);
+        let _ = self.tensions.publish(JointState {
+            header: Header::new(t, &self.world),
+            name: self.cable_names.clone(),
+            effort: out.tensions.clone(),
+            ..Default::default()
+        });
+        self.truth(out, t);
+        let mut d: Vec<_> = out
+            .events
+            .iter()
+            .map(|e| {
+                let group = match e {
+                    SimEvent::StaleCommand { base, .. }
+                    | SimEvent::RejectedWinchCommand { base, .. } => self.groups[*base].ns.as_str(),
+                    _ => "",
+                };
+                e.diagnostic(group)
+            })
+            .collect();
+        d.append(&mut diagnostics);
+        if !d.is_empty() {
+            taut_ros::logging::diagnostics(&d);
+            let _ = self.diagnostics.publish(convert::diagnostics("sim", t, &d));
+        }
+    }
+
+    /// The winches', the drives' and the gyros' streams.
+    fn hardware(&mut self, out: &SimOutputs, t: f64) {
+        for w in &out.winch_states {
+            let g = &self.groups[w.base];
+            let msg = JointState {
+                header: Header::new(t, &g.ns),
+                name: g.names.clone(),
+                position: w.position.clone(),
+                velocity: vec![],
+                effort: w.effort.clone(),
+            };
+            if g.joint_states.publish(msg).is_ok() {
+                self.joint_states_published += 1;
+            }
+        }
+        for o in &out.odometry {
+            let mut msg = Odometry {
+                // Dead reckoning from the parked pose, in world coordinates.
+                header: Header::new(t, &self.world),
+                child_frame_id: self.base_names[o.base].clone(),
+                ..Default::default()
+            };
+            msg.pose.pose = convert::pose(&frames::planar(&o.pose));
+            msg.twist.twist.linear.x = o.v;
+            msg.twist.twist.angular.z = o.w;
+            let _ = self.groups[o.base].wheel_odom.publish(msg);
+        }
+        for &(b, g) in &out.gyro {
+            let mut imu = Imu {
+                header: Header::new(t, &self.base_names[b]),
+                ..Default::default()
+            };
+            imu.orientation_covariance[0] = -1.0; // no orientation (REP-145)
+            imu.angular_velocity.z = g;
+            let _ = self.groups[b].imu.publish(imu);
+        }
+    }
+
+    /// A fixed-frame robot's self-calibration sensors, one stamp for all.
+    fn calibration_streams(&mut self, out: &SimOutputs, t: f64) {
+        let (Some(p), Some(c)) = (&self.calibration, &out.calibration) else {
+            return;
+        };
+        let header = Header::new(t, &self.world);
+        let mut ahrs = Imu {
+            header: header.clone(),
+            orientation: convert::quaternion(c.ahrs),
+            ..Default::default()
+        };
+        ahrs.angular_velocity_covariance[0] = -1.0; // orientation only (REP-145)
+        ahrs.linear_acceleration_covariance[0] = -1.0;
+        let sent = [
+            p.cables.publish(JointState {
+                header: header.clone(),
+                name: self.cable_names.clone(),
+                position: c.lengths.clone(),
+                velocity: vec![],
+                effort: c.tensions.clone(),
+            }),
+            p.swivels.publish(JointState {
+                header,
+                name: self.swivel_names.clone(),
+                position: c.swivels.clone(),
+                ..Default::default()
+            }),
+            p.ahrs.publish(ahrs),
+        ];
+        self.calibration_publish_failures += sent.iter().filter(|r| r.is_err()).count() as u64;
+    }
+
+    /// The ground truth: the EE's pose, the bases' and their tipping.
+    fn truth(&self, out: &SimOutputs, t: f64) {
+        let Some(truth) = &out.truth else {
+            return;
+        };
+        let w = &self.world;
+        let _ = self.tf.publish(convert::tf(vec![convert::transform(
+            &truth.ee,
+            t,
+            w,
+            &self.ee_true,
+        )]));
+        let _ = self.ee_pose.publish(convert::pose_stamped(&truth.ee, t, w));
+        // A fixed-frame robot (the calibration's) has no bases.
+        if self.calibration.is_some() {
+            return;
+        }
+        let _ = self.base_poses.publish(PoseArray {
+            header: Header::new(t, w),
+            poses: truth
+                .bases
+                .iter()
+                .map(|p| convert::pose(&frames::planar(p)))
+                .collect(),
+        });
+        let _ = self.tipping.publish(JointState {
+            header: Header::new(t, w),
+            name: self.base_names.clone(),
+            position: truth.tipping_margins.clone(),
+            ..Default::default()
+        });
+    }
 }
