@@ -13,6 +13,12 @@ ROS 2's own tools do, for tests/tests/ros2_tools.rs.
         {name: value}, "events": [{"node", "changed": {name: value}}]} with
         the /parameter_events seen meanwhile
 
+    ros2_peer.py endpoints SECONDS
+        listens for SECONDS, then prints {"endpoints": {topic: {"pub": [...],
+        "sub": [...]}}}: every publisher and subscription on the graph with
+        its node (/ns/name), type, reliability and durability (DDS discovery
+        carries no history depth)
+
     ros2_peer.py scene SECONDS
         prints {"markers": [{"ns", "id", "type", "frame", "points", "colors",
         "text"}] of the last /robot_markers, "marker_arrays": N, and
@@ -45,6 +51,27 @@ def watch(node, seconds):
         (ns.rstrip("/") + "/" + name) for name, ns in node.get_node_names_and_namespaces())
     topics = {name: types for name, types in node.get_topic_names_and_types()}
     print(json.dumps({"nodes": nodes, "topics": topics, "rosout": lines}), flush=True)
+    return 0
+
+
+def endpoints(node, seconds):
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    end = time.time() + seconds
+    while time.time() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+    def entry(info):
+        q = info.qos_profile
+        return {"node": info.node_namespace.rstrip("/") + "/" + info.node_name,
+                "type": info.topic_type,
+                "reliable": q.reliability == ReliabilityPolicy.RELIABLE,
+                "transient_local": q.durability == DurabilityPolicy.TRANSIENT_LOCAL}
+
+    out = {}
+    for name, _ in node.get_topic_names_and_types():
+        out[name] = {"pub": [entry(i) for i in node.get_publishers_info_by_topic(name)],
+                     "sub": [entry(i) for i in node.get_subscriptions_info_by_topic(name)]}
+    print(json.dumps({"endpoints": out}), flush=True)
     return 0
 
 
@@ -149,6 +176,8 @@ if __name__ == "__main__":
     mode = sys.argv[1]
     if mode == "watch":
         code = watch(peer, float(sys.argv[2]))
+    elif mode == "endpoints":
+        code = endpoints(peer, float(sys.argv[2]))
     elif mode == "scene":
         code = scene(peer, float(sys.argv[2]))
     elif mode == "set":

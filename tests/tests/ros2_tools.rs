@@ -651,3 +651,174 @@ kill -INT %1; wait
         "{node}"
     );
 }
+
+fn load_robot(name: &str) -> taut_core::model::Robot {
+    let path = repo().join(format!("params/robots/{name}.yaml"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    taut_core::model::parse_robot(&text, &path.display().to_string()).unwrap()
+}
+
+/// The port table of a node in namespace `ns`: (absolute topic, port).
+fn resolved(ns: &str, ports: taut_core::node::ports::Ports) -> Vec<(String, Port)> {
+    ports
+        .0
+        .into_iter()
+        .map(|p| {
+            let topic = if p.topic.starts_with('/') {
+                p.topic.clone()
+            } else {
+                format!("{}/{}", ns.trim_end_matches('/'), p.topic)
+            };
+            (topic, p)
+        })
+        .collect()
+}
+
+/// Every node's port table as its core declares it, for the nodes the
+/// script below starts with these parameters.
+fn declared_tables() -> Vec<(String, Vec<(String, Port)>)> {
+    use taut_core::node::base::{BaseCore, BaseParams};
+    use taut_core::node::master::{MasterCore, MasterParams};
+    use taut_core::node::sim::{SimCore, SimNodeParams};
+    use taut_core::params::{ParamValue, Parameters};
+    let given = |kv: &[(&str, ParamValue)], fqn: &str| {
+        let kv: Vec<(String, ParamValue)> =
+            kv.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+        Parameters::load(&[], &kv, fqn).unwrap()
+    };
+    let robot = load_robot("mcdpr_4base_8cable");
+    let path = |p: &str| ParamValue::String(repo().join(p).display().to_string());
+    let mut tables = Vec::new();
+    let scenario_path = repo().join("params/scenarios/mcdpr_exact_geometry.yaml");
+    let scenario = taut_core::sim::parse_scenario(
+        &std::fs::read_to_string(&scenario_path).unwrap(),
+        &scenario_path.display().to_string(),
+    )
+    .unwrap();
+    let sim_params = SimNodeParams::from_params(&given(
+        &[(
+            "scenario",
+            path("params/scenarios/mcdpr_exact_geometry.yaml"),
+        )],
+        "/sim",
+    ))
+    .unwrap();
+    let sim = SimCore::new(sim_params, &scenario, &robot).unwrap();
+    tables.push(("/sim".to_string(), resolved("/", sim.ports(&robot))));
+    for b in 1..=4 {
+        let fqn = format!("/base_{b}/base");
+        let p = BaseParams::from_params(&given(
+            &[
+                ("robot", path("params/robots/mcdpr_4base_8cable.yaml")),
+                ("base_id", ParamValue::Integer(b)),
+                ("cable_ea", ParamValue::Double(1000.0)),
+            ],
+            &fqn,
+        ))
+        .unwrap();
+        let core = BaseCore::new(p, &robot).unwrap();
+        tables.push((fqn, resolved(&format!("/base_{b}"), core.ports())));
+    }
+    let p = MasterParams::from_params(&given(
+        &[("robot", path("params/robots/mcdpr_4base_8cable.yaml"))],
+        "/master",
+    ))
+    .unwrap();
+    let master = MasterCore::new(p, robot.clone()).unwrap();
+    tables.push(("/master".to_string(), resolved("/", master.ports())));
+    let irma = load_robot("uacdpr_irma4u");
+    let p = taut_calibration_node::params::InitialPoseParams::from_params(&given(
+        &[],
+        "/cal/calibration",
+    ))
+    .unwrap();
+    let cal = taut_calibration_node::CalibrationCore::new(&p, irma).unwrap();
+    tables.push((
+        "/cal/calibration".to_string(),
+        resolved("/cal", cal.ports()),
+    ));
+    tables
+}
+
+use taut_core::node::ports::{Direction, Port};
+
+/// The transport test: every port of every node (sim, bases, master,
+/// calibration), as its core's table declares it, is on the graph as a
+/// ROS 2 peer (rclpy over Fast DDS) sees it: that node's endpoint on the
+/// topic, of the table's type, reliability and durability. And no node has
+/// an endpoint outside its table (its /rosout, parameter events and
+/// actions aside, which the runtime serves for every node).
+#[test]
+fn every_node_opens_its_port_table_as_a_ros2_peer_sees_it() {
+    let Some(py) = common::python("rclpy") else {
+        return;
+    };
+    let script = r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+robot=params/robots/mcdpr_4base_8cable.yaml
+tmp=$(mktemp -d)
+$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml > $tmp/sim.out 2>&1 &
+for b in 1 2 3 4; do
+  $TAUT base --ros-args -r __ns:=/base_$b -p robot:=$robot -p base_id:=$b -p cable_ea:=1000.0 > $tmp/base_$b.out 2>&1 &
+done
+$TAUT master --ros-args -p robot:=$robot -p circle.radius:=0.0 > $tmp/master.out 2>&1 &
+$TAUT calibration --ros-args -r __ns:=/cal -p robot:=params/robots/uacdpr_irma4u.yaml > $tmp/cal.out 2>&1 &
+sleep 2
+$PY tests/interop/ros2_peer.py endpoints 3
+echo "{\"peer_exit\": $?}"
+kill -INT $(jobs -p); wait
+"#;
+    let Some((docs, err)) = run(&py, script, &["peer_exit"]) else {
+        return;
+    };
+    let seen = &docs
+        .iter()
+        .find(|d| d.get("endpoints").is_some())
+        .unwrap_or_else(|| panic!("{docs:?}\n{err}"))["endpoints"];
+    let mut checked = 0;
+    for (node, table) in declared_tables() {
+        for (topic, port) in &table {
+            let side = match port.direction {
+                Direction::In => "sub",
+                Direction::Out => "pub",
+            };
+            let q = port.qos.topic_qos();
+            let want = serde_json::json!({
+                "node": node,
+                "type": port.type_name,
+                "reliable": q.reliable,
+                "transient_local": q.transient_local,
+            });
+            let there = seen[topic.as_str()][side]
+                .as_array()
+                .is_some_and(|e| e.contains(&want));
+            assert!(
+                there,
+                "{node}: {side} {topic} {want}\nseen: {}",
+                seen[topic.as_str()]
+            );
+            checked += 1;
+        }
+        // Nothing of this node's outside its table.
+        for (topic, sides) in seen.as_object().unwrap() {
+            if topic == "/rosout" || topic == "/parameter_events" || topic.contains("/_action/") {
+                continue;
+            }
+            for (side, direction) in [("pub", Direction::Out), ("sub", Direction::In)] {
+                for e in sides[side].as_array().unwrap() {
+                    if e["node"] == node.as_str() {
+                        assert!(
+                            table
+                                .iter()
+                                .any(|(t, p)| t == topic && p.direction == direction),
+                            "{node} has a {side} on {topic} outside its table"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // The sim's 27 ports, each base's 14, the master's 23 and the
+    // calibration's 8.
+    assert_eq!(checked, 27 + 4 * 14 + 23 + 8);
+}

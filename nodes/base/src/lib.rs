@@ -25,6 +25,7 @@ use taut_core::model::{PlanarPose, Robot};
 use taut_core::node::base::{
     BaseCore, BaseInputs, BaseOutputs, BaseParams, ImuIn, WheelOdometry, WinchState,
 };
+use taut_core::node::ports::Ports as PortTable;
 use taut_core::node::{Diagnostic, Throttle, frames};
 use taut_hw::winches::Winches;
 use taut_msgs::{
@@ -33,7 +34,7 @@ use taut_msgs::{
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::{LatchedFlag, Rate};
 use taut_ros::{
-    LiveParameters, Publisher, RosError, RosNode, Subscription, configure, qos, should_stop,
+    LiveParameters, Publisher, RosError, RosNode, Subscription, configure, should_stop,
     shutdown_flag,
 };
 
@@ -68,7 +69,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     )?;
     let mut winches: Box<dyn WinchInterface> = match hardware {
         Some(hw) => Box::new(hw),
-        None => Box::new(SimWinches::open(&mut node, core.names())?),
+        None => Box::new(SimWinches::open(&mut node, &core.ports(), core.names())?),
     };
     let mut ports = Ports::open(&mut node, &core, &robot)?;
     log::info!(
@@ -143,10 +144,10 @@ pub struct SimWinches {
 }
 
 impl SimWinches {
-    pub fn open(node: &mut RosNode, names: &[String]) -> Result<Self, RosError> {
+    pub fn open(node: &mut RosNode, table: &PortTable, names: &[String]) -> Result<Self, RosError> {
         Ok(Self {
-            states: node.subscription("winch/joint_states", qos::sensor())?,
-            command: node.publisher("winch/command", qos::sensor())?,
+            states: node.port_subscription(table, "winch/joint_states")?,
+            command: node.port_publisher(table, "winch/command")?,
             names: names.to_vec(),
         })
     }
@@ -255,10 +256,11 @@ impl Taken {
 
 impl Ports {
     fn open(node: &mut RosNode, core: &BaseCore, robot: &Robot) -> Result<Self, RosError> {
+        let table = &core.ports();
         let p = core.params();
         let fixed =
             frames::base_static(robot, p.base_id, &p.frames).expect("checked by BaseCore::new");
-        let tf_static = node.publisher::<TfMessage>("/tf_static", qos::tf_static())?;
+        let tf_static = node.port_publisher::<TfMessage>(table, "/tf_static")?;
         let _ = tf_static.publish(convert::tf(
             fixed
                 .iter()
@@ -273,25 +275,25 @@ impl Ports {
             .pose;
         let hardware = matches!(p.hardware, Hardware::Dynamixel { .. });
         Ok(Self {
-            commands: node.subscription("cable_command", qos::command())?,
-            wheel_odom: node.subscription("wheel_odom", qos::sensor())?,
-            imu: node.subscription("imu", qos::sensor())?,
-            emergency_stop: node.subscription("/emergency_stop", qos::latched())?,
-            raise: node.publisher("/emergency_stop", qos::latched())?,
+            commands: node.port_subscription(table, "cable_command")?,
+            wheel_odom: node.port_subscription(table, "wheel_odom")?,
+            imu: node.port_subscription(table, "imu")?,
+            emergency_stop: node.port_subscription(table, "/emergency_stop")?,
+            raise: node.port_publisher(table, "/emergency_stop")?,
             raised: LatchedFlag::default(),
             raise_failed: Throttle::default(),
             hardware_states: hardware
-                .then(|| node.publisher("winch/joint_states", qos::sensor()))
+                .then(|| node.port_publisher(table, "winch/joint_states"))
                 .transpose()?,
-            cable_state: node.publisher("cable_state", qos::sensor())?,
+            cable_state: node.port_publisher(table, "cable_state")?,
             estimate: p
                 .friction_estimate
-                .then(|| node.publisher("tension_estimate", qos::sensor()))
+                .then(|| node.port_publisher(table, "tension_estimate"))
                 .transpose()?,
-            odom: node.publisher("odom", qos::sensor())?,
-            cmd_vel: node.publisher("cmd_vel", qos::command())?,
-            tf: node.publisher("/tf", qos::tf())?,
-            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            odom: node.port_publisher(table, "odom")?,
+            cmd_vel: node.port_publisher(table, "cmd_vel")?,
+            tf: node.port_publisher(table, "/tf")?,
+            diagnostics: node.port_publisher(table, "/diagnostics")?,
             _tf_static: tf_static,
             names: core.names().to_vec(),
             frames: p.frames.clone(),

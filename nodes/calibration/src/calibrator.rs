@@ -14,6 +14,7 @@ use taut_core::calibration::acquisition::{Acquisition, in_static_workspace, orde
 use taut_core::calibration::extract::EquilibriumOptions;
 use taut_core::calibration::{Sample, SensorSet};
 use taut_core::model::{Geometry, Pose, Robot, euler_rate_matrix};
+use taut_core::node::ports::{Ports, Qos};
 use taut_core::node::{Diagnostic, Level};
 use taut_msgs::{
     CalibrateFeedback, CalibrateGoal, CalibrationResult, Header, Imu, JointState,
@@ -173,6 +174,22 @@ impl CalibrationCore {
             estimates: Vec::new(),
             out: CalibrationOutputs::default(),
         })
+    }
+
+    /// The node's topics (relative: remap them).
+    pub fn ports(&self) -> Ports {
+        use taut_core::node::ports::types::*;
+        Ports::default()
+            .input("cable_joints", JOINT_STATE, Qos::Lossless)
+            .input("swivel_joints", JOINT_STATE, Qos::Lossless)
+            .input("ahrs", IMU, Qos::Lossless)
+            // Set-points seen on the topic (this node's own, or a bag's
+            // played back): the acquisition's window.
+            .input("tension_command", JOINT_STATE, Qos::Lossless)
+            .output("tension_command", JOINT_STATE, Qos::Command)
+            .output("initial_pose", POSE_WITH_COVARIANCE, Qos::Command)
+            .output("calibration_result", CALIBRATION_RESULT, Qos::Command)
+            .output("/diagnostics", DIAGNOSTICS, Qos::Command)
     }
 
     pub fn assembler(&self) -> &Assembler {

@@ -30,8 +30,7 @@ use taut_msgs::{
 use taut_ros::convert::diagnostics;
 use taut_ros::util::Rate;
 use taut_ros::{
-    ActionServer, Publisher, RosError, RosNode, Subscription, configure, qos, should_stop,
-    shutdown_flag,
+    ActionServer, Publisher, RosError, RosNode, Subscription, configure, should_stop, shutdown_flag,
 };
 
 use crate::calibrator::{CalibrationCore, CalibrationInputs, CalibrationOutputs, Estimated};
@@ -53,7 +52,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         .map_err(|e| RosError::Params(cfg.params.error(e.field, e.message)))?;
     let stop = shutdown_flag()?;
     let mut node = RosNode::new(cfg)?;
-    let mut ports = Ports::open(&mut node)?;
+    let mut ports = Ports::open(&mut node, &core.ports())?;
     let mut rate = Rate::new(Duration::from_millis(10));
     while !should_stop(&stop) {
         let now = node.now();
@@ -130,16 +129,16 @@ impl Taken {
 }
 
 impl Ports {
-    fn open(node: &mut RosNode) -> Result<Self, RosError> {
+    fn open(node: &mut RosNode, table: &taut_core::node::ports::Ports) -> Result<Self, RosError> {
         Ok(Self {
-            cables: node.subscription("cable_joints", qos::lossless())?,
-            swivels: node.subscription("swivel_joints", qos::lossless())?,
-            ahrs: node.subscription("ahrs", qos::lossless())?,
-            commands: node.subscription("tension_command", qos::lossless())?,
-            command: node.publisher("tension_command", qos::command())?,
-            pose: node.publisher("initial_pose", qos::command())?,
-            result: node.publisher("calibration_result", qos::command())?,
-            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            cables: node.port_subscription(table, "cable_joints")?,
+            swivels: node.port_subscription(table, "swivel_joints")?,
+            ahrs: node.port_subscription(table, "ahrs")?,
+            commands: node.port_subscription(table, "tension_command")?,
+            command: node.port_publisher(table, "tension_command")?,
+            pose: node.port_publisher(table, "initial_pose")?,
+            result: node.port_publisher(table, "calibration_result")?,
+            diagnostics: node.port_publisher(table, "/diagnostics")?,
             server: node.action_server("calibrate")?,
         })
     }

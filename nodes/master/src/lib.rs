@@ -22,7 +22,7 @@ use taut_msgs::{
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::util::Rate;
 use taut_ros::{
-    ActionServer, LiveParameters, Publisher, RosError, RosNode, Subscription, configure, qos,
+    ActionServer, LiveParameters, Publisher, RosError, RosNode, Subscription, configure,
     should_stop, shutdown_flag,
 };
 
@@ -183,36 +183,37 @@ struct Ports {
 
 impl Ports {
     fn open(node: &mut RosNode, core: &MasterCore, robot: &Robot) -> Result<Self, RosError> {
+        let table = &core.ports();
         let mut bases = Vec::new();
         for base in &robot.bases {
             let ns = format!("/base_{}", base.id);
             // The core takes both: a base's tension is its estimate where
             // it sends one.
             bases.push(BasePorts {
-                command: node.publisher(&format!("{ns}/cable_command"), qos::command())?,
-                odom: node.subscription(&format!("{ns}/odom"), qos::sensor())?,
-                cable_state: node.subscription(&format!("{ns}/cable_state"), qos::sensor())?,
-                estimate: node.subscription(&format!("{ns}/tension_estimate"), qos::sensor())?,
+                command: node.port_publisher(table, &format!("{ns}/cable_command"))?,
+                odom: node.port_subscription(table, &format!("{ns}/odom"))?,
+                cable_state: node.port_subscription(table, &format!("{ns}/cable_state"))?,
+                estimate: node.port_subscription(table, &format!("{ns}/tension_estimate"))?,
             });
         }
         let (world, ee) = (
             core.params().frame_world.clone(),
             core.params().frame_ee.clone(),
         );
-        let description = node.publisher::<StdString>("/robot_description", qos::latched())?;
+        let description = node.port_publisher::<StdString>(table, "/robot_description")?;
         let _ = description.publish(StdString {
             data: taut_core::node::scene::urdf(robot, &world, &ee),
         });
         Ok(Self {
             bases,
-            targets: node.subscription("/ee_target", qos::command())?,
-            emergency_stop: node.subscription("/emergency_stop", qos::latched())?,
-            reference: node.publisher("/ee_reference", qos::sensor())?,
-            tf: node.publisher("/tf", qos::tf())?,
+            targets: node.port_subscription(table, "/ee_target")?,
+            emergency_stop: node.port_subscription(table, "/emergency_stop")?,
+            reference: node.port_publisher(table, "/ee_reference")?,
+            tf: node.port_publisher(table, "/tf")?,
             _description: description,
-            markers: node.publisher("/robot_markers", qos::command())?,
+            markers: node.port_publisher(table, "/robot_markers")?,
             next_markers: 0.0,
-            diagnostics: node.publisher("/diagnostics", qos::command())?,
+            diagnostics: node.port_publisher(table, "/diagnostics")?,
             move_to: node.action_server("/move_to")?,
             world,
             ee,

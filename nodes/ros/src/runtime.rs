@@ -13,6 +13,7 @@ use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions};
 use rustdds::DomainParticipantBuilder;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
+use taut_core::node::ports::{Direction, Ports, Qos};
 use taut_msgs::RosMessage;
 use thiserror::Error;
 
@@ -281,6 +282,19 @@ pub fn resolve_networks(
 /// QoS presets: sensor streams best effort, commands and state reliable.
 pub mod qos {
     use super::*;
+
+    /// The profile of a port table's QoS.
+    pub fn of(q: Qos) -> QosProfile {
+        match q {
+            Qos::Sensor => sensor(),
+            Qos::Command => command(),
+            Qos::Latched => latched(),
+            Qos::Tf => tf(),
+            Qos::TfStatic => tf_static(),
+            Qos::Stream => stream(),
+            Qos::Lossless => lossless(),
+        }
+    }
 
     /// Best effort, keep-last 100. A best-effort writer's history is also
     /// its send queue: with keep-last 10 a simulator whose DDS thread lagged
@@ -666,6 +680,28 @@ impl RosNode {
         })
     }
 
+    /// The publisher of `topic` as the node's port table declares it: its
+    /// QoS from the table; a topic not in the table, or of another type,
+    /// is refused (the table is what the node opens).
+    pub fn port_publisher<M: RosMessage + Serialize>(
+        &mut self,
+        ports: &Ports,
+        topic: &str,
+    ) -> Result<Publisher<M>, RosError> {
+        let q = port::<M>(ports, topic, Direction::Out)?;
+        self.publisher(topic, qos::of(q))
+    }
+
+    /// The subscription of `topic` as the port table declares it.
+    pub fn port_subscription<M: RosMessage + DeserializeOwned + 'static>(
+        &mut self,
+        ports: &Ports,
+        topic: &str,
+    ) -> Result<Subscription<M>, RosError> {
+        let q = port::<M>(ports, topic, Direction::In)?;
+        self.subscription(topic, qos::of(q))
+    }
+
     /// Samples each topic's subscriptions could not decode (topics with
     /// any), for the node's summary.
     pub fn undecodable(&self) -> BTreeMap<String, u64> {
@@ -677,6 +713,26 @@ impl RosNode {
     pub fn undecodable_diagnostics(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
         self.undecodable.news(now)
     }
+}
+
+/// The QoS of `topic` in the table, if it is there in `direction` with
+/// the type of `M`.
+fn port<M: RosMessage>(ports: &Ports, topic: &str, direction: Direction) -> Result<Qos, RosError> {
+    let name = |message: String| RosError::Name {
+        name: topic.to_string(),
+        message,
+    };
+    let p = ports
+        .find(topic, direction)
+        .ok_or_else(|| name(format!("not in the node's port table as {direction:?}")))?;
+    let type_name = format!("{}/msg/{}", M::PACKAGE, M::NAME);
+    if p.type_name != type_name {
+        return Err(name(format!(
+            "{} in the node's port table, not {type_name}",
+            p.type_name
+        )));
+    }
+    Ok(p.qos)
 }
 
 /// Per topic, the samples a node's subscriptions could not decode: a peer
@@ -815,6 +871,57 @@ mod tests {
 
     fn argv(s: &str) -> Vec<String> {
         s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn each_port_qos_opens_the_dds_policies_it_declares() {
+        use crate::raw::{DdsQos, TopicQos};
+        for q in [
+            Qos::Sensor,
+            Qos::Command,
+            Qos::Latched,
+            Qos::Tf,
+            Qos::TfStatic,
+            Qos::Stream,
+            Qos::Lossless,
+        ] {
+            let dds = TopicQos::from_dds(&qos::of(q).into());
+            let declared = q.topic_qos();
+            assert_eq!(
+                (dds.reliable, dds.transient_local, dds.depth),
+                (declared.reliable, declared.transient_local, declared.depth),
+                "{q:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_port_outside_the_table_or_of_another_type_is_refused() {
+        use taut_msgs::{Bool, JointState};
+        let table = Ports::default()
+            .input("cable_state", "sensor_msgs/msg/JointState", Qos::Sensor)
+            .output("/emergency_stop", "std_msgs/msg/Bool", Qos::Latched);
+        assert_eq!(
+            port::<JointState>(&table, "cable_state", Direction::In).unwrap(),
+            Qos::Sensor
+        );
+        assert_eq!(
+            port::<Bool>(&table, "/emergency_stop", Direction::Out).unwrap(),
+            Qos::Latched
+        );
+        let e = port::<JointState>(&table, "cable_state", Direction::Out).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("not in the node's port table as Out"),
+            "{e}"
+        );
+        let e = port::<Bool>(&table, "cable_state", Direction::In).unwrap_err();
+        assert!(
+            e.to_string().contains(
+                "sensor_msgs/msg/JointState in the node's port table, not std_msgs/msg/Bool"
+            ),
+            "{e}"
+        );
     }
 
     #[test]

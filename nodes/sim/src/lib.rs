@@ -29,9 +29,7 @@ use taut_msgs::{
 };
 use taut_ros::convert::{self, load_robot};
 use taut_ros::util::RealTime;
-use taut_ros::{
-    Publisher, RosError, RosNode, Subscription, configure, qos, should_stop, shutdown_flag,
-};
+use taut_ros::{Publisher, RosError, RosNode, Subscription, configure, should_stop, shutdown_flag};
 
 fn input(e: impl std::fmt::Display) -> RosError {
     RosError::Compute(e.to_string())
@@ -150,6 +148,7 @@ impl Ports {
         robot: &Robot,
         (world, ee_true): (String, String),
     ) -> Result<Self, RosError> {
+        let table = &core.ports(robot);
         let fixed = robot.bases.is_empty();
         let ns: Vec<String> = if fixed {
             vec!["/winches".to_string()]
@@ -172,35 +171,34 @@ impl Ports {
         for (n, g) in ns.into_iter().zip(core.groups()) {
             groups.push(GroupPorts {
                 names: g.iter().map(|&c| cable_names[c].clone()).collect(),
-                joint_states: node.publisher(&format!("{n}/winch/joint_states"), qos::sensor())?,
-                wheel_odom: node.publisher(&format!("{n}/wheel_odom"), qos::sensor())?,
-                imu: node.publisher(&format!("{n}/imu"), qos::sensor())?,
-                command: node.subscription(&format!("{n}/winch/command"), qos::sensor())?,
-                cmd_vel: node.subscription(&format!("{n}/cmd_vel"), qos::command())?,
+                joint_states: node.port_publisher(table, &format!("{n}/winch/joint_states"))?,
+                wheel_odom: node.port_publisher(table, &format!("{n}/wheel_odom"))?,
+                imu: node.port_publisher(table, &format!("{n}/imu"))?,
+                command: node.port_subscription(table, &format!("{n}/winch/command"))?,
+                cmd_vel: node.port_subscription(table, &format!("{n}/cmd_vel"))?,
                 ns: n,
             });
         }
         let calibration = fixed
             .then(|| -> Result<_, RosError> {
                 Ok(CalibrationPorts {
-                    cables: node.publisher("/winches/cable_joints", qos::stream())?,
-                    swivels: node.publisher("/winches/swivel_joints", qos::stream())?,
-                    ahrs: node.publisher("/winches/ahrs", qos::stream())?,
-                    tension_command: node
-                        .subscription("/winches/tension_command", qos::command())?,
+                    cables: node.port_publisher(table, "/winches/cable_joints")?,
+                    swivels: node.port_publisher(table, "/winches/swivel_joints")?,
+                    ahrs: node.port_publisher(table, "/winches/ahrs")?,
+                    tension_command: node.port_subscription(table, "/winches/tension_command")?,
                 })
             })
             .transpose()?;
         Ok(Self {
             groups,
             calibration,
-            ee_pose: node.publisher("/sim/ee_pose", qos::sensor())?,
-            tf: node.publisher("/tf", qos::tf())?,
-            tensions: node.publisher("/sim/tensions", qos::sensor())?,
-            base_poses: node.publisher("/sim/base_poses", qos::sensor())?,
-            tipping: node.publisher("/sim/tipping_margins", qos::sensor())?,
-            diagnostics: node.publisher("/diagnostics", qos::command())?,
-            reference: node.subscription("/ee_reference", qos::sensor())?,
+            ee_pose: node.port_publisher(table, "/sim/ee_pose")?,
+            tf: node.port_publisher(table, "/tf")?,
+            tensions: node.port_publisher(table, "/sim/tensions")?,
+            base_poses: node.port_publisher(table, "/sim/base_poses")?,
+            tipping: node.port_publisher(table, "/sim/tipping_margins")?,
+            diagnostics: node.port_publisher(table, "/diagnostics")?,
+            reference: node.port_subscription(table, "/ee_reference")?,
             swivel_names: names("swivel"),
             cable_names,
             base_names: robot

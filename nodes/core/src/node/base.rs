@@ -15,6 +15,7 @@
 use serde::Serialize;
 
 use super::frames::BaseFrames;
+use super::ports::{Ports, Qos};
 use super::{Diagnostic, Level, Throttle};
 use crate::control::cable_loop::{CableLoop, Command, Rejection, paid_out};
 use crate::control::friction::{CapstanEstimate, FrictionParams};
@@ -752,6 +753,37 @@ impl BaseCore {
         self.params.htlca_drive_memory = p.htlca_drive_memory;
         self.cable_loop
             .retune_htlca(htlca_gains(self.htlca_stiffness, &self.params));
+    }
+
+    /// The node's topics (relative to its namespace, `/base_<i>`).
+    pub fn ports(&self) -> Ports {
+        use super::ports::types::*;
+        let mut ports = Ports::default().input("cable_command", CABLE_COMMAND, Qos::Command);
+        // The simulator's winches are topics; a hardware base shows what it
+        // read where the simulator's state would be.
+        ports = match self.params.hardware {
+            Hardware::Sim => ports
+                .input("winch/joint_states", JOINT_STATE, Qos::Sensor)
+                .output("winch/command", JOINT_STATE, Qos::Sensor),
+            Hardware::Dynamixel { .. } => {
+                ports.output("winch/joint_states", JOINT_STATE, Qos::Sensor)
+            }
+        };
+        ports = ports
+            .input("wheel_odom", ODOMETRY, Qos::Sensor)
+            .input("imu", IMU, Qos::Sensor)
+            .input("/emergency_stop", BOOL, Qos::Latched)
+            .output("/emergency_stop", BOOL, Qos::Latched)
+            .output("cable_state", JOINT_STATE, Qos::Sensor);
+        if self.params.friction_estimate {
+            ports = ports.output("tension_estimate", JOINT_STATE, Qos::Sensor);
+        }
+        ports
+            .output("odom", ODOMETRY, Qos::Sensor)
+            .output("cmd_vel", TWIST, Qos::Command)
+            .output("/tf", TF, Qos::Tf)
+            .output("/tf_static", TF, Qos::TfStatic)
+            .output("/diagnostics", DIAGNOSTICS, Qos::Command)
     }
 
     pub fn params(&self) -> &BaseParams {

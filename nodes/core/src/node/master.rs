@@ -16,6 +16,7 @@
 use serde::Serialize;
 
 use super::frames::frame_name;
+use super::ports::{Ports, Qos};
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::path::{Drive, Waypoint, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
@@ -733,6 +734,28 @@ impl MasterCore {
             goal: true,
         });
         Ok(Ok(()))
+    }
+
+    /// The node's topics: each base's (in `/base_<i>`) and the fleet's.
+    pub fn ports(&self) -> Ports {
+        use super::ports::types::*;
+        let mut ports = Ports::default();
+        for base in &self.robot.bases {
+            let ns = format!("/base_{}", base.id);
+            ports = ports
+                .output(format!("{ns}/cable_command"), CABLE_COMMAND, Qos::Command)
+                .input(format!("{ns}/odom"), ODOMETRY, Qos::Sensor)
+                .input(format!("{ns}/cable_state"), JOINT_STATE, Qos::Sensor)
+                .input(format!("{ns}/tension_estimate"), JOINT_STATE, Qos::Sensor);
+        }
+        ports
+            .input("/ee_target", POSE_STAMPED, Qos::Command)
+            .input("/emergency_stop", BOOL, Qos::Latched)
+            .output("/ee_reference", POSE_STAMPED, Qos::Sensor)
+            .output("/tf", TF, Qos::Tf)
+            .output("/robot_description", STRING, Qos::Latched)
+            .output("/robot_markers", MARKERS, Qos::Command)
+            .output("/diagnostics", DIAGNOSTICS, Qos::Command)
     }
 
     /// One control period at `now`.

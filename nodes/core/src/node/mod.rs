@@ -12,6 +12,7 @@
 //! - [`sim`]: the simulator as the hardware's stand-in (command intake,
 //!   sensor streams, ground truth);
 //! - [`fleet`]: all of them in one process, with [`crate::metrics`];
+//! - [`ports`]: each node's port table (topic, type, QoS);
 //! - [`frames`]: the TF tree they publish;
 //! - [`scene`]: the robot as a picture (markers, the report).
 //!
@@ -23,6 +24,7 @@ pub mod base;
 pub mod fleet;
 pub mod frames;
 pub mod master;
+pub mod ports;
 pub mod scene;
 pub mod sim;
 

@@ -18,6 +18,7 @@ use std::collections::VecDeque;
 use serde::Serialize;
 
 use super::frames::frame_name;
+use super::ports::{Ports, Qos};
 use super::{Diagnostic, Level, PoseQ, Throttle};
 use crate::error::ParamsError;
 use crate::model::{PlanarPose, Robot};
@@ -311,6 +312,47 @@ impl SimCore {
     /// Cable indices of each group (base).
     pub fn groups(&self) -> &[Vec<usize>] {
         &self.groups
+    }
+
+    /// The node's topics: each group's hardware (a base's in `/base_<i>`,
+    /// a fixed-frame robot's in `/winches` with its self-calibration's
+    /// sensors and force control) and the ground truth.
+    pub fn ports(&self, robot: &Robot) -> Ports {
+        use super::ports::types::*;
+        let fixed = robot.bases.is_empty();
+        let ns: Vec<String> = if fixed {
+            vec!["/winches".to_string()]
+        } else {
+            robot
+                .bases
+                .iter()
+                .map(|b| format!("/base_{}", b.id))
+                .collect()
+        };
+        let mut ports = Ports::default();
+        for n in &ns {
+            ports = ports
+                .output(format!("{n}/winch/joint_states"), JOINT_STATE, Qos::Sensor)
+                .output(format!("{n}/wheel_odom"), ODOMETRY, Qos::Sensor)
+                .output(format!("{n}/imu"), IMU, Qos::Sensor)
+                .input(format!("{n}/winch/command"), JOINT_STATE, Qos::Sensor)
+                .input(format!("{n}/cmd_vel"), TWIST, Qos::Command);
+        }
+        if fixed {
+            ports = ports
+                .output("/winches/cable_joints", JOINT_STATE, Qos::Stream)
+                .output("/winches/swivel_joints", JOINT_STATE, Qos::Stream)
+                .output("/winches/ahrs", IMU, Qos::Stream)
+                .input("/winches/tension_command", JOINT_STATE, Qos::Command);
+        }
+        ports
+            .output("/sim/ee_pose", POSE_STAMPED, Qos::Sensor)
+            .output("/tf", TF, Qos::Tf)
+            .output("/sim/tensions", JOINT_STATE, Qos::Sensor)
+            .output("/sim/base_poses", POSE_ARRAY, Qos::Sensor)
+            .output("/sim/tipping_margins", JOINT_STATE, Qos::Sensor)
+            .output("/diagnostics", DIAGNOSTICS, Qos::Command)
+            .input("/ee_reference", POSE_STAMPED, Qos::Sensor)
     }
 
     pub fn summary(&self) -> SimSummary {
