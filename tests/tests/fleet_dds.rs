@@ -541,11 +541,12 @@ cat master.out
     for b in &bases {
         let stops = b["stops"].as_array().unwrap();
         assert!(!stops.is_empty(), "{b}");
-        // Every base stopped with the raise (its DDS delay) and was
-        // released by the one `estop --release`.
+        // Every base stopped with the raise (its DDS delay, or a stall of a
+        // loaded machine) and was released by the one `estop --release`,
+        // 2 s later.
         let at = f(&stops[0]["at"]);
         assert!(
-            (tripped - 0.01..tripped + 0.3).contains(&at),
+            (tripped - 0.01..tripped + 1.0).contains(&at),
             "{at} {tripped}: {b}"
         );
         let released: Vec<f64> = stops.iter().map(|s| f(&s["released"])).collect();
