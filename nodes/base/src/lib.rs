@@ -383,3 +383,46 @@ impl Ports {
         let _ = self.odom.publish(msg);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_imu_codec_takes_an_orientation_only_where_rep_145_says_one_is_there() {
+        let mut m = Imu {
+            header: Header::new(3.25, "base_1"),
+            ..Default::default()
+        };
+        m.angular_velocity.z = 0.02;
+        m.orientation.w = 1.0;
+        m.orientation_covariance[0] = -1.0;
+        let i = imu(&m);
+        assert_eq!((i.stamp, i.gyro_z, i.orientation), (3.25, 0.02, None));
+        m.orientation_covariance[0] = 0.01;
+        assert_eq!(imu(&m).orientation, Some([0.0, 0.0, 0.0, 1.0]));
+    }
+
+    #[test]
+    fn the_winch_and_wheel_codecs_keep_stamps_and_values() {
+        let s = winch_state(JointState {
+            header: Header::new(7.5, ""),
+            name: vec!["cable_1".into()],
+            position: vec![0.01],
+            velocity: vec![],
+            effort: vec![2.5],
+        });
+        assert_eq!(
+            (s.stamp, s.position, s.effort),
+            (7.5, vec![0.01], vec![2.5])
+        );
+        let mut o = Odometry {
+            header: Header::new(8.0, "world"),
+            ..Default::default()
+        };
+        o.twist.twist.linear.x = 0.1;
+        o.twist.twist.angular.z = 0.2;
+        let w = wheel_odometry(&o);
+        assert_eq!((w.stamp, w.v, w.w), (8.0, 0.1, 0.2));
+    }
+}

@@ -296,3 +296,56 @@ impl Ports {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use taut_core::node::master::BaseCommand;
+
+    /// The master's command as the base's codec reads it back: what one
+    /// core sends is what the other takes (stamps to the microsecond).
+    #[test]
+    fn a_cable_command_goes_through_its_message_and_back() {
+        for drive_from in [None, Some(1_798_000_000.25)] {
+            let sent = BaseCommand {
+                base: 2,
+                stamp: 1_798_000_000.123_456,
+                sequence: 42,
+                names: vec!["cable_5".into(), "cable_6".into()],
+                lengths: vec![1.25, 1.5],
+                tensions: vec![2.5, 2.75],
+                control_time: 0.1,
+                drive_from,
+            };
+            let msg = cable_command(&sent, "world");
+            assert_eq!(msg.header.frame_id, "world");
+            let got = convert::command(&msg);
+            assert!((got.stamp - sent.stamp).abs() < 1e-6, "{}", got.stamp);
+            assert_eq!(got.sequence, 42);
+            assert_eq!((got.lengths, got.tensions), (sent.lengths, sent.tensions));
+            assert!((got.control_time - 0.1).abs() < 1e-9);
+            match (got.drive_from, drive_from) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6),
+                (a, b) => assert_eq!(a, b),
+            }
+        }
+    }
+
+    #[test]
+    fn odometry_reads_the_pose_quaternion_and_twist() {
+        let mut m = Odometry {
+            header: Header::new(12.5, "world"),
+            ..Default::default()
+        };
+        m.pose.pose.position.x = 1.0;
+        m.pose.pose.position.y = -0.5;
+        m.pose.pose.orientation.z = 0.6;
+        m.pose.pose.orientation.w = 0.8;
+        m.twist.twist.linear.x = 0.05;
+        m.twist.twist.angular.z = -0.1;
+        let o = odometry(3, &m);
+        assert_eq!((o.base, o.stamp, o.x, o.y), (3, 12.5, 1.0, -0.5));
+        assert_eq!(o.orientation, [0.0, 0.0, 0.6, 0.8]);
+        assert_eq!((o.v, o.w), (0.05, -0.1));
+    }
+}
