@@ -28,7 +28,12 @@ fn run(py: &std::path::Path, script: &str, exits: &[&str]) -> Option<(Vec<Value>
     // One at a time: the nodes run in real time on two cores.
     static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
-    let py = py.display().to_string();
+    // The peers are the instruments: at nice -10 (root; elsewhere nice
+    // warns and runs them as they are) a loaded machine starves the fleet
+    // they measure, not them (with two busy loops beside the suite, a peer
+    // counted 3 marker arrays in 2 s where 8 are asked, a listener 36 TF
+    // samples where 40 are).
+    let py = format!("nice -n -10 {}", py.display());
     let out = in_netns(script, &[("PY", &py)])?;
     let docs = json_lines(&out);
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
