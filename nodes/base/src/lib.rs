@@ -25,7 +25,7 @@ use taut_core::model::{PlanarPose, Robot};
 use taut_core::node::base::{
     BaseCore, BaseInputs, BaseOutputs, BaseParams, ImuIn, WheelOdometry, WinchState,
 };
-use taut_core::node::ports::Ports as PortTable;
+use taut_core::node::ports::{Direction, Ports as PortTable};
 use taut_core::node::{Diagnostic, Throttle, frames};
 use taut_hw::winches::Winches;
 use taut_msgs::{
@@ -87,15 +87,15 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     while !should_stop(&stop) {
         let t = node.now();
         retune(&node, &mut core);
-        let read = winches.read(t);
+        let mut read = winches.read(t);
         let inputs = ports.take();
         let out = core.step(inputs.with(&read), t);
         if let Some(sp) = &out.winch {
             winches.write(sp, t);
         }
-        let mut hw_diagnostics = read.diagnostics;
+        let mut hw_diagnostics = std::mem::take(&mut read.diagnostics);
         hw_diagnostics.extend(node.undecodable_diagnostics(t));
-        ports.publish(out, &hw_diagnostics, &name, t);
+        ports.publish(out, read.states.last(), &hw_diagnostics, &name, t);
         pace.sleep();
     }
     // Ctrl-C / SIGTERM: the servos hold where they are (torque stays on
@@ -273,7 +273,7 @@ impl Ports {
             .find(|b| b.id == p.base_id)
             .expect("checked by BaseCore::new")
             .pose;
-        let hardware = matches!(p.hardware, Hardware::Dynamixel { .. });
+        let echo = table.find("winch/joint_states", Direction::Out).is_some();
         Ok(Self {
             commands: node.port_subscription(table, "cable_command")?,
             wheel_odom: node.port_subscription(table, "wheel_odom")?,
@@ -282,7 +282,7 @@ impl Ports {
             raise: node.port_publisher(table, "/emergency_stop")?,
             raised: LatchedFlag::default(),
             raise_failed: Throttle::default(),
-            hardware_states: hardware
+            hardware_states: echo
                 .then(|| node.port_publisher(table, "winch/joint_states"))
                 .transpose()?,
             cable_state: node.port_publisher(table, "cable_state")?,
@@ -312,8 +312,17 @@ impl Ports {
         &self.taken
     }
 
-    fn publish(&mut self, out: &BaseOutputs, hw: &[Diagnostic], name: &str, t: f64) {
-        if let (Some(p), Some(s)) = (&self.hardware_states, &out.hardware_state) {
+    /// The core's outputs, and the winch state read where the table has
+    /// the node publish it (a hardware base).
+    fn publish(
+        &mut self,
+        out: &BaseOutputs,
+        read: Option<&WinchState>,
+        hw: &[Diagnostic],
+        name: &str,
+        t: f64,
+    ) {
+        if let (Some(p), Some(s)) = (&self.hardware_states, read) {
             let _ = p.publish(self.joints(t, &s.position, &s.effort));
         }
         // The core's word on the fleet's stop (late joiners get every

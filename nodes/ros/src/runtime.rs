@@ -740,8 +740,9 @@ fn port<M: RosMessage>(ports: &Ports, topic: &str, direction: Direction) -> Resu
 #[derive(Default)]
 pub struct Undecodable {
     counters: Vec<(String, Arc<AtomicU64>)>,
-    /// What the last diagnostic reported, per topic.
+    /// What the last diagnostic reported, per topic, and in all.
     reported: BTreeMap<String, u64>,
+    reported_total: u64,
     throttle: taut_core::node::Throttle,
 }
 
@@ -768,6 +769,16 @@ impl Undecodable {
     /// within a second of the last report (the rise waits for the next).
     pub fn news(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
         use taut_core::node::{Diagnostic, Level};
+        // Every period of a control loop asks: nothing is built unless a
+        // count rose (counts only rise).
+        let total: u64 = self
+            .counters
+            .iter()
+            .map(|(_, c)| c.load(Ordering::Relaxed))
+            .sum();
+        if total == self.reported_total {
+            return Vec::new();
+        }
         let counts = self.counts();
         let rose: Vec<_> = counts
             .iter()
@@ -785,6 +796,7 @@ impl Undecodable {
             })
             .collect();
         self.reported = counts;
+        self.reported_total = total;
         news
     }
 }

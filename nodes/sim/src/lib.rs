@@ -21,7 +21,7 @@ use taut_core::model::Robot;
 use taut_core::node::frames;
 use taut_core::node::sim::{
     DriveIn, SimCore, SimEvent, SimInputs, SimNodeParams, SimOutputs, TensionCommandIn,
-    WinchCommandIn,
+    WinchCommandIn, group_namespaces,
 };
 use taut_core::sim::parse_scenario;
 use taut_msgs::{
@@ -150,15 +150,7 @@ impl Ports {
     ) -> Result<Self, RosError> {
         let table = &core.ports(robot);
         let fixed = robot.bases.is_empty();
-        let ns: Vec<String> = if fixed {
-            vec!["/winches".to_string()]
-        } else {
-            robot
-                .bases
-                .iter()
-                .map(|b| format!("/base_{}", b.id))
-                .collect()
-        };
+        let ns = group_namespaces(robot);
         let names = |p: &str| -> Vec<String> {
             robot
                 .cables

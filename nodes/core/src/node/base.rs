@@ -486,10 +486,6 @@ pub struct BaseOutputs {
     /// joiner hears this writer's last word right) and retries one that
     /// failed.
     pub raised_stop: bool,
-    /// With `hardware: dynamixel`: the winch state the node read this
-    /// period, for `winch/joint_states` (bags and tools see what the
-    /// simulator's topic would carry).
-    pub hardware_state: Option<WinchState>,
     pub events: Vec<BaseEvent>,
 }
 
@@ -860,9 +856,6 @@ impl BaseCore {
             .map_or(nominal, |t| (now - t).clamp(0.0, 5.0 * nominal));
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now);
-        if matches!(self.params.hardware, Hardware::Dynamixel { .. }) {
-            self.out.hardware_state = inputs.winch.last().cloned();
-        }
         self.take_winch_states(inputs.winch, now);
         self.supervise(&inputs, now);
         if self.supervisor.stopped().is_some() {

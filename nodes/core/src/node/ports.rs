@@ -94,22 +94,26 @@ pub mod types {
 pub struct Ports(pub Vec<Port>);
 
 impl Ports {
-    pub fn input(mut self, topic: impl Into<String>, type_name: &'static str, qos: Qos) -> Self {
-        self.0.push(Port {
-            topic: topic.into(),
-            type_name,
-            qos,
-            direction: Direction::In,
-        });
-        self
+    pub fn input(self, topic: impl Into<String>, type_name: &'static str, qos: Qos) -> Self {
+        self.with(topic.into(), type_name, qos, Direction::In)
     }
 
-    pub fn output(mut self, topic: impl Into<String>, type_name: &'static str, qos: Qos) -> Self {
+    pub fn output(self, topic: impl Into<String>, type_name: &'static str, qos: Qos) -> Self {
+        self.with(topic.into(), type_name, qos, Direction::Out)
+    }
+
+    fn with(
+        mut self,
+        topic: String,
+        type_name: &'static str,
+        qos: Qos,
+        direction: Direction,
+    ) -> Self {
         self.0.push(Port {
-            topic: topic.into(),
+            topic,
             type_name,
             qos,
-            direction: Direction::Out,
+            direction,
         });
         self
     }

@@ -320,17 +320,8 @@ impl SimCore {
     pub fn ports(&self, robot: &Robot) -> Ports {
         use super::ports::types::*;
         let fixed = robot.bases.is_empty();
-        let ns: Vec<String> = if fixed {
-            vec!["/winches".to_string()]
-        } else {
-            robot
-                .bases
-                .iter()
-                .map(|b| format!("/base_{}", b.id))
-                .collect()
-        };
         let mut ports = Ports::default();
-        for n in &ns {
+        for n in &group_namespaces(robot) {
             ports = ports
                 .output(format!("{n}/winch/joint_states"), JOINT_STATE, Qos::Sensor)
                 .output(format!("{n}/wheel_odom"), ODOMETRY, Qos::Sensor)
@@ -537,6 +528,20 @@ impl SimCore {
             bases: self.sim.bases().iter().map(|b| b.pose).collect(),
             tipping_margins: self.sim.bases().iter().map(|b| b.tipping_margin).collect(),
         });
+    }
+}
+
+/// Each group's namespace, in the order of [`SimCore::groups`]: a base's
+/// `/base_<id>`, a fixed-frame robot's `/winches`.
+pub fn group_namespaces(robot: &Robot) -> Vec<String> {
+    if robot.bases.is_empty() {
+        vec!["/winches".to_string()]
+    } else {
+        robot
+            .bases
+            .iter()
+            .map(|b| format!("/base_{}", b.id))
+            .collect()
     }
 }
 

@@ -280,8 +280,8 @@ pub struct Simulator {
     swivel_power_on: Vec<f64>,
     yaw_power_on: f64,
     load_cell_bias: Vec<f64>,
-    /// `sensors.load_cell_faults` by cable index: (cable, from, until, add).
-    load_cell_faults: Vec<(usize, f64, f64, f64)>,
+    /// `sensors.load_cell_faults`, each with its cable's index.
+    load_cell_faults: Vec<(usize, params::LoadCellFault)>,
     gyro_bias: Vec<f64>,
     rng_sensors: Pcg64,
     rng_bases: Pcg64,
@@ -424,7 +424,7 @@ impl Simulator {
             .iter()
             .map(
                 |f| match robot.cables.iter().position(|c| c.id == f.cable) {
-                    Some(c) => Ok((c, f.from, f.until, f.add)),
+                    Some(c) => Ok((c, f.clone())),
                     None => Err(SimError::Initial(format!(
                         "sensors.load_cell_faults: the robot has no cable {}",
                         f.cable
@@ -894,8 +894,8 @@ impl Simulator {
                 let fault: f64 = self
                     .load_cell_faults
                     .iter()
-                    .filter(|f| f.0 == c && (f.1..f.2).contains(&r.time))
-                    .map(|f| f.3)
+                    .filter(|(k, f)| *k == c && (f.from..f.until).contains(&r.time))
+                    .map(|(_, f)| f.add)
                     .sum();
                 r.load_cells.value.push(
                     (t + b + gauss(rng, s.load_cell_noise) + fault)
