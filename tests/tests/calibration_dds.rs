@@ -55,7 +55,7 @@ fn a_live_acquisition_replayed_from_its_bag_gives_the_same_estimate() {
         let text = std::fs::read_to_string(root.join(name)).unwrap();
         serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{name}: {e}: {text}"))
     };
-    assert_eq!(summary("sim.json")["calibration_publish_failures"], 0);
+    assert_eq!(summary("sim.json")["publish_failures"], 0);
     assert_eq!(summary("rec.json")["lost"], 0);
 
     // The simulator's truth at t0, from the recorded /sim/ee_pose.

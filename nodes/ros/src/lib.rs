@@ -11,6 +11,7 @@ pub mod param_server;
 pub mod player;
 pub mod raw;
 pub mod runtime;
+pub mod transport;
 pub mod type_description;
 pub mod util;
 

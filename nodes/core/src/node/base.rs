@@ -782,6 +782,11 @@ impl BaseCore {
             .output("/diagnostics", DIAGNOSTICS, Qos::Command)
     }
 
+    /// What the last step gave.
+    pub fn outputs(&self) -> &BaseOutputs {
+        &self.out
+    }
+
     pub fn params(&self) -> &BaseParams {
         &self.params
     }

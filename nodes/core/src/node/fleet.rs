@@ -5,20 +5,21 @@
 //! the scenario's link model (delay, jitter, loss, both ways), and the
 //! figures from [`crate::metrics`] [HTLCA Tables 1-2].
 //!
-//! Each time step of the simulation: the master steps when its period is
-//! due (with the odometry the link delivered), its commands go into the
-//! link; every base whose period is due steps with what arrived (commands,
-//! and its sensors' samples since its last step, which on a base travel
-//! no network); the simulator steps with the bases' set-points and drives.
+//! The nodes are the DDS nodes' ([`super::exec`]): the same cores behind
+//! the same port tables and codecs, run by the same executor over the
+//! in-process transport. Each time step of the simulation, every node
+//! whose period is due steps with what arrived since its last (the link's
+//! deliveries between the master and the bases; on a base, its sensors'
+//! samples, which travel no network), in the order operator, master,
+//! bases, simulator.
 
-use super::base::{
-    BaseCore, BaseInputs, BaseParams, BaseSummary, ImuIn, WheelOdometry, WinchState,
+use super::base::{BaseCore, BaseParams, BaseSummary};
+use super::exec::{
+    BaseNode, EstopSchedule, Executor, InProcess, MasterNode, Node, Route, Schedule, SimNode,
+    StepError,
 };
-use super::master::{
-    CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterParams, MasterSummary, OdometryIn,
-};
-use super::sim::{DriveIn, SimCore, SimInputs, SimNodeParams, SimSummary, WinchCommandIn};
-use crate::control::cable_loop::Command;
+use super::master::{MasterCore, MasterParams, MasterSummary};
+use super::sim::{SimCore, SimNodeParams, SimSummary};
 use crate::control::path::flat;
 use crate::error::{Error, ParamsError};
 use crate::metrics::{Metrics, Recorder, Trace};
@@ -223,13 +224,6 @@ pub struct FleetRun {
     pub sim: SimSummary,
 }
 
-/// What goes from a base to the master.
-enum Up {
-    Odometry(OdometryIn),
-    CableState(CableStateIn),
-    Estimate(EstimateIn),
-}
-
 impl FleetParams {
     /// The core of the `k`-th base (robot file order), as `run` and the
     /// base node built from these parameters set it up.
@@ -247,6 +241,159 @@ fn load(given: &[(String, ParamValue)], node: &str) -> Result<Parameters, Params
     Parameters::load(&[], given, node)
 }
 
+/// The fleet's nodes, in the order each tick steps them: the operator's
+/// stop first, the master, the bases, the simulator last (with the
+/// set-points the bases just sent).
+struct Fleet {
+    operator: EstopSchedule,
+    master: MasterNode,
+    bases: Vec<BaseNode>,
+    sim: SimNode,
+}
+
+impl Fleet {
+    fn new(scenario: &Scenario, robot: &Robot, params: &FleetParams) -> Result<Self, FleetError> {
+        let master_params = MasterParams::from_params(&load(&params.master, "/master")?)?;
+        let master = MasterCore::new(master_params, robot.clone())?;
+        let bases = (0..params.bases.len())
+            .map(|k| {
+                let core = params.base_core(k, robot)?;
+                let name = format!("/base_{}/base", core.params().base_id);
+                Ok(BaseNode::new(core, robot, None, &name))
+            })
+            .collect::<Result<_, FleetError>>()?;
+        let sim_params = SimNodeParams::from_params(&load(&params.sim, "/sim")?)?;
+        let sim = SimCore::new(sim_params, scenario, robot)?;
+        let dt = scenario.params.time_step;
+        Ok(Self {
+            operator: EstopSchedule::new(params.emergency_stop.clone(), dt),
+            master: MasterNode::new(master, robot.clone(), "/master"),
+            bases,
+            sim: SimNode::new(sim, robot),
+        })
+    }
+
+    fn nodes(&mut self) -> Vec<&mut dyn Node> {
+        let mut v: Vec<&mut dyn Node> = vec![&mut self.operator, &mut self.master];
+        v.extend(self.bases.iter_mut().map(|b| b as &mut dyn Node));
+        v.push(&mut self.sim);
+        v
+    }
+}
+
+/// The network between the master and the bases, both ways, as the
+/// scenario's link: commands down, the bases' news up. The simulator
+/// stands in for each base's own hardware (no network), and the latched
+/// stop is reliable (no link).
+fn transport(scenario: &Scenario) -> InProcess {
+    let (link, seed) = (&scenario.params.link, scenario.params.seed);
+    let links = vec![
+        Link::new(link.clone(), seed ^ 0x5EED),
+        Link::new(link.clone(), seed ^ 0xB0A7),
+    ];
+    let route: Route = Box::new(|from, to| match (from.name.as_str(), to.name.as_str()) {
+        ("master", "base") => Some(0),
+        ("base", "master") => Some(1),
+        _ => None,
+    });
+    InProcess::new(links, route)
+}
+
+/// The figures of a run, from what the nodes' cores gave each tick
+/// [HTLCA Tables 1-2].
+struct Monitor {
+    metrics: Recorder,
+    trace: Trace,
+    trace_every: usize,
+    /// The simulator's true tensions of its last step.
+    truth: Vec<f64>,
+    reference: Option<[f64; 3]>,
+    base_ticks: usize,
+}
+
+impl Monitor {
+    fn new(robot: &Robot, trace_every: usize) -> Self {
+        let t_min: Vec<f64> = robot.cables.iter().map(|c| c.tension_min).collect();
+        Self {
+            metrics: Recorder::new(t_min, robot.bases.len(), f64::INFINITY),
+            trace: Trace::new(robot.cables.len()),
+            trace_every,
+            truth: Vec::new(),
+            reference: None,
+            base_ticks: 0,
+        }
+    }
+
+    /// After tick `tick` at `t`; `due(k)`: node `k` stepped.
+    fn observe(&mut self, fleet: &Fleet, t: f64, due: impl Fn(usize) -> bool) {
+        let m = &mut self.metrics;
+        if due(1) {
+            if let Some(r) = fleet.master.core().outputs().reference {
+                self.reference = Some([r[0], r[1], r[2]]);
+            }
+            if let (Some(start), true) = (
+                fleet.master.core().summary().trajectory_start,
+                m.start().is_infinite(),
+            ) {
+                m.set_start(start);
+            }
+        }
+        let record = self.trace_every > 0 && t >= m.start();
+        let keep = record && self.base_ticks.is_multiple_of(self.trace_every.max(1));
+        let groups = fleet.sim.core().groups();
+        let mut ticked = false;
+        for (b, base) in fleet.bases.iter().enumerate() {
+            if !due(2 + b) {
+                continue;
+            }
+            ticked = true;
+            let out = base.core().outputs();
+            let Some(cs) = out.cable_state.as_ref().filter(|cs| cs.commanded) else {
+                continue;
+            };
+            for (k, &c) in groups[b].iter().enumerate() {
+                m.tension(t, cs.targets[k], cs.estimates[k]);
+                if let Some(&truth) = self.truth.get(c) {
+                    m.true_tension(t, cs.targets[k], truth);
+                }
+                if keep {
+                    self.trace.target[c].push(cs.targets[k]);
+                    self.trace.measured[c].push(cs.tensions[k]);
+                    self.trace.estimated[c].push(cs.estimates[k]);
+                }
+            }
+        }
+        if ticked {
+            if keep {
+                self.trace.time.push(t - m.start());
+            }
+            self.base_ticks += 1;
+        }
+        let out = fleet.sim.core().outputs();
+        m.true_tensions(t, &out.tensions);
+        self.truth.clone_from(&out.tensions);
+        if let Some(truth) = &out.truth {
+            m.tipping(t, &truth.tipping_margins);
+            if let Some(r) = self.reference {
+                m.tracking(t, truth.ee.position, r);
+            }
+            for (b, pose) in truth.bases.iter().enumerate() {
+                let e = fleet.bases[b].core().estimate();
+                m.localization((pose.x - e.x).hypot(pose.y - e.y));
+            }
+        }
+    }
+}
+
+impl From<StepError> for FleetError {
+    fn from(e: StepError) -> Self {
+        match e {
+            StepError::Compute(e) => Self::Compute(e),
+            StepError::Sim(e) => Self::Sim(e),
+        }
+    }
+}
+
 /// Runs the fleet for the scenario's duration; `trace_every` = keep every
 /// n-th base period in the trace (0 = none).
 pub fn run(
@@ -255,255 +402,38 @@ pub fn run(
     params: &FleetParams,
     trace_every: usize,
 ) -> Result<FleetRun, FleetError> {
-    let master_params = MasterParams::from_params(&load(&params.master, "/master")?)?;
-    let mut master = MasterCore::new(master_params.clone(), robot.clone())?;
-    let mut bases: Vec<BaseCore> = (0..params.bases.len())
-        .map(|k| params.base_core(k, robot))
-        .collect::<Result<_, _>>()?;
-    let sim_params = SimNodeParams::from_params(&load(&params.sim, "/sim")?)?;
-    let mut sim = SimCore::new(sim_params, scenario, robot)?;
-    let nb = bases.len();
-    let dt = scenario.params.time_step;
-    let every = |rate: f64| ((1.0 / (rate * dt)).round() as u64).max(1);
-    let master_every = every(master_params.rate);
-    let base_every: Vec<u64> = bases.iter().map(|b| every(b.params().rate)).collect();
-    let estimating: Vec<bool> = bases.iter().map(|b| b.params().friction_estimate).collect();
-    let groups: Vec<Vec<usize>> = sim.groups().to_vec();
-    let seed = scenario.params.seed;
-    let mut down: Link<(usize, Command)> = Link::new(scenario.params.link.clone(), seed ^ 0x5EED);
-    let mut up: Link<Up> = Link::new(scenario.params.link.clone(), seed ^ 0xB0A7);
-    // What waits for each base's next period.
-    let mut commands: Vec<Vec<Command>> = vec![Vec::new(); nb];
-    let mut winch: Vec<Vec<WinchState>> = vec![Vec::new(); nb];
-    let mut wheel: Vec<Vec<WheelOdometry>> = vec![Vec::new(); nb];
-    let mut imu: Vec<Vec<ImuIn>> = vec![Vec::new(); nb];
-    let mut set_points: Vec<WinchCommandIn> = Vec::new();
-    let mut drives: Vec<DriveIn> = Vec::new();
-    let mut odometry: Vec<OdometryIn> = Vec::new();
-    let mut cable_states: Vec<CableStateIn> = Vec::new();
-    let mut estimates: Vec<EstimateIn> = Vec::new();
-    let mut heard: Vec<Up> = Vec::new();
-    let mut arrived: Vec<(usize, Command)> = Vec::new();
-    let mut reference: Option<(f64, [f64; 3])> = None;
-    // The simulator's true tensions of its last step.
-    let mut truth: Vec<f64> = Vec::new();
-    let t_min: Vec<f64> = robot.cables.iter().map(|c| c.tension_min).collect();
-    let mut metrics = Recorder::new(t_min, nb, f64::INFINITY);
-    let mut trace = Trace::new(robot.cables.len());
-    let mut base_ticks = 0usize;
-    // `/emergency_stop` (reliable, latched: no link losses): each node gets
-    // the latest change at its next period.
-    let mut estop_schedule = params.emergency_stop.clone();
-    estop_schedule.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut estop_schedule = estop_schedule.into_iter().peekable();
-    let mut estop_to_master: Option<bool> = None;
-    let mut estop_to_bases: Vec<Option<bool>> = vec![None; nb];
-    let mut raised = vec![false; nb];
-    let steps = (scenario.duration / dt).round() as u64;
-    for step in 0..steps {
-        let t = step as f64 * dt;
-        while let Some((_, engaged)) = estop_schedule.next_if(|(at, _)| *at <= t) {
-            estop_to_master = Some(engaged);
-            estop_to_bases.iter_mut().for_each(|e| *e = Some(engaged));
-        }
-        if step.is_multiple_of(master_every) {
-            heard.clear();
-            up.receive(t, &mut heard);
-            odometry.clear();
-            cable_states.clear();
-            estimates.clear();
-            for h in heard.drain(..) {
-                match h {
-                    Up::Odometry(o) => odometry.push(o),
-                    Up::CableState(m) => cable_states.push(m),
-                    Up::Estimate(m) => estimates.push(m),
-                }
-            }
-            let out = master.step(
-                MasterInputs {
-                    odometry: &odometry,
-                    targets: &[],
-                    cable_states: &cable_states,
-                    estimates: &estimates,
-                    emergency_stop: estop_to_master.take(),
-                },
-                t,
-            )?;
-            for c in &out.commands {
-                let cmd = Command {
-                    stamp: c.stamp,
-                    sequence: c.sequence,
-                    lengths: c.lengths.clone(),
-                    tensions: c.tensions.clone(),
-                    control_time: c.control_time,
-                    drive_from: c.drive_from,
-                };
-                down.send(t, (c.base, cmd));
-            }
-            if let Some(r) = out.reference {
-                reference = Some((t, [r[0], r[1], r[2]]));
-            }
-            if let (Some(start), true) = (
-                master.summary().trajectory_start,
-                metrics.start().is_infinite(),
-            ) {
-                metrics.set_start(start);
-            }
-        }
-        arrived.clear();
-        down.receive(t, &mut arrived);
-        for (b, c) in arrived.drain(..) {
-            commands[b].push(c);
-        }
-        let record = trace_every > 0 && t >= metrics.start();
-        let mut ticked = false;
-        for b in 0..nb {
-            if !step.is_multiple_of(base_every[b]) {
-                continue;
-            }
-            ticked = true;
-            let out = bases[b].step(
-                BaseInputs {
-                    commands: &commands[b],
-                    winch: &winch[b],
-                    wheel: &wheel[b],
-                    imu: &imu[b],
-                    emergency_stop: estop_to_bases[b].take(),
-                    bus_lost: None,
-                },
-                t,
-            );
-            // A base's own trip raises the fleet's stop, its release lowers
-            // this base's word on it again (as its latched DDS writer does).
-            if out.raised_stop != raised[b] {
-                raised[b] = out.raised_stop;
-                estop_to_master = Some(out.raised_stop);
-                estop_to_bases
-                    .iter_mut()
-                    .for_each(|e| *e = Some(out.raised_stop));
-            }
-            commands[b].clear();
-            winch[b].clear();
-            wheel[b].clear();
-            imu[b].clear();
-            if let Some(sp) = &out.winch {
-                set_points.push(WinchCommandIn {
-                    base: b,
-                    stamp: t,
-                    positions: sp.clone(),
-                });
-            }
-            if let Some(&(v, w)) = out.drive.as_ref() {
-                drives.push(DriveIn { base: b, v, w });
-            }
-            // As the base node publishes them: its cable state, and its
-            // estimate where it makes one (the master samples the newest).
-            if let Some(cs) = &out.cable_state
-                && step.is_multiple_of(master_every)
-            {
-                up.send(
-                    t,
-                    Up::CableState(CableStateIn {
-                        base: b,
-                        tensions: cs.tensions.clone(),
-                        lengths: cs.lengths.clone(),
-                    }),
-                );
-                if estimating[b] {
-                    let tensions = cs.estimates.clone();
-                    up.send(t, Up::Estimate(EstimateIn { base: b, tensions }));
-                }
-            }
-            if let Some(o) = &out.odometry {
-                up.send(
-                    t,
-                    Up::Odometry(OdometryIn {
-                        base: b,
-                        stamp: t,
-                        x: o.x,
-                        y: o.y,
-                        orientation: super::yaw_quaternion(o.yaw),
-                        v: o.v,
-                        w: o.w,
-                    }),
-                );
-            }
-            if let Some(cs) = out.cable_state.as_ref().filter(|cs| cs.commanded) {
-                for (k, &c) in groups[b].iter().enumerate() {
-                    metrics.tension(t, cs.targets[k], cs.estimates[k]);
-                    if let Some(&truth) = truth.get(c) {
-                        metrics.true_tension(t, cs.targets[k], truth);
-                    }
-                    if record && base_ticks.is_multiple_of(trace_every) {
-                        trace.target[c].push(cs.targets[k]);
-                        trace.measured[c].push(cs.tensions[k]);
-                        trace.estimated[c].push(cs.estimates[k]);
-                    }
-                }
-            }
-        }
-        if ticked {
-            if record && base_ticks.is_multiple_of(trace_every) {
-                trace.time.push(t - metrics.start());
-            }
-            base_ticks += 1;
-        }
-        let out = sim.step(
-            SimInputs {
-                winch: &set_points,
-                tension: &[],
-                drive: &drives,
-                reference,
-            },
-            t,
-        )?;
-        set_points.clear();
-        drives.clear();
-        for w in &out.winch_states {
-            winch[w.base].push(WinchState {
-                stamp: t,
-                position: w.position.clone(),
-                effort: w.effort.clone(),
-            });
-        }
-        for o in &out.odometry {
-            wheel[o.base].push(WheelOdometry {
-                stamp: t,
-                v: o.v,
-                w: o.w,
-            });
-        }
-        for &(b, g) in &out.gyro {
-            imu[b].push(ImuIn {
-                stamp: t,
-                gyro_z: g,
-                orientation: None,
-            });
-        }
-        metrics.true_tensions(t, &out.tensions);
-        truth.clone_from(&out.tensions);
-        if let Some(truth) = &out.truth {
-            metrics.tipping(t, &truth.tipping_margins);
-            if let Some((_, r)) = reference {
-                metrics.tracking(t, truth.ee.position, r);
-            }
-            for (b, pose) in truth.bases.iter().enumerate() {
-                let e = bases[b].estimate();
-                metrics.localization((pose.x - e.x).hypot(pose.y - e.y));
-            }
-        }
+    let mut fleet = Fleet::new(scenario, robot, params)?;
+    let mut exec = Executor::new(transport(scenario));
+    let mut schedule = Schedule::new(scenario.params.time_step);
+    for (k, node) in fleet.nodes().into_iter().enumerate() {
+        let Ok(slot) = exec.add(node);
+        debug_assert_eq!(slot, k);
+        schedule.add(node.period());
+        exec.start(k, node, 0.0);
     }
-    let end = steps as f64 * dt;
-    let base_summaries: Vec<BaseSummary> = bases.iter().map(|b| b.summary(end)).collect();
-    let mut m = metrics.finish();
+    let mut monitor = Monitor::new(robot, trace_every);
+    let steps = (scenario.duration / schedule.dt).round() as u64;
+    for tick in 0..steps {
+        let t = schedule.time(tick);
+        for (k, node) in fleet.nodes().into_iter().enumerate() {
+            if schedule.due(k, tick) {
+                exec.step(k, node, t)?;
+            }
+        }
+        monitor.observe(&fleet, t, |k| schedule.due(k, tick));
+    }
+    let end = schedule.time(steps);
+    let base_summaries: Vec<BaseSummary> =
+        fleet.bases.iter().map(|b| b.core().summary(end)).collect();
+    let mut m = monitor.metrics.finish();
     m.commands_lost = base_summaries.iter().map(|s| s.commands_lost).sum();
     m.refused_readings = base_summaries.iter().map(|s| s.refused_readings).sum();
     Ok(FleetRun {
         metrics: m,
-        trace,
-        errors: metrics.errors().to_vec(),
-        master: master.summary(),
+        trace: monitor.trace,
+        errors: monitor.metrics.errors().to_vec(),
+        master: fleet.master.core().summary(),
         bases: base_summaries,
-        sim: sim.summary(),
+        sim: fleet.sim.core().summary(),
     })
 }

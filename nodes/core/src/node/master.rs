@@ -541,6 +541,11 @@ impl MasterCore {
         super::scene::scene(&self.robot, &self.last_reference, &bases, &self.tensions)
     }
 
+    /// What the last step gave.
+    pub fn outputs(&self) -> &MasterOutputs {
+        &self.out
+    }
+
     pub fn params(&self) -> &MasterParams {
         &self.params
     }

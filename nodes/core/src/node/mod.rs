@@ -21,6 +21,8 @@
 //! node's clock [s] (wall or simulated), the only time a core knows.
 
 pub mod base;
+pub mod codec;
+pub mod exec;
 pub mod fleet;
 pub mod frames;
 pub mod master;

@@ -118,6 +118,13 @@ impl Ports {
         self
     }
 
+    /// The index of port `topic` in `direction`, if the table has it.
+    pub fn index(&self, topic: &str, direction: Direction) -> Option<usize> {
+        self.0
+            .iter()
+            .position(|p| p.topic == topic && p.direction == direction)
+    }
+
     /// The port `topic` in `direction`, if the table has it.
     pub fn find(&self, topic: &str, direction: Direction) -> Option<&Port> {
         self.0

@@ -296,6 +296,11 @@ impl SimCore {
         })
     }
 
+    /// What the last step gave.
+    pub fn outputs(&self) -> &SimOutputs {
+        &self.out
+    }
+
     pub fn params(&self) -> &SimNodeParams {
         &self.params
     }

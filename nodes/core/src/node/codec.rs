@@ -1,0 +1,361 @@
+//! The codecs: between the cores' plain values and the messages on the
+//! wire (poses, diagnostics, commands, sensor streams), the same for the
+//! DDS nodes and the in-process fleet. Field copies only; the maths is the
+//! cores'.
+
+use taut_msgs::{
+    CableCommand, DiagnosticArray, DiagnosticStatus, Header, Imu, JointState, KeyValue, Odometry,
+    Point, Pose, PoseStamped, Quaternion, TfMessage, Transform, TransformStamped, Vector3,
+};
+
+use super::base::{ImuIn, WheelOdometry, WinchState};
+use super::master::{BaseCommand, OdometryIn};
+use super::{Diagnostic, Level, PoseQ};
+use crate::control::cable_loop::Command;
+
+pub fn pose_q(p: &Pose) -> PoseQ {
+    PoseQ {
+        position: [p.position.x, p.position.y, p.position.z],
+        orientation: [
+            p.orientation.x,
+            p.orientation.y,
+            p.orientation.z,
+            p.orientation.w,
+        ],
+    }
+}
+
+pub fn quaternion(q: [f64; 4]) -> Quaternion {
+    Quaternion {
+        x: q[0],
+        y: q[1],
+        z: q[2],
+        w: q[3],
+    }
+}
+
+pub fn pose(p: &PoseQ) -> Pose {
+    let [x, y, z] = p.position;
+    Pose {
+        position: Point { x, y, z },
+        orientation: quaternion(p.orientation),
+    }
+}
+
+pub fn pose_stamped(p: &PoseQ, stamp: f64, frame: &str) -> PoseStamped {
+    PoseStamped {
+        header: Header::new(stamp, frame),
+        pose: pose(p),
+    }
+}
+
+/// One transform parent -> child.
+pub fn transform(p: &PoseQ, stamp: f64, parent: &str, child: &str) -> TransformStamped {
+    let [x, y, z] = p.position;
+    TransformStamped {
+        header: Header::new(stamp, parent),
+        child_frame_id: child.to_string(),
+        transform: Transform {
+            translation: Vector3 { x, y, z },
+            rotation: quaternion(p.orientation),
+        },
+    }
+}
+
+pub fn tf(transforms: Vec<TransformStamped>) -> TfMessage {
+    TfMessage { transforms }
+}
+
+fn level(l: Level) -> u8 {
+    match l {
+        Level::Ok => DiagnosticStatus::OK,
+        Level::Warn => DiagnosticStatus::WARN,
+        Level::Error => DiagnosticStatus::ERROR,
+    }
+}
+
+/// The diagnostics of node `name` as one array.
+pub fn diagnostics(name: &str, stamp: f64, d: &[Diagnostic]) -> DiagnosticArray {
+    DiagnosticArray {
+        header: Header::new(stamp, ""),
+        status: d
+            .iter()
+            .map(|d| DiagnosticStatus {
+                level: level(d.level),
+                name: name.to_string(),
+                message: d.message.clone(),
+                hardware_id: name.to_string(),
+                values: d
+                    .values
+                    .iter()
+                    .map(|(k, v)| KeyValue {
+                        key: k.clone(),
+                        value: v.clone(),
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+/// A received cable command as the base core takes it.
+pub fn command(m: &CableCommand) -> Command {
+    Command {
+        stamp: m.header.stamp.seconds(),
+        sequence: m.sequence,
+        lengths: m.target_lengths.clone(),
+        tensions: m.target_tensions.clone(),
+        control_time: m.control_time.seconds(),
+        // Zero (unset): not yet.
+        drive_from: Some(m.drive_from.seconds()).filter(|&t| t > 0.0),
+    }
+}
+
+/// The master's command to one base -> taut_msgs/CableCommand.
+pub fn cable_command(c: &BaseCommand, world: &str) -> CableCommand {
+    CableCommand {
+        header: Header::new(c.stamp, world),
+        sequence: c.sequence,
+        names: c.names.clone(),
+        target_lengths: c.lengths.clone(),
+        target_tensions: c.tensions.clone(),
+        control_time: taut_msgs::Duration::from_seconds(c.control_time),
+        drive_from: c
+            .drive_from
+            .map(taut_msgs::Time::from_seconds)
+            .unwrap_or_default(),
+    }
+}
+
+/// nav_msgs/Odometry of base `b` -> the master's odometry.
+pub fn odometry(b: usize, o: &Odometry) -> OdometryIn {
+    let q = &o.pose.pose.orientation;
+    OdometryIn {
+        base: b,
+        stamp: o.header.stamp.seconds(),
+        x: o.pose.pose.position.x,
+        y: o.pose.pose.position.y,
+        orientation: [q.x, q.y, q.z, q.w],
+        v: o.twist.twist.linear.x,
+        w: o.twist.twist.angular.z,
+    }
+}
+
+/// sensor_msgs/JointState -> the base's winch state.
+pub fn winch_state(m: JointState) -> WinchState {
+    WinchState {
+        stamp: m.header.stamp.seconds(),
+        position: m.position,
+        effort: m.effort,
+    }
+}
+
+/// nav_msgs/Odometry (the drive's) -> the base's wheel odometry.
+pub fn wheel_odometry(m: &Odometry) -> WheelOdometry {
+    WheelOdometry {
+        stamp: m.header.stamp.seconds(),
+        v: m.twist.twist.linear.x,
+        w: m.twist.twist.angular.z,
+    }
+}
+
+/// sensor_msgs/Imu -> the base's gyro and (REP-145: a covariance of -1
+/// says there is none) orientation.
+pub fn imu(m: &Imu) -> ImuIn {
+    ImuIn {
+        stamp: m.header.stamp.seconds(),
+        gyro_z: m.angular_velocity.z,
+        orientation: (m.orientation_covariance[0] >= 0.0).then_some([
+            m.orientation.x,
+            m.orientation.y,
+            m.orientation.z,
+            m.orientation.w,
+        ]),
+    }
+}
+
+/// A JointState of `names` (stamped `t`, no frame).
+pub fn joints(t: f64, names: &[String], position: &[f64], effort: &[f64]) -> JointState {
+    JointState {
+        header: Header::new(t, ""),
+        name: names.to_vec(),
+        position: position.to_vec(),
+        velocity: vec![],
+        effort: effort.to_vec(),
+    }
+}
+
+/// The scene as RViz/Foxglove markers in frame `world`: cables as one line
+/// list coloured by tension (`scene::tension_colour`), pulleys as spheres,
+/// the EE as a box, base footprints, and each cable's tension as a label.
+/// Each namespace replaces its markers every time (fixed ids).
+pub fn markers(scene: &super::scene::Scene, stamp: f64, world: &str) -> taut_msgs::MarkerArray {
+    use super::scene::tension_colour;
+    use taut_msgs::{ColorRGBA, Marker, MarkerArray};
+    let colour = |c: [f32; 4]| ColorRGBA {
+        r: c[0],
+        g: c[1],
+        b: c[2],
+        a: c[3],
+    };
+    let point = |p: [f64; 3]| Point {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    };
+    let marker = |ns: &str, id: i32, ty: i32| Marker {
+        header: Header::new(stamp, world),
+        ns: ns.to_string(),
+        id,
+        r#type: ty,
+        action: Marker::ADD,
+        pose: pose(&PoseQ {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        }),
+        scale: Vector3 {
+            x: 1.0,
+            y: 1.0,
+            z: 1.0,
+        },
+        color: colour([1.0, 1.0, 1.0, 1.0]),
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    let mut cables = marker("cables", 0, Marker::LINE_LIST);
+    cables.scale.x = 0.004;
+    let mut pulleys = marker("pulleys", 0, Marker::SPHERE_LIST);
+    pulleys.scale = Vector3 {
+        x: 0.03,
+        y: 0.03,
+        z: 0.03,
+    };
+    pulleys.color = colour([0.8, 0.8, 0.8, 1.0]);
+    for c in &scene.cables {
+        let rgba = colour(tension_colour(c.tension, c.t_min, c.t_max));
+        cables.points.extend([point(c.pulley), point(c.anchor)]);
+        cables.colors.extend([rgba, rgba]);
+        pulleys.points.push(point(c.pulley));
+        let mut label = marker("tensions", c.id as i32, Marker::TEXT_VIEW_FACING);
+        let mid: [f64; 3] = std::array::from_fn(|k| 0.5 * (c.pulley[k] + c.anchor[k]));
+        label.pose.position = point(mid);
+        label.scale.z = 0.03;
+        label.color = rgba;
+        label.text = match c.tension {
+            Some(t) => format!("cable {}: {t:.2} N", c.id),
+            None => format!("cable {}: -", c.id),
+        };
+        out.push(label);
+    }
+    out.push(cables);
+    out.push(pulleys);
+    let mut ee = marker("ee", 0, Marker::CUBE);
+    ee.pose = pose(&scene.ee);
+    let [x, y, z] = scene.ee_size;
+    ee.scale = Vector3 { x, y, z };
+    ee.color = colour([0.9, 0.5, 0.1, 0.9]);
+    out.push(ee);
+    for b in &scene.bases {
+        let mut m = marker("bases", b.id as i32, Marker::CUBE);
+        m.pose = pose(&super::frames::planar(&b.pose));
+        m.pose.position.z = 0.025;
+        m.scale = Vector3 {
+            x: 2.0 * b.footprint[0],
+            y: 2.0 * b.footprint[1],
+            z: 0.05,
+        };
+        m.color = colour([0.3, 0.3, 0.35, 0.8]);
+        out.push(m);
+    }
+    MarkerArray { markers: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The master's command as the base's codec reads it back: what one
+    /// core sends is what the other takes (stamps to the microsecond).
+    #[test]
+    fn a_cable_command_goes_through_its_message_and_back() {
+        for drive_from in [None, Some(1_798_000_000.25)] {
+            let sent = BaseCommand {
+                base: 2,
+                stamp: 1_798_000_000.123_456,
+                sequence: 42,
+                names: vec!["cable_5".into(), "cable_6".into()],
+                lengths: vec![1.25, 1.5],
+                tensions: vec![2.5, 2.75],
+                control_time: 0.1,
+                drive_from,
+            };
+            let msg = cable_command(&sent, "world");
+            assert_eq!(msg.header.frame_id, "world");
+            let got = command(&msg);
+            assert!((got.stamp - sent.stamp).abs() < 1e-6, "{}", got.stamp);
+            assert_eq!(got.sequence, 42);
+            assert_eq!((got.lengths, got.tensions), (sent.lengths, sent.tensions));
+            assert!((got.control_time - 0.1).abs() < 1e-9);
+            match (got.drive_from, drive_from) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6),
+                (a, b) => assert_eq!(a, b),
+            }
+        }
+    }
+
+    #[test]
+    fn odometry_reads_the_pose_quaternion_and_twist() {
+        let mut m = Odometry {
+            header: Header::new(12.5, "world"),
+            ..Default::default()
+        };
+        m.pose.pose.position.x = 1.0;
+        m.pose.pose.position.y = -0.5;
+        m.pose.pose.orientation.z = 0.6;
+        m.pose.pose.orientation.w = 0.8;
+        m.twist.twist.linear.x = 0.05;
+        m.twist.twist.angular.z = -0.1;
+        let o = odometry(3, &m);
+        assert_eq!((o.base, o.stamp, o.x, o.y), (3, 12.5, 1.0, -0.5));
+        assert_eq!(o.orientation, [0.0, 0.0, 0.6, 0.8]);
+        assert_eq!((o.v, o.w), (0.05, -0.1));
+    }
+
+    #[test]
+    fn the_imu_codec_takes_an_orientation_only_where_rep_145_says_one_is_there() {
+        let mut m = Imu {
+            header: Header::new(3.25, "base_1"),
+            ..Default::default()
+        };
+        m.angular_velocity.z = 0.02;
+        m.orientation.w = 1.0;
+        m.orientation_covariance[0] = -1.0;
+        let i = imu(&m);
+        assert_eq!((i.stamp, i.gyro_z, i.orientation), (3.25, 0.02, None));
+        m.orientation_covariance[0] = 0.01;
+        assert_eq!(imu(&m).orientation, Some([0.0, 0.0, 0.0, 1.0]));
+    }
+
+    #[test]
+    fn the_winch_and_wheel_codecs_keep_stamps_and_values() {
+        let s = winch_state(JointState {
+            header: Header::new(7.5, ""),
+            name: vec!["cable_1".into()],
+            position: vec![0.01],
+            velocity: vec![],
+            effort: vec![2.5],
+        });
+        assert_eq!(
+            (s.stamp, s.position, s.effort),
+            (7.5, vec![0.01], vec![2.5])
+        );
+        let mut o = Odometry {
+            header: Header::new(8.0, "world"),
+            ..Default::default()
+        };
+        o.twist.twist.linear.x = 0.1;
+        o.twist.twist.angular.z = 0.2;
+        let w = wheel_odometry(&o);
+        assert_eq!((w.stamp, w.v, w.w), (8.0, 0.1, 0.2));
+    }
+}

@@ -1,0 +1,277 @@
+//! A mobile base as a node: its core ([`BaseCore`]) behind its port table.
+//! The master's commands, the drive's odometry, the IMU and the fleet's
+//! stop in; the cable state, the estimate, the fused odometry and its
+//! transform, the drive's twist, its word on the fleet's stop and the
+//! diagnostics out. The winches are the simulator's topics, or hardware
+//! ([`WinchInterface`], read and written each period with `now`) whose
+//! state the node shows on `winch/joint_states`.
+
+use taut_msgs::{Bool, CableCommand, Header, Imu, JointState, Odometry, Twist};
+
+use super::{Inbox, Node, Outbox, StepError};
+use crate::control::cable_loop::Command;
+use crate::hw::{WinchInterface, WinchRead};
+use crate::model::{PlanarPose, Robot};
+use crate::node::base::{BaseCore, BaseInputs, BaseOutputs, ImuIn, OdometryOut, WheelOdometry};
+use crate::node::codec;
+use crate::node::frames::{self, BaseFrames, Frame};
+use crate::node::ports::{Direction, Ports};
+
+/// Port indices (None: not in this base's table).
+struct Indices {
+    commands: usize,
+    winch_in: Option<usize>,
+    winch_command: Option<usize>,
+    winch_echo: Option<usize>,
+    wheel: usize,
+    imu: usize,
+    stop_in: usize,
+    stop_out: usize,
+    cable_state: usize,
+    estimate: Option<usize>,
+    odom: usize,
+    cmd_vel: usize,
+    tf: usize,
+    tf_static: usize,
+    diagnostics: usize,
+}
+
+impl Indices {
+    fn of(table: &Ports) -> Self {
+        use Direction::{In, Out};
+        let find = |topic: &str, d| table.index(topic, d);
+        let at = |topic: &str, d| find(topic, d).expect("in every base's table");
+        Self {
+            commands: at("cable_command", In),
+            winch_in: find("winch/joint_states", In),
+            winch_command: find("winch/command", Out),
+            winch_echo: find("winch/joint_states", Out),
+            wheel: at("wheel_odom", In),
+            imu: at("imu", In),
+            stop_in: at("/emergency_stop", In),
+            stop_out: at("/emergency_stop", Out),
+            cable_state: at("cable_state", Out),
+            estimate: find("tension_estimate", Out),
+            odom: at("odom", Out),
+            cmd_vel: at("cmd_vel", Out),
+            tf: at("/tf", Out),
+            tf_static: at("/tf_static", Out),
+            diagnostics: at("/diagnostics", Out),
+        }
+    }
+}
+
+/// This period's messages, as the core's inputs.
+#[derive(Default)]
+struct Taken {
+    commands: Vec<Command>,
+    wheel: Vec<WheelOdometry>,
+    imu: Vec<ImuIn>,
+    emergency_stop: Option<bool>,
+}
+
+pub struct BaseNode {
+    core: BaseCore,
+    table: Ports,
+    at: Indices,
+    namespace: String,
+    name: String,
+    frames: BaseFrames,
+    fixed: Vec<Frame>,
+    parked: PlanarPose,
+    winches: Option<Box<dyn WinchInterface>>,
+    /// Its last word on the fleet's stop.
+    said: bool,
+    taken: Taken,
+    read: WinchRead,
+}
+
+impl BaseNode {
+    /// The base of `core` in `robot`; `winches` the hardware (None: the
+    /// simulator's topics); `name` its fully qualified name.
+    pub fn new(
+        core: BaseCore,
+        robot: &Robot,
+        winches: Option<Box<dyn WinchInterface>>,
+        name: &str,
+    ) -> Self {
+        let p = core.params();
+        let fixed = frames::base_static(robot, p.base_id, &p.frames).expect("checked by BaseCore");
+        let parked = robot
+            .bases
+            .iter()
+            .find(|b| b.id == p.base_id)
+            .expect("checked by BaseCore")
+            .pose;
+        let table = core.ports();
+        Self {
+            at: Indices::of(&table),
+            table,
+            namespace: format!("/base_{}", p.base_id),
+            name: name.to_string(),
+            frames: p.frames.clone(),
+            fixed,
+            parked,
+            winches,
+            said: false,
+            taken: Taken::default(),
+            read: WinchRead::default(),
+            core,
+        }
+    }
+
+    pub fn core(&self) -> &BaseCore {
+        &self.core
+    }
+
+    pub fn core_mut(&mut self) -> &mut BaseCore {
+        &mut self.core
+    }
+
+    /// Its hardware, to leave holding at exit.
+    pub fn winches(&mut self) -> Option<&mut Box<dyn WinchInterface>> {
+        self.winches.as_mut()
+    }
+
+    fn take(&mut self, inbox: &mut Inbox, now: f64) {
+        let t = &mut self.taken;
+        t.commands = inbox
+            .take::<CableCommand>(self.at.commands)
+            .map(|m| codec::command(&m))
+            .collect();
+        t.wheel = inbox
+            .take::<Odometry>(self.at.wheel)
+            .map(|m| codec::wheel_odometry(&m))
+            .collect();
+        t.imu = inbox
+            .take::<Imu>(self.at.imu)
+            .map(|m| codec::imu(&m))
+            .collect();
+        t.emergency_stop = inbox.newest::<Bool>(self.at.stop_in).map(|m| m.data);
+        self.read = match (&mut self.winches, self.at.winch_in) {
+            (Some(hw), _) => hw.read(now),
+            (None, Some(port)) => WinchRead {
+                states: inbox
+                    .take::<JointState>(port)
+                    .map(codec::winch_state)
+                    .collect(),
+                ..Default::default()
+            },
+            (None, None) => WinchRead::default(),
+        };
+    }
+
+    fn joints(&self, now: f64, position: &[f64], effort: &[f64]) -> JointState {
+        codec::joints(now, self.core.names(), position, effort)
+    }
+
+    fn publish(&mut self, now: f64, out: &mut Outbox) {
+        let o: &BaseOutputs = self.core.outputs();
+        if let Some(sp) = &o.winch {
+            match (&mut self.winches, self.at.winch_command) {
+                (Some(hw), _) => hw.write(sp, now),
+                (None, Some(port)) => out.publish(port, self.joints(now, sp, &[])),
+                (None, None) => {}
+            }
+        }
+        if let (Some(port), Some(s)) = (self.at.winch_echo, self.read.states.last()) {
+            out.publish(port, self.joints(now, &s.position, &s.effort));
+        }
+        // The core's word on the fleet's stop, at each change (the
+        // executor sends a failed one again).
+        if o.raised_stop != self.said {
+            self.said = o.raised_stop;
+            out.publish(self.at.stop_out, Bool { data: self.said });
+        }
+        if let Some(s) = &o.cable_state {
+            out.publish(
+                self.at.cable_state,
+                self.joints(now, &s.lengths, &s.tensions),
+            );
+            if let Some(port) = self.at.estimate {
+                out.publish(port, self.joints(now, &[], &s.estimates));
+            }
+        }
+        if let Some(odometry) = &o.odometry {
+            self.odometry(odometry, now, out);
+        }
+        if let Some((v, w)) = o.drive {
+            let mut twist = Twist::default();
+            twist.linear.x = v;
+            twist.angular.z = w;
+            out.publish(self.at.cmd_vel, twist);
+        }
+    }
+
+    /// The EKF runs in world coordinates (it starts at the parked pose); TF
+    /// hangs the base from where it started.
+    fn odometry(&self, o: &OdometryOut, now: f64, out: &mut Outbox) {
+        let world_pose = PlanarPose::new(o.x, o.y, o.yaw);
+        let mut msg = Odometry {
+            header: Header::new(now, &self.frames.world),
+            child_frame_id: self.frames.base.clone(),
+            ..Default::default()
+        };
+        msg.pose.pose = codec::pose(&frames::planar(&world_pose));
+        msg.pose.covariance = o.covariance;
+        msg.twist.twist.linear.x = o.v;
+        msg.twist.twist.angular.z = o.w;
+        if out.wants(self.at.tf) {
+            let relative = frames::planar(&frames::relative(&self.parked, &world_pose));
+            let (odom, base) = (&self.frames.odom, &self.frames.base);
+            let tf = codec::tf(vec![codec::transform(&relative, now, odom, base)]);
+            out.publish(self.at.tf, tf);
+        }
+        out.publish(self.at.odom, msg);
+    }
+}
+
+impl Node for BaseNode {
+    fn name(&self) -> &str {
+        "base"
+    }
+
+    fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+
+    fn period(&self) -> f64 {
+        1.0 / self.core.params().rate
+    }
+
+    fn start(&mut self, now: f64, out: &mut Outbox) {
+        let transforms = self
+            .fixed
+            .iter()
+            .map(|f| codec::transform(&f.pose, now, &f.parent, &f.child))
+            .collect();
+        out.publish(self.at.tf_static, codec::tf(transforms));
+    }
+
+    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+        self.take(inbox, now);
+        let t = &self.taken;
+        let inputs = BaseInputs {
+            commands: &t.commands,
+            winch: &self.read.states,
+            wheel: &t.wheel,
+            imu: &t.imu,
+            emergency_stop: t.emergency_stop,
+            bus_lost: self.read.bus_lost.as_deref(),
+        };
+        let events = self.core.step(inputs, now).events.iter();
+        let mut d: Vec<_> = events.map(|e| e.diagnostic()).collect();
+        d.append(&mut self.read.diagnostics);
+        d.append(&mut inbox.diagnostics);
+        self.publish(now, out);
+        if !d.is_empty() {
+            let msg = codec::diagnostics(&self.name, now, &d);
+            out.publish(self.at.diagnostics, msg);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,405 @@
+//! One executor for every node: a node is its core, its port table and
+//! the codecs between the two ([`Node`]); a [`Transport`] carries the
+//! messages of the table's ports. The DDS nodes (taut_ros's transport) and
+//! the in-process fleet ([`InProcess`]: the scenario's link model on
+//! simulated time) run the same nodes through the same [`Executor`], so a
+//! port is written once and both fleets wire it the same way: by topic.
+//!
+//! Each period of a node: what arrived since its last period goes into
+//! its [`Inbox`], the node steps, and what it published in its
+//! [`Outbox`] goes out. A message on a latched port that the transport
+//! could not send is sent again next period (a state a late joiner must
+//! hear, such as a base's word on `/emergency_stop`).
+
+mod base;
+mod in_process;
+mod master;
+mod operator;
+mod sim;
+
+pub use base::BaseNode;
+pub use in_process::{InProcess, Route};
+pub use master::MasterNode;
+pub use operator::EstopSchedule;
+pub use sim::SimNode;
+
+use super::Diagnostic;
+use super::ports::{Direction, Ports, Qos};
+use crate::error::Error;
+use crate::sim::SimError;
+
+/// Calls `$m!` with every message type the nodes' ports carry, as
+/// `Variant(type) = ROS name`: one list for [`Msg`] here and for the DDS
+/// transport's typed endpoints in taut_ros.
+#[macro_export]
+macro_rules! with_port_messages {
+    ($m:ident) => {
+        $m! {
+            Bool(taut_msgs::Bool) = $crate::node::ports::types::BOOL,
+            Text(taut_msgs::StdString) = $crate::node::ports::types::STRING,
+            JointState(taut_msgs::JointState) = $crate::node::ports::types::JOINT_STATE,
+            Imu(taut_msgs::Imu) = $crate::node::ports::types::IMU,
+            Odometry(taut_msgs::Odometry) = $crate::node::ports::types::ODOMETRY,
+            Twist(taut_msgs::Twist) = $crate::node::ports::types::TWIST,
+            PoseStamped(taut_msgs::PoseStamped) = $crate::node::ports::types::POSE_STAMPED,
+            PoseArray(taut_msgs::PoseArray) = $crate::node::ports::types::POSE_ARRAY,
+            PoseWithCovariance(taut_msgs::PoseWithCovarianceStamped) =
+                $crate::node::ports::types::POSE_WITH_COVARIANCE,
+            Tf(taut_msgs::TfMessage) = $crate::node::ports::types::TF,
+            Diagnostics(taut_msgs::DiagnosticArray) = $crate::node::ports::types::DIAGNOSTICS,
+            Markers(taut_msgs::MarkerArray) = $crate::node::ports::types::MARKERS,
+            CableCommand(taut_msgs::CableCommand) = $crate::node::ports::types::CABLE_COMMAND,
+            CalibrationResult(taut_msgs::CalibrationResult) =
+                $crate::node::ports::types::CALIBRATION_RESULT,
+        }
+    };
+}
+
+macro_rules! define_msg {
+    ($($variant:ident($ty:ty) = $name:expr),* $(,)?) => {
+        /// A message on one of the nodes' ports. Moved once per reader:
+        /// boxing the large ones (Odometry's covariances) would allocate
+        /// each.
+        #[allow(clippy::large_enum_variant)]
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Msg {
+            $($variant($ty)),*
+        }
+
+        impl Msg {
+            /// Its ROS type ("sensor_msgs/msg/JointState").
+            pub fn type_name(&self) -> &'static str {
+                match self {
+                    $(Self::$variant(_) => $name),*
+                }
+            }
+        }
+
+        $(
+            impl From<$ty> for Msg {
+                fn from(m: $ty) -> Self {
+                    Self::$variant(m)
+                }
+            }
+
+            impl Payload for $ty {
+                fn from_msg(m: Msg) -> Option<Self> {
+                    match m {
+                        Msg::$variant(m) => Some(m),
+                        #[allow(unreachable_patterns)]
+                        _ => None,
+                    }
+                }
+            }
+        )*
+    };
+}
+
+/// A message type a port carries: taken out of a [`Msg`] of its kind.
+pub trait Payload: Into<Msg> + Sized {
+    fn from_msg(m: Msg) -> Option<Self>;
+}
+
+with_port_messages!(define_msg);
+
+/// What arrived on a node's input ports since its last period, and what
+/// its transport has to say (undecodable samples, failed publishes).
+#[derive(Debug, Default)]
+pub struct Inbox {
+    ports: Vec<Vec<Msg>>,
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl Inbox {
+    pub fn new(ports: usize) -> Self {
+        Self {
+            ports: vec![Vec::new(); ports],
+            diagnostics: Vec::new(),
+        }
+    }
+
+    pub fn push(&mut self, port: usize, msg: Msg) {
+        self.ports[port].push(msg);
+    }
+
+    /// Everything on `port`, oldest first (the port's type: another is a
+    /// transport's bug, dropped).
+    pub fn take<T: Payload + 'static>(&mut self, port: usize) -> impl Iterator<Item = T> + '_ {
+        self.ports[port].drain(..).filter_map(T::from_msg)
+    }
+
+    /// The newest on `port`; the others go.
+    pub fn newest<T: Payload + 'static>(&mut self, port: usize) -> Option<T> {
+        self.take(port).last()
+    }
+
+    fn clear(&mut self) {
+        self.ports.iter_mut().for_each(Vec::clear);
+        self.diagnostics.clear();
+    }
+}
+
+/// What a node publishes in one period, by port index.
+#[derive(Debug, Default)]
+pub struct Outbox {
+    msgs: Vec<(usize, Msg)>,
+    wanted: Vec<bool>,
+}
+
+impl Outbox {
+    /// Someone reads `port`: a message that no one would read is not
+    /// worth building (in process, the ground truth nobody subscribes to).
+    pub fn wants(&self, port: usize) -> bool {
+        self.wanted.get(port).copied().unwrap_or(true)
+    }
+
+    pub fn publish(&mut self, port: usize, msg: impl Into<Msg>) {
+        self.msgs.push((port, msg.into()));
+    }
+
+    /// What is queued, by port (tests and observers).
+    pub fn messages(&self) -> &[(usize, Msg)] {
+        &self.msgs
+    }
+}
+
+/// Why a node's period failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepError {
+    Compute(Error),
+    Sim(SimError),
+}
+
+impl std::fmt::Display for StepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Compute(e) => e.fmt(f),
+            Self::Sim(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for StepError {}
+
+impl From<Error> for StepError {
+    fn from(e: Error) -> Self {
+        Self::Compute(e)
+    }
+}
+
+impl From<SimError> for StepError {
+    fn from(e: SimError) -> Self {
+        Self::Sim(e)
+    }
+}
+
+/// A core with its port table and codecs.
+pub trait Node {
+    /// Its name ("master", "base", "sim").
+    fn name(&self) -> &str;
+    /// Where its relative topics live ("/base_1"; "/" at the root).
+    fn namespace(&self) -> &str;
+    fn ports(&self) -> &Ports;
+    /// Its period [s].
+    fn period(&self) -> f64;
+    /// What it publishes once, before its first period (the latched
+    /// descriptions, the static transforms).
+    fn start(&mut self, _now: f64, _out: &mut Outbox) {}
+    /// One period at `now` [s]: its inputs in, its outputs out.
+    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError>;
+}
+
+/// `topic` of a node in `namespace`, absolute.
+pub fn resolve(namespace: &str, topic: &str) -> String {
+    if topic.starts_with('/') {
+        topic.to_string()
+    } else {
+        format!("{}/{topic}", namespace.trim_end_matches('/'))
+    }
+}
+
+/// A node as a transport knows it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    pub name: String,
+    pub namespace: String,
+}
+
+/// Carries the messages of the nodes' ports.
+pub trait Transport {
+    type Error;
+    /// Opens every port of a node; its handle for the calls below.
+    fn open(&mut self, node: Endpoint, ports: &Ports) -> Result<usize, Self::Error>;
+    /// Someone reads output `port` of `node` (a DDS transport cannot know:
+    /// true).
+    fn wanted(&self, _node: usize, _port: usize) -> bool {
+        true
+    }
+    /// Publishes `msg` on output `port` of `node` at `now`.
+    fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String>;
+    /// What reached `node` by `now`, into `inbox` (and the transport's
+    /// diagnostics: undecodable samples).
+    fn receive(&mut self, node: usize, now: f64, inbox: &mut Inbox);
+}
+
+/// A node's place in the executor.
+struct Slot {
+    handle: usize,
+    latched: Vec<bool>,
+    inbox: Inbox,
+    out: Outbox,
+    /// Latched messages not sent yet, newest per port.
+    retry: Vec<(usize, Msg)>,
+    failures: super::Throttle,
+    /// For the next period's inbox: the publishes that failed.
+    notes: Vec<Diagnostic>,
+}
+
+/// Steps nodes over one transport.
+pub struct Executor<T: Transport> {
+    transport: T,
+    slots: Vec<Slot>,
+}
+
+impl<T: Transport> Executor<T> {
+    pub fn new(transport: T) -> Self {
+        Self {
+            transport,
+            slots: Vec::new(),
+        }
+    }
+
+    pub fn transport(&self) -> &T {
+        &self.transport
+    }
+
+    pub fn transport_mut(&mut self) -> &mut T {
+        &mut self.transport
+    }
+
+    /// Opens `node`'s ports; its slot for [`Executor::step`].
+    pub fn add(&mut self, node: &mut dyn Node) -> Result<usize, T::Error> {
+        let ports = node.ports();
+        let endpoint = Endpoint {
+            name: node.name().to_string(),
+            namespace: node.namespace().to_string(),
+        };
+        let handle = self.transport.open(endpoint, ports)?;
+        let latched = ports
+            .0
+            .iter()
+            .map(|p| matches!(p.qos, Qos::Latched | Qos::TfStatic))
+            .collect();
+        self.slots.push(Slot {
+            handle,
+            latched,
+            inbox: Inbox::new(ports.0.len()),
+            out: Outbox::default(),
+            retry: Vec::new(),
+            failures: super::Throttle::default(),
+            notes: Vec::new(),
+        });
+        Ok(self.slots.len() - 1)
+    }
+
+    /// What `node` publishes before its first period.
+    pub fn start(&mut self, slot: usize, node: &mut dyn Node, now: f64) {
+        self.prepare(slot, node.ports());
+        node.start(now, &mut self.slots[slot].out);
+        self.flush(slot, now);
+    }
+
+    /// One period of `node` (the one added as `slot`) at `now`.
+    pub fn step(&mut self, slot: usize, node: &mut dyn Node, now: f64) -> Result<(), StepError> {
+        let s = &mut self.slots[slot];
+        s.inbox.clear();
+        s.inbox.diagnostics.append(&mut s.notes);
+        self.transport.receive(s.handle, now, &mut s.inbox);
+        self.prepare(slot, node.ports());
+        let s = &mut self.slots[slot];
+        let result = node.step(now, &mut s.inbox, &mut s.out);
+        self.flush(slot, now);
+        result
+    }
+
+    fn prepare(&mut self, slot: usize, ports: &Ports) {
+        let s = &mut self.slots[slot];
+        s.out.msgs.clear();
+        s.out.wanted.clear();
+        let t = &self.transport;
+        s.out.wanted.extend(
+            ports
+                .0
+                .iter()
+                .enumerate()
+                .map(|(k, p)| p.direction == Direction::Out && t.wanted(s.handle, k)),
+        );
+    }
+
+    /// Sends the outbox, and what a latched port still owes first.
+    fn flush(&mut self, slot: usize, now: f64) {
+        let s = &mut self.slots[slot];
+        let mut queued = std::mem::take(&mut s.retry);
+        queued.retain(|(p, _)| !s.out.msgs.iter().any(|(q, _)| q == p));
+        queued.append(&mut s.out.msgs);
+        for (port, msg) in queued {
+            let keep = s.latched[port].then(|| msg.clone());
+            if let Err(e) = self.transport.send(s.handle, port, msg, now) {
+                if let Some(m) = keep {
+                    s.retry.retain(|(p, _)| *p != port);
+                    s.retry.push((port, m));
+                }
+                if s.failures.hit(now) {
+                    s.notes.push(
+                        Diagnostic::new(super::Level::Error, format!("publish failed: {e}"))
+                            .with("failures", s.failures.count),
+                    );
+                }
+            }
+        }
+    }
+
+    /// Publishes of `slot` that failed so far.
+    pub fn publish_failures(&self, slot: usize) -> u64 {
+        self.slots[slot].failures.count
+    }
+
+    /// Diagnostics the executor kept for `slot`'s next period (failed
+    /// publishes): they reach the node with its next inbox.
+    pub fn pending_diagnostics(&self, slot: usize) -> &[Diagnostic] {
+        &self.slots[slot].notes
+    }
+}
+
+/// The in-process fleet's clock: node `k` steps every `every[k]`-th tick
+/// of `dt`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    pub dt: f64,
+    every: Vec<u64>,
+}
+
+impl Schedule {
+    pub fn new(dt: f64) -> Self {
+        Self {
+            dt,
+            every: Vec::new(),
+        }
+    }
+
+    /// A node of `period` [s]: the ticks between its steps (at least 1).
+    pub fn add(&mut self, period: f64) {
+        self.every.push(((period / self.dt).round() as u64).max(1));
+    }
+
+    pub fn due(&self, slot: usize, tick: u64) -> bool {
+        tick.is_multiple_of(self.every[slot])
+    }
+
+    pub fn time(&self, tick: u64) -> f64 {
+        tick as f64 * self.dt
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,171 @@
+use taut_msgs::{Bool, Header, JointState};
+
+use super::*;
+use crate::node::ports::types;
+use crate::sim::link::Link;
+use crate::sim::params::LinkParams;
+
+fn endpoint(name: &str, namespace: &str) -> Endpoint {
+    Endpoint {
+        name: name.into(),
+        namespace: namespace.into(),
+    }
+}
+
+fn joints(t: f64) -> Msg {
+    JointState {
+        header: Header::new(t, ""),
+        ..Default::default()
+    }
+    .into()
+}
+
+/// Writer "w" in /a; a reader on its host, one behind a 10 ms link.
+fn three_nodes(link: LinkParams, qos: Qos) -> (InProcess, [usize; 3]) {
+    let links = vec![Link::new(link, 7)];
+    let route: Route = Box::new(|from, to| (from.name == "w" && to.name == "far").then_some(0));
+    let mut t = InProcess::new(links, route);
+    let w = Ports::default()
+        .output("x", types::JOINT_STATE, qos)
+        .output("unread", types::JOINT_STATE, qos);
+    let r = Ports::default().input("/a/x", types::JOINT_STATE, qos);
+    let Ok(a) = t.open(endpoint("w", "/a"), &w);
+    let Ok(b) = t.open(endpoint("near", "/"), &r);
+    let Ok(c) = t.open(endpoint("far", "/b"), &r);
+    (t, [a, b, c])
+}
+
+fn count(t: &mut InProcess, node: usize, now: f64) -> usize {
+    let mut inbox = Inbox::new(1);
+    t.receive(node, now, &mut inbox);
+    inbox.take::<JointState>(0).count()
+}
+
+#[test]
+fn in_process_a_topic_reaches_each_reader_on_its_host_at_once_and_across_the_link_late() {
+    let link = LinkParams {
+        delay: 0.01,
+        jitter: 0.0,
+        loss: 0.0,
+    };
+    let (mut t, [a, near, far]) = three_nodes(link, Qos::Sensor);
+    assert!(t.wanted(a, 0));
+    assert!(!t.wanted(a, 1), "no one reads /a/unread");
+    t.send(a, 0, joints(0.0), 0.0).unwrap();
+    assert_eq!(count(&mut t, near, 0.0), 1);
+    assert_eq!(count(&mut t, far, 0.009), 0);
+    assert_eq!(count(&mut t, far, 0.010), 1);
+    assert_eq!(count(&mut t, far, 1.0), 0, "delivered once");
+}
+
+#[test]
+fn in_process_a_lossy_link_drops_a_stream_but_never_a_latched_state() {
+    let all_lost = LinkParams {
+        delay: 0.0,
+        jitter: 0.0,
+        loss: 1.0,
+    };
+    let (mut t, [a, _, far]) = three_nodes(all_lost.clone(), Qos::Sensor);
+    for k in 0..10 {
+        t.send(a, 0, joints(k as f64), k as f64).unwrap();
+    }
+    assert_eq!(count(&mut t, far, 10.0), 0);
+    assert_eq!(t.lost(), vec![10]);
+    let (mut t, [a, _, far]) = three_nodes(all_lost, Qos::Latched);
+    t.send(a, 0, joints(0.0), 0.0).unwrap();
+    assert_eq!(count(&mut t, far, 0.0), 1);
+}
+
+/// The in-process transport whose first `fail` sends fail (a DDS writer
+/// whose publish returned an error).
+struct Failing {
+    inner: InProcess,
+    fail: usize,
+}
+
+impl Transport for Failing {
+    type Error = std::convert::Infallible;
+    fn open(&mut self, node: Endpoint, ports: &Ports) -> Result<usize, Self::Error> {
+        self.inner.open(node, ports)
+    }
+    fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String> {
+        if self.fail > 0 {
+            self.fail -= 1;
+            return Err("writer busy".into());
+        }
+        self.inner.send(node, port, msg, now)
+    }
+    fn receive(&mut self, node: usize, now: f64, inbox: &mut Inbox) {
+        self.inner.receive(node, now, inbox)
+    }
+}
+
+/// Reads `/emergency_stop` and keeps what it got, with its inbox's
+/// diagnostics.
+struct Listener {
+    table: Ports,
+    got: Vec<(f64, bool)>,
+}
+
+impl Node for Listener {
+    fn name(&self) -> &str {
+        "listener"
+    }
+    fn namespace(&self) -> &str {
+        "/"
+    }
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+    fn period(&self) -> f64 {
+        0.1
+    }
+    fn step(&mut self, now: f64, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+        let got: Vec<bool> = inbox.take::<Bool>(0).map(|b| b.data).collect();
+        self.got.extend(got.into_iter().map(|b| (now, b)));
+        Ok(())
+    }
+}
+
+#[test]
+fn a_latched_state_whose_publish_failed_goes_again_next_period_and_is_reported() {
+    let mut exec = Executor::new(Failing {
+        inner: InProcess::local(),
+        fail: 2,
+    });
+    let mut stop = EstopSchedule::new(vec![(0.05, true)], 0.1);
+    let mut listener = Listener {
+        table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
+        got: Vec::new(),
+    };
+    let Ok(s) = exec.add(&mut stop);
+    let Ok(l) = exec.add(&mut listener);
+    for k in 0..5 {
+        let t = 0.1 * k as f64;
+        exec.step(s, &mut stop, t).unwrap();
+        exec.step(l, &mut listener, t).unwrap();
+        if k == 1 {
+            // For the node's next /diagnostics, once a second at most.
+            let d = exec.pending_diagnostics(s);
+            assert_eq!(d.len(), 1, "{d:?}");
+            assert!(d[0].message.contains("writer busy"), "{d:?}");
+        }
+    }
+    // Published at 0.1 (the first period after 0.05), failed there and at
+    // 0.2, through at 0.3; once.
+    assert_eq!(listener.got, vec![(0.30000000000000004, true)]);
+    assert_eq!(exec.publish_failures(s), 2);
+}
+
+#[test]
+fn the_schedule_steps_each_node_at_its_period_in_ticks() {
+    let mut s = Schedule::new(0.0005);
+    s.add(0.002);
+    s.add(0.01);
+    s.add(0.0001);
+    let due = |k| (0..40).filter(|&t| s.due(k, t)).count();
+    assert_eq!((due(0), due(1), due(2)), (10, 2, 40));
+    assert_eq!(resolve("/base_1", "odom"), "/base_1/odom");
+    assert_eq!(resolve("/", "odom"), "/odom");
+    assert_eq!(resolve("/base_1", "/tf"), "/tf");
+}
