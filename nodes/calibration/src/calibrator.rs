@@ -14,6 +14,7 @@ use taut_core::calibration::acquisition::{Acquisition, in_static_workspace, orde
 use taut_core::calibration::extract::EquilibriumOptions;
 use taut_core::calibration::{Sample, SensorSet};
 use taut_core::model::{Geometry, Pose, Robot, euler_rate_matrix};
+use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
 use taut_core::node::ports::{Ports, Qos};
 use taut_core::node::{Diagnostic, Level};
 use taut_msgs::{
@@ -190,6 +191,11 @@ impl CalibrationCore {
             .output("initial_pose", POSE_WITH_COVARIANCE, Qos::Command)
             .output("calibration_result", CALIBRATION_RESULT, Qos::Command)
             .output("/diagnostics", DIAGNOSTICS, Qos::Command)
+    }
+
+    /// What the last step gave.
+    pub fn outputs(&self) -> &CalibrationOutputs {
+        &self.out
     }
 
     pub fn assembler(&self) -> &Assembler {
@@ -374,6 +380,101 @@ impl CalibrationCore {
     }
 }
 
+/// The calibration as a node ([`taut_core::node::exec`]): its core
+/// behind its port table. The goals are the process's (its action server
+/// sets [`CalibrationNode::goals`] before each period and answers them
+/// from [`CalibrationCore::outputs`] after).
+pub struct CalibrationNode {
+    pub core: CalibrationCore,
+    table: Ports,
+    namespace: String,
+    pub goals: Vec<CalibrateGoal>,
+}
+
+impl CalibrationNode {
+    /// Port indices, in the order of [`CalibrationCore::ports`].
+    const CABLES: usize = 0;
+    const SWIVELS: usize = 1;
+    const AHRS: usize = 2;
+    const COMMANDS_SEEN: usize = 3;
+    const COMMAND: usize = 4;
+    const POSE: usize = 5;
+    const RESULT: usize = 6;
+    const DIAGNOSTICS: usize = 7;
+
+    /// `namespace`: where its relative topics live (the node's namespace
+    /// over DDS, where remaps may move them further).
+    pub fn new(core: CalibrationCore, namespace: &str) -> Self {
+        use taut_core::node::ports::Direction::{In, Out};
+        let table = core.ports();
+        for (topic, d, k) in [
+            ("cable_joints", In, Self::CABLES),
+            ("swivel_joints", In, Self::SWIVELS),
+            ("ahrs", In, Self::AHRS),
+            ("tension_command", In, Self::COMMANDS_SEEN),
+            ("tension_command", Out, Self::COMMAND),
+            ("initial_pose", Out, Self::POSE),
+            ("calibration_result", Out, Self::RESULT),
+            ("/diagnostics", Out, Self::DIAGNOSTICS),
+        ] {
+            assert_eq!(table.index(topic, d), Some(k), "{topic}");
+        }
+        Self {
+            table,
+            namespace: namespace.to_string(),
+            core,
+            goals: Vec::new(),
+        }
+    }
+}
+
+impl Node for CalibrationNode {
+    fn name(&self) -> &str {
+        "calibration"
+    }
+
+    fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+
+    fn period(&self) -> f64 {
+        0.01
+    }
+
+    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+        let cables: Vec<JointState> = inbox.take(Self::CABLES).collect();
+        let swivels: Vec<JointState> = inbox.take(Self::SWIVELS).collect();
+        let ahrs: Vec<Imu> = inbox.take(Self::AHRS).collect();
+        let commands: Vec<JointState> = inbox.take(Self::COMMANDS_SEEN).collect();
+        let inputs = CalibrationInputs {
+            cables: &cables,
+            swivels: &swivels,
+            ahrs: &ahrs,
+            commands: &commands,
+            goals: &std::mem::take(&mut self.goals),
+        };
+        let o = self.core.step(inputs, now);
+        if let Some(sp) = &o.setpoint {
+            out.publish(Self::COMMAND, sp.clone());
+        }
+        if let Some(Estimated::Done(e)) = &o.estimated {
+            out.publish(Self::POSE, e.pose.clone());
+            out.publish(Self::RESULT, e.result.clone());
+        }
+        let mut d = o.diagnostics.clone();
+        d.append(&mut inbox.diagnostics);
+        if !d.is_empty() {
+            let msg = taut_core::node::codec::diagnostics("calibration", now, &d);
+            out.publish(Self::DIAGNOSTICS, msg);
+        }
+        Ok(())
+    }
+}
+
 /// The result message and the pose with covariance (Euler covariance mapped
 /// to rotation-vector covariance about the fixed axes: omega = H de).
 pub fn messages(r: &PipelineResult, frame: &str) -> (CalibrationResult, PoseWithCovarianceStamped) {
@@ -434,7 +535,8 @@ pub fn messages(r: &PipelineResult, frame: &str) -> (CalibrationResult, PoseWith
 #[cfg(test)]
 mod tests {
     use super::*;
-    use taut_core::node::sim::{SimCore, SimInputs, SimNodeParams, TensionCommandIn};
+    use taut_core::node::exec::{Executor, InProcess, Schedule, SimNode};
+    use taut_core::node::sim::{SimCore, SimNodeParams};
     use taut_core::params::{ParamValue, Parameters};
 
     fn repo(path: &str) -> String {
@@ -449,41 +551,10 @@ mod tests {
         Parameters::load(&[], &given, fqn).unwrap()
     }
 
-    /// The simulator core's streams as the sim node publishes them.
-    fn messages_of(
-        c: &taut_core::node::sim::CalibrationOut,
-        t: f64,
-        n: usize,
-    ) -> (JointState, JointState, Imu) {
-        let header = Header::new(t, "world");
-        let names = |p: &str| (1..=n).map(|k| format!("{p}_{k}")).collect();
-        let cables = JointState {
-            header: header.clone(),
-            name: names("cable"),
-            position: c.lengths.clone(),
-            velocity: vec![],
-            effort: c.tensions.clone(),
-        };
-        let swivels = JointState {
-            header: header.clone(),
-            name: names("swivel"),
-            position: c.swivels.clone(),
-            ..Default::default()
-        };
-        let [x, y, z, w] = c.ahrs;
-        let mut ahrs = Imu {
-            header,
-            orientation: taut_msgs::Quaternion { x, y, z, w },
-            ..Default::default()
-        };
-        ahrs.angular_velocity_covariance[0] = -1.0;
-        ahrs.linear_acceleration_covariance[0] = -1.0;
-        (cables, swivels, ahrs)
-    }
-
-    /// The core drives the simulated IRMA 4U through 3 set-points (as the
-    /// DDS test does), in process on the simulator core: goals answered,
-    /// set-points published, the estimate within 15 mm of the truth.
+    /// The node drives the simulated IRMA 4U through 3 set-points (as the
+    /// DDS test does), in process with the simulator's node: goals
+    /// answered, set-points published, the estimate within 15 mm of the
+    /// truth.
     #[test]
     fn the_core_acquires_on_the_simulator_and_estimates_the_initial_pose() {
         let robot_path = repo("params/robots/uacdpr_irma4u.yaml");
@@ -501,7 +572,7 @@ mod tests {
             "/calibration",
         ))
         .unwrap();
-        let mut core = CalibrationCore::new(&p, robot.clone()).unwrap();
+        let core = CalibrationCore::new(&p, robot.clone()).unwrap();
         let scenario_path = repo("params/scenarios/irma4u_hold.yaml");
         let scenario = taut_core::sim::parse_scenario(
             &std::fs::read_to_string(&scenario_path).unwrap(),
@@ -513,78 +584,44 @@ mod tests {
             "/sim",
         ))
         .unwrap();
-        let mut sim = SimCore::new(sim_params, &scenario, &robot).unwrap();
-        let dt = sim.time_step();
-        let every = (0.01 / dt).round() as u64;
+        // The simulator's and the calibration's nodes, wired by topic as
+        // over DDS (the calibration's relative names in /winches).
+        let mut sim = SimNode::new(SimCore::new(sim_params, &scenario, &robot).unwrap(), &robot);
+        let mut cal = CalibrationNode::new(core, "/winches");
+        let mut exec = Executor::new(InProcess::local());
+        let mut schedule = Schedule::new(sim.period());
+        let (Ok(s), Ok(c)) = (exec.add(&mut sim), exec.add(&mut cal));
+        schedule.add(sim.period());
+        schedule.add(cal.period());
         let goal = |acquire, sensors: &str| CalibrateGoal {
             acquire,
             sensors: sensors.into(),
         };
         // Before any tension is heard an acquisition is refused; an unknown
         // sensor set always.
-        let out = core.step(
-            CalibrationInputs {
-                goals: &[goal(true, ""), goal(false, "bogus")],
-                ..Default::default()
-            },
-            0.0,
-        );
-        assert_eq!(out.accepted, [false, false]);
-        let (mut cables, mut swivels, mut ahrs) = (Vec::new(), Vec::new(), Vec::new());
-        let mut command: Vec<TensionCommandIn> = Vec::new();
+        cal.goals = vec![goal(true, ""), goal(false, "bogus")];
+        exec.step(c, &mut cal, 0.0).unwrap();
+        assert_eq!(cal.core.outputs().accepted, [false, false]);
         let (mut setpoints, mut estimated, mut truth) = (0, None, Vec::new());
-        for step in 1..(40.0 / dt) as u64 {
-            let t = step as f64 * dt;
-            let out = sim
-                .step(
-                    SimInputs {
-                        tension: &command,
-                        ..Default::default()
-                    },
-                    t,
-                )
-                .unwrap();
-            command.clear();
-            if let Some(c) = &out.calibration {
-                let (a, b, c) = messages_of(c, t, robot.cables.len());
-                cables.push(a);
-                swivels.push(b);
-                ahrs.push(c);
-            }
-            if let Some(tr) = &out.truth {
+        for tick in 1..(40.0 / schedule.dt) as u64 {
+            let t = schedule.time(tick);
+            exec.step(s, &mut sim, t).unwrap();
+            if let Some(tr) = &sim.core().outputs().truth {
                 truth.push((t, tr.ee.position));
             }
-            if !step.is_multiple_of(every) {
+            if !schedule.due(c, tick) {
                 continue;
             }
-            let goals = if step == every {
-                vec![goal(true, "")]
-            } else {
-                vec![]
-            };
-            let out = core.step(
-                CalibrationInputs {
-                    cables: &cables,
-                    swivels: &swivels,
-                    ahrs: &ahrs,
-                    commands: &[],
-                    goals: &goals,
-                },
-                t,
-            );
-            cables.clear();
-            swivels.clear();
-            ahrs.clear();
-            if !goals.is_empty() {
+            let first = setpoints == 0 && cal.core.outputs().accepted.is_empty();
+            if first {
+                cal.goals = vec![goal(true, "")];
+            }
+            exec.step(c, &mut cal, t).unwrap();
+            let out = cal.core.outputs();
+            if first {
                 assert_eq!(out.accepted, [true]);
             }
-            if let Some(sp) = &out.setpoint {
-                setpoints += 1;
-                command.push(TensionCommandIn {
-                    stamp: t,
-                    efforts: sp.effort.clone(),
-                });
-            }
+            setpoints += usize::from(out.setpoint.is_some());
             if let Some(e) = &out.estimated {
                 estimated = Some(e.clone());
                 break;
@@ -610,6 +647,6 @@ mod tests {
             err * 1e3
         );
         assert!(err < 0.015, "{:.1} mm from the truth", err * 1e3);
-        assert_eq!(core.estimates.len(), 1);
+        assert_eq!(cal.core.estimates.len(), 1);
     }
 }

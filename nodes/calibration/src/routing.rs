@@ -7,6 +7,9 @@
 use std::collections::BTreeMap;
 
 use taut_core::cdsm::{Cdsm, Measurement};
+use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
+use taut_core::node::ports::{Ports, Qos};
+use taut_core::node::{Diagnostic, Level};
 use taut_msgs::JointState;
 
 use crate::samples::Rejected;
@@ -180,5 +183,82 @@ mod tests {
                 .contains("`joint_1` has no finite position")
         );
         assert!(a.rejected[1].why.contains("`joint_2` missing"));
+    }
+}
+
+/// The routing calibration's node ([`taut_core::node::exec`]): the encoder
+/// streams in, the rejected messages on /diagnostics (the first
+/// [`RoutingNode::REPORTED`]); the process's action server solves on
+/// [`RoutingNode::assembler`]'s measurements.
+pub struct RoutingNode {
+    pub assembler: RoutingAssembler,
+    table: Ports,
+    namespace: String,
+    reported: usize,
+}
+
+impl RoutingNode {
+    const MOTORS: usize = 0;
+    const JOINTS: usize = 1;
+    const DIAGNOSTICS: usize = 2;
+    /// Rejected messages reported one by one; the others only counted.
+    pub const REPORTED: usize = 20;
+
+    /// `namespace`: where its relative topics live.
+    pub fn new(cdsm: &Cdsm, namespace: &str) -> Self {
+        use taut_core::node::ports::types::{DIAGNOSTICS, JOINT_STATE};
+        let table = Ports::default()
+            .input("motor_positions", JOINT_STATE, Qos::Lossless)
+            .input("joint_states", JOINT_STATE, Qos::Lossless)
+            .output("/diagnostics", DIAGNOSTICS, Qos::Command);
+        Self {
+            assembler: RoutingAssembler::new(cdsm),
+            table,
+            namespace: namespace.to_string(),
+            reported: 0,
+        }
+    }
+}
+
+impl Node for RoutingNode {
+    fn name(&self) -> &str {
+        "calibration"
+    }
+
+    fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+
+    fn period(&self) -> f64 {
+        0.01
+    }
+
+    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+        for m in inbox.take::<JointState>(Self::MOTORS) {
+            self.assembler.motors(&m);
+        }
+        for m in inbox.take::<JointState>(Self::JOINTS) {
+            self.assembler.joints(&m);
+        }
+        let mut d = std::mem::take(&mut inbox.diagnostics);
+        let new = &self.assembler.rejected[self.reported..];
+        let room = Self::REPORTED.saturating_sub(self.reported);
+        d.extend(new.iter().take(room).map(|r| {
+            Diagnostic::new(
+                Level::Warn,
+                format!("dropped a {} message: {}", r.topic, r.why),
+            )
+            .with("stamp", format!("{:.3}", r.stamp))
+        }));
+        self.reported = self.assembler.rejected.len();
+        if !d.is_empty() {
+            let msg = taut_core::node::codec::diagnostics("calibration", now, &d);
+            out.publish(Self::DIAGNOSTICS, msg);
+        }
+        Ok(())
     }
 }

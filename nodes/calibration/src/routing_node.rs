@@ -8,92 +8,81 @@
 
 use std::time::{Duration, Instant};
 
-use taut_core::cdsm::{calibrate_routing, parse_cdsm};
-use taut_msgs::{
-    CalibrateRouting, CalibrateRoutingFeedback, CalibrateRoutingResult, DiagnosticStatus,
-    JointState, RosAction,
-};
-use taut_ros::util::{Rate, diagnostic};
-use taut_ros::{NodeConfig, RosError, RosNode, qos, should_stop, shutdown_flag};
+use taut_core::cdsm::{Cdsm, RoutingOptions, calibrate_routing, parse_cdsm};
+use taut_msgs::{CalibrateRouting, CalibrateRoutingFeedback, CalibrateRoutingResult, RosAction};
+use taut_ros::transport::{Extras, spin};
+use taut_ros::util::Rate;
+use taut_ros::{ActionServer, NodeConfig, RosError, RosNode};
 
 use crate::params::RoutingParams;
-use crate::routing::{RoutingAssembler, report};
+use crate::routing::{RoutingNode, report};
 
 pub fn run(cfg: NodeConfig) -> Result<(), RosError> {
     let RoutingParams {
         robot: robot_path,
-        options: opts,
+        options,
     } = RoutingParams::from_params(&cfg.params)?;
     let text = std::fs::read_to_string(&robot_path).map_err(|e| RosError::File {
         file: robot_path.clone(),
         message: e.to_string(),
     })?;
     let cdsm = parse_cdsm(&text, &robot_path)?;
-    let stop = shutdown_flag()?;
-    let mut node = RosNode::new(cfg)?;
-    let motors_sub = node.subscription::<JointState>("motor_positions", qos::lossless())?;
-    let joints_sub = node.subscription::<JointState>("joint_states", qos::lossless())?;
-    let diag_pub = node.publisher::<taut_msgs::DiagnosticArray>("/diagnostics", qos::command())?;
-    let mut server = node.action_server::<CalibrateRouting>("calibrate_routing")?;
-    let mut a = RoutingAssembler::new(&cdsm);
-    let mut reported = 0;
-    let mut reports = Vec::new();
-    let mut rate = Rate::new(Duration::from_millis(10));
-    while !should_stop(&stop) {
-        while let Some(m) = motors_sub.take() {
-            a.motors(&m);
-        }
-        while let Some(m) = joints_sub.take() {
-            a.joints(&m);
-        }
-        while reported < a.rejected.len() {
-            let r = &a.rejected[reported];
-            reported += 1;
-            if reported <= 20 {
-                let _ = diag_pub.publish(diagnostic(
-                    "calibration",
-                    DiagnosticStatus::WARN,
-                    &format!("dropped a {} message: {}", r.topic, r.why),
-                    &[("stamp", format!("{:.3}", r.stamp))],
-                ));
-            }
-        }
-        while let Some(request) = server.next_goal() {
-            let min_poses = request.goal.min_poses as usize;
-            server.accept(request);
-            let data = a.measurements();
-            server.feedback(CalibrateRoutingFeedback {
-                poses: data.len() as u32,
-            });
-            match calibrate(&cdsm, &data, opts, min_poses) {
-                Ok((result, r)) => {
-                    reports.push(r);
-                    server.succeed(result);
-                }
-                Err(why) => server.abort(CalibrateRouting::failed(&why)),
-            }
-        }
-        let undecodable = node.undecodable_diagnostics(node.now());
-        if !undecodable.is_empty() {
-            let d = taut_ros::convert::diagnostics("calibration", node.now(), &undecodable);
-            let _ = diag_pub.publish(d);
-        }
-        server.serve();
-        rate.sleep();
-    }
+    let mut node = RoutingNode::new(&cdsm, &cfg.namespace);
+    let mut ros = RosNode::new(cfg)?;
+    let mut action = Action {
+        server: ros.action_server("calibrate_routing")?,
+        cdsm,
+        options,
+        reports: Vec::new(),
+    };
+    let pace = &mut Rate::new(Duration::from_millis(10));
+    let exec = spin(ros, &mut node, &mut action, pace)?;
+    let a = &node.assembler;
     println!(
         "{}",
-        serde_json::json!({"node": "calibration", "mode": "routing", "measurements": a.measurements().len(), "rejected_messages": a.rejected.len(), "undecodable": node.undecodable(), "reports": reports})
+        serde_json::json!({"node": "calibration", "mode": "routing", "measurements": a.measurements().len(), "rejected_messages": a.rejected.len(), "undecodable": exec.transport().ros().undecodable(), "reports": action.reports})
     );
     Ok(())
+}
+
+/// The `calibrate_routing` action: each goal solves on every pair received
+/// so far.
+struct Action {
+    server: ActionServer<CalibrateRouting>,
+    cdsm: Cdsm,
+    options: RoutingOptions,
+    /// Each solve's report, for the summary.
+    reports: Vec<serde_json::Value>,
+}
+
+impl Extras<RoutingNode> for Action {
+    /// After the node took this period's messages: a goal solves on them too.
+    fn after(&mut self, node: &mut RoutingNode, _: f64) {
+        while let Some(request) = self.server.next_goal() {
+            let min_poses = request.goal.min_poses as usize;
+            self.server.accept(request);
+            let data = node.assembler.measurements();
+            self.server.feedback(CalibrateRoutingFeedback {
+                poses: data.len() as u32,
+            });
+            match calibrate(&self.cdsm, &data, self.options, min_poses) {
+                Ok((result, r)) => {
+                    self.reports.push(r);
+                    self.server.succeed(result);
+                }
+                Err(why) => self.server.abort(CalibrateRouting::failed(&why)),
+            }
+        }
+        self.server.serve();
+    }
 }
 
 /// A goal's calibration on the pairs received: the result and the report
 /// for the summary, or why not.
 fn calibrate(
-    cdsm: &taut_core::cdsm::Cdsm,
+    cdsm: &Cdsm,
     data: &[taut_core::cdsm::Measurement],
-    opts: taut_core::cdsm::RoutingOptions,
+    opts: RoutingOptions,
     min_poses: usize,
 ) -> Result<(CalibrateRoutingResult, serde_json::Value), String> {
     if data.len() < min_poses {
