@@ -147,45 +147,6 @@ pub fn report(
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use taut_msgs::{Header, Time};
-
-    #[test]
-    fn readings_pair_by_stamp_and_bad_ones_are_named() {
-        let text = include_str!("../../../params/robots/cdsm_3dof_6cable.yaml");
-        let cdsm = taut_core::cdsm::parse_cdsm(text, "cdsm").unwrap();
-        let mut a = RoutingAssembler::new(&cdsm);
-        let js = |sec: i32, names: Vec<String>, position: Vec<f64>| JointState {
-            header: Header {
-                stamp: Time { sec, nanosec: 0 },
-                frame_id: String::new(),
-            },
-            name: names,
-            position,
-            ..Default::default()
-        };
-        let motors: Vec<String> = (1..=6).map(|c| format!("motor_{c}")).collect();
-        let joints: Vec<String> = (1..=3).map(|k| format!("joint_{k}")).collect();
-        a.motors(&js(1, motors.clone(), vec![1.0; 6]));
-        a.joints(&js(1, joints.clone(), vec![0.1, 0.2, 0.3]));
-        a.motors(&js(2, motors.clone(), vec![2.0; 6]));
-        a.joints(&js(3, joints.clone(), vec![f64::NAN, 0.2, 0.3]));
-        a.joints(&js(4, vec!["joint_1".into()], vec![0.1]));
-        let m = a.measurements();
-        assert_eq!(m.len(), 1);
-        assert_eq!(m[0].joints, vec![0.1, 0.2, 0.3]);
-        assert_eq!(a.rejected.len(), 2);
-        assert!(
-            a.rejected[0]
-                .why
-                .contains("`joint_1` has no finite position")
-        );
-        assert!(a.rejected[1].why.contains("`joint_2` missing"));
-    }
-}
-
 /// The routing calibration's node ([`taut_core::node::exec`]): the encoder
 /// streams in, the rejected messages on /diagnostics (the first
 /// [`RoutingNode::REPORTED`]); the process's action server solves on
@@ -260,5 +221,44 @@ impl Node for RoutingNode {
             out.publish(Self::DIAGNOSTICS, msg);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use taut_msgs::{Header, Time};
+
+    #[test]
+    fn readings_pair_by_stamp_and_bad_ones_are_named() {
+        let text = include_str!("../../../params/robots/cdsm_3dof_6cable.yaml");
+        let cdsm = taut_core::cdsm::parse_cdsm(text, "cdsm").unwrap();
+        let mut a = RoutingAssembler::new(&cdsm);
+        let js = |sec: i32, names: Vec<String>, position: Vec<f64>| JointState {
+            header: Header {
+                stamp: Time { sec, nanosec: 0 },
+                frame_id: String::new(),
+            },
+            name: names,
+            position,
+            ..Default::default()
+        };
+        let motors: Vec<String> = (1..=6).map(|c| format!("motor_{c}")).collect();
+        let joints: Vec<String> = (1..=3).map(|k| format!("joint_{k}")).collect();
+        a.motors(&js(1, motors.clone(), vec![1.0; 6]));
+        a.joints(&js(1, joints.clone(), vec![0.1, 0.2, 0.3]));
+        a.motors(&js(2, motors.clone(), vec![2.0; 6]));
+        a.joints(&js(3, joints.clone(), vec![f64::NAN, 0.2, 0.3]));
+        a.joints(&js(4, vec!["joint_1".into()], vec![0.1]));
+        let m = a.measurements();
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].joints, vec![0.1, 0.2, 0.3]);
+        assert_eq!(a.rejected.len(), 2);
+        assert!(
+            a.rejected[0]
+                .why
+                .contains("`joint_1` has no finite position")
+        );
+        assert!(a.rejected[1].why.contains("`joint_2` missing"));
     }
 }
