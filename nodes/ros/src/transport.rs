@@ -3,7 +3,7 @@
 //! table's QoS, and [`spin`], the loop a node process runs (at the node's
 //! period on its clock until Ctrl-C or SIGTERM).
 
-use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, StepError, Transport};
+use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, Payload, StepError, Transport};
 use taut_core::node::ports::{Direction, Ports};
 use taut_msgs::DiagnosticArray;
 
@@ -43,11 +43,13 @@ macro_rules! dds_endpoints {
 
         impl Writer {
             fn publish(&self, msg: Msg) -> Result<(), String> {
-                match (self, msg) {
-                    $((Self::$variant(w), Msg::$variant(m)) => {
+                let type_name = msg.type_name();
+                let other = || format!("a {type_name} on a port of another type");
+                match self {
+                    $(Self::$variant(w) => {
+                        let m = <$ty as Payload>::from_msg(msg).ok_or_else(other)?;
                         w.publish(m).map_err(|e| e.to_string())
                     })*
-                    (_, m) => Err(format!("a {} on a port of another type", m.type_name())),
                 }
             }
         }
@@ -57,7 +59,7 @@ macro_rules! dds_endpoints {
                 match self {
                     $(Self::$variant(r) => {
                         for m in r.drain() {
-                            inbox.push(port, Msg::$variant(m));
+                            inbox.push(port, Msg::from(m));
                         }
                     })*
                 }

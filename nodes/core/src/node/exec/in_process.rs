@@ -16,8 +16,8 @@ pub type Route = Box<dyn Fn(&Endpoint, &Endpoint) -> Option<usize>>;
 
 struct Opened {
     endpoint: Endpoint,
-    /// Per port: its absolute topic.
-    topics: Vec<String>,
+    /// Per port: its topic's index in `readers`.
+    topics: Vec<usize>,
     reliable_state: Vec<bool>,
     pending: Vec<(usize, Msg)>,
 }
@@ -27,7 +27,13 @@ type Reader = (usize, usize);
 
 pub struct InProcess {
     nodes: Vec<Opened>,
-    readers: HashMap<String, Vec<Reader>>,
+    /// Topics by name, each an index into `readers` (a message looks up
+    /// no name).
+    topics: HashMap<String, usize>,
+    readers: Vec<Vec<Reader>>,
+    /// `routes[from][to]`: the link between two nodes, if any (the route's
+    /// answers, asked once per pair).
+    routes: Vec<Vec<Option<usize>>>,
     links: Vec<Link<(Reader, Msg)>>,
     route: Route,
     arrived: Vec<(Reader, Msg)>,
@@ -38,7 +44,9 @@ impl InProcess {
     pub fn new(links: Vec<Link<((usize, usize), Msg)>>, route: Route) -> Self {
         Self {
             nodes: Vec::new(),
-            readers: HashMap::new(),
+            topics: HashMap::new(),
+            readers: Vec::new(),
+            routes: Vec::new(),
             links,
             route,
             arrived: Vec::new(),
@@ -61,19 +69,29 @@ impl Transport for InProcess {
 
     fn open(&mut self, endpoint: Endpoint, ports: &Ports) -> Result<usize, Self::Error> {
         let k = self.nodes.len();
-        let topics: Vec<String> = ports
-            .0
-            .iter()
-            .map(|p| resolve(&endpoint.namespace, &p.topic))
-            .collect();
+        let mut topics = Vec::new();
         for (port, p) in ports.0.iter().enumerate() {
-            if p.direction == Direction::In {
-                self.readers
-                    .entry(topics[port].clone())
-                    .or_default()
-                    .push((k, port));
+            let name = resolve(&endpoint.namespace, &p.topic);
+            let next = self.readers.len();
+            let topic = *self.topics.entry(name).or_insert(next);
+            if topic == next {
+                self.readers.push(Vec::new());
             }
+            if p.direction == Direction::In {
+                self.readers[topic].push((k, port));
+            }
+            topics.push(topic);
         }
+        for (from, row) in self.routes.iter_mut().enumerate() {
+            row.push((self.route)(&self.nodes[from].endpoint, &endpoint));
+        }
+        let mut row: Vec<Option<usize>> = self
+            .nodes
+            .iter()
+            .map(|to| (self.route)(&endpoint, &to.endpoint))
+            .collect();
+        row.push((self.route)(&endpoint, &endpoint));
+        self.routes.push(row);
         self.nodes.push(Opened {
             endpoint,
             reliable_state: ports
@@ -88,15 +106,11 @@ impl Transport for InProcess {
     }
 
     fn wanted(&self, node: usize, port: usize) -> bool {
-        self.readers
-            .get(&self.nodes[node].topics[port])
-            .is_some_and(|r| !r.is_empty())
+        !self.readers[self.nodes[node].topics[port]].is_empty()
     }
 
     fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String> {
-        let Some(readers) = self.readers.get(&self.nodes[node].topics[port]) else {
-            return Ok(());
-        };
+        let readers = &self.readers[self.nodes[node].topics[port]];
         let state = self.nodes[node].reliable_state[port];
         let n = readers.len();
         let mut msg = Some(msg);
@@ -107,9 +121,7 @@ impl Transport for InProcess {
             } else {
                 msg.clone().expect("there until the last")
             };
-            let link = (!state)
-                .then(|| (self.route)(&self.nodes[node].endpoint, &self.nodes[to].endpoint))
-                .flatten();
+            let link = self.routes[node][to].filter(|_| !state);
             match link {
                 Some(l) => self.links[l].send(now, ((to, to_port), m)),
                 None => self.nodes[to].pending.push((to_port, m)),

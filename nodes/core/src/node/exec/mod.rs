@@ -57,13 +57,13 @@ macro_rules! with_port_messages {
 
 macro_rules! define_msg {
     ($($variant:ident($ty:ty) = $name:expr),* $(,)?) => {
-        /// A message on one of the nodes' ports. Moved once per reader:
-        /// boxing the large ones (Odometry's covariances) would allocate
-        /// each.
-        #[allow(clippy::large_enum_variant)]
+        /// A message on one of the nodes' ports, boxed: it moves through
+        /// outbox, transport and inbox, and unboxed the enum was as large as
+        /// its largest (736 bytes, Odometry's covariances), which made the
+        /// in-process fleet 1.7x slower than its hand wiring in copies.
         #[derive(Debug, Clone, PartialEq)]
         pub enum Msg {
-            $($variant($ty)),*
+            $($variant(Box<$ty>)),*
         }
 
         impl Msg {
@@ -78,14 +78,14 @@ macro_rules! define_msg {
         $(
             impl From<$ty> for Msg {
                 fn from(m: $ty) -> Self {
-                    Self::$variant(m)
+                    Self::$variant(Box::new(m))
                 }
             }
 
             impl Payload for $ty {
                 fn from_msg(m: Msg) -> Option<Self> {
                     match m {
-                        Msg::$variant(m) => Some(m),
+                        Msg::$variant(m) => Some(*m),
                         #[allow(unreachable_patterns)]
                         _ => None,
                     }
@@ -336,27 +336,23 @@ impl<T: Transport> Executor<T> {
         );
     }
 
-    /// Sends the outbox, and what a latched port still owes first.
+    /// Sends what a latched port still owes (unless this period has a
+    /// newer one), then the outbox.
     fn flush(&mut self, slot: usize, now: f64) {
         let s = &mut self.slots[slot];
-        let mut queued = std::mem::take(&mut s.retry);
-        queued.retain(|(p, _)| !s.out.msgs.iter().any(|(q, _)| q == p));
-        queued.append(&mut s.out.msgs);
-        for (port, msg) in queued {
-            let keep = s.latched[port].then(|| msg.clone());
-            if let Err(e) = self.transport.send(s.handle, port, msg, now) {
-                if let Some(m) = keep {
-                    s.retry.retain(|(p, _)| *p != port);
-                    s.retry.push((port, m));
-                }
-                if s.failures.hit(now) {
-                    s.notes.push(
-                        Diagnostic::new(super::Level::Error, format!("publish failed: {e}"))
-                            .with("failures", s.failures.count),
-                    );
+        if !s.retry.is_empty() {
+            for (port, msg) in std::mem::take(&mut s.retry) {
+                if !s.out.msgs.iter().any(|(q, _)| *q == port) {
+                    send(&mut self.transport, s, port, msg, now);
                 }
             }
         }
+        let mut msgs = std::mem::take(&mut s.out.msgs);
+        for (port, msg) in msgs.drain(..) {
+            send(&mut self.transport, s, port, msg, now);
+        }
+        // The outbox keeps its room for the next period.
+        s.out.msgs = msgs;
     }
 
     /// Publishes of `slot` that failed so far.
@@ -368,6 +364,24 @@ impl<T: Transport> Executor<T> {
     /// publishes): they reach the node with its next inbox.
     pub fn pending_diagnostics(&self, slot: usize) -> &[Diagnostic] {
         &self.slots[slot].notes
+    }
+}
+
+/// Sends one message of `s`; a latched one that failed waits for the
+/// next period, and the failure is reported (once a second at most).
+fn send<T: Transport>(transport: &mut T, s: &mut Slot, port: usize, msg: Msg, now: f64) {
+    let keep = s.latched[port].then(|| msg.clone());
+    if let Err(e) = transport.send(s.handle, port, msg, now) {
+        if let Some(m) = keep {
+            s.retry.retain(|(p, _)| *p != port);
+            s.retry.push((port, m));
+        }
+        if s.failures.hit(now) {
+            s.notes.push(
+                Diagnostic::new(super::Level::Error, format!("publish failed: {e}"))
+                    .with("failures", s.failures.count),
+            );
+        }
     }
 }
 
