@@ -144,6 +144,10 @@ impl Launcher {
             .stderr(stderr)
             .spawn()
             .map_err(|e| Failure::Compute(format!("cannot start {name}: {e}")))?;
+        // Root only (CAP_SYS_NICE); else everything runs at 0, as it was.
+        if let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32) {
+            let _ = rustix::process::setpriority_process(Some(pid), nice_of(name));
+        }
         Ok(Proc {
             name: name.to_string(),
             args: args.to_vec(),
@@ -164,8 +168,26 @@ fn interrupt(p: &Proc) {
 /// How long a stopped node may take to exit before SIGKILL.
 const NODE_GRACE: Duration = Duration::from_secs(5);
 const RECORDER_GRACE: Duration = Duration::from_secs(30);
-/// The recorder's nice value (the nodes run at 0).
-const RECORDER_NICE: i32 = -5;
+/// The nodes' and the monitor's nice value: a base's, as its deployment
+/// unit runs it (launch-scripts/deploy/taut-base@.service: its 500 Hz loop
+/// before anything else on the machine), and the master's and the sim's
+/// (which stands in for the base's hardware) alike. At 0 beside two busy
+/// loops, the LAN rehearsal's mean tension error rose from 0.021 N to
+/// 0.031-0.101 N in 3 runs of 5 (tests/lan.rs).
+const NODE_NICE: i32 = -10;
+/// The recorder's, before the nodes it records: starved, its sockets
+/// overflow and best-effort streams lose samples (kernel RcvbufErrors
+/// under two busy loops).
+const RECORDER_NICE: i32 = -15;
+
+/// The nice value a fleet process starts with: a viewer's is 0.
+fn nice_of(name: &str) -> i32 {
+    match name {
+        "recorder" => RECORDER_NICE,
+        "foxglove" => 0,
+        _ => NODE_NICE,
+    }
+}
 
 /// Waits for a child (SIGKILL after `grace`) and parses the JSON it printed.
 fn finish(mut p: Proc, grace: Duration) -> (String, Result<Value, String>) {
@@ -556,16 +578,6 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
                 dir.display().to_string(),
             ],
         )?);
-        // The recorder first when the cores are short: starved, its
-        // sockets overflow and best-effort streams lose samples (kernel
-        // RcvbufErrors under two busy loops). Root only; else as it was.
-        if let Some(pid) = recorder
-            .0
-            .last()
-            .and_then(|p| rustix::process::Pid::from_raw(p.child.id() as i32))
-        {
-            let _ = rustix::process::setpriority_process(Some(pid), RECORDER_NICE);
-        }
         std::thread::sleep(Duration::from_millis(300));
     }
     let mut bridge = Fleet(Vec::new());
