@@ -180,11 +180,12 @@ const NODE_NICE: i32 = -10;
 /// under two busy loops).
 const RECORDER_NICE: i32 = -15;
 
-/// The nice value a fleet process starts with: a viewer's is 0.
+/// The nice value a fleet process starts with. The Foxglove bridge's is
+/// the nodes': it is how the lab watches the run, and at 0 beside two busy
+/// loops it passed on no marker array in 2 s (tests/ros2_tools.rs).
 fn nice_of(name: &str) -> i32 {
     match name {
         "recorder" => RECORDER_NICE,
-        "foxglove" => 0,
         _ => NODE_NICE,
     }
 }
