@@ -121,9 +121,11 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
         let hi = seeds.iter().copied().fold(0.0, f64::max);
         eprintln!("{name}: over DDS {a:.4}, in-process {lo:.4}-{hi:.4} (seeds 1-12)");
         let widen = |v: f64| (share * v).max(floor);
+        // Every node's summary with a failure: what went wrong is in them
+        // (a base's stale or lost commands, the sim's real-time lag).
         assert!(
             a >= lo - widen(lo) && a <= hi + widen(hi),
-            "{name}: {a} outside {lo}-{hi}"
+            "{name}: {a} outside {lo}-{hi}; the nodes: {docs:?}"
         );
     }
     assert!(fleet["samples"].as_u64().unwrap() > 20_000, "{fleet}");
