@@ -169,3 +169,54 @@ fn the_schedule_steps_each_node_at_its_period_in_ticks() {
     assert_eq!(resolve("/", "odom"), "/odom");
     assert_eq!(resolve("/base_1", "/tf"), "/tf");
 }
+
+/// Winches whose bus stops answering at `lost_at` [s].
+struct Bus {
+    lost_at: f64,
+}
+
+impl crate::hw::WinchInterface for Bus {
+    fn read(&mut self, now: f64) -> crate::hw::WinchRead {
+        crate::hw::WinchRead {
+            bus_lost: (now >= self.lost_at).then(|| "no status packet".into()),
+            ..Default::default()
+        }
+    }
+    fn write(&mut self, _: &[f64], _: f64) {}
+}
+
+/// The base's latch as a node: its own trip (the bus lost at 0.1 s) says
+/// `true` on `/emergency_stop` once, the operator's release at 0.5 s makes
+/// it say `false` once, and nothing else is said.
+#[test]
+fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the_release() {
+    use crate::node::base::{BaseCore, BaseParams};
+    let robot = crate::node::fixtures::mcdpr();
+    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
+    let core = BaseCore::new(p, &robot).unwrap();
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: 0.1 })), "b");
+    let mut operator = EstopSchedule::new(vec![(0.5, false)], 0.01);
+    let mut listener = Listener {
+        table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
+        got: Vec::new(),
+    };
+    let mut exec = Executor::new(InProcess::local());
+    let (Ok(o), Ok(b), Ok(l)) = (
+        exec.add(&mut operator),
+        exec.add(&mut base),
+        exec.add(&mut listener),
+    );
+    for k in 0..100 {
+        let t = 0.01 * k as f64;
+        exec.step(o, &mut operator, t).unwrap();
+        exec.step(b, &mut base, t).unwrap();
+        exec.step(l, &mut listener, t).unwrap();
+    }
+    let said: Vec<bool> = listener.got.iter().map(|&(_, v)| v).collect();
+    // The base's true (its trip), the operator's false, the base's false.
+    assert_eq!(said, [true, false, false], "{:?}", listener.got);
+    let trip = listener.got[0].0;
+    assert!((0.1..0.12).contains(&trip), "tripped at {trip} s");
+    assert!(listener.got[1].0 >= 0.5 && listener.got[2].0 >= 0.5);
+    assert!(!base.core().outputs().raised_stop);
+}
