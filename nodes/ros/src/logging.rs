@@ -158,21 +158,25 @@ pub fn attach(rosout: Publisher<taut_msgs::Log>, clock: Clock) {
     }
 }
 
-/// A core's diagnostics as log lines too (warnings and errors; OK ones at
-/// debug): what /diagnostics says, in /rosout and on the console.
-pub fn diagnostics(d: &[taut_core::node::Diagnostic]) {
-    use taut_core::node::Level as L;
-    for x in d {
-        let level = match x.level {
-            L::Ok => Level::Debug,
-            L::Warn => Level::Warn,
-            L::Error => Level::Error,
+/// What goes on /diagnostics as log lines too (warnings and errors; OK
+/// ones at debug): in /rosout and on the console.
+pub fn diagnostics(d: &taut_msgs::DiagnosticArray) {
+    use taut_msgs::DiagnosticStatus as S;
+    for s in &d.status {
+        let level = match s.level {
+            S::OK => Level::Debug,
+            S::WARN => Level::Warn,
+            _ => Level::Error,
         };
-        if x.values.is_empty() {
-            log::log!(level, "{}", x.message);
+        if s.values.is_empty() {
+            log::log!(level, "{}", s.message);
         } else {
-            let values: Vec<String> = x.values.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            log::log!(level, "{} ({})", x.message, values.join(", "));
+            let values: Vec<String> = s
+                .values
+                .iter()
+                .map(|v| format!("{}={}", v.key, v.value))
+                .collect();
+            log::log!(level, "{} ({})", s.message, values.join(", "));
         }
     }
 }

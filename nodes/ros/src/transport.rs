@@ -5,7 +5,6 @@
 
 use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, Payload, StepError, Transport};
 use taut_core::node::ports::{Direction, Ports};
-use taut_msgs::DiagnosticArray;
 
 use crate::runtime::{Publisher, RosError, RosNode, Subscription, should_stop, shutdown_flag};
 
@@ -121,7 +120,7 @@ impl Transport for Dds {
     fn send(&mut self, _: usize, port: usize, msg: Msg, _now: f64) -> Result<(), String> {
         // What goes on /diagnostics is in /rosout and on the console too.
         if let Msg::Diagnostics(d) = &msg {
-            log_diagnostics(d);
+            crate::logging::diagnostics(d);
         }
         match &self.ports[port] {
             Opened::Writer(w) => w.publish(msg),
@@ -138,28 +137,6 @@ impl Transport for Dds {
         inbox
             .diagnostics
             .extend(self.node.undecodable_diagnostics(now));
-    }
-}
-
-/// Warnings and errors as log lines (OK ones at debug).
-fn log_diagnostics(d: &DiagnosticArray) {
-    use taut_msgs::DiagnosticStatus as S;
-    for s in &d.status {
-        let level = match s.level {
-            S::OK => log::Level::Debug,
-            S::WARN => log::Level::Warn,
-            _ => log::Level::Error,
-        };
-        if s.values.is_empty() {
-            log::log!(level, "{}", s.message);
-        } else {
-            let values: Vec<String> = s
-                .values
-                .iter()
-                .map(|v| format!("{}={}", v.key, v.value))
-                .collect();
-            log::log!(level, "{} ({})", s.message, values.join(", "));
-        }
     }
 }
 

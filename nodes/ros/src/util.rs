@@ -1,7 +1,5 @@
 //! Small helpers shared by the node crates.
 
-use taut_msgs::{DiagnosticArray, DiagnosticStatus, Header, KeyValue};
-
 /// Sleeps until `deadline` (coarse sleep, then a short spin for the last
 /// 200 us: thread::sleep alone overshoots by ~60-100 us on Linux).
 pub fn sleep_until(deadline: std::time::Instant) {
@@ -84,104 +82,5 @@ impl RealTime {
             self.next = now;
             self.resyncs += 1;
         }
-    }
-}
-
-/// A one-status diagnostic array.
-pub fn diagnostic(
-    node: &str,
-    level: u8,
-    message: &str,
-    values: &[(&str, String)],
-) -> DiagnosticArray {
-    DiagnosticArray {
-        header: Header::new(crate::now(), ""),
-        status: vec![DiagnosticStatus {
-            level,
-            name: node.to_string(),
-            message: message.to_string(),
-            hardware_id: node.to_string(),
-            values: values
-                .iter()
-                .map(|(k, v)| KeyValue {
-                    key: k.to_string(),
-                    value: v.clone(),
-                })
-                .collect(),
-        }],
-    }
-}
-
-/// Running statistics of one signal.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Stats {
-    pub count: u64,
-    pub sum: f64,
-    pub max: f64,
-}
-
-impl Stats {
-    pub fn add(&mut self, v: f64) {
-        self.count += 1;
-        self.sum += v;
-        self.max = self.max.max(v);
-    }
-
-    pub fn mean(&self) -> f64 {
-        if self.count == 0 {
-            0.0
-        } else {
-            self.sum / self.count as f64
-        }
-    }
-}
-
-/// A writer's word on a latched flag topic (`/emergency_stop`): the level
-/// goes out when it changes, and again at the next call after a publish
-/// that failed, so that the topic never says other than the core means. A
-/// writer that never raised the flag says nothing.
-#[derive(Debug, Default)]
-pub struct LatchedFlag {
-    /// The level last published successfully.
-    sent: bool,
-}
-
-impl LatchedFlag {
-    /// Publishes `level` through `publish` unless it is already what this
-    /// writer last said; the publish's error, if it failed.
-    pub fn update<E>(
-        &mut self,
-        level: bool,
-        publish: impl FnOnce(bool) -> Result<(), E>,
-    ) -> Result<(), E> {
-        if level != self.sent {
-            publish(level)?;
-            self.sent = level;
-        }
-        Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_latched_flag_publishes_changes_and_retries_a_failed_one() {
-        let mut flag = LatchedFlag::default();
-        let sent = std::cell::RefCell::new(Vec::new());
-        let ok = |v: bool| -> Result<(), &str> {
-            sent.borrow_mut().push(v);
-            Ok(())
-        };
-        // Lowered from the start: nothing to say.
-        assert_eq!(flag.update(false, ok), Ok(()));
-        assert!(sent.borrow().is_empty());
-        // The raise fails once: it goes out at the next call, once.
-        assert_eq!(flag.update(true, |_| Err("no writer")), Err("no writer"));
-        assert_eq!(flag.update(true, ok), Ok(()));
-        assert_eq!(flag.update(true, ok), Ok(()));
-        assert_eq!(flag.update(false, ok), Ok(()));
-        assert_eq!(*sent.borrow(), [true, false]);
     }
 }

@@ -273,11 +273,26 @@ impl Fleet {
         })
     }
 
-    fn nodes(&mut self) -> Vec<&mut dyn Node> {
-        let mut v: Vec<&mut dyn Node> = vec![&mut self.operator, &mut self.master];
-        v.extend(self.bases.iter_mut().map(|b| b as &mut dyn Node));
-        v.push(&mut self.sim);
-        v
+    /// The executor's slots: the nodes in step order.
+    const OPERATOR: usize = 0;
+    const MASTER: usize = 1;
+
+    fn base_slot(b: usize) -> usize {
+        2 + b
+    }
+
+    /// Calls `f` with every node and its slot, in step order.
+    fn each<E>(
+        &mut self,
+        mut f: impl FnMut(usize, &mut dyn Node) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let sim = Self::base_slot(self.bases.len());
+        f(Self::OPERATOR, &mut self.operator)?;
+        f(Self::MASTER, &mut self.master)?;
+        for (b, base) in self.bases.iter_mut().enumerate() {
+            f(Self::base_slot(b), base)?;
+        }
+        f(sim, &mut self.sim)
     }
 }
 
@@ -327,7 +342,7 @@ impl Monitor {
     /// After tick `tick` at `t`; `due(k)`: node `k` stepped.
     fn observe(&mut self, fleet: &Fleet, t: f64, due: impl Fn(usize) -> bool) {
         let m = &mut self.metrics;
-        if due(1) {
+        if due(Fleet::MASTER) {
             if let Some(r) = fleet.master.core().outputs().reference {
                 self.reference = Some([r[0], r[1], r[2]]);
             }
@@ -343,7 +358,7 @@ impl Monitor {
         let groups = fleet.sim.core().groups();
         let mut ticked = false;
         for (b, base) in fleet.bases.iter().enumerate() {
-            if !due(2 + b) {
+            if !due(Fleet::base_slot(b)) {
                 continue;
             }
             ticked = true;
@@ -405,21 +420,27 @@ pub fn run(
     let mut fleet = Fleet::new(scenario, robot, params)?;
     let mut exec = Executor::new(transport(scenario));
     let mut schedule = Schedule::new(scenario.params.time_step);
-    for (k, node) in fleet.nodes().into_iter().enumerate() {
+    let opened: Result<(), std::convert::Infallible> = fleet.each(|k, node| {
         let Ok(slot) = exec.add(node);
         debug_assert_eq!(slot, k);
         schedule.add(node.period());
+        Ok(())
+    });
+    let Ok(()) = opened;
+    // Once every reader is open: in process a latched state reaches the
+    // readers open when it is sent.
+    let Ok(()) = fleet.each(|k, node| -> Result<(), std::convert::Infallible> {
         exec.start(k, node, 0.0);
-    }
+        Ok(())
+    });
     let mut monitor = Monitor::new(robot, trace_every);
     let steps = (scenario.duration / schedule.dt).round() as u64;
     for tick in 0..steps {
         let t = schedule.time(tick);
-        for (k, node) in fleet.nodes().into_iter().enumerate() {
-            if schedule.due(k, tick) {
-                exec.step(k, node, t)?;
-            }
-        }
+        fleet.each(|k, node| match schedule.due(k, tick) {
+            true => exec.step(k, node, t),
+            false => Ok(()),
+        })?;
         monitor.observe(&fleet, t, |k| schedule.due(k, tick));
     }
     let end = schedule.time(steps);

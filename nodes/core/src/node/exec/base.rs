@@ -134,19 +134,23 @@ impl BaseNode {
     }
 
     fn take(&mut self, inbox: &mut Inbox, now: f64) {
+        // The same buffers every period: no allocation in the loop for them.
         let t = &mut self.taken;
-        t.commands = inbox
-            .take::<CableCommand>(self.at.commands)
-            .map(|m| codec::command(&m))
-            .collect();
-        t.wheel = inbox
-            .take::<Odometry>(self.at.wheel)
-            .map(|m| codec::wheel_odometry(&m))
-            .collect();
-        t.imu = inbox
-            .take::<Imu>(self.at.imu)
-            .map(|m| codec::imu(&m))
-            .collect();
+        t.commands.clear();
+        t.commands.extend(
+            inbox
+                .take::<CableCommand>(self.at.commands)
+                .map(|m| codec::command(&m)),
+        );
+        t.wheel.clear();
+        t.wheel.extend(
+            inbox
+                .take::<Odometry>(self.at.wheel)
+                .map(|m| codec::wheel_odometry(&m)),
+        );
+        t.imu.clear();
+        t.imu
+            .extend(inbox.take::<Imu>(self.at.imu).map(|m| codec::imu(&m)));
         t.emergency_stop = inbox.newest::<Bool>(self.at.stop_in).map(|m| m.data);
         self.read = match (&mut self.winches, self.at.winch_in) {
             (Some(hw), _) => hw.read(now),

@@ -3,7 +3,8 @@
 //! says which pairs of nodes a network separates) a message crosses one of
 //! the scenario's links (delay, jitter, loss); on one host, and on latched
 //! ports (reliable: a state is never lost), it is there at the reader's
-//! next period.
+//! next period. Unlike DDS's transient-local durability, a latched state
+//! reaches only the readers open when it is sent: open every node first.
 
 use std::collections::HashMap;
 
