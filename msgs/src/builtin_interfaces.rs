@@ -31,6 +31,20 @@ impl Time {
     pub fn seconds(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
     }
+
+    /// From integer nanoseconds, exactly (nanosec in [0, 1e9), as ROS 2
+    /// normalizes it); negative times clamp to 0 as `from_seconds` does.
+    pub fn from_nanos(ns: i64) -> Self {
+        let ns = ns.max(0);
+        Self {
+            sec: (ns / 1_000_000_000) as i32,
+            nanosec: (ns % 1_000_000_000) as u32,
+        }
+    }
+
+    pub fn nanos(&self) -> i64 {
+        self.sec as i64 * 1_000_000_000 + self.nanosec as i64
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -25,6 +25,14 @@ impl Header {
             frame_id: frame_id.to_string(),
         }
     }
+
+    /// Stamped at `ns` [integer ns], exactly.
+    pub fn at_nanos(ns: i64, frame_id: &str) -> Self {
+        Self {
+            stamp: Time::from_nanos(ns),
+            frame_id: frame_id.to_string(),
+        }
+    }
 }
 
 /// `/emergency_stop`: true engages the fleet's stop, false releases it.

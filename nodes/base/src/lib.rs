@@ -94,7 +94,12 @@ fn open_hardware(
 struct Retune;
 
 impl Extras<BaseNode> for Retune {
-    fn before(&mut self, node: &mut BaseNode, ros: &mut RosNode, _: f64) -> Result<(), RosError> {
+    fn before(
+        &mut self,
+        node: &mut BaseNode,
+        ros: &mut RosNode,
+        _: taut_core::time::Stamp,
+    ) -> Result<(), RosError> {
         let Some(p) = ros.parameter_changes() else {
             return Ok(());
         };

@@ -17,6 +17,7 @@ use taut_core::model::{Geometry, Pose, Robot, euler_rate_matrix};
 use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
 use taut_core::node::ports::{Ports, Qos};
 use taut_core::node::{Diagnostic, Level};
+use taut_core::time::{Span, Stamp};
 use taut_msgs::{
     CalibrateFeedback, CalibrateGoal, CalibrationResult, Header, Imu, JointState,
     PoseWithCovarianceStamped,
@@ -26,11 +27,11 @@ use crate::params::InitialPoseParams;
 use crate::pipeline::{Pipeline, PipelineResult};
 use crate::samples::{Assembler, joint_names};
 
-/// A finished acquisition waits for its last samples to arrive (up to this
-/// [s]): estimating at once used whatever the streams had delivered by
+/// A finished acquisition waits for its last samples to arrive (up to
+/// this): estimating at once used whatever the streams had delivered by
 /// then, so on a loaded machine the live estimate lacked the samples a
 /// replay of the same bag has (tests/calibration_dds.rs).
-const CATCH_UP: f64 = 2.0;
+const CATCH_UP: Span = Span::from_millis(2000);
 
 /// Rejected messages get a diagnostic each up to this many, then are only
 /// counted.
@@ -90,8 +91,8 @@ struct Finishing {
     set: SensorSet,
     /// The set-points' first and last stamps [s].
     window: Option<(f64, f64)>,
-    /// Estimate with what has arrived by then [s].
-    give_up: f64,
+    /// Estimate with what has arrived by then.
+    give_up: Stamp,
 }
 
 pub struct CalibrationCore {
@@ -202,8 +203,9 @@ impl CalibrationCore {
         &self.assembler
     }
 
-    /// One period at `now` [s].
-    pub fn step(&mut self, inputs: CalibrationInputs, now: f64) -> &CalibrationOutputs {
+    /// One period at `now`. The samples' stamps and the acquisition's
+    /// schedule are in seconds (the data's edge: bags and JSON count so).
+    pub fn step(&mut self, inputs: CalibrationInputs, now: Stamp) -> &CalibrationOutputs {
         self.out = CalibrationOutputs::default();
         self.take_samples(&inputs);
         for goal in inputs.goals {
@@ -291,21 +293,21 @@ impl CalibrationCore {
     }
 
     /// The acquisition's set-point for this period.
-    fn acquire(&mut self, now: f64) {
+    fn acquire(&mut self, now: Stamp) {
         let Some((acq, set)) = &mut self.acquisition else {
             return;
         };
         let set = *set;
         if let Some(measured) = &self.latest_tensions {
-            let sp = acq.step(now, measured);
+            let sp = acq.step(now.secs(), measured);
             let reached = acq.reached.len() as u32;
             self.out.setpoint = Some(JointState {
-                header: Header::new(now, &self.frame_id),
+                header: taut_core::node::codec::header(now, &self.frame_id),
                 name: self.cable_names.clone(),
                 effort: sp,
                 ..Default::default()
             });
-            self.seen_setpoint(now);
+            self.seen_setpoint(now.secs());
             self.out.feedback.push(CalibrateFeedback {
                 phase: "acquiring".into(),
                 samples: self.assembler.len() as u32,
@@ -323,7 +325,7 @@ impl CalibrationCore {
     }
 
     /// An acquisition done estimates once its samples have caught up.
-    fn finish(&mut self, now: f64) {
+    fn finish(&mut self, now: Stamp) {
         let Some(f) = self.finishing else {
             return;
         };
@@ -441,11 +443,11 @@ impl Node for CalibrationNode {
         &self.table
     }
 
-    fn period(&self) -> f64 {
-        0.01
+    fn period(&self) -> Span {
+        Span::from_millis(10)
     }
 
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
         let cables: Vec<JointState> = inbox.take(Self::CABLES).collect();
         let swivels: Vec<JointState> = inbox.take(Self::SWIVELS).collect();
         let ahrs: Vec<Imu> = inbox.take(Self::AHRS).collect();
@@ -600,14 +602,14 @@ mod tests {
         // Before any tension is heard an acquisition is refused; an unknown
         // sensor set always.
         cal.goals = vec![goal(true, ""), goal(false, "bogus")];
-        exec.step(c, &mut cal, 0.0).unwrap();
+        exec.step(c, &mut cal, Stamp::ZERO).unwrap();
         assert_eq!(cal.core.outputs().accepted, [false, false]);
         let (mut setpoints, mut estimated, mut truth) = (0, None, Vec::new());
-        for tick in 1..(40.0 / schedule.dt) as u64 {
+        for tick in 1..(40.0 / schedule.dt.secs()) as u64 {
             let t = schedule.time(tick);
             exec.step(s, &mut sim, t).unwrap();
             if let Some(tr) = &sim.core().outputs().truth {
-                truth.push((t, tr.ee.position));
+                truth.push((t.secs(), tr.ee.position));
             }
             if !schedule.due(c, tick) {
                 continue;

@@ -81,14 +81,14 @@ impl Extras<CalibrationNode> for Action {
         &mut self,
         node: &mut CalibrationNode,
         _: &mut RosNode,
-        _: f64,
+        _: taut_core::time::Stamp,
     ) -> Result<(), RosError> {
         self.requests = std::iter::from_fn(|| self.server.next_goal()).collect();
         node.goals = self.requests.iter().map(|r| r.goal.clone()).collect();
         Ok(())
     }
 
-    fn after(&mut self, node: &mut CalibrationNode, _: f64) {
+    fn after(&mut self, node: &mut CalibrationNode, _: taut_core::time::Stamp) {
         let out = node.core.outputs();
         for (request, accepted) in self.requests.drain(..).zip(&out.accepted) {
             if *accepted {

@@ -10,6 +10,7 @@ use taut_core::cdsm::{Cdsm, Measurement};
 use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
 use taut_core::node::ports::{Ports, Qos};
 use taut_core::node::{Diagnostic, Level};
+use taut_core::time::Span;
 use taut_msgs::JointState;
 
 use crate::samples::Rejected;
@@ -194,11 +195,16 @@ impl Node for RoutingNode {
         &self.table
     }
 
-    fn period(&self) -> f64 {
-        0.01
+    fn period(&self) -> Span {
+        Span::from_millis(10)
     }
 
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(
+        &mut self,
+        now: taut_core::time::Stamp,
+        inbox: &mut Inbox,
+        out: &mut Outbox,
+    ) -> Result<(), StepError> {
         for m in inbox.take::<JointState>(Self::MOTORS) {
             self.assembler.motors(&m);
         }

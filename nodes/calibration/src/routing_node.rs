@@ -57,7 +57,7 @@ struct Action {
 
 impl Extras<RoutingNode> for Action {
     /// After the node took this period's messages: a goal solves on them too.
-    fn after(&mut self, node: &mut RoutingNode, _: f64) {
+    fn after(&mut self, node: &mut RoutingNode, _: taut_core::time::Stamp) {
         while let Some(request) = self.server.next_goal() {
             let min_poses = request.goal.min_poses as usize;
             self.server.accept(request);

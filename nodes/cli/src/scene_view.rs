@@ -207,7 +207,7 @@ mod tests {
             &robot.nominal_base_poses(),
             &tensions,
         );
-        let m = taut_ros::convert::markers(&s, 0.0, "world");
+        let m = taut_ros::convert::markers(&s, taut_core::time::Stamp::ZERO, "world");
         let html = scene_html(&[(0.0, m.clone()), (1.0, m)]);
         assert_eq!(html.matches("class=\"scene-frame\"").count(), 2);
         assert_eq!(html.matches("class=\"cable\"").count(), 2 * 2 * 8);

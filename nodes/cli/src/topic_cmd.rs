@@ -144,7 +144,7 @@ pub fn run(cmd: TopicCommand) -> Result<(), Failure> {
     std::thread::sleep(Duration::from_secs_f64(wait));
     let mut msg = taut_ros::convert::pose_stamped(
         &taut_core::node::PoseQ::from_zeta(&zeta),
-        taut_ros::now(),
+        taut_ros::runtime::wall_clock(),
         "world",
     );
     // Keep non-finite input as given (the rotation of a NaN angle is NaN anyway).

@@ -13,6 +13,7 @@
 //! - [`calibration`], [`cdsm`]: initial-pose and routing self-calibration.
 //! - [`params`]: ROS 2 parameters and the typed reader of the nodes'.
 //! - [`qos`]: QoS as plain data (bags, ports).
+//! - [`time`]: stamps and spans in integer nanoseconds.
 //! - [`solve`]: small nonlinear least squares used by the statics.
 //! - [`yaml`]: YAML with located errors, for every params file.
 
@@ -30,6 +31,7 @@ pub mod qos;
 pub mod sim;
 pub mod solve;
 pub mod tda;
+pub mod time;
 pub mod yaml;
 
 pub use error::{Error, ParamsError};

@@ -423,6 +423,18 @@ impl<'a> Reader<'a> {
         Ok(v)
     }
 
+    /// A duration given in seconds, in [min, max] [s].
+    pub fn span_in(
+        &self,
+        name: &str,
+        default: f64,
+        min: f64,
+        max: f64,
+    ) -> Result<crate::time::Span, ParamsError> {
+        self.f64_in(name, default, min, max)
+            .map(crate::time::Span::from_secs)
+    }
+
     pub fn positive(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
         self.declare(name);
         self.params.positive_f64_or(name, default)

@@ -11,6 +11,11 @@ use taut_core::node::base::{BaseCore, BaseEvent, BaseInputs, BaseSummary, ImuIn,
 use taut_core::node::fleet::{FleetOptions, FleetRun, fleet_params, run};
 use taut_core::sim::params::LoadCellFault;
 use taut_core::sim::{Scenario, parse_scenario};
+use taut_core::time::Stamp;
+
+fn stamp_at(s: f64) -> Stamp {
+    Stamp::from_secs(s)
+}
 
 fn scenario(name: &str, duration: f64) -> Scenario {
     let path = common::repo_root().join(format!("params/scenarios/{name}.yaml"));
@@ -70,7 +75,10 @@ fn the_emergency_stop_holds_the_fleet_until_released() {
     for b in &r.bases {
         assert_eq!(b.stops.len(), 1, "{b:?}");
         assert_eq!(b.stops[0].cause, StopCause::EmergencyStop);
-        assert_eq!((b.stops[0].at, b.stops[0].released), (4.0, Some(6.0)));
+        assert_eq!(
+            (b.stops[0].at.secs(), b.stops[0].released.map(Stamp::secs)),
+            (4.0, Some(6.0))
+        );
         assert!(!b.stopped_at_end);
         // The master's commands of those 2 s came and were ignored (at 10
         // Hz minus the link's losses), and none counts as lost.
@@ -111,7 +119,7 @@ fn a_base_s_own_trip_stops_the_fleet_until_released_then_every_base_resumes() {
             .any(|s| matches!(s.cause, StopCause::TensionHigh { cable: 3, .. }))
     };
     assert_eq!(r.bases.iter().filter(own).count(), 1, "{:?}", r.bases);
-    let tripped = r.bases.iter().find(own).unwrap().stops[0].at;
+    let tripped = r.bases.iter().find(own).unwrap().stops[0].at.secs();
     assert!((5.2..5.25).contains(&tripped), "{tripped}");
     // The master stopped with the base's raise, within the link's delay.
     let [(at, released)] = r.master.emergency_stops[..] else {
@@ -121,10 +129,15 @@ fn a_base_s_own_trip_stops_the_fleet_until_released_then_every_base_resumes() {
     assert_eq!(released, Some(7.0));
     for b in &r.bases {
         assert!(
-            !b.stops.is_empty() && b.stops[0].at < tripped + 0.01,
+            !b.stops.is_empty() && b.stops[0].at.secs() < tripped + 0.01,
             "{b:?}"
         );
-        assert!(b.stops.iter().all(|s| s.released == Some(7.0)), "{b:?}");
+        assert!(
+            b.stops
+                .iter()
+                .all(|s| s.released.map(Stamp::secs) == Some(7.0)),
+            "{b:?}"
+        );
         assert!(!b.stopped_at_end);
         assert!(b.commands_ignored > 10, "{}", b.commands_ignored);
     }
@@ -146,7 +159,7 @@ fn base_core() -> BaseCore {
 
 fn state(t: f64, tensions: [f64; 2]) -> WinchState {
     WinchState {
-        stamp: t,
+        stamp: stamp_at(t),
         position: vec![0.0, 0.0],
         effort: tensions.to_vec(),
     }
@@ -154,7 +167,7 @@ fn state(t: f64, tensions: [f64; 2]) -> WinchState {
 
 fn command(core: &BaseCore, t: f64, sequence: u64, offset: f64) -> Command {
     Command {
-        stamp: t,
+        stamp: stamp_at(t),
         sequence,
         lengths: core.winch_origin().iter().map(|l| l + offset).collect(),
         tensions: vec![2.0, 2.0],
@@ -187,7 +200,7 @@ fn a_stopped_base_holds_its_winches_and_ignores_commands() {
                 },
                 ..Default::default()
             },
-            t,
+            stamp_at(t),
         );
         if k == 500 {
             assert!(
@@ -206,7 +219,7 @@ fn a_stopped_base_holds_its_winches_and_ignores_commands() {
     assert!(set_points[500..1500].iter().all(|s| s == &set_points[500]));
     assert!(set_points[400] != set_points[499]);
     assert!(set_points[1999] != set_points[1500]);
-    let s = core.summary(4.0);
+    let s = core.summary(stamp_at(4.0));
     assert_eq!(s.stops.len(), 1);
     assert!(s.commands_ignored >= 39, "{}", s.commands_ignored);
 }
@@ -231,7 +244,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
                 winch: &[state(t, [tension, 2.0])],
                 ..Default::default()
             },
-            t,
+            stamp_at(t),
         );
         if out.raised_stop {
             tripped = Some((t, out.events.clone()));
@@ -253,13 +266,13 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
         BaseInputs {
             winch: &[state(0.0, [2.0, 2.0])],
             imu: &[ImuIn {
-                stamp: 0.0,
+                stamp: stamp_at(0.0),
                 gyro_z: 0.0,
                 orientation: Some(q),
             }],
             ..Default::default()
         },
-        0.0,
+        stamp_at(0.0),
     );
     assert!(out.raised_stop);
     assert!(
@@ -269,7 +282,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
     );
     // Latched: a level base stays stopped until the release.
     let level = ImuIn {
-        stamp: 0.1,
+        stamp: stamp_at(0.1),
         gyro_z: 0.0,
         orientation: Some([0.0, 0.0, 0.0, 1.0]),
     };
@@ -278,7 +291,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
             imu: &[level],
             ..Default::default()
         },
-        0.1,
+        stamp_at(0.1),
     );
     assert!(core.stopped().is_some());
     // The base holds the fleet's stop raised until the release lowers it.
@@ -287,7 +300,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
             imu: &[level],
             ..Default::default()
         },
-        0.15,
+        stamp_at(0.15),
     );
     assert!(out.raised_stop);
     let out = core.step(
@@ -295,7 +308,7 @@ fn a_base_trips_on_its_tensions_and_tilt_and_raises_the_fleet_stop() {
             emergency_stop: Some(false),
             ..Default::default()
         },
-        0.2,
+        stamp_at(0.2),
     );
     assert!(!out.raised_stop);
     assert!(out.events.contains(&BaseEvent::Released));

@@ -20,6 +20,7 @@ use taut_core::model::parse_robot;
 use taut_core::node::base::{BaseCore, BaseInputs, WinchState};
 use taut_core::node::fleet::{FleetOptions, fleet_params};
 use taut_core::sim::parse_scenario;
+use taut_core::time::{Span, Stamp};
 
 const IDS: [u8; 2] = [11, 12];
 
@@ -80,12 +81,12 @@ fn main() {
     let mut parser = Parser::default();
     let mut decoder = Decoder::default();
     let mut setpoints = vec![0.0; 2];
-    let mut now = 1.0;
+    let mut now = Stamp::from_secs(1.0);
     let mut sequence = 0;
     let mut c = Criterion::default().configure_from_args().sample_size(50);
     c.bench_function("base_cycle/dynamixel_2_winches", |b| {
         b.iter(|| {
-            now += 0.002;
+            now += Span::from_millis(2);
             sequence += 1;
             // The goals of the last step, as one sync write.
             let mut params = Vec::with_capacity(4 + 5 * IDS.len());

@@ -7,12 +7,13 @@ use std::time::{Duration, Instant};
 
 use serial2::SerialPort;
 use taut_core::hw::loadcell::{Calibration, Decoder, Frame, Refused};
+use taut_core::time::{Span, Stamp};
 
 pub struct LoadCells {
     port: SerialPort,
     decoder: Decoder,
-    /// The latest good frame and when it came [s, the caller's clock].
-    pub latest: Option<(Frame, f64)>,
+    /// The latest good frame and when it came (the caller's clock).
+    pub latest: Option<(Frame, Stamp)>,
     /// The latest refusal, for a diagnostic.
     pub last_refusal: Option<Refused>,
 }
@@ -29,9 +30,9 @@ impl LoadCells {
         })
     }
 
-    /// Reads what has come (never blocks long) at `now` [s]; returns
-    /// whether a new frame came.
-    pub fn poll(&mut self, now: f64) -> std::io::Result<bool> {
+    /// Reads what has come (never blocks long) at `now`; returns whether
+    /// a new frame came.
+    pub fn poll(&mut self, now: Stamp) -> std::io::Result<bool> {
         let mut buf = [0u8; 1024];
         let mut fresh = false;
         loop {
@@ -63,10 +64,10 @@ impl LoadCells {
         (self.decoder.frames, self.decoder.refused, self.decoder.lost)
     }
 
-    /// The latest tensions [N] if no older than `max_age` [s] at `now`.
-    pub fn tensions(&self, cal: &Calibration, max_age: f64, now: f64) -> Option<Vec<f64>> {
+    /// The latest tensions [N] if no older than `max_age` at `now`.
+    pub fn tensions(&self, cal: &Calibration, max_age: Span, now: Stamp) -> Option<Vec<f64>> {
         let (f, at) = self.latest.as_ref()?;
-        (now - at <= max_age).then(|| cal.tensions(f)).flatten()
+        (now - *at <= max_age).then(|| cal.tensions(f)).flatten()
     }
 
     /// Frames for `duration` (tare and calibration).
@@ -75,7 +76,7 @@ impl LoadCells {
         let start = Instant::now();
         let mut frames = Vec::new();
         while start.elapsed() < duration {
-            if self.poll(start.elapsed().as_secs_f64())? {
+            if self.poll(Stamp::ZERO + Span::from_nanos(start.elapsed().as_nanos() as i64))? {
                 frames.push(self.latest.as_ref().expect("a frame").0.clone());
             }
             std::thread::sleep(Duration::from_millis(2));

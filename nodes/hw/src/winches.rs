@@ -16,6 +16,7 @@ use taut_core::hw::{DynamixelParams, LoadCellParams, WinchInterface, WinchRead};
 use taut_core::model::Winch;
 use taut_core::node::base::WinchState;
 use taut_core::node::{Diagnostic, Level};
+use taut_core::time::{Span, Stamp};
 
 use crate::dynamixel::{BusError, Health, Servos};
 use crate::loadcell::LoadCells;
@@ -49,17 +50,17 @@ pub struct Winches {
     /// The latest positions read [counts].
     last: Vec<i32>,
     lost: Option<String>,
-    /// Times are the base's clock [s], passed in by each read: since when
-    /// the servos have not answered (under `lost_after`).
-    silent_since: Option<f64>,
+    /// Times are the base's clock, passed in by each read: since when the
+    /// servos have not answered (under `lost_after`).
+    silent_since: Option<Stamp>,
     /// The next reconnection attempt (None: at the next read).
-    retry_at: Option<f64>,
+    retry_at: Option<Stamp>,
     /// The next health report (None: a second after the first read).
-    health_at: Option<f64>,
+    health_at: Option<Stamp>,
     /// The load cells' counters at the last report.
     reported: (u64, u64, u64),
-    /// A frame older than this is stale [s].
-    max_age: f64,
+    /// A frame older than this is stale.
+    max_age: Span,
     write_failed: Option<String>,
     /// The load-cell port's reads fail (reported once).
     cells_failing: bool,
@@ -78,7 +79,7 @@ impl Winches {
         bus: &DynamixelParams,
         load_cells: &LoadCellParams,
         winch: &Winch,
-        max_age: f64,
+        max_age: Span,
     ) -> Result<Self, OpenError> {
         let (servos, zero) = Servos::open(bus).map_err(|e| OpenError {
             field: e.field(),
@@ -112,7 +113,7 @@ impl Winches {
         })
     }
 
-    fn lose(&mut self, why: String, now: f64, events: &mut Vec<WinchEvent>) {
+    fn lose(&mut self, why: String, now: Stamp, events: &mut Vec<WinchEvent>) {
         self.servos = None;
         self.silent_since = None;
         if self.lost.is_none() {
@@ -122,9 +123,9 @@ impl Winches {
         self.retry_at = Some(now + RETRY);
     }
 
-    /// This period's winch state at `now` (the base's clock [s], its
+    /// This period's winch state at `now` (the base's clock, its
     /// stamp), or None while the bus is lost; and what to report.
-    pub fn read_events(&mut self, now: f64) -> (Option<WinchState>, Vec<WinchEvent>) {
+    pub fn read_events(&mut self, now: Stamp) -> (Option<WinchState>, Vec<WinchEvent>) {
         let mut events = Vec::new();
         // A failing load-cell port is reported once (its tensions go stale:
         // the base holds), and again after it recovered and failed anew.
@@ -207,7 +208,7 @@ impl Winches {
         )
     }
 
-    fn report_health(&mut self, now: f64, events: &mut Vec<WinchEvent>) {
+    fn report_health(&mut self, now: Stamp, events: &mut Vec<WinchEvent>) {
         let Some(servos) = self.servos.as_mut() else {
             return;
         };
@@ -230,7 +231,7 @@ impl Winches {
         self.reported = counts;
     }
 
-    fn try_reconnect(&mut self, now: f64, events: &mut Vec<WinchEvent>) {
+    fn try_reconnect(&mut self, now: Stamp, events: &mut Vec<WinchEvent>) {
         let s = match Servos::open(&self.params) {
             Ok((s, positions)) => {
                 // A jump of half a drum turn: the servos lost their count.
@@ -243,7 +244,7 @@ impl Winches {
                         "the servos came back at other positions ({positions:?}, were {:?}): they lost power; restart the base node",
                         self.last
                     ));
-                    self.retry_at = Some(now + 10.0 * RETRY);
+                    self.retry_at = Some(now + RETRY * 10);
                     return;
                 }
                 s
@@ -358,14 +359,14 @@ impl WinchEvent {
 /// A servo this hot is reported [deg C] (X-series shut down at 80).
 const HOT: f64 = 70.0;
 
-/// A lost bus is tried again this often [s].
-const RETRY: f64 = 0.5;
+/// A lost bus is tried again this often.
+const RETRY: Span = Span::from_millis(500);
 
-/// The servos' health is read this often [s], and at once on an alert.
-const HEALTH_PERIOD: f64 = 1.0;
+/// The servos' health is read this often, and at once on an alert.
+const HEALTH_PERIOD: Span = Span::from_millis(1000);
 
 impl WinchInterface for Winches {
-    fn read(&mut self, now: f64) -> WinchRead {
+    fn read(&mut self, now: Stamp) -> WinchRead {
         let (state, events) = self.read_events(now);
         WinchRead {
             states: state.into_iter().collect(),
@@ -377,7 +378,7 @@ impl WinchInterface for Winches {
         }
     }
 
-    fn write(&mut self, setpoints: &[f64], _now: f64) {
+    fn write(&mut self, setpoints: &[f64], _now: Stamp) {
         self.write_goals(setpoints);
     }
 

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use taut_core::hw::dynamixel::{self, Bus, Device, Fault, HW_OVERHEATING, Mode, reg};
 use taut_core::hw::{DynamixelParams, LoadCellParams};
 use taut_core::model::Winch;
+use taut_core::time::{Span, Stamp};
 use taut_hw::dynamixel::{BusError, Servos};
 use taut_hw::emulator::{LoadCellBoard, Serving, serve_dynamixel, serve_loadcell};
 use taut_hw::pty::Pty;
@@ -77,7 +78,7 @@ fn params(path: &std::path::Path, ids: &[u8]) -> DynamixelParams {
         signs: vec![1.0; ids.len()],
         reboot_on_error: false,
         timeout: 0.01,
-        lost_after: 0.1,
+        lost_after: Span::from_millis(100),
         torque_off_at_exit: false,
     }
 }
@@ -218,7 +219,7 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     });
     let mut bus = params(&emu.path, &[1, 2]);
     bus.signs = vec![1.0, -1.0];
-    bus.lost_after = 0.3;
+    bus.lost_after = Span::from_millis(300);
     let lc = LoadCellParams {
         port: cell_path.display().to_string(),
         baud: 115_200,
@@ -226,14 +227,14 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
         gain: vec![1000.0; 2],
     };
     let w = winch();
-    let mut winches = Winches::open(&bus, &lc, &w, 0.1).expect("opens");
+    let mut winches = Winches::open(&bus, &lc, &w, Span::from_millis(100)).expect("opens");
     let cpm = w.counts_per_metre();
 
     // The base's clock, passed in: 10 ms a period, whatever the machine's
     // load (the bus's timing is the reads' times, not the wall clock's).
-    let clock = std::cell::Cell::new(0.0);
+    let clock = std::cell::Cell::new(Stamp::ZERO);
     let period = || {
-        clock.set(clock.get() + 0.01);
+        clock.set(clock.get() + Span::from_millis(10));
         clock.get()
     };
 
@@ -294,7 +295,7 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
         .count();
     assert_eq!(lost, 1, "{events:?}");
     let after = lost_at.unwrap() - silent_from.unwrap();
-    assert!((after - 0.3).abs() < 1e-9, "lost after {after} s");
+    assert_eq!(after, Span::from_millis(300), "lost after {after}");
     assert_eq!(
         emu.goals.lock().unwrap().len(),
         written,
@@ -315,7 +316,10 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
         }
     }
     let back = back.expect("the bus came back") - plugged;
-    assert!(back > 0.0 && back <= 0.5 + 1e-9, "back after {back} s");
+    assert!(
+        back > Span::ZERO && back <= Span::from_millis(500),
+        "back after {back}"
+    );
     let (s, _) = winches.read_events(period());
     let s = s.expect("reads again");
     assert!((s.position[0] - 0.010).abs() <= 1.0 / cpm, "{s:?}");
@@ -338,8 +342,14 @@ fn stale_load_cells_give_no_tension() {
         offset: vec![0.0],
         gain: vec![1.0],
     };
-    let mut winches = Winches::open(&params(&emu.path, &[1]), &lc, &winch(), 0.1).unwrap();
-    let (s, _) = winches.read_events(0.0);
+    let mut winches = Winches::open(
+        &params(&emu.path, &[1]),
+        &lc,
+        &winch(),
+        Span::from_millis(100),
+    )
+    .unwrap();
+    let (s, _) = winches.read_events(Stamp::ZERO);
     let s = s.expect("the servo answers");
     assert_eq!(s.position, vec![0.0]);
     assert!(s.effort[0].is_nan(), "no frame: no tension");

@@ -52,7 +52,12 @@ struct Process {
 }
 
 impl Extras<MasterNode> for Process {
-    fn before(&mut self, node: &mut MasterNode, ros: &mut RosNode, t: f64) -> Result<(), RosError> {
+    fn before(
+        &mut self,
+        node: &mut MasterNode,
+        ros: &mut RosNode,
+        t: taut_core::time::Stamp,
+    ) -> Result<(), RosError> {
         retune(ros, node.core_mut(), t);
         // Goals first: an accepted move starts in this period.
         while let Some(request) = self.move_to.next_goal() {
@@ -68,7 +73,7 @@ impl Extras<MasterNode> for Process {
         Ok(())
     }
 
-    fn after(&mut self, node: &mut MasterNode, _: f64) {
+    fn after(&mut self, node: &mut MasterNode, _: taut_core::time::Stamp) {
         match &node.core().outputs().move_update {
             Some(MoveUpdate::Progress(progress)) => self.move_to.feedback(MoveToFeedback {
                 progress: *progress,
@@ -89,7 +94,7 @@ impl Extras<MasterNode> for Process {
 }
 
 /// Takes a parameter set the node accepted since the last period.
-fn retune(node: &RosNode, core: &mut MasterCore, t: f64) {
+fn retune(node: &RosNode, core: &mut MasterCore, t: taut_core::time::Stamp) {
     let Some(p) = node.parameter_changes() else {
         return;
     };

@@ -14,6 +14,7 @@ use rustdds::DomainParticipantBuilder;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use taut_core::node::ports::{Direction, Ports, Qos};
+use taut_core::time::Stamp;
 use taut_msgs::RosMessage;
 use thiserror::Error;
 
@@ -452,14 +453,13 @@ struct SimClock {
 }
 
 impl SimClock {
-    fn now(&self) -> f64 {
+    fn now(&self) -> Stamp {
         if let Ok(sub) = self.sub.try_lock()
             && let Some(c) = sub.drain().last()
         {
-            self.time
-                .store(c.clock.seconds().to_bits(), Ordering::Relaxed);
+            self.time.store(c.clock.nanos() as u64, Ordering::Relaxed);
         }
-        f64::from_bits(self.time.load(Ordering::Relaxed))
+        Stamp::from_nanos(self.time.load(Ordering::Relaxed) as i64)
     }
 }
 
@@ -490,11 +490,11 @@ impl RosNode {
         self.store.lock().ok()?.take_changed()
     }
 
-    /// The node's clock [s]: the newest /clock with `use_sim_time` (0
-    /// before the first), else the wall clock. Stamps and the cores' `now`.
-    pub fn now(&self) -> f64 {
+    /// The node's clock: the newest /clock with `use_sim_time` (0 before
+    /// the first), else the wall clock. Stamps and the cores' `now`.
+    pub fn now(&self) -> Stamp {
         match &self.sim_clock {
-            None => now(),
+            None => wall_clock(),
             Some(c) => c.now(),
         }
     }
@@ -505,7 +505,7 @@ impl RosNode {
             None => Box::new(now),
             Some(c) => {
                 let c = c.clone();
-                Box::new(move || c.now())
+                Box::new(move || c.now().secs())
             }
         }
     }
@@ -710,7 +710,7 @@ impl RosNode {
 
     /// A warning for /diagnostics when a topic's undecodable count rose,
     /// at most once a second.
-    pub fn undecodable_diagnostics(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
+    pub fn undecodable_diagnostics(&mut self, now: Stamp) -> Vec<taut_core::node::Diagnostic> {
         self.undecodable.news(now)
     }
 }
@@ -767,7 +767,7 @@ impl Undecodable {
 
     /// One WARN per topic whose count rose since the last report; nothing
     /// within a second of the last report (the rise waits for the next).
-    pub fn news(&mut self, now: f64) -> Vec<taut_core::node::Diagnostic> {
+    pub fn news(&mut self, now: Stamp) -> Vec<taut_core::node::Diagnostic> {
         use taut_core::node::{Diagnostic, Level};
         // Every period of a control loop asks: nothing is built unless a
         // count rose (counts only rise).
@@ -869,12 +869,18 @@ pub(crate) fn from_ros_value(v: &ros2_client::ParameterValue) -> Option<crate::p
     })
 }
 
-/// Wall-clock time [s since the epoch] for header stamps.
+/// Wall-clock time [s since the epoch], for the edges (log records, a
+/// CLI's JSON).
 pub fn now() -> f64 {
+    wall_clock().secs()
+}
+
+/// Wall-clock time since the epoch, to the ns.
+pub fn wall_clock() -> Stamp {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0)
+        .map(|d| Stamp::from_nanos(d.as_nanos() as i64))
+        .unwrap_or(Stamp::ZERO)
 }
 
 #[cfg(test)]
@@ -940,19 +946,19 @@ mod tests {
     fn undecodable_samples_are_counted_per_topic_and_reported_once_a_second() {
         let mut u = Undecodable::default();
         let (a, a2, b) = (u.counter("/a"), u.counter("/a"), u.counter("/b"));
-        assert!(u.counts().is_empty() && u.news(0.0).is_empty());
+        assert!(u.counts().is_empty() && u.news(Stamp::from_secs(0.0)).is_empty());
         a.fetch_add(2, Ordering::Relaxed);
         a2.fetch_add(1, Ordering::Relaxed);
         assert_eq!(u.counts(), BTreeMap::from([("/a".to_string(), 3)]));
-        let news = u.news(1.0);
+        let news = u.news(Stamp::from_secs(1.0));
         assert_eq!(news.len(), 1);
         assert_eq!(news[0].message, "undecodable samples on /a");
         assert!(news[0].values.contains(&("undecodable".into(), "3".into())));
         // No rise, no news; a rise within the second waits for the next.
-        assert!(u.news(1.5).is_empty());
+        assert!(u.news(Stamp::from_secs(1.5)).is_empty());
         b.fetch_add(1, Ordering::Relaxed);
-        assert!(u.news(1.9).is_empty());
-        let news = u.news(2.0);
+        assert!(u.news(Stamp::from_secs(1.9)).is_empty());
+        let news = u.news(Stamp::from_secs(2.0));
         assert_eq!(news.len(), 1);
         assert_eq!(news[0].message, "undecodable samples on /b");
         assert_eq!(u.counts().len(), 2);

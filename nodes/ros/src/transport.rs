@@ -5,6 +5,7 @@
 
 use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, Payload, StepError, Transport};
 use taut_core::node::ports::{Direction, Ports};
+use taut_core::time::Stamp;
 
 use crate::runtime::{Publisher, RosError, RosNode, Subscription, should_stop, shutdown_flag};
 
@@ -117,7 +118,7 @@ impl Transport for Dds {
         Ok(0)
     }
 
-    fn send(&mut self, _: usize, port: usize, msg: Msg, _now: f64) -> Result<(), String> {
+    fn send(&mut self, _: usize, port: usize, msg: Msg, _now: Stamp) -> Result<(), String> {
         // What goes on /diagnostics is in /rosout and on the console too.
         if let Msg::Diagnostics(d) = &msg {
             crate::logging::diagnostics(d);
@@ -128,7 +129,7 @@ impl Transport for Dds {
         }
     }
 
-    fn receive(&mut self, _: usize, now: f64, inbox: &mut Inbox) {
+    fn receive(&mut self, _: usize, now: Stamp, inbox: &mut Inbox) {
         for (k, p) in self.ports.iter().enumerate() {
             if let Opened::Reader(r) = p {
                 r.drain_into(k, inbox);
@@ -144,11 +145,11 @@ impl Transport for Dds {
 /// running node takes, the action servers. Both default to nothing.
 pub trait Extras<N> {
     /// Before the node steps at `now`.
-    fn before(&mut self, _node: &mut N, _ros: &mut RosNode, _now: f64) -> Result<(), RosError> {
+    fn before(&mut self, _node: &mut N, _ros: &mut RosNode, _now: Stamp) -> Result<(), RosError> {
         Ok(())
     }
     /// After it stepped.
-    fn after(&mut self, _node: &mut N, _now: f64) {}
+    fn after(&mut self, _node: &mut N, _now: Stamp) {}
 }
 
 /// No extras.

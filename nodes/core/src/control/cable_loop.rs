@@ -10,18 +10,19 @@
 use std::collections::VecDeque;
 
 use super::htlca::{Htlca, HtlcaGains};
+use crate::time::{Span, Stamp};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Command {
-    /// Time the master stamped it [s], same clock as `step`'s `now`.
-    pub stamp: f64,
+    /// Time the master stamped it, same clock as `command`'s `now`.
+    pub stamp: Stamp,
     pub sequence: u64,
     pub lengths: Vec<f64>,
     pub tensions: Vec<f64>,
     pub control_time: f64,
-    /// The master's time from which a base drives its path [s] (None:
-    /// not yet; see `MasterParams::drive_settle_time`).
-    pub drive_from: Option<f64>,
+    /// The master's time from which a base drives its path (None: not
+    /// yet; see `MasterParams::drive_settle_time`).
+    pub drive_from: Option<Stamp>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -128,7 +129,7 @@ pub struct CableLoop {
     /// Axial stiffness EA [N] of each cable for the stretch compensation
     /// (0 = rigid).
     ea: f64,
-    timeout: f64,
+    timeout: Span,
     /// Largest target tension accepted [N] and winch speed [m/s].
     max_tension: f64,
     max_speed: f64,
@@ -162,12 +163,12 @@ pub struct CableLoop {
     rate: Vec<f64>,
     /// The last accepted command's stamp (its targets: the queue's last, or
     /// `from` once all are passed).
-    last_stamp: Option<f64>,
+    last_stamp: Option<Stamp>,
     /// HTLCA works this long after a command's arrival [s] (the stream is
     /// live); past it the correction is frozen (see `command`).
     live_for: f64,
     last_sequence: Option<u64>,
-    last_command_at: Option<f64>,
+    last_command_at: Option<Stamp>,
     /// Recent intervals between accepted commands [s] (newest last).
     intervals: Vec<f64>,
     pub target_tensions: Vec<f64>,
@@ -193,7 +194,7 @@ pub struct BadReading {
 
 impl CableLoop {
     /// `initial` = the winches' paid-out lengths at start (they hold there).
-    pub fn new(initial: Vec<f64>, ea: f64, timeout: f64) -> Self {
+    pub fn new(initial: Vec<f64>, ea: f64, timeout: Span) -> Self {
         let n = initial.len();
         Self {
             ea,
@@ -291,7 +292,7 @@ impl CableLoop {
     }
 
     /// Accepts or refuses a command received at `now`.
-    pub fn command(&mut self, cmd: &Command, now: f64) -> Result<(), Rejection> {
+    pub fn command(&mut self, cmd: &Command, now: Stamp) -> Result<(), Rejection> {
         let n = self.setpoint.len();
         if cmd.lengths.len() != n || cmd.tensions.len() != n {
             return Err(Rejection::WrongSize {
@@ -327,8 +328,8 @@ impl CableLoop {
         let age = now - cmd.stamp;
         if age.abs() > self.timeout {
             return Err(Rejection::Stale {
-                age,
-                timeout: self.timeout,
+                age: age.secs(),
+                timeout: self.timeout.secs(),
             });
         }
         // After the master was lost, a restarted master may count from 1 again.
@@ -387,15 +388,16 @@ impl CableLoop {
             if self.intervals.len() == 50 {
                 self.intervals.remove(0);
             }
-            self.intervals.push(now - prev);
+            self.intervals.push((now - prev).secs());
         }
         // The master's targets move at this rate (stamps of consecutive
         // commands; none across a silence).
         let streaming = match self.last_stamp.filter(|_| !new_session) {
             Some(stamp)
-                if cmd.stamp - stamp >= MIN_CONTROL_TIME && cmd.stamp - stamp <= self.timeout =>
+                if (cmd.stamp - stamp).secs() >= MIN_CONTROL_TIME
+                    && cmd.stamp - stamp <= self.timeout =>
             {
-                let (gap, max) = (cmd.stamp - stamp, self.max_speed);
+                let (gap, max) = ((cmd.stamp - stamp).secs(), self.max_speed);
                 let last = self.pending.back().map_or(&self.from.1, |(_, t)| t);
                 for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(last) {
                     *rate = ((new - old) / gap).clamp(-max, max);
@@ -413,7 +415,7 @@ impl CableLoop {
         // where it should be by now. Without a rate (the first command, or
         // after a silence) it is never reached in under half its control
         // time.
-        let mut reach_in = cmd.control_time - age;
+        let mut reach_in = cmd.control_time - age.secs();
         if self.rate.iter().all(|r| *r == 0.0) {
             reach_in = reach_in.max(0.5 * cmd.control_time);
         }
@@ -451,7 +453,7 @@ impl CableLoop {
     }
 
     /// True when no command arrived within the timeout: the loop holds.
-    pub fn master_lost(&self, now: f64) -> bool {
+    pub fn master_lost(&self, now: Stamp) -> bool {
         self.last_command_at.is_none_or(|t| now - t > self.timeout)
     }
 
@@ -579,17 +581,21 @@ impl CableLoop {
 mod tests {
     use super::*;
 
+    fn at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
+    }
+
     /// One cable held at 1 m, HTLCA on for a 1000 N/m cable.
     fn htlca_loop() -> CableLoop {
         let gains =
             HtlcaGains::for_stiffness(1000.0, 0.1, super::super::htlca::DEFAULT_MAX_CORRECTION);
-        CableLoop::new(vec![1.0], 0.0, 0.5).with_htlca(gains, 49.0)
+        CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5)).with_htlca(gains, 49.0)
     }
 
     /// A one-cable command: `length` at 3 N.
     fn one(seq: u64, stamp: f64, length: f64, control_time: f64) -> Command {
         Command {
-            stamp,
+            stamp: at(stamp),
             sequence: seq,
             lengths: vec![length],
             tensions: vec![3.0],
@@ -601,7 +607,7 @@ mod tests {
     fn cmd(seq: u64, stamp: f64, lengths: Vec<f64>) -> Command {
         let n = lengths.len();
         Command {
-            stamp,
+            stamp: at(stamp),
             sequence: seq,
             lengths,
             tensions: vec![2.0; n],
@@ -612,8 +618,8 @@ mod tests {
 
     #[test]
     fn moves_to_the_target_over_the_control_time() {
-        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, 0.5);
-        l.command(&cmd(1, 0.0, vec![1.1, 0.9]), 0.0).unwrap();
+        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, Span::from_secs(0.5));
+        l.command(&cmd(1, 0.0, vec![1.1, 0.9]), at(0.0)).unwrap();
         let half = l.step(0.05).to_vec();
         assert!((half[0] - 1.05).abs() < 1e-12 && (half[1] - 0.95).abs() < 1e-12);
         let end = l.step(0.1).to_vec();
@@ -627,7 +633,7 @@ mod tests {
         // each command due 0.1 s after its stamp (L then).
         let path = |t: f64| 1.0 + 0.02 * t.min(2.0 - t);
         let run = |smoothing: f64, lag: f64| {
-            let mut l = CableLoop::new(vec![path(0.1)], 0.0, 0.5)
+            let mut l = CableLoop::new(vec![path(0.1)], 0.0, Span::from_secs(0.5))
                 .with_smoothing(smoothing)
                 .with_lead(lag);
             let (dt, mut worst_corner, mut worst_ramp) = (0.002, 0.0f64, 0.0f64);
@@ -635,14 +641,14 @@ mod tests {
                 let t = k as f64 * dt;
                 if k % 5 == 0 {
                     let c = Command {
-                        stamp: t,
+                        stamp: at(t),
                         sequence: k as u64 / 5 + 1,
                         lengths: vec![path(t + 0.1)],
                         tensions: vec![0.0],
                         control_time: 0.1,
                         drive_from: None,
                     };
-                    l.command(&c, t).unwrap();
+                    l.command(&c, at(t)).unwrap();
                 }
                 // With smoothing the set-point leads by one step, and by
                 // the servo's lag.
@@ -680,10 +686,10 @@ mod tests {
         // 2 mm on: the set-point goes there over the control time from
         // where it stands, not from the last target's due time (0.3 s
         // back, which would jump it most of the way).
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5);
+        let mut l = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5));
         for k in 0..50u64 {
             let t = k as f64 * 0.01;
-            l.command(&one(k + 1, t, 1.0, 0.1), t).unwrap();
+            l.command(&one(k + 1, t, 1.0, 0.1), at(t)).unwrap();
             for _ in 0..5 {
                 l.step(0.002);
             }
@@ -691,18 +697,18 @@ mod tests {
         for _ in 0..150 {
             l.step(0.002);
         }
-        l.command(&one(51, 0.8, 1.002, 0.1), 0.8).unwrap();
+        l.command(&one(51, 0.8, 1.002, 0.1), at(0.8)).unwrap();
         let first = l.step(0.002)[0];
         assert!(first - 1.0 < 0.002 * 0.002 / 0.05, "{first}");
     }
 
     #[test]
     fn a_restarted_loop_holds_the_measured_lengths_until_commanded() {
-        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, 0.5);
+        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, Span::from_secs(0.5));
         l.hold_at(&[1.04, 0.97]);
         assert_eq!(l.step(0.01), &[1.04, 0.97]);
         // The first command moves from there, within the speed limit.
-        l.command(&cmd(1, 0.0, vec![1.05, 0.97]), 0.0).unwrap();
+        l.command(&cmd(1, 0.0, vec![1.05, 0.97]), at(0.0)).unwrap();
         let half = l.step(0.05).to_vec();
         assert!((half[0] - 1.045).abs() < 1e-12 && (half[1] - 0.97).abs() < 1e-12);
         // Once commanded, a late hold_at changes nothing.
@@ -712,14 +718,14 @@ mod tests {
 
     #[test]
     fn stretch_compensation() {
-        let l = CableLoop::new(vec![1.0], 1000.0, 0.5);
+        let l = CableLoop::new(vec![1.0], 1000.0, Span::from_secs(0.5));
         assert!((l.paid_out_for(1.0, 10.0) - 1000.0 / 1010.0).abs() < 1e-12);
     }
 
     #[test]
     fn htlca_corrects_and_bad_readings_fall_back_to_length_hold() {
         let mut l = htlca_loop();
-        l.command(&one(1, 0.0, 1.0, 1.0), 0.0).unwrap();
+        l.command(&one(1, 0.0, 1.0, 1.0), at(0.0)).unwrap();
         // Tighter than the TDA tension: the cable is paid out.
         let sp = l.step_with_tensions(0.002, &[5.0]).unwrap()[0];
         assert!(sp > 1.0, "{sp}");
@@ -742,7 +748,7 @@ mod tests {
         let mut l = htlca_loop();
         for seq in 1..=50u64 {
             let t = seq as f64 * 0.01;
-            l.command(&one(seq, t, 1.0, 0.02), t).unwrap();
+            l.command(&one(seq, t, 1.0, 0.02), at(t)).unwrap();
             for _ in 0..5 {
                 l.step_with_tensions(0.002, &[3.5]).unwrap();
             }
@@ -764,14 +770,14 @@ mod tests {
         // time (stamp + control time); the link delivers 50 ms late, more
         // than the 20 ms control time: the set-point is L(now) all the same.
         let ramp = |t: f64| 1.0 + 0.01 * t;
-        let mut l = CableLoop::new(vec![ramp(0.02)], 0.0, 0.5);
+        let mut l = CableLoop::new(vec![ramp(0.02)], 0.0, Span::from_secs(0.5));
         let (delay, dt) = (0.05, 0.002);
         let mut now = delay;
         for seq in 0..50u64 {
             let stamp = seq as f64 * 0.01;
             l.command(
                 &one(seq + 1, stamp, ramp(stamp + 0.02), 0.02),
-                stamp + delay,
+                at(stamp + delay),
             )
             .unwrap();
             for _ in 0..5 {
@@ -784,8 +790,8 @@ mod tests {
         }
         // The first command (no rate yet) is not a step: it takes half its
         // control time.
-        let mut first = CableLoop::new(vec![1.0], 0.0, 0.5);
-        first.command(&one(1, 0.0, 1.002, 0.02), 0.05).unwrap();
+        let mut first = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5));
+        first.command(&one(1, 0.0, 1.002, 0.02), at(0.05)).unwrap();
         assert!((first.step(0.005)[0] - 1.001).abs() < 1e-12);
     }
 
@@ -811,7 +817,7 @@ mod tests {
                 previous = Some(sp);
                 now += dt;
             }
-            l.command(&one(seq + 1, stamp, 1.0, 0.1), now).unwrap();
+            l.command(&one(seq + 1, stamp, 1.0, 0.1), at(now)).unwrap();
         }
         // The stream ends: within the control time (longer than 1.5x the
         // longest gap) HTLCA still works, then the set-point stays put
@@ -833,7 +839,7 @@ mod tests {
         // works on from it instead of dropping it.
         let mut l = htlca_loop();
         l.hold_at(&[1.005]);
-        l.command(&one(1, 0.0, 1.0, 0.1), 0.0).unwrap();
+        l.command(&one(1, 0.0, 1.0, 0.1), at(0.0)).unwrap();
         // At its target tension: the correction is what it was.
         let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
         assert!((first - 1.005).abs() < 1e-9, "{first}");
@@ -846,22 +852,22 @@ mod tests {
         // 0.3 m/s in one control time for a 0.2 m/s winch. With HTLCA the
         // winch stays and the 30 mm is the correction; length-only refuses.
         let gains = HtlcaGains::for_stiffness(1000.0, 0.1, 0.08);
-        let fresh = || CableLoop::new(vec![1.03], 0.0, 0.5).with_limits(10.0, 0.2);
+        let fresh = || CableLoop::new(vec![1.03], 0.0, Span::from_secs(0.5)).with_limits(10.0, 0.2);
         let mut l = fresh().with_htlca(gains, 49.0);
-        l.command(&one(1, 0.0, 1.0, 0.1), 0.0).unwrap();
+        l.command(&one(1, 0.0, 1.0, 0.1), at(0.0)).unwrap();
         let first = l.step_with_tensions(0.002, &[3.0]).unwrap()[0];
         assert!((first - 1.03).abs() < 1e-9, "{first}");
         assert!(matches!(
-            fresh().command(&one(1, 0.0, 1.0, 0.1), 0.0),
+            fresh().command(&one(1, 0.0, 1.0, 0.1), at(0.0)),
             Err(Rejection::TooFast { .. })
         ));
         // Past the correction's bound (100 mm against 80 mm) the winch
         // would have to move: the speed limit applies again.
-        let mut far = CableLoop::new(vec![1.1], 0.0, 0.5)
+        let mut far = CableLoop::new(vec![1.1], 0.0, Span::from_secs(0.5))
             .with_limits(10.0, 0.2)
             .with_htlca(gains, 49.0);
         assert!(matches!(
-            far.command(&one(1, 0.0, 1.0, 0.1), 0.0),
+            far.command(&one(1, 0.0, 1.0, 0.1), at(0.0)),
             Err(Rejection::TooFast { .. })
         ));
     }
@@ -870,11 +876,11 @@ mod tests {
     fn a_late_command_never_moves_a_cable_faster_than_its_winch() {
         // 0.2 m/s winch; a command 0.15 s old (past its 0.1 s control time)
         // whose target is 1.9 cm away: the set-point slews at 0.2 m/s.
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.5).with_limits(10.0, 0.2);
+        let mut l = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5)).with_limits(10.0, 0.2);
         let c = |seq: u64, stamp: f64, length: f64| one(seq, stamp, length, 0.1);
-        l.command(&c(1, 0.0, 1.0), 0.0).unwrap();
+        l.command(&c(1, 0.0, 1.0), at(0.0)).unwrap();
         l.step(0.01);
-        l.command(&c(2, 0.0105, 1.019), 0.16).unwrap();
+        l.command(&c(2, 0.0105, 1.019), at(0.16)).unwrap();
         let mut last = l.setpoints()[0];
         for _ in 0..200 {
             let sp = l.step(0.002)[0];
@@ -888,7 +894,7 @@ mod tests {
         let mut l = htlca_loop();
         let c = |seq: u64, t: f64| one(seq, t, 1.0, 0.1);
         for seq in 0..100u64 {
-            l.command(&c(seq + 1, seq as f64 * 0.01), seq as f64 * 0.01)
+            l.command(&c(seq + 1, seq as f64 * 0.01), at(seq as f64 * 0.01))
                 .unwrap();
             for _ in 0..5 {
                 l.step_with_tensions(0.002, &[3.5]).unwrap();
@@ -904,15 +910,18 @@ mod tests {
         assert!(held >= built, "{held} vs {built}");
         // Commands again: no step, and HTLCA pays out on from there (the
         // cable is still too tight).
-        l.command(&c(101, 1.2), 1.2).unwrap();
+        l.command(&c(101, 1.2), at(1.2)).unwrap();
         let first = l.step_with_tensions(0.002, &[3.5]).unwrap()[0] - 1.0;
         assert!(
             first > held && first - held < 0.01 * held,
             "{first} vs {held}"
         );
         for k in 0..25u64 {
-            l.command(&c(102 + k, 1.21 + 0.01 * k as f64), 1.21 + 0.01 * k as f64)
-                .unwrap();
+            l.command(
+                &c(102 + k, 1.21 + 0.01 * k as f64),
+                at(1.21 + 0.01 * k as f64),
+            )
+            .unwrap();
             for _ in 0..5 {
                 l.step_with_tensions(0.002, &[3.5]).unwrap();
             }
@@ -926,7 +935,7 @@ mod tests {
 
     #[test]
     fn commands_outside_the_winch_and_tension_limits_are_refused() {
-        let mut l = CableLoop::new(vec![1.0], 0.0, 0.2).with_limits(5.0, 0.5);
+        let mut l = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.2)).with_limits(5.0, 0.5);
         let base = one(1, 0.0, 1.001, 0.02);
         let with = |f: fn(&mut Command)| {
             let mut c = base.clone();
@@ -935,7 +944,7 @@ mod tests {
         };
         let too_much = with(|c| c.tensions = vec![1e9]);
         assert_eq!(
-            l.command(&too_much, 0.0),
+            l.command(&too_much, at(0.0)),
             Err(Rejection::TensionOutOfRange {
                 cable: 0,
                 tension: 1e9,
@@ -944,38 +953,38 @@ mod tests {
         );
         let negative = with(|c| c.tensions = vec![-1.0]);
         assert!(matches!(
-            l.command(&negative, 0.0),
+            l.command(&negative, at(0.0)),
             Err(Rejection::TensionOutOfRange { tension: -1.0, .. })
         ));
         // 0.499 m in 20 ms is 25 m/s for a 0.5 m/s winch.
         let fast = with(|c| c.lengths = vec![1.5]);
         assert!(matches!(
-            l.command(&fast, 0.0),
+            l.command(&fast, at(0.0)),
             Err(Rejection::TooFast { cable: 0, max: 0.5, speed }) if (speed - 25.0).abs() < 1e-9
         ));
         let instant = with(|c| c.control_time = 1e-9);
         assert_eq!(
-            l.command(&instant, 0.0),
+            l.command(&instant, at(0.0)),
             Err(Rejection::BadControlTime(1e-9))
         );
-        let future = with(|c| c.stamp = 5.0);
+        let future = with(|c| c.stamp = at(5.0));
         assert_eq!(
-            l.command(&future, 0.0),
+            l.command(&future, at(0.0)),
             Err(Rejection::Stale {
                 age: -5.0,
                 timeout: 0.2
             })
         );
         assert_eq!(l.step(0.1), &[1.0]);
-        l.command(&base, 0.0).unwrap();
+        l.command(&base, at(0.0)).unwrap();
         // A restarted master (sequence from 1 again) is accepted once the old one is lost.
         assert!(
             l.command(
                 &Command {
-                    stamp: 1.0,
+                    stamp: at(1.0),
                     ..base.clone()
                 },
-                1.0
+                at(1.0)
             )
             .is_ok()
         );
@@ -983,7 +992,7 @@ mod tests {
 
     #[test]
     fn bad_commands_never_move_the_cables() {
-        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, 0.2);
+        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, Span::from_secs(0.2));
         let bad = [
             (
                 cmd(1, 0.0, vec![f64::NAN, 1.0]),
@@ -1013,17 +1022,17 @@ mod tests {
             ),
         ];
         for (c, why) in &bad {
-            assert_eq!(l.command(c, 0.0).as_ref(), Err(why), "{c:?}");
+            assert_eq!(l.command(c, at(0.0)).as_ref(), Err(why), "{c:?}");
         }
         for _ in 0..100 {
             assert_eq!(l.step(0.01), &[1.0, 1.0]);
         }
-        assert!(l.master_lost(1.0));
-        l.command(&cmd(5, 1.0, vec![1.2, 1.2]), 1.0).unwrap();
+        assert!(l.master_lost(at(1.0)));
+        l.command(&cmd(5, 1.0, vec![1.2, 1.2]), at(1.0)).unwrap();
         assert!(matches!(
-            l.command(&cmd(4, 1.0, vec![1.2, 1.2]), 1.0),
+            l.command(&cmd(4, 1.0, vec![1.2, 1.2]), at(1.0)),
             Err(Rejection::OutOfOrder { .. })
         ));
-        assert!(!l.master_lost(1.1));
+        assert!(!l.master_lost(at(1.1)));
     }
 }

@@ -3,6 +3,7 @@
 //! command that drives a base along it from its own estimate.
 
 use crate::model::{PlanarPose, wrap_angle};
+use crate::time::Span;
 
 /// A waypoint: reach (x, y, yaw) by time t [s]. In a fleet t counts from
 /// the master's `drive_from` (once the cables are pretensioned); the
@@ -78,25 +79,28 @@ pub struct Drive {
     pub rate: f64,
 }
 
-/// A time within this of a drive tick is on it [s]: a tick computed as a
-/// difference of Unix times lands up to their rounding (0.24 us) below
-/// k / rate.
-pub const TICK_MARGIN: f64 = 1e-6;
-
 impl Drive {
-    /// The drive's tick at or before `t` [s from `drive_from`], k / rate.
-    /// The base commands a new twist on each tick, and the master's
-    /// prediction steps on the same ticks: a twist that flips (a base
-    /// reversing at a waypoint) then flips at the same time in both, where
-    /// a phase apart they would differ by up to a period's travel at twice
-    /// the speed (1.3 mm at 33 mm/s and 50 Hz: 3 N on a 1.5 m cable of
-    /// EA 4000 N).
-    pub fn tick(&self, t: f64) -> f64 {
-        ((t + TICK_MARGIN) * self.rate).floor() / self.rate
+    /// Its tick's period (1 / rate, to the ns).
+    pub fn period(&self) -> Span {
+        Span::period(self.rate)
     }
 
-    /// The twist toward the next waypoint of `path` at `t` from `est`, its
-    /// speed within a tick's `max_accel` of the last one's (`last_speed`).
+    /// The drive's tick at or before `since` (from `drive_from`), k
+    /// periods. The base commands a new twist on each tick, and the
+    /// master's prediction steps on the same ticks: a twist that flips (a
+    /// base reversing at a waypoint) then flips at the same time in both,
+    /// where a phase apart they would differ by up to a period's travel at
+    /// twice the speed (1.3 mm at 33 mm/s and 50 Hz: 3 N on a 1.5 m cable
+    /// of EA 4000 N). In integer ns a tick is exact: no margin for the
+    /// rounding of f64 Unix seconds.
+    pub fn tick(&self, since: Span) -> Span {
+        let period = self.period();
+        period * since.ticks(period)
+    }
+
+    /// The twist toward the next waypoint of `path` at `t` [s along the
+    /// path] from `est`, its speed within a tick's `max_accel` of the last
+    /// one's (`last_speed`).
     pub fn follow(
         &self,
         path: &[Waypoint],
@@ -191,7 +195,8 @@ mod tests {
         let (mut pose, mut speed) = (PlanarPose::new(0.0, 0.0, 0.0), 0.0);
         let mut speeds = Vec::new();
         for k in 0..400 {
-            let (v, w) = drive.follow(&path, drive.tick(k as f64 * 0.02), &pose, speed);
+            let tick = drive.tick(Span::from_millis(20) * k);
+            let (v, w) = drive.follow(&path, tick.secs(), &pose, speed);
             assert!(
                 (v - speed).abs() <= 0.5 / 50.0 + 1e-12,
                 "tick {k}: {speed} -> {v}"
@@ -208,10 +213,13 @@ mod tests {
         assert!((6..=14).contains(&ramp), "{ramp} ticks under 30 mm/s");
         // It still ends where the path does.
         assert!(pose.x.hypot(pose.y) < 2e-3, "{pose:?}");
-        // A tick computed from times a rounding error apart is the same.
-        let from = 1_797_924_845.503_931_3;
-        assert_eq!(drive.tick((from + 8.0) - from), 8.0);
-        assert_eq!(drive.tick(7.999_999_999_99), 8.0);
-        assert_eq!(drive.tick(8.019), 8.0);
+        // On a tick is that tick; a ns before it, the one before.
+        let eight = Span::from_secs(8.0);
+        assert_eq!(drive.tick(eight), eight);
+        assert_eq!(drive.tick(eight + Span::from_millis(19)), eight);
+        assert_eq!(
+            drive.tick(eight - Span::from_nanos(1)),
+            eight - Span::from_millis(20)
+        );
     }
 }

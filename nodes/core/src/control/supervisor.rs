@@ -9,10 +9,12 @@
 
 use serde::Serialize;
 
+use crate::time::{Span, Stamp};
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct SupervisorParams {
-    /// Time out of [T_min, T_max] before a trip [s].
-    pub trip_time: f64,
+    /// Time out of [T_min, T_max] before a trip.
+    pub trip_time: Span,
     /// Largest tilt of the base (roll or pitch from its IMU) [rad].
     pub tilt_limit: f64,
     /// Trip on tensions out of [T_min, T_max] (off: the e-stop, the tilt
@@ -72,20 +74,20 @@ impl std::fmt::Display for StopCause {
     }
 }
 
-/// A stop and when it came [s].
+/// A stop and when it came.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Stop {
-    pub at: f64,
+    pub at: Stamp,
     pub cause: StopCause,
-    /// When it was released [s], if it was.
-    pub released: Option<f64>,
+    /// When it was released, if it was.
+    pub released: Option<Stamp>,
 }
 
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     params: SupervisorParams,
     /// When each cable left the band, and whether its low trip is armed.
-    out_since: Vec<Option<f64>>,
+    out_since: Vec<Option<Stamp>>,
     armed: Vec<bool>,
     estop: bool,
     /// Every stop, the latest last (the base is stopped while its
@@ -116,7 +118,7 @@ impl Supervisor {
     /// Records `cause`; true when it stopped the base now. A cause that
     /// comes while stopped is recorded too (once per kind), so that the
     /// summary tells everything that went wrong.
-    fn stop(&mut self, cause: StopCause, now: f64) -> bool {
+    fn stop(&mut self, cause: StopCause, now: Stamp) -> bool {
         let was_stopped = self.stopped().is_some();
         let known = self.stops.iter().any(|s| {
             s.released.is_none()
@@ -135,7 +137,7 @@ impl Supervisor {
     /// The fleet's emergency stop (`/emergency_stop`): engaging stops the
     /// base; releasing it releases every stop in force. Returns the
     /// change: Some(true) stopped, Some(false) released.
-    pub fn emergency_stop(&mut self, engaged: bool, now: f64) -> Option<bool> {
+    pub fn emergency_stop(&mut self, engaged: bool, now: Stamp) -> Option<bool> {
         let was = self.estop;
         self.estop = engaged;
         if engaged && !was {
@@ -152,7 +154,7 @@ impl Supervisor {
     }
 
     /// The load cells' readings [N]; true when they stopped the base now.
-    pub fn tensions(&mut self, tensions: &[f64], now: f64) -> bool {
+    pub fn tensions(&mut self, tensions: &[f64], now: Stamp) -> bool {
         let p = &self.params;
         if !p.tension_trips {
             return false;
@@ -192,7 +194,7 @@ impl Supervisor {
     }
 
     /// The base's orientation (IMU, quaternion x, y, z, w).
-    pub fn orientation(&mut self, q: [f64; 4], now: f64) -> bool {
+    pub fn orientation(&mut self, q: [f64; 4], now: Stamp) -> bool {
         let [x, y, z, w] = q;
         if !q.iter().all(|v| v.is_finite()) || x * x + y * y + z * z + w * w < 1e-12 {
             return false;
@@ -207,7 +209,7 @@ impl Supervisor {
     }
 
     /// The winches' bus stopped answering.
-    pub fn bus_lost(&mut self, why: &str, now: f64) -> bool {
+    pub fn bus_lost(&mut self, why: &str, now: Stamp) -> bool {
         self.stop(
             StopCause::BusLost {
                 why: why.to_string(),
@@ -221,9 +223,13 @@ impl Supervisor {
 mod tests {
     use super::*;
 
+    fn at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
+    }
+
     fn supervisor() -> Supervisor {
         Supervisor::new(SupervisorParams {
-            trip_time: 0.1,
+            trip_time: Span::from_secs(0.1),
             tilt_limit: 0.2,
             tension_trips: true,
             cable_ids: vec![3, 4],
@@ -237,45 +243,45 @@ mod tests {
         let mut s = supervisor();
         // Start-up: slack cables (0 N) for a second, then pretensioned.
         for k in 0..100 {
-            assert!(!s.tensions(&[0.0, 0.01], k as f64 * 0.01));
+            assert!(!s.tensions(&[0.0, 0.01], at(k as f64 * 0.01)));
         }
-        assert!(!s.tensions(&[2.0, 2.0], 1.0));
+        assert!(!s.tensions(&[2.0, 2.0], at(1.0)));
         // Cable 4 goes slack: it trips after the trip time, not before.
-        assert!(!s.tensions(&[2.0, 0.1], 1.01));
-        assert!(!s.tensions(&[2.0, 0.1], 1.10));
-        assert!(s.tensions(&[2.0, 0.1], 1.12));
+        assert!(!s.tensions(&[2.0, 0.1], at(1.01)));
+        assert!(!s.tensions(&[2.0, 0.1], at(1.10)));
+        assert!(s.tensions(&[2.0, 0.1], at(1.12)));
         assert!(matches!(
             s.stopped(),
             Some(StopCause::TensionLow { cable: 4, .. })
         ));
         // Latched: good tensions do not release it, the e-stop's release does.
-        assert!(!s.tensions(&[2.0, 2.0], 2.0));
+        assert!(!s.tensions(&[2.0, 2.0], at(2.0)));
         assert!(s.stopped().is_some());
-        assert_eq!(s.emergency_stop(false, 2.5), Some(false));
+        assert_eq!(s.emergency_stop(false, at(2.5)), Some(false));
         assert_eq!(s.stopped(), None);
         // Over T_max: a spike shorter than the trip time is no trip.
-        assert!(!s.tensions(&[6.0, 2.0], 3.0));
-        assert!(!s.tensions(&[2.0, 2.0], 3.05));
-        assert!(!s.tensions(&[6.0, 2.0], 3.1));
-        assert!(s.tensions(&[6.0, 2.0], 3.2));
+        assert!(!s.tensions(&[6.0, 2.0], at(3.0)));
+        assert!(!s.tensions(&[2.0, 2.0], at(3.05)));
+        assert!(!s.tensions(&[6.0, 2.0], at(3.1)));
+        assert!(s.tensions(&[6.0, 2.0], at(3.2)));
         assert_eq!(s.stops.len(), 2);
     }
 
     #[test]
     fn the_emergency_stop_tilt_and_bus_stop_the_base() {
         let mut s = supervisor();
-        assert_eq!(s.emergency_stop(true, 1.0), Some(true));
+        assert_eq!(s.emergency_stop(true, at(1.0)), Some(true));
         assert_eq!(s.stopped(), Some(&StopCause::EmergencyStop));
-        assert_eq!(s.emergency_stop(true, 1.5), None);
-        assert_eq!(s.emergency_stop(false, 2.0), Some(false));
+        assert_eq!(s.emergency_stop(true, at(1.5)), None);
+        assert_eq!(s.emergency_stop(false, at(2.0)), Some(false));
         // 10 deg of roll: no trip at an 11.5 deg limit; 15 deg trips.
         let roll = |a: f64| [(0.5 * a).sin(), 0.0, 0.0, (0.5 * a).cos()];
-        assert!(!s.orientation(roll(0.17), 3.0));
-        assert!(s.orientation(roll(0.26), 3.1));
+        assert!(!s.orientation(roll(0.17), at(3.0)));
+        assert!(s.orientation(roll(0.26), at(3.1)));
         assert!(matches!(s.stopped(), Some(StopCause::Tilt { .. })));
-        s.emergency_stop(true, 4.0);
-        s.emergency_stop(false, 4.1);
-        assert!(s.bus_lost("no answer from id 2", 5.0));
+        s.emergency_stop(true, at(4.0));
+        s.emergency_stop(false, at(4.1));
+        assert!(s.bus_lost("no answer from id 2", at(5.0)));
         assert!(s.stopped().unwrap().to_string().contains("id 2"));
     }
 }

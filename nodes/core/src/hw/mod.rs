@@ -11,18 +11,19 @@ use crate::error::ParamsError;
 use crate::node::Diagnostic;
 use crate::node::base::WinchState;
 use crate::params::Reader;
+use crate::time::{Span, Stamp};
 use dynamixel::{MODELS, Mode, Model};
 
 /// A base's winches as its node drives them: the simulator's topics or a
 /// Dynamixel bus with its load-cell board, behind one interface, as
 /// ros2_control splits a hardware interface into read and write. The time
-/// is passed in (the node's clock [s]); no implementation reads a clock.
+/// is passed in (the node's clock); no implementation reads a clock.
 pub trait WinchInterface {
     /// What came since the last read.
-    fn read(&mut self, now: f64) -> WinchRead;
+    fn read(&mut self, now: Stamp) -> WinchRead;
     /// This period's set-points [m, paid out since power-on, the base's
     /// cable order].
-    fn write(&mut self, setpoints: &[f64], now: f64);
+    fn write(&mut self, setpoints: &[f64], now: Stamp);
     /// Leaves holding (Ctrl-C, SIGTERM): the policy of the hardware's
     /// parameters.
     fn shut_down(&mut self) -> Result<(), String> {
@@ -71,11 +72,11 @@ pub struct DynamixelParams {
     /// How long one servo may take to answer [s].
     pub timeout: f64,
     /// How long the servos may stay silent before the bus is lost and the
-    /// base stops [s]. A shorter silence (a busy host, a noisy frame) skips
+    /// base stops. A shorter silence (a busy host, a noisy frame) skips
     /// those periods' state; the base holds once its last reading is older
     /// than `reading_timeout` (also 0.1 s by default). 0: the first silent
     /// read loses the bus; at most 0.5 s (the base drives on meanwhile).
-    pub lost_after: f64,
+    pub lost_after: Span,
     /// Torque off when the node exits (off by default: the cables keep
     /// holding the EE while the servos have power).
     pub torque_off_at_exit: bool,
@@ -114,7 +115,7 @@ impl Hardware {
         let signs = r.list("dynamixel.signs", &[])?;
         let reboot_on_error = r.bool("dynamixel.reboot_on_error", false)?;
         let timeout = r.f64_in("dynamixel.timeout", 0.01, 1e-4, 1.0)?;
-        let lost_after = r.f64_in("dynamixel.lost_after", 0.1, 0.0, 0.5)?;
+        let lost_after = r.span_in("dynamixel.lost_after", 0.1, 0.0, 0.5)?;
         let torque_off_at_exit = r.bool("dynamixel.torque_off_at_exit", false)?;
         let lc_port = r.string("loadcell.port", "/dev/ttyACM0")?;
         let lc_baud = r.i64_in("loadcell.baud", 115_200, 1200, 4_000_000)?;

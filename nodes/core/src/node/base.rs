@@ -28,6 +28,7 @@ use crate::estimation::ekf::{EkfParams, PlanarEkf};
 use crate::hw::Hardware;
 use crate::model::{EulerConvention, Robot};
 use crate::params::{Parameters, Reader};
+use crate::time::{Span, Stamp};
 
 /// The base node's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,7 +40,7 @@ pub struct BaseParams {
     pub rate: f64,
     /// A command further than this from the base's clock is refused, and
     /// the master counts as lost after this long without one [s].
-    pub command_timeout: f64,
+    pub command_timeout: Span,
     /// Axial stiffness EA of the cables for the stretch compensation [N]
     /// (0 = rigid).
     pub cable_ea: f64,
@@ -68,7 +69,7 @@ pub struct BaseParams {
     pub load_cell_range: f64,
     pub max_winch_speed: f64,
     /// Winch states older than this are not used (the loop holds) [s].
-    pub reading_timeout: f64,
+    pub reading_timeout: Span,
     pub ekf: EkfParams,
     /// The base's planned path (empty: parked) and its drive's limits.
     pub path: Vec<Waypoint>,
@@ -80,7 +81,7 @@ pub struct BaseParams {
     pub friction: FrictionParams,
     /// The supervisor's trip time out of [T_min, T_max] [s] and tilt limit
     /// [rad].
-    pub trip_time: f64,
+    pub trip_time: Span,
     pub tilt_limit: f64,
     pub tension_trips: bool,
     /// What drives the winches (the simulator's topics, or a Dynamixel bus
@@ -123,7 +124,7 @@ impl BaseParams {
         let robot = r.string("robot", "params/robots/mcdpr_4base_8cable.yaml")?;
         let base_id = r.i64_in("base_id", 1, 0, u32::MAX as i64)? as u32;
         let rate = r.f64_in("rate", 500.0, 1.0, 10_000.0)?;
-        let command_timeout = r.f64_in("command_timeout", 0.25, 1e-3, 60.0)?;
+        let command_timeout = r.span_in("command_timeout", 0.25, 1e-3, 60.0)?;
         // 20 ms: on the MCDPR over seeds 1-4, 11 and 21, with parked
         // bases standing still in the EKF (its zero-velocity update) and
         // the set-points leading by the servo's lag, worst parked 0.024 N
@@ -206,13 +207,13 @@ impl BaseParams {
             htlca_drive_memory: r.f64_in("htlca_drive_memory", DEFAULT_DRIVE_MEMORY, 0.0, 1e4)?,
             load_cell_range: r.positive("load_cell_range", 49.0)?,
             max_winch_speed: r.positive("max_winch_speed", 0.5)?,
-            reading_timeout: r.f64_in("reading_timeout", 0.1, 1e-3, 10.0)?,
+            reading_timeout: r.span_in("reading_timeout", 0.1, 1e-3, 10.0)?,
             ekf,
             path,
             drive: super::drive_params(&r)?,
             friction_estimate: false,
             friction: FrictionParams::default(),
-            trip_time: 0.0,
+            trip_time: Span::ZERO,
             tilt_limit: 0.0,
             tension_trips: true,
             hardware: Hardware::Sim,
@@ -226,7 +227,7 @@ impl BaseParams {
         let params = Self {
             friction_estimate,
             friction,
-            trip_time: r.f64_in("safety.trip_time", 0.2, 0.0, 60.0)?,
+            trip_time: r.span_in("safety.trip_time", 0.2, 0.0, 60.0)?,
             tilt_limit: r.f64_in("safety.tilt_limit", 0.26, 0.0, 1.6)?,
             tension_trips: r.bool("safety.tension_trips", true)?,
             hardware: Hardware::read(&r)?,
@@ -305,7 +306,7 @@ impl std::fmt::Display for SetupError {
 /// paid-out length since power-on [m] and load cell [N] per cable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WinchState {
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub position: Vec<f64>,
     pub effort: Vec<f64>,
 }
@@ -313,7 +314,7 @@ pub struct WinchState {
 /// The drive's wheel odometry twist.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WheelOdometry {
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub v: f64,
     pub w: f64,
 }
@@ -322,7 +323,7 @@ pub struct WheelOdometry {
 /// orientation (quaternion x, y, z, w) for the tilt.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImuIn {
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub gyro_z: f64,
     pub orientation: Option<[f64; 4]>,
 }
@@ -562,27 +563,27 @@ pub struct BaseCore {
     /// Commands ignored while stopped since the last one taken.
     ignored_since: u64,
     /// A parked base's wheel dead reckoning: (stamp, x, y, yaw).
-    wheel_track: Option<(f64, f64, f64, f64)>,
+    wheel_track: Option<(Stamp, f64, f64, f64)>,
     /// The latest wheel speed [m/s] and when it came.
-    wheel_speed: Option<(f64, f64)>,
+    wheel_speed: Option<(f64, Stamp)>,
     ekf: PlanarEkf,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
-    measured: Option<(Vec<f64>, Vec<f64>, f64)>,
+    measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
     /// A winch state has come: the loop holds the measured lengths.
     winches_known: bool,
-    last_now: Option<f64>,
+    last_now: Option<Stamp>,
     /// The master's `drive_from` (latest accepted command): a path is
     /// driven from then on, while the master commands.
-    drive_from: Option<f64>,
-    next_drive: f64,
+    drive_from: Option<Stamp>,
+    next_drive: Stamp,
     /// The drive's last commanded speed [m/s] (its ramp's start).
     last_speed: f64,
-    next_heartbeat: f64,
+    next_heartbeat: Stamp,
     bad_reading: Throttle,
     stale: Throttle,
     master_lost_reported: bool,
-    lost_since: Option<f64>,
+    lost_since: Option<Stamp>,
     errors: Vec<ErrorStats>,
     slack: Vec<f64>,
     out: BaseOutputs,
@@ -725,9 +726,9 @@ impl BaseCore {
             winches_known: false,
             last_now: None,
             drive_from: None,
-            next_drive: f64::NEG_INFINITY,
+            next_drive: Stamp::MIN,
             last_speed: 0.0,
-            next_heartbeat: f64::NEG_INFINITY,
+            next_heartbeat: Stamp::MIN,
             bad_reading: Throttle::default(),
             stale: Throttle::default(),
             master_lost_reported: false,
@@ -806,7 +807,7 @@ impl BaseCore {
         &self.cable_loop
     }
 
-    pub fn summary(&self, now: f64) -> BaseSummary {
+    pub fn summary(&self, now: Stamp) -> BaseSummary {
         let mut s = self.summary.clone();
         s.tension_error_mean = self.errors.iter().map(|e| e.mean()).collect();
         s.tension_error_max = self.errors.iter().map(|e| e.max).collect();
@@ -843,7 +844,7 @@ impl BaseCore {
     }
 
     /// A throttled diagnostic of a bad reading (counted always).
-    fn bad(&mut self, event: BaseEvent, now: f64) {
+    fn bad(&mut self, event: BaseEvent, now: Stamp) {
         self.summary.bad_readings += 1;
         if self.bad_reading.hit(now) {
             self.out.events.push(event);
@@ -851,16 +852,16 @@ impl BaseCore {
     }
 
     /// One control period at `now`.
-    pub fn step(&mut self, inputs: BaseInputs, now: f64) -> &BaseOutputs {
+    pub fn step(&mut self, inputs: BaseInputs, now: Stamp) -> &BaseOutputs {
         self.out = BaseOutputs::default();
         let nominal = 1.0 / self.params.rate;
         // The time since the last step, as the loop actually ran (bounded:
         // a long stall is not integrated at once).
         let dt = self
             .last_now
-            .map_or(nominal, |t| (now - t).clamp(0.0, 5.0 * nominal));
+            .map_or(nominal, |t| (now - t).secs().clamp(0.0, 5.0 * nominal));
         self.last_now = Some(now);
-        self.summary.started_at.get_or_insert(now);
+        self.summary.started_at.get_or_insert(now.secs());
         self.take_winch_states(inputs.winch, now);
         self.supervise(&inputs, now);
         if self.supervisor.stopped().is_some() {
@@ -928,7 +929,7 @@ impl BaseCore {
 
     /// The supervisor's inputs: the e-stop, the load cells, the tilt, the
     /// bus.
-    fn supervise(&mut self, inputs: &BaseInputs, now: f64) {
+    fn supervise(&mut self, inputs: &BaseInputs, now: Stamp) {
         let was = self.supervisor.stopped().is_some();
         if let Some(engaged) = inputs.emergency_stop
             && self.supervisor.emergency_stop(engaged, now) == Some(false)
@@ -988,7 +989,7 @@ impl BaseCore {
         }
     }
 
-    fn take_commands(&mut self, commands: &[Command], now: f64) {
+    fn take_commands(&mut self, commands: &[Command], now: Stamp) {
         for cmd in commands {
             self.summary.commands_received += 1;
             let previous = self.cable_loop.last_sequence();
@@ -1002,9 +1003,11 @@ impl BaseCore {
                     self.ignored_since = 0;
                     self.drive_from = cmd.drive_from;
                     self.master_lost_reported = false;
-                    self.summary.first_command_at.get_or_insert(now);
+                    self.summary.first_command_at.get_or_insert(now.secs());
                     if let Some(since) = self.lost_since.take() {
-                        self.summary.master_lost_intervals.push([since, now]);
+                        self.summary
+                            .master_lost_intervals
+                            .push([since.secs(), now.secs()]);
                     }
                 }
                 Err(reason) => {
@@ -1019,7 +1022,7 @@ impl BaseCore {
         }
     }
 
-    fn take_winch_states(&mut self, states: &[WinchState], now: f64) {
+    fn take_winch_states(&mut self, states: &[WinchState], now: Stamp) {
         let n = self.names.len();
         for s in states {
             if s.position.len() != n || s.effort.len() != n {
@@ -1047,7 +1050,7 @@ impl BaseCore {
     }
 
     /// The cable loop: set-points from the latest fresh winch state.
-    fn control(&mut self, dt: f64, now: f64) {
+    fn control(&mut self, dt: f64, now: Stamp) {
         let Some((paid, tension, at)) = self.measured.take() else {
             // Never drive a winch before knowing where it is.
             return;
@@ -1073,9 +1076,9 @@ impl BaseCore {
         } else {
             // Not a bad reading: none came (counted by the throttle).
             if self.stale.hit(now) {
-                self.out
-                    .events
-                    .push(BaseEvent::NoWinchState { age: now - at });
+                self.out.events.push(BaseEvent::NoWinchState {
+                    age: (now - at).secs(),
+                });
             }
             self.cable_loop.step_holding(dt).to_vec()
         };
@@ -1126,7 +1129,7 @@ impl BaseCore {
         }
         let (last, mut x, mut y, mut yaw) =
             self.wheel_track.unwrap_or((wheel.stamp, 0.0, 0.0, 0.0));
-        let dt = (wheel.stamp - last).clamp(0.0, 1.0);
+        let dt = (wheel.stamp - last).secs().clamp(0.0, 1.0);
         x += wheel.v * dt * (yaw + 0.5 * wheel.w * dt).cos();
         y += wheel.v * dt * (yaw + 0.5 * wheel.w * dt).sin();
         yaw += wheel.w * dt;
@@ -1139,11 +1142,8 @@ impl BaseCore {
     /// before `drive_from`, and once
     /// the master is lost (its winches hold: driving on would strain the
     /// cables the master no longer plans for).
-    fn drive(&mut self, now: f64) {
-        // A step a rounding below its tick is that tick's (else it would
-        // wait a step, or at rate = drive.rate skip the tick the master's
-        // prediction ramps on).
-        if now + crate::control::path::TICK_MARGIN < self.next_drive {
+    fn drive(&mut self, now: Stamp) {
+        if now < self.next_drive {
             return;
         }
         let (x, y, yaw) = self.ekf.pose();
@@ -1158,13 +1158,13 @@ impl BaseCore {
                 let tick = p.drive.tick(now - from);
                 let pose = crate::model::PlanarPose::new(x, y, yaw);
                 (
-                    p.drive.follow(&p.path, tick, &pose, self.last_speed),
-                    from + tick + 1.0 / p.drive.rate,
+                    p.drive.follow(&p.path, tick.secs(), &pose, self.last_speed),
+                    from + tick + p.drive.period(),
                 )
             }
             // Parked: the next tick, or drive_from's if it comes first.
             _ => {
-                let next = now + 1.0 / p.drive.rate;
+                let next = now + p.drive.period();
                 let first = self.drive_from.filter(|&t| t > now).unwrap_or(next);
                 ((0.0, 0.0), next.min(first))
             }
@@ -1175,17 +1175,17 @@ impl BaseCore {
         self.out.drive = Some(twist);
     }
 
-    fn watch_master(&mut self, now: f64) {
+    fn watch_master(&mut self, now: Stamp) {
         let lost = self.cable_loop.master_lost(now);
         if lost && self.cable_loop.last_sequence().is_some() && !self.master_lost_reported {
             self.master_lost_reported = true;
             self.lost_since = Some(now);
             self.out.events.push(BaseEvent::MasterLost {
-                timeout: self.params.command_timeout,
+                timeout: self.params.command_timeout.secs(),
             });
         }
         if now >= self.next_heartbeat {
-            self.next_heartbeat = now + 1.0;
+            self.next_heartbeat = now + Span::from_secs(1.0);
             self.out.events.push(BaseEvent::Heartbeat {
                 master_lost: lost,
                 received: self.summary.commands_received,
@@ -1207,9 +1207,13 @@ mod tests {
         BaseParams::from_params(&given(g, "/base_1/base"))
     }
 
+    fn at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
+    }
+
     fn state(stamp: f64, position: Vec<f64>, effort: Vec<f64>) -> WinchState {
         WinchState {
-            stamp,
+            stamp: at(stamp),
             position,
             effort,
         }
@@ -1245,7 +1249,7 @@ mod tests {
     #[test]
     fn no_setpoint_before_the_winch_state_then_hold_and_refuse_bad_commands() {
         let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
-        assert_eq!(b.step(BaseInputs::default(), 0.0).winch, None);
+        assert_eq!(b.step(BaseInputs::default(), at(0.0)).winch, None);
         let s = [state(0.002, vec![0.01, -0.02], vec![2.0, 2.0])];
         let held = b
             .step(
@@ -1253,7 +1257,7 @@ mod tests {
                     winch: &s,
                     ..Default::default()
                 },
-                0.002,
+                at(0.002),
             )
             .winch
             .clone()
@@ -1263,7 +1267,7 @@ mod tests {
         assert!((held[1] + 0.02).abs() < 1e-12);
         // A NaN command is refused with its variant; the winches hold.
         let bad = Command {
-            stamp: 0.004,
+            stamp: at(0.004),
             sequence: 1,
             lengths: vec![f64::NAN, 1.0],
             tensions: vec![2.0, 2.0],
@@ -1277,7 +1281,7 @@ mod tests {
                 winch: &s,
                 ..Default::default()
             },
-            0.004,
+            at(0.004),
         );
         assert!(out.events.iter().any(|e| matches!(
             e,
@@ -1288,7 +1292,7 @@ mod tests {
         )));
         assert_eq!(out.winch.as_ref().unwrap(), &held);
         // Winch states stop: after the reading timeout the base says so.
-        let out = b.step(BaseInputs::default(), 0.2);
+        let out = b.step(BaseInputs::default(), at(0.2));
         assert!(
             out.events
                 .iter()
@@ -1302,7 +1306,7 @@ mod tests {
                 winch: &s,
                 ..Default::default()
             },
-            1.3,
+            at(1.3),
         );
         assert!(out.events.iter().any(|e| matches!(
             e,
@@ -1312,7 +1316,7 @@ mod tests {
                 expected: 2
             }
         )));
-        assert_eq!(b.summary(1.3).bad_readings, 1);
+        assert_eq!(b.summary(at(1.3)).bad_readings, 1);
     }
 
     #[test]
@@ -1326,7 +1330,7 @@ mod tests {
         let mut b = BaseCore::new(p.unwrap(), &robot()).unwrap();
         let home = b.winch_origin().to_vec();
         let cmd = |seq: u64, stamp: f64| Command {
-            stamp,
+            stamp: at(stamp),
             sequence: seq,
             lengths: home.clone(),
             tensions: vec![2.0, 2.0],
@@ -1339,7 +1343,7 @@ mod tests {
                 commands: &early,
                 ..Default::default()
             },
-            0.0,
+            at(0.0),
         );
         assert_eq!(out.winch, None);
         let s = [state(0.002, vec![-0.009, -0.004], vec![2.0, 2.0])];
@@ -1350,14 +1354,14 @@ mod tests {
                 winch: &s,
                 ..Default::default()
             },
-            0.002,
+            at(0.002),
         );
         // Where the winches are, not the power-on lengths the master's
         // target (plus stretch) would give.
         let w = out.winch.clone().unwrap();
         assert!((w[0] + 0.009).abs() < 1e-4, "{w:?}");
         assert!((w[1] + 0.004).abs() < 1e-4, "{w:?}");
-        let summary = b.summary(0.002);
+        let summary = b.summary(at(0.002));
         assert_eq!(summary.commands_before_winch_state, 1);
         assert_eq!(summary.commands_received, 2);
         assert_eq!(summary.commands_lost, 0);
@@ -1366,23 +1370,29 @@ mod tests {
     #[test]
     fn a_parked_base_drives_nothing_and_a_path_drives_it() {
         let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
-        assert_eq!(b.step(BaseInputs::default(), 0.0).drive, Some((0.0, 0.0)));
+        assert_eq!(
+            b.step(BaseInputs::default(), at(0.0)).drive,
+            Some((0.0, 0.0))
+        );
         // 50 Hz: not again within 20 ms.
-        assert_eq!(b.step(BaseInputs::default(), 0.01).drive, None);
+        assert_eq!(b.step(BaseInputs::default(), at(0.01)).drive, None);
         let start = robot().bases[0].pose;
         let path = ParamValue::DoubleArray(vec![1.0, start.x + 0.1, start.y, start.yaw]);
         let mut b = BaseCore::new(params(&[("path", path)]).unwrap(), &robot()).unwrap();
         // A path is driven from the master's drive_from on (it comes once
         // the cables are pretensioned), while the master commands.
-        assert_eq!(b.step(BaseInputs::default(), 0.0).drive, Some((0.0, 0.0)));
+        assert_eq!(
+            b.step(BaseInputs::default(), at(0.0)).drive,
+            Some((0.0, 0.0))
+        );
         let home = b.winch_origin().to_vec();
         let cmd = |sequence: u64, stamp: f64, drive_from: Option<f64>| Command {
-            stamp,
+            stamp: at(stamp),
             sequence,
             lengths: home.clone(),
             tensions: vec![2.0, 2.0],
             control_time: 0.1,
-            drive_from,
+            drive_from: drive_from.map(at),
         };
         let mut speed = |c: &Command, now: f64| {
             let winch = [state(now, vec![0.0, 0.0], vec![2.0, 2.0])];
@@ -1391,7 +1401,7 @@ mod tests {
                 winch: &winch,
                 ..Default::default()
             };
-            b.step(inputs, now).drive.unwrap().0
+            b.step(inputs, at(now)).drive.unwrap().0
         };
         assert_eq!(speed(&cmd(1, 0.1, None), 0.1), 0.0);
         assert_eq!(speed(&cmd(2, 0.2, Some(0.3)), 0.2), 0.0);
@@ -1399,7 +1409,10 @@ mod tests {
         let v = speed(&cmd(3, 0.3, Some(0.3)), 0.3);
         assert!((v.abs() - 0.5 / 50.0).abs() < 1e-12, "{v}");
         // The master lost (nothing within the command timeout): it stops.
-        let lost = 0.3 + b.params().command_timeout + 0.05;
-        assert_eq!(b.step(BaseInputs::default(), lost).drive, Some((0.0, 0.0)));
+        let lost = 0.3 + b.params().command_timeout.secs() + 0.05;
+        assert_eq!(
+            b.step(BaseInputs::default(), at(lost)).drive,
+            Some((0.0, 0.0))
+        );
     }
 }

@@ -12,6 +12,20 @@ use super::base::{ImuIn, WheelOdometry, WinchState};
 use super::master::{BaseCommand, OdometryIn};
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::cable_loop::Command;
+use crate::time::Stamp;
+
+/// A message's time as the cores count it (integer ns, exactly).
+pub fn stamp(t: &taut_msgs::Time) -> Stamp {
+    Stamp::from_nanos(t.nanos())
+}
+
+pub fn time(t: Stamp) -> taut_msgs::Time {
+    taut_msgs::Time::from_nanos(t.nanos())
+}
+
+pub fn header(t: Stamp, frame: &str) -> Header {
+    Header::at_nanos(t.nanos(), frame)
+}
 
 pub fn pose_q(p: &Pose) -> PoseQ {
     PoseQ {
@@ -42,18 +56,18 @@ pub fn pose(p: &PoseQ) -> Pose {
     }
 }
 
-pub fn pose_stamped(p: &PoseQ, stamp: f64, frame: &str) -> PoseStamped {
+pub fn pose_stamped(p: &PoseQ, t: Stamp, frame: &str) -> PoseStamped {
     PoseStamped {
-        header: Header::new(stamp, frame),
+        header: header(t, frame),
         pose: pose(p),
     }
 }
 
 /// One transform parent -> child.
-pub fn transform(p: &PoseQ, stamp: f64, parent: &str, child: &str) -> TransformStamped {
+pub fn transform(p: &PoseQ, t: Stamp, parent: &str, child: &str) -> TransformStamped {
     let [x, y, z] = p.position;
     TransformStamped {
-        header: Header::new(stamp, parent),
+        header: header(t, parent),
         child_frame_id: child.to_string(),
         transform: Transform {
             translation: Vector3 { x, y, z },
@@ -75,9 +89,9 @@ fn level(l: Level) -> u8 {
 }
 
 /// The diagnostics of node `name` as one array.
-pub fn diagnostics(name: &str, stamp: f64, d: &[Diagnostic]) -> DiagnosticArray {
+pub fn diagnostics(name: &str, t: Stamp, d: &[Diagnostic]) -> DiagnosticArray {
     DiagnosticArray {
-        header: Header::new(stamp, ""),
+        header: header(t, ""),
         status: d
             .iter()
             .map(|d| DiagnosticStatus {
@@ -101,29 +115,26 @@ pub fn diagnostics(name: &str, stamp: f64, d: &[Diagnostic]) -> DiagnosticArray 
 /// A received cable command as the base core takes it.
 pub fn command(m: &CableCommand) -> Command {
     Command {
-        stamp: m.header.stamp.seconds(),
+        stamp: stamp(&m.header.stamp),
         sequence: m.sequence,
         lengths: m.target_lengths.clone(),
         tensions: m.target_tensions.clone(),
         control_time: m.control_time.seconds(),
         // Zero (unset): not yet.
-        drive_from: Some(m.drive_from.seconds()).filter(|&t| t > 0.0),
+        drive_from: Some(stamp(&m.drive_from)).filter(|&t| t > Stamp::ZERO),
     }
 }
 
 /// The master's command to one base -> taut_msgs/CableCommand.
 pub fn cable_command(c: &BaseCommand, world: &str) -> CableCommand {
     CableCommand {
-        header: Header::new(c.stamp, world),
+        header: header(c.stamp, world),
         sequence: c.sequence,
         names: c.names.clone(),
         target_lengths: c.lengths.clone(),
         target_tensions: c.tensions.clone(),
         control_time: taut_msgs::Duration::from_seconds(c.control_time),
-        drive_from: c
-            .drive_from
-            .map(taut_msgs::Time::from_seconds)
-            .unwrap_or_default(),
+        drive_from: c.drive_from.map(time).unwrap_or_default(),
     }
 }
 
@@ -132,7 +143,7 @@ pub fn odometry(b: usize, o: &Odometry) -> OdometryIn {
     let q = &o.pose.pose.orientation;
     OdometryIn {
         base: b,
-        stamp: o.header.stamp.seconds(),
+        stamp: stamp(&o.header.stamp),
         x: o.pose.pose.position.x,
         y: o.pose.pose.position.y,
         orientation: [q.x, q.y, q.z, q.w],
@@ -144,7 +155,7 @@ pub fn odometry(b: usize, o: &Odometry) -> OdometryIn {
 /// sensor_msgs/JointState -> the base's winch state.
 pub fn winch_state(m: JointState) -> WinchState {
     WinchState {
-        stamp: m.header.stamp.seconds(),
+        stamp: stamp(&m.header.stamp),
         position: m.position,
         effort: m.effort,
     }
@@ -153,7 +164,7 @@ pub fn winch_state(m: JointState) -> WinchState {
 /// nav_msgs/Odometry (the drive's) -> the base's wheel odometry.
 pub fn wheel_odometry(m: &Odometry) -> WheelOdometry {
     WheelOdometry {
-        stamp: m.header.stamp.seconds(),
+        stamp: stamp(&m.header.stamp),
         v: m.twist.twist.linear.x,
         w: m.twist.twist.angular.z,
     }
@@ -163,7 +174,7 @@ pub fn wheel_odometry(m: &Odometry) -> WheelOdometry {
 /// says there is none) orientation.
 pub fn imu(m: &Imu) -> ImuIn {
     ImuIn {
-        stamp: m.header.stamp.seconds(),
+        stamp: stamp(&m.header.stamp),
         gyro_z: m.angular_velocity.z,
         orientation: (m.orientation_covariance[0] >= 0.0).then_some([
             m.orientation.x,
@@ -175,9 +186,9 @@ pub fn imu(m: &Imu) -> ImuIn {
 }
 
 /// A JointState of `names` (stamped `t`, no frame).
-pub fn joints(t: f64, names: &[String], position: &[f64], effort: &[f64]) -> JointState {
+pub fn joints(t: Stamp, names: &[String], position: &[f64], effort: &[f64]) -> JointState {
     JointState {
-        header: Header::new(t, ""),
+        header: header(t, ""),
         name: names.to_vec(),
         position: position.to_vec(),
         velocity: vec![],
@@ -189,7 +200,7 @@ pub fn joints(t: f64, names: &[String], position: &[f64], effort: &[f64]) -> Joi
 /// list coloured by tension (`scene::tension_colour`), pulleys as spheres,
 /// the EE as a box, base footprints, and each cable's tension as a label.
 /// Each namespace replaces its markers every time (fixed ids).
-pub fn markers(scene: &super::scene::Scene, stamp: f64, world: &str) -> taut_msgs::MarkerArray {
+pub fn markers(scene: &super::scene::Scene, t: Stamp, world: &str) -> taut_msgs::MarkerArray {
     use super::scene::tension_colour;
     use taut_msgs::{ColorRGBA, Marker, MarkerArray};
     let colour = |c: [f32; 4]| ColorRGBA {
@@ -204,7 +215,7 @@ pub fn markers(scene: &super::scene::Scene, stamp: f64, world: &str) -> taut_msg
         z: p[2],
     };
     let marker = |ns: &str, id: i32, ty: i32| Marker {
-        header: Header::new(stamp, world),
+        header: header(t, world),
         ns: ns.to_string(),
         id,
         r#type: ty,
@@ -275,13 +286,14 @@ mod tests {
     use super::*;
 
     /// The master's command as the base's codec reads it back: what one
-    /// core sends is what the other takes (stamps to the microsecond).
+    /// core sends is what the other takes (stamps to the ns).
     #[test]
     fn a_cable_command_goes_through_its_message_and_back() {
-        for drive_from in [None, Some(1_798_000_000.25)] {
+        let at = Stamp::from_nanos;
+        for drive_from in [None, Some(at(1_798_000_000_250_000_001))] {
             let sent = BaseCommand {
                 base: 2,
-                stamp: 1_798_000_000.123_456,
+                stamp: at(1_798_000_000_123_456_789),
                 sequence: 42,
                 names: vec!["cable_5".into(), "cable_6".into()],
                 lengths: vec![1.25, 1.5],
@@ -292,14 +304,11 @@ mod tests {
             let msg = cable_command(&sent, "world");
             assert_eq!(msg.header.frame_id, "world");
             let got = command(&msg);
-            assert!((got.stamp - sent.stamp).abs() < 1e-6, "{}", got.stamp);
+            assert_eq!(got.stamp, sent.stamp);
             assert_eq!(got.sequence, 42);
             assert_eq!((got.lengths, got.tensions), (sent.lengths, sent.tensions));
             assert!((got.control_time - 0.1).abs() < 1e-9);
-            match (got.drive_from, drive_from) {
-                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6),
-                (a, b) => assert_eq!(a, b),
-            }
+            assert_eq!(got.drive_from, drive_from);
         }
     }
 
@@ -316,7 +325,10 @@ mod tests {
         m.twist.twist.linear.x = 0.05;
         m.twist.twist.angular.z = -0.1;
         let o = odometry(3, &m);
-        assert_eq!((o.base, o.stamp, o.x, o.y), (3, 12.5, 1.0, -0.5));
+        assert_eq!(
+            (o.base, o.stamp, o.x, o.y),
+            (3, Stamp::from_secs(12.5), 1.0, -0.5)
+        );
         assert_eq!(o.orientation, [0.0, 0.0, 0.6, 0.8]);
         assert_eq!((o.v, o.w), (0.05, -0.1));
     }
@@ -331,7 +343,10 @@ mod tests {
         m.orientation.w = 1.0;
         m.orientation_covariance[0] = -1.0;
         let i = imu(&m);
-        assert_eq!((i.stamp, i.gyro_z, i.orientation), (3.25, 0.02, None));
+        assert_eq!(
+            (i.stamp, i.gyro_z, i.orientation),
+            (Stamp::from_secs(3.25), 0.02, None)
+        );
         m.orientation_covariance[0] = 0.01;
         assert_eq!(imu(&m).orientation, Some([0.0, 0.0, 0.0, 1.0]));
     }
@@ -347,7 +362,7 @@ mod tests {
         });
         assert_eq!(
             (s.stamp, s.position, s.effort),
-            (7.5, vec![0.01], vec![2.5])
+            (Stamp::from_secs(7.5), vec![0.01], vec![2.5])
         );
         let mut o = Odometry {
             header: Header::new(8.0, "world"),
@@ -356,6 +371,6 @@ mod tests {
         o.twist.twist.linear.x = 0.1;
         o.twist.twist.angular.z = 0.2;
         let w = wheel_odometry(&o);
-        assert_eq!((w.stamp, w.v, w.w), (8.0, 0.1, 0.2));
+        assert_eq!((w.stamp, w.v, w.w), (Stamp::from_secs(8.0), 0.1, 0.2));
     }
 }

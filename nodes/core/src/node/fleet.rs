@@ -27,6 +27,7 @@ use crate::model::Robot;
 use crate::params::{ParamValue, Parameters};
 use crate::sim::link::Link;
 use crate::sim::{Scenario, SimError};
+use crate::time::{Span, Stamp};
 
 /// How a fleet run is set up beyond its scenario (the CLI's flags); None
 /// leaves a node's default.
@@ -264,9 +265,11 @@ impl Fleet {
             .collect::<Result<_, FleetError>>()?;
         let sim_params = SimNodeParams::from_params(&load(&params.sim, "/sim")?)?;
         let sim = SimCore::new(sim_params, scenario, robot)?;
-        let dt = scenario.params.time_step;
+        let dt = Span::from_secs(scenario.params.time_step);
+        let stops = params.emergency_stop.iter();
+        let stops = stops.map(|&(t, engaged)| (Stamp::from_secs(t), engaged));
         Ok(Self {
-            operator: EstopSchedule::new(params.emergency_stop.clone(), dt),
+            operator: EstopSchedule::new(stops.collect(), dt),
             master: MasterNode::new(master, robot.clone(), "/master"),
             bases,
             sim: SimNode::new(sim, robot),
@@ -340,7 +343,9 @@ impl Monitor {
     }
 
     /// After tick `tick` at `t`; `due(k)`: node `k` stepped.
-    fn observe(&mut self, fleet: &Fleet, t: f64, due: impl Fn(usize) -> bool) {
+    fn observe(&mut self, fleet: &Fleet, t: Stamp, due: impl Fn(usize) -> bool) {
+        // The figures are an edge: in seconds.
+        let t = t.secs();
         let m = &mut self.metrics;
         if due(Fleet::MASTER) {
             if let Some(r) = fleet.master.core().outputs().reference {
@@ -419,7 +424,7 @@ pub fn run(
 ) -> Result<FleetRun, FleetError> {
     let mut fleet = Fleet::new(scenario, robot, params)?;
     let mut exec = Executor::new(transport(scenario));
-    let mut schedule = Schedule::new(scenario.params.time_step);
+    let mut schedule = Schedule::new(Span::from_secs(scenario.params.time_step));
     let opened: Result<(), std::convert::Infallible> = fleet.each(|k, node| {
         let Ok(slot) = exec.add(node);
         debug_assert_eq!(slot, k);
@@ -430,11 +435,11 @@ pub fn run(
     // Once every reader is open: in process a latched state reaches the
     // readers open when it is sent.
     let Ok(()) = fleet.each(|k, node| -> Result<(), std::convert::Infallible> {
-        exec.start(k, node, 0.0);
+        exec.start(k, node, Stamp::ZERO);
         Ok(())
     });
     let mut monitor = Monitor::new(robot, trace_every);
-    let steps = (scenario.duration / schedule.dt).round() as u64;
+    let steps = (scenario.duration / schedule.dt.secs()).round() as u64;
     for tick in 0..steps {
         let t = schedule.time(tick);
         fleet.each(|k, node| match schedule.due(k, tick) {

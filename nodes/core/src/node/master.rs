@@ -24,6 +24,7 @@ use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
+use crate::time::{Span, Stamp};
 
 /// The master node's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,15 +43,15 @@ pub struct MasterParams {
     /// Pretensioning [s]: the commands' tensions ramp from what the cables
     /// carry at the start to the TDA's; the trajectory waits (within the
     /// hold) until every cable is within [T_min, T_max], or until
-    /// `pretension_timeout` [s].
-    pub pretension_time: f64,
-    pub pretension_timeout: f64,
+    /// `pretension_timeout`.
+    pub pretension_time: Span,
+    pub pretension_timeout: Span,
     /// Bases with a path drive it from this long after pretensioning [s]
     /// (the commands' `drive_from`; the master predicts them parked until
     /// then): a base driving while its cables are still pretensioned
     /// strained them past what its loop catches (stiff cables, a lossy
     /// link: the fleet stopped on a slack cable, docs/EXPERIMENTS.md).
-    pub drive_settle_time: f64,
+    pub drive_settle_time: Span,
     /// The bases run HTLCA (`htlca`, as theirs): pretensioning then sends
     /// the plan's lengths from the first command and ramps only the
     /// tensions, each base taking the difference to where its winches stand
@@ -59,8 +60,8 @@ pub struct MasterParams {
     pub htlca: bool,
     /// Time to reach a pose received on /ee_target [s].
     pub move_time: f64,
-    /// A base whose odometry is silent this long is lost [s].
-    pub base_timeout: f64,
+    /// A base whose odometry is silent this long is lost.
+    pub base_timeout: Span,
     /// Planned paths of driving bases, by base id (times from `drive_from`).
     pub base_paths: Vec<(u32, Vec<Waypoint>)>,
     /// The driving bases' follower, as theirs (`drive.*`): the master
@@ -103,13 +104,14 @@ impl MasterParams {
         };
         let hold_time = r.f64_in("hold_time", 2.0, 0.0, 1e6)?;
         let pretension_time = r.f64_in("pretension_time", 1.0, 0.0, 1e3)?;
-        let pretension_timeout = r.f64_in("pretension_timeout", 10.0, pretension_time, 1e4)?;
-        let drive_settle_time = r.f64_in("drive_settle_time", 0.5, 0.0, 1e3)?;
+        let pretension_timeout = r.span_in("pretension_timeout", 10.0, pretension_time, 1e4)?;
+        let pretension_time = Span::from_secs(pretension_time);
+        let drive_settle_time = r.span_in("drive_settle_time", 0.5, 0.0, 1e3)?;
         let htlca = r.bool("htlca", true)?;
         let move_time = r.f64_in("move_time", 2.0, 1e-3, 1e6)?;
         // Short: until then the other bases move on while the lost base's
         // winches hold, which strains its cables. Odometry comes at 50 Hz.
-        let base_timeout = r.f64_in("base_timeout", 0.2, 1e-3, 60.0)?;
+        let base_timeout = r.span_in("base_timeout", 0.2, 1e-3, 60.0)?;
         let mut base_paths = Vec::new();
         for (name, value) in r.family("base_paths.") {
             let id = name
@@ -166,7 +168,7 @@ impl MasterParams {
 pub struct OdometryIn {
     /// Index of the base in the robot file.
     pub base: usize,
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub x: f64,
     pub y: f64,
     /// Orientation quaternion (x, y, z, w).
@@ -210,15 +212,15 @@ pub struct MasterInputs<'a> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct BaseCommand {
     pub base: usize,
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub sequence: u64,
     /// Cable names (`cable_<id>`) in the base's order.
     pub names: Vec<String>,
     pub lengths: Vec<f64>,
     pub tensions: Vec<f64>,
     pub control_time: f64,
-    /// Bases with a path drive it from this time on [s] (None: hold).
-    pub drive_from: Option<f64>,
+    /// Bases with a path drive it from this time on (None: hold).
+    pub drive_from: Option<Stamp>,
 }
 
 /// What became of the running move (the /move_to goal).
@@ -379,11 +381,12 @@ struct Track {
     pose: PlanarPose,
     v: f64,
     w: f64,
-    stamp: f64,
+    /// The odometry's stamp (None: none yet).
+    stamp: Option<Stamp>,
     /// When it was heard (None: not yet; the parked pose counts as fresh
     /// for one timeout from the first step).
-    heard: Option<f64>,
-    lost_since: Option<f64>,
+    heard: Option<Stamp>,
+    lost_since: Option<Stamp>,
 }
 
 /// A live change of the circle, faded in with a quintic over `duration`
@@ -429,11 +432,11 @@ pub struct MasterCore {
     /// drive's speed ramp (`Drive::max_accel`; the odometry's filtered
     /// speed lags a ramp) and the twist in effect between ticks.
     ramps: Vec<Vec<(i64, f64, f64)>>,
-    /// First step [s]; the trajectory's clock counts from it.
-    started: Option<f64>,
-    /// Time the trajectory stood still (lost bases) [s].
-    paused: f64,
-    frozen_since: Option<f64>,
+    /// First step; the trajectory's clock counts from it.
+    started: Option<Stamp>,
+    /// Time the trajectory stood still (lost bases).
+    paused: Span,
+    frozen_since: Option<Stamp>,
     motion: Option<Move>,
     /// Live changes of the circle still fading in, oldest first, from
     /// `faded_from`; the last one's circle is `params.circle`.
@@ -448,10 +451,10 @@ pub struct MasterCore {
     /// Per cable: the length heard before the ramp (where it starts).
     start_lengths: Vec<Option<f64>>,
     /// When pretensioning began (every cable heard, or none in time).
-    ramp_start: Option<f64>,
+    ramp_start: Option<Stamp>,
     pretensioned: bool,
     /// When the bases may drive their paths (`MasterParams::drive_settle_time`).
-    drive_from: Option<f64>,
+    drive_from: Option<Stamp>,
     emergency_stop: bool,
     last_reference: [f64; 6],
     last_plan: Option<Plan>,
@@ -495,7 +498,7 @@ impl MasterCore {
                 pose,
                 v: 0.0,
                 w: 0.0,
-                stamp: f64::NAN,
+                stamp: None,
                 heard: None,
                 lost_since: None,
             })
@@ -512,7 +515,7 @@ impl MasterCore {
             ramps: vec![Vec::new(); tracks.len()],
             tracks,
             started: None,
-            paused: 0.0,
+            paused: Span::ZERO,
             frozen_since: None,
             motion: None,
             fades: Vec::new(),
@@ -553,7 +556,7 @@ impl MasterCore {
     /// Takes the [`MasterParams::LIVE`] values of `p` at `now`: the move
     /// time for the next move, and a new circle, which the reference fades
     /// into over the move time. The rest of `p` is not looked at.
-    pub fn set_live(&mut self, p: &MasterParams, now: f64) {
+    pub fn set_live(&mut self, p: &MasterParams, now: Stamp) {
         self.params.move_time = p.move_time;
         if p.circle != self.params.circle {
             let t0 = self.trajectory_time(now);
@@ -591,9 +594,10 @@ impl MasterCore {
         s
     }
 
-    /// The trajectory's clock at `now` (standing still while bases are lost).
-    fn trajectory_time(&self, now: f64) -> f64 {
-        self.frozen_since.unwrap_or(now) - self.paused - self.started.unwrap_or(now)
+    /// The trajectory's clock at `now` [s] (standing still while bases
+    /// are lost).
+    fn trajectory_time(&self, now: Stamp) -> f64 {
+        (self.frozen_since.unwrap_or(now) - self.paused - self.started.unwrap_or(now)).secs()
     }
 
     /// The EE reference at trajectory time `t`, and how far the move is.
@@ -632,7 +636,7 @@ impl MasterCore {
     /// (older than now by its transport) moved by its planned path over
     /// that time where it follows one, else by its twist; a silent base is
     /// not extrapolated.
-    fn predicted(&mut self, now: f64) -> Vec<PlanarPose> {
+    fn predicted(&mut self, now: Stamp) -> Vec<PlanarPose> {
         let mut ramps = std::mem::take(&mut self.ramps);
         let poses = self
             .tracks
@@ -640,14 +644,14 @@ impl MasterCore {
             .zip(&mut ramps)
             .enumerate()
             .map(|(b, (t, ramp))| {
-                if !t.stamp.is_finite() || self.silent(t, now) {
+                let Some(stamp) = t.stamp.filter(|_| !self.silent(t, now)) else {
                     return t.pose;
-                }
-                let lead =
-                    (now - t.stamp).clamp(0.0, self.params.base_timeout) + self.params.control_time;
+                };
+                let lead = (now - stamp).max(Span::ZERO).min(self.params.base_timeout)
+                    + Span::from_secs(self.params.control_time);
                 let path = &self.paths[b];
                 if path.is_empty() {
-                    return t.pose.advanced(t.v, t.w, lead);
+                    return t.pose.advanced(t.v, t.w, lead.secs());
                 }
                 // The base's own follower on its drive ticks, in time from
                 // when the bases may drive (the paths' time zero).
@@ -656,8 +660,9 @@ impl MasterCore {
                 let Some(from) = self.drive_from else {
                     return pose;
                 };
-                let (mut at, end) = ((t.stamp - from).max(0.0), t.stamp + lead - from);
-                let index = |tick: f64| (tick * drive.rate).round() as i64;
+                let (mut at, end) = ((stamp - from).max(Span::ZERO), stamp + lead - from);
+                let period = drive.period();
+                let index = |tick: Span| tick.ticks(period);
                 // What the last prediction gave a tick, unless the odometry
                 // says otherwise by more than two ticks' change (the base
                 // stopped, or nothing was predicted): then the odometry's.
@@ -673,20 +678,20 @@ impl MasterCore {
                 // Between ticks, the twist the base set at the tick (from
                 // its pose then, not the estimate's now).
                 let mut carried =
-                    remembered(first).filter(|&(_, w)| w.is_finite() && at - drive.tick(at) > 1e-9);
+                    remembered(first).filter(|&(_, w)| w.is_finite() && at > drive.tick(at));
                 // Refilled in place: its buffer serves every cycle. The tick
                 // before's entry has its speed only (no twist to carry, if
                 // an older estimate comes in next).
                 ramp.clear();
                 ramp.push((first - 1, speed, f64::NAN));
-                while at < end - 1e-9 {
+                while at < end {
                     let tick = drive.tick(at);
-                    let next = (tick + 1.0 / drive.rate).min(end);
+                    let next = (tick + period).min(end);
                     let (v, w) = carried
                         .take()
-                        .unwrap_or_else(|| drive.follow(path, tick, &pose, speed));
+                        .unwrap_or_else(|| drive.follow(path, tick.secs(), &pose, speed));
                     ramp.push((index(tick), v, w));
-                    pose = pose.advanced(v, w, next - at);
+                    pose = pose.advanced(v, w, (next - at).secs());
                     speed = v;
                     at = next;
                 }
@@ -697,7 +702,7 @@ impl MasterCore {
         poses
     }
 
-    fn silent(&self, t: &Track, now: f64) -> bool {
+    fn silent(&self, t: &Track, now: Stamp) -> bool {
         let heard = t.heard.or(self.started).unwrap_or(now);
         now - heard > self.params.base_timeout
     }
@@ -714,7 +719,7 @@ impl MasterCore {
         &mut self,
         target: &PoseQ,
         duration: f64,
-        now: f64,
+        now: Stamp,
     ) -> Result<Result<(), MoveRefusal>, Error> {
         let refused = |s: &mut Self, r: MoveRefusal| {
             s.summary.moves_refused += 1;
@@ -764,7 +769,7 @@ impl MasterCore {
     }
 
     /// One control period at `now`.
-    pub fn step(&mut self, inputs: MasterInputs, now: f64) -> Result<&MasterOutputs, Error> {
+    pub fn step(&mut self, inputs: MasterInputs, now: Stamp) -> Result<&MasterOutputs, Error> {
         // Events of request_move since the last step go out with this one.
         self.out = MasterOutputs {
             events: std::mem::take(&mut self.pending),
@@ -788,7 +793,7 @@ impl MasterCore {
             && self.start_tensions.iter().all(Option::is_some);
         let unheard = self.tensions.iter().all(Option::is_none);
         if self.ramp_start.is_none()
-            && (p.pretension_time == 0.0
+            && (p.pretension_time == Span::ZERO
                 || heard_all
                 || (unheard && now - started >= p.pretension_time)
                 || now - started >= p.pretension_timeout)
@@ -797,17 +802,17 @@ impl MasterCore {
         }
         let ramp = match self.ramp_start {
             None => 0.0,
-            Some(_) if p.pretension_time == 0.0 || !heard_all => 1.0,
-            Some(r) => ((now - r) / p.pretension_time).clamp(0.0, 1.0),
+            Some(_) if p.pretension_time == Span::ZERO || !heard_all => 1.0,
+            Some(r) => ((now - r).secs() / p.pretension_time.secs()).clamp(0.0, 1.0),
         };
         if !self.pretensioned && self.ramp_start.is_some() && ramp >= 1.0 {
             let in_band = self.in_band();
             if in_band || unheard || now - started >= self.params.pretension_timeout {
                 self.pretensioned = true;
                 self.drive_from = Some(now + self.params.drive_settle_time);
-                self.summary.pretensioned_after = Some(now - started);
+                self.summary.pretensioned_after = Some((now - started).secs());
                 self.out.events.push(MasterEvent::Pretensioned {
-                    after: now - started,
+                    after: (now - started).secs(),
                     in_band,
                 });
             }
@@ -872,8 +877,8 @@ impl MasterCore {
         {
             self.sequence += 1;
             if self.summary.first_command.is_none() {
-                self.summary.first_command = Some(now);
-                self.summary.trajectory_start = Some(now + self.params.hold_time);
+                self.summary.first_command = Some(now.secs());
+                self.summary.trajectory_start = Some(now.secs() + self.params.hold_time);
             }
             // Pretensioning: from the tensions the cables had to the plan's,
             // smoothly. Length-only bases get their lengths ramped too (the
@@ -912,15 +917,15 @@ impl MasterCore {
         Ok(&self.out)
     }
 
-    fn take_emergency_stop(&mut self, engaged: bool, now: f64) {
+    fn take_emergency_stop(&mut self, engaged: bool, now: Stamp) {
         if engaged == self.emergency_stop {
             return;
         }
         self.emergency_stop = engaged;
         if engaged {
-            self.summary.emergency_stops.push((now, None));
+            self.summary.emergency_stops.push((now.secs(), None));
         } else if let Some(last) = self.summary.emergency_stops.last_mut() {
-            last.1 = Some(now);
+            last.1 = Some(now.secs());
         }
         self.out.events.push(MasterEvent::EmergencyStop { engaged });
     }
@@ -969,18 +974,15 @@ impl MasterCore {
             .all(|(c, t)| t.is_some_and(|t| t >= c.tension_min && t <= c.tension_max))
     }
 
-    fn take_odometry(&mut self, odometry: &[OdometryIn], now: f64) {
+    fn take_odometry(&mut self, odometry: &[OdometryIn], now: Stamp) {
         for o in odometry {
             let Some(track) = self.tracks.get_mut(o.base) else {
                 continue;
             };
             let yaw = super::yaw_of(o.orientation);
-            if [o.x, o.y, yaw, o.v, o.w, o.stamp]
-                .iter()
-                .all(|q| q.is_finite())
-            {
+            if [o.x, o.y, yaw, o.v, o.w].iter().all(|q| q.is_finite()) {
                 track.pose = PlanarPose::new(o.x, o.y, yaw);
-                (track.v, track.w, track.stamp) = (o.v, o.w, o.stamp);
+                (track.v, track.w, track.stamp) = (o.v, o.w, Some(o.stamp));
                 track.heard = Some(now);
             } else {
                 self.summary.odometry_refused += 1;
@@ -993,7 +995,7 @@ impl MasterCore {
 
     /// Lost and recovered bases: a diagnostic when the reference freezes,
     /// and each silence's interval once it ends.
-    fn watch_bases(&mut self, now: f64) {
+    fn watch_bases(&mut self, now: Stamp) {
         let silent: Vec<bool> = self.tracks.iter().map(|t| self.silent(t, now)).collect();
         let newly: Vec<u32> = (0..self.tracks.len())
             .filter(|&b| silent[b])
@@ -1013,12 +1015,12 @@ impl MasterCore {
                     track.lost_since = None;
                     self.summary.bases_lost.push(LostInterval {
                         base: id,
-                        from: since,
-                        to: now,
+                        from: since.secs(),
+                        to: now.secs(),
                     });
                     self.out.events.push(MasterEvent::BaseBack {
                         base_id: id,
-                        after: now - since,
+                        after: (now - since).secs(),
                     });
                 }
                 _ => {}
@@ -1027,7 +1029,7 @@ impl MasterCore {
     }
 
     /// A pose received on /ee_target: a move there within `move_time`.
-    fn take_target(&mut self, target: &PoseQ, now: f64) -> Result<(), Error> {
+    fn take_target(&mut self, target: &PoseQ, now: Stamp) -> Result<(), Error> {
         let Some(zeta) = target.zeta() else {
             self.summary.targets_refused += 1;
             self.out.events.push(MasterEvent::TargetRefused {
@@ -1090,14 +1092,18 @@ mod tests {
             odometry,
             ..Default::default()
         };
-        m.step(inputs, now).unwrap()
+        m.step(inputs, stamp_at(now)).unwrap()
+    }
+
+    fn stamp_at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
     }
 
     fn odometry(base: usize, stamp: f64, robot: &Robot) -> OdometryIn {
         let p = robot.bases[base].pose;
         OdometryIn {
             base,
-            stamp,
+            stamp: stamp_at(stamp),
             x: p.x,
             y: p.y,
             orientation: super::super::yaw_quaternion(p.yaw),
@@ -1172,7 +1178,7 @@ mod tests {
             };
             step(&mut m, &all, now);
             // Lead = the control time (0.1 s, odometry fresh): 5 steps.
-            let predicted = m.predicted(now)[0];
+            let predicted = m.predicted(stamp_at(now))[0];
             let then = truth[k + 5].0;
             worst = worst.max((predicted.x - then.x).hypot(predicted.y - then.y));
             let planned = |t: f64| crate::control::path::planned_pose(&path, t).unwrap();
@@ -1210,7 +1216,7 @@ mod tests {
                 ..all[0]
             };
             step(&mut m, &all, now);
-            let predicted = m.predicted(now)[0];
+            let predicted = m.predicted(stamp_at(now))[0];
             let then = at(k + 5, half);
             let e = (predicted.x - then.x).hypot(predicted.y - then.y);
             worst = worst.max(e);
@@ -1249,7 +1255,7 @@ mod tests {
         let lost_at = lost_at.expect("base 4 reported lost");
         assert!((lost_at - 0.21).abs() < 0.015, "{lost_at}");
         // Frozen: the reference of 5.9 s is the one of the loss.
-        let out = m.step(MasterInputs::default(), t + 0.01).unwrap();
+        let out = m.step(MasterInputs::default(), stamp_at(t + 0.01)).unwrap();
         assert_eq!(out.reference.unwrap(), reference);
         // Back: the interval is reported.
         let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
@@ -1291,12 +1297,12 @@ mod tests {
         };
         for k in 0..300 {
             if k == 150 {
-                m.set_live(&live, k as f64 * dt);
+                m.set_live(&live, stamp_at(k as f64 * dt));
             }
             // A second change in the middle of the fade.
             if k == 200 {
                 live.circle.centre[0] = 0.01;
-                m.set_live(&live, k as f64 * dt);
+                m.set_live(&live, stamp_at(k as f64 * dt));
             }
             let (_, moved) = at(&mut m, k, &mut last);
             if k > 0 {
@@ -1320,10 +1326,10 @@ mod tests {
     fn moves_are_refused_with_a_typed_reason_and_run_to_success() {
         let robot = robot();
         let mut m = MasterCore::new(params(&[]).unwrap(), robot.clone()).unwrap();
-        m.step(MasterInputs::default(), 0.0).unwrap();
+        m.step(MasterInputs::default(), stamp_at(0.0)).unwrap();
         let up = PoseQ::from_zeta(&[0.0, 0.0, 3.0, 0.0, 0.0, 0.0]);
         assert!(matches!(
-            m.request_move(&up, 1.0, 0.0).unwrap(),
+            m.request_move(&up, 1.0, stamp_at(0.0)).unwrap(),
             Err(MoveRefusal::Plan(Refusal::Infeasible { .. }))
         ));
         let nan = PoseQ {
@@ -1331,15 +1337,15 @@ mod tests {
             orientation: [0.0, 0.0, 0.0, 1.0],
         };
         assert_eq!(
-            m.request_move(&nan, 1.0, 0.0).unwrap(),
+            m.request_move(&nan, 1.0, stamp_at(0.0)).unwrap(),
             Err(MoveRefusal::NotFinite)
         );
         let near = PoseQ::from_zeta(&[0.03, 0.0, 0.5, 0.0, 0.0, 0.0]);
         assert_eq!(
-            m.request_move(&near, 0.0, 0.0).unwrap(),
+            m.request_move(&near, 0.0, stamp_at(0.0)).unwrap(),
             Err(MoveRefusal::BadDuration(0.0))
         );
-        m.request_move(&near, 0.5, 0.0).unwrap().unwrap();
+        m.request_move(&near, 0.5, stamp_at(0.0)).unwrap().unwrap();
         let mut done = None;
         for k in 1..100 {
             let t = k as f64 * 0.01;
@@ -1395,7 +1401,7 @@ mod tests {
                         cable_states: if k < 25 { &tensions[..] } else { &[] },
                         ..Default::default()
                     },
-                    t,
+                    stamp_at(t),
                 )
                 .unwrap();
             if let Some(c) = out.commands.first() {
@@ -1448,7 +1454,7 @@ mod tests {
                     estimates,
                     ..Default::default()
                 },
-                t,
+                stamp_at(t),
             )
             .unwrap();
             m.tensions.clone()
@@ -1505,7 +1511,7 @@ mod tests {
                         cable_states: &in_band,
                         ..Default::default()
                     },
-                    t,
+                    stamp_at(t),
                 )
                 .unwrap();
             let c = &out.commands[0];
@@ -1514,7 +1520,7 @@ mod tests {
         for (t, from, _) in &sent {
             let ok = match from {
                 None => *t < 0.6 - 1e-9,
-                Some(f) => *t >= 0.6 - 1e-9 && (f - 1.1).abs() < 1e-9,
+                Some(f) => *t >= 0.6 - 1e-9 && (f.secs() - 1.1).abs() < 1e-9,
             };
             assert!(ok, "at {t}: drive_from {from:?}");
         }

@@ -18,7 +18,8 @@
 //!
 //! Each core has one typed parameter struct, read from the node's ROS 2
 //! parameters with located errors ([`crate::params::Reader`]); `now` is the
-//! node's clock [s] (wall or simulated), the only time a core knows.
+//! node's clock (a [`Stamp`]: wall or simulated), the only time a core
+//! knows.
 
 pub mod base;
 pub mod codec;
@@ -35,6 +36,7 @@ use serde::Serialize;
 use crate::control::path::Drive;
 use crate::error::ParamsError;
 use crate::params::Reader;
+use crate::time::{Span, Stamp};
 
 /// `drive.*`: the follower's limits and rate, read alike by the base that
 /// drives and the master that predicts it.
@@ -127,15 +129,15 @@ pub fn yaw_quaternion(yaw: f64) -> [f64; 4] {
 /// broken sensor must not flood /diagnostics from a 500 Hz loop.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Throttle {
-    last: Option<f64>,
+    last: Option<Stamp>,
     pub count: u64,
 }
 
 impl Throttle {
     /// Counts one event at `now`; true when it should be reported.
-    pub fn hit(&mut self, now: f64) -> bool {
+    pub fn hit(&mut self, now: Stamp) -> bool {
         self.count += 1;
-        if self.last.is_none_or(|t| now - t >= 1.0) {
+        if self.last.is_none_or(|t| now - t >= Span::from_secs(1.0)) {
             self.last = Some(now);
             true
         } else {
@@ -192,7 +194,7 @@ mod tests {
         let mut t = Throttle::default();
         let reported: Vec<bool> = [0.0, 0.5, 0.99, 1.0, 1.5, 2.1]
             .iter()
-            .map(|&now| t.hit(now))
+            .map(|&now| t.hit(Stamp::from_secs(now)))
             .collect();
         assert_eq!(reported, [true, false, false, true, false, true]);
         assert_eq!(t.count, 6);

@@ -24,6 +24,7 @@ use crate::error::ParamsError;
 use crate::model::{PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
 use crate::sim::{Scenario, SimError, Simulator, WinchCommand};
+use crate::time::{Span, Stamp};
 
 /// The sim node's parameters (the world itself is the scenario file).
 #[derive(Debug, Clone, PartialEq)]
@@ -31,8 +32,8 @@ pub struct SimNodeParams {
     pub scenario: String,
     /// Simulated seconds per wall-clock second.
     pub realtime_factor: f64,
-    /// Winch commands older than this (by their stamp) are refused [s].
-    pub command_timeout: f64,
+    /// Winch commands older than this (by their stamp) are refused.
+    pub command_timeout: Span,
     /// Rate of the EE pose, base poses and tipping truth [Hz].
     pub truth_rate: f64,
     /// TF: the fixed frame and the true EE's (`frames.world`,
@@ -47,7 +48,7 @@ impl SimNodeParams {
         let params = Self {
             scenario: r.string("scenario", "params/scenarios/mcdpr_parked_hold.yaml")?,
             realtime_factor: r.f64_in("realtime_factor", 1.0, 1e-3, 1e3)?,
-            command_timeout: r.f64_in("command_timeout", 0.1, 1e-3, 60.0)?,
+            command_timeout: r.span_in("command_timeout", 0.1, 1e-3, 60.0)?,
             truth_rate: r.f64_in("truth_rate", 100.0, 0.1, 10_000.0)?,
             frame_world: frame_name(&r, "frames.world", "world")?,
             frame_ee_true: frame_name(&r, "frames.ee_true", "ee_true")?,
@@ -62,14 +63,14 @@ impl SimNodeParams {
 pub struct WinchCommandIn {
     /// Group (base) index.
     pub base: usize,
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub positions: Vec<f64>,
 }
 
 /// Joint-space force control of a fixed-frame robot: a tension per cable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensionCommandIn {
-    pub stamp: f64,
+    pub stamp: Stamp,
     pub efforts: Vec<f64>,
 }
 
@@ -88,7 +89,7 @@ pub struct SimInputs<'a> {
     pub drive: &'a [DriveIn],
     /// The master's reference position and its stamp (for the tracking
     /// error; one already taken is not taken again).
-    pub reference: Option<(f64, [f64; 3])>,
+    pub reference: Option<(Stamp, [f64; 3])>,
 }
 
 /// One base's winch state: per cable, paid-out length since power-on [m]
@@ -225,9 +226,9 @@ pub struct SimCore {
     /// it was at each reference's stamp, not when the reference arrived
     /// (over DDS a best-effort /ee_reference 0.1 s late counted 3 mm at
     /// the circle's 31 mm/s).
-    ee_history: VecDeque<(f64, [f64; 3])>,
-    references: VecDeque<(f64, [f64; 3])>,
-    last_reference: f64,
+    ee_history: VecDeque<(Stamp, [f64; 3])>,
+    references: VecDeque<(Stamp, [f64; 3])>,
+    last_reference: Stamp,
     out: SimOutputs,
     summary: SimSummary,
 }
@@ -279,7 +280,7 @@ impl SimCore {
             was_slack: vec![false; n],
             ee_history: VecDeque::new(),
             references: VecDeque::new(),
-            last_reference: f64::NEG_INFINITY,
+            last_reference: Stamp::MIN,
             out: SimOutputs::default(),
             summary: SimSummary {
                 simulated_seconds: 0.0,
@@ -358,7 +359,7 @@ impl SimCore {
     }
 
     /// One time step; `now` is the node's clock (stamps and command ages).
-    pub fn step(&mut self, inputs: SimInputs, now: f64) -> Result<&SimOutputs, SimError> {
+    pub fn step(&mut self, inputs: SimInputs, now: Stamp) -> Result<&SimOutputs, SimError> {
         self.out = SimOutputs::default();
         for cmd in inputs.winch {
             self.take_winch_command(cmd, now)?;
@@ -388,7 +389,7 @@ impl SimCore {
         Ok(&self.out)
     }
 
-    fn take_winch_command(&mut self, cmd: &WinchCommandIn, now: f64) -> Result<(), SimError> {
+    fn take_winch_command(&mut self, cmd: &WinchCommandIn, now: Stamp) -> Result<(), SimError> {
         let age = now - cmd.stamp;
         if age.abs() > self.params.command_timeout {
             self.summary.stale_commands += 1;
@@ -396,7 +397,7 @@ impl SimCore {
             if self.stale.hit(now) {
                 self.out.events.push(SimEvent::StaleCommand {
                     base: cmd.base,
-                    age,
+                    age: age.secs(),
                 });
             }
             return Ok(());
@@ -419,7 +420,7 @@ impl SimCore {
             });
             return Ok(());
         }
-        self.summary.winch_command_age.add(age);
+        self.summary.winch_command_age.add(age.secs());
         for (k, &c) in group.iter().enumerate() {
             let length = self.sim.power_on_length(c) + cmd.positions[k];
             self.sim.command_winch(c, WinchCommand::Length(length))?;
@@ -469,10 +470,8 @@ impl SimCore {
         }
     }
 
-    fn truth(&mut self, now: f64, reference: Option<(f64, [f64; 3])>) {
-        if let Some((stamp, r)) = reference.filter(|(t, _)| *t > self.last_reference)
-            && stamp.is_finite()
-        {
+    fn truth(&mut self, now: Stamp, reference: Option<(Stamp, [f64; 3])>) {
+        if let Some((stamp, r)) = reference.filter(|(t, _)| *t > self.last_reference) {
             self.last_reference = stamp;
             self.references.push_back((stamp, r));
         }
@@ -482,11 +481,11 @@ impl SimCore {
             if slack {
                 let spans = &mut s.slack_intervals[c];
                 if !self.was_slack[c] && spans.len() < SLACK_INTERVALS_KEPT {
-                    spans.push([now, now]);
+                    spans.push([now.secs(), now.secs()]);
                 } else if self.was_slack[c]
                     && let Some(span) = spans.last_mut()
                 {
-                    span[1] = now;
+                    span[1] = now.secs();
                 }
                 s.slack_time[c] += self.sim.params().time_step;
             }
@@ -505,7 +504,10 @@ impl SimCore {
         let p = pose.position;
         let h = &mut self.ee_history;
         h.push_back((now, [p.x, p.y, p.z]));
-        while h.front().is_some_and(|(t, _)| now - t > 1.0) {
+        while h
+            .front()
+            .is_some_and(|(t, _)| now - *t > Span::from_secs(1.0))
+        {
             h.pop_front();
         }
         while let Some(&(stamp, r)) = self.references.front().filter(|(t, _)| *t <= now) {
@@ -515,7 +517,7 @@ impl SimCore {
             let k = h.partition_point(|(t, _)| *t < stamp);
             let at = match (k.checked_sub(1).and_then(|i| h.get(i)), h.get(k)) {
                 (Some(&(t0, a)), Some(&(t1, b))) if t1 > t0 => {
-                    let u = (stamp - t0) / (t1 - t0);
+                    let u = (stamp - t0).secs() / (t1 - t0).secs();
                     std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u)
                 }
                 (_, Some(&(t1, b))) if t1 == stamp => b,
@@ -554,6 +556,10 @@ pub fn group_namespaces(robot: &Robot) -> Vec<String> {
 mod tests {
     use super::*;
 
+    fn stamp_at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
+    }
+
     fn parked() -> (Scenario, Robot) {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/scenarios/");
         let file = format!("{dir}mcdpr_parked_hold.yaml");
@@ -582,13 +588,13 @@ mod tests {
         let steps = (0.6 / dt).round() as usize;
         for k in 0..steps {
             let now = k as f64 * dt;
-            let reference = (now >= 0.5).then_some((0.3, off));
+            let reference = (now >= 0.5).then_some((stamp_at(0.3), off));
             c.step(
                 SimInputs {
                     reference,
                     ..Default::default()
                 },
-                now,
+                stamp_at(now),
             )
             .unwrap();
         }
@@ -599,13 +605,13 @@ mod tests {
         let mut late = core();
         for k in 0..steps {
             let now = 1.0 + k as f64 * dt;
-            let reference = (k == steps - 1).then_some((now - 1.5, off));
+            let reference = (k == steps - 1).then_some((stamp_at(now - 1.5), off));
             late.step(
                 SimInputs {
                     reference,
                     ..Default::default()
                 },
-                now,
+                stamp_at(now),
             )
             .unwrap();
         }
@@ -615,13 +621,13 @@ mod tests {
     #[test]
     fn streams_every_base_and_refuses_stale_and_bad_commands() {
         let mut s = core();
-        let out = s.step(SimInputs::default(), 0.001).unwrap();
+        let out = s.step(SimInputs::default(), stamp_at(0.001)).unwrap();
         assert_eq!(out.winch_states.len(), 4);
         assert!(out.winch_states.iter().all(|w| w.position.len() == 2));
         assert_eq!(out.tensions.len(), 8);
         let stale = WinchCommandIn {
             base: 0,
-            stamp: 0.0,
+            stamp: stamp_at(0.0),
             positions: vec![1.0, 1.0],
         };
         let out = s
@@ -630,7 +636,7 @@ mod tests {
                     winch: std::slice::from_ref(&stale),
                     ..Default::default()
                 },
-                0.5,
+                stamp_at(0.5),
             )
             .unwrap();
         assert!(matches!(
@@ -639,7 +645,7 @@ mod tests {
         ));
         let nan = WinchCommandIn {
             base: 1,
-            stamp: 0.5,
+            stamp: stamp_at(0.5),
             positions: vec![f64::NAN, 1.0],
         };
         let out = s
@@ -648,7 +654,7 @@ mod tests {
                     winch: std::slice::from_ref(&nan),
                     ..Default::default()
                 },
-                0.5,
+                stamp_at(0.5),
             )
             .unwrap();
         assert!(matches!(
@@ -660,7 +666,7 @@ mod tests {
         for (stamp, now) in [(0.5, 0.501), (0.6, 0.603)] {
             let ok = WinchCommandIn {
                 base: 2,
-                stamp,
+                stamp: stamp_at(stamp),
                 positions: vec![0.0, 0.0],
             };
             let winch = std::slice::from_ref(&ok);
@@ -669,7 +675,7 @@ mod tests {
                     winch,
                     ..Default::default()
                 },
-                now,
+                stamp_at(now),
             );
             assert!(out.unwrap().events.is_empty());
         }
@@ -688,7 +694,7 @@ mod tests {
         let mut s = core();
         let truths = (0..100)
             .filter(|k| {
-                s.step(SimInputs::default(), *k as f64 * 0.001)
+                s.step(SimInputs::default(), stamp_at(*k as f64 * 0.001))
                     .unwrap()
                     .truth
                     .is_some()

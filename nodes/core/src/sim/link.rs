@@ -7,12 +7,13 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 
 use super::params::LinkParams;
+use crate::time::{Span, Stamp};
 
 pub struct Link<T> {
     params: LinkParams,
     rng: Pcg64,
     /// (delivery time, sequence, message), kept sorted by time then sequence.
-    queue: Vec<(f64, u64, T)>,
+    queue: Vec<(Stamp, u64, T)>,
     sent: u64,
     lost: u64,
 }
@@ -28,8 +29,8 @@ impl<T> Link<T> {
         }
     }
 
-    /// Sends `msg` at time `now` [s].
-    pub fn send(&mut self, now: f64, msg: T) {
+    /// Sends `msg` at time `now`.
+    pub fn send(&mut self, now: Stamp, msg: T) {
         self.sent += 1;
         if self.params.loss > 0.0 && self.rng.random_bool(self.params.loss) {
             self.lost += 1;
@@ -40,7 +41,7 @@ impl<T> Link<T> {
         } else {
             0.0
         };
-        let at = now + (self.params.delay + jitter).max(0.0);
+        let at = now + Span::from_secs((self.params.delay + jitter).max(0.0));
         let pos = self
             .queue
             .partition_point(|(t, s, _)| (*t, *s) <= (at, self.sent));
@@ -48,7 +49,7 @@ impl<T> Link<T> {
     }
 
     /// Messages due by `now`, oldest first.
-    pub fn receive(&mut self, now: f64, out: &mut Vec<T>) {
+    pub fn receive(&mut self, now: Stamp, out: &mut Vec<T>) {
         let n = self.queue.partition_point(|(t, _, _)| *t <= now);
         out.extend(self.queue.drain(..n).map(|(_, _, m)| m));
     }
@@ -79,12 +80,12 @@ mod tests {
         let mut got = Vec::new();
         let mut delays = Vec::new();
         for k in 0..10_000 {
-            let t = k as f64 * 0.001;
+            let t = Stamp::ZERO + Span::from_millis(k);
             link.send(t, t);
             let before = got.len();
             link.receive(t, &mut got);
-            for sent_at in &got[before..] {
-                delays.push(t - sent_at);
+            for &sent_at in &got[before..] {
+                delays.push((t - sent_at).secs());
             }
         }
         let loss = link.lost() as f64 / link.sent() as f64;
@@ -101,9 +102,9 @@ mod tests {
         let mut link = Link::new(LinkParams::ideal(), 1);
         let mut got = Vec::new();
         for k in 0..5 {
-            link.send(0.0, k);
+            link.send(Stamp::ZERO, k);
         }
-        link.receive(0.0, &mut got);
+        link.receive(Stamp::ZERO, &mut got);
         assert_eq!(got, vec![0, 1, 2, 3, 4]);
     }
 }

@@ -6,7 +6,7 @@
 //! ([`WinchInterface`], read and written each period with `now`) whose
 //! state the node shows on `winch/joint_states`.
 
-use taut_msgs::{Bool, CableCommand, Header, Imu, JointState, Odometry, Twist};
+use taut_msgs::{Bool, CableCommand, Imu, JointState, Odometry, Twist};
 
 use super::{Inbox, Node, Outbox, StepError};
 use crate::control::cable_loop::Command;
@@ -16,6 +16,7 @@ use crate::node::base::{BaseCore, BaseInputs, BaseOutputs, ImuIn, OdometryOut, W
 use crate::node::codec;
 use crate::node::frames::{self, BaseFrames, Frame};
 use crate::node::ports::{Direction, Ports};
+use crate::time::{Span, Stamp};
 
 /// Port indices (None: not in this base's table).
 struct Indices {
@@ -133,7 +134,7 @@ impl BaseNode {
         self.winches.as_mut()
     }
 
-    fn take(&mut self, inbox: &mut Inbox, now: f64) {
+    fn take(&mut self, inbox: &mut Inbox, now: Stamp) {
         // The same buffers every period: no allocation in the loop for them.
         let t = &mut self.taken;
         t.commands.clear();
@@ -165,11 +166,11 @@ impl BaseNode {
         };
     }
 
-    fn joints(&self, now: f64, position: &[f64], effort: &[f64]) -> JointState {
+    fn joints(&self, now: Stamp, position: &[f64], effort: &[f64]) -> JointState {
         codec::joints(now, self.core.names(), position, effort)
     }
 
-    fn publish(&mut self, now: f64, out: &mut Outbox) {
+    fn publish(&mut self, now: Stamp, out: &mut Outbox) {
         let o: &BaseOutputs = self.core.outputs();
         if let Some(sp) = &o.winch {
             match (&mut self.winches, self.at.winch_command) {
@@ -209,10 +210,10 @@ impl BaseNode {
 
     /// The EKF runs in world coordinates (it starts at the parked pose); TF
     /// hangs the base from where it started.
-    fn odometry(&self, o: &OdometryOut, now: f64, out: &mut Outbox) {
+    fn odometry(&self, o: &OdometryOut, now: Stamp, out: &mut Outbox) {
         let world_pose = PlanarPose::new(o.x, o.y, o.yaw);
         let mut msg = Odometry {
-            header: Header::new(now, &self.frames.world),
+            header: codec::header(now, &self.frames.world),
             child_frame_id: self.frames.base.clone(),
             ..Default::default()
         };
@@ -243,11 +244,11 @@ impl Node for BaseNode {
         &self.table
     }
 
-    fn period(&self) -> f64 {
-        1.0 / self.core.params().rate
+    fn period(&self) -> Span {
+        Span::period(self.core.params().rate)
     }
 
-    fn start(&mut self, now: f64, out: &mut Outbox) {
+    fn start(&mut self, now: Stamp, out: &mut Outbox) {
         let transforms = self
             .fixed
             .iter()
@@ -256,7 +257,7 @@ impl Node for BaseNode {
         out.publish(self.at.tf_static, codec::tf(transforms));
     }
 
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
         self.take(inbox, now);
         let t = &self.taken;
         let inputs = BaseInputs {

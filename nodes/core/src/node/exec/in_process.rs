@@ -11,6 +11,7 @@ use std::collections::HashMap;
 use super::{Endpoint, Inbox, Msg, Transport, resolve};
 use crate::node::ports::{Direction, Ports, Qos};
 use crate::sim::link::Link;
+use crate::time::Stamp;
 
 /// Which link, if any, carries messages from one node to another.
 pub type Route = Box<dyn Fn(&Endpoint, &Endpoint) -> Option<usize>>;
@@ -110,7 +111,7 @@ impl Transport for InProcess {
         !self.readers[self.nodes[node].topics[port]].is_empty()
     }
 
-    fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String> {
+    fn send(&mut self, node: usize, port: usize, msg: Msg, now: Stamp) -> Result<(), String> {
         let readers = &self.readers[self.nodes[node].topics[port]];
         let state = self.nodes[node].reliable_state[port];
         let n = readers.len();
@@ -131,7 +132,7 @@ impl Transport for InProcess {
         Ok(())
     }
 
-    fn receive(&mut self, node: usize, now: f64, inbox: &mut Inbox) {
+    fn receive(&mut self, node: usize, now: Stamp, inbox: &mut Inbox) {
         for link in &mut self.links {
             link.receive(now, &mut self.arrived);
         }

@@ -13,6 +13,7 @@ use crate::node::master::{
 };
 use crate::node::ports::{Direction, Ports};
 use crate::node::{Diagnostic, PoseQ};
+use crate::time::{Span, Stamp};
 
 /// /robot_markers [Hz]: what a viewer needs, at little cost.
 pub const MARKER_RATE: f64 = 10.0;
@@ -53,7 +54,7 @@ pub struct MasterNode {
     own: Own,
     robot: Robot,
     name: String,
-    next_markers: f64,
+    next_markers: Stamp,
     taken: Taken,
 }
 
@@ -98,7 +99,7 @@ impl MasterNode {
             own,
             robot,
             name: name.to_string(),
-            next_markers: 0.0,
+            next_markers: Stamp::MIN,
             taken: Taken::default(),
         }
     }
@@ -152,7 +153,7 @@ impl MasterNode {
             .map(|m| m.data);
     }
 
-    fn publish(&self, out: &MasterOutputs, d: &[Diagnostic], now: f64, to: &mut Outbox) {
+    fn publish(&self, out: &MasterOutputs, d: &[Diagnostic], now: Stamp, to: &mut Outbox) {
         let (world, ee) = (
             &self.core.params().frame_world,
             &self.core.params().frame_ee,
@@ -189,17 +190,17 @@ impl Node for MasterNode {
         &self.table
     }
 
-    fn period(&self) -> f64 {
-        1.0 / self.core.params().rate
+    fn period(&self) -> Span {
+        Span::period(self.core.params().rate)
     }
 
-    fn start(&mut self, _now: f64, out: &mut Outbox) {
+    fn start(&mut self, _now: Stamp, out: &mut Outbox) {
         let p = self.core.params();
         let urdf = crate::node::scene::urdf(&self.robot, &p.frame_world, &p.frame_ee);
         out.publish(self.own.description, StdString { data: urdf });
     }
 
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
         self.take(inbox);
         let t = &self.taken;
         let inputs = MasterInputs {
@@ -216,7 +217,7 @@ impl Node for MasterNode {
         let result = self.core.outputs();
         self.publish(result, &d, now, out);
         if now >= self.next_markers && out.wants(self.own.markers) {
-            self.next_markers = now + 1.0 / MARKER_RATE;
+            self.next_markers = now + Span::period(MARKER_RATE);
             let world = &self.core.params().frame_world;
             out.publish(
                 self.own.markers,

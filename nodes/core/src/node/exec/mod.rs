@@ -27,6 +27,7 @@ use super::Diagnostic;
 use super::ports::{Direction, Ports, Qos};
 use crate::error::Error;
 use crate::sim::SimError;
+use crate::time::{Span, Stamp};
 
 /// Calls `$m!` with every message type the nodes' ports carry, as
 /// `Variant(type) = ROS name`: one list for [`Msg`] here and for the DDS
@@ -200,13 +201,13 @@ pub trait Node {
     /// Where its relative topics live ("/base_1"; "/" at the root).
     fn namespace(&self) -> &str;
     fn ports(&self) -> &Ports;
-    /// Its period [s].
-    fn period(&self) -> f64;
+    /// Its period.
+    fn period(&self) -> Span;
     /// What it publishes once, before its first period (the latched
     /// descriptions, the static transforms).
-    fn start(&mut self, _now: f64, _out: &mut Outbox) {}
-    /// One period at `now` [s]: its inputs in, its outputs out.
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError>;
+    fn start(&mut self, _now: Stamp, _out: &mut Outbox) {}
+    /// One period at `now`: its inputs in, its outputs out.
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError>;
 }
 
 /// `topic` of a node in `namespace`, absolute.
@@ -236,10 +237,10 @@ pub trait Transport {
         true
     }
     /// Publishes `msg` on output `port` of `node` at `now`.
-    fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String>;
+    fn send(&mut self, node: usize, port: usize, msg: Msg, now: Stamp) -> Result<(), String>;
     /// What reached `node` by `now`, into `inbox` (and the transport's
     /// diagnostics: undecodable samples).
-    fn receive(&mut self, node: usize, now: f64, inbox: &mut Inbox);
+    fn receive(&mut self, node: usize, now: Stamp, inbox: &mut Inbox);
 }
 
 /// A node's place in the executor.
@@ -303,14 +304,14 @@ impl<T: Transport> Executor<T> {
     }
 
     /// What `node` publishes before its first period.
-    pub fn start(&mut self, slot: usize, node: &mut dyn Node, now: f64) {
+    pub fn start(&mut self, slot: usize, node: &mut dyn Node, now: Stamp) {
         self.prepare(slot, node.ports());
         node.start(now, &mut self.slots[slot].out);
         self.flush(slot, now);
     }
 
     /// One period of `node` (the one added as `slot`) at `now`.
-    pub fn step(&mut self, slot: usize, node: &mut dyn Node, now: f64) -> Result<(), StepError> {
+    pub fn step(&mut self, slot: usize, node: &mut dyn Node, now: Stamp) -> Result<(), StepError> {
         let s = &mut self.slots[slot];
         s.inbox.clear();
         s.inbox.diagnostics.append(&mut s.notes);
@@ -338,7 +339,7 @@ impl<T: Transport> Executor<T> {
 
     /// Sends what a latched port still owes (unless this period has a
     /// newer one), then the outbox.
-    fn flush(&mut self, slot: usize, now: f64) {
+    fn flush(&mut self, slot: usize, now: Stamp) {
         let s = &mut self.slots[slot];
         if !s.retry.is_empty() {
             for (port, msg) in std::mem::take(&mut s.retry) {
@@ -369,7 +370,7 @@ impl<T: Transport> Executor<T> {
 
 /// Sends one message of `s`; a latched one that failed waits for the
 /// next period, and the failure is reported (once a second at most).
-fn send<T: Transport>(transport: &mut T, s: &mut Slot, port: usize, msg: Msg, now: f64) {
+fn send<T: Transport>(transport: &mut T, s: &mut Slot, port: usize, msg: Msg, now: Stamp) {
     let keep = s.latched[port].then(|| msg.clone());
     if let Err(e) = transport.send(s.handle, port, msg, now) {
         if let Some(m) = keep {
@@ -389,29 +390,31 @@ fn send<T: Transport>(transport: &mut T, s: &mut Slot, port: usize, msg: Msg, no
 /// of `dt`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
-    pub dt: f64,
+    pub dt: Span,
     every: Vec<u64>,
 }
 
 impl Schedule {
-    pub fn new(dt: f64) -> Self {
+    pub fn new(dt: Span) -> Self {
         Self {
             dt,
             every: Vec::new(),
         }
     }
 
-    /// A node of `period` [s]: the ticks between its steps (at least 1).
-    pub fn add(&mut self, period: f64) {
-        self.every.push(((period / self.dt).round() as u64).max(1));
+    /// A node of `period`: the ticks between its steps (at least 1).
+    pub fn add(&mut self, period: Span) {
+        let ticks = (period.nanos() as f64 / self.dt.nanos() as f64).round();
+        self.every.push((ticks as u64).max(1));
     }
 
     pub fn due(&self, slot: usize, tick: u64) -> bool {
         tick.is_multiple_of(self.every[slot])
     }
 
-    pub fn time(&self, tick: u64) -> f64 {
-        tick as f64 * self.dt
+    /// Tick `tick`'s time, from zero.
+    pub fn time(&self, tick: u64) -> Stamp {
+        Stamp::ZERO + self.dt * tick as i64
     }
 }
 

@@ -5,19 +5,20 @@ use taut_msgs::Bool;
 
 use super::{Inbox, Node, Outbox, StepError};
 use crate::node::ports::{Ports, Qos, types};
+use crate::time::{Span, Stamp};
 
 pub struct EstopSchedule {
-    /// (time [s], engaged), by time.
-    events: Vec<(f64, bool)>,
+    /// (time, engaged), by time.
+    events: Vec<(Stamp, bool)>,
     next: usize,
-    period: f64,
+    period: Span,
     table: Ports,
 }
 
 impl EstopSchedule {
-    /// `events` at their times, looked at every `period` [s].
-    pub fn new(mut events: Vec<(f64, bool)>, period: f64) -> Self {
-        events.sort_by(|a, b| a.0.total_cmp(&b.0));
+    /// `events` at their times, looked at every `period`.
+    pub fn new(mut events: Vec<(Stamp, bool)>, period: Span) -> Self {
+        events.sort_by_key(|e| e.0);
         Self {
             events,
             next: 0,
@@ -40,11 +41,11 @@ impl Node for EstopSchedule {
         &self.table
     }
 
-    fn period(&self) -> f64 {
+    fn period(&self) -> Span {
         self.period
     }
 
-    fn step(&mut self, now: f64, _: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, _: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
         while let Some(&(_, engaged)) = self.events.get(self.next).filter(|(at, _)| *at <= now) {
             self.next += 1;
             out.publish(0, Bool { data: engaged });

@@ -5,7 +5,7 @@
 //! streams and force control; the ground truth (`/sim/...`, `/tf` world ->
 //! ee_true).
 
-use taut_msgs::{Header, Imu, JointState, Odometry, PoseArray, PoseStamped, Twist};
+use taut_msgs::{Imu, JointState, Odometry, PoseArray, PoseStamped, Twist};
 
 use super::{Inbox, Node, Outbox, StepError};
 use crate::model::Robot;
@@ -16,6 +16,7 @@ use crate::node::sim::{
     DriveIn, SimCore, SimEvent, SimInputs, SimOutputs, TensionCommandIn, WinchCommandIn,
     group_namespaces,
 };
+use crate::time::{Span, Stamp};
 
 /// One group's port indices.
 struct Group {
@@ -52,7 +53,7 @@ struct Taken {
     winch: Vec<WinchCommandIn>,
     tension: Vec<TensionCommandIn>,
     drive: Vec<DriveIn>,
-    reference: Option<(f64, [f64; 3])>,
+    reference: Option<(Stamp, [f64; 3])>,
 }
 
 pub struct SimNode {
@@ -146,7 +147,7 @@ impl SimNode {
             t.winch
                 .extend(inbox.take::<JointState>(g.command).map(|m| WinchCommandIn {
                     base: b,
-                    stamp: m.header.stamp.seconds(),
+                    stamp: codec::stamp(&m.header.stamp),
                     positions: m.position,
                 }));
             t.drive
@@ -159,26 +160,26 @@ impl SimNode {
         if let Some(c) = &self.calibration {
             let commands = inbox.take::<JointState>(c.tension_command);
             t.tension.extend(commands.map(|m| TensionCommandIn {
-                stamp: m.header.stamp.seconds(),
+                stamp: codec::stamp(&m.header.stamp),
                 efforts: m.effort,
             }));
         }
         // The newest; one already taken stays (the tracking's reference).
         if let Some(m) = inbox.newest::<PoseStamped>(self.truth.reference) {
             let p = &m.pose.position;
-            t.reference = Some((m.header.stamp.seconds(), [p.x, p.y, p.z]));
+            t.reference = Some((codec::stamp(&m.header.stamp), [p.x, p.y, p.z]));
         }
     }
 
     /// The winches', the drives' and the gyros' streams.
-    fn hardware(&self, o: &SimOutputs, now: f64, out: &mut Outbox) {
+    fn hardware(&self, o: &SimOutputs, now: Stamp, out: &mut Outbox) {
         let world = &self.core.params().frame_world;
         for w in &o.winch_states {
             let g = &self.groups[w.base];
             out.publish(
                 g.joint_states,
                 JointState {
-                    header: Header::new(now, &g.ns),
+                    header: codec::header(now, &g.ns),
                     name: g.names.clone(),
                     position: w.position.clone(),
                     velocity: vec![],
@@ -189,7 +190,7 @@ impl SimNode {
         for od in &o.odometry {
             let mut msg = Odometry {
                 // Dead reckoning from the parked pose, in world coordinates.
-                header: Header::new(now, world),
+                header: codec::header(now, world),
                 child_frame_id: self.base_names[od.base].clone(),
                 ..Default::default()
             };
@@ -200,7 +201,7 @@ impl SimNode {
         }
         for &(b, g) in &o.gyro {
             let mut imu = Imu {
-                header: Header::new(now, &self.base_names[b]),
+                header: codec::header(now, &self.base_names[b]),
                 ..Default::default()
             };
             imu.orientation_covariance[0] = -1.0; // no orientation (REP-145)
@@ -210,11 +211,11 @@ impl SimNode {
     }
 
     /// A fixed-frame robot's self-calibration sensors, one stamp for all.
-    fn calibration_streams(&self, o: &SimOutputs, now: f64, out: &mut Outbox) {
+    fn calibration_streams(&self, o: &SimOutputs, now: Stamp, out: &mut Outbox) {
         let (Some(p), Some(c)) = (&self.calibration, &o.calibration) else {
             return;
         };
-        let header = Header::new(now, &self.core.params().frame_world);
+        let header = codec::header(now, &self.core.params().frame_world);
         let mut ahrs = Imu {
             header: header.clone(),
             orientation: codec::quaternion(c.ahrs),
@@ -242,14 +243,14 @@ impl SimNode {
 
     /// The ground truth: the tensions, the EE's pose, the bases' and their
     /// tipping (each where someone reads it).
-    fn truth(&self, o: &SimOutputs, now: f64, out: &mut Outbox) {
+    fn truth(&self, o: &SimOutputs, now: Stamp, out: &mut Outbox) {
         let p = &self.truth;
         let w = &self.core.params().frame_world;
         if out.wants(p.tensions) {
             out.publish(
                 p.tensions,
                 JointState {
-                    header: Header::new(now, w),
+                    header: codec::header(now, w),
                     name: self.cable_names.clone(),
                     effort: o.tensions.clone(),
                     ..Default::default()
@@ -274,7 +275,7 @@ impl SimNode {
         if out.wants(p.base_poses) {
             let poses = truth.bases.iter().map(|b| codec::pose(&frames::planar(b)));
             let poses = PoseArray {
-                header: Header::new(now, w),
+                header: codec::header(now, w),
                 poses: poses.collect(),
             };
             out.publish(p.base_poses, poses);
@@ -283,7 +284,7 @@ impl SimNode {
             out.publish(
                 p.tipping,
                 JointState {
-                    header: Header::new(now, w),
+                    header: codec::header(now, w),
                     name: self.base_names.clone(),
                     position: truth.tipping_margins.clone(),
                     ..Default::default()
@@ -292,7 +293,7 @@ impl SimNode {
         }
     }
 
-    fn diagnostics(&self, o: &SimOutputs, inbox: &mut Inbox, now: f64, out: &mut Outbox) {
+    fn diagnostics(&self, o: &SimOutputs, inbox: &mut Inbox, now: Stamp, out: &mut Outbox) {
         let mut d: Vec<_> = o
             .events
             .iter()
@@ -326,11 +327,11 @@ impl Node for SimNode {
         &self.table
     }
 
-    fn period(&self) -> f64 {
-        self.core.time_step()
+    fn period(&self) -> Span {
+        Span::from_secs(self.core.time_step())
     }
 
-    fn step(&mut self, now: f64, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError> {
         self.take(inbox);
         let t = &self.taken;
         let inputs = SimInputs {

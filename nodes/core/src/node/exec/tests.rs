@@ -5,6 +5,10 @@ use crate::node::ports::types;
 use crate::sim::link::Link;
 use crate::sim::params::LinkParams;
 
+fn at(s: f64) -> Stamp {
+    Stamp::from_secs(s)
+}
+
 fn endpoint(name: &str, namespace: &str) -> Endpoint {
     Endpoint {
         name: name.into(),
@@ -37,7 +41,7 @@ fn three_nodes(link: LinkParams, qos: Qos) -> (InProcess, [usize; 3]) {
 
 fn count(t: &mut InProcess, node: usize, now: f64) -> usize {
     let mut inbox = Inbox::new(1);
-    t.receive(node, now, &mut inbox);
+    t.receive(node, at(now), &mut inbox);
     inbox.take::<JointState>(0).count()
 }
 
@@ -51,7 +55,7 @@ fn in_process_a_topic_reaches_each_reader_on_its_host_at_once_and_across_the_lin
     let (mut t, [a, near, far]) = three_nodes(link, Qos::Sensor);
     assert!(t.wanted(a, 0));
     assert!(!t.wanted(a, 1), "no one reads /a/unread");
-    t.send(a, 0, joints(0.0), 0.0).unwrap();
+    t.send(a, 0, joints(0.0), at(0.0)).unwrap();
     assert_eq!(count(&mut t, near, 0.0), 1);
     assert_eq!(count(&mut t, far, 0.009), 0);
     assert_eq!(count(&mut t, far, 0.010), 1);
@@ -67,12 +71,12 @@ fn in_process_a_lossy_link_drops_a_stream_but_never_a_latched_state() {
     };
     let (mut t, [a, _, far]) = three_nodes(all_lost.clone(), Qos::Sensor);
     for k in 0..10 {
-        t.send(a, 0, joints(k as f64), k as f64).unwrap();
+        t.send(a, 0, joints(k as f64), at(k as f64)).unwrap();
     }
     assert_eq!(count(&mut t, far, 10.0), 0);
     assert_eq!(t.lost(), vec![10]);
     let (mut t, [a, _, far]) = three_nodes(all_lost, Qos::Latched);
-    t.send(a, 0, joints(0.0), 0.0).unwrap();
+    t.send(a, 0, joints(0.0), at(0.0)).unwrap();
     assert_eq!(count(&mut t, far, 0.0), 1);
 }
 
@@ -88,14 +92,14 @@ impl Transport for Failing {
     fn open(&mut self, node: Endpoint, ports: &Ports) -> Result<usize, Self::Error> {
         self.inner.open(node, ports)
     }
-    fn send(&mut self, node: usize, port: usize, msg: Msg, now: f64) -> Result<(), String> {
+    fn send(&mut self, node: usize, port: usize, msg: Msg, now: Stamp) -> Result<(), String> {
         if self.fail > 0 {
             self.fail -= 1;
             return Err("writer busy".into());
         }
         self.inner.send(node, port, msg, now)
     }
-    fn receive(&mut self, node: usize, now: f64, inbox: &mut Inbox) {
+    fn receive(&mut self, node: usize, now: Stamp, inbox: &mut Inbox) {
         self.inner.receive(node, now, inbox)
     }
 }
@@ -117,12 +121,12 @@ impl Node for Listener {
     fn ports(&self) -> &Ports {
         &self.table
     }
-    fn period(&self) -> f64 {
-        0.1
+    fn period(&self) -> Span {
+        Span::from_millis(100)
     }
-    fn step(&mut self, now: f64, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
         let got: Vec<bool> = inbox.take::<Bool>(0).map(|b| b.data).collect();
-        self.got.extend(got.into_iter().map(|b| (now, b)));
+        self.got.extend(got.into_iter().map(|b| (now.secs(), b)));
         Ok(())
     }
 }
@@ -133,7 +137,7 @@ fn a_latched_state_whose_publish_failed_goes_again_next_period_and_is_reported()
         inner: InProcess::local(),
         fail: 2,
     });
-    let mut stop = EstopSchedule::new(vec![(0.05, true)], 0.1);
+    let mut stop = EstopSchedule::new(vec![(at(0.05), true)], Span::from_millis(100));
     let mut listener = Listener {
         table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
         got: Vec::new(),
@@ -141,7 +145,7 @@ fn a_latched_state_whose_publish_failed_goes_again_next_period_and_is_reported()
     let Ok(s) = exec.add(&mut stop);
     let Ok(l) = exec.add(&mut listener);
     for k in 0..5 {
-        let t = 0.1 * k as f64;
+        let t = Stamp::ZERO + Span::from_millis(100) * k;
         exec.step(s, &mut stop, t).unwrap();
         exec.step(l, &mut listener, t).unwrap();
         if k == 1 {
@@ -153,16 +157,17 @@ fn a_latched_state_whose_publish_failed_goes_again_next_period_and_is_reported()
     }
     // Published at 0.1 (the first period after 0.05), failed there and at
     // 0.2, through at 0.3; once.
-    assert_eq!(listener.got, vec![(0.30000000000000004, true)]);
+    assert_eq!(listener.got, vec![(0.3, true)]);
     assert_eq!(exec.publish_failures(s), 2);
 }
 
 #[test]
 fn the_schedule_steps_each_node_at_its_period_in_ticks() {
-    let mut s = Schedule::new(0.0005);
-    s.add(0.002);
-    s.add(0.01);
-    s.add(0.0001);
+    let mut s = Schedule::new(Span::from_nanos(500_000));
+    s.add(Span::from_millis(2));
+    s.add(Span::from_millis(10));
+    s.add(Span::from_nanos(100_000));
+    assert_eq!(s.time(3), at(0.0015));
     let due = |k| (0..40).filter(|&t| s.due(k, t)).count();
     assert_eq!((due(0), due(1), due(2)), (10, 2, 40));
     assert_eq!(resolve("/base_1", "odom"), "/base_1/odom");
@@ -172,17 +177,17 @@ fn the_schedule_steps_each_node_at_its_period_in_ticks() {
 
 /// Winches whose bus stops answering at `lost_at` [s].
 struct Bus {
-    lost_at: f64,
+    lost_at: Stamp,
 }
 
 impl crate::hw::WinchInterface for Bus {
-    fn read(&mut self, now: f64) -> crate::hw::WinchRead {
+    fn read(&mut self, now: Stamp) -> crate::hw::WinchRead {
         crate::hw::WinchRead {
             bus_lost: (now >= self.lost_at).then(|| "no status packet".into()),
             ..Default::default()
         }
     }
-    fn write(&mut self, _: &[f64], _: f64) {}
+    fn write(&mut self, _: &[f64], _: Stamp) {}
 }
 
 /// The base's latch as a node: its own trip (the bus lost at 0.1 s) says
@@ -194,8 +199,8 @@ fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the
     let robot = crate::node::fixtures::mcdpr();
     let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
     let core = BaseCore::new(p, &robot).unwrap();
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: 0.1 })), "b");
-    let mut operator = EstopSchedule::new(vec![(0.5, false)], 0.01);
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: at(0.1) })), "b");
+    let mut operator = EstopSchedule::new(vec![(at(0.5), false)], Span::from_millis(10));
     let mut listener = Listener {
         table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
         got: Vec::new(),
@@ -207,7 +212,7 @@ fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the
         exec.add(&mut listener),
     );
     for k in 0..100 {
-        let t = 0.01 * k as f64;
+        let t = Stamp::ZERO + Span::from_millis(10) * k;
         exec.step(o, &mut operator, t).unwrap();
         exec.step(b, &mut base, t).unwrap();
         exec.step(l, &mut listener, t).unwrap();
