@@ -12,6 +12,7 @@ mod foxglove_cmd;
 mod hw_cmd;
 mod model_cmd;
 mod monitor;
+mod plan_cmd;
 mod player_keys;
 mod report;
 mod scenario_cmd;
@@ -71,6 +72,10 @@ enum Command {
     /// The simulated fleet over DDS (sim + bases + master as processes).
     #[command(subcommand)]
     Fleet(fleet_cmd::FleetCommand),
+    /// Tasks: `taut plan check --robot F TASK` times a task and checks it
+    /// against the robot's limits before anything moves.
+    #[command(subcommand)]
+    Plan(plan_cmd::PlanCommand),
     /// Call an action: `taut action move-to --pose ...` (synchronous EE move).
     #[command(subcommand)]
     Action(action_cmd::ActionCommand),
@@ -210,6 +215,7 @@ fn main() -> ExitCode {
         Command::Service(cmd) => service_cmd::run(cmd),
         Command::Param(cmd) => topic_cmd::run_param(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
+        Command::Plan(cmd) => plan_cmd::run(cmd),
         Command::Bag(cmd) => bag_cmd::run(cmd),
         Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Hw(cmd) => hw_cmd::run(cmd),

@@ -14,6 +14,7 @@
 //! - [`params`]: ROS 2 parameters and the typed reader of the nodes'.
 //! - [`qos`]: QoS as plain data (bags, ports).
 //! - [`time`]: stamps and spans in integer nanoseconds.
+//! - [`task`]: a lab's paths, timed and checked before they run.
 //! - [`solve`]: small nonlinear least squares used by the statics.
 //! - [`yaml`]: YAML with located errors, for every params file.
 
@@ -30,6 +31,7 @@ pub mod params;
 pub mod qos;
 pub mod sim;
 pub mod solve;
+pub mod task;
 pub mod tda;
 pub mod time;
 pub mod yaml;

@@ -63,12 +63,7 @@ impl Planner {
             cables: Vec::with_capacity(n),
             w: Matrix6xX::zeros(n),
             tda: TdaSolver::new(),
-            solution: Solution {
-                tensions: Vec::new(),
-                feasible: false,
-                violated: Vec::new(),
-                method: Method::Exact,
-            },
+            solution: Solution::empty(Method::Exact),
             t_min: robot.tension_min(),
             t_max: robot.tension_max(),
             robot,

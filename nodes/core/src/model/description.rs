@@ -15,7 +15,9 @@
 //!     base: 1                          # optional: pulley numbers in that base's frame
 //!     pulley: {d: [..], i: [..], j: [..], k: [..], radius: 0.03}
 //!     tension: {min: .., max: ..}      # optional override
-//! winch: {drum_radius: 0.01, counts_per_rev: 4096}   # optional: for hardware
+//! winch: {drum_radius: 0.01, counts_per_rev: 4096,  # optional: for hardware
+//!         max_speed: 0.5, max_accel: 2.0}           # optional: the path check's
+//! clearance: 0.001               # optional: least distance between cables [m]
 //! ```
 
 use std::collections::HashMap;
@@ -23,7 +25,9 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Vector3};
 
 use super::pose::PlanarPose;
-use super::robot::{Base, Cable, Coordinate, Platform, Pulley, Robot, Winch};
+use super::robot::{
+    Base, Cable, Coordinate, DEFAULT_CLEARANCE, Platform, Pulley, Robot, Winch, WinchLimits,
+};
 use crate::error::ParamsError;
 use crate::yaml::{Document, Map, Node};
 
@@ -41,6 +45,7 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         "bases",
         "cables",
         "winch",
+        "clearance",
     ])?;
 
     let name = root.req("name")?.str()?.to_string();
@@ -123,15 +128,10 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         None => Vec::new(),
     };
 
-    let winch = match root.opt("winch") {
-        Some(node) => {
-            let w = node.map_of(&["drum_radius", "counts_per_rev"])?;
-            Some(Winch {
-                drum_radius: w.req("drum_radius")?.positive_f64()?,
-                counts_per_rev: w.req("counts_per_rev")?.positive_f64()?,
-            })
-        }
-        None => None,
+    let (winch, winch_limits) = parse_winch(root.opt("winch"))?;
+    let clearance = match root.opt("clearance") {
+        Some(c) => c.non_negative_f64()?,
+        None => DEFAULT_CLEARANCE,
     };
 
     Ok(Robot {
@@ -142,7 +142,29 @@ pub fn parse_robot(text: &str, origin: &str) -> Result<Robot, ParamsError> {
         bases,
         controlled,
         winch,
+        winch_limits,
+        clearance,
     })
+}
+
+/// `winch`: the drum and encoder (hardware), and the reeling limits (the
+/// path check; defaults without them).
+fn parse_winch(node: Option<Node>) -> Result<(Option<Winch>, WinchLimits), ParamsError> {
+    let Some(node) = node else {
+        return Ok((None, WinchLimits::default()));
+    };
+    let w = node.map_of(&["drum_radius", "counts_per_rev", "max_speed", "max_accel"])?;
+    let d = WinchLimits::default();
+    let limit = |key: &str, default: f64| w.opt(key).map_or(Ok(default), |v| v.positive_f64());
+    let limits = WinchLimits {
+        max_speed: limit("max_speed", d.max_speed)?,
+        max_accel: limit("max_accel", d.max_accel)?,
+    };
+    let winch = Winch {
+        drum_radius: w.req("drum_radius")?.positive_f64()?,
+        counts_per_rev: w.req("counts_per_rev")?.positive_f64()?,
+    };
+    Ok((Some(winch), limits))
 }
 
 fn parse_platform(node: &Node) -> Result<Platform, ParamsError> {

@@ -17,7 +17,7 @@ pub use pose::{
     EulerConvention, PlanarPose, Pose, euler_rate_matrix, euler_rate_matrix_derivatives,
     euler_to_matrix, matrix_to_euler, wrap_angle,
 };
-pub use robot::{Base, Cable, Coordinate, Platform, Pulley, Robot, Winch};
+pub use robot::{Base, Cable, Coordinate, Platform, Pulley, Robot, Winch, WinchLimits};
 
 use crate::error::Error;
 

@@ -111,7 +111,34 @@ pub struct Robot {
     pub controlled: Vec<Coordinate>,
     /// The winches' drum and encoder, for hardware that counts (optional).
     pub winch: Option<Winch>,
+    /// How fast the winches reel, for the path check (`winch.max_speed`,
+    /// `winch.max_accel`).
+    pub winch_limits: WinchLimits,
+    /// The least distance between two cables' segments a path may bring
+    /// them to [m] (`clearance`).
+    pub clearance: f64,
 }
+
+/// The winches' reeling limits [m/s, m/s^2].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WinchLimits {
+    pub max_speed: f64,
+    pub max_accel: f64,
+}
+
+impl Default for WinchLimits {
+    /// 0.5 m/s, the base's default `max_winch_speed` (it refuses faster
+    /// commands), and 2 m/s^2.
+    fn default() -> Self {
+        Self {
+            max_speed: 0.5,
+            max_accel: 2.0,
+        }
+    }
+}
+
+/// The default `clearance` [m]: a cable's diameter (1 mm braided line).
+pub const DEFAULT_CLEARANCE: f64 = 0.001;
 
 /// A winch: cable paid out per encoder count = 2 pi r / (counts per drum
 /// revolution).

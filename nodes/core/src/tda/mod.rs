@@ -87,7 +87,8 @@ pub struct Solution {
 // `tensions` and `violated` always describe the same vector.
 
 impl Solution {
-    fn empty(method: Method) -> Self {
+    /// No tensions yet: a buffer for [`TdaSolver::solve_into`].
+    pub fn empty(method: Method) -> Self {
         Self {
             tensions: Vec::new(),
             feasible: false,

@@ -1,0 +1,132 @@
+//! `taut plan`: a task checked and timed before anything moves, the same
+//! code the master runs (taut_core::task). Exit 0 feasible, 1 refused, 2
+//! bad input.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand};
+use serde_json::json;
+use taut_core::model::PlanarPose;
+use taut_core::task::{Outcome, parse_task, plan};
+
+use crate::Failure;
+use crate::model_cmd::load_robot;
+
+#[derive(Subcommand)]
+pub enum PlanCommand {
+    /// Times a task and checks it all along (IK, tensions under the full
+    /// wrench inside the margin, winch speed and acceleration, the EE's
+    /// limits, cable clearance, the floor): `feasible`, `duration`,
+    /// `refusal`, `min_margin`, `max_winch_speed`, `samples`, `check_time_s`.
+    Check(CheckArgs),
+}
+
+#[derive(Args)]
+pub struct CheckArgs {
+    /// Robot description (params/robots/*.yaml).
+    #[arg(long)]
+    robot: PathBuf,
+    /// The task file (YAML or CSV; docs/TASKS.md).
+    task: PathBuf,
+    /// Mobile base poses "x,y,yaw;x,y,yaw;..." in the order of the robot
+    /// file (default: the nominal poses).
+    #[arg(long, allow_hyphen_values = true)]
+    base_poses: Option<String>,
+    /// Where the EE is: x,y,z,roll,pitch,yaw (default: the task's first pose).
+    #[arg(long, allow_hyphen_values = true)]
+    start: Option<String>,
+    /// Sampling step [s]: at most the master's control period (0.01 s at
+    /// its default 100 Hz).
+    #[arg(long, default_value_t = 0.01)]
+    step: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: PlanCommand) -> Result<(), Failure> {
+    match cmd {
+        PlanCommand::Check(args) => check(&args),
+    }
+}
+
+fn numbers(s: &str, what: &str) -> Result<Vec<f64>, Failure> {
+    s.split(',')
+        .map(|t| t.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<f64>>>()
+        .ok_or_else(|| Failure::Input(format!("{what}: `{s}` is not a list of finite numbers")))
+}
+
+fn base_poses(s: &str) -> Result<Vec<PlanarPose>, Failure> {
+    s.split(';')
+        .map(|p| match numbers(p, "--base-poses")?[..] {
+            [x, y, yaw] => Ok(PlanarPose::new(x, y, yaw)),
+            _ => Err(Failure::Input(format!(
+                "--base-poses: `{p}` is not x,y,yaw"
+            ))),
+        })
+        .collect()
+}
+
+fn read_task(path: &Path) -> Result<taut_core::task::Task, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
+    parse_task(&text, &path.display().to_string()).map_err(|e| Failure::Input(e.to_string()))
+}
+
+fn check(args: &CheckArgs) -> Result<(), Failure> {
+    let robot = load_robot(&args.robot)?;
+    let task = read_task(&args.task)?;
+    let bases = match &args.base_poses {
+        Some(s) => base_poses(s)?,
+        None => robot.nominal_base_poses(),
+    };
+    if bases.len() != robot.bases.len() {
+        return Err(Failure::Input(format!(
+            "--base-poses: {} poses for {} bases",
+            bases.len(),
+            robot.bases.len()
+        )));
+    }
+    let start = match &args.start {
+        Some(s) => <[f64; 6]>::try_from(numbers(s, "--start")?)
+            .map_err(|_| Failure::Input("--start: expected x,y,z,roll,pitch,yaw".into()))?,
+        None => *task.poses.first().expect("a task has 2 poses"),
+    };
+    if !(args.step > 0.0 && args.step <= 1.0) {
+        return Err(Failure::Input(format!(
+            "--step: {} is not in (0, 1] s",
+            args.step
+        )));
+    }
+    let clock = std::time::Instant::now();
+    let (outcome, _) = plan(&task, &robot, &bases, &start, args.step);
+    let check_time = clock.elapsed().as_secs_f64();
+    print(&outcome, check_time, args.json);
+    match outcome.refusal {
+        None => Ok(()),
+        Some(r) => Err(Failure::Compute(format!("refused: {r}"))),
+    }
+}
+
+fn print(o: &Outcome, check_time: f64, as_json: bool) {
+    if as_json {
+        let mut v = serde_json::to_value(o).expect("an outcome is JSON");
+        v["check_time_s"] = json!(check_time);
+        if let Some(m) = v.as_object_mut() {
+            m.remove("trace");
+        }
+        println!("{v}");
+        return;
+    }
+    println!(
+        "{}: {:.2} s, least tension margin {:.3} N, fastest winch {:.4} m/s, least clearance {:.4} m, {} samples in {:.1} ms",
+        if o.feasible { "feasible" } else { "refused" },
+        o.duration,
+        o.report.min_margin,
+        o.report.max_winch_speed,
+        o.report.min_clearance,
+        o.report.samples,
+        check_time * 1e3
+    );
+}

@@ -1,0 +1,90 @@
+//! A task checked and timed before it runs (taut_core::task::plan): a 60 s
+//! path on the MCDPR, its poses untimed (the time scaling runs too), every
+//! 10 ms sample checked with the exact TDA under the full wrench; against
+//! the same check with a clarabel QP per sample, in the same run, on one
+//! core.
+//!
+//!   cargo bench -p taut_core --bench task
+
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use taut_core::model::{EulerConvention, Robot, parse_robot};
+use taut_core::task::{Checker, Limits, Poses, Task, plan_with};
+use taut_core::tda::Method;
+
+fn robot() -> Robot {
+    parse_robot(
+        include_str!("../../../params/robots/mcdpr_4base_8cable.yaml"),
+        "mcdpr",
+    )
+    .unwrap()
+}
+
+/// A pick-and-place round: up, across, down and back over a 30 cm
+/// rectangle, twice round (about 60 s at 5 cm/s).
+fn task() -> Task {
+    let corner = |x: f64, y: f64, z: f64| [x, y, z, 0.0, 0.0, 0.0];
+    let round = [
+        corner(-0.15, -0.1, 0.45),
+        corner(-0.15, -0.1, 0.55),
+        corner(0.15, -0.1, 0.55),
+        corner(0.15, -0.1, 0.45),
+        corner(0.15, 0.1, 0.45),
+        corner(0.15, 0.1, 0.55),
+        corner(-0.15, 0.1, 0.55),
+        corner(-0.15, 0.1, 0.45),
+    ];
+    let mut poses: Vec<_> = round.iter().chain(&round).copied().collect();
+    poses.push(round[0]);
+    Task {
+        margin: 0.2,
+        limits: Limits::default(),
+        poses: Poses::Untimed(poses),
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let (robot, task) = (robot(), task());
+    let bases = robot.nominal_base_poses();
+    let start = *task.poses.first().unwrap();
+    let run = |method: Method| {
+        let checker =
+            Checker::new(&robot, &bases, EulerConvention::Xyz, task.margin).with_method(method);
+        plan_with(checker, &task, &robot, &start, 0.01).0
+    };
+    let (exact, qp) = (run(Method::Exact), run(Method::Qp));
+    println!(
+        "path {:.1} s, {} samples, feasible {} (QP: {}), least margin {:.4} N (QP {:.4} N)",
+        exact.duration,
+        exact.report.samples,
+        exact.feasible,
+        qp.feasible,
+        exact.report.min_margin,
+        qp.report.min_margin
+    );
+    assert!(exact.feasible && qp.feasible && exact.duration > 55.0);
+    let mut g = c.benchmark_group("task_60s_path");
+    g.sample_size(20).measurement_time(Duration::from_secs(10));
+    g.bench_function("exact_tda", |b| b.iter(|| run(Method::Exact)));
+    g.bench_function("qp_per_sample", |b| b.iter(|| run(Method::Qp)));
+    let planned = {
+        let checker = Checker::new(&robot, &bases, EulerConvention::Xyz, task.margin);
+        plan_with(checker, &task, &robot, &start, 0.01).1.unwrap()
+    };
+    let bounds = taut_core::task::Bounds {
+        margin: task.margin,
+        limits: task.limits,
+        winch_speed: robot.winch_limits.max_speed,
+        winch_accel: robot.winch_limits.max_accel,
+        clearance: robot.clearance,
+    };
+    let mut checker = Checker::new(&robot, &bases, EulerConvention::Xyz, task.margin);
+    g.bench_function("check_only", |b| {
+        b.iter(|| checker.check(&planned.path, &bounds, 0.01))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

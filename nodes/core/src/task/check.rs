@@ -1,0 +1,438 @@
+//! The check of a timed path before anything moves: at every sample, IK
+//! with the bases where they will be, the exact TDA under the platform's
+//! full wrench (gravity, and mass and inertia times the path's
+//! accelerations) inside [T_min + margin, T_max - margin], the winches'
+//! speed and acceleration, the EE's limits, the clearance between cables,
+//! and the floor. The first failure is the refusal.
+//!
+//! Soundness: the samples are `step` apart, at most one control period. A
+//! bound broken for longer than one period is broken over an interval
+//! longer than the step, which holds a sample: it is refused. A shorter
+//! excursion between two samples can pass.
+
+use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
+use serde::Serialize;
+
+use super::file::{Limits, Zeta};
+use super::timing::{Path, State};
+use crate::model::kinematics::inverse_kinematics_into;
+use crate::model::structure_matrix_into;
+use crate::model::{CableState, EulerConvention, PlanarPose, Pose, Pulley, Robot};
+use crate::tda::{Method, Problem, Solution, TdaSolver};
+
+/// Why a path is refused: where, what, by how much.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Refusal {
+    /// Time along the path [s].
+    pub t: f64,
+    pub pose: Zeta,
+    /// `reach`, `tension`, `winch_speed`, `winch_accel`, `speed`, `accel`,
+    /// `angular_speed`, `angular_accel`, `clearance`, `floor`.
+    pub quantity: String,
+    /// Cable ids concerned (none for the EE's own limits).
+    pub cables: Vec<u32>,
+    pub value: f64,
+    pub limit: f64,
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let z = &self.pose;
+        write!(
+            f,
+            "at t = {:.3} s, pose [{:.3}, {:.3}, {:.3}, {:.3}, {:.3}, {:.3}]: {} {:.4} against {:.4}",
+            self.t, z[0], z[1], z[2], z[3], z[4], z[5], self.quantity, self.value, self.limit
+        )?;
+        if !self.cables.is_empty() {
+            let ids: Vec<String> = self.cables.iter().map(|c| format!("cable_{c}")).collect();
+            write!(f, " ({})", ids.join(", "))?;
+        }
+        Ok(())
+    }
+}
+
+/// What the check found along a path that passed (or up to its refusal).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Report {
+    pub samples: usize,
+    /// Least distance of a tension from [T_min, T_max] over the path [N].
+    pub min_margin: f64,
+    /// Fastest winch [m/s], least clearance between cables [m].
+    pub max_winch_speed: f64,
+    pub min_clearance: f64,
+    /// Per sample: t, the least margin and the fastest winch so far.
+    pub trace: Vec<[f64; 3]>,
+}
+
+/// The robot's limits a path is checked against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub margin: f64,
+    pub limits: Limits,
+    pub winch_speed: f64,
+    pub winch_accel: f64,
+    pub clearance: f64,
+}
+
+pub struct Checker {
+    robot: Robot,
+    conv: EulerConvention,
+    pulleys: Vec<Pulley>,
+    anchors: Vec<Vector3<f64>>,
+    ids: Vec<u32>,
+    cables: Vec<CableState>,
+    w: Matrix6xX<f64>,
+    tda: TdaSolver,
+    solution: Solution,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    method: Method,
+}
+
+impl Checker {
+    pub fn new(robot: &Robot, bases: &[PlanarPose], conv: EulerConvention, margin: f64) -> Self {
+        let n = robot.cables.len();
+        Self {
+            pulleys: robot.world_pulleys(bases),
+            anchors: robot.cables.iter().map(|c| c.anchor).collect(),
+            ids: robot.cables.iter().map(|c| c.id).collect(),
+            cables: Vec::with_capacity(n),
+            w: Matrix6xX::zeros(n),
+            tda: TdaSolver::new(),
+            solution: Solution::empty(Method::Exact),
+            lo: robot.tension_min().iter().map(|t| t + margin).collect(),
+            hi: robot.tension_max().iter().map(|t| t - margin).collect(),
+            robot: robot.clone(),
+            conv,
+            method: Method::Exact,
+        }
+    }
+
+    /// The TDA method the tensions are checked with (the exact one by
+    /// default; the QP is the benchmarks' reference).
+    pub fn with_method(mut self, method: Method) -> Self {
+        self.method = method;
+        self
+    }
+
+    /// The cables' lengths at `pose` (None: unreachable).
+    pub fn lengths(&mut self, pose: &Pose) -> Option<Vec<f64>> {
+        let mut out = Vec::with_capacity(self.ids.len());
+        self.lengths_into(pose, &mut out).then_some(out)
+    }
+
+    /// The cables' lengths at `pose` into `out`; false if unreachable.
+    fn lengths_into(&mut self, pose: &Pose, out: &mut Vec<f64>) -> bool {
+        let ids = &self.ids;
+        let ik = inverse_kinematics_into(
+            &self.pulleys,
+            &self.anchors,
+            |i| ids[i],
+            pose,
+            &mut self.cables,
+        );
+        out.clear();
+        out.extend(self.cables.iter().map(|c| c.length));
+        ik.is_ok()
+    }
+
+    /// The whole path at `step` [s]: the first refusal, and the report.
+    pub fn check(&mut self, path: &Path, bounds: &Bounds, step: f64) -> (Report, Option<Refusal>) {
+        let mut refusal = None;
+        let report = self.scan(path, bounds, step, |r| {
+            refusal = Some(r);
+            false
+        });
+        (report, refusal)
+    }
+
+    /// Every sample that breaks a bound, not only the first (the brute
+    /// force the soundness test compares the check with).
+    pub fn violations(&mut self, path: &Path, bounds: &Bounds, step: f64) -> Vec<Refusal> {
+        let mut all = Vec::new();
+        self.scan(path, bounds, step, |r| {
+            all.push(r);
+            true
+        });
+        all
+    }
+
+    /// Samples the path every `step`; each broken bound goes to `found`,
+    /// which says whether to go on.
+    fn scan(
+        &mut self,
+        path: &Path,
+        bounds: &Bounds,
+        step: f64,
+        mut found: impl FnMut(Refusal) -> bool,
+    ) -> Report {
+        let (t0, t1) = path.span();
+        let n = ((t1 - t0) / step).ceil().max(1.0) as usize;
+        let mut report = Report {
+            min_margin: f64::INFINITY,
+            min_clearance: f64::INFINITY,
+            ..Default::default()
+        };
+        // The last three samples' lengths, oldest first (buffers reused).
+        let mut history: std::collections::VecDeque<Vec<f64>> =
+            (0..3).map(|_| Vec::new()).collect();
+        // Their times (the last sample is at the path's end, nearer than a
+        // step), and how many are known (consecutive reachable samples).
+        let mut times = [f64::NAN; 3];
+        let mut known = 0;
+        for k in 0..=n {
+            let t = (t0 + k as f64 * step).min(t1);
+            let state = path.state(t);
+            report.samples += 1;
+            history.rotate_left(1);
+            times = [times[1], times[2], t];
+            let reached = self.lengths_into(&state.pose, &mut history[2]);
+            known = if reached { (known + 1).min(3) } else { 0 };
+            let broken = match reached {
+                true => self.sample(&state, &mut history, &times, known, bounds, &mut report),
+                false => Some(("reach", vec![], f64::NAN, f64::NAN)),
+            };
+            report
+                .trace
+                .push([t - t0, report.min_margin, report.max_winch_speed]);
+            if let Some((quantity, cables, value, limit)) = broken {
+                let r = Refusal {
+                    t: t - t0,
+                    pose: state.pose.zeta(self.conv),
+                    quantity: quantity.into(),
+                    cables,
+                    value,
+                    limit,
+                };
+                if !found(r) {
+                    break;
+                }
+            }
+        }
+        report
+    }
+
+    /// One reachable sample (its IK done): the first bound it breaks
+    /// (quantity, cables, value, limit). The last `known` of `history` are
+    /// this and the previous samples' lengths.
+    #[allow(clippy::type_complexity)]
+    fn sample(
+        &mut self,
+        state: &State,
+        history: &mut std::collections::VecDeque<Vec<f64>>,
+        times: &[f64; 3],
+        known: usize,
+        bounds: &Bounds,
+        report: &mut Report,
+    ) -> Option<(&'static str, Vec<u32>, f64, f64)> {
+        if let Some((q, v, lim)) = ee_limits(state, &bounds.limits) {
+            return Some((q, vec![], v, lim));
+        }
+        if let Some(r) = self.floor_and_clearance(&state.pose, bounds, report) {
+            return Some(r);
+        }
+        match self.tension_margin(state) {
+            Err((cables, value, limit)) => return Some(("tension", cables, value, limit)),
+            Ok(m) => report.min_margin = report.min_margin.min(m),
+        }
+        let from = 3 - known;
+        let lengths = &history.make_contiguous()[from..];
+        let (fastest, broken) = self.winch_rates(lengths, &times[from..], bounds);
+        report.max_winch_speed = report.max_winch_speed.max(fastest);
+        broken.map(|(q, c, v, lim)| (q, vec![self.ids[c]], v, lim))
+    }
+
+    /// The fastest winch [m/s] and a winch limit broken: backward
+    /// differences over the last samples `h` at `t` (the last step may be
+    /// shorter: the path's end).
+    #[allow(clippy::type_complexity)]
+    fn winch_rates(
+        &self,
+        h: &[Vec<f64>],
+        t: &[f64],
+        bounds: &Bounds,
+    ) -> (f64, Option<(&'static str, usize, f64, f64)>) {
+        let Some(k) = h.len().checked_sub(2) else {
+            return (0.0, None);
+        };
+        let (a, b, dt) = (&h[k], &h[k + 1], t[k + 1] - t[k]);
+        let mut fastest = (0.0f64, None);
+        if dt <= 0.0 {
+            return fastest;
+        }
+        for c in 0..b.len() {
+            let v = (b[c] - a[c]) / dt;
+            fastest.0 = fastest.0.max(v.abs());
+            if v.abs() > bounds.winch_speed && fastest.1.is_none() {
+                fastest.1 = Some(("winch_speed", c, v.abs(), bounds.winch_speed));
+            }
+            if h.len() == 3 && fastest.1.is_none() {
+                let v0 = (a[c] - h[0][c]) / (t[1] - t[0]);
+                let acc = 2.0 * (v - v0) / (t[2] - t[0]);
+                if acc.abs() > bounds.winch_accel {
+                    fastest.1 = Some(("winch_accel", c, acc.abs(), bounds.winch_accel));
+                }
+            }
+        }
+        fastest
+    }
+
+    /// The EE's lowest anchor above the floor (z = 0), and every pair of
+    /// cables apart by the clearance.
+    #[allow(clippy::type_complexity)]
+    fn floor_and_clearance(
+        &self,
+        pose: &Pose,
+        bounds: &Bounds,
+        report: &mut Report,
+    ) -> Option<(&'static str, Vec<u32>, f64, f64)> {
+        for (c, s) in self.cables.iter().enumerate() {
+            let z = pose.position.z + s.arm.z;
+            if z < 0.0 {
+                return Some(("floor", vec![self.ids[c]], z, 0.0));
+            }
+        }
+        let seg = |s: &CableState| (pose.position + s.arm, s.exit);
+        for i in 0..self.cables.len() {
+            for j in i + 1..self.cables.len() {
+                let (a, b) = (seg(&self.cables[i]), seg(&self.cables[j]));
+                // Boxes apart by more than anything that counts: the exact
+                // distance could neither break the clearance nor lower the
+                // least one seen.
+                let gap = box_gap(a, b);
+                if gap >= bounds.clearance && gap >= report.min_clearance {
+                    continue;
+                }
+                let d = segment_distance(a.0, a.1, b.0, b.1);
+                report.min_clearance = report.min_clearance.min(d);
+                if d < bounds.clearance {
+                    return Some((
+                        "clearance",
+                        vec![self.ids[i], self.ids[j]],
+                        d,
+                        bounds.clearance,
+                    ));
+                }
+            }
+        }
+        None
+    }
+
+    /// The least distance of the exact TDA's tensions from the bounds,
+    /// under the full wrench; or the worst violated bound (cable ids,
+    /// tension, limit).
+    fn tension_margin(&mut self, state: &State) -> Result<f64, (Vec<u32>, f64, f64)> {
+        structure_matrix_into(&self.cables, &mut self.w);
+        let wrench = platform_wrench(&self.robot, state);
+        let problem = Problem {
+            structure: &self.w,
+            wrench: &wrench,
+            t_min: &self.lo,
+            t_max: &self.hi,
+        };
+        let solved = self
+            .tda
+            .solve_into(&problem, self.method, &mut self.solution);
+        if solved.is_err() || !self.solution.feasible {
+            let worst = self.solution.violated.iter().max_by(|a, b| {
+                (a.tension - a.limit)
+                    .abs()
+                    .total_cmp(&(b.tension - b.limit).abs())
+            });
+            return Err(match worst {
+                Some(v) => (vec![self.ids[v.cable]], v.tension, v.limit),
+                None => (self.ids.clone(), f64::NAN, f64::NAN),
+            });
+        }
+        let (t_min, t_max) = (self.robot.tension_min(), self.robot.tension_max());
+        Ok(self
+            .solution
+            .tensions
+            .iter()
+            .enumerate()
+            .map(|(c, f)| (f - t_min[c]).min(t_max[c] - f))
+            .fold(f64::INFINITY, f64::min))
+    }
+}
+
+/// The EE's limits broken at this state: (quantity, value, limit).
+fn ee_limits(s: &State, l: &Limits) -> Option<(&'static str, f64, f64)> {
+    // A hair over the limit is the time scaling's rounding, not a breach.
+    let over = |v: f64, lim: f64| v > lim * (1.0 + 1e-6);
+    [
+        ("speed", s.velocity.norm(), l.speed),
+        ("accel", s.acceleration.norm(), l.accel),
+        ("angular_speed", s.omega.norm(), l.angular_speed),
+        ("angular_accel", s.alpha.norm(), l.angular_accel),
+    ]
+    .into_iter()
+    .find(|&(_, v, lim)| over(v, lim))
+}
+
+/// The wrench the cables must balance [HTLCA Eq. 7 with the dynamics]:
+/// gravity minus the platform's inertial force and moment about its
+/// reference point, W f + w = 0 with
+/// w = [F; R c x F - (I_w alpha + omega x I_w omega)], F = m (g - a_c),
+/// a_c = a + alpha x R c + omega x (omega x R c), I_w = R I R^T.
+pub fn platform_wrench(robot: &Robot, s: &State) -> Vector6<f64> {
+    let p = &robot.platform;
+    let rot: Matrix3<f64> = s.pose.rotation;
+    let c = rot * p.com;
+    let a_c = s.acceleration + s.alpha.cross(&c) + s.omega.cross(&s.omega.cross(&c));
+    let g = Vector3::new(0.0, 0.0, -robot.gravity);
+    let force = (g - a_c) * p.mass;
+    let inertia = rot * p.inertia * rot.transpose();
+    let moment = c.cross(&force) - (inertia * s.alpha + s.omega.cross(&(inertia * s.omega)));
+    Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
+}
+
+/// A lower bound of the distance between two segments: the gap between
+/// their bounding boxes.
+fn box_gap(a: (Vector3<f64>, Vector3<f64>), b: (Vector3<f64>, Vector3<f64>)) -> f64 {
+    let gap = |k: usize| {
+        let (a0, a1) = (a.0[k].min(a.1[k]), a.0[k].max(a.1[k]));
+        let (b0, b1) = (b.0[k].min(b.1[k]), b.0[k].max(b.1[k]));
+        (b0 - a1).max(a0 - b1).max(0.0)
+    };
+    (gap(0).powi(2) + gap(1).powi(2) + gap(2).powi(2)).sqrt()
+}
+
+/// Least distance between segments [p0, p1] and [q0, q1] (Ericson,
+/// Real-Time Collision Detection, 5.1.9).
+pub fn segment_distance(
+    p0: Vector3<f64>,
+    p1: Vector3<f64>,
+    q0: Vector3<f64>,
+    q1: Vector3<f64>,
+) -> f64 {
+    let (d1, d2, r) = (p1 - p0, q1 - q0, p0 - q0);
+    let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
+    let (s, t) = if a <= 1e-18 && e <= 1e-18 {
+        (0.0, 0.0)
+    } else if a <= 1e-18 {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= 1e-18 {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s = if denom > 1e-18 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    ((p0 + d1 * s) - (q0 + d2 * t)).norm()
+}

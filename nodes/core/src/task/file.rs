@@ -1,0 +1,315 @@
+//! Task files: a lab's path for the EE, as YAML or CSV (docs/TASKS.md).
+//!
+//! ```yaml
+//! frame: world
+//! margin: 0.2            # N: tensions planned inside [T_min + margin, T_max - margin]
+//! limits: {speed: 0.05, accel: 0.2, angular_speed: 0.3, angular_accel: 1.0}
+//! poses:                 # all untimed (the planner times them) ...
+//!   - [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+//!   - [0.1, 0.0, 0.5, 0.0, 0.0, 0.0]
+//! # ... or all timed: - {t: 2.0, pose: [x, y, z, roll, pitch, yaw]}
+//! ```
+//!
+//! CSV: a header `t,x,y,z,roll,pitch,yaw`, then one timed pose a line (the
+//! limits and margin at their defaults). Pure: text in, task or a located
+//! error out.
+
+use crate::error::ParamsError;
+use crate::yaml::{Document, Node};
+
+/// The EE's limits along a task [m/s, m/s^2, rad/s, rad/s^2].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    pub speed: f64,
+    pub accel: f64,
+    pub angular_speed: f64,
+    pub angular_accel: f64,
+}
+
+impl Default for Limits {
+    /// The task format's documented defaults: a slow, careful EE.
+    fn default() -> Self {
+        Self {
+            speed: 0.05,
+            accel: 0.2,
+            angular_speed: 0.3,
+            angular_accel: 1.0,
+        }
+    }
+}
+
+/// A pose [x, y, z, roll, pitch, yaw] (R = Rx Ry Rz), in the world frame.
+pub type Zeta = [f64; 6];
+
+/// The poses of a task: untimed (the planner times them) or timed [s from
+/// the task's start].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Poses {
+    Untimed(Vec<Zeta>),
+    Timed(Vec<(f64, Zeta)>),
+}
+
+impl Poses {
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Untimed(p) => p.len(),
+            Self::Timed(p) => p.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn first(&self) -> Option<&Zeta> {
+        match self {
+            Self::Untimed(p) => p.first(),
+            Self::Timed(p) => p.first().map(|(_, z)| z),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Task {
+    /// Tensions are planned inside [T_min + margin, T_max - margin] [N].
+    pub margin: f64,
+    pub limits: Limits,
+    pub poses: Poses,
+}
+
+/// The only frame a task may be given in (the master's fixed frame).
+pub const FRAME: &str = "world";
+
+/// A task file's text; `origin` names it in errors. YAML, or CSV when its
+/// first line is the CSV header.
+pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
+    if text.trim_start().starts_with("t,") {
+        return parse_csv(text, origin);
+    }
+    let doc = Document::parse(text, origin)?;
+    let root = doc.root().map_of(&["frame", "margin", "limits", "poses"])?;
+    if let Some(f) = root.opt("frame")
+        && f.str()? != FRAME
+    {
+        return Err(f.error(format!(
+            "a task is given in `{FRAME}` (the master's fixed frame), not `{}`",
+            f.str()?
+        )));
+    }
+    let margin = match root.opt("margin") {
+        Some(m) => m.non_negative_f64()?,
+        None => 0.0,
+    };
+    let limits = match root.opt("limits") {
+        Some(l) => parse_limits(&l)?,
+        None => Limits::default(),
+    };
+    let poses_node = root.req("poses")?;
+    let poses = parse_poses(&poses_node)?;
+    check_poses(&poses, |k| poses_node.error(k))?;
+    Ok(Task {
+        margin,
+        limits,
+        poses,
+    })
+}
+
+fn parse_limits(node: &Node) -> Result<Limits, ParamsError> {
+    let m = node.map_of(&["speed", "accel", "angular_speed", "angular_accel"])?;
+    let d = Limits::default();
+    let read = |key: &str, default: f64| match m.opt(key) {
+        Some(v) => v.positive_f64(),
+        None => Ok(default),
+    };
+    Ok(Limits {
+        speed: read("speed", d.speed)?,
+        accel: read("accel", d.accel)?,
+        angular_speed: read("angular_speed", d.angular_speed)?,
+        angular_accel: read("angular_accel", d.angular_accel)?,
+    })
+}
+
+/// All untimed (`[x, ..]`) or all timed (`{t, pose}`), never mixed.
+fn parse_poses(node: &Node) -> Result<Poses, ParamsError> {
+    let items = node.seq()?;
+    let Some(first) = items.first() else {
+        return Err(node.error("a task needs at least 2 poses, found none"));
+    };
+    if !first.is_map() {
+        let poses = items
+            .iter()
+            .map(|i| match i.is_map() {
+                true => Err(i.error("all poses untimed or all timed: this one is timed")),
+                false => i.f64_array::<6>(),
+            })
+            .collect::<Result<_, _>>()?;
+        return Ok(Poses::Untimed(poses));
+    }
+    let mut timed = Vec::with_capacity(items.len());
+    for i in &items {
+        if !i.is_map() {
+            return Err(i.error("all poses untimed or all timed: this one is untimed"));
+        }
+        let m = i.map_of(&["t", "pose"])?;
+        let t = m.req("t")?;
+        let (at, pose) = (t.non_negative_f64()?, m.req("pose")?.f64_array::<6>()?);
+        if let Some(&(prev, _)) = timed.last()
+            && at <= prev
+        {
+            return Err(t.error(format!("times must increase: {at} s after {prev} s")));
+        }
+        timed.push((at, pose));
+    }
+    Ok(Poses::Timed(timed))
+}
+
+/// At least two poses.
+fn check_poses(poses: &Poses, error: impl Fn(String) -> ParamsError) -> Result<(), ParamsError> {
+    if poses.len() < 2 {
+        return Err(error(format!(
+            "a task needs at least 2 poses, found {}",
+            poses.len()
+        )));
+    }
+    Ok(())
+}
+
+/// `t,x,y,z,roll,pitch,yaw` then timed poses.
+fn parse_csv(text: &str, origin: &str) -> Result<Task, ParamsError> {
+    let at = |line: usize, field: &str, message: String| ParamsError {
+        file: origin.to_string(),
+        line,
+        column: 1,
+        field: field.to_string(),
+        message,
+    };
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let header: Vec<String> = match lines.next() {
+        Some((_, h)) => h.split(',').map(|s| s.trim().to_string()).collect(),
+        None => Vec::new(),
+    };
+    const HEADER: [&str; 7] = ["t", "x", "y", "z", "roll", "pitch", "yaw"];
+    if header != HEADER {
+        return Err(at(
+            1,
+            "header",
+            format!("expected the header {}", HEADER.join(",")),
+        ));
+    }
+    let mut timed: Vec<(f64, Zeta)> = Vec::new();
+    for (k, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != 7 {
+            let found = cells.len();
+            return Err(at(k + 1, "", format!("expected 7 values, found {found}")));
+        }
+        let mut v = [0.0; 7];
+        for (j, (cell, out)) in cells.iter().zip(&mut v).enumerate() {
+            *out = cell
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| {
+                    at(
+                        k + 1,
+                        HEADER[j],
+                        format!("expected a finite number, found `{cell}`"),
+                    )
+                })?;
+        }
+        if let Some(&(prev, _)) = timed.last()
+            && v[0] <= prev
+        {
+            return Err(at(
+                k + 1,
+                "t",
+                format!("times must increase: {} s after {prev} s", v[0]),
+            ));
+        }
+        timed.push((v[0], [v[1], v[2], v[3], v[4], v[5], v[6]]));
+    }
+    let poses = Poses::Timed(timed);
+    check_poses(&poses, |m| at(1, "poses", m))?;
+    Ok(Task {
+        margin: 0.0,
+        limits: Limits::default(),
+        poses,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn untimed_and_timed_yaml_and_csv_parse() {
+        let t = parse_task(
+            "frame: world\nmargin: 0.2\nlimits: {speed: 0.1}\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0.1, 0, 0.5, 0, 0, 0]\n",
+            "a.yaml",
+        )
+        .unwrap();
+        assert_eq!(t.margin, 0.2);
+        assert_eq!(t.limits.speed, 0.1);
+        assert_eq!(t.limits.accel, Limits::default().accel);
+        assert_eq!(t.poses.len(), 2);
+        let t = parse_task(
+            "poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 2.5, pose: [0.1, 0, 0.5, 0, 0, 0.1]}\n",
+            "b.yaml",
+        )
+        .unwrap();
+        assert_eq!(
+            t.poses,
+            Poses::Timed(vec![
+                (0.0, [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]),
+                (2.5, [0.1, 0.0, 0.5, 0.0, 0.0, 0.1])
+            ])
+        );
+        let c = parse_task(
+            "t,x,y,z,roll,pitch,yaw\n0,0,0,0.5,0,0,0\n1.5,0.1,0,0.5,0,0,0\n",
+            "c.csv",
+        )
+        .unwrap();
+        assert_eq!(c.poses.len(), 2);
+    }
+
+    #[test]
+    fn bad_tasks_are_refused_with_file_line_and_field() {
+        let bad = |text: &str| parse_task(text, "t.yaml").unwrap_err();
+        let e = bad("frame: base_1\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
+        assert!(e.message.contains("not `base_1`"), "{e}");
+        assert_eq!((e.line, e.field.as_str()), (1, "frame"));
+        let e = bad("poses:\n  - [0, 0, .nan, 0, 0, 0]\n  - [0, 0, 0.5, 0, 0, 0]\n");
+        assert!(e.message.contains("finite"), "{e}");
+        assert_eq!(e.line, 2);
+        let e = bad("poses:\n  - [0, 0, 0.5, 0, 0, 0]\n");
+        assert!(e.message.contains("at least 2 poses, found 1"), "{e}");
+        let e = bad(
+            "poses:\n  - {t: 1, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 1, pose: [0, 0, 0.5, 0, 0, 0]}\n",
+        );
+        assert!(e.message.contains("times must increase"), "{e}");
+        assert_eq!(e.line, 3);
+        let e = bad("poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - [0, 0, 0.5, 0, 0, 0]\n");
+        assert!(e.message.contains("all timed"), "{e}");
+        let e = bad("poses:\n  - [0, 0, 0.5, 0, 0]\n  - [0, 0, 0.5, 0, 0, 0]\n");
+        assert!(e.message.contains("expected 6 numbers"), "{e}");
+        let e = bad("limits: {speed: -1}\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
+        assert!(e.message.contains("positive"), "{e}");
+        let e = bad("speed: 1\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
+        assert!(e.message.contains("unknown key `speed`"), "{e}");
+        let e = parse_task(
+            "t,x,y,z,roll,pitch,yaw\n0,0,0,0.5,0,0,0\n0,0,0,nan,0,0,0\n",
+            "c.csv",
+        )
+        .unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (3, "z"));
+        let e = parse_task(
+            "t,x,y,z,roll,pitch,yaw\n1,0,0,0.5,0,0,0\n0.5,0,0,0.5,0,0,0\n",
+            "c.csv",
+        )
+        .unwrap_err();
+        assert!(e.message.contains("times must increase"), "{e}");
+    }
+}

@@ -1,0 +1,309 @@
+//! Tasks: a lab's own paths for the EE, timed and checked against the
+//! robot's limits before anything moves.
+//!
+//! - [`file`]: the task file (YAML or CSV) and its errors;
+//! - [`timing`]: the path through the poses and its time scaling;
+//! - [`check`]: the check along the timed path, and its refusal.
+//!
+//! [`plan`] puts them together: from where the EE is to the task's first
+//! pose (when it is farther than 1 mm or 0.01 rad), then the task.
+
+pub mod check;
+pub mod file;
+pub mod timing;
+
+use serde::Serialize;
+
+pub use check::{Bounds, Checker, Refusal, Report};
+pub use file::{Limits, Poses, Task, Zeta, parse_task};
+pub use timing::{Path, Segment};
+
+use crate::model::{EulerConvention, PlanarPose, Pose, Robot};
+use timing::{Row, both, time_optimal};
+
+/// How close the EE must be to the first pose to start there [m, rad].
+pub const START_TOLERANCE: (f64, f64) = (1e-3, 1e-2);
+
+/// A checked task: its timed path, ready to run.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// The move to the first pose (if the EE was elsewhere), then the task.
+    pub approach: Option<Path>,
+    pub path: Path,
+    pub duration: f64,
+}
+
+/// What `plan` found: the plan, or the refusal; the report either way.
+#[derive(Debug, Clone, Serialize)]
+pub struct Outcome {
+    pub feasible: bool,
+    pub duration: f64,
+    pub refusal: Option<Refusal>,
+    #[serde(flatten)]
+    pub report: Report,
+}
+
+/// Times and checks `task` for `robot` with its bases at `bases`, the EE
+/// at `start`, sampled every `step` [s] (at most the master's control
+/// period: see `check`'s soundness).
+pub fn plan(
+    task: &Task,
+    robot: &Robot,
+    bases: &[PlanarPose],
+    start: &Zeta,
+    step: f64,
+) -> (Outcome, Option<Planned>) {
+    let checker = Checker::new(robot, bases, EulerConvention::Xyz, task.margin);
+    plan_with(checker, task, robot, start, step)
+}
+
+/// [`plan`] with this checker (its TDA method: the benchmarks' QP).
+pub fn plan_with(
+    mut checker: Checker,
+    task: &Task,
+    robot: &Robot,
+    start: &Zeta,
+    step: f64,
+) -> (Outcome, Option<Planned>) {
+    let bounds = bounds(task, robot);
+    let (approach, path) = timed(task, &mut checker, &bounds, start);
+    let mut report = Report {
+        min_margin: f64::INFINITY,
+        min_clearance: f64::INFINITY,
+        ..Default::default()
+    };
+    let mut t_offset = 0.0;
+    for part in approach.iter().chain(std::iter::once(&path)) {
+        let (r, refusal) = checker.check(part, &bounds, step);
+        merge(&mut report, r, t_offset);
+        let (t0, t1) = part.span();
+        if let Some(mut refusal) = refusal {
+            refusal.t += t_offset;
+            let outcome = Outcome {
+                feasible: false,
+                duration: t_offset + t1 - t0,
+                refusal: Some(refusal),
+                report,
+            };
+            return (outcome, None);
+        }
+        t_offset += t1 - t0;
+    }
+    let outcome = Outcome {
+        feasible: true,
+        duration: t_offset,
+        refusal: None,
+        report,
+    };
+    let planned = Planned {
+        approach,
+        path,
+        duration: t_offset,
+    };
+    (outcome, Some(planned))
+}
+
+/// The bounds of `task` on `robot`.
+pub fn bounds(task: &Task, robot: &Robot) -> Bounds {
+    Bounds {
+        margin: task.margin,
+        limits: task.limits,
+        winch_speed: robot.winch_limits.max_speed,
+        winch_accel: robot.winch_limits.max_accel,
+        clearance: robot.clearance,
+    }
+}
+
+/// The move to the first pose (if the EE is farther than the tolerance)
+/// and the task's own path, timed.
+fn timed(
+    task: &Task,
+    checker: &mut Checker,
+    bounds: &Bounds,
+    start: &Zeta,
+) -> (Option<Path>, Path) {
+    let conv = EulerConvention::Xyz;
+    let first = task.poses.first().copied().unwrap_or(*start);
+    let approach =
+        far(start, &first, conv).then(|| segments(&[*start, first], checker, bounds, conv));
+    let path = match &task.poses {
+        Poses::Untimed(p) => segments(p, checker, bounds, conv),
+        Poses::Timed(p) => Path::timed(p, conv),
+    };
+    (approach, path)
+}
+
+/// [`plan`]'s timed parts without their check (a refused task's path,
+/// for tests and pages).
+pub fn timed_parts(task: &Task, robot: &Robot, bases: &[PlanarPose], start: &Zeta) -> Vec<Path> {
+    let mut checker = Checker::new(robot, bases, EulerConvention::Xyz, task.margin);
+    let (approach, path) = timed(task, &mut checker, &bounds(task, robot), start);
+    approach.into_iter().chain(std::iter::once(path)).collect()
+}
+
+fn merge(into: &mut Report, r: Report, t_offset: f64) {
+    into.samples += r.samples;
+    into.min_margin = into.min_margin.min(r.min_margin);
+    into.max_winch_speed = into.max_winch_speed.max(r.max_winch_speed);
+    into.min_clearance = into.min_clearance.min(r.min_clearance);
+    into.trace
+        .extend(r.trace.into_iter().map(|[t, m, v]| [t + t_offset, m, v]));
+}
+
+/// Farther than [`START_TOLERANCE`] from `to`.
+fn far(from: &Zeta, to: &Zeta, conv: EulerConvention) -> bool {
+    let (a, b) = (Pose::from_zeta(from, conv), Pose::from_zeta(to, conv));
+    let angle = a.quaternion().angle_to(&b.quaternion());
+    (a.position - b.position).norm() > START_TOLERANCE.0 || angle > START_TOLERANCE.1
+}
+
+/// Straight segments through `poses`, each from rest to rest,
+/// time-optimal under the EE's and the winches' limits.
+fn segments(poses: &[Zeta], checker: &mut Checker, b: &Bounds, conv: EulerConvention) -> Path {
+    let mut out = Vec::with_capacity(poses.len().saturating_sub(1));
+    for w in poses.windows(2) {
+        let mut seg = Segment::new(&w[0], &w[1], conv);
+        if let Some(p) = time_optimal(&stages(&seg, checker, b)) {
+            seg.profile = p;
+        }
+        out.push(seg);
+    }
+    Path::Segments(out)
+}
+
+/// The limits at each grid point of a segment as rows in (u = s'',
+/// x = s'^2): |dp| sqrt(x) <= v, |dp| |u| <= a (and the same in angle);
+/// per winch, with l' and l'' its length's derivatives in s (central
+/// differences over the grid), |l'| sqrt(x) <= v_w, |l'' x + l' u| <= a_w.
+fn stages(seg: &Segment, checker: &mut Checker, b: &Bounds) -> Vec<Vec<Row>> {
+    let (len, angle) = (seg.dp.norm(), seg.angle().abs());
+    let n = ((len / 4e-3).max(angle / 2e-2).ceil() as usize).clamp(20, 2000);
+    let ds = 1.0 / n as f64;
+    // The lengths one grid step beyond each end too, for the differences.
+    let lengths: Vec<Option<Vec<f64>>> = (0..=n + 2)
+        .map(|i| checker.lengths(&seg.pose_at((i as f64 - 1.0) * ds)))
+        .collect();
+    (0..=n)
+        .map(|i| {
+            let mut rows = vec![
+                Row {
+                    a: 0.0,
+                    b: len * len,
+                    c: b.limits.speed.powi(2),
+                },
+                Row {
+                    a: 0.0,
+                    b: angle * angle,
+                    c: b.limits.angular_speed.powi(2),
+                },
+            ];
+            rows.extend(both(len, 0.0, b.limits.accel));
+            rows.extend(both(angle, 0.0, b.limits.angular_accel));
+            if let [Some(lm), Some(l0), Some(lp)] = &lengths[i..i + 3] {
+                for c in 0..l0.len() {
+                    let d1 = (lp[c] - lm[c]) / (2.0 * ds);
+                    let d2 = (lp[c] - 2.0 * l0[c] + lm[c]) / (ds * ds);
+                    rows.push(Row {
+                        a: 0.0,
+                        b: d1 * d1,
+                        c: b.winch_speed.powi(2),
+                    });
+                    rows.extend(both(d1, d2, b.winch_accel));
+                }
+            }
+            rows
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot() -> Robot {
+        crate::node::fixtures::mcdpr()
+    }
+
+    const HOME: Zeta = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
+
+    fn run(text: &str) -> (Outcome, Option<Planned>) {
+        let task = parse_task(text, "t.yaml").unwrap();
+        let r = robot();
+        plan(&task, &r, &r.nominal_base_poses(), &HOME, 0.01)
+    }
+
+    #[test]
+    fn a_square_inside_the_workspace_is_timed_and_passes() {
+        let (o, p) = run(
+            "margin: 0.2\nlimits: {speed: 0.05, accel: 0.2}\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0.1, 0, 0.5, 0, 0, 0]\n  - [0.1, 0.1, 0.5, 0, 0, 0]\n  - [0, 0.1, 0.5, 0, 0, 0]\n  - [0, 0, 0.5, 0, 0, 0]\n",
+        );
+        assert!(o.feasible, "{:?}", o.refusal);
+        // Four 0.1 m sides from rest to rest at 0.05 m/s and 0.2 m/s^2:
+        // 0.1 / 0.05 + 0.05 / 0.2 = 2.25 s each.
+        assert!((o.duration - 9.0).abs() < 0.05, "{}", o.duration);
+        assert!(p.unwrap().approach.is_none());
+        assert!(
+            o.report.min_margin > 0.2 && o.report.max_winch_speed < 0.06,
+            "{:?}",
+            o.report.min_margin
+        );
+        eprintln!(
+            "clearance {} m, margin {} N",
+            o.report.min_clearance, o.report.min_margin
+        );
+    }
+
+    #[test]
+    fn a_path_out_of_the_workspace_is_refused_where_it_leaves() {
+        // Feasible to x = 0.5 m at z = 0.5 m, not at 0.6 m (`taut model
+        // tda`): the refusal names the tension, between the two.
+        let (o, p) = run("poses:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0.7, 0, 0.5, 0, 0, 0]\n");
+        assert!(!o.feasible && p.is_none());
+        let r = o.refusal.unwrap();
+        assert_eq!(r.quantity, "tension", "{r}");
+        assert!((0.5..0.6).contains(&r.pose[0]), "{r}");
+        assert!(!r.cables.is_empty() && r.t > 0.0, "{r}");
+        // A yaw of 0.2 rad is already infeasible.
+        let (o, _) = run("poses:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0, 0, 0.5, 0, 0, 0.2]\n");
+        assert_eq!(o.refusal.unwrap().quantity, "tension");
+    }
+
+    #[test]
+    fn a_timed_path_faster_than_its_limits_is_refused_and_a_far_start_is_approached() {
+        let (o, _) = run(
+            "poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 0.5, pose: [0.1, 0, 0.5, 0, 0, 0]}\n",
+        );
+        let r = o.refusal.unwrap();
+        assert_eq!(r.quantity, "speed", "{r}");
+        assert!(r.value > 0.05 && r.limit == 0.05, "{r}");
+        let (o, p) = run(
+            "poses:\n  - {t: 0, pose: [0.05, 0, 0.5, 0, 0, 0]}\n  - {t: 10, pose: [0.1, 0, 0.5, 0, 0, 0]}\n",
+        );
+        assert!(o.feasible, "{:?}", o.refusal);
+        let p = p.unwrap();
+        let approach = p.approach.expect("a move to the first pose");
+        let (_, end) = approach.span();
+        // 5 cm at 0.05 m/s from rest to rest: 1.25 s, then the 10 s task.
+        assert!(
+            (end - 1.25).abs() < 0.02 && (o.duration - 11.25).abs() < 0.02,
+            "{end} {}",
+            o.duration
+        );
+    }
+
+    #[test]
+    fn the_full_wrench_adds_the_inertial_force_and_moment() {
+        let r = robot();
+        let mut s = timing::Segment::new(&HOME, &HOME, EulerConvention::Xyz).state(0.0);
+        let w0 = check::platform_wrench(&r, &s);
+        assert!((w0[2] + r.platform.mass * r.gravity).abs() < 1e-12);
+        s.acceleration = nalgebra::Vector3::new(1.0, 0.0, 0.0);
+        s.alpha = nalgebra::Vector3::new(0.0, 0.0, 2.0);
+        let w = check::platform_wrench(&r, &s);
+        assert!((w[0] + r.platform.mass).abs() < 1e-12, "{w}");
+        assert!(
+            (w[5] + 2.0 * r.platform.inertia[(2, 2)]).abs() < 1e-12,
+            "{w}"
+        );
+    }
+}
