@@ -102,3 +102,45 @@ fn bad_task_files_exit_2_naming_file_line_and_field() {
     assert_eq!(code, 2);
     assert!(err.contains("--start"), "{err}");
 }
+
+#[test]
+fn the_workspace_slice_ends_where_the_tensions_do() {
+    let robot = robot_path();
+    let args = [
+        "plan",
+        "workspace",
+        "--robot",
+        &robot,
+        "--z",
+        "0.5",
+        "--step",
+        "0.1",
+        "--json",
+    ];
+    let out = taut(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let points = j["points"].as_array().unwrap();
+    assert_eq!(points.len(), 17 * 17);
+    let at = |x: f64| {
+        points
+            .iter()
+            .find(|p| {
+                (p["x"].as_f64().unwrap() - x).abs() < 1e-9 && p["y"].as_f64().unwrap().abs() < 1e-9
+            })
+            .unwrap()
+    };
+    assert_eq!(at(0.5)["feasible"], true);
+    assert_eq!(at(0.6)["feasible"], false);
+    assert!(at(0.0)["margin"].as_f64().unwrap() > 1.6);
+    let feasible = j["feasible"].as_u64().unwrap() as f64;
+    assert!((j["area"].as_f64().unwrap() - feasible * 0.01).abs() < 1e-9);
+    // Neither a height nor a box: bad input.
+    let out = taut(&["plan", "workspace", "--robot", &robot]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--z"));
+}

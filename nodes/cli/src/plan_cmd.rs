@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 use serde_json::json;
 use taut_core::model::PlanarPose;
+use taut_core::task::workspace::{Workspace, axis};
 use taut_core::task::{Outcome, parse_task, plan};
 
 use crate::Failure;
@@ -19,6 +20,11 @@ pub enum PlanCommand {
     /// limits, cable clearance, the floor): `feasible`, `duration`,
     /// `refusal`, `min_margin`, `max_winch_speed`, `samples`, `check_time_s`.
     Check(CheckArgs),
+    /// The wrench-feasible workspace on a grid (a slice at --z or a --box):
+    /// `points` ({x, y, z, feasible, margin}, the margin being the capacity
+    /// margin [N]: how far the best tensions can stay inside their
+    /// bounds), `area` or `volume`, `feasible`, `time_s`.
+    Workspace(WorkspaceArgs),
 }
 
 #[derive(Args)]
@@ -47,7 +53,112 @@ pub struct CheckArgs {
 pub fn run(cmd: PlanCommand) -> Result<(), Failure> {
     match cmd {
         PlanCommand::Check(args) => check(&args),
+        PlanCommand::Workspace(args) => workspace(&args),
     }
+}
+
+#[derive(Args)]
+pub struct WorkspaceArgs {
+    /// Robot description (params/robots/*.yaml).
+    #[arg(long)]
+    robot: PathBuf,
+    /// Mobile base poses "x,y,yaw;x,y,yaw;..." (default: the nominal poses).
+    #[arg(long, allow_hyphen_values = true)]
+    base_poses: Option<String>,
+    /// The EE's orientation roll,pitch,yaw [rad] at every point.
+    #[arg(long, allow_hyphen_values = true, default_value = "0,0,0")]
+    orientation: String,
+    /// A horizontal slice at this height [m], over the bases' extent.
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "region")]
+    z: Option<f64>,
+    /// A box x0,y0,z0,x1,y1,z1 [m].
+    #[arg(long = "box", allow_hyphen_values = true)]
+    region: Option<String>,
+    /// Grid step [m].
+    #[arg(long, default_value_t = 0.02)]
+    step: f64,
+    /// A point counts as feasible when its capacity margin is at least
+    /// this [N].
+    #[arg(long, default_value_t = 0.0)]
+    margin: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The grid's axes: the box's, or the bases' extent at one height.
+fn axes(args: &WorkspaceArgs, bases: &[PlanarPose]) -> Result<[Vec<f64>; 3], Failure> {
+    let n = |a: f64, b: f64| ((b - a) / args.step).round() as usize + 1;
+    let (lo, hi) = match (&args.region, args.z) {
+        (Some(b), _) => match numbers(b, "--box")?[..] {
+            [x0, y0, z0, x1, y1, z1] if x0 <= x1 && y0 <= y1 && z0 <= z1 => {
+                ([x0, y0, z0], [x1, y1, z1])
+            }
+            _ => {
+                return Err(Failure::Input(
+                    "--box: expected x0,y0,z0,x1,y1,z1 with x0 <= x1 ...".into(),
+                ));
+            }
+        },
+        (None, Some(z)) if z.is_finite() => {
+            let xs = bases.iter().map(|b| b.x);
+            let ys = bases.iter().map(|b| b.y);
+            let (x0, x1) = (
+                xs.clone().fold(f64::INFINITY, f64::min),
+                xs.fold(f64::NEG_INFINITY, f64::max),
+            );
+            let (y0, y1) = (
+                ys.clone().fold(f64::INFINITY, f64::min),
+                ys.fold(f64::NEG_INFINITY, f64::max),
+            );
+            ([x0, y0, z], [x1, y1, z])
+        }
+        _ => {
+            return Err(Failure::Input(
+                "give --z Z or --box x0,y0,z0,x1,y1,z1".into(),
+            ));
+        }
+    };
+    Ok(std::array::from_fn(|k| axis(lo[k], hi[k], n(lo[k], hi[k]))))
+}
+
+fn workspace(args: &WorkspaceArgs) -> Result<(), Failure> {
+    let robot = load_robot(&args.robot)?;
+    let bases = match &args.base_poses {
+        Some(s) => base_poses(s)?,
+        None => robot.nominal_base_poses(),
+    };
+    if !(args.step > 1e-4 && args.step.is_finite() && args.margin.is_finite()) {
+        return Err(Failure::Input(
+            "--step must be above 0.1 mm and --margin finite".into(),
+        ));
+    }
+    let orientation = <[f64; 3]>::try_from(numbers(&args.orientation, "--orientation")?)
+        .map_err(|_| Failure::Input("--orientation: expected roll,pitch,yaw".into()))?;
+    let [xs, ys, zs] = axes(args, &bases)?;
+    let clock = std::time::Instant::now();
+    let points = Workspace::new(&robot, &bases).grid(&xs, &ys, &zs, orientation, args.margin);
+    let time_s = clock.elapsed().as_secs_f64();
+    let feasible = points.iter().filter(|p| p.feasible).count();
+    let cell = args.step.powi(if zs.len() > 1 { 3 } else { 2 });
+    let (key, size) = if zs.len() > 1 {
+        ("volume", feasible as f64 * cell)
+    } else {
+        ("area", feasible as f64 * cell)
+    };
+    if args.json {
+        println!(
+            "{}",
+            json!({"points": points, key: size, "feasible": feasible, "time_s": time_s})
+        );
+    } else {
+        println!(
+            "{feasible} of {} points feasible, {key} {size:.4}, in {:.1} ms",
+            points.len(),
+            time_s * 1e3
+        );
+    }
+    Ok(())
 }
 
 fn numbers(s: &str, what: &str) -> Result<Vec<f64>, Failure> {

@@ -2,7 +2,8 @@
 //! path on the MCDPR, its poses untimed (the time scaling runs too), every
 //! 10 ms sample checked with the exact TDA under the full wrench; against
 //! the same check with a clarabel QP per sample, in the same run, on one
-//! core.
+//! core. And a 100 x 100 slice of the workspace with each point's
+//! capacity margin, against a QP per feasibility test.
 //!
 //!   cargo bench -p taut_core --bench task
 
@@ -10,6 +11,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use taut_core::model::{EulerConvention, Robot, parse_robot};
+use taut_core::task::workspace::{Workspace, axis};
 use taut_core::task::{Checker, Limits, Poses, Task, plan_with};
 use taut_core::tda::Method;
 
@@ -86,5 +88,35 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// A 100 x 100 slice of the workspace at z = 0.5 m over the bases' square
+/// (1.6 m: 16 mm steps), each point's capacity margin to 1 mN; against the
+/// same bisection with a clarabel QP per test.
+fn workspace(c: &mut Criterion) {
+    let robot = robot();
+    let bases = robot.nominal_base_poses();
+    let xs = axis(-0.8, 0.8, 100);
+    let run = |method: Method| {
+        let mut ws = Workspace::new(&robot, &bases).with_method(method);
+        ws.grid(&xs, &xs, &[0.5], [0.0; 3], 0.0)
+    };
+    let (exact, qp) = (run(Method::Exact), run(Method::Qp));
+    let feasible = exact.iter().filter(|p| p.feasible).count();
+    let worst = exact
+        .iter()
+        .zip(&qp)
+        .filter(|(a, _)| a.margin > -2.0)
+        .map(|(a, b)| (a.margin - b.margin).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "workspace slice: {feasible} of 10000 feasible, margins above -2 N within {worst:.4} N of the QP's"
+    );
+    assert!(feasible > 3000 && worst < 0.01);
+    let mut g = c.benchmark_group("workspace_100x100");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    g.bench_function("exact_tda", |b| b.iter(|| run(Method::Exact)));
+    g.bench_function("qp_per_test", |b| b.iter(|| run(Method::Qp)));
+    g.finish();
+}
+
+criterion_group!(benches, bench, workspace);
 criterion_main!(benches);

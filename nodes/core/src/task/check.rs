@@ -64,6 +64,42 @@ pub struct Report {
     pub trace: Vec<[f64; 3]>,
 }
 
+/// The robot's cables with its bases placed: the IK's and the statics'
+/// buffers (the check's and the workspace's).
+pub struct Rig {
+    pulleys: Vec<Pulley>,
+    anchors: Vec<Vector3<f64>>,
+    pub ids: Vec<u32>,
+    pub cables: Vec<CableState>,
+    /// The structure matrix, after [`Rig::structure`].
+    pub w: Matrix6xX<f64>,
+}
+
+impl Rig {
+    pub fn new(robot: &Robot, bases: &[PlanarPose]) -> Self {
+        let n = robot.cables.len();
+        Self {
+            pulleys: robot.world_pulleys(bases),
+            anchors: robot.cables.iter().map(|c| c.anchor).collect(),
+            ids: robot.cables.iter().map(|c| c.id).collect(),
+            cables: Vec::with_capacity(n),
+            w: Matrix6xX::zeros(n),
+        }
+    }
+
+    /// The cables at `pose` (IK); false if unreachable.
+    pub fn set(&mut self, pose: &Pose) -> bool {
+        let ids = &self.ids;
+        let (p, a) = (&self.pulleys, &self.anchors);
+        inverse_kinematics_into(p, a, |i| ids[i], pose, &mut self.cables).is_ok()
+    }
+
+    /// The structure matrix of the cables as last set.
+    pub fn structure(&mut self) {
+        structure_matrix_into(&self.cables, &mut self.w);
+    }
+}
+
 /// The robot's limits a path is checked against.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
@@ -77,11 +113,7 @@ pub struct Bounds {
 pub struct Checker {
     robot: Robot,
     conv: EulerConvention,
-    pulleys: Vec<Pulley>,
-    anchors: Vec<Vector3<f64>>,
-    ids: Vec<u32>,
-    cables: Vec<CableState>,
-    w: Matrix6xX<f64>,
+    rig: Rig,
     tda: TdaSolver,
     solution: Solution,
     lo: Vec<f64>,
@@ -91,13 +123,8 @@ pub struct Checker {
 
 impl Checker {
     pub fn new(robot: &Robot, bases: &[PlanarPose], conv: EulerConvention, margin: f64) -> Self {
-        let n = robot.cables.len();
         Self {
-            pulleys: robot.world_pulleys(bases),
-            anchors: robot.cables.iter().map(|c| c.anchor).collect(),
-            ids: robot.cables.iter().map(|c| c.id).collect(),
-            cables: Vec::with_capacity(n),
-            w: Matrix6xX::zeros(n),
+            rig: Rig::new(robot, bases),
             tda: TdaSolver::new(),
             solution: Solution::empty(Method::Exact),
             lo: robot.tension_min().iter().map(|t| t + margin).collect(),
@@ -117,23 +144,16 @@ impl Checker {
 
     /// The cables' lengths at `pose` (None: unreachable).
     pub fn lengths(&mut self, pose: &Pose) -> Option<Vec<f64>> {
-        let mut out = Vec::with_capacity(self.ids.len());
+        let mut out = Vec::with_capacity(self.rig.ids.len());
         self.lengths_into(pose, &mut out).then_some(out)
     }
 
     /// The cables' lengths at `pose` into `out`; false if unreachable.
     fn lengths_into(&mut self, pose: &Pose, out: &mut Vec<f64>) -> bool {
-        let ids = &self.ids;
-        let ik = inverse_kinematics_into(
-            &self.pulleys,
-            &self.anchors,
-            |i| ids[i],
-            pose,
-            &mut self.cables,
-        );
+        let reached = self.rig.set(pose);
         out.clear();
-        out.extend(self.cables.iter().map(|c| c.length));
-        ik.is_ok()
+        out.extend(self.rig.cables.iter().map(|c| c.length));
+        reached
     }
 
     /// The whole path at `step` [s]: the first refusal, and the report.
@@ -239,7 +259,7 @@ impl Checker {
         let lengths = &history.make_contiguous()[from..];
         let (fastest, broken) = self.winch_rates(lengths, &times[from..], bounds);
         report.max_winch_speed = report.max_winch_speed.max(fastest);
-        broken.map(|(q, c, v, lim)| (q, vec![self.ids[c]], v, lim))
+        broken.map(|(q, c, v, lim)| (q, vec![self.rig.ids[c]], v, lim))
     }
 
     /// The fastest winch [m/s] and a winch limit broken: backward
@@ -286,16 +306,16 @@ impl Checker {
         bounds: &Bounds,
         report: &mut Report,
     ) -> Option<(&'static str, Vec<u32>, f64, f64)> {
-        for (c, s) in self.cables.iter().enumerate() {
+        for (c, s) in self.rig.cables.iter().enumerate() {
             let z = pose.position.z + s.arm.z;
             if z < 0.0 {
-                return Some(("floor", vec![self.ids[c]], z, 0.0));
+                return Some(("floor", vec![self.rig.ids[c]], z, 0.0));
             }
         }
         let seg = |s: &CableState| (pose.position + s.arm, s.exit);
-        for i in 0..self.cables.len() {
-            for j in i + 1..self.cables.len() {
-                let (a, b) = (seg(&self.cables[i]), seg(&self.cables[j]));
+        for i in 0..self.rig.cables.len() {
+            for j in i + 1..self.rig.cables.len() {
+                let (a, b) = (seg(&self.rig.cables[i]), seg(&self.rig.cables[j]));
                 // Boxes apart by more than anything that counts: the exact
                 // distance could neither break the clearance nor lower the
                 // least one seen.
@@ -308,7 +328,7 @@ impl Checker {
                 if d < bounds.clearance {
                     return Some((
                         "clearance",
-                        vec![self.ids[i], self.ids[j]],
+                        vec![self.rig.ids[i], self.rig.ids[j]],
                         d,
                         bounds.clearance,
                     ));
@@ -322,10 +342,10 @@ impl Checker {
     /// under the full wrench; or the worst violated bound (cable ids,
     /// tension, limit).
     fn tension_margin(&mut self, state: &State) -> Result<f64, (Vec<u32>, f64, f64)> {
-        structure_matrix_into(&self.cables, &mut self.w);
+        self.rig.structure();
         let wrench = platform_wrench(&self.robot, state);
         let problem = Problem {
-            structure: &self.w,
+            structure: &self.rig.w,
             wrench: &wrench,
             t_min: &self.lo,
             t_max: &self.hi,
@@ -340,8 +360,8 @@ impl Checker {
                     .total_cmp(&(b.tension - b.limit).abs())
             });
             return Err(match worst {
-                Some(v) => (vec![self.ids[v.cable]], v.tension, v.limit),
-                None => (self.ids.clone(), f64::NAN, f64::NAN),
+                Some(v) => (vec![self.rig.ids[v.cable]], v.tension, v.limit),
+                None => (self.rig.ids.clone(), f64::NAN, f64::NAN),
             });
         }
         let (t_min, t_max) = (self.robot.tension_min(), self.robot.tension_max());

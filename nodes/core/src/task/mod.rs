@@ -3,7 +3,9 @@
 //!
 //! - [`file`]: the task file (YAML or CSV) and its errors;
 //! - [`timing`]: the path through the poses and its time scaling;
-//! - [`check`]: the check along the timed path, and its refusal.
+//! - [`check`]: the check along the timed path, and its refusal;
+//! - [`workspace`]: the wrench-feasible workspace on a grid, with each
+//!   point's capacity margin.
 //!
 //! [`plan`] puts them together: from where the EE is to the task's first
 //! pose (when it is farther than 1 mm or 0.01 rad), then the task.
@@ -11,6 +13,7 @@
 pub mod check;
 pub mod file;
 pub mod timing;
+pub mod workspace;
 
 use serde::Serialize;
 

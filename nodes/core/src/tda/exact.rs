@@ -58,8 +58,10 @@ pub fn nearest_in_polygon(
         .sum::<f64>()
         .sqrt()
         + 1.0;
-    let mut poly = [[0.0f64; 2]; MAX_VERTICES];
-    let mut next = [[0.0f64; 2]; MAX_VERTICES];
+    let (mut a_buf, mut b_buf) = ([[0.0f64; 2]; MAX_VERTICES], [[0.0f64; 2]; MAX_VERTICES]);
+    // The polygon and the clip's output swap as references: swapping the
+    // arrays themselves copied 2 KB per half-plane.
+    let (mut poly, mut next) = (&mut a_buf, &mut b_buf);
     poly[..4].copy_from_slice(&[
         [-radius, -radius],
         [radius, -radius],

@@ -220,6 +220,80 @@ impl TdaSolver {
         Ok(())
     }
 
+    /// The capacity margin of `p`: the largest delta such that some
+    /// equilibrium W f + w = 0 has t_min + delta <= f <= t_max - delta
+    /// (negative: by how much the best one is out), to `resolution` [N].
+    /// Bisection on delta, feasibility being monotone in it, each test on
+    /// the kernel's polytope as the exact method clips it; it starts from
+    /// the closed form's own margin (lambda = 0 achieves it). Margins below
+    /// -(t_max - t_min) (far outside) are reported as that.
+    pub fn capacity_margin(&mut self, p: &Problem, resolution: f64) -> Result<f64, Error> {
+        self.capacity_margin_near(p, resolution, None)
+    }
+
+    /// [`TdaSolver::capacity_margin`] knowing it is likely near `hint` (a
+    /// prediction from the neighbouring grid points): the bisection starts
+    /// from a bracket of +-0.02 N around it when the two tests around it
+    /// say so.
+    pub fn capacity_margin_near(
+        &mut self,
+        p: &Problem,
+        resolution: f64,
+        hint: Option<f64>,
+    ) -> Result<f64, Error> {
+        check(p)?;
+        let chol = self.closed_form(p)?;
+        self.kernel_basis(p.structure, &chol);
+        const NEAR: f64 = 0.02;
+        if let Some(h) = hint.filter(|h| h.is_finite())
+            && self.holds_shrunk(p, h - NEAR)
+            && !self.holds_shrunk(p, h + NEAR)
+        {
+            return Ok(self.bisect(p, h - NEAR, h + NEAR, resolution));
+        }
+        let n = self.f_cf.len();
+        let own = |c: usize| (self.f_cf[c] - p.t_min[c]).min(p.t_max[c] - self.f_cf[c]);
+        let hi = (0..n)
+            .map(|c| 0.5 * (p.t_max[c] - p.t_min[c]))
+            .fold(f64::INFINITY, f64::min);
+        let floor = -2.0 * hi;
+        let mut lo = (0..n).map(own).fold(f64::INFINITY, f64::min);
+        if lo < floor {
+            if !self.holds_shrunk(p, floor) {
+                return Ok(floor);
+            }
+            lo = floor;
+        }
+        Ok(self.bisect(p, lo, hi, resolution))
+    }
+
+    /// The largest delta in [lo, hi] that holds (lo does), to `resolution`.
+    fn bisect(&self, p: &Problem, mut lo: f64, mut hi: f64, resolution: f64) -> f64 {
+        while hi - lo > resolution {
+            let mid = 0.5 * (lo + hi);
+            if self.holds_shrunk(p, mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
+
+    /// Some f = f_cf + N lambda inside the bounds shrunk by `delta`.
+    fn holds_shrunk(&self, p: &Problem, delta: f64) -> bool {
+        let n = self.f_cf.len();
+        let r = self.basis.len() / n;
+        let lo = |c: usize| p.t_min[c] + delta - self.f_cf[c];
+        let hi = |c: usize| p.t_max[c] - delta - self.f_cf[c];
+        match r {
+            0 => (0..n).all(|c| lo(c) <= 0.0 && hi(c) >= 0.0),
+            1 => exact::nearest_in_interval(&self.basis, lo, hi).is_some(),
+            2 => matches!(exact::nearest_in_polygon(&self.basis, lo, hi), Ok(Some(_))),
+            _ => matches!(exact::least_distance(&self.basis, r, lo, hi), Ok(Some(_))),
+        }
+    }
+
     /// f_cf = f_ref + W^T G^-1 (-w - W f_ref), G = W W^T [HTLCA Eqs. 10-11].
     fn closed_form(&mut self, p: &Problem) -> Result<Cholesky<f64, U6>, Error> {
         let w = p.structure;
