@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CableCommand.msg"
   "msg/CalibrationResult.msg"
   "action/MoveTo.action"
+  "action/FollowPath.action"
   "action/Calibrate.action"
   "action/CalibrateRouting.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs

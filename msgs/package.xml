@@ -3,7 +3,7 @@
 <package format="3">
   <name>taut_msgs</name>
   <version>0.1.0</version>
-  <description>taut's own ROS 2 interfaces: the master's cable commands, the MoveTo and calibration actions and their results</description>
+  <description>taut's own ROS 2 interfaces: the master's cable commands, the MoveTo, FollowPath and calibration actions and their results</description>
   <maintainer email="maintainers@taut.invalid">taut</maintainer>
   <license>Apache-2.0</license>
 

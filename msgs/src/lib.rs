@@ -169,6 +169,7 @@ macro_rules! for_all_messages {
             JointState,
             Imu,
             Odometry,
+            NavPath,
             KeyValue,
             DiagnosticStatus,
             DiagnosticArray,
@@ -207,7 +208,7 @@ pub fn definition_of(ros_name: &str) -> Option<String> {
 #[macro_export]
 macro_rules! for_all_actions {
     ($m:ident) => {
-        $m!(Calibrate, CalibrateRouting, MoveTo)
+        $m!(Calibrate, CalibrateRouting, FollowPath, MoveTo)
     };
 }
 

@@ -154,6 +154,62 @@ ros_action!(
     }
 );
 
+/// Goal of `action/FollowPath.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathGoal {
+    pub frame_id: String,
+    pub poses: Vec<Pose>,
+    pub times: Vec<f64>,
+    pub margin: f64,
+    pub speed: f64,
+    pub accel: f64,
+    pub angular_speed: f64,
+    pub angular_accel: f64,
+}
+
+/// Result of `action/FollowPath.action`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathResult {
+    pub success: bool,
+    pub result: String,
+    pub message: String,
+    pub duration: f64,
+    pub min_margin: f64,
+    pub final_error: f64,
+    pub refusal_time: f64,
+    pub refusal_pose: Vec<f64>,
+    pub refusal_quantity: String,
+    pub refusal_cables: Vec<u32>,
+    pub refusal_value: f64,
+    pub refusal_limit: f64,
+}
+
+/// Feedback of `action/FollowPath.action`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathFeedback {
+    pub time: f64,
+    pub pose_index: u32,
+    pub min_margin: f64,
+    pub tracking_error: f64,
+}
+
+ros_action!(
+    FollowPath,
+    "taut_msgs",
+    "FollowPath",
+    include_str!("../action/FollowPath.action"),
+    FollowPathGoal,
+    FollowPathResult,
+    FollowPathFeedback,
+    |why| FollowPathResult {
+        success: false,
+        result: "aborted".into(),
+        message: why.into(),
+        final_error: f64::NAN,
+        ..Default::default()
+    }
+);
+
 ros_action!(
     MoveTo,
     "taut_msgs",

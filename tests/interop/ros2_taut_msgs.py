@@ -7,6 +7,13 @@ would.
         sends a taut_msgs/action/MoveTo goal to /move_to and waits for the
         result; prints {"commands": N, "names": [...], "sequences_increase",
         "tensions": [min, max], "accepted", "feedback": N, "result": {...}}
+    ros2_taut_msgs.py follow CANCEL_AFTER
+        sends a taut_msgs/action/FollowPath goal with a NaN pose (refused:
+        its result), then a 20 cm L at 5 cm/s, reads its feedback, cancels it
+        CANCEL_AFTER seconds after acceptance and waits for its result; reads
+        the latched /ee_path (nav_msgs/Path); prints {"refused": {...},
+        "accepted", "feedback": N, "last_feedback": {...}, "cancel_code",
+        "status", "result": {...}, "ee_path": N}
     ros2_taut_msgs.py calibrate ACTION
         sends a taut_msgs/action/Calibrate goal (no acquisition) and prints
         its result with the nested taut_msgs/msg/CalibrationResult
@@ -19,7 +26,11 @@ import time
 
 import rclpy
 from rclpy.action import ActionClient
-from taut_msgs.action import Calibrate, MoveTo
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import Pose
+from nav_msgs.msg import Path
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from taut_msgs.action import Calibrate, FollowPath, MoveTo
 from taut_msgs.msg import CableCommand
 
 
@@ -62,6 +73,64 @@ def move(node, x, y, z, duration):
     return 0
 
 
+def pose(x, y, z):
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = x, y, z
+    p.orientation.w = 1.0
+    return p
+
+
+def follow(node, cancel_after):
+    paths = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(Path, "/ee_path", paths.append, latched)
+    client = ActionClient(node, FollowPath, "/follow_path")
+    if not client.wait_for_server(timeout_sec=10.0):
+        print(json.dumps({"error": "no /follow_path server"}))
+        return 1
+    out = {}
+    bad = FollowPath.Goal(frame_id="world", poses=[pose(0.0, 0.0, 0.5), pose(float("nan"), 0.0, 0.5)])
+    handle = wait(node, client.send_goal_async(bad), 10.0)
+    if handle and handle.accepted:
+        r = wait(node, handle.get_result_async(), 10.0)
+        if r is not None:
+            out["refused"] = {"status": r.status, "success": r.result.success,
+                              "result": r.result.result, "message": r.result.message}
+    goal = FollowPath.Goal(frame_id="world", margin=0.2, speed=0.05,
+                           poses=[pose(0.0, 0.0, 0.5), pose(0.1, 0.0, 0.5), pose(0.1, 0.1, 0.5)])
+    feedback = []
+    handle = wait(node, client.send_goal_async(goal, feedback_callback=feedback.append), 10.0)
+    out["accepted"] = bool(handle and handle.accepted)
+    if not out["accepted"]:
+        print(json.dumps(out), flush=True)
+        return 1
+    accepted = time.time()
+    while time.time() < accepted + cancel_after:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    cancel = wait(node, handle.cancel_goal_async(), 10.0)
+    out["cancel_code"] = cancel.return_code if cancel is not None else None
+    r = wait(node, handle.get_result_async(), 30.0)
+    if r is not None:
+        out["status"] = r.status
+        out["canceled"] = r.status == GoalStatus.STATUS_CANCELED
+        out["result"] = {"success": r.result.success, "result": r.result.result,
+                         "message": r.result.message, "duration": r.result.duration,
+                         "min_margin": r.result.min_margin}
+    end = time.time() + 2.0
+    while not paths and time.time() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    out["feedback"] = len(feedback)
+    if feedback:
+        f = feedback[-1].feedback
+        out["last_feedback"] = {"time": f.time, "pose_index": f.pose_index,
+                                "min_margin": f.min_margin, "tracking_error": f.tracking_error}
+    out["ee_path"] = len(paths[-1].poses) if paths else 0
+    out["ee_path_frame"] = paths[-1].header.frame_id if paths else ""
+    print(json.dumps(out), flush=True)
+    return 0
+
+
 def calibrate(node, name):
     client = ActionClient(node, Calibrate, name)
     if not client.wait_for_server(timeout_sec=10.0):
@@ -91,6 +160,8 @@ if __name__ == "__main__":
     mode = sys.argv[1]
     if mode == "move":
         code = move(peer, *map(float, sys.argv[2:6]))
+    elif mode == "follow":
+        code = follow(peer, float(sys.argv[2]))
     elif mode == "calibrate":
         code = calibrate(peer, sys.argv[2])
     else:

@@ -1,8 +1,9 @@
 //! msgs/ as a ROS 2 interface package: built by rosidl from the Jazzy
 //! wheels (ament_cmake, rosidl_default_generators; Debian's cmake and g++),
 //! then used from rclpy (rmw_fastrtps_cpp) against the running taut nodes:
-//! a MoveTo goal to the master, /base_1/cable_command echoed, a Calibrate
-//! goal to the calibration node. Private network namespaces throughout.
+//! a MoveTo goal to the master, /base_1/cable_command echoed, a FollowPath
+//! goal with its feedback, a cancel and /ee_path, a Calibrate goal to the
+//! calibration node. Private network namespaces throughout.
 
 mod common;
 
@@ -120,6 +121,26 @@ fn run(py: &Path, install: &Path, script: &str) -> Option<(Vec<Value>, String)> 
     ))
 }
 
+/// A shell script that starts the simulated fleet over DDS (exact geometry,
+/// the master holding home with `master_args`), runs the rclpy peer's
+/// `mode` against it and prints the peer's exit code.
+fn with_fleet(master_args: &str, mode: &str) -> String {
+    format!(
+        r#"
+robot=params/robots/mcdpr_4base_8cable.yaml
+$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml > /dev/null 2>&1 &
+for b in 1 2 3 4; do
+  $TAUT base --ros-args -r __ns:=/base_$b -p robot:=$robot -p base_id:=$b -p cable_ea:=1000.0 > /dev/null 2>&1 &
+done
+$TAUT master --ros-args -p robot:=$robot -p circle.radius:=0.0 {master_args} > /dev/null 2>&1 &
+sleep 2
+$PY tests/interop/ros2_taut_msgs.py {mode}
+echo "{{\"peer_exit\": $?}}"
+kill -INT $(jobs -p); wait
+"#
+    )
+}
+
 #[test]
 fn rclpy_moves_the_ee_through_the_built_move_to_and_echoes_cable_commands() {
     let Some(py) = common::python("rclpy, action_msgs.msg") else {
@@ -128,19 +149,8 @@ fn rclpy_moves_the_ee_through_the_built_move_to_and_echoes_cable_commands() {
     let Some(install) = built(&py) else {
         return;
     };
-    let script = r#"
-robot=params/robots/mcdpr_4base_8cable.yaml
-$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml > /dev/null 2>&1 &
-for b in 1 2 3 4; do
-  $TAUT base --ros-args -r __ns:=/base_$b -p robot:=$robot -p base_id:=$b -p cable_ea:=1000.0 > /dev/null 2>&1 &
-done
-$TAUT master --ros-args -p robot:=$robot -p circle.radius:=0.0 > /dev/null 2>&1 &
-sleep 2
-$PY tests/interop/ros2_taut_msgs.py move 0.04 0.02 0.53 1.5
-echo "{\"peer_exit\": $?}"
-kill -INT $(jobs -p); wait
-"#;
-    let Some((docs, err)) = run(&py, &install, script) else {
+    let script = with_fleet("", "move 0.04 0.02 0.53 1.5");
+    let Some((docs, err)) = run(&py, &install, &script) else {
         return;
     };
     assert!(docs.iter().any(|d| d["peer_exit"] == 0), "{docs:?}\n{err}");
@@ -164,6 +174,47 @@ kill -INT $(jobs -p); wait
         t[0].as_f64().unwrap() >= 0.5 && t[1].as_f64().unwrap() <= 5.0,
         "{m}"
     );
+}
+
+#[test]
+fn rclpy_follows_a_path_through_the_built_follow_path_with_feedback_and_a_cancel() {
+    let Some(py) = common::python("rclpy, action_msgs.msg, nav_msgs.msg") else {
+        return;
+    };
+    let Some(install) = built(&py) else {
+        return;
+    };
+    let script = with_fleet("-p hold_time:=0.0", "follow 1.5");
+    let Some((docs, err)) = run(&py, &install, &script) else {
+        return;
+    };
+    assert!(docs.iter().any(|d| d["peer_exit"] == 0), "{docs:?}\n{err}");
+    let m = docs
+        .iter()
+        .find(|d| d.get("accepted").is_some())
+        .expect("the peer's report");
+    // The NaN goal: ended at once with the refusal as its result (ABORTED).
+    assert_eq!(m["refused"]["status"], 6, "{m}");
+    assert_eq!(m["refused"]["result"], "refused", "{m}");
+    let why = m["refused"]["message"].as_str().unwrap();
+    assert!(why.contains("pose 1 is not finite"), "{m}");
+    // The L: accepted, feedback at 10 Hz until the cancel, which the
+    // master took (ERROR_NONE) and ended as CANCELED after its stop.
+    assert_eq!(m["accepted"], true, "{m}");
+    assert_eq!(m["cancel_code"], 0, "{m}");
+    assert_eq!(m["status"], 5, "{m}");
+    assert_eq!(m["result"]["result"], "canceled", "{m}");
+    assert!(m["result"]["duration"].as_f64().unwrap() > 4.0, "{m}");
+    let n = m["feedback"].as_u64().unwrap();
+    assert!((10..=40).contains(&n), "{m}");
+    let f = &m["last_feedback"];
+    assert_eq!(f["pose_index"], 0, "canceled on the first side: {m}");
+    assert!(f["time"].as_f64().unwrap() > 0.5, "{m}");
+    assert!(f["min_margin"].as_f64().unwrap() > 0.2, "{m}");
+    assert!(f["tracking_error"].as_f64().unwrap() < 0.01, "{m}");
+    // /ee_path: the task's path at 0.1 s, latched, in the world frame.
+    assert!(m["ee_path"].as_u64().unwrap() > 40, "{m}");
+    assert_eq!(m["ee_path_frame"], "world", "{m}");
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! it to be accepted and done, print the result as JSON. Exit 0 when it
 //! succeeded, 1 when it was rejected or aborted (or no server answered).
 //! - `move-to`: an EE move through the master's `/move_to`.
+//! - `follow-path`: a task file through the master's `/follow_path`.
 //! - `calibrate`: the calibration node's `calibrate` (initial pose).
 
 use std::time::{Duration, Instant};
@@ -9,9 +10,10 @@ use std::time::{Duration, Instant};
 use clap::Subcommand;
 use serde_json::{Value, json};
 use taut_core::node::PoseQ;
+use taut_core::task::Poses;
 use taut_msgs::{
-    Calibrate, CalibrateFeedback, CalibrateGoal, CalibrateRouting, CalibrateRoutingGoal, MoveTo,
-    MoveToGoal,
+    Calibrate, CalibrateFeedback, CalibrateGoal, CalibrateRouting, CalibrateRoutingGoal,
+    FollowPath, FollowPathFeedback, FollowPathGoal, MoveTo, MoveToGoal,
 };
 use taut_ros::{CallOutcome, RosNode, configure};
 
@@ -28,6 +30,18 @@ pub enum ActionCommand {
         duration: f64,
         /// Give up after this many seconds.
         #[arg(long, default_value_t = 15.0)]
+        timeout: f64,
+    },
+    /// A task file (docs/TASKS.md) through the master's `/follow_path`:
+    /// checked whole before it moves, run, its result; exit 1 when refused,
+    /// aborted or canceled, 2 on a bad file.
+    FollowPath {
+        task: std::path::PathBuf,
+        /// Ask the master to cancel this many seconds after acceptance (a
+        /// smooth stop, then hold).
+        #[arg(long)]
+        cancel_after: Option<f64>,
+        #[arg(long, default_value_t = 600.0)]
         timeout: f64,
     },
     /// Initial-pose self-calibration through a calibration node's action.
@@ -62,6 +76,7 @@ fn call<A: taut_ros::Action>(
     name: &str,
     goal: A::Goal,
     timeout: f64,
+    cancel_after: Option<Duration>,
     feedback: impl FnMut(A::Feedback),
 ) -> Result<(String, A::Result), Failure> {
     let (_, cfg) = configure(&[], "taut_action", "/").map_err(|e| Failure::Input(e.to_string()))?;
@@ -70,7 +85,12 @@ fn call<A: taut_ros::Action>(
         .action_client::<A>(name)
         .map_err(|e| Failure::Compute(e.to_string()))?;
     match client
-        .call(goal, Duration::from_secs_f64(timeout), feedback)
+        .call(
+            goal,
+            Duration::from_secs_f64(timeout),
+            cancel_after,
+            feedback,
+        )
         .map_err(|e| Failure::Compute(e.to_string()))?
     {
         CallOutcome::Rejected => {
@@ -79,6 +99,68 @@ fn call<A: taut_ros::Action>(
         }
         CallOutcome::Done { status, result } => Ok((status, result)),
     }
+}
+
+/// `taut action follow-path`: the task file as a goal, its feedback and
+/// result as JSON (`feedback`: how many came, the last one).
+fn follow_path(
+    task: &std::path::Path,
+    cancel_after: Option<f64>,
+    timeout: f64,
+) -> Result<(), Failure> {
+    let t = crate::plan_cmd::read_task(task)?;
+    if let Some(c) = cancel_after.filter(|c| !(c.is_finite() && *c >= 0.0)) {
+        return Err(Failure::Input(format!("--cancel-after: {c} is not a time")));
+    }
+    let pose = |z: &[f64; 6]| taut_ros::convert::pose(&PoseQ::from_zeta(z));
+    let (times, poses) = match &t.poses {
+        Poses::Untimed(p) => (Vec::new(), p.iter().map(pose).collect()),
+        Poses::Timed(p) => (
+            p.iter().map(|q| q.0).collect(),
+            p.iter().map(|q| pose(&q.1)).collect(),
+        ),
+    };
+    let goal = FollowPathGoal {
+        frame_id: taut_core::task::file::FRAME.into(),
+        poses,
+        times,
+        margin: t.margin,
+        speed: t.limits.speed,
+        accel: t.limits.accel,
+        angular_speed: t.limits.angular_speed,
+        angular_accel: t.limits.angular_accel,
+    };
+    let started = Instant::now();
+    let (mut count, mut last) = (0u64, FollowPathFeedback::default());
+    let cancel = cancel_after.map(Duration::from_secs_f64);
+    let (status, r) = call::<FollowPath>("/follow_path", goal, timeout, cancel, |f| {
+        count += 1;
+        last = f;
+    })?;
+    let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+    let refusal = (!r.refusal_quantity.is_empty()).then(|| {
+        json!({
+            "t": r.refusal_time, "pose": r.refusal_pose, "quantity": r.refusal_quantity,
+            "cables": r.refusal_cables, "value": r.refusal_value, "limit": r.refusal_limit,
+        })
+    });
+    let out = json!({
+        "accepted": true,
+        "status": status,
+        "success": r.success,
+        "result": r.result,
+        "message": r.message,
+        "duration": r.duration,
+        "min_margin": finite(r.min_margin),
+        "final_error": finite(r.final_error),
+        "refusal": refusal,
+        "feedback": {
+            "count": count, "time": last.time, "pose_index": last.pose_index,
+            "min_margin": finite(last.min_margin), "tracking_error": finite(last.tracking_error),
+        },
+        "seconds": started.elapsed().as_secs_f64(),
+    });
+    report(out, r.success, &r.message)
 }
 
 fn report(out: Value, success: bool, message: &str) -> Result<(), Failure> {
@@ -107,8 +189,9 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
             };
             let started = Instant::now();
             let mut last_progress = 0.0;
-            let (status, result) =
-                call::<MoveTo>("/move_to", goal, timeout, |f| last_progress = f.progress)?;
+            let (status, result) = call::<MoveTo>("/move_to", goal, timeout, None, |f| {
+                last_progress = f.progress
+            })?;
             let out = json!({
                 "accepted": true,
                 "status": status,
@@ -120,6 +203,11 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
             });
             report(out, result.success, &result.message)
         }
+        ActionCommand::FollowPath {
+            task,
+            cancel_after,
+            timeout,
+        } => follow_path(&task, cancel_after, timeout),
         ActionCommand::Calibrate {
             name,
             acquire,
@@ -128,10 +216,13 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
         } => {
             let started = Instant::now();
             let mut last = CalibrateFeedback::default();
-            let (status, r) =
-                call::<Calibrate>(&name, CalibrateGoal { acquire, sensors }, timeout, |f| {
-                    last = f
-                })?;
+            let (status, r) = call::<Calibrate>(
+                &name,
+                CalibrateGoal { acquire, sensors },
+                timeout,
+                None,
+                |f| last = f,
+            )?;
             let c = &r.result;
             let out = json!({
                 "accepted": true,
@@ -161,6 +252,7 @@ pub fn run(cmd: ActionCommand) -> Result<(), Failure> {
                 &name,
                 CalibrateRoutingGoal { min_poses },
                 timeout,
+                None,
                 |_| {},
             )?;
             let nan_null = |v: &[f64]| -> Vec<Value> {

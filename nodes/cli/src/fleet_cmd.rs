@@ -28,7 +28,7 @@ use crate::monitor::Monitor;
 #[derive(Subcommand, Clone)]
 pub enum FleetCommand {
     /// Run sim + bases + master for a scenario and print the summary.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// The fleet's metrics from its topics (what `run` starts on a host of
     /// its own): prints them as JSON when stopped (SIGINT/SIGTERM).
     #[command(hide = true)]
@@ -88,6 +88,12 @@ pub struct RunArgs {
     /// from what went over DDS).
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Run this task file (docs/TASKS.md) through the master's
+    /// `/follow_path` once the fleet is up (the circle's radius defaults to
+    /// 0): the run ends 1 s after its result (`--duration` caps it) and the
+    /// summary has a `task` object; exit 1 unless it succeeded.
+    #[arg(long)]
+    task: Option<PathBuf>,
 }
 
 struct Proc {
@@ -358,7 +364,7 @@ impl LiveMonitor {
 
 pub fn run(cmd: FleetCommand) -> Result<(), Failure> {
     match cmd {
-        FleetCommand::Run(args) => run_fleet(args),
+        FleetCommand::Run(args) => run_fleet(*args),
         FleetCommand::Monitor { robot, hold_time } => monitor(&robot, hold_time),
     }
 }
@@ -385,8 +391,12 @@ fn run_fleet(cmd: RunArgs) -> Result<(), Failure> {
         report: Some(out), ..
     } = &cmd
     else {
-        println!("{}", run_once(cmd)?);
-        return Ok(());
+        let summary = run_once(cmd)?;
+        println!("{summary}");
+        return match summary["task"]["result"].as_str() {
+            None | Some("succeeded") => Ok(()),
+            Some(r) => Err(Failure::Compute(format!("task {r}"))),
+        };
     };
     let out = out.clone();
     let scratch = std::env::temp_dir().join(format!("taut-fleet-report-{}", std::process::id()));
@@ -482,6 +492,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         hold_time,
         control_time,
         no_htlca,
+        task,
         ..
     } = cmd;
     let text = std::fs::read_to_string(scenario)
@@ -503,7 +514,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         .map_err(|r| Failure::Input(format!("{}: initial pose: {r}", scenario.display())))?;
     let opts = FleetOptions {
         htlca: !no_htlca,
-        radius: *radius,
+        radius: radius.or(task.as_ref().map(|_| 0.0)),
         period: *period,
         hold_time: *hold_time,
         control_time: *control_time,
@@ -532,8 +543,14 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         host_wrapper,
         restart,
         foxglove,
+        task,
         ..
     } = cmd;
+    // A bad task file stops the run before anything starts.
+    let goal = task
+        .as_deref()
+        .map(crate::plan_cmd::read_task)
+        .transpose()?;
     let scenario_name = parse_scenario(&std::fs::read_to_string(&scenario).unwrap_or_default(), "")
         .map(|s| s.name)
         .unwrap_or_default();
@@ -607,13 +624,33 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
     let mut args = vec![s("master")];
     args.extend(ros_args(&params.master));
     procs.push(launcher.spawn("master", &args)?);
+    let mut client = match &task {
+        Some(file) => {
+            // The master's first commands first: the task starts from them.
+            std::thread::sleep(Duration::from_millis(500));
+            let args = [s("action"), s("follow-path"), file.display().to_string()];
+            let mut args = args.to_vec();
+            args.extend([s("--timeout"), format!("{duration}")]);
+            Some(launcher.spawn("task", &args)?)
+        }
+        None => None,
+    };
+    let mut task_over: Option<Instant> = None;
     let mut restarts = std::collections::BTreeMap::<String, Vec<Value>>::new();
 
     // Ctrl-C or SIGTERM ends the run early, as cleanly as --duration does.
     let stop = taut_ros::shutdown_flag().map_err(|e| Failure::Compute(e.to_string()))?;
     let started = Instant::now();
     let mut last_report = 0;
-    while started.elapsed().as_secs_f64() < duration && !taut_ros::should_stop(&stop) {
+    while started.elapsed().as_secs_f64() < duration
+        && !taut_ros::should_stop(&stop)
+        && task_over.is_none_or(|t| t.elapsed() < TASK_SETTLE)
+    {
+        if let Some(c) = client.as_mut().filter(|_| task_over.is_none())
+            && c.child.try_wait().ok().flatten().is_some()
+        {
+            task_over = Some(Instant::now());
+        }
         if let Some((k, status)) = procs
             .iter_mut()
             .enumerate()
@@ -645,6 +682,10 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         std::thread::sleep(Duration::from_millis(50));
     }
     eprintln!();
+    let task_reply = client.map(|c| {
+        interrupt(&c);
+        task_reply(c)
+    });
     // Stop in reverse order: master, bases, sim.
     let mut summaries = Vec::new();
     while let Some(p) = procs.pop() {
@@ -726,5 +767,52 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
     if let Some(r) = recorded {
         summary["bag"] = r;
     }
+    if let (Some(reply), Some(goal)) = (task_reply, &goal) {
+        summary["task"] = task_summary(&reply, goal, &summary["nodes"]["sim"]["final_ee_pose"]);
+    }
     Ok(summary)
+}
+
+/// How long the fleet runs on after its task's result.
+const TASK_SETTLE: Duration = Duration::from_secs(1);
+
+/// The action client's JSON (its last line), whatever its exit.
+fn task_reply(mut p: Proc) -> Value {
+    let _ = p.child.wait();
+    let mut out = String::new();
+    if let Some(mut s) = p.child.stdout.take() {
+        let _ = s.read_to_string(&mut out);
+    }
+    serde_json::from_str(out.trim().lines().last().unwrap_or("")).unwrap_or(Value::Null)
+}
+
+/// The `task` object of a run: the master's result and refusal, the
+/// simulator's true final pose and its distance from the task's last pose.
+fn task_summary(reply: &Value, goal: &taut_core::task::Task, final_pose: &Value) -> Value {
+    let result = match (reply["accepted"].as_bool(), reply["result"].as_str()) {
+        (Some(true), Some(r)) => r.to_string(),
+        (Some(false), _) => "refused".to_string(),
+        _ => "no answer".to_string(),
+    };
+    let last = match &goal.poses {
+        taut_core::task::Poses::Untimed(p) => p.last().copied(),
+        taut_core::task::Poses::Timed(p) => p.last().map(|q| q.1),
+    };
+    let pose: Option<Vec<f64>> = serde_json::from_value(final_pose.clone()).ok();
+    let final_error = match (&pose, last) {
+        (Some(p), Some(l)) if p.len() == 6 => {
+            Some(((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2) + (p[2] - l[2]).powi(2)).sqrt())
+        }
+        _ => None,
+    };
+    json!({
+        "result": result,
+        "refusal": reply.get("refusal").cloned().unwrap_or(Value::Null),
+        "message": reply["message"],
+        "duration": reply["duration"],
+        "min_margin": reply["min_margin"],
+        "master_final_error": reply["final_error"],
+        "final_pose": pose,
+        "final_error": final_error,
+    })
 }

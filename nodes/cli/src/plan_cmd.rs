@@ -179,7 +179,7 @@ fn base_poses(s: &str) -> Result<Vec<PlanarPose>, Failure> {
         .collect()
 }
 
-fn read_task(path: &Path) -> Result<taut_core::task::Task, Failure> {
+pub fn read_task(path: &Path) -> Result<taut_core::task::Task, Failure> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
     parse_task(&text, &path.display().to_string()).map_err(|e| Failure::Input(e.to_string()))

@@ -9,11 +9,14 @@ use clap::{Args, Subcommand};
 use serde_json::json;
 use taut_core::metrics::{Metrics, Trace, kde_curve};
 use taut_core::model::Robot;
-use taut_core::node::fleet::{self, FleetError, FleetOptions, FleetRun, fleet_params};
+use taut_core::node::fleet::{self, FleetError, FleetOptions, FleetRun, TaskResult, fleet_params};
+use taut_core::node::task_run::TaskRefusal;
 use taut_core::sim::{PulleyModel, Scenario, parse_scenario};
+use taut_core::task::Task;
 
 use crate::Failure;
 use crate::model_cmd::load_robot;
+use crate::plan_cmd::read_task;
 
 #[derive(Args, Clone)]
 pub struct Overrides {
@@ -101,6 +104,11 @@ pub enum ScenarioCommand {
         /// load cell and estimate, 50 Hz).
         #[arg(long)]
         trace: Option<PathBuf>,
+        /// Run this task file (docs/TASKS.md) as the master's goal, as
+        /// `/follow_path` takes it, until 1 s after its result (the circle's
+        /// radius defaults to 0); exit 1 if it is refused or aborted.
+        #[arg(long)]
+        task: Option<PathBuf>,
     },
     /// Runs the scenario with HTLCA and length-only and writes an HTML report
     /// with SVG charts (target vs measured tension per cable, tension error
@@ -175,7 +183,7 @@ fn check(name: &str, v: Option<f64>, max: f64) -> Result<(), Failure> {
 }
 
 fn simulate(l: &Loaded, o: &Overrides, htlca: bool) -> Result<FleetRun, Failure> {
-    simulate_traced(l, o, htlca, 0)
+    simulate_traced(l, o, htlca, 0, None)
 }
 
 /// The in-process fleet with the nodes' own parameters for this scenario
@@ -185,6 +193,7 @@ fn simulate_traced(
     o: &Overrides,
     htlca: bool,
     every: usize,
+    task: Option<&Task>,
 ) -> Result<FleetRun, Failure> {
     check("delay", o.delay, 10.0)?;
     check("jitter", o.jitter, 10.0)?;
@@ -226,7 +235,7 @@ fn simulate_traced(
         htlca,
         friction_estimate: o.no_friction_estimate.then_some(false),
         friction_mu: o.friction_mu,
-        radius: o.radius,
+        radius: o.radius.or(task.map(|_| 0.0)),
         period: o.period,
         hold_time: o.hold_time,
         control_time: o.control_time,
@@ -250,7 +259,7 @@ fn simulate_traced(
         &l.robot,
         &opts,
     );
-    fleet::run(&sc, &l.robot, &params, every).map_err(|e| match e {
+    fleet::run_with(&sc, &l.robot, &params, every, task).map_err(|e| match e {
         // A flag's value the nodes refuse is bad input, named by the node.
         FleetError::Params(_) | FleetError::Setup { .. } => Failure::Input(e.to_string()),
         _ => Failure::Compute(e.to_string()),
@@ -399,14 +408,34 @@ fn write_trace(path: &Path, t: &Trace, robot: &Robot) -> Result<(), Failure> {
 }
 
 /// The metrics as `taut scenario run --json` prints them.
+/// A run's `task` object: the result, the refusal (the check's, with where
+/// and what; or the reason), the simulator's true final pose and its
+/// distance from the task's last pose.
+pub fn task_json(t: &TaskResult) -> serde_json::Value {
+    let refusal = match &t.refusal {
+        Some(TaskRefusal::Plan(r)) => serde_json::to_value(r).unwrap_or_default(),
+        Some(other) => json!({ "message": other.to_string() }),
+        None => serde_json::Value::Null,
+    };
+    json!({
+        "result": t.result,
+        "refusal": refusal,
+        "duration": t.duration,
+        "min_margin": t.min_margin,
+        "final_pose": t.final_pose,
+        "final_error": t.final_error,
+        "master_final_error": t.master_final_error,
+    })
+}
+
 pub fn metrics_json(m: &Metrics) -> serde_json::Value {
     serde_json::to_value(m).unwrap_or_default()
 }
 
 fn report(l: &Loaded, o: &Overrides, out: &Path) -> Result<(), Failure> {
     // Base loop at 500 Hz: every 10th sample = 50 Hz in the charts.
-    let h = simulate_traced(l, o, true, 10)?;
-    let lo = simulate_traced(l, o, false, 10)?;
+    let h = simulate_traced(l, o, true, 10, None)?;
+    let lo = simulate_traced(l, o, false, 10, None)?;
     let (mh, ml) = (&h.metrics, &lo.metrics);
     let rows = vec![
         ("max tension [N]", mh.max_tension, ml.max_tension),
@@ -615,13 +644,16 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             overrides,
             json,
             trace,
+            task,
         } => {
             let l = load(&file)?;
+            let task = task.as_deref().map(read_task).transpose()?;
             let run = simulate_traced(
                 &l,
                 &overrides,
                 !no_htlca,
                 if trace.is_some() { 10 } else { 0 },
+                task.as_ref(),
             )?;
             if let Some(path) = &trace {
                 write_trace(path, &run.trace, &l.robot)?;
@@ -651,12 +683,20 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
             if std::env::var_os("TAUT_SCENARIO_NODES").is_some() {
                 v["bases"] = serde_json::to_value(&run.bases).unwrap_or_default();
             }
+            if let Some(t) = &run.task {
+                v["task"] = task_json(t);
+            }
             if json {
                 println!("{v}");
             } else {
                 println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
             }
-            Ok(())
+            match &run.task {
+                Some(t) if t.result != "succeeded" => {
+                    Err(Failure::Compute(format!("task {}", t.result)))
+                }
+                _ => Ok(()),
+            }
         }
         ScenarioCommand::Report {
             file,

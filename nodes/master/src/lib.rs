@@ -1,9 +1,10 @@
 //! `taut master`: the master's node ([`taut_core::node::exec::MasterNode`]:
 //! its core, port table and codecs) over DDS. Every base's odometry
 //! (`/base_<i>/odom`) and the targets (`/ee_target`,
-//! geometry_msgs/PoseStamped; the `/move_to` action, taut_msgs/action/MoveTo)
-//! in, one `cable_command` per base out at `rate` Hz, with `/ee_reference`,
-//! `/tf` (world -> ee), the robot's picture (`/robot_description`, URDF,
+//! geometry_msgs/PoseStamped; the `/move_to` action, taut_msgs/action/MoveTo;
+//! the `/follow_path` action, taut_msgs/action/FollowPath: a task, checked
+//! whole before it moves, with feedback and a smooth stop on cancel) in, one `cable_command` per base out at `rate` Hz, with `/ee_reference`,
+//! `/tf` (world -> ee), `/ee_path` (nav_msgs/Path, latched: the task's path), the robot's picture (`/robot_description`, URDF,
 //! latched; `/robot_markers`, visualization_msgs/MarkerArray at 10 Hz) and
 //! `/diagnostics`. What the master does, and its parameters, are the core's;
 //! here only what a process adds: the live parameters and the action.
@@ -11,8 +12,10 @@
 use std::time::Duration;
 
 use taut_core::node::exec::MasterNode;
+use taut_core::node::follow_path;
 use taut_core::node::master::{MasterCore, MasterParams, MoveUpdate};
-use taut_msgs::{MoveTo, MoveToFeedback, MoveToResult};
+use taut_core::node::task_run::TaskRefusal;
+use taut_msgs::{FollowPath, MoveTo, MoveToFeedback, MoveToResult};
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::transport::{Extras, spin};
 use taut_ros::util::Rate;
@@ -29,6 +32,8 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let mut ros = RosNode::with_live(cfg, Some(live))?;
     let mut extras = Process {
         move_to: ros.action_server("/move_to")?,
+        follow_path: ros.action_server("/follow_path")?,
+        task_duration: 0.0,
     };
     let mut node = MasterNode::new(core, robot, &name);
     let p = node.core().params();
@@ -46,9 +51,49 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     Ok(())
 }
 
-/// The master process's own: parameter sets and the `/move_to` action.
+/// The master process's own: parameter sets and the two actions.
 struct Process {
     move_to: ActionServer<MoveTo>,
+    follow_path: ActionServer<FollowPath>,
+    /// The running task's checked duration [s].
+    task_duration: f64,
+}
+
+impl Process {
+    /// /follow_path goals and cancels. A goal refused while a task runs is
+    /// rejected (accepting would end the running one's goal); else it is
+    /// accepted and, if refused, ended at once with the refusal as its
+    /// result (a rejection carries no reason).
+    fn tasks(&mut self, core: &mut MasterCore, t: taut_core::time::Stamp) {
+        while let Some(request) = self.follow_path.next_goal() {
+            let asked = follow_path::task(&request.goal)
+                .map_err(TaskRefusal::BadGoal)
+                .and_then(|task| core.request_task(&task, t));
+            match asked {
+                Ok(outcome) => {
+                    log::info!(
+                        "task accepted: {:.2} s, least margin {:.3} N",
+                        outcome.duration,
+                        outcome.report.min_margin
+                    );
+                    self.task_duration = outcome.duration;
+                    self.follow_path.accept(request);
+                }
+                Err(r) if self.follow_path.is_active() => {
+                    log::warn!("/follow_path goal rejected: {r}");
+                    self.follow_path.reject(request);
+                }
+                Err(r) => {
+                    log::warn!("/follow_path goal refused: {r}");
+                    self.follow_path.accept(request);
+                    self.follow_path.abort(follow_path::refused(&r));
+                }
+            }
+        }
+        if self.follow_path.cancel_requested() && core.cancel_task(t) {
+            log::info!("task canceled: stopping along its path");
+        }
+    }
 }
 
 impl Extras<MasterNode> for Process {
@@ -59,6 +104,7 @@ impl Extras<MasterNode> for Process {
         t: taut_core::time::Stamp,
     ) -> Result<(), RosError> {
         retune(ros, node.core_mut(), t);
+        self.tasks(node.core_mut(), t);
         // Goals first: an accepted move starts in this period.
         while let Some(request) = self.move_to.next_goal() {
             let goal = &request.goal;
@@ -90,6 +136,18 @@ impl Extras<MasterNode> for Process {
             None => {}
         }
         self.move_to.serve();
+        if let Some(u) = &node.core().outputs().task_update {
+            if let Some(f) = follow_path::feedback(u) {
+                self.follow_path.feedback(f);
+            }
+            match follow_path::finished(u, self.task_duration) {
+                Some(r) if r.result == "canceled" => self.follow_path.canceled(r),
+                Some(r) if r.success => self.follow_path.succeed(r),
+                Some(r) => self.follow_path.abort(r),
+                None => {}
+            }
+        }
+        self.follow_path.serve();
     }
 }
 

@@ -7,7 +7,9 @@
 use std::time::{Duration, Instant};
 
 use ros2_client::action::{GetResultResponse, GoalId, GoalInfo, GoalStatusEnum, SendGoalResponse};
-use ros2_client::action_msgs::{GoalStatus, GoalStatusArray};
+use ros2_client::action_msgs::{
+    CancelGoalResponse, CancelGoalResponseEnum, GoalStatus, GoalStatusArray,
+};
 use ros2_client::{Message, RmwRequestId};
 use taut_msgs::RosAction;
 
@@ -154,6 +156,49 @@ impl<A: Action> ActionServer<A> {
         }
     }
 
+    /// Takes the cancel requests that came: true if the running goal is to
+    /// stop (it goes to CANCELING; the node ends it with [`Self::canceled`]
+    /// once stopped). One goal runs at a time, so a request cancels that
+    /// one (ros2-client does not show a request's goal id); with none
+    /// running it is answered GOAL_TERMINATED.
+    pub fn cancel_requested(&mut self) -> bool {
+        let mut cancel = false;
+        while let Ok(Some((req, _))) = self.server.receive_cancel_request() {
+            let running = self
+                .active
+                .filter(|&i| self.goals[i].status == GoalStatusEnum::Executing);
+            let response = match running {
+                Some(i) => {
+                    cancel = true;
+                    self.goals[i].status = GoalStatusEnum::Canceling;
+                    CancelGoalResponse {
+                        return_code: CancelGoalResponseEnum::None,
+                        goals_canceling: vec![GoalInfo {
+                            goal_id: self.goals[i].id,
+                            stamp: self.goals[i].accepted_at,
+                        }],
+                    }
+                }
+                None => CancelGoalResponse {
+                    return_code: CancelGoalResponseEnum::GoalTerminated,
+                    goals_canceling: Vec::new(),
+                },
+            };
+            let _ = self.server.send_cancel_response(req, response);
+        }
+        if cancel {
+            self.publish_statuses();
+        }
+        cancel
+    }
+
+    /// Ends the running goal as CANCELED with `result`.
+    pub fn canceled(&mut self, result: A::Result) {
+        if let Some(i) = self.active.take() {
+            self.finish(i, GoalStatusEnum::Canceled, result);
+        }
+    }
+
     pub fn feedback(&self, feedback: A::Feedback) {
         if let Some(i) = self.active {
             let _ = self.server.send_feedback(self.goals[i].id, feedback);
@@ -246,11 +291,13 @@ impl<A: Action> ActionClient<A> {
     }
 
     /// Sends `goal` (again until a server answers), then waits for its
-    /// result, handing each feedback to `feedback`.
+    /// result, handing each feedback to `feedback`; `cancel_after` the
+    /// goal's acceptance, asks the server to cancel it.
     pub fn call(
         &self,
         goal: A::Goal,
         timeout: Duration,
+        cancel_after: Option<Duration>,
         mut feedback: impl FnMut(A::Feedback),
     ) -> Result<CallOutcome<A::Result>, RosError> {
         let started = Instant::now();
@@ -279,7 +326,15 @@ impl<A: Action> ActionClient<A> {
             .client
             .request_result(goal_id)
             .map_err(|e| RosError::Dds(format!("{name}: request result: {e:?}")))?;
+        let mut cancel_at = cancel_after.map(|d| Instant::now() + d);
         loop {
+            if let Some(at) = cancel_at.filter(|&at| Instant::now() >= at) {
+                log::debug!("{name}: cancel asked {:?} late", at.elapsed());
+                self.client
+                    .cancel_goal(goal_id)
+                    .map_err(|e| RosError::Dds(format!("{name}: cancel: {e:?}")))?;
+                cancel_at = None;
+            }
             while let Ok(Some(f)) = self.client.receive_feedback(goal_id) {
                 feedback(f);
             }

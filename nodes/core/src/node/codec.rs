@@ -63,6 +63,17 @@ pub fn pose_stamped(p: &PoseQ, t: Stamp, frame: &str) -> PoseStamped {
     }
 }
 
+/// A path of poses (nav_msgs/Path), every pose stamped `t` (a plan, not
+/// a recording).
+pub fn path(poses: &[[f64; 6]], t: Stamp, frame: &str) -> taut_msgs::NavPath {
+    taut_msgs::NavPath {
+        header: header(t, frame),
+        poses: (poses.iter())
+            .map(|z| pose_stamped(&PoseQ::from_zeta(z), t, frame))
+            .collect(),
+    }
+}
+
 /// One transform parent -> child.
 pub fn transform(p: &PoseQ, t: Stamp, parent: &str, child: &str) -> TransformStamped {
     let [x, y, z] = p.position;

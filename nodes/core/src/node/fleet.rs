@@ -20,6 +20,7 @@ use super::exec::{
 };
 use super::master::{MasterCore, MasterParams, MasterSummary};
 use super::sim::{SimCore, SimNodeParams, SimSummary};
+use super::task_run::{TaskRefusal, TaskUpdate};
 use crate::control::path::flat;
 use crate::error::{Error, ParamsError};
 use crate::metrics::{Metrics, Recorder, Trace};
@@ -27,6 +28,7 @@ use crate::model::Robot;
 use crate::params::{ParamValue, Parameters};
 use crate::sim::link::Link;
 use crate::sim::{Scenario, SimError};
+use crate::task::Task;
 use crate::time::{Span, Stamp};
 
 /// How a fleet run is set up beyond its scenario (the CLI's flags); None
@@ -223,6 +225,26 @@ pub struct FleetRun {
     pub master: MasterSummary,
     pub bases: Vec<BaseSummary>,
     pub sim: SimSummary,
+    /// The task's outcome, on a run with one.
+    pub task: Option<TaskResult>,
+}
+
+/// What became of a run's task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskResult {
+    /// `succeeded`, `refused`, `aborted` (or `running`: the run's time
+    /// ended first).
+    pub result: &'static str,
+    pub refusal: Option<TaskRefusal>,
+    /// The checked duration [s], the least tension margin planned [N].
+    pub duration: f64,
+    pub min_margin: f64,
+    /// The simulator's true EE pose at the end, and its distance from the
+    /// task's last pose [m].
+    pub final_pose: Option<[f64; 6]>,
+    pub final_error: Option<f64>,
+    /// The master's own figure: the pose its cables' lengths give.
+    pub master_final_error: Option<f64>,
 }
 
 impl FleetParams {
@@ -422,6 +444,57 @@ pub fn run(
     params: &FleetParams,
     trace_every: usize,
 ) -> Result<FleetRun, FleetError> {
+    run_with(scenario, robot, params, trace_every, None)
+}
+
+/// How long a run on a task goes on after the task's result [s].
+pub const TASK_SETTLE: f64 = 1.0;
+
+/// A task given to the master as its first goal (as `/follow_path`).
+struct TaskWatch {
+    result: TaskResult,
+    last: [f64; 6],
+    /// The tick the master said the task was over.
+    over: Option<u64>,
+}
+
+impl TaskWatch {
+    /// The master's word on the task after a tick.
+    fn observe(&mut self, update: Option<&TaskUpdate>, tick: u64) {
+        if self.over.is_some() {
+            return;
+        }
+        match update {
+            Some(TaskUpdate::Finished {
+                canceled,
+                final_error,
+                min_margin,
+                ..
+            }) => {
+                self.result.result = if *canceled { "canceled" } else { "succeeded" };
+                self.result.master_final_error = Some(*final_error);
+                self.result.min_margin = *min_margin;
+                self.over = Some(tick);
+            }
+            Some(TaskUpdate::Aborted(_)) => {
+                self.result.result = "aborted";
+                self.over = Some(tick);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// [`run`], with `task` as the master's first goal: the run goes on until
+/// [`TASK_SETTLE`] after its result (at most its duration, the hold and the
+/// pretension timeout, and 10 s); a refused task runs nothing.
+pub fn run_with(
+    scenario: &Scenario,
+    robot: &Robot,
+    params: &FleetParams,
+    trace_every: usize,
+    task: Option<&Task>,
+) -> Result<FleetRun, FleetError> {
     let mut fleet = Fleet::new(scenario, robot, params)?;
     let mut exec = Executor::new(transport(scenario));
     let mut schedule = Schedule::new(Span::from_secs(scenario.params.time_step));
@@ -439,16 +512,45 @@ pub fn run(
         Ok(())
     });
     let mut monitor = Monitor::new(robot, trace_every);
-    let steps = (scenario.duration / schedule.dt.secs()).round() as u64;
-    for tick in 0..steps {
+    let dt = schedule.dt.secs();
+    let mut steps = (scenario.duration / dt).round() as u64;
+    let mut watch = task.map(|task| watch(&mut fleet, task));
+    if let Some(w) = &watch {
+        let p = fleet.master.core().params();
+        let most = w.result.duration + p.hold_time + p.pretension_timeout.secs() + 10.0;
+        steps = if w.result.result == "refused" {
+            0
+        } else {
+            (most / dt).round() as u64
+        };
+    }
+    let settle = (TASK_SETTLE / dt).round() as u64;
+    let mut tick = 0;
+    while tick < steps {
         let t = schedule.time(tick);
         fleet.each(|k, node| match schedule.due(k, tick) {
             true => exec.step(k, node, t),
             false => Ok(()),
         })?;
         monitor.observe(&fleet, t, |k| schedule.due(k, tick));
+        if let Some(w) = watch.as_mut() {
+            w.observe(fleet.master.core().outputs().task_update.as_ref(), tick);
+            steps = w.over.map_or(steps, |o| steps.min(o + settle));
+        }
+        tick += 1;
     }
     let end = schedule.time(steps);
+    let task = watch.map(|mut w| {
+        let truth = fleet.sim.core().outputs().truth.as_ref();
+        if let Some(ee) = truth.filter(|_| steps > 0).and_then(|t| t.ee.zeta()) {
+            let l = w.last;
+            w.result.final_error = Some(
+                ((ee[0] - l[0]).powi(2) + (ee[1] - l[1]).powi(2) + (ee[2] - l[2]).powi(2)).sqrt(),
+            );
+            w.result.final_pose = Some(ee);
+        }
+        w.result
+    });
     let base_summaries: Vec<BaseSummary> =
         fleet.bases.iter().map(|b| b.core().summary(end)).collect();
     let mut m = monitor.metrics.finish();
@@ -461,5 +563,35 @@ pub fn run(
         master: fleet.master.core().summary(),
         bases: base_summaries,
         sim: fleet.sim.core().summary(),
+        task,
     })
+}
+
+/// `task` asked of the master before the first tick.
+fn watch(fleet: &mut Fleet, task: &Task) -> TaskWatch {
+    let last = match &task.poses {
+        crate::task::Poses::Untimed(p) => p.last().copied(),
+        crate::task::Poses::Timed(p) => p.last().map(|q| q.1),
+    };
+    let mut result = TaskResult {
+        result: "running",
+        refusal: None,
+        duration: 0.0,
+        min_margin: f64::NAN,
+        final_pose: None,
+        final_error: None,
+        master_final_error: None,
+    };
+    match fleet.master.core_mut().request_task(task, Stamp::ZERO) {
+        Ok(outcome) => result.duration = outcome.duration,
+        Err(refusal) => {
+            result.result = "refused";
+            result.refusal = Some(refusal);
+        }
+    }
+    TaskWatch {
+        result,
+        last: last.unwrap_or([f64::NAN; 6]),
+        over: None,
+    }
 }

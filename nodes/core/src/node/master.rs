@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use super::frames::frame_name;
 use super::ports::{Ports, Qos};
+use super::task_run::{TaskRefusal, TaskRun, TaskUpdate, pose_from_lengths, validate};
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::path::{Drive, Waypoint, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
@@ -24,7 +25,11 @@ use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
+use crate::task::Task;
 use crate::time::{Span, Stamp};
+
+/// /ee_path's poses are this far apart in the task's time [s].
+pub const PATH_STEP: f64 = 0.1;
 
 /// The master node's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -239,6 +244,8 @@ pub enum MoveUpdate {
 pub enum MoveRefusal {
     NotFinite,
     BadDuration(f64),
+    /// A task is running (cancel it first).
+    Busy,
     Plan(Refusal),
 }
 
@@ -247,6 +254,7 @@ impl std::fmt::Display for MoveRefusal {
         match self {
             Self::NotFinite => write!(f, "target pose is not finite"),
             Self::BadDuration(d) => write!(f, "duration {d} s is not positive"),
+            Self::Busy => write!(f, "a task is running"),
             Self::Plan(r) => r.fmt(f),
         }
     }
@@ -270,6 +278,7 @@ pub enum MasterEvent {
         refusal: Refusal,
     },
     MoveRefused(MoveRefusal),
+    TaskRefused(TaskRefusal),
     ReferenceRefused(Refusal),
     /// Pretensioning is over after `after` seconds; `in_band` false when it
     /// timed out with a cable out of [T_min, T_max].
@@ -304,6 +313,9 @@ impl MasterEvent {
             }
             Self::MoveRefused(r) => {
                 Diagnostic::new(Level::Error, format!("refused /move_to goal: {r}"))
+            }
+            Self::TaskRefused(r) => {
+                Diagnostic::new(Level::Error, format!("refused /follow_path goal: {r}"))
             }
             Self::ReferenceRefused(r) => {
                 Diagnostic::new(Level::Error, format!("reference refused: {r}"))
@@ -342,6 +354,9 @@ pub struct MasterOutputs {
     pub reference: Option<[f64; 6]>,
     pub events: Vec<MasterEvent>,
     pub move_update: Option<MoveUpdate>,
+    pub task_update: Option<TaskUpdate>,
+    /// An accepted task's path (/ee_path), sampled along its time.
+    pub path: Option<Vec<[f64; 6]>>,
 }
 
 /// A base's silence [s, the master's clock].
@@ -362,6 +377,10 @@ pub struct MasterSummary {
     pub moves_accepted: u64,
     pub moves_refused: u64,
     pub moves_succeeded: u64,
+    pub tasks_accepted: u64,
+    pub tasks_refused: u64,
+    pub tasks_succeeded: u64,
+    pub tasks_canceled: u64,
     pub final_reference: [f64; 6],
     pub bases_lost: Vec<LostInterval>,
     pub bases_lost_at_end: Vec<u32>,
@@ -438,6 +457,12 @@ pub struct MasterCore {
     paused: Span,
     frozen_since: Option<Stamp>,
     motion: Option<Move>,
+    /// The running /follow_path task; it takes over from `motion`.
+    task: Option<TaskRun>,
+    /// When the task's last feedback went out.
+    task_feedback: Option<Stamp>,
+    /// An accepted task's path, out with the next step.
+    pending_path: Option<Vec<[f64; 6]>>,
     /// Live changes of the circle still fading in, oldest first, from
     /// `faded_from`; the last one's circle is `params.circle`.
     fades: Vec<Fade>,
@@ -450,6 +475,8 @@ pub struct MasterCore {
     estimating: Vec<bool>,
     /// Per cable: the length heard before the ramp (where it starts).
     start_lengths: Vec<Option<f64>>,
+    /// Per cable: the geometric length last heard.
+    lengths: Vec<Option<f64>>,
     /// When pretensioning began (every cable heard, or none in time).
     ramp_start: Option<Stamp>,
     pretensioned: bool,
@@ -518,10 +545,14 @@ impl MasterCore {
             paused: Span::ZERO,
             frozen_since: None,
             motion: None,
+            task: None,
+            task_feedback: None,
+            pending_path: None,
             fades: Vec::new(),
             faded_from,
             start_tensions: vec![None; n_cables],
             start_lengths: vec![None; n_cables],
+            lengths: vec![None; n_cables],
             ramp_start: None,
             tensions: vec![None; n_cables],
             estimating: vec![false; nb],
@@ -602,6 +633,9 @@ impl MasterCore {
 
     /// The EE reference at trajectory time `t`, and how far the move is.
     fn reference_at(&self, t: f64) -> ([f64; 6], Option<Progress>) {
+        if let Some(task) = &self.task {
+            return (task.reference(t), None);
+        }
         match self.motion {
             Some(m) => {
                 let u = ((t - m.t0) / m.duration).clamp(0.0, 1.0);
@@ -732,6 +766,9 @@ impl MasterCore {
         if !(duration.is_finite() && duration > 0.0) {
             return refused(self, MoveRefusal::BadDuration(duration));
         }
+        if self.task.is_some() {
+            return refused(self, MoveRefusal::Busy);
+        }
         if let Err(r) = self.check(&zeta)? {
             return refused(self, MoveRefusal::Plan(r));
         }
@@ -744,6 +781,147 @@ impl MasterCore {
             goal: true,
         });
         Ok(Ok(()))
+    }
+
+    /// A /follow_path goal: checked along its whole timed path (from where
+    /// the reference will be when it starts, bases where they are), then
+    /// run after the hold; or refused with the reason, nothing moving.
+    pub fn request_task(
+        &mut self,
+        task: &Task,
+        now: Stamp,
+    ) -> Result<crate::task::Outcome, TaskRefusal> {
+        let refused = |s: &mut Self, r: TaskRefusal| {
+            s.summary.tasks_refused += 1;
+            s.pending.push(MasterEvent::TaskRefused(r.clone()));
+            Err(r)
+        };
+        if let Err(why) = validate(task) {
+            return refused(self, TaskRefusal::BadGoal(why));
+        }
+        if self.emergency_stop {
+            return refused(self, TaskRefusal::EmergencyStop);
+        }
+        let lost: Vec<u32> = (self.tracks.iter().enumerate())
+            .filter(|(_, t)| self.silent(t, now))
+            .map(|(b, _)| self.robot.bases[b].id)
+            .collect();
+        if !lost.is_empty() {
+            return refused(self, TaskRefusal::BasesLost(lost));
+        }
+        let tt = self.trajectory_time(now);
+        if self.task.is_some() {
+            return refused(self, TaskRefusal::Busy("another task"));
+        }
+        if let (_, Some(p)) = self.reference_at(tt)
+            && p.done < 1.0
+        {
+            return refused(self, TaskRefusal::Busy("a move"));
+        }
+        let t0 = tt.max(self.params.hold_time);
+        let start = self.reference_at(t0).0;
+        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        let step = 1.0 / self.params.rate;
+        let (outcome, planned) = crate::task::plan(task, &self.robot, &bases, &start, step);
+        let Some(planned) = planned else {
+            let refusal = outcome.refusal.expect("a refused plan says why");
+            return refused(self, TaskRefusal::Plan(refusal));
+        };
+        self.summary.tasks_accepted += 1;
+        let run = TaskRun::new(task, &self.robot, planned, t0);
+        self.pending_path = Some(run.samples(PATH_STEP));
+        self.task = Some(run);
+        self.task_feedback = None;
+        Ok(outcome)
+    }
+
+    /// Cancels the running task: it stops along its path within the EE's
+    /// and the winches' acceleration limits, then holds. False: none runs.
+    pub fn cancel_task(&mut self, now: Stamp) -> bool {
+        let t = self.trajectory_time(now);
+        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        match self.task.as_mut() {
+            Some(task) => {
+                task.cancel(t, &self.robot, &bases);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The EE's pose from the cables' lengths last heard (None: not all
+    /// heard, or no fit).
+    fn estimated_pose(&self, guess: &[f64; 6]) -> Option<[f64; 6]> {
+        let lengths: Option<Vec<f64>> = self.lengths.iter().copied().collect();
+        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        pose_from_lengths(&self.robot, &bases, &lengths?, guess)
+    }
+
+    /// The running task after this step's plan: its least tension margin,
+    /// feedback every 0.1 s, and at its end (or its stop's) the result and
+    /// a hold where it ended.
+    fn follow_task(&mut self, tt: f64, now: Stamp) {
+        let Some(task) = self.task.as_mut() else {
+            return;
+        };
+        if let Some(plan) = &self.last_plan {
+            let margin = (self.robot.cables.iter().zip(&plan.tensions))
+                .map(|(c, &t)| (t - c.tension_min).min(c.tension_max - t))
+                .fold(f64::INFINITY, f64::min);
+            task.min_margin = task.min_margin.min(margin);
+        }
+        let (time, reference) = (task.task_time(tt), task.reference(tt));
+        let distance = |a: &[f64; 6], b: &[f64; 6]| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        };
+        let (done, canceled, last, min_margin) = (
+            task.done(tt),
+            task.stop.is_some(),
+            task.last_pose,
+            task.min_margin,
+        );
+        let pose_index = task.pose_index(time);
+        if done {
+            let pose = self.estimated_pose(&reference).unwrap_or(reference);
+            self.out.task_update = Some(TaskUpdate::Finished {
+                canceled,
+                time,
+                pose,
+                min_margin,
+                final_error: distance(&pose, &last),
+            });
+            match canceled {
+                true => self.summary.tasks_canceled += 1,
+                false => self.summary.tasks_succeeded += 1,
+            }
+            self.hold(reference, tt);
+        } else if self
+            .task_feedback
+            .is_none_or(|f| now - f >= Span::from_secs(0.1))
+        {
+            self.task_feedback = Some(now);
+            let tracking_error = self
+                .estimated_pose(&reference)
+                .map_or(f64::NAN, |e| distance(&e, &reference));
+            self.out.task_update = Some(TaskUpdate::Feedback {
+                time,
+                pose_index,
+                min_margin,
+                tracking_error,
+            });
+        }
+    }
+
+    /// Ends the task: the reference holds `at` from trajectory time `tt`.
+    fn hold(&mut self, at: [f64; 6], tt: f64) {
+        self.task = None;
+        self.motion = Some(Move {
+            from: at,
+            to: at,
+            t0: tt,
+            duration: 1.0,
+            goal: false,
+        });
     }
 
     /// The node's topics: each base's (in `/base_<i>`) and the fleet's.
@@ -762,6 +940,7 @@ impl MasterCore {
             .input("/ee_target", POSE_STAMPED, Qos::Command)
             .input("/emergency_stop", BOOL, Qos::Latched)
             .output("/ee_reference", POSE_STAMPED, Qos::Sensor)
+            .output("/ee_path", PATH, Qos::Latched)
             .output("/tf", TF, Qos::Tf)
             .output("/robot_description", STRING, Qos::Latched)
             .output("/robot_markers", MARKERS, Qos::Command)
@@ -773,6 +952,7 @@ impl MasterCore {
         // Events of request_move since the last step go out with this one.
         self.out = MasterOutputs {
             events: std::mem::take(&mut self.pending),
+            path: self.pending_path.take(),
             ..Default::default()
         };
         let started = *self.started.get_or_insert(now);
@@ -863,6 +1043,10 @@ impl MasterCore {
             }
             Err(refusal) => {
                 self.summary.references_refused += 1;
+                if self.task.is_some() {
+                    self.out.task_update = Some(TaskUpdate::Aborted(format!("aborted: {refusal}")));
+                    self.hold(self.last_reference, tt);
+                }
                 if self.motion.is_some_and(|m| m.goal) {
                     self.out.move_update = Some(MoveUpdate::Aborted(format!("aborted: {refusal}")));
                     self.motion = self.motion.map(|m| Move { goal: false, ..m });
@@ -870,6 +1054,7 @@ impl MasterCore {
                 self.out.events.push(MasterEvent::ReferenceRefused(refusal));
             }
         }
+        self.follow_task(tt, now);
         if let Some(plan) = self
             .last_plan
             .as_ref()
@@ -947,8 +1132,11 @@ impl MasterCore {
                 self.take_base_tensions(s.base, &s.tensions, before);
             }
             for (&c, &l) in self.groups[s.base].iter().zip(&s.lengths) {
-                if before && l.is_finite() && l > 0.0 {
-                    self.start_lengths[c] = Some(l);
+                if l.is_finite() && l > 0.0 {
+                    self.lengths[c] = Some(l);
+                    if before {
+                        self.start_lengths[c] = Some(l);
+                    }
                 }
             }
         }
@@ -1038,6 +1226,13 @@ impl MasterCore {
             });
             return Ok(());
         };
+        if self.task.is_some() {
+            self.summary.targets_refused += 1;
+            self.out
+                .events
+                .push(MasterEvent::MoveRefused(MoveRefusal::Busy));
+            return Ok(());
+        }
         // A target repeated by its publisher does not restart the move.
         if self
             .motion
@@ -1358,6 +1553,195 @@ mod tests {
         let (t, error) = done.expect("the move succeeded");
         assert!((t - 0.5).abs() < 0.011 && error < 1e-9, "{t} {error}");
         assert_eq!(m.summary().moves_refused, 3);
+    }
+
+    fn still(hold: f64) -> MasterCore {
+        let p = params(&[
+            ("circle.radius", ParamValue::Double(0.0)),
+            ("hold_time", ParamValue::Double(hold)),
+        ]);
+        MasterCore::new(p.unwrap(), robot()).unwrap()
+    }
+
+    fn untimed(poses: &[[f64; 6]]) -> Task {
+        Task {
+            margin: 0.2,
+            limits: crate::task::Limits::default(),
+            poses: crate::task::Poses::Untimed(poses.to_vec()),
+        }
+    }
+
+    /// Steps `m` from `from` for `secs` with every base's odometry; the
+    /// references and the task's updates.
+    fn run(m: &mut MasterCore, from: f64, secs: f64) -> (Vec<[f64; 6]>, Vec<TaskUpdate>) {
+        let robot = robot();
+        let (mut refs, mut updates) = (Vec::new(), Vec::new());
+        for k in 0..(secs * 100.0).round() as usize {
+            let t = from + k as f64 * 0.01;
+            let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+            let out = step(m, &all, t);
+            refs.extend(out.reference);
+            updates.extend(out.task_update.clone());
+        }
+        (refs, updates)
+    }
+
+    #[test]
+    fn bad_tasks_are_refused_with_the_reason_and_nothing_moves() {
+        let mut m = still(0.0);
+        let (before, _) = run(&mut m, 0.0, 0.1);
+        let z = 0.5;
+        let nan = untimed(&[
+            [0.0, 0.0, z, 0.0, 0.0, 0.0],
+            [f64::NAN, 0.0, z, 0.0, 0.0, 0.0],
+        ]);
+        let one = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0]]);
+        let mut back = one.clone();
+        back.poses = crate::task::Poses::Timed(vec![
+            (0.0, [0.0, 0.0, z, 0.0, 0.0, 0.0]),
+            (1.0, [0.01, 0.0, z, 0.0, 0.0, 0.0]),
+            (1.0, [0.02, 0.0, z, 0.0, 0.0, 0.0]),
+        ]);
+        let mut slow = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0], [0.1, 0.0, z, 0.0, 0.0, 0.0]]);
+        slow.limits.speed = -1.0;
+        let far = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0], [0.9, 0.0, z, 0.0, 0.0, 0.0]]);
+        let now = stamp_at(0.1);
+        for (task, why) in [
+            (&nan, "pose 1 is not finite"),
+            (&one, "at least 2 poses, found 1"),
+            (&back, "times must increase: pose 2 at 1 s after 1 s"),
+            (&slow, "limits must be positive"),
+        ] {
+            match m.request_task(task, now) {
+                Err(TaskRefusal::BadGoal(w)) => assert!(w.contains(why), "{w}"),
+                other => panic!("{other:?}"),
+            }
+        }
+        // Out of the workspace: refused by the check, where and what.
+        match m.request_task(&far, now) {
+            Err(TaskRefusal::Plan(r)) => {
+                assert_eq!(r.quantity, "tension");
+                assert!(r.pose[0] > 0.5 && r.pose[0] < 0.7, "{r}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // Nothing moved, and the refusals went out as diagnostics.
+        let (after, _) = run(&mut m, 0.1, 0.5);
+        assert_eq!(before.last(), after.last());
+        assert_eq!(m.summary().tasks_refused, 5);
+        // While e-stopped.
+        let inputs = MasterInputs {
+            emergency_stop: Some(true),
+            ..Default::default()
+        };
+        m.step(inputs, stamp_at(0.61)).unwrap();
+        let good = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0], [0.02, 0.0, z, 0.0, 0.0, 0.0]]);
+        assert_eq!(
+            m.request_task(&good, stamp_at(0.62)).unwrap_err(),
+            TaskRefusal::EmergencyStop
+        );
+    }
+
+    #[test]
+    fn a_task_runs_from_the_hold_to_its_last_pose_and_a_second_waits() {
+        let mut m = still(0.5);
+        run(&mut m, 0.0, 0.1);
+        let z = 0.5;
+        // The EE is at the circle's centre: an approach of 2 cm first.
+        let task = untimed(&[
+            [0.02, 0.0, z, 0.0, 0.0, 0.0],
+            [0.1, 0.0, z, 0.0, 0.0, 0.0],
+            [0.1, 0.1, z, 0.0, 0.0, 0.0],
+        ]);
+        let outcome = m.request_task(&task, stamp_at(0.1)).unwrap();
+        assert!(outcome.feasible && outcome.duration > 4.0, "{outcome:?}");
+        // A second task, a move, a target: refused while it runs.
+        assert_eq!(
+            m.request_task(&task, stamp_at(0.1)).unwrap_err(),
+            TaskRefusal::Busy("another task")
+        );
+        let pose = PoseQ::from_zeta(&[0.0, 0.0, z, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            m.request_move(&pose, 1.0, stamp_at(0.1)).unwrap(),
+            Err(MoveRefusal::Busy)
+        );
+        let (refs, updates) = run(&mut m, 0.1, outcome.duration + 1.5);
+        // The hold first (0.5 s of trajectory time), then the path, with
+        // no step in the reference above the EE's speed limit.
+        assert!(refs[..30].iter().all(|r| r[0].abs() < 1e-12));
+        let steps = refs
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]));
+        let fastest = steps.fold(0.0, f64::max) / 0.01;
+        assert!(fastest <= 0.05 * 1.001, "{fastest}");
+        let end = refs.last().unwrap();
+        assert!(
+            (end[0] - 0.1).abs() < 1e-9 && (end[1] - 0.1).abs() < 1e-9,
+            "{end:?}"
+        );
+        // Feedback at 10 Hz through the poses, then the result.
+        let feedback: Vec<(f64, usize, f64)> = (updates.iter())
+            .filter_map(|u| match u {
+                TaskUpdate::Feedback {
+                    time,
+                    pose_index,
+                    min_margin,
+                    ..
+                } => Some((*time, *pose_index, *min_margin)),
+                _ => None,
+            })
+            .collect();
+        let expected = (outcome.duration + 0.5) * 10.0;
+        assert!(
+            (feedback.len() as f64 - expected).abs() < 3.0,
+            "{}",
+            feedback.len()
+        );
+        assert!(
+            feedback
+                .windows(2)
+                .all(|w| w[1].0 >= w[0].0 && w[1].1 >= w[0].1)
+        );
+        assert_eq!(feedback.last().unwrap().1, 1);
+        assert!(feedback.iter().all(|f| f.2 > 0.2), "inside the margin");
+        match updates.last() {
+            Some(TaskUpdate::Finished {
+                canceled: false,
+                time,
+                ..
+            }) => assert!((time - outcome.duration).abs() < 1e-9),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(m.summary().tasks_succeeded, 1);
+        // Done: the next is taken.
+        let home = untimed(&[[0.1, 0.1, z, 0.0, 0.0, 0.0], [0.0, 0.0, z, 0.0, 0.0, 0.0]]);
+        let t = 0.1 + outcome.duration + 1.5;
+        assert!(m.request_task(&home, stamp_at(t)).is_ok());
+    }
+
+    #[test]
+    fn a_canceled_task_stops_along_its_path_and_holds() {
+        let mut m = still(0.0);
+        run(&mut m, 0.0, 0.1);
+        let z = 0.5;
+        let task = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0], [0.2, 0.0, z, 0.0, 0.0, 0.0]]);
+        m.request_task(&task, stamp_at(0.1)).unwrap();
+        let (moving, _) = run(&mut m, 0.1, 2.0);
+        assert!(m.cancel_task(stamp_at(2.1)));
+        let (stopping, updates) = run(&mut m, 2.1, 2.0);
+        let x: Vec<f64> = moving.iter().chain(&stopping).map(|r| r[0]).collect();
+        let accel = x
+            .windows(3)
+            .map(|w| ((w[2] - 2.0 * w[1] + w[0]) / 1e-4).abs());
+        assert!(accel.fold(0.0, f64::max) <= 0.2 * 1.05);
+        let rest = *x.last().unwrap();
+        assert!(rest > 0.05 && rest < 0.2, "{rest}");
+        assert!(matches!(
+            updates.last(),
+            Some(TaskUpdate::Finished { canceled: true, .. })
+        ));
+        assert_eq!(m.summary().tasks_canceled, 1);
+        assert!(!m.cancel_task(stamp_at(4.2)));
     }
 
     #[test]

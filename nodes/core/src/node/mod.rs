@@ -25,11 +25,13 @@ pub mod base;
 pub mod codec;
 pub mod exec;
 pub mod fleet;
+pub mod follow_path;
 pub mod frames;
 pub mod master;
 pub mod ports;
 pub mod scene;
 pub mod sim;
+pub mod task_run;
 
 use serde::Serialize;
 

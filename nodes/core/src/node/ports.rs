@@ -80,6 +80,7 @@ pub mod types {
     pub const TWIST: &str = "geometry_msgs/msg/Twist";
     pub const POSE_STAMPED: &str = "geometry_msgs/msg/PoseStamped";
     pub const POSE_ARRAY: &str = "geometry_msgs/msg/PoseArray";
+    pub const PATH: &str = "nav_msgs/msg/Path";
     pub const POSE_WITH_COVARIANCE: &str = "geometry_msgs/msg/PoseWithCovarianceStamped";
     pub const TF: &str = "tf2_msgs/msg/TFMessage";
     pub const DIAGNOSTICS: &str = "diagnostic_msgs/msg/DiagnosticArray";

@@ -206,6 +206,8 @@ pub struct SimSummary {
     /// Winch goals by how long after their stamp they arrived [s]: over
     /// DDS, the delivery between the base and sim processes.
     pub winch_command_age: TrackingStats,
+    /// The EE's true pose at the last truth [x, y, z, roll, pitch, yaw].
+    pub final_ee_pose: Option<[f64; 6]>,
 }
 
 const SLACK_INTERVALS_KEPT: usize = 20;
@@ -293,6 +295,7 @@ impl SimCore {
                 rejected_commands: 0,
                 stale_commands: 0,
                 winch_command_age: TrackingStats::default(),
+                final_ee_pose: None,
             },
         })
     }
@@ -527,6 +530,7 @@ impl SimCore {
             s.ee_tracking_error.add(e);
         }
         let q = pose.quaternion();
+        s.final_ee_pose = Some(pose.zeta(crate::model::EulerConvention::Xyz));
         self.out.truth = Some(TruthOut {
             ee: PoseQ {
                 position: [p.x, p.y, p.z],

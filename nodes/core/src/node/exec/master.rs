@@ -31,6 +31,7 @@ struct Own {
     targets: usize,
     emergency_stop: usize,
     reference: usize,
+    path: usize,
     tf: usize,
     description: usize,
     markers: usize,
@@ -87,6 +88,7 @@ impl MasterNode {
             targets: at("/ee_target", In),
             emergency_stop: at("/emergency_stop", In),
             reference: at("/ee_reference", Out),
+            path: at("/ee_path", Out),
             tf: at("/tf", Out),
             description: at("/robot_description", Out),
             markers: at("/robot_markers", Out),
@@ -170,6 +172,9 @@ impl MasterNode {
                 let tf = codec::tf(vec![codec::transform(&pose, now, world, ee)]);
                 to.publish(self.own.tf, tf);
             }
+        }
+        if let Some(path) = &out.path {
+            to.publish(self.own.path, codec::path(path, now, world));
         }
         if !d.is_empty() {
             to.publish(self.own.diagnostics, codec::diagnostics(&self.name, now, d));

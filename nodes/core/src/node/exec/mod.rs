@@ -49,6 +49,7 @@ macro_rules! with_port_messages {
             Tf(taut_msgs::TfMessage) = $crate::node::ports::types::TF,
             Diagnostics(taut_msgs::DiagnosticArray) = $crate::node::ports::types::DIAGNOSTICS,
             Markers(taut_msgs::MarkerArray) = $crate::node::ports::types::MARKERS,
+            Path(taut_msgs::NavPath) = $crate::node::ports::types::PATH,
             CableCommand(taut_msgs::CableCommand) = $crate::node::ports::types::CABLE_COMMAND,
             CalibrationResult(taut_msgs::CalibrationResult) =
                 $crate::node::ports::types::CALIBRATION_RESULT,
