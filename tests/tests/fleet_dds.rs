@@ -133,6 +133,41 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
     assert_eq!(f(&fleet["longest_slack"]), 0.0, "{fleet}");
 }
 
+/// `taut fleet run --task`: the square over DDS through the master's
+/// /follow_path, to its last corner, with the in-process run's figures
+/// (docs/TASKS.md: in process 1.09 / 1.69 mm, DDS 0.84 / 1.30 mm).
+#[test]
+fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
+    let _one = serial();
+    let Some(out) = in_netns(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_exact_geometry.yaml \
+         --task params/tasks/square.yaml --duration 60",
+        &[],
+    ) else {
+        return;
+    };
+    let docs = json_lines(&out);
+    assert!(
+        out.status.success(),
+        "{docs:?}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = docs.last().expect("a summary");
+    let task = &run["task"];
+    assert_eq!(task["result"], "succeeded", "{task}");
+    assert!((f(&task["duration"]) - 20.1).abs() < 0.1, "{task}");
+    assert!(f(&task["final_error"]) < 2e-3, "{task}");
+    // The run ended 1 s after the result, not at --duration.
+    let m = &run["metrics"];
+    let span = f(&m["end"]) - f(&m["start"]);
+    assert!(span > 20.0 && span < 30.0, "{m}");
+    assert!(f(&m["ee_tracking_error"]["mean"]) < 1.5e-3, "{m}");
+    assert!(f(&m["ee_tracking_error"]["max"]) < 3e-3, "{m}");
+    assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
+    assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
+    assert!(f(&m["mean_abs_tension_error"]) < 0.03, "{m}");
+}
+
 /// Every true tension of the simulator's summary stayed in the robot's
 /// bounds [0.5, 5] N.
 /// The four bases' summaries.

@@ -13,6 +13,7 @@ mod hw_cmd;
 mod model_cmd;
 mod monitor;
 mod plan_cmd;
+mod plan_page;
 mod player_keys;
 mod report;
 mod scenario_cmd;

@@ -48,6 +48,10 @@ pub struct CheckArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Write an HTML page: the planned tensions, the least margin and the
+    /// winch speeds along the path (to its refusal).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 pub fn run(cmd: PlanCommand) -> Result<(), Failure> {
@@ -84,6 +88,10 @@ pub struct WorkspaceArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Write an HTML page: a heat map of the capacity margin per height,
+    /// with the bases and pulleys.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// The grid's axes: the box's, or the bases' extent at one height.
@@ -146,17 +154,22 @@ fn workspace(args: &WorkspaceArgs) -> Result<(), Failure> {
     } else {
         ("area", feasible as f64 * cell)
     };
+    let summary = format!(
+        "{feasible} of {} points feasible, {key} {size:.4}, in {:.1} ms",
+        points.len(),
+        time_s * 1e3
+    );
+    if let Some(out) = &args.out {
+        let html = crate::plan_page::workspace_page(&robot, &bases, &points, args.step, &summary);
+        write_page(out, &html)?;
+    }
     if args.json {
         println!(
             "{}",
             json!({"points": points, key: size, "feasible": feasible, "time_s": time_s})
         );
     } else {
-        println!(
-            "{feasible} of {} points feasible, {key} {size:.4}, in {:.1} ms",
-            points.len(),
-            time_s * 1e3
-        );
+        println!("{summary}");
     }
     Ok(())
 }
@@ -177,6 +190,10 @@ fn base_poses(s: &str) -> Result<Vec<PlanarPose>, Failure> {
             ))),
         })
         .collect()
+}
+
+fn write_page(out: &Path, html: &str) -> Result<(), Failure> {
+    std::fs::write(out, html).map_err(|e| Failure::Input(format!("--out {}: {e}", out.display())))
 }
 
 pub fn read_task(path: &Path) -> Result<taut_core::task::Task, Failure> {
@@ -213,6 +230,11 @@ fn check(args: &CheckArgs) -> Result<(), Failure> {
     let clock = std::time::Instant::now();
     let (outcome, _) = plan(&task, &robot, &bases, &start, args.step);
     let check_time = clock.elapsed().as_secs_f64();
+    if let Some(out) = &args.out {
+        let name = args.task.display().to_string();
+        let html = crate::plan_page::check_page(&name, &task, &robot, &bases, &start, &outcome);
+        write_page(out, &html)?;
+    }
     print(&outcome, check_time, args.json);
     match outcome.refusal {
         None => Ok(()),

@@ -126,6 +126,10 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Series]) 
             r#"<polyline fill="none" stroke="{}" stroke-width="1.2"{dash} points="{pts}"/>"#,
             ser.color
         );
+        // An unlabelled series (a bound's other side) has no legend entry.
+        if ser.label.is_empty() {
+            continue;
+        }
         let ly = mt + 12.0 + 16.0 * k as f64;
         let _ = write!(
             s,

@@ -487,7 +487,8 @@ impl TaskWatch {
 
 /// [`run`], with `task` as the master's first goal: the run goes on until
 /// [`TASK_SETTLE`] after its result (at most its duration, the hold and the
-/// pretension timeout, and 10 s); a refused task runs nothing.
+/// pretension timeout, and 10 s); a refused task's fleet holds for
+/// [`TASK_SETTLE`].
 pub fn run_with(
     scenario: &Scenario,
     robot: &Robot,
@@ -519,7 +520,7 @@ pub fn run_with(
         let p = fleet.master.core().params();
         let most = w.result.duration + p.hold_time + p.pretension_timeout.secs() + 10.0;
         steps = if w.result.result == "refused" {
-            0
+            (TASK_SETTLE / dt).round() as u64
         } else {
             (most / dt).round() as u64
         };
@@ -542,7 +543,7 @@ pub fn run_with(
     let end = schedule.time(steps);
     let task = watch.map(|mut w| {
         let truth = fleet.sim.core().outputs().truth.as_ref();
-        if let Some(ee) = truth.filter(|_| steps > 0).and_then(|t| t.ee.zeta()) {
+        if let Some(ee) = truth.and_then(|t| t.ee.zeta()) {
             let l = w.last;
             w.result.final_error = Some(
                 ((ee[0] - l[0]).powi(2) + (ee[1] - l[1]).powi(2) + (ee[2] - l[2]).powi(2)).sqrt(),

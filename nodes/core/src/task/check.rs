@@ -148,6 +148,17 @@ impl Checker {
         self.lengths_into(pose, &mut out).then_some(out)
     }
 
+    /// The tensions the exact TDA plans at `state` under the platform's full
+    /// wrench inside the margin (None: unreachable or infeasible): what a
+    /// page plots along a checked path.
+    pub fn tensions(&mut self, state: &State) -> Option<Vec<f64>> {
+        if !self.rig.set(&state.pose) {
+            return None;
+        }
+        self.tension_margin(state).ok()?;
+        Some(self.solution.tensions.clone())
+    }
+
     /// The cables' lengths at `pose` into `out`; false if unreachable.
     fn lengths_into(&mut self, pose: &Pose, out: &mut Vec<f64>) -> bool {
         let reached = self.rig.set(pose);
