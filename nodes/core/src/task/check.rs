@@ -14,7 +14,7 @@ use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
 use serde::Serialize;
 
 use super::file::{Limits, Zeta};
-use super::timing::{Path, State};
+use super::timing::{Path, Row, State};
 use crate::model::kinematics::inverse_kinematics_into;
 use crate::model::structure_matrix_into;
 use crate::model::{CableState, EulerConvention, PlanarPose, Pose, Pulley, Robot};
@@ -157,6 +157,49 @@ impl Checker {
         }
         self.tension_margin(state).ok()?;
         Some(self.solution.tensions.clone())
+    }
+
+    /// The tension bounds at one grid point of a straight segment as rows
+    /// in (u = s'', x = s'^2), for the time scaling. `at(u, x)` is the EE's
+    /// state there; the platform's wrench is affine in (u, x) (its
+    /// acceleration is linear in u, its velocity products in x), w = w_0 +
+    /// A u + B x. With f_0 the exact TDA's tensions under w_0, f_0 - W^T (W
+    /// W^T)^-1 (A u + B x) balances w (W f + w = 0), so keeping it inside
+    /// [T_min + margin, T_max - margin] suffices: 2 rows per cable. Empty
+    /// where the EE is unreachable or no tensions hold it at rest (the
+    /// check refuses it there).
+    pub fn tension_rows(&mut self, at: impl Fn(f64, f64) -> State) -> Vec<Row> {
+        let rest = at(0.0, 0.0);
+        if !self.rig.set(&rest.pose) || self.tension_margin(&rest).is_err() {
+            return Vec::new();
+        }
+        let w0 = platform_wrench(&self.robot, &rest);
+        let a = platform_wrench(&self.robot, &at(1.0, 0.0)) - w0;
+        let b = platform_wrench(&self.robot, &at(0.0, 1.0)) - w0;
+        let w = &self.rig.w;
+        let Some(gram) = (w * w.transpose()).cholesky() else {
+            return Vec::new();
+        };
+        let (da, db) = (
+            w.transpose() * gram.solve(&a),
+            w.transpose() * gram.solve(&b),
+        );
+        let mut rows = Vec::with_capacity(2 * da.len());
+        for c in 0..da.len() {
+            let f0 = self.solution.tensions[c];
+            // f_c = f0 - da_c u - db_c x in [lo_c, hi_c].
+            rows.push(Row {
+                a: -da[c],
+                b: -db[c],
+                c: self.hi[c] - f0,
+            });
+            rows.push(Row {
+                a: da[c],
+                b: db[c],
+                c: f0 - self.lo[c],
+            });
+        }
+        rows
     }
 
     /// The cables' lengths at `pose` into `out`; false if unreachable.

@@ -22,7 +22,7 @@ pub use file::{Limits, Poses, Task, Zeta, parse_task};
 pub use timing::{Path, Segment};
 
 use crate::model::{EulerConvention, PlanarPose, Pose, Robot};
-use timing::{Row, both, time_optimal};
+use timing::{Profile, Row, both, time_optimal};
 
 /// How close the EE must be to the first pose to start there [m, rad].
 pub const START_TOLERANCE: (f64, f64) = (1e-3, 1e-2);
@@ -161,24 +161,48 @@ fn far(from: &Zeta, to: &Zeta, conv: EulerConvention) -> bool {
 }
 
 /// Straight segments through `poses`, each from rest to rest,
-/// time-optimal under the EE's and the winches' limits.
+/// time-optimal under the EE's, the winches' and the tensions' limits.
 fn segments(poses: &[Zeta], checker: &mut Checker, b: &Bounds, conv: EulerConvention) -> Path {
     let mut out = Vec::with_capacity(poses.len().saturating_sub(1));
     for w in poses.windows(2) {
         let mut seg = Segment::new(&w[0], &w[1], conv);
-        if let Some(p) = time_optimal(&stages(&seg, checker, b)) {
-            seg.profile = p;
-        }
+        let (limits, tensions) = stages(&seg, checker, b);
+        let unbound = time_optimal(&limits);
+        let both: Vec<Vec<Row>> = limits
+            .into_iter()
+            .zip(tensions)
+            .map(|(mut l, t)| {
+                l.extend(t);
+                l
+            })
+            .collect();
+        let bound = time_optimal(&both);
+        // The tension rows are sufficient, not necessary: where a segment
+        // ends at the workspace's edge they ask for a crawl. Such a segment
+        // is timed by the other limits, and the check says if its
+        // accelerations break the tensions.
+        let slower = |p: &Profile, q: &Profile| p.duration() > MAX_TENSION_SLOWDOWN * q.duration();
+        seg.profile = match (bound, unbound) {
+            (Some(p), Some(q)) if slower(&p, &q) => q,
+            (Some(p), _) | (None, Some(p)) => p,
+            (None, None) => seg.profile,
+        };
         out.push(seg);
     }
     Path::Segments(out)
 }
 
+/// How much slower than the EE's and the winches' limits alone the
+/// tension rows may time a segment (see `segments`).
+const MAX_TENSION_SLOWDOWN: f64 = 4.0;
+
 /// The limits at each grid point of a segment as rows in (u = s'',
 /// x = s'^2): |dp| sqrt(x) <= v, |dp| |u| <= a (and the same in angle);
 /// per winch, with l' and l'' its length's derivatives in s (central
-/// differences over the grid), |l'| sqrt(x) <= v_w, |l'' x + l' u| <= a_w.
-fn stages(seg: &Segment, checker: &mut Checker, b: &Bounds) -> Vec<Vec<Row>> {
+/// differences over the grid), |l'| sqrt(x) <= v_w, |l'' x + l' u| <= a_w;
+/// and apart, the tensions inside the margin under the full wrench
+/// (`Checker::tension_rows`).
+fn stages(seg: &Segment, checker: &mut Checker, b: &Bounds) -> (Vec<Vec<Row>>, Vec<Vec<Row>>) {
     let (len, angle) = (seg.dp.norm(), seg.angle().abs());
     let n = ((len / 4e-3).max(angle / 2e-2).ceil() as usize).clamp(20, 2000);
     let ds = 1.0 / n as f64;
@@ -186,7 +210,7 @@ fn stages(seg: &Segment, checker: &mut Checker, b: &Bounds) -> Vec<Vec<Row>> {
     let lengths: Vec<Option<Vec<f64>>> = (0..=n + 2)
         .map(|i| checker.lengths(&seg.pose_at((i as f64 - 1.0) * ds)))
         .collect();
-    (0..=n)
+    let limits = (0..=n)
         .map(|i| {
             let mut rows = vec![
                 Row {
@@ -216,7 +240,14 @@ fn stages(seg: &Segment, checker: &mut Checker, b: &Bounds) -> Vec<Vec<Row>> {
             }
             rows
         })
-        .collect()
+        .collect();
+    let tensions = (0..=n)
+        .map(|i| {
+            let s = i as f64 * ds;
+            checker.tension_rows(|u, x| seg.state_with(s, u, x))
+        })
+        .collect();
+    (limits, tensions)
 }
 
 #[cfg(test)]
@@ -254,6 +285,51 @@ mod tests {
             "clearance {} m, margin {} N",
             o.report.min_clearance, o.report.min_margin
         );
+    }
+
+    #[test]
+    fn the_time_scaling_keeps_the_tensions_inside_the_margin_when_they_bind() {
+        // Winches and EE allowed 50 m/s^2: the 0.3 kg platform's inertial
+        // force (15 N) would take cables far out of [0.7, 4.8] N, so the
+        // tension rows are what slows the segment.
+        let mut r = robot();
+        r.winch_limits.max_speed = 10.0;
+        r.winch_limits.max_accel = 100.0;
+        let task = parse_task(
+            "margin: 0.2\nlimits: {speed: 1.0, accel: 50.0, angular_speed: 10, angular_accel: 100}\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0.2, 0, 0.5, 0, 0, 0]\n",
+            "t.yaml",
+        )
+        .unwrap();
+        let (o, p) = plan(&task, &r, &r.nominal_base_poses(), &HOME, 0.001);
+        assert!(o.feasible, "{:?}", o.refusal);
+        assert!(o.report.min_margin >= 0.2 - 1e-6, "{}", o.report.min_margin);
+        // Slower than the EE's own limits (0.2 m from rest to rest at 1 m/s
+        // and 50 m/s^2: 0.2 / 1 + 1 / 50 = 0.22 s), accelerating as hard as
+        // the tensions let it.
+        assert!(o.duration > 0.225, "{}", o.duration);
+        let path = p.unwrap().path;
+        let peak = (0..=1000)
+            .map(|k| {
+                path.state(o.duration * k as f64 / 1000.0)
+                    .acceleration
+                    .norm()
+            })
+            .fold(0.0, f64::max);
+        assert!(peak > 2.0 && peak < 45.0, "{peak}");
+        // The EE's limits alone (the trapezoid) are refused on tension.
+        let mut seg = Segment::new(&HOME, &[0.2, 0.0, 0.5, 0.0, 0.0, 0.0], EulerConvention::Xyz);
+        let mut rows = vec![timing::Row {
+            a: 0.0,
+            b: 0.04,
+            c: 1.0,
+        }];
+        rows.extend(timing::both(0.2, 0.0, 50.0));
+        seg.profile = timing::time_optimal(&vec![rows; 51]).unwrap();
+        let d = seg.profile.duration();
+        assert!((d - 0.22).abs() < 5e-3, "{d}");
+        let mut checker = Checker::new(&r, &r.nominal_base_poses(), EulerConvention::Xyz, 0.2);
+        let (_, refusal) = checker.check(&Path::Segments(vec![seg]), &bounds(&task, &r), 0.001);
+        assert_eq!(refusal.expect("refused").quantity, "tension");
     }
 
     #[test]

@@ -8,8 +8,11 @@
 //!   (u, x) at a grid point (EE speed and acceleration, angular speed and
 //!   acceleration, each winch's speed and acceleration through the cable
 //!   lengths' derivatives in s), so each stage is a two-variable linear
-//!   program. The tension bounds are not in the parametrization yet: the
-//!   check (`check`) verifies them on the result, with the inertial wrench.
+//!   program. The tension bounds enter as rows too, sufficient ones: the
+//!   tensions at rest corrected by the least-norm tensions of the inertial
+//!   wrench, which is affine in (u, x), stay inside the margin
+//!   (`Checker::tension_rows`); the check verifies the result with the
+//!   exact TDA.
 //! - Timed poses: a natural cubic spline through them at their times per
 //!   coordinate (C2, as joint_trajectory_controller interpolates joints
 //!   given positions only between its spline segments), checked as given.
@@ -101,12 +104,18 @@ impl Segment {
 
     pub fn state(&self, t: f64) -> State {
         let (s, sd, sdd) = self.profile.at(t);
+        self.state_with(s, sdd, sd * sd)
+    }
+
+    /// The state at `s` moving with s'' = `u` and s'^2 = `x`.
+    pub fn state_with(&self, s: f64, u: f64, x: f64) -> State {
+        let sd = x.max(0.0).sqrt();
         State {
             pose: self.pose_at(s),
             velocity: self.dp * sd,
-            acceleration: self.dp * sdd,
+            acceleration: self.dp * u,
             omega: self.axis * (self.angle * sd),
-            alpha: self.axis * (self.angle * sdd),
+            alpha: self.axis * (self.angle * u),
         }
     }
 
