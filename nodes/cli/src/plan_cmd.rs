@@ -17,7 +17,7 @@ use crate::model_cmd::load_robot;
 pub enum PlanCommand {
     /// Times a task and checks it all along (IK, tensions under the full
     /// wrench inside the margin, winch speed and acceleration, the EE's
-    /// limits, cable clearance, the floor): `feasible`, `duration`,
+    /// limits, cable clearance, the platform's body, the floor): `feasible`, `duration`,
     /// `refusal`, `min_margin`, `max_winch_speed`, `samples`, `check_time_s`.
     Check(CheckArgs),
     /// The wrench-feasible workspace on a grid (a slice at --z or a --box):

@@ -1,9 +1,10 @@
 //! The check of a timed path before anything moves: at every sample, IK
-//! with the bases where they will be, the exact TDA under the platform's
+//! with the bases where they are given, the exact TDA under the platform's
 //! full wrench (gravity, and mass and inertia times the path's
 //! accelerations) inside [T_min + margin, T_max - margin], the winches'
 //! speed and acceleration, the EE's limits, the clearance between cables,
-//! and the floor. The first failure is the refusal.
+//! the cables out of the platform's body, and the floor. The first failure
+//! is the refusal.
 //!
 //! Soundness: the samples are `step` apart, at most one control period. A
 //! bound broken for longer than one period is broken over an interval
@@ -119,6 +120,9 @@ pub struct Checker {
     lo: Vec<f64>,
     hi: Vec<f64>,
     method: Method,
+    /// The platform's body: the box of its anchors in its own frame
+    /// (least and greatest corner).
+    body: (Vector3<f64>, Vector3<f64>),
 }
 
 impl Checker {
@@ -132,6 +136,7 @@ impl Checker {
             robot: robot.clone(),
             conv,
             method: Method::Exact,
+            body: anchor_box(robot),
         }
     }
 
@@ -351,8 +356,9 @@ impl Checker {
         fastest
     }
 
-    /// The EE's lowest anchor above the floor (z = 0), and every pair of
-    /// cables apart by the clearance.
+    /// The EE's lowest anchor above the floor (z = 0), every cable out of
+    /// the platform's body, and every pair of cables apart by the
+    /// clearance.
     #[allow(clippy::type_complexity)]
     fn floor_and_clearance(
         &self,
@@ -364,6 +370,12 @@ impl Checker {
             let z = pose.position.z + s.arm.z;
             if z < 0.0 {
                 return Some(("floor", vec![self.rig.ids[c]], z, 0.0));
+            }
+        }
+        for (c, s) in self.rig.cables.iter().enumerate() {
+            let into = inside_body(self.body, &self.rig.anchors[c], pose, s);
+            if into > PLATFORM_TOLERANCE {
+                return Some(("platform", vec![self.rig.ids[c]], into, 0.0));
             }
         }
         let seg = |s: &CableState| (pose.position + s.arm, s.exit);
@@ -458,6 +470,49 @@ pub fn platform_wrench(robot: &Robot, s: &State) -> Vector6<f64> {
     let inertia = rot * p.inertia * rot.transpose();
     let moment = c.cross(&force) - (inertia * s.alpha + s.omega.cross(&(inertia * s.omega)));
     Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
+}
+
+/// Length of cable inside the platform's body below which it only grazes
+/// it [m] (rounding of a cable along a face).
+const PLATFORM_TOLERANCE: f64 = 1e-6;
+
+/// The box of the robot's anchors in the platform frame: the platform's
+/// body where the robot file gives no other (a cube's corners on the
+/// MCDPR). A flat side (all anchors in one plane) is no body.
+fn anchor_box(robot: &Robot) -> (Vector3<f64>, Vector3<f64>) {
+    let first = robot.cables.first().map_or(Vector3::zeros(), |c| c.anchor);
+    robot.cables.iter().fold((first, first), |(lo, hi), c| {
+        (lo.inf(&c.anchor), hi.sup(&c.anchor))
+    })
+}
+
+/// How much of a cable runs inside the platform's body [m]: the segment
+/// from its anchor to its pulley's exit, in the platform frame, clipped to
+/// the body's box (slabs). 0 for a cable that leaves its anchor outward.
+fn inside_body(
+    (lo, hi): (Vector3<f64>, Vector3<f64>),
+    anchor: &Vector3<f64>,
+    pose: &Pose,
+    s: &CableState,
+) -> f64 {
+    // The cable from the anchor to the exit, in the platform frame.
+    let d = pose.rotation.transpose() * (s.exit - pose.position - s.arm);
+    let (mut enter, mut leave) = (0.0f64, 1.0f64);
+    for k in 0..3 {
+        if hi[k] - lo[k] <= 1e-12 {
+            return 0.0;
+        }
+        if d[k].abs() < 1e-15 {
+            if anchor[k] < lo[k] || anchor[k] > hi[k] {
+                return 0.0;
+            }
+            continue;
+        }
+        let (t1, t2) = ((lo[k] - anchor[k]) / d[k], (hi[k] - anchor[k]) / d[k]);
+        enter = enter.max(t1.min(t2));
+        leave = leave.min(t1.max(t2));
+    }
+    (leave - enter).max(0.0) * d.norm()
 }
 
 /// A lower bound of the distance between two segments: the gap between

@@ -333,6 +333,39 @@ mod tests {
     }
 
     #[test]
+    fn a_cable_through_the_platform_is_refused_with_its_length_inside() {
+        // Each cable leaves its corner of the 10 cm cube outward in x and
+        // y, toward its base: turned by 2.5 rad in yaw, every cable runs
+        // through the cube (turned by 1 or 1.6 rad, or rolled by 1.2 rad,
+        // none does: out of a corner, one face it leaves suffices).
+        let r = robot();
+        let bases = r.nominal_base_poses();
+        let b = bounds(&parse_task(SQUARE_ONLY, "t.yaml").unwrap(), &r);
+        let mut checker = Checker::new(&r, &bases, EulerConvention::Xyz, 0.0);
+        let held = |yaw: f64| {
+            let pose = [0.0, 0.0, 0.5, 0.0, 0.0, yaw];
+            Path::timed(&[(0.0, pose), (1.0, pose)], EulerConvention::Xyz)
+        };
+        let (_, refusal) = checker.check(&held(2.5), &b, 0.1);
+        let r1 = refusal.expect("refused");
+        assert_eq!(r1.quantity, "platform", "{r1:?}");
+        assert_eq!(r1.t, 0.0);
+        assert_eq!(r1.cables.len(), 1);
+        // Inside for about 11 cm (the cube's diagonal is 17 cm).
+        assert!(r1.value > 0.1 && r1.value < 0.12, "{r1:?}");
+        assert_eq!(r1.limit, 0.0);
+        // At home no cable enters it (a tension bound, if any, refuses).
+        let (_, refusal) = checker.check(&held(0.0), &b, 0.1);
+        assert!(refusal.is_none(), "{refusal:?}");
+        for yaw in [1.0, 1.6] {
+            let (_, refusal) = checker.check(&held(yaw), &b, 0.1);
+            assert_ne!(refusal.expect("out of the workspace").quantity, "platform");
+        }
+    }
+
+    const SQUARE_ONLY: &str = "poses:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0.1, 0, 0.5, 0, 0, 0]\n";
+
+    #[test]
     fn a_path_out_of_the_workspace_is_refused_where_it_leaves() {
         // Feasible to x = 0.5 m at z = 0.5 m, not at 0.6 m (`taut model
         // tda`): the refusal names the tension, between the two.
