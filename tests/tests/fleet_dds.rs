@@ -348,6 +348,49 @@ fn bad_parameters_stop_a_node_with_file_line_and_field() {
     );
 }
 
+/// The master's circle is checked as a path before it is drawn: one
+/// leaving the workspace stops the node naming its parameter, and a live
+/// set to one is refused with the reason while a good one is taken.
+#[test]
+fn a_circle_out_of_the_workspace_is_refused_at_start_and_live() {
+    let _one = serial();
+    let script = r#"
+robot=params/robots/mcdpr_4base_8cable.yaml
+$TAUT master --ros-args -p robot:=$robot -p circle.radius:=0.6 -p circle.period:=60.0 -p circle.ramp:=20.0
+echo "{\"start_exit\": $?}"
+$TAUT master --ros-args -p robot:=$robot > /dev/null 2>&1 &
+sleep 1
+$TAUT param set /master circle.radius 0.6
+echo "{\"wide_exit\": $?}"
+$TAUT param set /master circle.radius 0.03
+echo "{\"narrow_exit\": $?}"
+$TAUT param dump /master --json
+kill -INT %1; wait
+"#;
+    let Some(out) = in_netns(script, &[]) else {
+        return;
+    };
+    let docs = json_lines(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let exit = |k: &str| docs.iter().find_map(|d| d[k].as_i64());
+    assert_eq!(exit("start_exit"), Some(2), "{docs:?}\n{err}");
+    assert!(
+        err.contains("--ros-args -p") && err.contains("circle.radius") && err.contains("tension"),
+        "{err}"
+    );
+    assert_eq!(exit("wide_exit"), Some(1), "{docs:?}\n{err}");
+    assert!(
+        err.contains("the circle leaves the robot's limits"),
+        "{err}"
+    );
+    assert_eq!(exit("narrow_exit"), Some(0), "{docs:?}\n{err}");
+    let dump = docs
+        .iter()
+        .find(|d| d.get("circle.radius").is_some())
+        .expect("a dump");
+    assert_eq!(dump["circle.radius"], 0.03, "{dump}");
+}
+
 #[test]
 fn synchronous_moves_through_the_move_to_action() {
     let _one = serial();

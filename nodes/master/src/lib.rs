@@ -25,10 +25,21 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let (_, cfg) = configure(argv, "master", "/")?;
     let params = MasterParams::from_params(&cfg.params)?;
     let robot = load_robot(&params.robot)?;
+    params.check_circle(&cfg.params, &robot)?;
     let period = Duration::from_secs_f64(1.0 / params.rate);
     let core = MasterCore::new(params, robot.clone())?;
     let name = cfg.fqn();
-    let live = LiveParameters::new(MasterParams::LIVE, MasterParams::from_params);
+    // A new circle is checked as a path before it is taken.
+    let live_robot = robot.clone();
+    let live = LiveParameters {
+        names: MasterParams::LIVE,
+        check: Box::new(move |p| {
+            let params = MasterParams::from_params(p).map_err(|e| e.to_string())?;
+            params
+                .check_circle(p, &live_robot)
+                .map_err(|e| e.to_string())
+        }),
+    };
     let mut ros = RosNode::with_live(cfg, Some(live))?;
     let mut extras = Process {
         move_to: ros.action_server("/move_to")?,

@@ -276,7 +276,9 @@ struct Fleet {
 
 impl Fleet {
     fn new(scenario: &Scenario, robot: &Robot, params: &FleetParams) -> Result<Self, FleetError> {
-        let master_params = MasterParams::from_params(&load(&params.master, "/master")?)?;
+        let loaded = load(&params.master, "/master")?;
+        let master_params = MasterParams::from_params(&loaded)?;
+        master_params.check_circle(&loaded, robot)?;
         let master = MasterCore::new(master_params, robot.clone())?;
         let bases = (0..params.bases.len())
             .map(|k| {

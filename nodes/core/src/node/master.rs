@@ -90,6 +90,26 @@ impl MasterParams {
         "move_time",
     ];
 
+    /// The circle checked as a path before it is drawn
+    /// (`task::check_circle`, the bases parked, at the control period): a
+    /// circle that would leave the robot's limits stops the node, or is
+    /// refused as a parameter set, naming its field in `p`.
+    pub fn check_circle(&self, p: &Parameters, robot: &Robot) -> Result<(), ParamsError> {
+        let bases = robot.nominal_base_poses();
+        let step = 1.0 / self.rate;
+        match crate::task::check_circle(robot, &bases, &self.circle, step) {
+            None => Ok(()),
+            Some(r) => {
+                let field = if self.circle.radius > 0.0 {
+                    "circle.radius"
+                } else {
+                    "circle.centre"
+                };
+                Err(p.error(field, format!("the circle leaves the robot's limits: {r}")))
+            }
+        }
+    }
+
     pub fn from_params(p: &Parameters) -> Result<Self, ParamsError> {
         let r = Reader::new(p);
         let robot = r.string("robot", "params/robots/mcdpr_4base_8cable.yaml")?;

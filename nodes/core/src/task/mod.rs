@@ -21,6 +21,7 @@ pub use check::{Bounds, Checker, Refusal, Report};
 pub use file::{Limits, Poses, Task, Zeta, parse_task};
 pub use timing::{Path, Segment};
 
+use crate::control::trajectory::Circle;
 use crate::model::{EulerConvention, PlanarPose, Pose, Robot};
 use timing::{Profile, Row, both, time_optimal};
 
@@ -134,6 +135,51 @@ fn timed(
         Poses::Timed(p) => Path::timed(p, conv),
     };
     (approach, path)
+}
+
+/// The master's circle (`circle.*`) as a path: one ramp and one
+/// revolution, a spline through its poses every [`CIRCLE_KNOT_STEP`]
+/// (a 5 cm circle off by less than 1 um).
+pub fn circle_path(circle: &Circle) -> Path {
+    let end = circle.ramp + circle.period;
+    let n = (end / CIRCLE_KNOT_STEP).ceil().max(2.0) as usize;
+    let knots: Vec<(f64, Zeta)> = (0..=n)
+        .map(|k| {
+            let t = end * k as f64 / n as f64;
+            (t, circle.pose(t))
+        })
+        .collect();
+    Path::timed(&knots, EulerConvention::Xyz)
+}
+
+/// Knot spacing of [`circle_path`] [s].
+pub const CIRCLE_KNOT_STEP: f64 = 0.05;
+
+/// The circle checked as a task is, before the master draws it: the
+/// tensions (no margin), the winches' limits, clearance, platform and
+/// floor with the bases at `bases`, every `step`. Its speed is its own
+/// (its parameters), so the EE's limits do not apply. The first refusal.
+pub fn check_circle(
+    robot: &Robot,
+    bases: &[PlanarPose],
+    circle: &Circle,
+    step: f64,
+) -> Option<Refusal> {
+    let unlimited = Limits {
+        speed: f64::INFINITY,
+        accel: f64::INFINITY,
+        angular_speed: f64::INFINITY,
+        angular_accel: f64::INFINITY,
+    };
+    let bounds = Bounds {
+        margin: 0.0,
+        limits: unlimited,
+        winch_speed: robot.winch_limits.max_speed,
+        winch_accel: robot.winch_limits.max_accel,
+        clearance: robot.clearance,
+    };
+    let mut checker = Checker::new(robot, bases, EulerConvention::Xyz, 0.0);
+    checker.check(&circle_path(circle), &bounds, step).1
 }
 
 /// [`plan`]'s timed parts without their check (a refused task's path,
@@ -330,6 +376,47 @@ mod tests {
         let mut checker = Checker::new(&r, &r.nominal_base_poses(), EulerConvention::Xyz, 0.2);
         let (_, refusal) = checker.check(&Path::Segments(vec![seg]), &bounds(&task, &r), 0.001);
         assert_eq!(refusal.expect("refused").quantity, "tension");
+    }
+
+    #[test]
+    fn the_circle_is_checked_as_a_path_before_it_is_drawn() {
+        let r = robot();
+        let bases = r.nominal_base_poses();
+        let circle = |radius: f64| Circle {
+            centre: [0.0, 0.0, 0.5],
+            radius,
+            period: 10.0,
+            ramp: 2.0,
+            orientation: [0.0; 3],
+        };
+        // The master's default: inside, its spline on the circle.
+        assert!(check_circle(&r, &bases, &circle(0.05), 0.01).is_none());
+        let path = circle_path(&circle(0.05));
+        for t in [0.7, 3.3, 7.9, 11.1] {
+            let p = path.state(t).pose.position;
+            let q = circle(0.05).pose(t);
+            let e = (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(e < 1e-6, "{t}: {e}");
+        }
+        // 0.6 m, slowly: out where the workspace ends (x = 0.5-0.6 m at
+        // z = 0.5).
+        let wide = Circle {
+            period: 60.0,
+            ramp: 20.0,
+            ..circle(0.6)
+        };
+        let refusal = check_circle(&r, &bases, &wide, 0.01).expect("refused");
+        assert_eq!(refusal.quantity, "tension");
+        let p = refusal.pose;
+        let out = p[0].hypot(p[1]);
+        assert!(out > 0.45 && out < 0.6, "{refusal:?}");
+        // Fast: 5 cm in 0.2 s asks the winches for more than 0.5 m/s.
+        let fast = Circle {
+            period: 0.2,
+            ..circle(0.05)
+        };
+        let refusal = check_circle(&r, &bases, &fast, 0.01).expect("refused");
+        assert!(refusal.quantity.starts_with("winch"), "{refusal:?}");
     }
 
     #[test]
