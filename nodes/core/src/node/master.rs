@@ -19,13 +19,13 @@ use super::frames::frame_name;
 use super::ports::{Ports, Qos};
 use super::task_run::{TaskRefusal, TaskRun, TaskUpdate, pose_from_lengths, validate};
 use super::{Diagnostic, Level, PoseQ};
-use crate::control::path::{Drive, Waypoint, waypoints_from_flat};
+use crate::control::path::{Drive, Waypoint, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
-use crate::task::Task;
+use crate::task::{BasesAt, Checker, Task};
 use crate::time::{Span, Stamp};
 
 /// /ee_path's poses are this far apart in the task's time [s].
@@ -842,7 +842,11 @@ impl MasterCore {
         let start = self.reference_at(t0).0;
         let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
         let step = 1.0 / self.params.rate;
-        let (outcome, planned) = crate::task::plan(task, &self.robot, &bases, &start, step);
+        let mut checker = Checker::new(&self.robot, &bases, EulerConvention::Xyz, task.margin);
+        if let Some(at) = self.bases_along(now, t0 - tt) {
+            checker = checker.with_moving_bases(at);
+        }
+        let (outcome, planned) = crate::task::plan_with(checker, task, &self.robot, &start, step);
         let Some(planned) = planned else {
             let refusal = outcome.refusal.expect("a refused plan says why");
             return refused(self, TaskRefusal::Plan(refusal));
@@ -853,6 +857,35 @@ impl MasterCore {
         self.task = Some(run);
         self.task_feedback = None;
         Ok(outcome)
+    }
+
+    /// Where the bases will be along a task that starts `lead` [s] from
+    /// now, for its check: a base with a path where the path puts it then
+    /// (its follower tracks it), the others where they are. None when no
+    /// base has a path, or before pretensioning (the drive's start is not
+    /// known yet, and the bases stand until it: they are checked parked).
+    fn bases_along(&self, now: Stamp, lead: f64) -> Option<BasesAt> {
+        let from = self.drive_from?;
+        let parked: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
+        let paths: Vec<(usize, Vec<Waypoint>)> = (self.params.base_paths.iter())
+            .filter_map(|(id, path)| {
+                let b = self.robot.bases.iter().position(|b| b.id == *id)?;
+                Some((b, path.clone()))
+            })
+            .collect();
+        if paths.is_empty() {
+            return None;
+        }
+        // The paths' time when the task starts.
+        let shift = (now - from).secs() + lead;
+        Some(Box::new(move |tau, out| {
+            out.clone_from(&parked);
+            for (b, path) in &paths {
+                if let Some(p) = planned_pose(path, shift + tau) {
+                    out[*b] = p;
+                }
+            }
+        }))
     }
 
     /// Cancels the running task: it stops along its path within the EE's
@@ -1604,6 +1637,57 @@ mod tests {
             updates.extend(out.task_update.clone());
         }
         (refs, updates)
+    }
+
+    #[test]
+    fn a_task_is_checked_with_the_bases_where_their_paths_put_them() {
+        let robot = robot();
+        let b0 = robot.bases[0].pose;
+        let d = 1.5 * std::f64::consts::FRAC_1_SQRT_2;
+        // Base 1 drives 1.5 m out along its diagonal in 2 s once it may
+        // (0.5 s after pretensioning, which needs no cable here).
+        let path = ParamValue::DoubleArray(vec![
+            0.0,
+            b0.x,
+            b0.y,
+            b0.yaw,
+            2.0,
+            b0.x + d,
+            b0.y - d,
+            b0.yaw,
+        ]);
+        let key = format!("base_paths.base_{}", robot.bases[0].id);
+        let home = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
+        let hold = Task {
+            margin: 0.2,
+            limits: crate::task::Limits::default(),
+            poses: crate::task::Poses::Timed(vec![(0.0, home), (3.0, home)]),
+        };
+        let master = |paths: bool| {
+            let mut given = vec![
+                ("pretension_time", ParamValue::Double(0.0)),
+                ("circle.radius", ParamValue::Double(0.0)),
+                ("hold_time", ParamValue::Double(0.0)),
+            ];
+            if paths {
+                given.push((key.as_str(), path.clone()));
+            }
+            let mut m = MasterCore::new(params(&given).unwrap(), robot.clone()).unwrap();
+            run(&mut m, 0.0, 0.3);
+            m
+        };
+        // Parked, the hold passes; with the path, base 1's cables would pay
+        // out faster than the winches' 0.5 m/s once it drives.
+        assert!(master(false).request_task(&hold, stamp_at(0.3)).is_ok());
+        match master(true).request_task(&hold, stamp_at(0.3)) {
+            Err(TaskRefusal::Plan(r)) => {
+                assert_eq!(r.quantity, "winch_speed", "{r:?}");
+                assert!(r.cables == [1] || r.cables == [2], "{r:?}");
+                // The drive starts 0.2 s into the task (at 0.5 s).
+                assert!(r.t > 0.2 && r.t < 0.6, "{r:?}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

@@ -123,7 +123,15 @@ pub struct Checker {
     /// The platform's body: the box of its anchors in its own frame
     /// (least and greatest corner).
     body: (Vector3<f64>, Vector3<f64>),
+    /// Where the bases will be at a time along the task (None: where
+    /// `new` put them, all along), and the time the path being checked
+    /// starts at along the task.
+    moving: Option<BasesAt>,
+    offset: f64,
 }
+
+/// The bases' poses at a time [s] along the task (into the buffer).
+pub type BasesAt = Box<dyn Fn(f64, &mut Vec<PlanarPose>) + Send + Sync>;
 
 impl Checker {
     pub fn new(robot: &Robot, bases: &[PlanarPose], conv: EulerConvention, margin: f64) -> Self {
@@ -137,6 +145,8 @@ impl Checker {
             conv,
             method: Method::Exact,
             body: anchor_box(robot),
+            moving: None,
+            offset: 0.0,
         }
     }
 
@@ -145,6 +155,18 @@ impl Checker {
     pub fn with_method(mut self, method: Method) -> Self {
         self.method = method;
         self
+    }
+
+    /// Checks with the bases where `at` says they will be at each sample
+    /// (time along the task), not where `new` put them.
+    pub fn with_moving_bases(mut self, at: BasesAt) -> Self {
+        self.moving = Some(at);
+        self
+    }
+
+    /// The time along the task the next checked path starts at.
+    pub fn starting_at(&mut self, offset: f64) {
+        self.offset = offset;
     }
 
     /// The cables' lengths at `pose` (None: unreachable).
@@ -259,8 +281,13 @@ impl Checker {
         // step), and how many are known (consecutive reachable samples).
         let mut times = [f64::NAN; 3];
         let mut known = 0;
+        let mut bases = Vec::new();
         for k in 0..=n {
             let t = (t0 + k as f64 * step).min(t1);
+            if let Some(at) = &self.moving {
+                at(self.offset + t - t0, &mut bases);
+                self.robot.world_pulleys_into(&bases, &mut self.rig.pulleys);
+            }
             let state = path.state(t);
             report.samples += 1;
             history.rotate_left(1);

@@ -17,7 +17,7 @@ pub mod workspace;
 
 use serde::Serialize;
 
-pub use check::{Bounds, Checker, Refusal, Report};
+pub use check::{BasesAt, Bounds, Checker, Refusal, Report};
 pub use file::{Limits, Poses, Task, Zeta, parse_task};
 pub use timing::{Path, Segment};
 
@@ -78,6 +78,7 @@ pub fn plan_with(
     };
     let mut t_offset = 0.0;
     for part in approach.iter().chain(std::iter::once(&path)) {
+        checker.starting_at(t_offset);
         let (r, refusal) = checker.check(part, &bounds, step);
         merge(&mut report, r, t_offset);
         let (t0, t1) = part.span();
@@ -417,6 +418,42 @@ mod tests {
         };
         let refusal = check_circle(&r, &bases, &fast, 0.01).expect("refused");
         assert!(refusal.quantity.starts_with("winch"), "{refusal:?}");
+    }
+
+    #[test]
+    fn the_check_sees_the_bases_where_they_will_be() {
+        // The EE held at home for 5 s while base 1 drives out along its
+        // diagonal at 1 m/s from t = 1 s: its cables pay out faster than
+        // the winches' 0.5 m/s.
+        let r = robot();
+        let parked = r.nominal_base_poses();
+        let task = parse_task(
+            "poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 5, pose: [0, 0, 0.5, 0, 0, 0]}\n",
+            "t.yaml",
+        )
+        .unwrap();
+        let (o, _) = plan(&task, &r, &parked, &HOME, 0.01);
+        assert!(o.feasible, "parked: {:?}", o.refusal);
+        let home = parked.clone();
+        let out = std::f64::consts::FRAC_1_SQRT_2;
+        let driving = move |t: f64, poses: &mut Vec<PlanarPose>| {
+            poses.clone_from(&home);
+            let d = (t - 1.0).max(0.0);
+            poses[0].x += d * out;
+            poses[0].y -= d * out;
+        };
+        let checker = Checker::new(&r, &parked, EulerConvention::Xyz, task.margin)
+            .with_moving_bases(Box::new(driving));
+        let (o, _) = plan_with(checker, &task, &r, &HOME, 0.01);
+        let refusal = o.refusal.expect("refused");
+        assert_eq!(refusal.quantity, "winch_speed", "{refusal:?}");
+        assert!(
+            refusal.cables == [1] || refusal.cables == [2],
+            "{refusal:?}"
+        );
+        // Just after the base starts (its first backward difference).
+        assert!(refusal.t > 1.0 && refusal.t < 1.05, "{refusal:?}");
+        assert!(refusal.value > 0.5 && refusal.value < 1.0, "{refusal:?}");
     }
 
     #[test]
