@@ -833,12 +833,17 @@ impl MasterCore {
         if self.task.is_some() {
             return refused(self, TaskRefusal::Busy("another task"));
         }
-        if let (_, Some(p)) = self.reference_at(tt)
-            && p.done < 1.0
+        // A move under way (a /move_to goal or an /ee_target), not the
+        // hold a finished task leaves (from and to the same).
+        if let Some(m) = self.motion
+            && m.from != m.to
+            && tt < m.t0 + m.duration
         {
             return refused(self, TaskRefusal::Busy("a move"));
         }
-        let t0 = tt.max(self.params.hold_time);
+        // The bases are commanded `control_time` ahead of today: the task
+        // starts at the first reference not yet sent.
+        let t0 = (tt + self.params.control_time).max(self.params.hold_time);
         let start = self.reference_at(t0).0;
         let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
         let step = 1.0 / self.params.rate;
@@ -859,13 +864,18 @@ impl MasterCore {
         Ok(outcome)
     }
 
-    /// Where the bases will be along a task that starts `lead` [s] from
-    /// now, for its check: a base with a path where the path puts it then
-    /// (its follower tracks it), the others where they are. None when no
-    /// base has a path, or before pretensioning (the drive's start is not
-    /// known yet, and the bases stand until it: they are checked parked).
+    /// Where the bases will be along a task that starts `lead` [s] of
+    /// trajectory time from now, for its check: a base with a path where
+    /// the path puts it then (its follower tracks it), the others where
+    /// they are. None when no base has a path.
     fn bases_along(&self, now: Stamp, lead: f64) -> Option<BasesAt> {
-        let from = self.drive_from?;
+        // The paths' time when the task starts. Before pretensioning the
+        // trajectory's clock stands, and the bases drive from
+        // `drive_settle_time` after it resumes.
+        let shift = match self.drive_from {
+            Some(from) => (now - from).secs() + lead,
+            None => lead - self.params.drive_settle_time.secs(),
+        };
         let parked: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
         let paths: Vec<(usize, Vec<Waypoint>)> = (self.params.base_paths.iter())
             .filter_map(|(id, path)| {
@@ -876,8 +886,6 @@ impl MasterCore {
         if paths.is_empty() {
             return None;
         }
-        // The paths' time when the task starts.
-        let shift = (now - from).secs() + lead;
         Some(Box::new(move |tau, out| {
             out.clone_from(&parked);
             for (b, path) in &paths {
@@ -891,7 +899,9 @@ impl MasterCore {
     /// Cancels the running task: it stops along its path within the EE's
     /// and the winches' acceleration limits, then holds. False: none runs.
     pub fn cancel_task(&mut self, now: Stamp) -> bool {
-        let t = self.trajectory_time(now);
+        // References up to `control_time` ahead were sent: the stop starts
+        // after them.
+        let t = self.trajectory_time(now) + self.params.control_time;
         let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
         match self.task.as_mut() {
             Some(task) => {
@@ -1627,16 +1637,35 @@ mod tests {
     /// Steps `m` from `from` for `secs` with every base's odometry; the
     /// references and the task's updates.
     fn run(m: &mut MasterCore, from: f64, secs: f64) -> (Vec<[f64; 6]>, Vec<TaskUpdate>) {
+        let (refs, updates, _) = run_commanded(m, from, secs);
+        (refs, updates)
+    }
+
+    /// [`run`], and the references commanded (`control_time` ahead).
+    #[allow(clippy::type_complexity)]
+    fn run_commanded(
+        m: &mut MasterCore,
+        from: f64,
+        secs: f64,
+    ) -> (Vec<[f64; 6]>, Vec<TaskUpdate>, Vec<[f64; 6]>) {
         let robot = robot();
-        let (mut refs, mut updates) = (Vec::new(), Vec::new());
+        let (mut refs, mut updates, mut commanded) = (Vec::new(), Vec::new(), Vec::new());
         for k in 0..(secs * 100.0).round() as usize {
             let t = from + k as f64 * 0.01;
             let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
             let out = step(m, &all, t);
             refs.extend(out.reference);
             updates.extend(out.task_update.clone());
+            commanded.push(m.last_reference);
         }
-        (refs, updates)
+        (refs, updates, commanded)
+    }
+
+    /// The largest second difference of `x` over steps of 10 ms.
+    fn peak_accel(x: &[f64]) -> f64 {
+        (x.windows(3))
+            .map(|w| ((w[2] - 2.0 * w[1] + w[0]) / 1e-4).abs())
+            .fold(0.0, f64::max)
     }
 
     #[test]
@@ -1663,7 +1692,7 @@ mod tests {
             limits: crate::task::Limits::default(),
             poses: crate::task::Poses::Timed(vec![(0.0, home), (3.0, home)]),
         };
-        let master = |paths: bool| {
+        let master = |paths: bool, secs: f64| {
             let mut given = vec![
                 ("pretension_time", ParamValue::Double(0.0)),
                 ("circle.radius", ParamValue::Double(0.0)),
@@ -1673,21 +1702,33 @@ mod tests {
                 given.push((key.as_str(), path.clone()));
             }
             let mut m = MasterCore::new(params(&given).unwrap(), robot.clone()).unwrap();
-            run(&mut m, 0.0, 0.3);
+            run(&mut m, 0.0, secs);
             m
         };
-        // Parked, the hold passes; with the path, base 1's cables would pay
-        // out faster than the winches' 0.5 m/s once it drives.
-        assert!(master(false).request_task(&hold, stamp_at(0.3)).is_ok());
-        match master(true).request_task(&hold, stamp_at(0.3)) {
+        let refused_at = |m: &mut MasterCore, now: f64| match m.request_task(&hold, stamp_at(now)) {
             Err(TaskRefusal::Plan(r)) => {
                 assert_eq!(r.quantity, "winch_speed", "{r:?}");
                 assert!(r.cables == [1] || r.cables == [2], "{r:?}");
-                // The drive starts 0.2 s into the task (at 0.5 s).
-                assert!(r.t > 0.2 && r.t < 0.6, "{r:?}");
+                r.t
             }
             other => panic!("{other:?}"),
-        }
+        };
+        // Parked, the hold passes; with the path, base 1's cables would pay
+        // out faster than the winches' 0.5 m/s once it drives.
+        assert!(
+            master(false, 0.3)
+                .request_task(&hold, stamp_at(0.3))
+                .is_ok()
+        );
+        // Pretensioned at 0 s, the bases drive from 0.5 s; the task starts
+        // control_time (0.1 s) ahead of 0.3 s: the drive 0.1 s into it.
+        let t = refused_at(&mut master(true, 0.3), 0.3);
+        assert!(t > 0.1 && t < 0.2, "{t}");
+        // Asked before pretensioning, when the drive's start is not known:
+        // the drive begins drive_settle_time (0.5 s) after the task's clock
+        // does, 0.4 s into the task.
+        let t = refused_at(&mut master(true, 0.0), 0.0);
+        assert!(t > 0.4 && t < 0.5, "{t}");
     }
 
     #[test]
@@ -1769,7 +1810,11 @@ mod tests {
             m.request_move(&pose, 1.0, stamp_at(0.1)).unwrap(),
             Err(MoveRefusal::Busy)
         );
-        let (refs, updates) = run(&mut m, 0.1, outcome.duration + 1.5);
+        let (refs, updates, sent) = run_commanded(&mut m, 0.1, outcome.duration + 1.5);
+        // What the bases were sent starts from rest too (the task begins at
+        // the first reference not yet sent).
+        let x_sent: Vec<f64> = sent.iter().map(|r| r[0]).collect();
+        assert!(peak_accel(&x_sent) <= 0.2 * 1.05, "{}", peak_accel(&x_sent));
         // The hold first (0.5 s of trajectory time), then the path, with
         // no step in the reference above the EE's speed limit.
         assert!(refs[..30].iter().all(|r| r[0].abs() < 1e-12));
@@ -1817,9 +1862,14 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(m.summary().tasks_succeeded, 1);
-        // Done: the next is taken.
+        // Done: the next is taken at once (the hold is no move).
         let home = untimed(&[[0.1, 0.1, z, 0.0, 0.0, 0.0], [0.0, 0.0, z, 0.0, 0.0, 0.0]]);
-        let t = 0.1 + outcome.duration + 1.5;
+        let done_at = updates
+            .iter()
+            .position(|u| matches!(u, TaskUpdate::Finished { .. }))
+            .unwrap();
+        let t = 0.1 + (done_at + 1) as f64 * 0.01;
+        assert!(t < 0.1 + outcome.duration + 1.0, "{t}");
         assert!(m.request_task(&home, stamp_at(t)).is_ok());
     }
 
@@ -1830,14 +1880,16 @@ mod tests {
         let z = 0.5;
         let task = untimed(&[[0.0, 0.0, z, 0.0, 0.0, 0.0], [0.2, 0.0, z, 0.0, 0.0, 0.0]]);
         m.request_task(&task, stamp_at(0.1)).unwrap();
-        let (moving, _) = run(&mut m, 0.1, 2.0);
+        let (moving, _, sent) = run_commanded(&mut m, 0.1, 2.0);
         assert!(m.cancel_task(stamp_at(2.1)));
-        let (stopping, updates) = run(&mut m, 2.1, 2.0);
+        let (stopping, updates, sent_stopping) = run_commanded(&mut m, 2.1, 2.0);
+        // Within the EE's 0.2 m/s^2 from the start to the rest: today's
+        // references and those commanded control_time ahead, through the
+        // cancel (its stop begins after what was already sent).
         let x: Vec<f64> = moving.iter().chain(&stopping).map(|r| r[0]).collect();
-        let accel = x
-            .windows(3)
-            .map(|w| ((w[2] - 2.0 * w[1] + w[0]) / 1e-4).abs());
-        assert!(accel.fold(0.0, f64::max) <= 0.2 * 1.05);
+        assert!(peak_accel(&x) <= 0.2 * 1.05, "{}", peak_accel(&x));
+        let x_sent: Vec<f64> = sent.iter().chain(&sent_stopping).map(|r| r[0]).collect();
+        assert!(peak_accel(&x_sent) <= 0.2 * 1.05, "{}", peak_accel(&x_sent));
         let rest = *x.last().unwrap();
         assert!(rest > 0.05 && rest < 0.2, "{rest}");
         assert!(matches!(

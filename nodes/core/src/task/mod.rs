@@ -150,7 +150,7 @@ pub fn circle_path(circle: &Circle) -> Path {
             (t, circle.pose(t))
         })
         .collect();
-    Path::timed(&knots, EulerConvention::Xyz)
+    Path::through(&knots, EulerConvention::Xyz)
 }
 
 /// Knot spacing of [`circle_path`] [s].
@@ -508,6 +508,16 @@ mod tests {
     fn a_timed_path_faster_than_its_limits_is_refused_and_a_far_start_is_approached() {
         let (o, _) = run(
             "poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 0.5, pose: [0.1, 0, 0.5, 0, 0, 0]}\n",
+        );
+        // From rest to rest in 0.5 s (the spline is clamped): its start's
+        // acceleration breaks the limit first.
+        let r = o.refusal.unwrap();
+        assert_eq!(r.quantity, "accel", "{r}");
+        assert!(r.value > 2.0 && r.limit == 0.2 && r.t < 0.02, "{r}");
+        // 0.1 m in 2 s: its 0.075 m/s peak breaks the speed (its 0.15
+        // m/s^2 the acceleration does not).
+        let (o, _) = run(
+            "poses:\n  - {t: 0, pose: [0, 0, 0.5, 0, 0, 0]}\n  - {t: 2, pose: [0.1, 0, 0.5, 0, 0, 0]}\n",
         );
         let r = o.refusal.unwrap();
         assert_eq!(r.quantity, "speed", "{r}");

@@ -13,9 +13,10 @@
 //!   wrench, which is affine in (u, x), stay inside the margin
 //!   (`Checker::tension_rows`); the check verifies the result with the
 //!   exact TDA.
-//! - Timed poses: a natural cubic spline through them at their times per
-//!   coordinate (C2, as joint_trajectory_controller interpolates joints
-//!   given positions only between its spline segments), checked as given.
+//! - Timed poses: a cubic spline through them at their times per
+//!   coordinate, C2 (as joint_trajectory_controller's splines are) and
+//!   clamped at rest at both ends (a task starts from and ends in a hold),
+//!   checked as given.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -124,8 +125,9 @@ impl Segment {
     }
 }
 
-/// A natural cubic spline through (t_k, y_k): the second derivatives at
-/// the knots (zero at the ends).
+/// A cubic spline through (t_k, y_k): the second derivatives at the knots.
+/// Clamped (at rest at both ends) for a task, natural (no acceleration at
+/// the ends) for a piece of an ongoing motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spline {
     pub t: Vec<f64>,
@@ -134,24 +136,47 @@ pub struct Spline {
 }
 
 impl Spline {
-    /// Through `t` (increasing, at least 2) and `y`.
+    /// Through `t` (increasing, at least 2) and `y`, with zero second
+    /// derivatives at the ends.
     pub fn natural(t: &[f64], y: &[f64]) -> Self {
+        Self::solve(t, y, None)
+    }
+
+    /// Through `t` and `y`, with zero first derivatives at the ends: from
+    /// rest to rest, as a task starts and ends.
+    pub fn clamped(t: &[f64], y: &[f64]) -> Self {
+        Self::solve(t, y, Some((0.0, 0.0)))
+    }
+
+    /// The tridiagonal system for the second derivatives (Thomas
+    /// algorithm): the interior rows, and at the ends either M = 0
+    /// (natural) or the end slopes `ends`.
+    fn solve(t: &[f64], y: &[f64], ends: Option<(f64, f64)>) -> Self {
         let n = t.len();
+        let h = |i: usize| t[i + 1] - t[i];
+        let slope = |i: usize| (y[i + 1] - y[i]) / h(i);
+        // Row i: lower[i] M[i-1] + diag[i] M[i] + upper[i] M[i+1] = rhs[i].
+        let (mut lower, mut diag, mut upper, mut rhs) =
+            (vec![0.0; n], vec![1.0; n], vec![0.0; n], vec![0.0; n]);
+        for i in 1..n - 1 {
+            (lower[i], diag[i], upper[i]) = (h(i - 1), 2.0 * (h(i - 1) + h(i)), h(i));
+            rhs[i] = 6.0 * (slope(i) - slope(i - 1));
+        }
+        if let Some((v0, v1)) = ends {
+            (diag[0], upper[0]) = (2.0 * h(0), h(0));
+            rhs[0] = 6.0 * (slope(0) - v0);
+            (lower[n - 1], diag[n - 1]) = (h(n - 2), 2.0 * h(n - 2));
+            rhs[n - 1] = 6.0 * (v1 - slope(n - 2));
+        }
+        for i in 1..n {
+            let w = lower[i] / diag[i - 1];
+            diag[i] -= w * upper[i - 1];
+            rhs[i] -= w * rhs[i - 1];
+        }
         let mut m = vec![0.0; n];
-        if n > 2 {
-            // The tridiagonal system for the interior second derivatives
-            // (Thomas algorithm).
-            let (mut c, mut d) = (vec![0.0; n], vec![0.0; n]);
-            for i in 1..n - 1 {
-                let (h0, h1) = (t[i] - t[i - 1], t[i + 1] - t[i]);
-                let rhs = 6.0 * ((y[i + 1] - y[i]) / h1 - (y[i] - y[i - 1]) / h0);
-                let diag = 2.0 * (h0 + h1) - h0 * c[i - 1];
-                c[i] = h1 / diag;
-                d[i] = (rhs - h0 * d[i - 1]) / diag;
-            }
-            for i in (1..n - 1).rev() {
-                m[i] = d[i] - c[i] * m[i + 1];
-            }
+        m[n - 1] = rhs[n - 1] / diag[n - 1];
+        for i in (0..n - 1).rev() {
+            m[i] = (rhs[i] - upper[i] * m[i + 1]) / diag[i];
         }
         Self {
             t: t.to_vec(),
@@ -189,10 +214,26 @@ pub enum Path {
 }
 
 impl Path {
+    /// A task's timed poses: a clamped spline per coordinate, from rest at
+    /// the first pose to rest at the last.
     pub fn timed(poses: &[(f64, Zeta)], conv: EulerConvention) -> Self {
+        Self::spline(poses, conv, Spline::clamped)
+    }
+
+    /// Poses of an ongoing motion (the circle's): natural splines, which
+    /// leave the ends' speed free.
+    pub fn through(poses: &[(f64, Zeta)], conv: EulerConvention) -> Self {
+        Self::spline(poses, conv, Spline::natural)
+    }
+
+    fn spline(
+        poses: &[(f64, Zeta)],
+        conv: EulerConvention,
+        fit: fn(&[f64], &[f64]) -> Spline,
+    ) -> Self {
         let t: Vec<f64> = poses.iter().map(|p| p.0).collect();
         let coords = (0..6)
-            .map(|k| Spline::natural(&t, &poses.iter().map(|p| p.1[k]).collect::<Vec<_>>()))
+            .map(|k| fit(&t, &poses.iter().map(|p| p.1[k]).collect::<Vec<_>>()))
             .collect();
         Self::Spline { coords, conv }
     }
@@ -382,21 +423,33 @@ mod tests {
     fn the_spline_goes_through_its_knots_with_continuous_acceleration() {
         let t = [0.0, 1.0, 2.5, 4.0];
         let y = [0.0, 0.1, -0.05, 0.2];
-        let s = Spline::natural(&t, &y);
-        for (tk, yk) in t.iter().zip(&y) {
-            assert!((s.at(*tk).0 - yk).abs() < 1e-12 || *tk == 4.0);
+        for s in [Spline::natural(&t, &y), Spline::clamped(&t, &y)] {
+            for (tk, yk) in t.iter().zip(&y) {
+                assert!((s.at(*tk).0 - yk).abs() < 1e-12 || *tk == 4.0);
+            }
+            for tk in [1.0, 2.5] {
+                let (a, b) = (s.at(tk - 1e-7), s.at(tk + 1e-7));
+                assert!(
+                    (a.1 - b.1).abs() < 1e-5 && (a.2 - b.2).abs() < 1e-4,
+                    "{a:?} {b:?}"
+                );
+            }
+            // y' agrees with a finite difference.
+            let h = 1e-6;
+            let fd = (s.at(1.7 + h).0 - s.at(1.7 - h).0) / (2.0 * h);
+            assert!((fd - s.at(1.7).1).abs() < 1e-6);
         }
-        for tk in [1.0, 2.5] {
-            let (a, b) = (s.at(tk - 1e-7), s.at(tk + 1e-7));
-            assert!(
-                (a.1 - b.1).abs() < 1e-5 && (a.2 - b.2).abs() < 1e-4,
-                "{a:?} {b:?}"
-            );
-        }
-        // y' agrees with a finite difference.
-        let h = 1e-6;
-        let fd = (s.at(1.7 + h).0 - s.at(1.7 - h).0) / (2.0 * h);
-        assert!((fd - s.at(1.7).1).abs() < 1e-6);
+        // Natural: no acceleration at the ends; clamped: at rest there.
+        let (natural, clamped) = (Spline::natural(&t, &y), Spline::clamped(&t, &y));
+        let inside = |s: &Spline, tk: f64| s.at(tk);
+        assert!(inside(&natural, 1e-9).2.abs() < 1e-6);
+        assert!(inside(&natural, 1e-9).1.abs() > 0.01);
+        assert!(inside(&clamped, 1e-9).1.abs() < 1e-6);
+        assert!(inside(&clamped, 4.0 - 1e-9).1.abs() < 1e-6);
+        // Two knots, clamped: the cubic from rest to rest, 3 u^2 - 2 u^3.
+        let two = Spline::clamped(&[0.0, 2.0], &[0.0, 1.0]);
+        assert!((two.at(1.0).0 - 0.5).abs() < 1e-12);
+        assert!((two.at(0.5).0 - (3.0 * 0.0625 - 2.0 * 0.015625)).abs() < 1e-12);
     }
 
     #[test]
