@@ -271,7 +271,15 @@ impl Servos {
         while got.iter().any(Option::is_none) && Instant::now() < deadline {
             let n = match self.port.read(&mut buf) {
                 Ok(n) => n,
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+                // A signal (Ctrl-C's, on the way out) is no lost bus.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    continue;
+                }
                 Err(e) => return Err(e.into()),
             };
             if n == 0 {

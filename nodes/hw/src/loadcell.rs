@@ -53,6 +53,8 @@ impl LoadCells {
                     }
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::TimedOut => break,
+                // A signal (Ctrl-C's) is no lost line: read again.
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
                 Err(e) => return Err(e),
             }

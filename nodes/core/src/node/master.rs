@@ -100,7 +100,10 @@ impl MasterParams {
         match crate::task::check_circle(robot, &bases, &self.circle, step) {
             None => Ok(()),
             Some(r) => {
-                let field = if self.circle.radius > 0.0 {
+                // The winches' limits are the circle's speed: its period.
+                let field = if r.quantity.starts_with("winch") {
+                    "circle.period"
+                } else if self.circle.radius > 0.0 {
                     "circle.radius"
                 } else {
                     "circle.centre"

@@ -297,13 +297,14 @@ impl TaskRun {
             winch / b.winch_accel,
         ];
         let mut duration = (1.5 * decel.into_iter().fold(0.0, f64::max)).max(0.05);
-        for _ in 0..30 {
+        // Longer until within the limits (30 tries: 800 times the first).
+        for k in 0..30 {
             let stop = Stop {
                 at: t,
                 tau,
                 duration,
             };
-            if self.stop_within_limits(stop, &mut checker) {
+            if self.stop_within_limits(stop, &mut checker) || k == 29 {
                 break;
             }
             duration *= 1.25;
@@ -315,8 +316,8 @@ impl TaskRun {
         });
     }
 
-    /// The warped path's EE and winch accelerations (second differences
-    /// over 200 steps) within the bounds.
+    /// The warped path's EE, angular and winch accelerations (second
+    /// differences over 200 steps) within the bounds.
     fn stop_within_limits(&self, stop: Stop, checker: &mut Checker) -> bool {
         let mut run = self.clone();
         run.stop = Some(stop);
@@ -334,12 +335,18 @@ impl TaskRun {
         }
         let b = self.bounds;
         let slack = 1.0 + 1e-2;
+        // The rotation from one sample to the next, as a world-frame
+        // rotation vector.
+        let turn = |a: &Pose, c: &Pose| (c.quaternion() * a.quaternion().inverse()).scaled_axis();
         samples.windows(3).all(|w| {
             let acc = (w[2].0.position - 2.0 * w[1].0.position + w[0].0.position) / (dt * dt);
+            let alpha = (turn(&w[1].0, &w[2].0) - turn(&w[0].0, &w[1].0)) / (dt * dt);
             let winch = (0..w[1].1.len())
                 .map(|c| ((w[2].1[c] - 2.0 * w[1].1[c] + w[0].1[c]) / (dt * dt)).abs())
                 .fold(0.0, f64::max);
-            acc.norm() <= b.limits.accel * slack && winch <= b.winch_accel * slack
+            acc.norm() <= b.limits.accel * slack
+                && alpha.norm() <= b.limits.angular_accel * slack
+                && winch <= b.winch_accel * slack
         })
     }
 }
@@ -414,5 +421,40 @@ mod tests {
         assert!(peak > 0.05, "it did decelerate: {peak}");
         // Stopped short of the corner.
         assert!(rest < 0.05 && rest > x(t));
+    }
+
+    #[test]
+    fn a_canceled_turn_stops_within_the_angular_acceleration() {
+        let robot = robot();
+        let bases = robot.nominal_base_poses();
+        // A yaw of 0.06 rad in place at 0.3 rad/s and 1 rad/s^2.
+        let task = Task {
+            margin: 0.0,
+            limits: Limits::default(),
+            poses: Poses::Untimed(vec![
+                [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.5, 0.0, 0.0, 0.06],
+            ]),
+        };
+        let (outcome, planned) = plan(&task, &robot, &bases, &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0], 0.01);
+        assert!(outcome.feasible, "{:?}", outcome.refusal);
+        let mut run = TaskRun::new(&task, &robot, planned.unwrap(), 0.0);
+        // A quarter in, still turning faster.
+        let t = run.duration / 4.0;
+        run.cancel(t, &robot, &bases);
+        let stop = run.stop.expect("stopping");
+        let dt = 1e-3;
+        let yaw = |t: f64| run.reference(t)[5];
+        let peak = (0..(stop.duration / dt) as usize)
+            .map(|k| t + k as f64 * dt)
+            .map(|tk| ((yaw(tk + dt) - 2.0 * yaw(tk) + yaw(tk - dt)) / (dt * dt)).abs())
+            .fold(0.0, f64::max);
+        assert!(peak <= 1.0 * 1.02 && peak > 0.2, "peak {peak}");
+        // The path's own deceleration to its end lies inside the stop's
+        // window, and the warp's adds to it: the stop lengthens until the
+        // sum is within the limit, and here ends where the path does.
+        let rest = yaw(t + stop.duration);
+        assert!(rest > yaw(t) && rest <= 0.06 + 1e-12, "{rest}");
+        assert!((yaw(t + stop.duration + 1.0) - rest).abs() < 1e-12);
     }
 }
