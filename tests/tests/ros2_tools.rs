@@ -823,7 +823,7 @@ kill -INT $(jobs -p); wait
             }
         }
     }
-    // The sim's 27 ports, each base's 14, the master's 23 and the
-    // calibration's 8.
-    assert_eq!(checked, 27 + 4 * 14 + 23 + 8);
+    // The sim's 27 ports, each base's 14, the master's 24 (with /ee_path)
+    // and the calibration's 8.
+    assert_eq!(checked, 27 + 4 * 14 + 24 + 8);
 }
