@@ -686,12 +686,9 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         interrupt(&c);
         task_reply(c)
     });
-    // Stop in reverse order: master, bases, sim.
-    let mut summaries = Vec::new();
-    while let Some(p) = procs.pop() {
-        interrupt(&p);
-        summaries.push(finish(p, NODE_GRACE));
-    }
+    // The monitor first: its window ends while the whole fleet still runs
+    // (stopping the master first left the sim holding stale commands, a
+    // transient of up to 0.19 N above anything the run had, in its max).
     let (_, measured) = finish(
         {
             let p = monitor.0.pop().expect("the monitor");
@@ -700,6 +697,12 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         },
         NODE_GRACE,
     );
+    // Then in reverse order: master, bases, sim.
+    let mut summaries = Vec::new();
+    while let Some(p) = procs.pop() {
+        interrupt(&p);
+        summaries.push(finish(p, NODE_GRACE));
+    }
     let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
     for p in bridge.0.drain(..) {
         interrupt(&p);
