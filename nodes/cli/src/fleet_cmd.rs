@@ -797,17 +797,10 @@ fn task_summary(reply: &Value, goal: &taut_core::task::Task, final_pose: &Value)
         (Some(false), _) => "refused".to_string(),
         _ => "no answer".to_string(),
     };
-    let last = match &goal.poses {
-        taut_core::task::Poses::Untimed(p) => p.last().copied(),
-        taut_core::task::Poses::Timed(p) => p.last().map(|q| q.1),
-    };
-    let pose: Option<Vec<f64>> = serde_json::from_value(final_pose.clone()).ok();
-    let final_error = match (&pose, last) {
-        (Some(p), Some(l)) if p.len() == 6 => {
-            Some(((p[0] - l[0]).powi(2) + (p[1] - l[1]).powi(2) + (p[2] - l[2]).powi(2)).sqrt())
-        }
-        _ => None,
-    };
+    let pose: Option<[f64; 6]> = serde_json::from_value(final_pose.clone()).ok();
+    let final_error = pose
+        .zip(goal.poses.last())
+        .map(|(p, l)| taut_core::task::position_distance(&p, l));
     json!({
         "result": result,
         "refusal": reply.get("refusal").cloned().unwrap_or(Value::Null),

@@ -546,10 +546,7 @@ pub fn run_with(
     let task = watch.map(|mut w| {
         let truth = fleet.sim.core().outputs().truth.as_ref();
         if let Some(ee) = truth.and_then(|t| t.ee.zeta()) {
-            let l = w.last;
-            w.result.final_error = Some(
-                ((ee[0] - l[0]).powi(2) + (ee[1] - l[1]).powi(2) + (ee[2] - l[2]).powi(2)).sqrt(),
-            );
+            w.result.final_error = Some(crate::task::position_distance(&ee, &w.last));
             w.result.final_pose = Some(ee);
         }
         w.result
@@ -572,10 +569,7 @@ pub fn run_with(
 
 /// `task` asked of the master before the first tick.
 fn watch(fleet: &mut Fleet, task: &Task) -> TaskWatch {
-    let last = match &task.poses {
-        crate::task::Poses::Untimed(p) => p.last().copied(),
-        crate::task::Poses::Timed(p) => p.last().map(|q| q.1),
-    };
+    let last = task.poses.last().copied();
     let mut result = TaskResult {
         result: "running",
         refusal: None,

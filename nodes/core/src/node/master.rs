@@ -25,7 +25,7 @@ use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
-use crate::task::{BasesAt, Checker, Task};
+use crate::task::{BasesAt, Checker, Task, position_distance};
 use crate::time::{Span, Stamp};
 
 /// /ee_path's poses are this far apart in the task's time [s].
@@ -937,9 +937,6 @@ impl MasterCore {
             task.min_margin = task.min_margin.min(margin);
         }
         let (time, reference) = (task.task_time(tt), task.reference(tt));
-        let distance = |a: &[f64; 6], b: &[f64; 6]| {
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-        };
         let (done, canceled, last, min_margin) = (
             task.done(tt),
             task.stop.is_some(),
@@ -954,7 +951,7 @@ impl MasterCore {
                 time,
                 pose,
                 min_margin,
-                final_error: distance(&pose, &last),
+                final_error: position_distance(&pose, &last),
             });
             match canceled {
                 true => self.summary.tasks_canceled += 1,
@@ -968,7 +965,7 @@ impl MasterCore {
             self.task_feedback = Some(now);
             let tracking_error = self
                 .estimated_pose(&reference)
-                .map_or(f64::NAN, |e| distance(&e, &reference));
+                .map_or(f64::NAN, |e| position_distance(&e, &reference));
             self.out.task_update = Some(TaskUpdate::Feedback {
                 time,
                 pose_index,
@@ -1092,10 +1089,7 @@ impl MasterCore {
                     goal: true,
                 }) = progress
                 {
-                    let r = reference_now;
-                    let error =
-                        ((r[0] - to[0]).powi(2) + (r[1] - to[1]).powi(2) + (r[2] - to[2]).powi(2))
-                            .sqrt();
+                    let error = position_distance(&reference_now, &to);
                     self.out.move_update = Some(if u >= 1.0 {
                         self.summary.moves_succeeded += 1;
                         self.motion = self.motion.map(|m| Move { goal: false, ..m });

@@ -203,10 +203,7 @@ impl TaskRun {
             }
             _ => vec![path_start],
         };
-        let last_pose = match &task.poses {
-            Poses::Untimed(p) => *p.last().expect("a checked task has poses"),
-            Poses::Timed(p) => p.last().expect("a checked task has poses").1,
-        };
+        let last_pose = *task.poses.last().expect("a checked task has poses");
         Self {
             parts,
             starts,

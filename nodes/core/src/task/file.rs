@@ -67,6 +67,20 @@ impl Poses {
             Self::Timed(p) => p.first().map(|(_, z)| z),
         }
     }
+
+    pub fn last(&self) -> Option<&Zeta> {
+        match self {
+            Self::Untimed(p) => p.last(),
+            Self::Timed(p) => p.last().map(|(_, z)| z),
+        }
+    }
+}
+
+/// The distance between the positions of two poses [m] (their
+/// orientations aside): how far the EE ended from where a task or a move
+/// was to take it.
+pub fn position_distance(a: &Zeta, b: &Zeta) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -18,7 +18,7 @@ pub mod workspace;
 use serde::Serialize;
 
 pub use check::{BasesAt, Bounds, Checker, Refusal, Report};
-pub use file::{Limits, Poses, Task, Zeta, parse_task};
+pub use file::{Limits, Poses, Task, Zeta, parse_task, position_distance};
 pub use timing::{Path, Segment};
 
 use crate::control::trajectory::Circle;
