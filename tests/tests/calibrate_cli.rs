@@ -152,7 +152,39 @@ fn the_unified_result_gives_its_sensor_groups() {
         );
     }
     assert!(estimated["reweightings"].as_u64().unwrap() >= 2);
-    assert_eq!(estimated["warnings"].as_array().unwrap().len(), 0);
+    // The static and kinematic parts disagree on this log (issue 29): chi2
+    // 20.8 on 4 well-determined directions against 13.3 at 99 %, 21 mm
+    // apart; the one warning says so with its numbers.
+    let agreement = &estimated["agreement"];
+    assert_eq!(agreement["agree"], false, "{agreement}");
+    assert_eq!(agreement["dof"], 4, "{agreement}");
+    let chi2 = agreement["chi2"].as_f64().unwrap();
+    assert!((18.0..24.0).contains(&chi2), "{agreement}");
+    // Each of the 8 measurement equilibria held out; the score (mean
+    // square prediction residual in Eq. 18's units) prefers tlse, which
+    // fits the tensions (docs/CALIBRATION.md).
+    let cv = &estimated["cross_validation"];
+    for part in ["unified", "tlse", "lse"] {
+        assert_eq!(cv[part]["folds"], 8, "{cv}");
+    }
+    let score = |part: &str| cv[part]["score"].as_f64().unwrap();
+    assert!(
+        score("tlse") < score("unified") && score("unified") < score("lse"),
+        "{cv}"
+    );
+    assert!(
+        (9.0..12.5).contains(&cv["unified"]["tension_rms_n"].as_f64().unwrap()),
+        "{cv}"
+    );
+    let warnings = estimated["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0]
+            .as_str()
+            .unwrap()
+            .contains("parts disagree: chi2 20.8 on 4"),
+        "{warnings:?}"
+    );
     let fixed = run(&["--weights", "fixed"]);
     assert_eq!(fixed["weights"], "fixed");
     assert_eq!(fixed["reweightings"], 1);

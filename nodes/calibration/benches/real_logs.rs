@@ -1,7 +1,8 @@
 //! Unified initial-pose calibration on the real IRMA 4U logs
 //! (../shared/data/uacdpr-irma4u, imported with params/import/irma4u_csv.yaml),
 //! k = 128 kinematic samples: fixed weights (the anchor) against weights
-//! estimated from the data, guess and solve, on one core.
+//! estimated from the data, and with the agreement test of its parts,
+//! guess and solve, on one core.
 //!
 //!   cargo bench -p taut_calibration_node --bench real_logs
 
@@ -47,11 +48,17 @@ fn bench(c: &mut Criterion) {
         )
         .unwrap();
         let _ = std::fs::remove_dir_all(&dir);
-        for weighting in [Weighting::Fixed, Weighting::estimated()] {
+        // The agreement test (issue 29) against the same solve without it.
+        for (weighting, agreement) in [
+            (Weighting::Fixed, false),
+            (Weighting::estimated(), false),
+            (Weighting::estimated(), true),
+        ] {
             let pipeline = Pipeline {
                 set: SensorSet::Unified,
                 kinematic_samples: 128,
                 weighting: Some(weighting),
+                agreement,
                 ..Pipeline::default()
             };
             let r = pipeline.run(&robot, &all).unwrap();
@@ -63,7 +70,14 @@ fn bench(c: &mut Criterion) {
                 r.estimate.iterations
             );
             group.bench_with_input(
-                BenchmarkId::new(format!("unified_{}", weighting.name()), log),
+                BenchmarkId::new(
+                    format!(
+                        "unified_{}{}",
+                        weighting.name(),
+                        if agreement { "_agreement" } else { "" }
+                    ),
+                    log,
+                ),
                 &log,
                 |b, _| b.iter(|| pipeline.run(&robot, &all).unwrap()),
             );

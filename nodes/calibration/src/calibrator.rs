@@ -158,6 +158,8 @@ impl CalibrationCore {
                 kinematic_samples: params.kinematic_samples,
                 estimate_yaw_drift: params.estimate_yaw_drift,
                 estimate_creep: params.estimate_creep,
+                estimate_stretch: params.estimate_stretch,
+                agreement: true,
                 weighting: params.weighting,
             },
             robot,

@@ -46,6 +46,7 @@ pub struct InitialPoseParams {
     pub frame_id: String,
     pub estimate_yaw_drift: bool,
     pub estimate_creep: bool,
+    pub estimate_stretch: bool,
     /// None (`auto`): the sensor set's default.
     pub weighting: Option<Weighting>,
 }
@@ -97,6 +98,7 @@ impl InitialPoseParams {
             frame_id: r.string("frame_id", "world")?,
             estimate_yaw_drift: r.bool("estimate_yaw_drift", false)?,
             estimate_creep: r.bool("estimate_creep", false)?,
+            estimate_stretch: r.bool("estimate_stretch", false)?,
             weighting: r.choice(
                 "weights",
                 "auto",

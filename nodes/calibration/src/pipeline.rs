@@ -6,6 +6,8 @@ use std::time::Instant;
 
 use serde_json::{Value, json};
 use taut_core::Error;
+use taut_core::calibration::agreement::{Check, calibrate_checked};
+use taut_core::calibration::crossval::CrossValidation;
 use taut_core::calibration::extract::{EquilibriumOptions, detect_equilibria, uniform_samples};
 use taut_core::calibration::{
     Estimate, Problem, Sample, SensorSet, SolveOptions, Weighting, Weights, calibrate,
@@ -24,6 +26,11 @@ pub struct Pipeline {
     pub estimate_yaw_drift: bool,
     /// Estimate each cable length's drift rate (creep) as more unknowns.
     pub estimate_creep: bool,
+    /// Estimate each cable's compliance (stretch with tension) too.
+    pub estimate_stretch: bool,
+    /// For unified: also solve its static and kinematic parts alone and
+    /// test whether they agree (`agreement`), a disagreement in `warnings`.
+    pub agreement: bool,
     /// None: the sensor set's default (estimated for unified, fixed for
     /// tlse and lse).
     pub weighting: Option<Weighting>,
@@ -39,6 +46,8 @@ impl Default for Pipeline {
             kinematic_samples: 128,
             estimate_yaw_drift: false,
             estimate_creep: false,
+            estimate_stretch: false,
+            agreement: true,
             weighting: None,
         }
     }
@@ -57,6 +66,9 @@ pub struct PipelineResult {
     pub equilibria: usize,
     /// Guess and solve, wall clock [s].
     pub solve_time_s: f64,
+    /// Unified only: whether its static and kinematic parts agree, and the
+    /// three estimates' cross-validation.
+    pub check: Option<Check>,
 }
 
 impl Pipeline {
@@ -125,10 +137,17 @@ impl Pipeline {
             initial_residuals: false,
             estimate_yaw_drift: self.estimate_yaw_drift,
             estimate_creep: self.estimate_creep,
+            estimate_stretch: self.estimate_stretch,
             weighting: self.weighting(),
         };
         let started = Instant::now();
-        let estimate = calibrate(&problem, SolveOptions::default())?;
+        let (estimate, check) = if self.agreement && self.set == SensorSet::Unified {
+            let (e, c) =
+                calibrate_checked(&problem, SolveOptions::default(), self.equilibrium.ripple)?;
+            (e, Some(c))
+        } else {
+            (calibrate(&problem, SolveOptions::default())?, None)
+        };
         Ok(PipelineResult {
             estimate,
             set: self.set,
@@ -137,6 +156,7 @@ impl Pipeline {
             samples_t: samples.iter().map(|s| s.t).collect(),
             equilibria,
             solve_time_s: started.elapsed().as_secs_f64(),
+            check,
         })
     }
 }
@@ -165,6 +185,7 @@ impl PipelineResult {
             "iterations": e.iterations,
             "yaw_drift_rad_s": e.yaw_drift,
             "creep_m_per_n_s": e.creep,
+            "compliance_m_per_n": e.stretch,
             "equilibria_detected": self.equilibria,
             "weights": e.weighting.name(),
             "reweightings": e.reweightings,
@@ -179,6 +200,21 @@ impl PipelineResult {
                 "downweighted_rows": g.downweighted,
             })).collect::<Vec<_>>(),
             "warnings": e.warnings,
+            "cross_validation": self.check.as_ref().map(|c| json!({
+                "unified": cv_json(&c.unified),
+                "tlse": cv_json(&c.static_part),
+                "lse": cv_json(&c.kinematic_part),
+            })),
+            "agreement": self.check.as_ref().map(|c| &c.agreement).map(|a| json!({
+                "agree": a.agree(),
+                "chi2": a.chi2,
+                "dof": a.dof,
+                "threshold_99": a.threshold,
+                "static_zeta0": a.static_zeta0,
+                "kinematic_zeta0": a.kinematic_zeta0,
+                "position_difference_m": a.position_difference,
+                "angle_difference_rad": a.angle_difference,
+            })),
             "residual_rms": {
                 "tension_n": e.rms.tension,
                 "length_m": e.rms.length,
@@ -187,4 +223,16 @@ impl PipelineResult {
             },
         })
     }
+}
+
+/// A cross-validation in the JSON result (N, m, rad).
+fn cv_json(cv: &CrossValidation) -> Value {
+    json!({
+        "folds": cv.folds,
+        "tension_rms_n": cv.tension,
+        "length_rms_m": cv.length,
+        "swivel_rms_rad": cv.swivel,
+        "ahrs_rms_rad": cv.ahrs,
+        "score": cv.score,
+    })
 }

@@ -169,6 +169,16 @@ fn run_with(
         eprintln!("  warning: {w}");
     }
     eprintln!("  {} solves", result.estimate.reweightings);
+    if let Some(c) = &result.check {
+        eprintln!("  agreement: {:?}", c.agreement);
+        for (name, cv) in [
+            ("unified", &c.unified),
+            ("tlse", &c.static_part),
+            ("lse", &c.kinematic_part),
+        ] {
+            eprintln!("  cv {name}: {cv:?}");
+        }
+    }
     let _ = std::fs::remove_dir_all(Path::new(&bag).parent().unwrap());
     Some(e)
 }

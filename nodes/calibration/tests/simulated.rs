@@ -126,6 +126,11 @@ fn estimate_on(
     ((result.k(), p_err, r_err), result.estimate.warnings)
 }
 
+/// A table cell: position error [mm] / rotation error [deg].
+fn cell(position: f64, rotation: f64) -> String {
+    format!("{:.2} / {:.3}", position * 1e3, rotation.to_degrees())
+}
+
 #[test]
 fn tlse_on_27_simulated_poses_finds_the_initial_pose_within_5_mm_and_1_deg() {
     let s = setup();
@@ -266,15 +271,11 @@ fn unified_keeps_up_with_its_best_part_as_unmodelled_sensor_errors_grow() {
         let ((_, up, ur), warnings) = at(SensorSet::Unified, None);
         let ((_, fp, fr), _) = at(SensorSet::Unified, Some(Weighting::Fixed));
         println!(
-            "| {what} | {level} | {:.2} / {:.3} | {:.2} / {:.3} | {:.2} / {:.3} | {:.2} / {:.3} |",
-            tp * 1e3,
-            tr.to_degrees(),
-            lp * 1e3,
-            lr.to_degrees(),
-            up * 1e3,
-            ur.to_degrees(),
-            fp * 1e3,
-            fr.to_degrees()
+            "| {what} | {level} | {} | {} | {} | {} |",
+            cell(tp, tr),
+            cell(lp, lr),
+            cell(up, ur),
+            cell(fp, fr)
         );
         for w in &warnings {
             println!("  warning: {w}");
@@ -296,4 +297,161 @@ fn unified_keeps_up_with_its_best_part_as_unmodelled_sensor_errors_grow() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
     assert!(better > 0, "unified better than both parts nowhere");
+}
+
+/// The hypotheses for the pattern of the held-out real trials (issue 29:
+/// unified follows lse, ends at about 2x tlse's error, small residuals):
+/// each disturbance of the 3x3x3 acquisition at growing levels. Only cable
+/// stretch unseen by the encoders reproduces it, and the agreement test of
+/// the two parts sees it; estimated (`estimate_stretch`), it is gone.
+#[test]
+fn which_unmodelled_error_makes_unified_follow_lse() {
+    use taut_core::calibration::simulated::StreamDelays;
+    let s = setup();
+    let run = acquire_27(&s);
+    let deg = 1f64.to_radians();
+    let none = Disturbances::default();
+    let mut levels: Vec<(&str, f64, Disturbances, bool)> = vec![("none", 0.0, none, false)];
+    for d in [0.1, 0.2, 0.5] {
+        for (name, delay) in [
+            (
+                "motor encoders late [s]",
+                StreamDelays {
+                    motor: d,
+                    ..Default::default()
+                },
+            ),
+            (
+                "swivel encoders late [s]",
+                StreamDelays {
+                    swivel: d,
+                    ..Default::default()
+                },
+            ),
+            (
+                "AHRS late [s]",
+                StreamDelays {
+                    ahrs: d,
+                    ..Default::default()
+                },
+            ),
+        ] {
+            levels.push((name, d, Disturbances { delay, ..none }, false));
+        }
+    }
+    for e in [0.005, 0.01, 0.02, -0.01] {
+        levels.push((
+            "drum scale",
+            e,
+            Disturbances {
+                drum_scale: e,
+                ..none
+            },
+            false,
+        ));
+    }
+    for b in [0.5, 1.0, 2.0] {
+        levels.push((
+            "AHRS bias [deg]",
+            b,
+            Disturbances {
+                ahrs_bias: b * deg,
+                ..none
+            },
+            false,
+        ));
+    }
+    for model in [false, true] {
+        for c in [1e-4, 1.5e-4, 3e-4] {
+            let what = if model {
+                "stretch [m/N], estimated"
+            } else {
+                "stretch [m/N]"
+            };
+            levels.push((what, c, Disturbances { stretch: c, ..none }, model));
+        }
+    }
+    println!(
+        "| error | level | tlse | lse | unified | unified RMS: lengths static / moving [mm], swivels [deg] | agreement chi2 (dof) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (what, level, d, model) in levels {
+        let logged = disturb(run, &d, EulerConvention::Xyz);
+        let at = |set| {
+            let pipeline = Pipeline {
+                set,
+                kinematic_samples: 128,
+                estimate_yaw_drift: true,
+                estimate_stretch: model,
+                ..Pipeline::default()
+            };
+            let r = pipeline.clone().run(&s.robot, &logged).unwrap();
+            (estimate_on(&s, run, &logged, pipeline).0, r)
+        };
+        let ((_, tp, tr), _) = at(SensorSet::Tlse);
+        let ((_, lp, lr), _) = at(SensorSet::Lse);
+        let ((_, up, ur), r) = at(SensorSet::Unified);
+        let rms = |name: &str| {
+            r.estimate
+                .groups
+                .iter()
+                .find(|g| g.group.name() == name)
+                .map_or(f64::NAN, |g| g.rms)
+        };
+        let c = r.check.as_ref().unwrap();
+        let a = &c.agreement;
+        println!(
+            "  cv score unified {:.4} tlse {:.4} lse {:.4}; tension {:.2} {:.2} {:.2} N, length {:.2} {:.2} {:.2} mm",
+            c.unified.score,
+            c.static_part.score,
+            c.kinematic_part.score,
+            c.unified.tension,
+            c.static_part.tension,
+            c.kinematic_part.tension,
+            c.unified.length * 1e3,
+            c.static_part.length * 1e3,
+            c.kinematic_part.length * 1e3
+        );
+        println!(
+            "| {what} | {level} | {} | {} | {} | {:.2} / {:.2}, {:.3} / {:.3} | {:.1} ({}){} |",
+            cell(tp, tr),
+            cell(lp, lr),
+            cell(up, ur),
+            rms("length_static") * 1e3,
+            rms("length_kinematic") * 1e3,
+            rms("swivel_static").to_degrees(),
+            rms("swivel_kinematic").to_degrees(),
+            a.chi2,
+            a.dof,
+            if a.agree() { "" } else { " disagree" }
+        );
+        let stretch = what.starts_with("stretch");
+        if model {
+            // The simulator's own elastic cables add ~7e-6 m/N (EA 3e5 N on
+            // ~2 m) to the disturbance's.
+            println!("  compliance {:?}", r.estimate.stretch);
+            for c in &r.estimate.stretch {
+                assert!((c - level).abs() < 1e-5, "{what} {level}: {c}");
+            }
+            for e in [tp, lp, up] {
+                assert!(e < 2e-3, "{what} {level}: {:.2} mm", e * 1e3);
+            }
+        }
+        // Every measurement equilibrium held out once, by all three.
+        let folds = [c.unified.folds, c.static_part.folds, c.kinematic_part.folds];
+        assert!(
+            folds[0] >= 26 && folds.iter().all(|&f| f == folds[0]),
+            "{folds:?}"
+        );
+        // No false alarm: only the unseen stretch makes the parts disagree.
+        assert_eq!(a.agree(), !stretch || model, "{what} {level}: {a:?}");
+        if stretch && !model && level == 1.5e-4 {
+            // The held-out trials' pattern: unified with lse, at 1.3x and
+            // more of tlse's error, and residuals as small as theirs.
+            assert!((up - lp).abs() < 0.1 * lp, "unified {up} lse {lp}");
+            assert!(up > 1.3 * tp, "unified {up} tlse {tp}");
+            assert!(rms("length_static") < 2e-3 && rms("length_kinematic") < 2e-3);
+            assert!(rms("swivel_static") < 0.3 * deg && rms("swivel_kinematic") < 0.3 * deg);
+        }
+    }
 }

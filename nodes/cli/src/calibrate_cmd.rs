@@ -40,6 +40,10 @@ pub struct InitialPoseArgs {
     /// the drum).
     #[arg(long)]
     pub estimate_creep: bool,
+    /// Also estimate each cable's compliance (stretch with its tension,
+    /// unseen by the encoder).
+    #[arg(long)]
+    pub estimate_stretch: bool,
     /// fixed (the a-priori errors of [UACDPR Eq. 17]) or estimated
     /// (variance components per sensor group and a Huber loss); default:
     /// estimated for unified, fixed for tlse and lse.
@@ -120,6 +124,7 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         ahrs_topic,
         estimate_yaw_drift,
         estimate_creep,
+        estimate_stretch,
         weights,
         json,
     } = args;
@@ -170,6 +175,7 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         kinematic_samples: samples,
         estimate_yaw_drift,
         estimate_creep,
+        estimate_stretch,
         weighting,
         ..Pipeline::default()
     };

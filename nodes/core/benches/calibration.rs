@@ -91,6 +91,7 @@ fn bench(c: &mut Criterion) {
                 initial_residuals: false,
                 estimate_yaw_drift: false,
                 estimate_creep: false,
+                estimate_stretch: false,
                 weighting: Weighting::Fixed,
             };
             let est = calibrate(&problem, SolveOptions::default()).unwrap();

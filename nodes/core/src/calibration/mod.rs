@@ -14,6 +14,8 @@
 //! at every sample).
 
 pub mod acquisition;
+pub mod agreement;
+pub mod crossval;
 pub mod extract;
 pub mod model;
 pub mod simulated;
@@ -150,6 +152,9 @@ pub struct Estimate {
     /// Each cable's creep [m per N s]: it grows by this times the integral
     /// of its tension, unseen by its encoder (0 unless estimated).
     pub creep: Vec<f64>,
+    /// Each cable's compliance [m per N]: it stretches by this times its
+    /// tension's change from t0, unseen by its encoder (0 unless estimated).
+    pub stretch: Vec<f64>,
     /// How the residuals were weighted.
     pub weighting: Weighting,
     /// Per sensor group: rows, redundancy, a-priori and used sigma, RMS.
@@ -175,6 +180,10 @@ pub struct Problem<'a> {
     pub initial_residuals: bool,
     /// Estimate the AHRS yaw drift rate (otherwise it is held at 0).
     pub estimate_yaw_drift: bool,
+    /// Estimate each cable's compliance c [m/N]: its encoder misses
+    /// c * (tension - tension at t0), the stretch the rigid model lacks
+    /// (otherwise c is held at 0). Needs the tensions of every sample.
+    pub estimate_stretch: bool,
     /// Estimate each cable's creep: linear creep, the elongation rate
     /// proportional to the tension, so the encoder reads the length minus
     /// c * integral of tau dt from t0 (otherwise c is held at 0). Needs the
@@ -184,19 +193,11 @@ pub struct Problem<'a> {
     pub weighting: Weighting,
 }
 
-/// The name of global unknown `i`.
-fn global_name(i: usize) -> String {
-    const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];
-    NAMES
-        .get(i)
-        .map_or_else(|| format!("cable {} creep", i - 6), |n| n.to_string())
-}
-
 /// Names the components of a weak direction (`index`: the unknown of each).
-fn direction(v: &DVector<f64>, index: &[usize]) -> String {
+fn direction(v: &DVector<f64>, index: &[usize], name: impl Fn(usize) -> String) -> String {
     let parts: Vec<String> = (0..v.len())
         .filter(|&i| v[i].abs() > 0.3)
-        .map(|i| format!("{} {:+.2}", global_name(index[i]), v[i]))
+        .map(|i| format!("{} {:+.2}", name(index[i]), v[i]))
         .collect();
     parts.join(", ")
 }
@@ -260,12 +261,21 @@ pub(crate) struct Fit {
     iterations: usize,
 }
 
+/// A solve's estimate, with the solution and the row weights it ended with.
+pub(crate) struct Solved {
+    pub(crate) estimate: Estimate,
+    pub(crate) fit: Fit,
+    pub(crate) rw: RowWeights,
+}
+
 /// The normal equations at a solution.
 pub(crate) struct Analysis {
     covariance: [[f64; 6]; 6],
     /// Weighted residuals and leverages, per sample and row.
     pub(crate) residuals: Vec<DVector<f64>>,
     pub(crate) leverage: Vec<Vec<f64>>,
+    /// Per sample, d zeta_0 / d (weighted row) (6 x rows): S^-1 u.
+    pub(crate) influence: Vec<DMatrix<f64>>,
 }
 
 impl<'a> Problem<'a> {
@@ -273,10 +283,35 @@ impl<'a> Problem<'a> {
         self.geometry.len()
     }
 
-    /// Global unknowns: zeta_0, the yaw drift, the creeps.
-    /// (The creeps only when estimated: held ones would cost a column each.)
+    /// Global unknowns: zeta_0, the yaw drift, the creeps, the compliances.
+    /// (The creeps and compliances only when estimated: held ones would
+    /// cost a column each.)
     fn globals(&self) -> usize {
-        7 + if self.estimate_creep { self.n() } else { 0 }
+        7 + self.n() * (usize::from(self.estimate_creep) + usize::from(self.estimate_stretch))
+    }
+
+    /// Index among the rates (yaw drift first) of cable 0's creep and of
+    /// its compliance, where estimated.
+    fn creep_at(&self) -> Option<usize> {
+        self.estimate_creep.then_some(1)
+    }
+
+    fn stretch_at(&self) -> Option<usize> {
+        self.estimate_stretch
+            .then(|| 1 + if self.estimate_creep { self.n() } else { 0 })
+    }
+
+    /// The name of global unknown `i`.
+    fn global_name(&self, i: usize) -> String {
+        const NAMES: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "yaw drift"];
+        if let Some(name) = NAMES.get(i) {
+            return name.to_string();
+        }
+        let rate = i - 6;
+        match self.stretch_at() {
+            Some(at) if rate >= at => format!("cable {} compliance", rate - at + 1),
+            _ => format!("cable {} creep", rate),
+        }
     }
 
     /// The drift rates at 0: the yaw's, then the creeps if estimated.
@@ -313,9 +348,7 @@ impl<'a> Problem<'a> {
         if self.estimate_yaw_drift {
             free.push(6);
         }
-        if self.estimate_creep {
-            free.extend(7..self.globals());
-        }
+        free.extend(7..self.globals());
         free
     }
 
@@ -343,7 +376,8 @@ impl<'a> Problem<'a> {
             if s.swivels.len() != n {
                 return Err(bad("swivel angles", s.swivels.len()));
             }
-            if (self.has_tension_rows(s) || self.estimate_creep) && s.tensions.len() != n {
+            let tensions = self.estimate_creep || self.estimate_stretch;
+            if (self.has_tension_rows(s) || tensions) && s.tensions.len() != n {
                 return Err(bad("tensions", s.tensions.len()));
             }
             let values = s.lengths.iter().chain(&s.swivels).chain(&s.tensions);
@@ -425,11 +459,7 @@ impl<'a> Problem<'a> {
         // code path); estimated, a prior of 1 rad/s or 1 m/s (no
         // information) keeps N definite.
         for (q, rate) in rates.iter().enumerate() {
-            let estimated = if q == 0 {
-                self.estimate_yaw_drift
-            } else {
-                self.estimate_creep
-            };
+            let estimated = q > 0 || self.estimate_yaw_drift;
             let sd = if estimated { 1.0 } else { 1e-12 };
             r0[own + q] = rate / sd;
             if jacobians {
@@ -495,7 +525,10 @@ impl<'a> Problem<'a> {
                 let f = rw.factor(i, row, g_length);
                 // The encoder misses the creep: true increment = read + creep.
                 let creep = impulse.map_or(0.0, |e| rates[1 + c] * e[c]);
-                let dl = s.lengths[c] - ini.lengths[c] + creep;
+                // And the stretch: + compliance * (tension - tension at t0).
+                let pull = s.tensions.get(c).map_or(0.0, |t| t - ini.tensions[c]);
+                let stretch = self.stretch_at().map_or(0.0, |at| rates[at + c] * pull);
+                let dl = s.lengths[c] - ini.lengths[c] + creep + stretch;
                 r[row] = (mi.lengths[c] - m0.lengths[c] - dl) * f;
                 if jacobians {
                     for q in 0..6 {
@@ -504,6 +537,9 @@ impl<'a> Problem<'a> {
                     }
                     if let Some(e) = impulse {
                         j0i[(row, 7 + c)] = -e[c] * f;
+                    }
+                    if let Some(at) = self.stretch_at() {
+                        j0i[(row, 6 + at + c)] = -pull * f;
                     }
                 }
                 row += 1;
@@ -558,12 +594,22 @@ impl<'a> Problem<'a> {
                 got: guess.len(),
             });
         }
+        self.solve_full(guess, opts).map(|s| s.estimate)
+    }
+
+    /// As `solve`, with the solution and the row weights it ended with.
+    pub(crate) fn solve_full(
+        &self,
+        guess: Vec<[f64; 6]>,
+        opts: SolveOptions,
+    ) -> Result<Solved, Error> {
         match self.weighting {
             Weighting::Fixed => {
                 let rw = RowWeights::prior(&self.weights);
                 let fit = self.fit(guess, self.no_rates(), opts, &rw)?;
                 let at = self.analyse(&fit, &rw)?;
-                self.estimate(fit, &at, &rw, 1, Vec::new())
+                let estimate = self.estimate(&fit, &at, &rw, 1, Vec::new())?;
+                Ok(Solved { estimate, fit, rw })
             }
             Weighting::Estimated(v) => variance::solve(self, guess, opts, &v),
         }
@@ -726,7 +772,7 @@ impl<'a> Problem<'a> {
                         "measurement pose {} (t = {} s) along {}",
                         i + 1,
                         self.samples[i].t,
-                        direction(&dir, &[0, 1, 2, 3, 4, 5])
+                        direction(&dir, &[0, 1, 2, 3, 4, 5], |i| self.global_name(i))
                     ),
                     rcond,
                 });
@@ -750,7 +796,10 @@ impl<'a> Problem<'a> {
         let (rcond, dir) = conditioning(schur.clone(), 6);
         if rcond < RCOND_MIN {
             return Err(Error::Unobservable {
-                what: format!("initial pose along {}", direction(&dir, &free)),
+                what: format!(
+                    "initial pose along {}",
+                    direction(&dir, &free, |i| self.global_name(i))
+                ),
                 rcond,
             });
         }
@@ -761,34 +810,19 @@ impl<'a> Problem<'a> {
                 *v = cov[(r, c)];
             }
         }
-        // Leverage of a row with Jacobian [a (global), b (its pose)]: with
-        // N^-1 of the block-arrowhead N, h = u^T S^-1 u + b^T N_ii^-1 b,
-        // u = a - N_0i N_ii^-1 b (S the Schur complement, on the free
-        // globals).
-        let leverage = (0..k)
-            .map(|i| {
-                (0..b.r[i].len())
-                    .map(|row| {
-                        let bj = b.jii[i].row(row).transpose();
-                        let aj = b.j0i[i].row(row).transpose();
-                        let y = &inverses[i] * &bj;
-                        let u = (aj - &n0i[i] * &y).select_rows(&free);
-                        u.dot(&(&cov * &u)) + bj.dot(&y)
-                    })
-                    .collect()
-            })
-            .collect();
+        let (leverage, influence) = leverages(&b, &inverses, &n0i, &cov, &free);
         Ok(Analysis {
             covariance,
             residuals: b.r,
             leverage,
+            influence,
         })
     }
 
     /// The result of a fit with the row weights `rw`.
     fn estimate(
         &self,
-        fit: Fit,
+        fit: &Fit,
         at: &Analysis,
         rw: &RowWeights,
         reweightings: usize,
@@ -808,11 +842,14 @@ impl<'a> Problem<'a> {
             iterations: fit.iterations,
             rms,
             yaw_drift: fit.rates[0],
-            creep: if self.estimate_creep {
-                fit.rates[1..].to_vec()
-            } else {
-                vec![0.0; self.n()]
-            },
+            creep: self.creep_at().map_or_else(
+                || vec![0.0; self.n()],
+                |at| fit.rates[at..at + self.n()].to_vec(),
+            ),
+            stretch: self.stretch_at().map_or_else(
+                || vec![0.0; self.n()],
+                |at| fit.rates[at..at + self.n()].to_vec(),
+            ),
             weighting: self.weighting,
             groups: variance::group_fits(
                 self,
@@ -852,6 +889,41 @@ impl<'a> Problem<'a> {
             euler: (e / (k * 3.0)).sqrt() * w.euler,
         })
     }
+}
+
+/// Each row's leverage and its influence on zeta_0. Leverage of a row with
+/// Jacobian [a (global), b (its pose)]: with N^-1 of the block-arrowhead
+/// N, h = u^T S^-1 u + b^T N_ii^-1 b, u = a - N_0i N_ii^-1 b (S the Schur
+/// complement on the free globals, `cov` its inverse). The same S^-1 u,
+/// its zeta_0 part, is the row's influence: d zeta_0 / d y = S^-1 u /
+/// sigma (up to sign; the agreement test's cross-covariance).
+fn leverages(
+    b: &Blocks,
+    inverses: &[DMatrix<f64>],
+    n0i: &[DMatrix<f64>],
+    cov: &DMatrix<f64>,
+    free: &[usize],
+) -> (Vec<Vec<f64>>, Vec<DMatrix<f64>>) {
+    let k = b.r.len();
+    let mut leverage = Vec::with_capacity(k);
+    let mut influence = Vec::with_capacity(k);
+    for i in 0..k {
+        let rows = b.r[i].len();
+        let mut lev = Vec::with_capacity(rows);
+        let mut inf = DMatrix::zeros(6, rows);
+        for row in 0..rows {
+            let bj = b.jii[i].row(row).transpose();
+            let aj = b.j0i[i].row(row).transpose();
+            let y = &inverses[i] * &bj;
+            let u = (aj - &n0i[i] * &y).select_rows(free);
+            let su = cov * &u;
+            lev.push(u.dot(&su) + bj.dot(&y));
+            inf.set_column(row, &su.rows(0, 6));
+        }
+        leverage.push(lev);
+        influence.push(inf);
+    }
+    (leverage, influence)
 }
 
 /// One damped step: (N + lambda diag(N)) d = -g solved through the Schur
@@ -934,56 +1006,68 @@ pub fn initial_guess(problem: &Problem) -> Result<Vec<[f64; 6]>, Error> {
     let zeta0 = zeta0.ok_or_else(|| last_err.expect("tried at least once"))?;
     let mut cables = Vec::with_capacity(n);
     let m0 = problem.model(&zeta0, false, &mut cables)?;
-    let w = &problem.weights;
     let mut out = vec![zeta0];
     let mut previous = zeta0;
     for s in problem.samples {
-        let l_ref: Vec<f64> = (0..n)
-            .map(|c| m0.lengths[c] + s.lengths[c] - ini.lengths[c])
-            .collect();
-        let s_ref: Vec<f64> = (0..n)
-            .map(|c| m0.sigma[c] + s.swivels[c] - ini.swivels[c])
-            .collect();
-        let yaw = zeta0[5] + s.yaw - ini.yaw;
-        let mut residual = |z: &DVector<f64>| -> Option<DVector<f64>> {
-            let zeta = [z[0], z[1], z[2], z[3], z[4], z[5]];
-            let pose = crate::model::Pose::from_zeta(&zeta, conv);
-            geometry.inverse_kinematics_into(&pose, &mut cables).ok()?;
-            let mut r = DVector::zeros(2 * n + 3);
-            for c in 0..n {
-                r[c] = (cables[c].length - l_ref[c]) / w.length;
-                r[n + c] = wrap(cables[c].sigma - s_ref[c]) / w.swivel;
-            }
-            r[2 * n] = wrap(z[3] - s.roll) / w.euler;
-            r[2 * n + 1] = wrap(z[4] - s.pitch) / w.euler;
-            r[2 * n + 2] = wrap(z[5] - yaw) / w.euler;
-            Some(r)
-        };
-        let sol = levenberg_marquardt(
-            "pose estimation (initial guess)",
-            &mut residual,
-            DVector::from_column_slice(&previous),
-            LmOptions {
-                max_iterations: 100,
-                residual_tol: 0.0,
-                step_tol: 1e-10,
-                fd_step: 1e-7,
-            },
-        )
-        .or_else(|e| match e {
-            // An inconsistent fit that stopped moving is still a guess.
-            Error::NoConvergence { .. } => Ok(crate::solve::LmSolution {
-                x: DVector::from_column_slice(&previous),
-                residual_norm: f64::INFINITY,
-                iterations: 0,
-            }),
-            other => Err(other),
-        })?;
-        let z = [sol.x[0], sol.x[1], sol.x[2], sol.x[3], sol.x[4], sol.x[5]];
+        let z = kinematic_pose(problem, &m0, &zeta0, s, &previous)?;
         out.push(z);
         previous = z;
     }
     Ok(out)
+}
+
+/// A sample's pose from its kinematic sensors alone, given the initial
+/// pose (its model `m0`): lengths l_0 + dl, swivels sigma_0 + dsigma and
+/// the AHRS, weighted by [UACDPR Eq. 17], from `guess`. An inconsistent fit
+/// that stopped moving still gives its last pose.
+fn kinematic_pose(
+    problem: &Problem,
+    m0: &PoseModel,
+    zeta0: &[f64; 6],
+    s: &Sample,
+    guess: &[f64; 6],
+) -> Result<[f64; 6], Error> {
+    let (geometry, conv, ini) = (problem.geometry, problem.conv, problem.initial);
+    let n = geometry.len();
+    let w = &problem.weights;
+    let mut cables = Vec::with_capacity(n);
+    let l_ref: Vec<f64> = (0..n)
+        .map(|c| m0.lengths[c] + s.lengths[c] - ini.lengths[c])
+        .collect();
+    let s_ref: Vec<f64> = (0..n)
+        .map(|c| m0.sigma[c] + s.swivels[c] - ini.swivels[c])
+        .collect();
+    let yaw = zeta0[5] + s.yaw - ini.yaw;
+    let mut residual = |z: &DVector<f64>| -> Option<DVector<f64>> {
+        let zeta = [z[0], z[1], z[2], z[3], z[4], z[5]];
+        let pose = crate::model::Pose::from_zeta(&zeta, conv);
+        geometry.inverse_kinematics_into(&pose, &mut cables).ok()?;
+        let mut r = DVector::zeros(2 * n + 3);
+        for c in 0..n {
+            r[c] = (cables[c].length - l_ref[c]) / w.length;
+            r[n + c] = wrap(cables[c].sigma - s_ref[c]) / w.swivel;
+        }
+        r[2 * n] = wrap(z[3] - s.roll) / w.euler;
+        r[2 * n + 1] = wrap(z[4] - s.pitch) / w.euler;
+        r[2 * n + 2] = wrap(z[5] - yaw) / w.euler;
+        Some(r)
+    };
+    let x = match levenberg_marquardt(
+        "pose estimation (initial guess)",
+        &mut residual,
+        DVector::from_column_slice(guess),
+        LmOptions {
+            max_iterations: 100,
+            residual_tol: 0.0,
+            step_tol: 1e-10,
+            fd_step: 1e-7,
+        },
+    ) {
+        Ok(sol) => sol.x,
+        Err(Error::NoConvergence { .. }) => DVector::from_column_slice(guess),
+        Err(other) => return Err(other),
+    };
+    Ok([x[0], x[1], x[2], x[3], x[4], x[5]])
 }
 
 /// Guess, then solve.

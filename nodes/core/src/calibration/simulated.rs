@@ -134,16 +134,34 @@ pub struct Disturbances {
     /// Swivel backlash [rad]: a dead band; the reading moves only once the
     /// pulley has turned half of it past the reading (a play operator).
     pub swivel_backlash: f64,
+    /// Latency of each stream against the load cells [s]: the motor
+    /// encoders', the swivel encoders' and the AHRS's readings logged at t
+    /// are what they measured at t - delay (linear between log samples).
+    pub delay: StreamDelays,
+    /// Cable compliance the model lacks [m per N]: each cable stretches by
+    /// this times its tension, unseen by its encoder (1e-4 m/N is an axial
+    /// stiffness EA of 2e4 N on a 2 m cable; the simulator's is 3e5 N).
+    pub stretch: f64,
+    /// Drum (or counts-per-metre) scale error: the encoders read each
+    /// length increment times 1 + this (a drum radius off by this fraction,
+    /// every drum alike: a cable's diameter on the drum, say).
+    pub drum_scale: f64,
+    /// AHRS bias [rad] on its roll and pitch readings each (a gravity
+    /// reference off level; yaw is an increment, its bias cancels).
+    pub ahrs_bias: f64,
+}
+
+/// Per-stream latencies [s] of `Disturbances::delay`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StreamDelays {
+    pub motor: f64,
+    pub swivel: f64,
+    pub ahrs: f64,
 }
 
 /// The run's samples as sensors with `d` would have logged them.
 pub fn disturb(run: &SimulatedRun, d: &Disturbances, conv: EulerConvention) -> Vec<Sample> {
-    use crate::model::{euler_to_matrix, matrix_to_euler};
-    use nalgebra::{Rotation3, Vector3};
-    let mount = (Rotation3::from_axis_angle(&Vector3::x_axis(), d.ahrs_misalignment)
-        * Rotation3::from_axis_angle(&Vector3::y_axis(), d.ahrs_misalignment))
-    .into_inner();
-    let mut out = run.samples.clone();
+    let mut out = delayed(&run.samples, &d.delay);
     let Some(first) = run.samples.first() else {
         return out;
     };
@@ -159,15 +177,66 @@ pub fn disturb(run: &SimulatedRun, d: &Disturbances, conv: EulerConvention) -> V
                 *acc += d.creep * mean * (now.t - before.t);
             }
         }
+        let tensions = &run.samples[i].tensions;
         for c in 0..n {
-            s.lengths[c] -= creep[c];
+            let stretch = d.stretch * (tensions[c] - first.tensions[c]);
+            let scale = (s.lengths[c] - first.lengths[c]) * d.drum_scale;
+            s.lengths[c] -= creep[c] + stretch - scale;
             let x = s.swivels[c];
             reading[c] = reading[c].clamp(x - half, x + half);
             s.swivels[c] = reading[c];
         }
-        let r = euler_to_matrix(&Vector3::new(s.roll, s.pitch, s.yaw), conv) * mount;
-        let e = matrix_to_euler(&r, conv);
-        (s.roll, s.pitch, s.yaw) = (e.x, e.y, e.z);
+        misaligned(s, d, conv);
     }
     out
+}
+
+/// The AHRS's readings of a sample turned by its mounting and biased.
+fn misaligned(s: &mut Sample, d: &Disturbances, conv: EulerConvention) {
+    use crate::model::{euler_to_matrix, matrix_to_euler};
+    use nalgebra::{Rotation3, Vector3};
+    let mount = (Rotation3::from_axis_angle(&Vector3::x_axis(), d.ahrs_misalignment)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), d.ahrs_misalignment))
+    .into_inner();
+    let r = euler_to_matrix(&Vector3::new(s.roll, s.pitch, s.yaw), conv) * mount;
+    let e = matrix_to_euler(&r, conv);
+    (s.roll, s.pitch, s.yaw) = (e.x + d.ahrs_bias, e.y + d.ahrs_bias, e.z);
+}
+
+/// The samples with each stream read `delay` late: its value at t is the
+/// one it had at t - delay, linear between samples (held before the first).
+fn delayed(samples: &[Sample], delay: &StreamDelays) -> Vec<Sample> {
+    let at = |t: f64| -> (usize, f64) {
+        // The sample pair around t: samples[j] <= t < samples[j + 1].
+        let j = samples.partition_point(|s| s.t <= t).saturating_sub(1);
+        let Some(next) = samples.get(j + 1) else {
+            return (j, 0.0);
+        };
+        let u = ((t - samples[j].t) / (next.t - samples[j].t)).clamp(0.0, 1.0);
+        (j, u)
+    };
+    let lerp = |a: f64, b: f64, u: f64| a + (b - a) * u;
+    samples
+        .iter()
+        .map(|s| {
+            let mut out = s.clone();
+            let read = |lag: f64| at(s.t - lag);
+            let (j, u) = read(delay.motor);
+            let next = samples.get(j + 1).unwrap_or(&samples[j]);
+            for (c, l) in out.lengths.iter_mut().enumerate() {
+                *l = lerp(samples[j].lengths[c], next.lengths[c], u);
+            }
+            let (j, u) = read(delay.swivel);
+            let next = samples.get(j + 1).unwrap_or(&samples[j]);
+            for (c, v) in out.swivels.iter_mut().enumerate() {
+                *v = lerp(samples[j].swivels[c], next.swivels[c], u);
+            }
+            let (j, u) = read(delay.ahrs);
+            let next = samples.get(j + 1).unwrap_or(&samples[j]);
+            out.roll = lerp(samples[j].roll, next.roll, u);
+            out.pitch = lerp(samples[j].pitch, next.pitch, u);
+            out.yaw = lerp(samples[j].yaw, next.yaw, u);
+            out
+        })
+        .collect()
 }

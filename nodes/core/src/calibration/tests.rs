@@ -69,6 +69,7 @@ fn problem<'a>(
         initial_residuals: false,
         estimate_yaw_drift: false,
         estimate_creep: false,
+        estimate_stretch: false,
         weighting: Weighting::Fixed,
     }
 }
@@ -110,11 +111,13 @@ fn block_jacobians_match_central_differences() {
                     let p = Problem {
                         estimate_yaw_drift: true,
                         estimate_creep: true,
+                        estimate_stretch: true,
                         weighting: Weighting::Fixed,
                         ..problem(&robot, &g, conv, set, &samples)
                     };
                     let rw = RowWeights::prior(&p.weights);
-                    let rates = [1e-3, 2e-4, -1e-4, 3e-4, 5e-5];
+                    // Yaw drift, 4 creeps, 4 compliances.
+                    let rates = [1e-3, 2e-4, -1e-4, 3e-4, 5e-5, 1e-4, -2e-4, 5e-5, 3e-4];
                     let b = p.blocks(&x, &rates, true, &rw).unwrap();
                     for q in 0..rates.len() {
                         let (mut up, mut down) = (rates, rates);
@@ -179,6 +182,7 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
         let p = Problem {
             estimate_yaw_drift: true,
             estimate_creep: false,
+            estimate_stretch: false,
             weighting: Weighting::Fixed,
             ..problem(&robot, &g, conv, SensorSet::Tlse, &samples)
         };
@@ -205,11 +209,44 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
         for set in [SensorSet::Tlse, SensorSet::Lse] {
             let p = Problem {
                 estimate_creep: true,
+                estimate_stretch: false,
                 ..problem(&robot, &g, conv, set, &creeping)
             };
             let est = calibrate(&p, SolveOptions::default()).unwrap();
             for (got, want) in est.creep.iter().zip(creep) {
                 assert!((got - want).abs() < 1e-10, "{set:?}: {:?}", est.creep);
+            }
+            for (got, want) in est.zeta0.iter().zip(truth[0]) {
+                assert!((got - want).abs() < 1e-6, "{set:?}: {:?}", est.zeta0);
+            }
+        }
+        // Stretching cables: each encoder misses c times its tension's
+        // change from t0; estimated, the c are recovered with the pose,
+        // alone and beside the creep.
+        let compliance = [1e-4, 3e-4, -5e-5, 2e-4];
+        let mut stretching = measure(&robot, &g, conv, &truth);
+        let t_0 = stretching[0].tensions.clone();
+        for s in stretching.iter_mut() {
+            for c in 0..4 {
+                s.lengths[c] -= compliance[c] * (s.tensions[c] - t_0[c]);
+            }
+        }
+        for (set, creep) in [
+            (SensorSet::Tlse, false),
+            (SensorSet::Lse, false),
+            (SensorSet::Tlse, true),
+        ] {
+            let p = Problem {
+                estimate_creep: creep,
+                estimate_stretch: true,
+                ..problem(&robot, &g, conv, set, &stretching)
+            };
+            let est = calibrate(&p, SolveOptions::default()).unwrap();
+            for (got, want) in est.stretch.iter().zip(compliance) {
+                assert!((got - want).abs() < 1e-10, "{set:?}: {:?}", est.stretch);
+            }
+            for got in &est.creep {
+                assert!(got.abs() < 1e-12, "{set:?}: creep {:?}", est.creep);
             }
             for (got, want) in est.zeta0.iter().zip(truth[0]) {
                 assert!((got - want).abs() < 1e-6, "{set:?}: {:?}", est.zeta0);
@@ -610,4 +647,70 @@ fn the_huber_loss_bounds_a_blunder() {
         robust * 1e3,
         plain * 1e3
     );
+}
+
+/// The cross-validation's held-out zeta_0, one Gauss-Newton step on the
+/// normal equations, against solving again without the equilibrium; and
+/// exact data predicts every held-out equilibrium exactly.
+#[test]
+fn leaving_an_equilibrium_out_matches_solving_without_it() {
+    use super::crossval::{cross_validate, folds, held_out_zeta0};
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    let conv = EulerConvention::Xyz;
+    let truth = grid();
+    let exact = measure(&robot, &g, conv, &truth);
+    let p = problem(&robot, &g, conv, SensorSet::Tlse, &exact);
+    let solved = p
+        .solve_full(initial_guess(&p).unwrap(), SolveOptions::default())
+        .unwrap();
+    let cv = cross_validate(&p, &solved.fit, &solved.rw, 5.0).unwrap();
+    assert_eq!(cv.folds, 8);
+    assert!(cv.score < 1e-16 && cv.tension < 1e-6, "{cv:?}");
+    // Noisy data: lengths +-2 mm, tensions +-3 N (deterministic).
+    let mut noisy = exact.clone();
+    for (i, s) in noisy.iter_mut().enumerate().skip(1) {
+        for c in 0..4 {
+            let u = ((i * 7 + c * 3) as f64).sin();
+            s.lengths[c] += 2e-3 * u;
+            s.tensions[c] += 3.0 * ((i * 5 + c) as f64).cos();
+        }
+    }
+    let p = problem(&robot, &g, conv, SensorSet::Tlse, &noisy);
+    let solved = p
+        .solve_full(initial_guess(&p).unwrap(), SolveOptions::default())
+        .unwrap();
+    let sets = folds(&p, 5.0);
+    assert!(sets.iter().all(|f| f.len() == 1), "tlse: no dwell samples");
+    let step = held_out_zeta0(&p, &solved.fit, &solved.rw, &sets).unwrap();
+    for (fold, z) in sets.iter().zip(&step) {
+        let j = fold[0];
+        let rest: Vec<Sample> = std::iter::once(noisy[0].clone())
+            .chain(
+                noisy[1..]
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != j)
+                    .map(|(_, s)| s.clone()),
+            )
+            .collect();
+        let q = problem(&robot, &g, conv, SensorSet::Tlse, &rest);
+        let again = calibrate(&q, SolveOptions::default()).unwrap().zeta0;
+        let moved = (0..3)
+            .map(|a| (again[a] - solved.estimate.zeta0[a]).abs())
+            .fold(0.0, f64::max);
+        for a in 0..6 {
+            // The step reaches the re-solve to within 2 % of how far
+            // leaving the equilibrium out moves zeta_0 (and 1 um).
+            assert!(
+                (z[a] - again[a]).abs() < 0.02 * moved.max(1e-4) + 1e-6,
+                "fold {j} coordinate {a}: step {} re-solve {} (moved {moved})",
+                z[a],
+                again[a]
+            );
+        }
+    }
+    let cv = cross_validate(&p, &solved.fit, &solved.rw, 5.0).unwrap();
+    // The held-out tensions are predicted within their noise and more.
+    assert!((1.0..6.0).contains(&cv.tension), "{cv:?}");
 }

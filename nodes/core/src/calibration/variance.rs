@@ -17,7 +17,7 @@
 //! kinematic poses absorb the lengths' model errors, and without the floor
 //! the lengths took over: docs/CALIBRATION.md).
 
-use super::{Analysis, Estimate, Problem, SolveOptions, Weights};
+use super::{Analysis, Problem, SolveOptions, Weights};
 use crate::error::Error;
 
 /// A set of rows sharing one variance component.
@@ -388,7 +388,7 @@ pub(crate) fn solve(
     guess: Vec<[f64; 6]>,
     opts: SolveOptions,
     v: &VarianceOptions,
-) -> Result<Estimate, Error> {
+) -> Result<super::Solved, Error> {
     let mut rw = RowWeights::prior(&p.weights);
     let mut fit = p.fit(guess, p.no_rates(), opts, &rw)?;
     let mut at = p.analyse(&fit, &rw)?;
@@ -439,5 +439,6 @@ pub(crate) fn solve(
             v.tolerance
         ));
     }
-    p.estimate(fit, &at, &rw, solves, warnings)
+    let estimate = p.estimate(&fit, &at, &rw, solves, warnings)?;
+    Ok(super::Solved { estimate, fit, rw })
 }
