@@ -21,8 +21,11 @@ ROS 2's own tools do, for tests/tests/ros2_tools.rs.
 
     ros2_peer.py scene SECONDS
         prints {"markers": [{"ns", "id", "type", "frame", "points", "colors",
-        "text"}] of the last /robot_markers, "marker_arrays": N, and
-        "links": the link names of /robot_description's URDF}
+        "text"}] of the last /robot_markers, "marker_arrays": N, "links":
+        the link names of /robot_description's URDF, "continuous_joints":
+        its continuous joints' names, and "joint_states": {"messages": N,
+        "last": {name: position}} of /joint_states, as
+        robot_state_publisher would take them}
 
 Runs only inside the private network namespace the test creates.
 """
@@ -139,7 +142,12 @@ def scene(node, seconds):
     import xml.etree.ElementTree as ET
     from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
-    got = {"arrays": 0, "last": None, "urdf": None}
+    from sensor_msgs.msg import JointState
+    got = {"arrays": 0, "last": None, "urdf": None, "joints": 0, "positions": {}}
+
+    def joints(m):
+        got["joints"] += 1
+        got["positions"].update(zip(m.name, m.position))
 
     def markers(m):
         got["arrays"] += 1
@@ -149,13 +157,17 @@ def scene(node, seconds):
         got["urdf"] = m.data
 
     node.create_subscription(MarkerArray, "/robot_markers", markers, 10)
+    # robot_state_publisher's subscription: the default QoS, depth 10.
+    node.create_subscription(JointState, "/joint_states", joints, 10)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(String, "/robot_description", description, latched)
     end = time.time() + seconds
     while time.time() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    out = {"marker_arrays": got["arrays"], "markers": [], "links": []}
+    out = {"marker_arrays": got["arrays"], "markers": [], "links": [],
+           "continuous_joints": [],
+           "joint_states": {"messages": got["joints"], "last": got["positions"]}}
     if got["last"] is not None:
         for m in got["last"].markers:
             out["markers"].append({
@@ -165,7 +177,10 @@ def scene(node, seconds):
                 "text": m.text,
             })
     if got["urdf"] is not None:
-        out["links"] = [l.get("name") for l in ET.fromstring(got["urdf"]).iter("link")]
+        urdf = ET.fromstring(got["urdf"])
+        out["links"] = [l.get("name") for l in urdf.iter("link")]
+        out["continuous_joints"] = [
+            j.get("name") for j in urdf.iter("joint") if j.get("type") == "continuous"]
     print(json.dumps(out), flush=True)
     return 0
 

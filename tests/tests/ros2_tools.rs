@@ -389,10 +389,13 @@ cat $tmp/base.err $tmp/reload.err >&2
 /// The robot as RViz or Foxglove would draw it, through rclpy: the URDF
 /// names every frame of the TF tree, and the markers show each cable from
 /// its pulley to the EE coloured by a tension inside its band, with its
-/// label, the pulleys, the EE and the bases.
+/// label, the pulleys, the EE and the bases. The winch drums are the URDF's
+/// continuous joints, and the bases publish them on /joint_states as
+/// robot_state_publisher takes them.
 #[test]
 fn rclpy_gets_the_robot_description_and_its_markers() {
-    let Some(py) = common::python("rclpy, visualization_msgs.msg, std_msgs.msg") else {
+    let Some(py) = common::python("rclpy, visualization_msgs.msg, std_msgs.msg, sensor_msgs.msg")
+    else {
         return;
     };
     let script = r#"
@@ -443,6 +446,26 @@ echo "{\"fleet_exit\": $?}"
         links.contains(&"ee") && links.contains(&"world"),
         "{links:?}"
     );
+    // The drums: 8 continuous joints, all of them on /joint_states (4 bases
+    // at 50 Hz for 2 s: 400 messages; the peer spins on busy cores), each
+    // angle the length paid out since power-on over the 10 mm drum: parked
+    // and holding, within 1 m of it.
+    let drums: Vec<String> = (1..=8).map(|c| format!("drum_{c}")).collect();
+    assert_eq!(
+        seen["continuous_joints"],
+        serde_json::json!(drums),
+        "{seen}"
+    );
+    let js = &seen["joint_states"];
+    let messages = js["messages"].as_u64().unwrap();
+    assert!(
+        (150..=450).contains(&messages),
+        "{messages} joint states in 2 s"
+    );
+    for d in &drums {
+        let angle = js["last"][d].as_f64().unwrap_or(f64::NAN);
+        assert!(angle.abs() < 100.0, "{d}: {angle} rad");
+    }
 
     let markers = seen["markers"].as_array().unwrap();
     let of = |ns: &str| markers.iter().filter(|m| m["ns"] == ns).collect::<Vec<_>>();
@@ -823,7 +846,7 @@ kill -INT $(jobs -p); wait
             }
         }
     }
-    // The sim's 27 ports, each base's 14, the master's 24 (with /ee_path)
-    // and the calibration's 8.
-    assert_eq!(checked, 27 + 4 * 14 + 24 + 8);
+    // The sim's 27 ports, each base's 15 (with /joint_states), the master's
+    // 24 (with /ee_path) and the calibration's 8.
+    assert_eq!(checked, 27 + 4 * 15 + 24 + 8);
 }

@@ -551,6 +551,9 @@ pub struct BaseCore {
     htlca_stiffness: f64,
     cable_ids: Vec<u32>,
     names: Vec<String>,
+    /// The winches' drum radius [m], where the robot file gives it: the
+    /// drums are then joints on `/joint_states`.
+    drum_radius: Option<f64>,
     t_min: Vec<f64>,
     /// Paid-out lengths at power-on (the home pose's) [m].
     home_paid_out: Vec<f64>,
@@ -713,6 +716,7 @@ impl BaseCore {
             htlca_stiffness,
             cable_ids,
             names,
+            drum_radius: robot.winch.as_ref().map(|w| w.drum_radius),
             home_paid_out,
             cable_loop,
             friction,
@@ -775,6 +779,10 @@ impl BaseCore {
         if self.params.friction_estimate {
             ports = ports.output("tension_estimate", JOINT_STATE, Qos::Sensor);
         }
+        if self.drum_radius.is_some() {
+            // The drums as the URDF's joints, for robot_state_publisher.
+            ports = ports.output("/joint_states", JOINT_STATE, Qos::Command);
+        }
         ports
             .output("odom", ODOMETRY, Qos::Sensor)
             .output("cmd_vel", TWIST, Qos::Command)
@@ -795,6 +803,16 @@ impl BaseCore {
     /// Cable names (`cable_<id>`) in the base's order.
     pub fn names(&self) -> &[String] {
         &self.names
+    }
+
+    /// Cable ids in the base's order.
+    pub fn cable_ids(&self) -> &[u32] {
+        &self.cable_ids
+    }
+
+    /// The winches' drum radius [m], if the robot file gives it.
+    pub fn drum_radius(&self) -> Option<f64> {
+        self.drum_radius
     }
 
     /// The EKF's pose estimate.

@@ -116,9 +116,12 @@ pub fn tension_colour(tension: Option<f64>, t_min: f64, t_max: f64) -> [f32; 4] 
 /// The robot as URDF for /robot_description: the EE (a box around its
 /// anchors, with the platform's mass and inertia) and each base (its
 /// footprint) on floating joints from `world`, each pulley (a disc of its
-/// radius) fixed where [`super::frames`] puts it. Link names are the TF
-/// frames (`ee`, `base_<i>`, `base_<i>_pulley_<c>`), so RViz's RobotModel
-/// places each link by TF.
+/// radius) fixed where [`super::frames`] puts it, and, where the robot
+/// file gives the winches' drum, each drum on its base's deck below its
+/// pulley, on a continuous joint `drum_<c>` (the angle the base publishes
+/// on `/joint_states`). Link names are the TF frames (`ee`, `base_<i>`,
+/// `base_<i>_pulley_<c>`, `base_<i>_drum_<c>`), so RViz's RobotModel
+/// places each link by TF (the drums' from robot_state_publisher).
 pub fn urdf(robot: &Robot, world: &str, ee: &str) -> String {
     use std::fmt::Write;
     let [sx, sy, sz] = ee_size(robot);
@@ -174,6 +177,9 @@ pub fn urdf(robot: &Robot, world: &str, ee: &str) -> String {
         );
         for c in robot.cables.iter().filter(|c| c.base == Some(b)) {
             pulley(&mut out, &name, &format!("{name}_pulley_{}", c.id), c);
+            if let Some(w) = &robot.winch {
+                drum(&mut out, &name, c, w.drum_radius);
+            }
         }
     }
     for c in robot.cables.iter().filter(|c| c.base.is_none()) {
@@ -181,6 +187,25 @@ pub fn urdf(robot: &Robot, world: &str, ee: &str) -> String {
     }
     out.push_str("</robot>\n");
     out
+}
+
+/// The URDF's name of cable `id`'s drum joint (on `/joint_states`).
+pub fn drum_joint(id: u32) -> String {
+    format!("drum_{id}")
+}
+
+/// Cable `c`'s winch drum on base link `base`: a cylinder about the
+/// base's y axis on its deck (0.05 m) below the pulley.
+fn drum(out: &mut String, base: &str, c: &crate::model::Cable, radius: f64) {
+    use std::fmt::Write;
+    let [x, y, _] = super::frames::pulley(&c.pulley).position;
+    let joint = drum_joint(c.id);
+    let _ = writeln!(
+        out,
+        "  <link name=\"{base}_drum_{id}\"><visual><origin rpy=\"1.5707963267948966 0 0\"/><geometry><cylinder radius=\"{radius}\" length=\"0.02\"/></geometry></visual></link>\n  <joint name=\"{joint}\" type=\"continuous\"><parent link=\"{base}\"/><child link=\"{base}_drum_{id}\"/><origin xyz=\"{x} {y} {z}\"/><axis xyz=\"0 1 0\"/></joint>",
+        id = c.id,
+        z = 0.05 + radius,
+    );
 }
 
 #[cfg(test)]
@@ -227,8 +252,14 @@ mod tests {
                 "{name}\n{u}"
             );
         }
-        assert_eq!(u.matches("<link ").count(), 1 + 1 + 4 + 8);
-        assert_eq!(u.matches("<joint ").count(), 1 + 4 + 8);
+        // World, EE, 4 bases, 8 pulleys, 8 drums.
+        assert_eq!(u.matches("<link ").count(), 1 + 1 + 4 + 8 + 8);
+        assert_eq!(u.matches("<joint ").count(), 1 + 4 + 8 + 8);
+        assert_eq!(u.matches("type=\"continuous\"").count(), 8);
+        assert!(
+            u.contains("<joint name=\"drum_3\" type=\"continuous\"><parent link=\"base_2\"/><child link=\"base_2_drum_3\"/>"),
+            "{u}"
+        );
         assert!(u.contains("<mass value=\"0.3\"/>"), "{u}");
     }
 

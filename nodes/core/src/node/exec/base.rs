@@ -16,6 +16,7 @@ use crate::node::base::{BaseCore, BaseInputs, BaseOutputs, ImuIn, OdometryOut, W
 use crate::node::codec;
 use crate::node::frames::{self, BaseFrames, Frame};
 use crate::node::ports::{Direction, Ports};
+use crate::node::scene;
 use crate::time::{Span, Stamp};
 
 /// Port indices (None: not in this base's table).
@@ -85,7 +86,21 @@ pub struct BaseNode {
     said: bool,
     taken: Taken,
     read: WinchRead,
+    drums: Option<Drums>,
 }
+
+/// The winch drums as the URDF's continuous joints (`drum_<id>`): angle =
+/// paid-out length / drum radius, effort = tension x radius, at 50 Hz.
+struct Drums {
+    port: usize,
+    radius: f64,
+    names: Vec<String>,
+    next: Stamp,
+}
+
+/// How often the drums go out on `/joint_states` (robot_state_publisher's
+/// rate, not the control loop's).
+const DRUM_PERIOD: Span = Span::from_millis(20);
 
 impl BaseNode {
     /// The base of `core` in `robot`; `winches` the hardware (None: the
@@ -105,7 +120,20 @@ impl BaseNode {
             .expect("checked by BaseCore")
             .pose;
         let table = core.ports();
+        let drums = core.drum_radius().map(|radius| Drums {
+            port: table
+                .index("/joint_states", Direction::Out)
+                .expect("declared with a drum radius"),
+            radius,
+            names: core
+                .cable_ids()
+                .iter()
+                .map(|id| scene::drum_joint(*id))
+                .collect(),
+            next: Stamp::MIN,
+        });
         Self {
+            drums,
             at: Indices::of(&table),
             table,
             namespace: format!("/base_{}", p.base_id),
@@ -181,6 +209,15 @@ impl BaseNode {
         }
         if let (Some(port), Some(s)) = (self.at.winch_echo, self.read.states.last()) {
             out.publish(port, self.joints(now, &s.position, &s.effort));
+        }
+        if let (Some(d), Some(s)) = (&mut self.drums, self.read.states.last())
+            && now >= d.next
+            && out.wants(d.port)
+        {
+            d.next = now + DRUM_PERIOD;
+            let angle: Vec<f64> = s.position.iter().map(|l| l / d.radius).collect();
+            let torque: Vec<f64> = s.effort.iter().map(|t| t * d.radius).collect();
+            out.publish(d.port, codec::joints(now, &d.names, &angle, &torque));
         }
         // The core's word on the fleet's stop, at each change (the
         // executor sends a failed one again).

@@ -225,3 +225,85 @@ fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the
     assert!(listener.got[1].0 >= 0.5 && listener.got[2].0 >= 0.5);
     assert!(!base.core().outputs().raised_stop);
 }
+
+/// Winches that always read the same: paid out 1.0 and 1.2 m, 5 and 6 N.
+struct Still;
+
+impl crate::hw::WinchInterface for Still {
+    fn read(&mut self, now: Stamp) -> crate::hw::WinchRead {
+        crate::hw::WinchRead {
+            states: vec![crate::node::base::WinchState {
+                stamp: now,
+                position: vec![1.0, 1.2],
+                effort: vec![5.0, 6.0],
+            }],
+            ..Default::default()
+        }
+    }
+    fn write(&mut self, _: &[f64], _: Stamp) {}
+}
+
+/// Keeps every `/joint_states` it gets.
+struct Drums {
+    table: Ports,
+    got: Vec<(f64, JointState)>,
+}
+
+impl Node for Drums {
+    fn name(&self) -> &str {
+        "robot_state_publisher"
+    }
+    fn namespace(&self) -> &str {
+        "/"
+    }
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+    fn period(&self) -> Span {
+        Span::from_millis(10)
+    }
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+        let got: Vec<JointState> = inbox.take::<JointState>(0).collect();
+        self.got.extend(got.into_iter().map(|j| (now.secs(), j)));
+        Ok(())
+    }
+}
+
+/// A base shows its drums as the URDF's joints on `/joint_states` at 50 Hz:
+/// angle = paid-out length / drum radius (10 mm in the robot file), effort
+/// = tension x radius, named as the URDF names them.
+#[test]
+fn a_base_node_shows_its_drums_as_joints_at_50_hz() {
+    use crate::node::base::{BaseCore, BaseParams};
+    let robot = crate::node::fixtures::mcdpr();
+    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
+    let core = BaseCore::new(p, &robot).unwrap();
+    assert_eq!(core.drum_radius(), Some(0.01));
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)), "b");
+    let mut rsp = Drums {
+        table: Ports::default().input("/joint_states", types::JOINT_STATE, Qos::Command),
+        got: Vec::new(),
+    };
+    let mut exec = Executor::new(InProcess::local());
+    let (Ok(b), Ok(r)) = (exec.add(&mut base), exec.add(&mut rsp));
+    for k in 0..500 {
+        let t = Stamp::ZERO + Span::from_millis(2) * k;
+        exec.step(b, &mut base, t).unwrap();
+        if k % 5 == 0 {
+            exec.step(r, &mut rsp, t).unwrap();
+        }
+    }
+    // 1 s: 50 messages, 20 ms apart.
+    assert!((49..=50).contains(&rsp.got.len()), "{}", rsp.got.len());
+    let j = &rsp.got.last().unwrap().1;
+    assert_eq!(j.name, ["drum_1", "drum_2"]);
+    assert!((j.position[0] - 100.0).abs() < 1e-9 && (j.position[1] - 120.0).abs() < 1e-9);
+    assert!((j.effort[0] - 0.05).abs() < 1e-12 && (j.effort[1] - 0.06).abs() < 1e-12);
+    let stamp = |j: &JointState| crate::node::codec::stamp(&j.header.stamp).secs();
+    let gaps: Vec<f64> = rsp
+        .got
+        .windows(2)
+        .map(|w| stamp(&w[1].1) - stamp(&w[0].1))
+        .collect();
+    assert!(gaps.iter().all(|g| (g - 0.02).abs() < 1e-9), "{gaps:?}");
+}
