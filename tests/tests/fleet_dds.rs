@@ -642,3 +642,108 @@ cat master.out
     assert!(stops[0][1].is_number(), "released: {master}");
     assert_true_tensions_in_bounds(&docs);
 }
+
+/// The analyzers of params/diagnostics/analyzers.yaml: (startswith, contains)
+/// patterns of each.
+fn analyzers() -> Vec<(Vec<String>, Vec<String>)> {
+    let path = common::repo().join("params/diagnostics/analyzers.yaml");
+    let doc = taut_core::yaml::Document::parse(
+        &std::fs::read_to_string(&path).unwrap(),
+        "analyzers.yaml",
+    )
+    .unwrap();
+    let params = doc.root().map().unwrap().req("analyzers").unwrap();
+    let params = params.map().unwrap().req("ros__parameters").unwrap();
+    let list = |n: &taut_core::yaml::Node, key: &str| -> Vec<String> {
+        n.map().unwrap().opt(key).map_or(Vec::new(), |s| {
+            s.seq()
+                .unwrap()
+                .iter()
+                .map(|v| v.str().unwrap().to_string())
+                .collect()
+        })
+    };
+    params
+        .map()
+        .unwrap()
+        .items()
+        .unwrap()
+        .into_iter()
+        .filter(|(_, n)| n.is_map())
+        .map(|(_, n)| (list(&n, "startswith"), list(&n, "contains")))
+        .collect()
+}
+
+/// /diagnostics over DDS, as diagnostic_aggregator would take it: every
+/// node of the fleet reports its status once a second (+- 10 %) under
+/// stable hierarchical names, and each name is one the analyzers file
+/// groups.
+#[test]
+fn every_node_reports_its_status_once_a_second_under_the_analyzers_names() {
+    let _one = serial();
+    let dir = common::scratch("diagnostics");
+    let script = format!(
+        "$TAUT bag record /diagnostics -o {d}/diag > {d}/rec.out 2>&1 &\nrec=$!\nsleep 1\n\
+         $TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 7 > {d}/fleet.out\n\
+         echo \"{{\\\"fleet_exit\\\": $?}}\"\nsleep 0.5\nkill -INT $rec; wait $rec",
+        d = dir.display()
+    );
+    let Some(out) = in_netns(&script, &[]) else {
+        return;
+    };
+    let exit = json_lines(&out)
+        .into_iter()
+        .find(|d| d.get("fleet_exit").is_some());
+    assert_eq!(
+        exit.map(|d| d["fleet_exit"].clone()),
+        Some(0.into()),
+        "{out:?}"
+    );
+    let bag = taut_bag::Bag::open(dir.join("diag")).unwrap();
+    let mut beats: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    for m in bag.messages().unwrap() {
+        let a = taut_bag::cdr::to_json("diagnostic_msgs/msg/DiagnosticArray", &m.data)
+            .unwrap()
+            .unwrap();
+        let s = &a["header"]["stamp"];
+        let t = f(&s["sec"]) + f(&s["nanosec"]) * 1e-9;
+        for status in a["status"].as_array().unwrap() {
+            let name = status["name"].as_str().unwrap().to_string();
+            beats.entry(name).or_default().push(t);
+        }
+    }
+    let groups = analyzers();
+    for name in beats.keys() {
+        assert!(
+            groups.iter().any(|(starts, contains)| {
+                starts.iter().any(|p| name.starts_with(p.as_str()))
+                    || contains.iter().any(|p| name.contains(p.as_str()))
+            }),
+            "{name} is in no analyzer of params/diagnostics/analyzers.yaml"
+        );
+    }
+    let mut heartbeats = vec![
+        "taut/master/bases".to_string(),
+        "taut/sim/physics".to_string(),
+    ];
+    heartbeats.extend((1..=4).map(|b| format!("taut/base_{b}/supervisor")));
+    for b in 1..=4 {
+        for c in [2 * b - 1, 2 * b] {
+            heartbeats.push(format!("taut/base_{b}/winches/cable_{c}"));
+        }
+    }
+    for name in &heartbeats {
+        let t = beats
+            .get(name)
+            .unwrap_or_else(|| panic!("no {name} in {:?}", beats.keys()));
+        assert!(t.len() >= 5, "{name}: {} beats in 7 s", t.len());
+        for w in t.windows(2) {
+            let gap = w[1] - w[0];
+            assert!(
+                (0.9..=1.1).contains(&gap),
+                "{name}: {gap:.3} s between beats {t:?}"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

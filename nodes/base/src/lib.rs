@@ -47,7 +47,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     let name = cfg.fqn();
     let live = LiveParameters::new(BaseParams::LIVE, BaseParams::from_params);
     let ros = RosNode::with_live(cfg, Some(live))?;
-    let mut node = BaseNode::new(core, &robot, winches, &name);
+    let mut node = BaseNode::new(core, &robot, winches);
     let p = node.core().params();
     log::info!(
         "base {}: cables {:?}, {} Hz, HTLCA {}, hardware {}",

@@ -16,7 +16,7 @@ use taut_core::calibration::{Sample, SensorSet};
 use taut_core::model::{Geometry, Pose, Robot, euler_rate_matrix};
 use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
 use taut_core::node::ports::{Ports, Qos};
-use taut_core::node::{Diagnostic, Level};
+use taut_core::node::{Diagnostic, Heartbeat, Level};
 use taut_core::time::{Span, Stamp};
 use taut_msgs::{
     CalibrateFeedback, CalibrateGoal, CalibrationResult, Header, Imu, JointState,
@@ -197,6 +197,22 @@ impl CalibrationCore {
     }
 
     /// What the last step gave.
+    /// Its status, the heartbeat on /diagnostics: acquiring, estimating
+    /// or idle, with the samples assembled and the estimates made.
+    pub fn status(&self) -> Diagnostic {
+        let doing = if self.acquisition.is_some() {
+            "acquiring"
+        } else if self.finishing.is_some() {
+            "estimating"
+        } else {
+            "idle"
+        };
+        Diagnostic::new(Level::Ok, doing)
+            .with("samples", self.assembler.len())
+            .with("estimates", self.estimates.len())
+            .of("estimate")
+    }
+
     pub fn outputs(&self) -> &CalibrationOutputs {
         &self.out
     }
@@ -384,6 +400,17 @@ impl CalibrationCore {
     }
 }
 
+/// `taut` + the namespace + the node: the root of its diagnostics' names
+/// (`taut/calibration`, `taut/irma4u/calibration`).
+pub fn diagnostics_prefix(namespace: &str, node: &str) -> String {
+    let ns = namespace.trim_matches('/');
+    if ns.is_empty() {
+        format!("taut/{node}")
+    } else {
+        format!("taut/{ns}/{node}")
+    }
+}
+
 /// The calibration as a node ([`taut_core::node::exec`]): its core
 /// behind its port table. The goals are the process's (its action server
 /// sets [`CalibrationNode::goals`] before each period and answers them
@@ -392,6 +419,9 @@ pub struct CalibrationNode {
     pub core: CalibrationCore,
     table: Ports,
     namespace: String,
+    /// `taut/<namespace>/calibration`: its diagnostics' names start so.
+    prefix: String,
+    heartbeat: Heartbeat,
     pub goals: Vec<CalibrateGoal>,
 }
 
@@ -426,6 +456,8 @@ impl CalibrationNode {
         Self {
             table,
             namespace: namespace.to_string(),
+            prefix: diagnostics_prefix(namespace, "calibration"),
+            heartbeat: Heartbeat::default(),
             core,
             goals: Vec::new(),
         }
@@ -471,8 +503,11 @@ impl Node for CalibrationNode {
         }
         let mut d = o.diagnostics.clone();
         d.append(&mut inbox.diagnostics);
+        if self.heartbeat.due(now) {
+            d.push(self.core.status());
+        }
         if !d.is_empty() {
-            let msg = taut_core::node::codec::diagnostics("calibration", now, &d);
+            let msg = taut_core::node::codec::diagnostics(&self.prefix, now, &d);
             out.publish(Self::DIAGNOSTICS, msg);
         }
         Ok(())

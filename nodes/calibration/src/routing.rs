@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use taut_core::cdsm::{Cdsm, Measurement};
 use taut_core::node::exec::{Inbox, Node, Outbox, StepError};
 use taut_core::node::ports::{Ports, Qos};
-use taut_core::node::{Diagnostic, Level};
+use taut_core::node::{Diagnostic, Heartbeat, Level};
 use taut_core::time::Span;
 use taut_msgs::JointState;
 
@@ -156,6 +156,9 @@ pub struct RoutingNode {
     pub assembler: RoutingAssembler,
     table: Ports,
     namespace: String,
+    /// `taut/<namespace>/calibration`: its diagnostics' names start so.
+    prefix: String,
+    heartbeat: Heartbeat,
     reported: usize,
 }
 
@@ -177,6 +180,8 @@ impl RoutingNode {
             assembler: RoutingAssembler::new(cdsm),
             table,
             namespace: namespace.to_string(),
+            prefix: crate::calibrator::diagnostics_prefix(namespace, "calibration"),
+            heartbeat: Heartbeat::default(),
             reported: 0,
         }
     }
@@ -222,8 +227,15 @@ impl Node for RoutingNode {
             .with("stamp", format!("{:.3}", r.stamp))
         }));
         self.reported = self.assembler.rejected.len();
+        if self.heartbeat.due(now) {
+            d.push(
+                Diagnostic::new(Level::Ok, "collecting encoder readings")
+                    .with("rejected", self.assembler.rejected.len())
+                    .of("estimate"),
+            );
+        }
         if !d.is_empty() {
-            let msg = taut_core::node::codec::diagnostics("calibration", now, &d);
+            let msg = taut_core::node::codec::diagnostics(&self.prefix, now, &d);
             out.publish(Self::DIAGNOSTICS, msg);
         }
         Ok(())

@@ -28,7 +28,6 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     params.check_circle(&cfg.params, &robot)?;
     let period = Duration::from_secs_f64(1.0 / params.rate);
     let core = MasterCore::new(params, robot.clone())?;
-    let name = cfg.fqn();
     // A new circle is checked as a path before it is taken.
     let live_robot = robot.clone();
     let live = LiveParameters {
@@ -46,7 +45,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         follow_path: ros.action_server("/follow_path")?,
         task_duration: 0.0,
     };
-    let mut node = MasterNode::new(core, robot, &name);
+    let mut node = MasterNode::new(core, robot);
     let p = node.core().params();
     log::info!(
         "{} bases, {} Hz, control time {} s",

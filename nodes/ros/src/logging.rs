@@ -159,10 +159,13 @@ pub fn attach(rosout: Publisher<taut_msgs::Log>, clock: Clock) {
 }
 
 /// What goes on /diagnostics as log lines too (warnings and errors; OK
-/// ones at debug): in /rosout and on the console.
+/// ones at debug): in /rosout and on the console. Events only: the
+/// once-a-second status (`taut/<node>/<component>`, not `events` or
+/// `transport`) says a state again and again, the aggregator's to show.
 pub fn diagnostics(d: &taut_msgs::DiagnosticArray) {
     use taut_msgs::DiagnosticStatus as S;
-    for s in &d.status {
+    let event = |s: &S| s.name.ends_with("/events") || s.name.ends_with("/transport");
+    for s in d.status.iter().filter(|s| event(s)) {
         let level = match s.level {
             S::OK => Level::Debug,
             S::WARN => Level::Warn,

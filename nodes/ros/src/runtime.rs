@@ -793,6 +793,7 @@ impl Undecodable {
                 Diagnostic::new(Level::Warn, format!("undecodable samples on {topic}"))
                     .with("topic", topic)
                     .with("undecodable", n)
+                    .of("transport")
             })
             .collect();
         self.reported = counts;

@@ -555,6 +555,7 @@ pub struct BaseCore {
     /// drums are then joints on `/joint_states`.
     drum_radius: Option<f64>,
     t_min: Vec<f64>,
+    t_max: Vec<f64>,
     /// Paid-out lengths at power-on (the home pose's) [m].
     home_paid_out: Vec<f64>,
     cable_loop: CableLoop,
@@ -711,6 +712,7 @@ impl BaseCore {
             t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
         });
         Ok(Self {
+            t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
             t_min,
             params,
             htlca_stiffness,
@@ -803,6 +805,50 @@ impl BaseCore {
     /// Cable names (`cable_<id>`) in the base's order.
     pub fn names(&self) -> &[String] {
         &self.names
+    }
+
+    /// The base's status, its heartbeat on /diagnostics: the supervisor
+    /// (running or stopped, and why), the master's commands (coming or
+    /// lost: holding), and each winch (its length and tension, WARN out of
+    /// [T_min, T_max], ERROR before any winch state).
+    pub fn status(&self, now: Stamp) -> Vec<Diagnostic> {
+        let mut out = Vec::with_capacity(2 + self.names.len());
+        out.push(
+            match self.stopped() {
+                Some(cause) => Diagnostic::new(Level::Error, format!("stopped: {cause}")),
+                None => Diagnostic::new(Level::Ok, "running"),
+            }
+            .of("supervisor"),
+        );
+        out.push(
+            if self.cable_loop.master_lost(now) {
+                Diagnostic::new(Level::Warn, "no command from the master: holding")
+            } else {
+                Diagnostic::new(Level::Ok, "commanded")
+            }
+            .of("master"),
+        );
+        let state = self.out.cable_state.as_ref();
+        for (c, name) in self.names.iter().enumerate() {
+            let d = match state {
+                None => Diagnostic::new(Level::Error, "no winch state"),
+                Some(s) => {
+                    let (t, l) = (s.tensions[c], s.lengths[c]);
+                    let band = (self.t_min[c], self.t_max[c]);
+                    let (level, side) = if t >= band.0 && t <= band.1 {
+                        (Level::Ok, "in")
+                    } else {
+                        (Level::Warn, "outside")
+                    };
+                    let text = format!("tension {t:.2} N {side} [{:.2}, {:.2}]", band.0, band.1);
+                    Diagnostic::new(level, text)
+                        .with("length_m", format!("{l:.4}"))
+                        .with("tension_n", format!("{t:.3}"))
+                }
+            };
+            out.push(d.of(format!("winches/{name}")));
+        }
+        out
     }
 
     /// Cable ids in the base's order.

@@ -99,17 +99,21 @@ fn level(l: Level) -> u8 {
     }
 }
 
-/// The diagnostics of node `name` as one array.
-pub fn diagnostics(name: &str, t: Stamp, d: &[Diagnostic]) -> DiagnosticArray {
+/// The diagnostics of a node as one array: each named `prefix/component`
+/// (`taut/base_1/supervisor`), the hierarchy diagnostic_aggregator groups
+/// by (params/diagnostics/analyzers.yaml); hardware_id the node's part of
+/// the prefix (`base_1`).
+pub fn diagnostics(prefix: &str, t: Stamp, d: &[Diagnostic]) -> DiagnosticArray {
+    let hardware = prefix.strip_prefix("taut/").unwrap_or(prefix);
     DiagnosticArray {
         header: header(t, ""),
         status: d
             .iter()
             .map(|d| DiagnosticStatus {
                 level: level(d.level),
-                name: name.to_string(),
+                name: format!("{prefix}/{}", d.component),
                 message: d.message.clone(),
-                hardware_id: name.to_string(),
+                hardware_id: hardware.to_string(),
                 values: d
                     .values
                     .iter()

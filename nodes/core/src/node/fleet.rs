@@ -283,8 +283,7 @@ impl Fleet {
         let bases = (0..params.bases.len())
             .map(|k| {
                 let core = params.base_core(k, robot)?;
-                let name = format!("/base_{}/base", core.params().base_id);
-                Ok(BaseNode::new(core, robot, None, &name))
+                Ok(BaseNode::new(core, robot, None))
             })
             .collect::<Result<_, FleetError>>()?;
         let sim_params = SimNodeParams::from_params(&load(&params.sim, "/sim")?)?;
@@ -294,7 +293,7 @@ impl Fleet {
         let stops = stops.map(|&(t, engaged)| (Stamp::from_secs(t), engaged));
         Ok(Self {
             operator: EstopSchedule::new(stops.collect(), dt),
-            master: MasterNode::new(master, robot.clone(), "/master"),
+            master: MasterNode::new(master, robot.clone()),
             bases,
             sim: SimNode::new(sim, robot),
         })

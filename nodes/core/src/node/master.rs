@@ -599,6 +599,48 @@ impl MasterCore {
     }
 
     /// What the last step gave.
+    /// The master's status, its heartbeat on /diagnostics: the bases
+    /// (every one heard, or which are lost), the tension distribution (the
+    /// last plan's least margin to [T_min, T_max], ERROR before a feasible
+    /// one), and the motion (pretensioning, stopped, a task or a move
+    /// running, the circle or holding).
+    pub fn status(&self, now: Stamp) -> Vec<Diagnostic> {
+        let lost: Vec<u32> = (self.tracks.iter().enumerate())
+            .filter(|(_, t)| self.silent(t, now))
+            .map(|(b, _)| self.robot.bases[b].id)
+            .collect();
+        let bases = if lost.is_empty() {
+            Diagnostic::new(Level::Ok, "every base heard")
+        } else {
+            Diagnostic::new(
+                Level::Warn,
+                format!("no odometry from bases {lost:?}: holding"),
+            )
+        };
+        let tda = match &self.last_plan {
+            None => Diagnostic::new(Level::Error, "no feasible tension distribution yet"),
+            Some(plan) => {
+                let margin = (plan.tensions.iter().zip(&self.robot.cables))
+                    .map(|(t, c)| (t - c.tension_min).min(c.tension_max - t))
+                    .fold(f64::INFINITY, f64::min);
+                Diagnostic::new(Level::Ok, format!("least tension margin {margin:.3} N"))
+                    .with("min_margin_n", format!("{margin:.4}"))
+            }
+        };
+        let motion = if self.emergency_stop {
+            Diagnostic::new(Level::Error, "emergency stop: holding")
+        } else if !self.pretensioned {
+            Diagnostic::new(Level::Ok, "pretensioning")
+        } else if self.task.is_some() {
+            Diagnostic::new(Level::Ok, "running a task")
+        } else if self.motion.is_some() {
+            Diagnostic::new(Level::Ok, "moving to a pose")
+        } else {
+            Diagnostic::new(Level::Ok, "following the reference")
+        };
+        vec![bases.of("bases"), tda.of("tda"), motion.of("motion")]
+    }
+
     pub fn outputs(&self) -> &MasterOutputs {
         &self.out
     }

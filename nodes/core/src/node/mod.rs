@@ -59,12 +59,16 @@ pub enum Level {
     Error,
 }
 
-/// A diagnostic a core reports; the adapter publishes it on /diagnostics.
+/// A diagnostic a core reports; the adapter publishes it on /diagnostics
+/// as status `taut/<node>/<component>` (`codec::diagnostics`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagnostic {
     pub level: Level,
     pub message: String,
     pub values: Vec<(String, String)>,
+    /// What it is about, the last part of its status name: a heartbeat's
+    /// component (`supervisor`, `winches/cable_3`, `tda`) or `events`.
+    pub component: String,
 }
 
 impl Diagnostic {
@@ -73,12 +77,48 @@ impl Diagnostic {
             level,
             message: message.into(),
             values: Vec::new(),
+            component: "events".into(),
         }
+    }
+
+    /// The same, about `component`.
+    pub fn of(mut self, component: impl Into<String>) -> Self {
+        self.component = component.into();
+        self
     }
 
     pub fn with(mut self, key: &str, value: impl ToString) -> Self {
         self.values.push((key.to_string(), value.to_string()));
         self
+    }
+}
+
+/// Every node's status goes out once a second, whatever happens (the
+/// diagnostic aggregator marks a name stale without it).
+pub const HEARTBEAT: Span = Span::from_millis(1000);
+
+/// When the next heartbeat is due, on the node's own clock: every
+/// [`HEARTBEAT`] from the first step, without drift.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Heartbeat {
+    next: Option<Stamp>,
+}
+
+impl Heartbeat {
+    pub fn due(&mut self, now: Stamp) -> bool {
+        match self.next {
+            Some(next) if now < next => false,
+            Some(next) => {
+                // Late by more than a beat (a stalled host): start again.
+                let after = next + HEARTBEAT;
+                self.next = Some(if after <= now { now + HEARTBEAT } else { after });
+                true
+            }
+            None => {
+                self.next = Some(now + HEARTBEAT);
+                true
+            }
+        }
     }
 }
 

@@ -16,7 +16,7 @@ use crate::node::base::{BaseCore, BaseInputs, BaseOutputs, ImuIn, OdometryOut, W
 use crate::node::codec;
 use crate::node::frames::{self, BaseFrames, Frame};
 use crate::node::ports::{Direction, Ports};
-use crate::node::scene;
+use crate::node::{Heartbeat, scene};
 use crate::time::{Span, Stamp};
 
 /// Port indices (None: not in this base's table).
@@ -77,7 +77,6 @@ pub struct BaseNode {
     table: Ports,
     at: Indices,
     namespace: String,
-    name: String,
     frames: BaseFrames,
     fixed: Vec<Frame>,
     parked: PlanarPose,
@@ -87,6 +86,9 @@ pub struct BaseNode {
     taken: Taken,
     read: WinchRead,
     drums: Option<Drums>,
+    /// `taut/base_<id>`: its diagnostics' names start so.
+    prefix: String,
+    heartbeat: Heartbeat,
 }
 
 /// The winch drums as the URDF's continuous joints (`drum_<id>`): angle =
@@ -104,13 +106,8 @@ const DRUM_PERIOD: Span = Span::from_millis(20);
 
 impl BaseNode {
     /// The base of `core` in `robot`; `winches` the hardware (None: the
-    /// simulator's topics); `name` its fully qualified name.
-    pub fn new(
-        core: BaseCore,
-        robot: &Robot,
-        winches: Option<Box<dyn WinchInterface>>,
-        name: &str,
-    ) -> Self {
+    /// simulator's topics).
+    pub fn new(core: BaseCore, robot: &Robot, winches: Option<Box<dyn WinchInterface>>) -> Self {
         let p = core.params();
         let fixed = frames::base_static(robot, p.base_id, &p.frames).expect("checked by BaseCore");
         let parked = robot
@@ -134,10 +131,11 @@ impl BaseNode {
         });
         Self {
             drums,
+            prefix: format!("taut/base_{}", p.base_id),
+            heartbeat: Heartbeat::default(),
             at: Indices::of(&table),
             table,
             namespace: format!("/base_{}", p.base_id),
-            name: name.to_string(),
             frames: p.frames.clone(),
             fixed,
             parked,
@@ -310,8 +308,11 @@ impl Node for BaseNode {
         d.append(&mut self.read.diagnostics);
         d.append(&mut inbox.diagnostics);
         self.publish(now, out);
+        if self.heartbeat.due(now) {
+            d.extend(self.core.status(now));
+        }
         if !d.is_empty() {
-            let msg = codec::diagnostics(&self.name, now, &d);
+            let msg = codec::diagnostics(&self.prefix, now, &d);
             out.publish(self.at.diagnostics, msg);
         }
         Ok(())

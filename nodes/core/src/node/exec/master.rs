@@ -12,7 +12,7 @@ use crate::node::master::{
     CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterOutputs, OdometryIn,
 };
 use crate::node::ports::{Direction, Ports};
-use crate::node::{Diagnostic, PoseQ};
+use crate::node::{Diagnostic, Heartbeat, PoseQ};
 use crate::time::{Span, Stamp};
 
 /// /robot_markers [Hz]: what a viewer needs, at little cost.
@@ -54,7 +54,7 @@ pub struct MasterNode {
     bases: Vec<BasePorts>,
     own: Own,
     robot: Robot,
-    name: String,
+    heartbeat: Heartbeat,
     next_markers: Stamp,
     taken: Taken,
 }
@@ -66,8 +66,7 @@ fn index(table: &Ports, topic: &str, direction: Direction) -> usize {
 }
 
 impl MasterNode {
-    /// `name`: its fully qualified name, for its diagnostics.
-    pub fn new(core: MasterCore, robot: Robot, name: &str) -> Self {
+    pub fn new(core: MasterCore, robot: Robot) -> Self {
         use Direction::{In, Out};
         let table = core.ports();
         let at = |topic: &str, d| index(&table, topic, d);
@@ -100,7 +99,7 @@ impl MasterNode {
             bases,
             own,
             robot,
-            name: name.to_string(),
+            heartbeat: Heartbeat::default(),
             next_markers: Stamp::MIN,
             taken: Taken::default(),
         }
@@ -177,7 +176,10 @@ impl MasterNode {
             to.publish(self.own.path, codec::path(path, now, world));
         }
         if !d.is_empty() {
-            to.publish(self.own.diagnostics, codec::diagnostics(&self.name, now, d));
+            to.publish(
+                self.own.diagnostics,
+                codec::diagnostics("taut/master", now, d),
+            );
         }
     }
 }
@@ -218,6 +220,9 @@ impl Node for MasterNode {
         let result = self.core.step(inputs, now)?;
         let mut d: Vec<_> = result.events.iter().map(|e| e.diagnostic()).collect();
         d.append(&mut inbox.diagnostics);
+        if self.heartbeat.due(now) {
+            d.extend(self.core.status(now));
+        }
         // The core's outputs stay its own until its next step.
         let result = self.core.outputs();
         self.publish(result, &d, now, out);

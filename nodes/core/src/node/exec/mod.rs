@@ -381,7 +381,8 @@ fn send<T: Transport>(transport: &mut T, s: &mut Slot, port: usize, msg: Msg, no
         if s.failures.hit(now) {
             s.notes.push(
                 Diagnostic::new(super::Level::Error, format!("publish failed: {e}"))
-                    .with("failures", s.failures.count),
+                    .with("failures", s.failures.count)
+                    .of("transport"),
             );
         }
     }

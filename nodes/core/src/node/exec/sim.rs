@@ -16,6 +16,7 @@ use crate::node::sim::{
     DriveIn, SimCore, SimEvent, SimInputs, SimOutputs, TensionCommandIn, WinchCommandIn,
     group_namespaces,
 };
+use crate::node::{Diagnostic, Heartbeat, Level};
 use crate::time::{Span, Stamp};
 
 /// One group's port indices.
@@ -66,6 +67,7 @@ pub struct SimNode {
     swivel_names: Vec<String>,
     base_names: Vec<String>,
     taken: Taken,
+    heartbeat: Heartbeat,
     /// Winch states handed to the transport.
     pub joint_states_published: u64,
 }
@@ -117,6 +119,7 @@ impl SimNode {
             reference: at("/ee_reference", In),
         };
         Self {
+            heartbeat: Heartbeat::default(),
             groups,
             calibration,
             truth,
@@ -293,7 +296,17 @@ impl SimNode {
         }
     }
 
-    fn diagnostics(&self, o: &SimOutputs, inbox: &mut Inbox, now: Stamp, out: &mut Outbox) {
+    /// Its events, and with `beat` its status: the physics (simulated
+    /// time, the EE's true position; WARN where a base's tipping margin is
+    /// gone).
+    fn diagnostics(
+        &self,
+        o: &SimOutputs,
+        inbox: &mut Inbox,
+        beat: bool,
+        now: Stamp,
+        out: &mut Outbox,
+    ) {
         let mut d: Vec<_> = o
             .events
             .iter()
@@ -307,8 +320,34 @@ impl SimNode {
             })
             .collect();
         d.append(&mut inbox.diagnostics);
+        if beat {
+            let sim = self.core.simulator();
+            let p = sim.pose().position;
+            let tipping = o.truth.as_ref().map_or(f64::INFINITY, |t| {
+                t.tipping_margins
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min)
+            });
+            let status = if tipping < 0.0 {
+                Diagnostic::new(
+                    Level::Warn,
+                    format!("a base is tipping: margin {tipping:.3} m"),
+                )
+            } else {
+                Diagnostic::new(Level::Ok, format!("simulating, t = {:.3} s", sim.time()))
+            };
+            d.push(
+                status
+                    .with(
+                        "ee_position_m",
+                        format!("[{:.4}, {:.4}, {:.4}]", p.x, p.y, p.z),
+                    )
+                    .of("physics"),
+            );
+        }
         if !d.is_empty() {
-            let msg = codec::diagnostics("sim", now, &d);
+            let msg = codec::diagnostics("taut/sim", now, &d);
             out.publish(self.truth.diagnostics, msg);
         }
     }
@@ -342,11 +381,12 @@ impl Node for SimNode {
         };
         let o = self.core.step(inputs, now)?;
         let states = o.winch_states.len() as u64;
+        let beat = self.heartbeat.due(now);
         let o = self.core.outputs();
         self.hardware(o, now, out);
         self.calibration_streams(o, now, out);
         self.truth(o, now, out);
-        self.diagnostics(o, inbox, now, out);
+        self.diagnostics(o, inbox, beat, now, out);
         self.joint_states_published += states;
         Ok(())
     }

@@ -199,7 +199,7 @@ fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the
     let robot = crate::node::fixtures::mcdpr();
     let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
     let core = BaseCore::new(p, &robot).unwrap();
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: at(0.1) })), "b");
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: at(0.1) })));
     let mut operator = EstopSchedule::new(vec![(at(0.5), false)], Span::from_millis(10));
     let mut listener = Listener {
         table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
@@ -226,7 +226,8 @@ fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the
     assert!(!base.core().outputs().raised_stop);
 }
 
-/// Winches that always read the same: paid out 1.0 and 1.2 m, 5 and 6 N.
+/// Winches that always read the same: paid out 1.0 and 1.2 m, 2 and 3 N
+/// (inside the robot's band).
 struct Still;
 
 impl crate::hw::WinchInterface for Still {
@@ -235,7 +236,7 @@ impl crate::hw::WinchInterface for Still {
             states: vec![crate::node::base::WinchState {
                 stamp: now,
                 position: vec![1.0, 1.2],
-                effort: vec![5.0, 6.0],
+                effort: vec![2.0, 3.0],
             }],
             ..Default::default()
         }
@@ -279,7 +280,7 @@ fn a_base_node_shows_its_drums_as_joints_at_50_hz() {
     let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
     let core = BaseCore::new(p, &robot).unwrap();
     assert_eq!(core.drum_radius(), Some(0.01));
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)), "b");
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)));
     let mut rsp = Drums {
         table: Ports::default().input("/joint_states", types::JOINT_STATE, Qos::Command),
         got: Vec::new(),
@@ -298,7 +299,7 @@ fn a_base_node_shows_its_drums_as_joints_at_50_hz() {
     let j = &rsp.got.last().unwrap().1;
     assert_eq!(j.name, ["drum_1", "drum_2"]);
     assert!((j.position[0] - 100.0).abs() < 1e-9 && (j.position[1] - 120.0).abs() < 1e-9);
-    assert!((j.effort[0] - 0.05).abs() < 1e-12 && (j.effort[1] - 0.06).abs() < 1e-12);
+    assert!((j.effort[0] - 0.02).abs() < 1e-12 && (j.effort[1] - 0.03).abs() < 1e-12);
     let stamp = |j: &JointState| crate::node::codec::stamp(&j.header.stamp).secs();
     let gaps: Vec<f64> = rsp
         .got
@@ -306,4 +307,83 @@ fn a_base_node_shows_its_drums_as_joints_at_50_hz() {
         .map(|w| stamp(&w[1].1) - stamp(&w[0].1))
         .collect();
     assert!(gaps.iter().all(|g| (g - 0.02).abs() < 1e-9), "{gaps:?}");
+}
+
+/// Keeps every `/diagnostics` status it gets: (time, name, level).
+struct Statuses {
+    table: Ports,
+    got: Vec<(f64, String, u8)>,
+}
+
+impl Node for Statuses {
+    fn name(&self) -> &str {
+        "aggregator"
+    }
+    fn namespace(&self) -> &str {
+        "/"
+    }
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+    fn period(&self) -> Span {
+        Span::from_millis(10)
+    }
+    fn step(&mut self, now: Stamp, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+        for a in inbox.take::<taut_msgs::DiagnosticArray>(0) {
+            let t = crate::node::codec::stamp(&a.header.stamp).secs();
+            self.got
+                .extend(a.status.into_iter().map(|s| (t, s.name, s.level)));
+        }
+        let _ = now;
+        Ok(())
+    }
+}
+
+/// A base's heartbeat: its supervisor, its link to the master and each
+/// winch under `taut/base_1/...`, once a second from its first step, with
+/// nothing happening; the master silent is a WARN, the winches OK.
+#[test]
+fn a_base_node_reports_its_status_once_a_second() {
+    use crate::node::base::{BaseCore, BaseParams};
+    let robot = crate::node::fixtures::mcdpr();
+    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
+    let core = BaseCore::new(p, &robot).unwrap();
+    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)));
+    let mut agg = Statuses {
+        table: Ports::default().input("/diagnostics", types::DIAGNOSTICS, Qos::Command),
+        got: Vec::new(),
+    };
+    let mut exec = Executor::new(InProcess::local());
+    let (Ok(b), Ok(a)) = (exec.add(&mut base), exec.add(&mut agg));
+    for k in 0..1750 {
+        let t = Stamp::ZERO + Span::from_millis(2) * k;
+        exec.step(b, &mut base, t).unwrap();
+        if k % 5 == 0 {
+            exec.step(a, &mut agg, t).unwrap();
+        }
+    }
+    let at = |name: &str| -> Vec<(f64, u8)> {
+        agg.got
+            .iter()
+            .filter(|s| s.1 == name)
+            .map(|s| (s.0, s.2))
+            .collect()
+    };
+    // 3.5 s: at 0, 1, 2 and 3 s.
+    let times: Vec<f64> = at("taut/base_1/supervisor").iter().map(|s| s.0).collect();
+    assert_eq!(times, [0.0, 1.0, 2.0, 3.0], "{:?}", agg.got);
+    let (ok, warn) = (
+        taut_msgs::DiagnosticStatus::OK,
+        taut_msgs::DiagnosticStatus::WARN,
+    );
+    assert!(at("taut/base_1/supervisor").iter().all(|s| s.1 == ok));
+    assert!(at("taut/base_1/master").iter().all(|s| s.1 == warn));
+    for c in ["cable_1", "cable_2"] {
+        let w = at(&format!("taut/base_1/winches/{c}"));
+        assert_eq!(w.len(), 4, "{c}");
+        // The first beat is before any winch state (ERROR); then OK (the
+        // still winches read 2 and 3 N, inside the band).
+        assert!(w[1..].iter().all(|s| s.1 == ok), "{c}: {w:?}");
+    }
+    assert!(agg.got.iter().all(|s| s.1.starts_with("taut/base_1/")));
 }
