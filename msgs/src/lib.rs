@@ -13,6 +13,7 @@
 pub mod builtin_interfaces;
 pub mod diagnostic_msgs;
 pub mod geometry_msgs;
+pub mod lifecycle_msgs;
 pub mod nav_msgs;
 pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
@@ -25,6 +26,7 @@ pub mod visualization_msgs;
 pub use builtin_interfaces::*;
 pub use diagnostic_msgs::*;
 pub use geometry_msgs::*;
+pub use lifecycle_msgs::*;
 pub use nav_msgs::*;
 pub use rcl_interfaces::*;
 pub use rosgraph_msgs::*;
@@ -184,7 +186,11 @@ macro_rules! for_all_messages {
             MeshFile,
             Marker,
             MarkerArray,
-            CalibrationResult
+            CalibrationResult,
+            State,
+            Transition,
+            TransitionDescription,
+            TransitionEvent
         )
     };
 }

@@ -377,3 +377,55 @@ fn the_probe_sees_what_a_wrong_struct_gets_wrong() {
     assert!(matches("float64[9]", &imu[2].1), "{imu:?}");
     assert!(!matches("float64[8]", &imu[2].1));
 }
+
+/// The lifecycle services' request and response structs against their .srv
+/// files (the fields of each half).
+#[test]
+fn lifecycle_services_match_ros2_jazzy() {
+    let Some(share) = ros_share() else {
+        let why = "no ROS 2 Jazzy interface files (run tests/run-all, or set TAUT_ROS_SHARE)";
+        assert!(
+            std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
+            "{why}"
+        );
+        eprintln!("SKIPPED: {why}");
+        return;
+    };
+    fn halves(share: &Path, name: &str) -> (Msg, Msg) {
+        let file = share.join(format!("lifecycle_msgs/srv/{name}.srv"));
+        let text = std::fs::read_to_string(&file).unwrap();
+        let (req, resp) = text.split_once("---").expect("a request and a response");
+        (parse_msg(req), parse_msg(resp))
+    }
+    let mut errors = Vec::new();
+    let (req, resp) = halves(&share, "ChangeState");
+    errors.extend(check_fields(
+        "ChangeState request",
+        &req,
+        &shape_of::<ChangeStateRequest>(),
+    ));
+    errors.extend(check_fields(
+        "ChangeState response",
+        &resp,
+        &shape_of::<ChangeStateResponse>(),
+    ));
+    for (name, shape) in [
+        ("GetState", shape_of::<GetStateResponse>()),
+        (
+            "GetAvailableStates",
+            shape_of::<GetAvailableStatesResponse>(),
+        ),
+        (
+            "GetAvailableTransitions",
+            shape_of::<GetAvailableTransitionsResponse>(),
+        ),
+    ] {
+        let (req, resp) = halves(&share, name);
+        // rosidl's one dummy byte of an empty message.
+        let mut empty = shape_of::<EmptyRequest>();
+        assert_eq!(empty.remove(0).0, "structure_needs_at_least_one_member");
+        errors.extend(check_fields(&format!("{name} request"), &req, &empty));
+        errors.extend(check_fields(&format!("{name} response"), &resp, &shape));
+    }
+    assert!(errors.is_empty(), "{}", errors.join("\n"));
+}

@@ -27,6 +27,7 @@ pub mod exec;
 pub mod fleet;
 pub mod follow_path;
 pub mod frames;
+pub mod lifecycle;
 pub mod master;
 pub mod ports;
 pub mod scene;
