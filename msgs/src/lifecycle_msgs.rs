@@ -144,3 +144,14 @@ pub struct GetAvailableStatesResponse {
 pub struct GetAvailableTransitionsResponse {
     pub available_transitions: Vec<TransitionDescription>,
 }
+
+#[cfg(feature = "ros")]
+mod ros {
+    use super::*;
+    impl ros2_client::Message for ChangeStateRequest {}
+    impl ros2_client::Message for ChangeStateResponse {}
+    impl ros2_client::Message for EmptyRequest {}
+    impl ros2_client::Message for GetStateResponse {}
+    impl ros2_client::Message for GetAvailableStatesResponse {}
+    impl ros2_client::Message for GetAvailableTransitionsResponse {}
+}

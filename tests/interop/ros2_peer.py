@@ -27,6 +27,13 @@ ROS 2's own tools do, for tests/tests/ros2_tools.rs.
         "last": {name: position}} of /joint_states, as
         robot_state_publisher would take them}
 
+    ros2_peer.py lifecycle NODE TOPIC
+        walks managed node NODE (/ns/name) through its lifecycle services as
+        a lifecycle manager does, counting the sensor_msgs/JointState
+        messages on TOPIC in each state; prints {"steps": [{"ask", "success",
+        "state", "messages"}], "available": {state: [transition ids]},
+        "graph": N, "states": N, "events": [[transition id, start, goal]]}
+
 Runs only inside the private network namespace the test creates.
 """
 import json
@@ -185,6 +192,69 @@ def scene(node, seconds):
     return 0
 
 
+def lifecycle(node, target, topic):
+    from lifecycle_msgs.msg import Transition, TransitionEvent
+    from lifecycle_msgs.srv import (ChangeState, GetAvailableStates,
+                                    GetAvailableTransitions, GetState)
+    from sensor_msgs.msg import JointState
+    counted = {"n": 0}
+    events = []
+    node.create_subscription(JointState, topic, lambda m: counted.__setitem__("n", counted["n"] + 1),
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    node.create_subscription(TransitionEvent, target + "/transition_event",
+                             lambda e: events.append([e.transition.id, e.start_state.id,
+                                                      e.goal_state.id]), 10)
+    clients = {
+        "change": node.create_client(ChangeState, target + "/change_state"),
+        "get": node.create_client(GetState, target + "/get_state"),
+        "states": node.create_client(GetAvailableStates, target + "/get_available_states"),
+        "transitions": node.create_client(GetAvailableTransitions,
+                                          target + "/get_available_transitions"),
+        "graph": node.create_client(GetAvailableTransitions, target + "/get_transition_graph"),
+    }
+    for c in clients.values():
+        if not c.wait_for_service(timeout_sec=10.0):
+            print(json.dumps({"error": "no service " + c.srv_name}), flush=True)
+            return 1
+
+    def spin(seconds):
+        end = time.time() + seconds
+        while time.time() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+
+    def srv(name, request):
+        return call(node, clients[name], request)
+
+    def state():
+        return srv("get", GetState.Request()).current_state.id
+
+    out = {"steps": [], "available": {}}
+    spin(1.5)
+    out["steps"].append({"ask": "start", "success": True, "state": state(),
+                         "messages": counted["n"]})
+    out["available"][str(state())] = [
+        t.transition.id for t in srv("transitions", GetAvailableTransitions.Request())
+        .available_transitions]
+    for ask in [Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_CONFIGURE,
+                Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE,
+                Transition.TRANSITION_CLEANUP, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN]:
+        counted["n"] = 0
+        r = srv("change", ChangeState.Request(transition=Transition(id=ask)))
+        spin(1.0)
+        s = state()
+        out["steps"].append({"ask": ask, "success": r.success, "state": s,
+                             "messages": counted["n"]})
+        out["available"].setdefault(str(s), [
+            t.transition.id for t in srv("transitions", GetAvailableTransitions.Request())
+            .available_transitions])
+    out["graph"] = len(srv("graph", GetAvailableTransitions.Request()).available_transitions)
+    out["states"] = len(srv("states", GetAvailableStates.Request()).available_states)
+    spin(0.5)
+    out["events"] = events
+    print(json.dumps(out), flush=True)
+    return 0
+
+
 if __name__ == "__main__":
     rclpy.init()
     peer = rclpy.create_node("taut_peer")
@@ -195,6 +265,8 @@ if __name__ == "__main__":
         code = endpoints(peer, float(sys.argv[2]))
     elif mode == "scene":
         code = scene(peer, float(sys.argv[2]))
+    elif mode == "lifecycle":
+        code = lifecycle(peer, sys.argv[2], sys.argv[3])
     elif mode == "set":
         code = set_params(peer, sys.argv[2], sys.argv[3:])
     else:

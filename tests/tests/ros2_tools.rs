@@ -850,3 +850,91 @@ kill -INT $(jobs -p); wait
     // 24 (with /ee_path) and the calibration's 8.
     assert_eq!(checked, 27 + 4 * 15 + 24 + 8);
 }
+
+/// A managed node as a lifecycle manager drives it, from rclpy through
+/// lifecycle_msgs: `taut sim` with `managed:=true` starts unconfigured and
+/// publishes nothing until activated, each transition's state is what ROS 2
+/// says, an invalid transition is refused as ROS 2 refuses it (success
+/// false, the state kept), and every change is on ~/transition_event.
+#[test]
+fn rclpy_walks_a_managed_node_through_its_lifecycle() {
+    let Some(py) = common::python("rclpy, lifecycle_msgs.srv, sensor_msgs.msg") else {
+        return;
+    };
+    let script = r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+tmp=$(mktemp -d)
+$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml -p managed:=true > $tmp/sim.out 2>&1 &
+sim=$!
+$PY tests/interop/ros2_peer.py lifecycle /sim /base_1/winch/joint_states
+echo "{\"peer_exit\": $?}"
+kill -INT $sim; wait $sim
+"#;
+    let Some((docs, err)) = run(&py, script, &["peer_exit"]) else {
+        return;
+    };
+    let seen = docs
+        .iter()
+        .find(|d| d.get("steps").is_some())
+        .unwrap_or_else(|| panic!("{docs:?}\n{err}"));
+    eprintln!("{seen}");
+    let steps: Vec<(Value, bool, u64, u64)> = seen["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["ask"].clone(),
+                s["success"].as_bool().unwrap(),
+                s["state"].as_u64().unwrap(),
+                s["messages"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    // Start: unconfigured, silent. Activate from there: refused, nothing
+    // changes. Configure: inactive, silent. Activate: active, streaming.
+    // Deactivate, cleanup, shutdown: inactive, unconfigured, finalized.
+    let want = [
+        ("start".into(), true, 1),
+        (3.into(), false, 1),
+        (1.into(), true, 2),
+        (3.into(), true, 3),
+        (4.into(), true, 2),
+        (2.into(), true, 1),
+        (5.into(), true, 4),
+    ];
+    for (k, ((ask, ok, state, _), (w_ask, w_ok, w_state))) in steps.iter().zip(&want).enumerate() {
+        assert_eq!(
+            (ask, *ok, *state),
+            (w_ask, *w_ok, *w_state),
+            "step {k}: {seen}"
+        );
+    }
+    assert_eq!(steps.len(), want.len());
+    let messages: Vec<u64> = steps.iter().map(|s| s.3).collect();
+    assert_eq!(
+        &messages[..3],
+        [0, 0, 0],
+        "nothing before activate: {messages:?}"
+    );
+    assert!(messages[3] > 100, "active for 1 s: {messages:?}");
+    assert!(
+        messages[4..].iter().all(|&n| n < 20),
+        "deactivated: {messages:?}"
+    );
+    let available = &seen["available"];
+    assert_eq!(available["1"], serde_json::json!([1, 5]), "{available}");
+    assert_eq!(available["2"], serde_json::json!([2, 3, 6]), "{available}");
+    assert_eq!(available["3"], serde_json::json!([4, 7]), "{available}");
+    assert_eq!(available["4"], serde_json::json!([]), "{available}");
+    assert_eq!(
+        (seen["graph"].as_u64(), seen["states"].as_u64()),
+        (Some(25), Some(11))
+    );
+    // Two changes per transition (into its transition state, out by its
+    // outcome), none for the refused one.
+    let events = seen["events"].as_array().unwrap();
+    let first = serde_json::json!([[1, 1, 10], [10, 10, 2], [3, 2, 13], [30, 13, 3]]);
+    assert_eq!(events.len(), 10, "{events:?}");
+    assert_eq!(serde_json::json!(events[..4]), first, "{events:?}");
+}

@@ -549,7 +549,8 @@ impl<'a> Reader<'a> {
         for name in self.params.values.borrow().keys() {
             let known = declared.iter().any(|d| d == name)
                 || prefixes.iter().any(|p| name.starts_with(p.as_str()))
-                || name == "use_sim_time";
+                || name == "use_sim_time"
+                || name == "managed";
             if !known {
                 let mut list: Vec<String> = declared.clone();
                 list.extend(prefixes.iter().map(|p| format!("{p}*")));

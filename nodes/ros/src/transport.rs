@@ -3,6 +3,7 @@
 //! table's QoS, and [`spin`], the loop a node process runs (at the node's
 //! period on its clock until Ctrl-C or SIGTERM).
 
+use crate::lifecycle_server::LifecycleServer;
 use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, Payload, StepError, Transport};
 use taut_core::node::ports::{Direction, Ports};
 use taut_core::time::Stamp;
@@ -176,20 +177,35 @@ impl Pace for crate::util::RealTime {
 
 /// Runs `node` over DDS, one period after the other at `pace`, until
 /// Ctrl-C or SIGTERM; its executor afterwards (the node's summary reads
-/// it).
+/// it). With the parameter `managed: true` the node is a lifecycle node:
+/// unconfigured at start, driven through its services
+/// ([`LifecycleServer`]).
 pub fn spin<N: Node>(
-    ros: RosNode,
+    mut ros: RosNode,
     node: &mut N,
     extras: &mut dyn Extras<N>,
     pace: &mut dyn Pace,
 ) -> Result<Executor<Dds>, RosError> {
     let stop = shutdown_flag()?;
+    let managed = {
+        let reader = taut_core::params::Reader::new(&ros.config.params);
+        reader.bool("managed", false)?
+    };
+    let mut lifecycle = managed
+        .then(|| LifecycleServer::new(&mut ros))
+        .transpose()?;
     let mut exec = Executor::new(Dds::new(ros));
     let slot = exec.add(node)?;
+    if managed {
+        exec.manage(slot);
+    }
     let t = exec.transport().ros().now();
     exec.start(slot, node, t);
     while !should_stop(&stop) {
         let t = exec.transport().ros().now();
+        if let Some(server) = &mut lifecycle {
+            server.poll(&mut exec, slot, node, t);
+        }
         extras.before(node, exec.transport_mut().ros_mut(), t)?;
         exec.step(slot, node, t).map_err(step_error)?;
         extras.after(node, t);

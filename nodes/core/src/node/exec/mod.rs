@@ -24,6 +24,7 @@ pub use operator::EstopSchedule;
 pub use sim::SimNode;
 
 use super::Diagnostic;
+use super::lifecycle::{self, Change, Hook, Lifecycle, Outcome, Refused};
 use super::ports::{Direction, Ports, Qos};
 use crate::error::Error;
 use crate::sim::SimError;
@@ -209,6 +210,11 @@ pub trait Node {
     fn start(&mut self, _now: Stamp, _out: &mut Outbox) {}
     /// One period at `now`: its inputs in, its outputs out.
     fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError>;
+    /// A managed node's work in a lifecycle transition ([`lifecycle`]):
+    /// by default nothing to do, a success.
+    fn transition(&mut self, _hook: Hook, _now: Stamp) -> Outcome {
+        Outcome::Success
+    }
 }
 
 /// `topic` of a node in `namespace`, absolute.
@@ -255,6 +261,10 @@ struct Slot {
     failures: super::Throttle,
     /// For the next period's inbox: the publishes that failed.
     notes: Vec<Diagnostic>,
+    /// A managed node's state (None: unmanaged, always running).
+    lifecycle: Option<Lifecycle>,
+    /// Its start publishes went out (a managed node's at activation).
+    started: bool,
 }
 
 /// Steps nodes over one transport.
@@ -300,23 +310,76 @@ impl<T: Transport> Executor<T> {
             retry: Vec::new(),
             failures: super::Throttle::default(),
             notes: Vec::new(),
+            lifecycle: None,
+            started: false,
         });
         Ok(self.slots.len() - 1)
     }
 
+    /// Makes `slot` a managed node: unconfigured, it neither steps nor
+    /// publishes until activated (`change_state`).
+    pub fn manage(&mut self, slot: usize) {
+        self.slots[slot].lifecycle = Some(Lifecycle::default());
+    }
+
+    /// A managed node's lifecycle (None: unmanaged).
+    pub fn lifecycle(&self, slot: usize) -> Option<&Lifecycle> {
+        self.slots[slot].lifecycle.as_ref()
+    }
+
+    /// Runs lifecycle transition `id` (or `label`) of managed `node`, its
+    /// hooks on this thread; the changes for `~/transition_event`. Its
+    /// start publishes go out at its first activation.
+    pub fn change_state(
+        &mut self,
+        slot: usize,
+        node: &mut dyn Node,
+        id: u8,
+        label: &str,
+        now: Stamp,
+    ) -> Result<(bool, Vec<Change>), Refused> {
+        let Some(lifecycle) = self.slots[slot].lifecycle.as_mut() else {
+            return Err(Refused {
+                transition: if id != 0 {
+                    id.to_string()
+                } else {
+                    label.to_string()
+                },
+                state: "unmanaged",
+            });
+        };
+        let result = lifecycle.change(id, label, |hook| node.transition(hook, now))?;
+        if lifecycle.state() == lifecycle::ACTIVE && !self.slots[slot].started {
+            self.start(slot, node, now);
+        }
+        Ok(result)
+    }
+
     /// What `node` publishes before its first period.
     pub fn start(&mut self, slot: usize, node: &mut dyn Node, now: Stamp) {
+        if self.slots[slot]
+            .lifecycle
+            .is_some_and(|l| l.state() != lifecycle::ACTIVE)
+        {
+            return;
+        }
+        self.slots[slot].started = true;
         self.prepare(slot, node.ports());
         node.start(now, &mut self.slots[slot].out);
         self.flush(slot, now);
     }
 
-    /// One period of `node` (the one added as `slot`) at `now`.
+    /// One period of `node` (the one added as `slot`) at `now`. A managed
+    /// node that is not active drops what came and does nothing.
     pub fn step(&mut self, slot: usize, node: &mut dyn Node, now: Stamp) -> Result<(), StepError> {
         let s = &mut self.slots[slot];
         s.inbox.clear();
         s.inbox.diagnostics.append(&mut s.notes);
         self.transport.receive(s.handle, now, &mut s.inbox);
+        if s.lifecycle.is_some_and(|l| l.state() != lifecycle::ACTIVE) {
+            s.inbox.clear();
+            return Ok(());
+        }
         self.prepare(slot, node.ports());
         let s = &mut self.slots[slot];
         let result = node.step(now, &mut s.inbox, &mut s.out);

@@ -387,3 +387,94 @@ fn a_base_node_reports_its_status_once_a_second() {
     }
     assert!(agg.got.iter().all(|s| s.1.starts_with("taut/base_1/")));
 }
+
+/// Counts its periods and its lifecycle hooks; says `true` on /flag at
+/// start (a latched state, as a description is).
+struct Managed {
+    table: Ports,
+    steps: usize,
+    hooks: Vec<crate::node::lifecycle::Hook>,
+}
+
+impl Node for Managed {
+    fn name(&self) -> &str {
+        "managed"
+    }
+    fn namespace(&self) -> &str {
+        "/"
+    }
+    fn ports(&self) -> &Ports {
+        &self.table
+    }
+    fn period(&self) -> Span {
+        Span::from_millis(10)
+    }
+    fn start(&mut self, _: Stamp, out: &mut Outbox) {
+        out.publish(0, Bool { data: true });
+    }
+    fn step(&mut self, _: Stamp, _: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+        self.steps += 1;
+        Ok(())
+    }
+    fn transition(
+        &mut self,
+        hook: crate::node::lifecycle::Hook,
+        _: Stamp,
+    ) -> crate::node::lifecycle::Outcome {
+        self.hooks.push(hook);
+        crate::node::lifecycle::Outcome::Success
+    }
+}
+
+/// A managed node in the executor: unconfigured and inactive it neither
+/// steps nor publishes; its start publishes go out at activation; a
+/// transition not available is refused and changes nothing.
+#[test]
+fn a_managed_node_runs_only_while_active() {
+    use crate::node::lifecycle::{ACTIVE, FINALIZED, Hook, INACTIVE};
+    let mut node = Managed {
+        table: Ports::default().output("/flag", types::BOOL, Qos::Latched),
+        steps: 0,
+        hooks: Vec::new(),
+    };
+    let mut listener = Listener {
+        table: Ports::default().input("/flag", types::BOOL, Qos::Latched),
+        got: Vec::new(),
+    };
+    let mut exec = Executor::new(InProcess::local());
+    let (Ok(n), Ok(l)) = (exec.add(&mut node), exec.add(&mut listener));
+    exec.manage(n);
+    exec.start(n, &mut node, at(0.0));
+    let mut run = |exec: &mut Executor<InProcess>, node: &mut Managed, from: usize| {
+        for k in from..from + 10 {
+            let t = at(k as f64 * 0.01);
+            exec.step(n, node, t).unwrap();
+            exec.step(l, &mut listener, t).unwrap();
+        }
+    };
+    run(&mut exec, &mut node, 0);
+    assert_eq!(node.steps, 0);
+    assert!(exec.change_state(n, &mut node, 3, "", at(0.1)).is_err());
+    let (ok, changes) = exec.change_state(n, &mut node, 1, "", at(0.1)).unwrap();
+    assert!(ok && changes.len() == 2);
+    assert_eq!(exec.lifecycle(n).unwrap().state(), INACTIVE);
+    run(&mut exec, &mut node, 10);
+    assert_eq!(node.steps, 0, "inactive: no step");
+    exec.change_state(n, &mut node, 0, "activate", at(0.2))
+        .unwrap();
+    assert_eq!(exec.lifecycle(n).unwrap().state(), ACTIVE);
+    run(&mut exec, &mut node, 20);
+    assert_eq!(node.steps, 10);
+    exec.change_state(n, &mut node, 0, "shutdown", at(0.3))
+        .unwrap();
+    assert_eq!(exec.lifecycle(n).unwrap().state(), FINALIZED);
+    run(&mut exec, &mut node, 30);
+    assert_eq!(node.steps, 10);
+    assert_eq!(
+        node.hooks,
+        [Hook::Configure, Hook::Activate, Hook::Shutdown]
+    );
+    // The start publish: once, at activation (0.2 s), none before.
+    assert_eq!(listener.got.len(), 1, "{:?}", listener.got);
+    assert!(listener.got[0].0 >= 0.2);
+}

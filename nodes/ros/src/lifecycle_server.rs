@@ -1,0 +1,132 @@
+//! A managed node's lifecycle services, as rclcpp's LifecycleNode serves
+//! them: `~/change_state`, `~/get_state`, `~/get_available_states`,
+//! `~/get_available_transitions`, `~/get_transition_graph`, and
+//! `~/transition_event`. Polled on the node's own thread, so the
+//! transitions' hooks run where the node steps (the executor's
+//! [`Executor::change_state`]).
+
+use ros2_client::qos::{Durability, History};
+use ros2_client::{Server, ServiceMapping, ServiceTypeName};
+use taut_core::node::exec::{Executor, Node};
+use taut_core::node::lifecycle::{self, GRAPH, STATES};
+use taut_core::time::Stamp;
+use taut_msgs::{
+    ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetAvailableStatesResponse,
+    GetAvailableTransitionsResponse, GetStateResponse, TransitionEvent,
+};
+
+use crate::QosProfile;
+use crate::param_server::parameter_service;
+use crate::runtime::{Publisher, RosError, RosNode};
+use crate::transport::Dds;
+
+/// Services' QoS as rclcpp's: reliable, volatile, keep-last 10.
+fn service_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+type Srv<Req, Resp> = Server<Req, Resp>;
+
+pub struct LifecycleServer {
+    change: Srv<ChangeStateRequest, ChangeStateResponse>,
+    get: Srv<EmptyRequest, GetStateResponse>,
+    states: Srv<EmptyRequest, GetAvailableStatesResponse>,
+    transitions: Srv<EmptyRequest, GetAvailableTransitionsResponse>,
+    graph: Srv<EmptyRequest, GetAvailableTransitionsResponse>,
+    events: Publisher<TransitionEvent>,
+}
+
+fn server<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message + 'static>(
+    ros: &mut RosNode,
+    fqn: &str,
+    service: &str,
+    ty: &str,
+) -> Result<Srv<Req, Resp>, RosError> {
+    let qos = service_qos();
+    let (full, name) = parameter_service(fqn, service)?;
+    ros.inner()
+        .create_server::<Req, Resp>(
+            ServiceMapping::Enhanced,
+            &name,
+            &ServiceTypeName::new("lifecycle_msgs", ty),
+            qos.clone(),
+            qos,
+        )
+        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+}
+
+impl LifecycleServer {
+    pub fn new(ros: &mut RosNode) -> Result<Self, RosError> {
+        let fqn = ros.config.fqn();
+        let events =
+            ros.publisher::<TransitionEvent>(&format!("{fqn}/transition_event"), service_qos())?;
+        Ok(Self {
+            change: server(ros, &fqn, "change_state", "ChangeState")?,
+            get: server(ros, &fqn, "get_state", "GetState")?,
+            states: server(ros, &fqn, "get_available_states", "GetAvailableStates")?,
+            transitions: server(
+                ros,
+                &fqn,
+                "get_available_transitions",
+                "GetAvailableTransitions",
+            )?,
+            graph: server(ros, &fqn, "get_transition_graph", "GetAvailableTransitions")?,
+            events,
+        })
+    }
+
+    /// Answers every request that came; a change of state runs `node`'s
+    /// hooks now and announces each change on `~/transition_event`.
+    pub fn poll(&mut self, exec: &mut Executor<Dds>, slot: usize, node: &mut dyn Node, now: Stamp) {
+        while let Ok(Some((id, req))) = self.change.receive_request() {
+            let t = &req.transition;
+            let success = match exec.change_state(slot, node, t.id, &t.label, now) {
+                Ok((ok, changes)) => {
+                    for c in &changes {
+                        let _ = self.events.publish(lifecycle::event(c, now.nanos() as u64));
+                    }
+                    ok
+                }
+                Err(refused) => {
+                    log::warn!("{refused}");
+                    false
+                }
+            };
+            let _ = self
+                .change
+                .send_response(id, ChangeStateResponse { success });
+        }
+        let state = exec.lifecycle(slot).map_or(0, |l| l.state());
+        while let Ok(Some((id, _))) = self.get.receive_request() {
+            let current_state = lifecycle::state_msg(state);
+            let _ = self
+                .get
+                .send_response(id, GetStateResponse { current_state });
+        }
+        while let Ok(Some((id, _))) = self.states.receive_request() {
+            let available_states = STATES.iter().map(|&s| lifecycle::state_msg(s)).collect();
+            let _ = self
+                .states
+                .send_response(id, GetAvailableStatesResponse { available_states });
+        }
+        while let Ok(Some((id, _))) = self.transitions.receive_request() {
+            let available_transitions = exec
+                .lifecycle(slot)
+                .map(|l| l.available().map(lifecycle::description).collect())
+                .unwrap_or_default();
+            let r = GetAvailableTransitionsResponse {
+                available_transitions,
+            };
+            let _ = self.transitions.send_response(id, r);
+        }
+        while let Ok(Some((id, _))) = self.graph.receive_request() {
+            let available_transitions = GRAPH.iter().map(lifecycle::description).collect();
+            let r = GetAvailableTransitionsResponse {
+                available_transitions,
+            };
+            let _ = self.graph.send_response(id, r);
+        }
+    }
+}
