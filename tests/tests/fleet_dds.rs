@@ -747,3 +747,92 @@ fn every_node_reports_its_status_once_a_second_under_the_analyzers_names() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `taut lifecycle get|set` against a managed node over DDS, as `ros2
+/// lifecycle` prints: its state, a transition taken, one refused (exit 1),
+/// a bad name (exit 2).
+#[test]
+fn taut_lifecycle_gets_and_sets_a_managed_nodes_state() {
+    let _one = serial();
+    let script = "$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_exact_geometry.yaml -p managed:=true > /dev/null 2>&1 &\nsim=$!\n\
+        $TAUT lifecycle get /sim\n\
+        $TAUT lifecycle set /sim activate; echo \"rc $?\"\n\
+        $TAUT lifecycle set /sim configure; echo \"rc $?\"\n\
+        $TAUT lifecycle get /sim\n\
+        $TAUT lifecycle set /sim 3; echo \"rc $?\"\n\
+        $TAUT lifecycle get /sim\n\
+        $TAUT lifecycle set /sim fly 2>&1; echo \"rc $?\"\n\
+        kill -INT $sim; wait $sim";
+    let Some(out) = in_netns(script, &[]) else {
+        return;
+    };
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines,
+        [
+            "unconfigured [1]",
+            "rc 1",
+            "Transitioning successful",
+            "rc 0",
+            "inactive [2]",
+            "Transitioning successful",
+            "rc 0",
+            "active [3]",
+            "error: transition `fly`: expected one of configure, cleanup, activate, deactivate, shutdown or an id",
+            "rc 2",
+        ],
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `taut fleet run --managed`: bases and master as lifecycle nodes, brought
+/// up in order (bases configured, the master, all activated) within 5 s of
+/// the launch, then the fleet runs as an unmanaged one does.
+#[test]
+fn a_managed_fleet_is_active_within_5_s_and_runs() {
+    let _one = serial();
+    let Some(out) = in_netns(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml --duration 5 --managed",
+        &[],
+    ) else {
+        return;
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let docs = json_lines(&out);
+    let s = docs.last().expect("a summary");
+    let m = &s["managed"];
+    let steps: Vec<(String, String)> = m["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x["node"].as_str().unwrap().into(),
+                x["transition"].as_str().unwrap().into(),
+            )
+        })
+        .collect();
+    let mut want = Vec::new();
+    for t in ["configure", "activate"] {
+        for b in 1..=4 {
+            want.push((format!("/base_{b}/base"), t.to_string()));
+        }
+        want.push(("/master".to_string(), t.to_string()));
+    }
+    assert_eq!(steps, want);
+    let after = f(&m["active_after_launch_s"]);
+    assert!(after <= 5.0, "active {after:.2} s after the launch");
+    for c in s["cables"].as_array().unwrap() {
+        assert!(
+            f(&c["tension_min"]) >= 0.5 && f(&c["tension_max"]) <= 5.0,
+            "{c}"
+        );
+    }
+    assert!(s["commands_sent"].as_u64().unwrap() > 4 * 300, "{s}");
+}

@@ -94,6 +94,12 @@ pub struct RunArgs {
     /// summary has a `task` object; exit 1 unless it succeeded.
     #[arg(long)]
     task: Option<PathBuf>,
+    /// Bases and master as managed (lifecycle) nodes, brought up in order
+    /// as a lifecycle manager does: every base configured, then the master,
+    /// then every base activated, then the master; the summary's `managed`
+    /// says how long it took.
+    #[arg(long)]
+    managed: bool,
 }
 
 struct Proc {
@@ -544,6 +550,7 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         restart,
         foxglove,
         task,
+        managed,
         ..
     } = cmd;
     // A bad task file stops the run before anything starts.
@@ -606,6 +613,7 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
             .push(launcher.spawn("foxglove", &[s("foxglove"), s("--bind"), bind.clone()])?);
     }
     let procs = &mut fleet.0;
+    let launched = Instant::now();
     let mut args = vec![s("sim")];
     args.extend(ros_args(&params.sim));
     procs.push(launcher.spawn("sim", &args)?);
@@ -617,13 +625,25 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
             format!("__ns:=/base_{id}"),
         ];
         args.extend(ros_args(p).into_iter().skip(1));
+        if managed {
+            args.extend([s("-p"), s("managed:=true")]);
+        }
         procs.push(launcher.spawn(&format!("base_{id}"), &args)?);
     }
     // Let discovery settle before the master starts commanding.
     std::thread::sleep(Duration::from_millis(500));
     let mut args = vec![s("master")];
     args.extend(ros_args(&params.master));
+    if managed {
+        args.extend([s("-p"), s("managed:=true")]);
+    }
     procs.push(launcher.spawn("master", &args)?);
+    let bring_up = if managed {
+        let ids: Vec<u32> = params.bases.iter().map(|(id, _)| *id).collect();
+        Some(bring_up(&ids, Duration::from_secs(10), launched)?)
+    } else {
+        None
+    };
     let mut client = match &task {
         Some(file) => {
             // The master's first commands first: the task starts from them.
@@ -770,10 +790,49 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
     if let Some(r) = recorded {
         summary["bag"] = r;
     }
+    if let Some(b) = bring_up {
+        summary["managed"] = b;
+    }
     if let (Some(reply), Some(goal)) = (task_reply, &goal) {
         summary["task"] = task_summary(&reply, goal, &summary["nodes"]["sim"]["final_ee_pose"]);
     }
     Ok(summary)
+}
+
+/// `--managed`: the fleet brought up as a lifecycle manager would, each
+/// transition asked for and answered in turn: configure every base, then
+/// the master (it reads the robot and hears the bases), then activate every
+/// base, then the master (it pretensions and runs).
+fn bring_up(bases: &[u32], timeout: Duration, launched: Instant) -> Result<Value, Failure> {
+    use taut_ros::lifecycle_client::LifecycleClient;
+    let compute = |e: taut_ros::RosError| Failure::Compute(e.to_string());
+    let (_, cfg) =
+        configure(&[], "taut_fleet_manager", "/").map_err(|e| Failure::Input(e.to_string()))?;
+    let mut ros = RosNode::new(cfg).map_err(compute)?;
+    let mut names: Vec<String> = bases.iter().map(|id| format!("/base_{id}/base")).collect();
+    names.push("/master".into());
+    let clients = names
+        .iter()
+        .map(|n| LifecycleClient::new(&mut ros, n))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(compute)?;
+    let started = Instant::now();
+    let mut steps = Vec::new();
+    for transition in ["configure", "activate"] {
+        for (name, client) in names.iter().zip(&clients) {
+            if !client.change(0, transition, timeout).map_err(compute)? {
+                return Err(Failure::Compute(format!("{name} refused {transition}")));
+            }
+            let at = started.elapsed().as_secs_f64();
+            steps.push(json!({"node": name, "transition": transition, "at_s": at}));
+        }
+    }
+    Ok(json!({
+        // From the first transition asked for, and from the first node's launch.
+        "active_after_s": started.elapsed().as_secs_f64(),
+        "active_after_launch_s": launched.elapsed().as_secs_f64(),
+        "steps": steps,
+    }))
 }
 
 /// How long the fleet runs on after its task's result.

@@ -10,6 +10,7 @@ mod fleet_cmd;
 mod fleet_report;
 mod foxglove_cmd;
 mod hw_cmd;
+mod lifecycle_cmd;
 mod model_cmd;
 mod monitor;
 mod plan_cmd;
@@ -83,6 +84,10 @@ enum Command {
     /// A node's parameters through its parameter services.
     #[command(subcommand)]
     Param(topic_cmd::ParamCommand),
+    /// A managed node's lifecycle: `taut lifecycle get /sim`, `taut
+    /// lifecycle set /sim configure`.
+    #[command(subcommand)]
+    Lifecycle(lifecycle_cmd::LifecycleCommand),
     /// Self-calibration: `taut calibrate initial-pose --robot F --bag B`.
     #[command(subcommand)]
     Calibrate(calibrate_cmd::CalibrateCommand),
@@ -215,6 +220,7 @@ fn main() -> ExitCode {
         Command::Topic(cmd) => topic_cmd::run(cmd),
         Command::Service(cmd) => service_cmd::run(cmd),
         Command::Param(cmd) => topic_cmd::run_param(cmd),
+        Command::Lifecycle(cmd) => lifecycle_cmd::run(cmd),
         Command::Action(cmd) => action_cmd::run(cmd),
         Command::Plan(cmd) => plan_cmd::run(cmd),
         Command::Bag(cmd) => bag_cmd::run(cmd),

@@ -113,7 +113,7 @@ impl ParamClient {
 
 /// Sends `request()` until the service is discovered and answers (each try
 /// waits 300 ms), or `deadline`.
-fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
+pub(crate) fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
     client: &Client<Req, Resp>,
     target: &str,
     service: &str,

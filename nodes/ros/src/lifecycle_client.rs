@@ -1,0 +1,104 @@
+//! A client of another node's lifecycle services (what `ros2 lifecycle`
+//! does): its state, and a transition asked for.
+
+use std::time::{Duration, Instant};
+
+use ros2_client::qos::{Durability, History};
+use ros2_client::{Client, Message, ServiceMapping, ServiceTypeName};
+use taut_msgs::{
+    ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetStateResponse, State, Transition,
+};
+
+use crate::param_client::call;
+use crate::{QosProfile, RosError, RosNode};
+
+pub struct LifecycleClient {
+    target: String,
+    get: Client<EmptyRequest, GetStateResponse>,
+    change: Client<ChangeStateRequest, ChangeStateResponse>,
+}
+
+fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    node: &mut RosNode,
+    target: &str,
+    service: &str,
+    ty: &str,
+) -> Result<Client<Req, Resp>, RosError> {
+    let qos = QosProfile::publisher_default()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 });
+    let (full, name) = crate::param_server::parameter_service(target, service)?;
+    node.inner()
+        .create_client::<Req, Resp>(
+            ServiceMapping::Enhanced,
+            &name,
+            &ServiceTypeName::new("lifecycle_msgs", ty),
+            qos.clone(),
+            qos,
+        )
+        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+}
+
+impl LifecycleClient {
+    /// Clients of node `target`'s (`/ns/name`) lifecycle services.
+    pub fn new(node: &mut RosNode, target: &str) -> Result<Self, RosError> {
+        let target = target.trim_end_matches('/').to_string();
+        Ok(Self {
+            get: client(node, &target, "get_state", "GetState")?,
+            change: client(node, &target, "change_state", "ChangeState")?,
+            target,
+        })
+    }
+
+    /// Its current state.
+    pub fn state(&self, timeout: Duration) -> Result<State, RosError> {
+        let deadline = Instant::now() + timeout;
+        let r = call(
+            &self.get,
+            &self.target,
+            "get_state",
+            deadline,
+            EmptyRequest::default,
+        )?;
+        Ok(r.current_state)
+    }
+
+    /// Asks for transition `id`, or with id 0 the one labelled `label`
+    /// (sent once: a transition is not idempotent); whether it succeeded.
+    pub fn change(&self, id: u8, label: &str, timeout: Duration) -> Result<bool, RosError> {
+        let deadline = Instant::now() + timeout;
+        let request = ChangeStateRequest {
+            transition: Transition {
+                id,
+                label: label.to_string(),
+            },
+        };
+        // The service may not be matched yet: wait for the first answer to
+        // get_state (idempotent, resent), then send the change once.
+        self.state(timeout)?;
+        let sent = loop {
+            if let Ok(id) = self.change.send_request(request.clone()) {
+                break id;
+            }
+            if Instant::now() >= deadline {
+                return Err(RosError::Timeout(format!(
+                    "{}: change_state not sent",
+                    self.target
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        while Instant::now() < deadline {
+            while let Ok(Some((rid, resp))) = self.change.receive_response() {
+                if rid == sent {
+                    return Ok(resp.success);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Err(RosError::Timeout(format!(
+            "{}: no answer from change_state",
+            self.target
+        )))
+    }
+}
