@@ -287,3 +287,25 @@ fn the_friction_estimate_is_safe_where_its_model_is_wrong() {
         );
     }
 }
+
+/// The in-process fleet with its bases and master as managed nodes,
+/// brought up at t = 0 through the executor's lifecycle state machine (as
+/// `taut fleet run --managed` over DDS): the same run, figure for figure,
+/// as unmanaged nodes that run from the start.
+#[test]
+fn a_managed_fleet_in_process_runs_as_the_unmanaged_one() {
+    let robot = common::robot("mcdpr_4base_8cable");
+    let path = common::repo_root().join("params/scenarios/mcdpr_parked_hold.yaml");
+    let mut sc = parse_scenario(&std::fs::read_to_string(&path).unwrap(), "parked").unwrap();
+    sc.duration = 4.0;
+    let opts = FleetOptions {
+        htlca: true,
+        ..Default::default()
+    };
+    let mut params = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
+    let plain = run(&sc, &robot, &params, 0).unwrap().metrics;
+    params.managed = true;
+    let managed = run(&sc, &robot, &params, 0).unwrap().metrics;
+    assert_eq!(managed, plain);
+    assert!(plain.mean_abs_tension_error > 0.0, "{plain:?}");
+}

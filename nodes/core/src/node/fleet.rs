@@ -67,6 +67,9 @@ pub struct FleetParams {
     pub sim: Vec<(String, ParamValue)>,
     /// `/emergency_stop` during the run: (time [s], engaged).
     pub emergency_stop: Vec<(f64, bool)>,
+    /// The bases and the master as managed (lifecycle) nodes, brought up at
+    /// t = 0 as `taut fleet run --managed` does over DDS.
+    pub managed: bool,
 }
 
 fn double(name: &str, v: f64) -> (String, ParamValue) {
@@ -171,6 +174,7 @@ pub fn fleet_params(
         bases,
         sim: vec![string("scenario", scenario_path)],
         emergency_stop: opts.emergency_stop.clone(),
+        managed: false,
     }
 }
 
@@ -184,6 +188,8 @@ pub enum FleetError {
     },
     Sim(SimError),
     Compute(Error),
+    /// A managed node that did not come up.
+    Lifecycle(String),
 }
 
 impl std::fmt::Display for FleetError {
@@ -193,6 +199,7 @@ impl std::fmt::Display for FleetError {
             Self::Setup { base_id, error } => write!(f, "base {base_id}: {error}"),
             Self::Sim(e) => e.fmt(f),
             Self::Compute(e) => e.fmt(f),
+            Self::Lifecycle(e) => write!(f, "bring-up: {e}"),
         }
     }
 }
@@ -320,6 +327,38 @@ impl Fleet {
         }
         f(sim, &mut self.sim)
     }
+}
+
+/// The bases and the master brought up as a lifecycle manager does, at
+/// t = 0 (`taut fleet run --managed`'s order): every base configured, the
+/// master configured, every base activated, the master activated.
+fn bring_up(fleet: &mut Fleet, exec: &mut Executor<InProcess>) -> Result<(), FleetError> {
+    let bases = fleet.bases.len();
+    let order: Vec<usize> = (0..bases)
+        .map(Fleet::base_slot)
+        .chain([Fleet::MASTER])
+        .collect();
+    for &k in &order {
+        exec.manage(k);
+    }
+    for transition in ["configure", "activate"] {
+        for &k in &order {
+            let node: &mut dyn Node = if k == Fleet::MASTER {
+                &mut fleet.master
+            } else {
+                &mut fleet.bases[k - 2]
+            };
+            match exec.change_state(k, node, 0, transition, Stamp::ZERO) {
+                Ok((true, _)) => {}
+                Ok((false, _)) => {
+                    let what = format!("{} failed to {transition}", node.name());
+                    return Err(FleetError::Lifecycle(what));
+                }
+                Err(refused) => return Err(FleetError::Lifecycle(refused.to_string())),
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The network between the master and the bases, both ways, as the
@@ -507,6 +546,9 @@ pub fn run_with(
         Ok(())
     });
     let Ok(()) = opened;
+    if params.managed {
+        bring_up(&mut fleet, &mut exec)?;
+    }
     // Once every reader is open: in process a latched state reaches the
     // readers open when it is sent.
     let Ok(()) = fleet.each(|k, node| -> Result<(), std::convert::Infallible> {

@@ -357,10 +357,8 @@ impl<T: Transport> Executor<T> {
 
     /// What `node` publishes before its first period.
     pub fn start(&mut self, slot: usize, node: &mut dyn Node, now: Stamp) {
-        if self.slots[slot]
-            .lifecycle
-            .is_some_and(|l| l.state() != lifecycle::ACTIVE)
-        {
+        let s = &self.slots[slot];
+        if s.started || s.lifecycle.is_some_and(|l| l.state() != lifecycle::ACTIVE) {
             return;
         }
         self.slots[slot].started = true;
