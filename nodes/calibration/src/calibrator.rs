@@ -160,6 +160,7 @@ impl CalibrationCore {
                 estimate_creep: params.estimate_creep,
                 estimate_stretch: params.estimate_stretch,
                 agreement: true,
+                on_disagreement: params.on_disagreement,
                 weighting: params.weighting,
             },
             robot,

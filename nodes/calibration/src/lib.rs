@@ -13,5 +13,5 @@ pub mod routing_node;
 pub mod samples;
 
 pub use calibrator::{CalibrationCore, CalibrationInputs, CalibrationOutputs, Estimated};
-pub use pipeline::{Pipeline, PipelineResult};
+pub use pipeline::{OnDisagreement, Pipeline, PipelineResult};
 pub use samples::{Assembler, Rejected};

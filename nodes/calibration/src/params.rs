@@ -1,6 +1,7 @@
 //! The calibration node's typed parameters, one struct per mode, read with
 //! located errors (file:line:column: name: message).
 
+use crate::pipeline::OnDisagreement;
 use taut_core::ParamsError;
 use taut_core::calibration::extract::EquilibriumOptions;
 use taut_core::calibration::{SensorSet, Weighting};
@@ -47,6 +48,8 @@ pub struct InitialPoseParams {
     pub estimate_yaw_drift: bool,
     pub estimate_creep: bool,
     pub estimate_stretch: bool,
+    /// Where unified's parts disagree: keep unified, or take the static part.
+    pub on_disagreement: OnDisagreement,
     /// None (`auto`): the sensor set's default.
     pub weighting: Option<Weighting>,
 }
@@ -99,6 +102,14 @@ impl InitialPoseParams {
             estimate_yaw_drift: r.bool("estimate_yaw_drift", false)?,
             estimate_creep: r.bool("estimate_creep", false)?,
             estimate_stretch: r.bool("estimate_stretch", false)?,
+            on_disagreement: r.choice(
+                "on_disagreement",
+                "keep",
+                &[
+                    ("keep", OnDisagreement::Keep),
+                    ("static", OnDisagreement::Static),
+                ],
+            )?,
             weighting: r.choice(
                 "weights",
                 "auto",

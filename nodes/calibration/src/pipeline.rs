@@ -31,6 +31,10 @@ pub struct Pipeline {
     /// For unified: also solve its static and kinematic parts alone and
     /// test whether they agree (`agreement`), a disagreement in `warnings`.
     pub agreement: bool,
+    /// For unified, where its parts disagree: keep the unified estimate
+    /// (the default) or take the static part's (tlse over the equilibria),
+    /// the policy that holds on the simulated faults (docs/CALIBRATION.md).
+    pub on_disagreement: OnDisagreement,
     /// None: the sensor set's default (estimated for unified, fixed for
     /// tlse and lse).
     pub weighting: Option<Weighting>,
@@ -48,6 +52,7 @@ impl Default for Pipeline {
             estimate_creep: false,
             estimate_stretch: false,
             agreement: true,
+            on_disagreement: OnDisagreement::Keep,
             weighting: None,
         }
     }
@@ -142,8 +147,11 @@ impl Pipeline {
         };
         let started = Instant::now();
         let (estimate, check) = if self.agreement && self.set == SensorSet::Unified {
-            let (e, c) =
+            let (mut e, c) =
                 calibrate_checked(&problem, SolveOptions::default(), self.equilibrium.ripple)?;
+            if !c.agreement.agree() && self.on_disagreement == OnDisagreement::Static {
+                e = self.static_part(robot, &geometry, &initial, &samples, e.warnings)?;
+            }
             (e, Some(c))
         } else {
             (calibrate(&problem, SolveOptions::default())?, None)
@@ -158,6 +166,61 @@ impl Pipeline {
             solve_time_s: started.elapsed().as_secs_f64(),
             check,
         })
+    }
+}
+
+/// What a unified run does where its parts disagree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnDisagreement {
+    /// Keep the unified estimate (the warning says they disagree).
+    Keep,
+    /// Take the static part's: tlse over the equilibria, fixed weights.
+    Static,
+}
+
+impl OnDisagreement {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "keep" => Some(Self::Keep),
+            "static" => Some(Self::Static),
+            _ => None,
+        }
+    }
+}
+
+impl Pipeline {
+    /// The static part's estimate (tlse over the equilibria of `samples`),
+    /// with `warnings` and the fallback said.
+    fn static_part(
+        &self,
+        robot: &Robot,
+        geometry: &Geometry,
+        initial: &Sample,
+        samples: &[Sample],
+        mut warnings: Vec<String>,
+    ) -> Result<Estimate, Error> {
+        let equilibria: Vec<Sample> = samples.iter().filter(|s| s.equilibrium).cloned().collect();
+        let problem = Problem {
+            robot,
+            geometry,
+            conv: self.conv,
+            set: SensorSet::Tlse,
+            weights: self.weights,
+            initial,
+            samples: &equilibria,
+            initial_residuals: false,
+            estimate_yaw_drift: self.estimate_yaw_drift,
+            estimate_creep: self.estimate_creep,
+            estimate_stretch: self.estimate_stretch,
+            weighting: Weighting::Fixed,
+        };
+        let mut e = calibrate(&problem, SolveOptions::default())?;
+        warnings.push(format!(
+            "on_disagreement static: the estimate is the static part's (tlse over {} equilibria)",
+            equilibria.len()
+        ));
+        e.warnings = warnings;
+        Ok(e)
     }
 }
 

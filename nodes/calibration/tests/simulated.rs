@@ -443,6 +443,25 @@ fn which_unmodelled_error_makes_unified_follow_lse() {
             folds[0] >= 26 && folds.iter().all(|&f| f == folds[0]),
             "{folds:?}"
         );
+        // The policy that holds on these faults: where the parts disagree,
+        // the static part's estimate (`on_disagreement: static`), which is
+        // tlse's, the better part at every level flagged here.
+        if !a.agree() {
+            let pipeline = Pipeline {
+                set: SensorSet::Unified,
+                kinematic_samples: 128,
+                estimate_yaw_drift: true,
+                on_disagreement: taut_calibration_node::OnDisagreement::Static,
+                ..Pipeline::default()
+            };
+            let ((_, sp, sr), warnings) = estimate_on(&s, run, &logged, pipeline);
+            println!("  on_disagreement static: {}", cell(sp, sr));
+            assert!(
+                (sp - tp).abs() < 1e-9 && (sr - tr).abs() < 1e-9,
+                "{warnings:?}"
+            );
+            assert!(sp <= 1.1 * tp.min(lp) && sr <= 1.1 * tr.min(lr));
+        }
         // No false alarm: only the unseen stretch makes the parts disagree.
         assert_eq!(a.agree(), !stretch || model, "{what} {level}: {a:?}");
         if stretch && !model && level == 1.5e-4 {

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use clap::Subcommand;
-use taut_calibration_node::Pipeline;
 use taut_calibration_node::samples::{Topics, from_bag};
+use taut_calibration_node::{OnDisagreement, Pipeline};
 use taut_core::calibration::{SensorSet, Weighting};
 use taut_core::model::EulerConvention;
 
@@ -44,6 +44,10 @@ pub struct InitialPoseArgs {
     /// unseen by the encoder).
     #[arg(long)]
     pub estimate_stretch: bool,
+    /// unified, where its static and kinematic parts disagree: keep (the
+    /// unified estimate, the default) or static (the static part's).
+    #[arg(long, default_value = "keep")]
+    pub on_disagreement: String,
     /// fixed (the a-priori errors of [UACDPR Eq. 17]) or estimated
     /// (variance components per sensor group and a Huber loss); default:
     /// estimated for unified, fixed for tlse and lse.
@@ -125,9 +129,15 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         estimate_yaw_drift,
         estimate_creep,
         estimate_stretch,
+        on_disagreement,
         weights,
         json,
     } = args;
+    let on_disagreement = OnDisagreement::parse(&on_disagreement).ok_or_else(|| {
+        Failure::Input(format!(
+            "--on-disagreement `{on_disagreement}`: expected keep or static"
+        ))
+    })?;
     let weighting = weights
         .map(|w| {
             Weighting::parse(&w).ok_or_else(|| {
@@ -176,6 +186,7 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         estimate_yaw_drift,
         estimate_creep,
         estimate_stretch,
+        on_disagreement,
         weighting,
         ..Pipeline::default()
     };
