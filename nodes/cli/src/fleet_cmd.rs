@@ -614,30 +614,7 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
     }
     let procs = &mut fleet.0;
     let launched = Instant::now();
-    let mut args = vec![s("sim")];
-    args.extend(ros_args(&params.sim));
-    procs.push(launcher.spawn("sim", &args)?);
-    for (id, p) in &params.bases {
-        let mut args = vec![
-            s("base"),
-            s("--ros-args"),
-            s("-r"),
-            format!("__ns:=/base_{id}"),
-        ];
-        args.extend(ros_args(p).into_iter().skip(1));
-        if managed {
-            args.extend([s("-p"), s("managed:=true")]);
-        }
-        procs.push(launcher.spawn(&format!("base_{id}"), &args)?);
-    }
-    // Let discovery settle before the master starts commanding.
-    std::thread::sleep(Duration::from_millis(500));
-    let mut args = vec![s("master")];
-    args.extend(ros_args(&params.master));
-    if managed {
-        args.extend([s("-p"), s("managed:=true")]);
-    }
-    procs.push(launcher.spawn("master", &args)?);
+    spawn_nodes(&launcher, &params, managed, procs)?;
     let bring_up = if managed {
         let ids: Vec<u32> = params.bases.iter().map(|(id, _)| *id).collect();
         Some(bring_up(&ids, Duration::from_secs(10), launched)?)
@@ -655,6 +632,81 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         }
         None => None,
     };
+    let restarts = supervise(procs, &mut client, &launcher, restart, duration)?;
+    eprintln!();
+    let task_reply = client.map(|c| {
+        interrupt(&c);
+        task_reply(c)
+    });
+    // The monitor first: its window ends while the whole fleet still runs
+    // (stopping the master first left the sim holding stale commands, a
+    // transient of up to 0.19 N above anything the run had, in its max).
+    let (_, measured) = finish(
+        {
+            let p = monitor.0.pop().expect("the monitor");
+            interrupt(&p);
+            p
+        },
+        NODE_GRACE,
+    );
+    // Then in reverse order: master, bases, sim.
+    let mut summaries = Vec::new();
+    while let Some(p) = procs.pop() {
+        interrupt(&p);
+        summaries.push(finish(p, NODE_GRACE));
+    }
+    let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
+    for p in bridge.0.drain(..) {
+        interrupt(&p);
+        let _ = finish(p, NODE_GRACE);
+    }
+    let recorded = match recorder.0.pop() {
+        Some(p) => Some(stop_recorder(
+            p,
+            record.as_deref().unwrap_or(Path::new(".")),
+        )?),
+        None => None,
+    };
+    let nodes = node_summaries(summaries)?;
+    let (per_cable, lost, refused) = per_cable(&robot, &nodes);
+    let sim = &nodes["sim"];
+    metrics["commands_lost"] = json!(lost);
+    metrics["refused_readings"] = json!(refused);
+    let mut summary = json!({
+        "scenario": scenario_name,
+        "duration": duration,
+        "metrics": metrics,
+        "cables": per_cable,
+        "ee_tracking_error": sim["ee_tracking_error"],
+        "messages_lost": lost,
+        "commands_sent": nodes["master"]["commands_sent"],
+        "references_refused": nodes["master"]["references_refused"],
+        "bases_lost": nodes["master"]["bases_lost"],
+        "restarts": restarts,
+        "nodes": Value::Object(nodes),
+    });
+    if let Some(r) = recorded {
+        summary["bag"] = r;
+    }
+    if let Some(b) = bring_up {
+        summary["managed"] = b;
+    }
+    if let (Some(reply), Some(goal)) = (task_reply, &goal) {
+        summary["task"] = task_summary(&reply, goal, &summary["nodes"]["sim"]["final_ee_pose"]);
+    }
+    Ok(summary)
+}
+
+/// Runs the fleet for `duration` (or until Ctrl-C, or 1 s after the task
+/// client's end): a node that exits stops the run, or with `restart` is
+/// started again. The restarts, by node.
+fn supervise(
+    procs: &mut [Proc],
+    client: &mut Option<Proc>,
+    launcher: &Launcher,
+    restart: bool,
+    duration: f64,
+) -> Result<std::collections::BTreeMap<String, Vec<Value>>, Failure> {
     let mut task_over: Option<Instant> = None;
     let mut restarts = std::collections::BTreeMap::<String, Vec<Value>>::new();
 
@@ -701,40 +753,50 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    eprintln!();
-    let task_reply = client.map(|c| {
-        interrupt(&c);
-        task_reply(c)
-    });
-    // The monitor first: its window ends while the whole fleet still runs
-    // (stopping the master first left the sim holding stale commands, a
-    // transient of up to 0.19 N above anything the run had, in its max).
-    let (_, measured) = finish(
-        {
-            let p = monitor.0.pop().expect("the monitor");
-            interrupt(&p);
-            p
-        },
-        NODE_GRACE,
-    );
-    // Then in reverse order: master, bases, sim.
-    let mut summaries = Vec::new();
-    while let Some(p) = procs.pop() {
-        interrupt(&p);
-        summaries.push(finish(p, NODE_GRACE));
-    }
-    let mut metrics = measured.map_err(|e| Failure::Compute(format!("monitor: {e}")))?;
-    for p in bridge.0.drain(..) {
-        interrupt(&p);
-        let _ = finish(p, NODE_GRACE);
-    }
-    let recorded = match recorder.0.pop() {
-        Some(p) => Some(stop_recorder(
-            p,
-            record.as_deref().unwrap_or(Path::new(".")),
-        )?),
-        None => None,
+    Ok(restarts)
+}
+
+/// The sim, the bases and, once discovery settled, the master (`managed`:
+/// bases and master as lifecycle nodes), into `procs` in that order.
+fn spawn_nodes(
+    launcher: &Launcher,
+    params: &FleetParams,
+    managed: bool,
+    procs: &mut Vec<Proc>,
+) -> Result<(), Failure> {
+    let s = |v: &str| v.to_string();
+    let lifecycle = |args: &mut Vec<String>| {
+        if managed {
+            args.extend([s("-p"), s("managed:=true")]);
+        }
     };
+    let mut args = vec![s("sim")];
+    args.extend(ros_args(&params.sim));
+    procs.push(launcher.spawn("sim", &args)?);
+    for (id, p) in &params.bases {
+        let mut args = vec![
+            s("base"),
+            s("--ros-args"),
+            s("-r"),
+            format!("__ns:=/base_{id}"),
+        ];
+        args.extend(ros_args(p).into_iter().skip(1));
+        lifecycle(&mut args);
+        procs.push(launcher.spawn(&format!("base_{id}"), &args)?);
+    }
+    // Let discovery settle before the master starts commanding.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut args = vec![s("master")];
+    args.extend(ros_args(&params.master));
+    lifecycle(&mut args);
+    procs.push(launcher.spawn("master", &args)?);
+    Ok(())
+}
+
+/// The nodes' JSON summaries by name; an error if any failed.
+fn node_summaries(
+    summaries: Vec<(String, Result<Value, String>)>,
+) -> Result<serde_json::Map<String, Value>, Failure> {
     let mut failures = Vec::new();
     let mut nodes = serde_json::Map::new();
     for (name, r) in summaries {
@@ -751,7 +813,13 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
             failures.join("; ")
         )));
     }
-    // Per cable, in the robot file's order.
+    Ok(nodes)
+}
+
+/// Per cable, in the robot file's order: the bases' tension errors and the
+/// sim's true tensions and slack; and the bases' lost commands and refused
+/// readings, summed.
+fn per_cable(robot: &Robot, nodes: &serde_json::Map<String, Value>) -> (Vec<Value>, u64, u64) {
     let mut per_cable = Vec::new();
     let (mut lost, mut refused) = (0, 0);
     for base in &robot.bases {
@@ -772,31 +840,7 @@ fn run_once(cmd: RunArgs) -> Result<Value, Failure> {
         c["tension_min"] = sim["tension_min"][k].clone();
         c["tension_max"] = sim["tension_max"][k].clone();
     }
-    metrics["commands_lost"] = json!(lost);
-    metrics["refused_readings"] = json!(refused);
-    let mut summary = json!({
-        "scenario": scenario_name,
-        "duration": duration,
-        "metrics": metrics,
-        "cables": per_cable,
-        "ee_tracking_error": sim["ee_tracking_error"],
-        "messages_lost": lost,
-        "commands_sent": nodes["master"]["commands_sent"],
-        "references_refused": nodes["master"]["references_refused"],
-        "bases_lost": nodes["master"]["bases_lost"],
-        "restarts": restarts,
-        "nodes": Value::Object(nodes),
-    });
-    if let Some(r) = recorded {
-        summary["bag"] = r;
-    }
-    if let Some(b) = bring_up {
-        summary["managed"] = b;
-    }
-    if let (Some(reply), Some(goal)) = (task_reply, &goal) {
-        summary["task"] = task_summary(&reply, goal, &summary["nodes"]["sim"]["final_ee_pose"]);
-    }
-    Ok(summary)
+    (per_cable, lost, refused)
 }
 
 /// `--managed`: the fleet brought up as a lifecycle manager would, each
