@@ -272,6 +272,21 @@ fn ros_share() -> Option<PathBuf> {
     dir.join("std_msgs/msg/Header.msg").exists().then_some(dir)
 }
 
+/// [`ros_share`], or None with SKIPPED said (a failure with
+/// TAUT_REQUIRE_ALL=1).
+fn ros_share_or_skip() -> Option<PathBuf> {
+    let share = ros_share();
+    if share.is_none() {
+        let why = "no ROS 2 Jazzy interface files (run tests/run-all, or set TAUT_ROS_SHARE)";
+        assert!(
+            std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
+            "{why}"
+        );
+        eprintln!("SKIPPED: {why}");
+    }
+    share
+}
+
 fn own_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
 }
@@ -322,13 +337,7 @@ fn own_messages_and_actions_match_their_files() {
 
 #[test]
 fn standard_messages_match_ros2_jazzy() {
-    let Some(share) = ros_share() else {
-        let why = "no ROS 2 Jazzy interface files (run tests/run-all, or set TAUT_ROS_SHARE)";
-        assert!(
-            std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
-            "{why}"
-        );
-        eprintln!("SKIPPED: {why}");
+    let Some(share) = ros_share_or_skip() else {
         return;
     };
     let mut errors = Vec::new();
@@ -382,13 +391,7 @@ fn the_probe_sees_what_a_wrong_struct_gets_wrong() {
 /// files (the fields of each half).
 #[test]
 fn lifecycle_services_match_ros2_jazzy() {
-    let Some(share) = ros_share() else {
-        let why = "no ROS 2 Jazzy interface files (run tests/run-all, or set TAUT_ROS_SHARE)";
-        assert!(
-            std::env::var("TAUT_REQUIRE_ALL").as_deref() != Ok("1"),
-            "{why}"
-        );
-        eprintln!("SKIPPED: {why}");
+    let Some(share) = ros_share_or_skip() else {
         return;
     };
     fn halves(share: &Path, name: &str) -> (Msg, Msg) {

@@ -3,14 +3,13 @@
 
 use std::time::{Duration, Instant};
 
-use ros2_client::qos::{Durability, History};
 use ros2_client::{Client, Message, ServiceMapping, ServiceTypeName};
 use taut_msgs::{
     ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetStateResponse, State, Transition,
 };
 
 use crate::param_client::call;
-use crate::{QosProfile, RosError, RosNode};
+use crate::{RosError, RosNode};
 
 pub struct LifecycleClient {
     target: String,
@@ -24,9 +23,7 @@ fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
     service: &str,
     ty: &str,
 ) -> Result<Client<Req, Resp>, RosError> {
-    let qos = QosProfile::publisher_default()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
+    let qos = crate::runtime::service_qos();
     let (full, name) = crate::param_server::parameter_service(target, service)?;
     node.inner()
         .create_client::<Req, Resp>(

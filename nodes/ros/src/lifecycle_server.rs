@@ -5,7 +5,6 @@
 //! transitions' hooks run where the node steps (the executor's
 //! [`Executor::change_state`]).
 
-use ros2_client::qos::{Durability, History};
 use ros2_client::{Server, ServiceMapping, ServiceTypeName};
 use taut_core::node::exec::{Executor, Node};
 use taut_core::node::lifecycle::{self, GRAPH, STATES};
@@ -15,26 +14,16 @@ use taut_msgs::{
     GetAvailableTransitionsResponse, GetStateResponse, TransitionEvent,
 };
 
-use crate::QosProfile;
 use crate::param_server::parameter_service;
-use crate::runtime::{Publisher, RosError, RosNode};
+use crate::runtime::{Publisher, RosError, RosNode, service_qos};
 use crate::transport::Dds;
 
-/// Services' QoS as rclcpp's: reliable, volatile, keep-last 10.
-fn service_qos() -> QosProfile {
-    QosProfile::publisher_default()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
-}
-
-type Srv<Req, Resp> = Server<Req, Resp>;
-
 pub struct LifecycleServer {
-    change: Srv<ChangeStateRequest, ChangeStateResponse>,
-    get: Srv<EmptyRequest, GetStateResponse>,
-    states: Srv<EmptyRequest, GetAvailableStatesResponse>,
-    transitions: Srv<EmptyRequest, GetAvailableTransitionsResponse>,
-    graph: Srv<EmptyRequest, GetAvailableTransitionsResponse>,
+    change: Server<ChangeStateRequest, ChangeStateResponse>,
+    get: Server<EmptyRequest, GetStateResponse>,
+    states: Server<EmptyRequest, GetAvailableStatesResponse>,
+    transitions: Server<EmptyRequest, GetAvailableTransitionsResponse>,
+    graph: Server<EmptyRequest, GetAvailableTransitionsResponse>,
     events: Publisher<TransitionEvent>,
 }
 
@@ -43,7 +32,7 @@ fn server<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Messag
     fqn: &str,
     service: &str,
     ty: &str,
-) -> Result<Srv<Req, Resp>, RosError> {
+) -> Result<Server<Req, Resp>, RosError> {
     let qos = service_qos();
     let (full, name) = parameter_service(fqn, service)?;
     ros.inner()

@@ -5,7 +5,6 @@
 use std::time::{Duration, Instant};
 
 use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History};
 use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
     SetParametersRequest, SetParametersResponse,
@@ -26,9 +25,7 @@ pub struct ParamClient {
 impl ParamClient {
     /// Clients of node `target`'s (`/ns/name`) parameter services.
     pub fn new(node: &mut RosNode, target: &str) -> Result<Self, RosError> {
-        let qos = QosProfile::publisher_default()
-            .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 10 });
+        let qos = crate::runtime::service_qos();
         let target = target.trim_end_matches('/').to_string();
         fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
             node: &mut RosNode,

@@ -14,7 +14,6 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ros2_client::parameters::raw;
-use ros2_client::qos::{Durability, History};
 use ros2_client::rcl_interfaces::*;
 use ros2_client::{Message, Name, ServiceMapping, ServiceTypeName};
 
@@ -211,9 +210,7 @@ pub fn serve(
     stop: Arc<AtomicBool>,
     clock: crate::logging::Clock,
 ) -> Result<(), RosError> {
-    let qos = QosProfile::publisher_default()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
+    let qos = crate::runtime::service_qos();
     fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
         node: &mut ros2_client::Node,
         fqn: &str,

@@ -808,11 +808,17 @@ impl Drop for RosNode {
     }
 }
 
+/// Services' QoS as rclcpp's: reliable, volatile, keep-last 10 (the
+/// parameter, lifecycle and action services).
+pub fn service_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
 /// Action QoS as ROS 2 clients expect it (status transient-local).
 pub fn action_server_qos() -> ros2_client::action::ActionServerQosPolicies {
-    let service = QosProfile::publisher_default()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
+    let service = service_qos();
     ros2_client::action::ActionServerQosPolicies {
         goal_service: service.clone(),
         result_service: service.clone(),
@@ -825,9 +831,7 @@ pub fn action_server_qos() -> ros2_client::action::ActionServerQosPolicies {
 }
 
 pub fn action_client_qos() -> ros2_client::action::ActionClientQosPolicies {
-    let service = QosProfile::publisher_default()
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
+    let service = service_qos();
     ros2_client::action::ActionClientQosPolicies {
         goal_service: service.clone(),
         result_service: service.clone(),

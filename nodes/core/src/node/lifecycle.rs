@@ -194,12 +194,6 @@ impl std::fmt::Display for Refused {
     }
 }
 
-/// A change of state, for `~/transition_event`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Change {
-    pub edge: Edge,
-}
-
 /// A node's lifecycle state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Lifecycle {
@@ -229,13 +223,14 @@ impl Lifecycle {
     /// Runs transition `id` (or, with id 0, the one labelled `label`, as
     /// rclcpp's change_state takes either): into its transition state, the
     /// hook, out by its outcome, through errorprocessing on an error. The
-    /// changes in order; `Ok(true)` when the hook succeeded.
+    /// edges taken in order (for `~/transition_event`); `Ok(true)` when
+    /// the hook succeeded.
     pub fn change(
         &mut self,
         id: u8,
         label: &str,
         mut hook: impl FnMut(Hook) -> Outcome,
-    ) -> Result<(bool, Vec<Change>), Refused> {
+    ) -> Result<(bool, Vec<Edge>), Refused> {
         let start = self
             .available()
             .find(|e| {
@@ -254,7 +249,7 @@ impl Lifecycle {
                 },
                 state: state_label(self.state),
             })?;
-        let mut changes = vec![Change { edge: start }];
+        let mut changes = vec![start];
         self.state = start.to;
         let mut succeeded = None;
         // At most twice: the transition's hook, then errorprocessing's.
@@ -270,7 +265,7 @@ impl Lifecycle {
                 .iter()
                 .find(|e| e.from == self.state && e.label == label)
                 .expect("every transition state has its three outcomes");
-            changes.push(Change { edge: out });
+            changes.push(out);
             self.state = out.to;
         }
         Ok((succeeded.unwrap_or(false), changes))
@@ -297,9 +292,9 @@ pub fn description(e: &Edge) -> TransitionDescription {
     }
 }
 
-/// A change as lifecycle_msgs/TransitionEvent at `timestamp` [ns].
-pub fn event(c: &Change, timestamp: u64) -> TransitionEvent {
-    let d = description(&c.edge);
+/// An edge taken, as lifecycle_msgs/TransitionEvent at `timestamp` [ns].
+pub fn event(e: &Edge, timestamp: u64) -> TransitionEvent {
+    let d = description(e);
     TransitionEvent {
         timestamp,
         transition: d.transition,
@@ -337,8 +332,8 @@ mod tests {
             assert_eq!(n.state(), state);
             // The request into its transition state, then its success.
             assert_eq!(changes.len(), 2);
-            assert_eq!(changes[0].edge.id, id);
-            assert_eq!(changes[1].edge.label, SUCCESS);
+            assert_eq!(changes[0].id, id);
+            assert_eq!(changes[1].label, SUCCESS);
         }
         assert_eq!(
             hooks,
@@ -375,7 +370,7 @@ mod tests {
         // Shutdown by label picks the edge of the current state.
         n.change(0, "activate", ok).unwrap();
         let (_, c) = n.change(0, "shutdown", ok).unwrap();
-        assert_eq!(c[0].edge.id, Transition::TRANSITION_ACTIVE_SHUTDOWN);
+        assert_eq!(c[0].id, Transition::TRANSITION_ACTIVE_SHUTDOWN);
     }
 
     #[test]
@@ -395,7 +390,7 @@ mod tests {
             })
             .unwrap();
         assert!(!done);
-        let path: Vec<u8> = c.iter().map(|c| c.edge.to).collect();
+        let path: Vec<u8> = c.iter().map(|c| c.to).collect();
         assert_eq!(path, [ACTIVATING, ERRORPROCESSING, UNCONFIGURED]);
         // Errorprocessing that cannot recover: finalized.
         n.change(1, "", ok).unwrap();
@@ -426,9 +421,6 @@ mod tests {
             ("configure", "unconfigured", "configuring")
         );
         assert_eq!(STATES.map(state_label).len(), 11);
-        assert_eq!(
-            event(&Change { edge: GRAPH[1] }, 7).goal_state,
-            state_msg(INACTIVE)
-        );
+        assert_eq!(event(&GRAPH[1], 7).goal_state, state_msg(INACTIVE));
     }
 }

@@ -24,7 +24,7 @@ pub use operator::EstopSchedule;
 pub use sim::SimNode;
 
 use super::Diagnostic;
-use super::lifecycle::{self, Change, Hook, Lifecycle, Outcome, Refused};
+use super::lifecycle::{self, Edge, Hook, Lifecycle, Outcome, Refused};
 use super::ports::{Direction, Ports, Qos};
 use crate::error::Error;
 use crate::sim::SimError;
@@ -337,7 +337,7 @@ impl<T: Transport> Executor<T> {
         id: u8,
         label: &str,
         now: Stamp,
-    ) -> Result<(bool, Vec<Change>), Refused> {
+    ) -> Result<(bool, Vec<Edge>), Refused> {
         let Some(lifecycle) = self.slots[slot].lifecycle.as_mut() else {
             return Err(Refused {
                 transition: if id != 0 {
