@@ -231,7 +231,7 @@ def lifecycle(node, target, topic):
     out = {"steps": [], "available": {}}
     spin(1.5)
     out["steps"].append({"ask": "start", "success": True, "state": state(),
-                         "messages": counted["n"]})
+                         "messages": counted["n"], "at": time.time()})
     out["available"][str(state())] = [
         t.transition.id for t in srv("transitions", GetAvailableTransitions.Request())
         .available_transitions]
@@ -239,11 +239,13 @@ def lifecycle(node, target, topic):
                 Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE,
                 Transition.TRANSITION_CLEANUP, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN]:
         counted["n"] = 0
+        # When it was asked (unix time): a device's log is read against it.
+        at = time.time()
         r = srv("change", ChangeState.Request(transition=Transition(id=ask)))
         spin(1.0)
         s = state()
         out["steps"].append({"ask": ask, "success": r.success, "state": s,
-                             "messages": counted["n"]})
+                             "messages": counted["n"], "at": at})
         out["available"].setdefault(str(s), [
             t.transition.id for t in srv("transitions", GetAvailableTransitions.Request())
             .available_transitions])

@@ -436,12 +436,9 @@ cat base_1.out base_2.out master.out dxl.out
     assert!(base["commands_ignored"].as_u64().unwrap() > 50, "{base}");
 
     // The goals log: unix time, id, goal.
-    let log = std::fs::read_to_string(&goals_log).unwrap();
-    let goals: Vec<(f64, u8, i32)> = log
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
+    let goals: Vec<(f64, u8, i32)> = common::csv_rows(&goals_log)
+        .into_iter()
+        .map(|v| {
             (
                 v[0].parse().unwrap(),
                 v[1].parse().unwrap(),

@@ -856,6 +856,69 @@ kill -INT $(jobs -p); wait
 /// publishes nothing until activated, each transition's state is what ROS 2
 /// says, an invalid transition is refused as ROS 2 refuses it (success
 /// false, the state kept), and every change is on ~/transition_event.
+/// A lifecycle walk of the peer (`ros2_peer.py lifecycle`): per step, what
+/// it asked, whether it succeeded, the state after it, the messages on the
+/// topic it counted in the second after it and when it asked (unix time).
+struct Walk {
+    seen: Value,
+    steps: Vec<(Value, bool, u64, u64, f64)>,
+}
+
+/// Start: unconfigured, silent. Activate from there: refused, nothing
+/// changes. Configure: inactive, silent. Activate: active, streaming.
+/// Deactivate, cleanup, shutdown: inactive, unconfigured, finalized.
+fn walked(docs: &[Value], err: &str, streaming: u64) -> Walk {
+    let seen = docs
+        .iter()
+        .find(|d| d.get("steps").is_some())
+        .unwrap_or_else(|| panic!("{docs:?}\n{err}"))
+        .clone();
+    eprintln!("{seen}");
+    let steps: Vec<(Value, bool, u64, u64, f64)> = seen["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["ask"].clone(),
+                s["success"].as_bool().unwrap(),
+                s["state"].as_u64().unwrap(),
+                s["messages"].as_u64().unwrap(),
+                s["at"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let want = [
+        ("start".into(), true, 1),
+        (3.into(), false, 1),
+        (1.into(), true, 2),
+        (3.into(), true, 3),
+        (4.into(), true, 2),
+        (2.into(), true, 1),
+        (5.into(), true, 4),
+    ];
+    for (k, ((ask, ok, state, ..), (w_ask, w_ok, w_state))) in steps.iter().zip(&want).enumerate() {
+        assert_eq!(
+            (ask, *ok, *state),
+            (w_ask, *w_ok, *w_state),
+            "step {k}: {seen}"
+        );
+    }
+    assert_eq!(steps.len(), want.len());
+    let messages: Vec<u64> = steps.iter().map(|s| s.3).collect();
+    assert_eq!(
+        &messages[..3],
+        [0, 0, 0],
+        "nothing before activate: {messages:?}"
+    );
+    assert!(messages[3] > streaming, "active for 1 s: {messages:?}");
+    assert!(
+        messages[4..].iter().all(|&n| n < 20),
+        "deactivated: {messages:?}"
+    );
+    Walk { seen, steps }
+}
+
 #[test]
 fn rclpy_walks_a_managed_node_through_its_lifecycle() {
     let Some(py) = common::python("rclpy, lifecycle_msgs.srv, sensor_msgs.msg") else {
@@ -873,55 +936,7 @@ kill -INT $sim; wait $sim
     let Some((docs, err)) = run(&py, script, &["peer_exit"]) else {
         return;
     };
-    let seen = docs
-        .iter()
-        .find(|d| d.get("steps").is_some())
-        .unwrap_or_else(|| panic!("{docs:?}\n{err}"));
-    eprintln!("{seen}");
-    let steps: Vec<(Value, bool, u64, u64)> = seen["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            (
-                s["ask"].clone(),
-                s["success"].as_bool().unwrap(),
-                s["state"].as_u64().unwrap(),
-                s["messages"].as_u64().unwrap(),
-            )
-        })
-        .collect();
-    // Start: unconfigured, silent. Activate from there: refused, nothing
-    // changes. Configure: inactive, silent. Activate: active, streaming.
-    // Deactivate, cleanup, shutdown: inactive, unconfigured, finalized.
-    let want = [
-        ("start".into(), true, 1),
-        (3.into(), false, 1),
-        (1.into(), true, 2),
-        (3.into(), true, 3),
-        (4.into(), true, 2),
-        (2.into(), true, 1),
-        (5.into(), true, 4),
-    ];
-    for (k, ((ask, ok, state, _), (w_ask, w_ok, w_state))) in steps.iter().zip(&want).enumerate() {
-        assert_eq!(
-            (ask, *ok, *state),
-            (w_ask, *w_ok, *w_state),
-            "step {k}: {seen}"
-        );
-    }
-    assert_eq!(steps.len(), want.len());
-    let messages: Vec<u64> = steps.iter().map(|s| s.3).collect();
-    assert_eq!(
-        &messages[..3],
-        [0, 0, 0],
-        "nothing before activate: {messages:?}"
-    );
-    assert!(messages[3] > 100, "active for 1 s: {messages:?}");
-    assert!(
-        messages[4..].iter().all(|&n| n < 20),
-        "deactivated: {messages:?}"
-    );
+    let Walk { seen, .. } = walked(&docs, &err, 100);
     let available = &seen["available"];
     assert_eq!(available["1"], serde_json::json!([1, 5]), "{available}");
     assert_eq!(available["2"], serde_json::json!([2, 3, 6]), "{available}");
@@ -937,4 +952,86 @@ kill -INT $sim; wait $sim
     let first = serde_json::json!([[1, 1, 10], [10, 10, 2], [3, 2, 13], [30, 13, 3]]);
     assert_eq!(events.len(), 10, "{events:?}");
     assert_eq!(serde_json::json!(events[..4]), first, "{events:?}");
+}
+
+/// The base on emulated hardware, walked by rclpy: the servos' side logs
+/// every register write, read against when each transition was asked.
+#[test]
+fn rclpy_walks_a_base_on_emulated_winches_and_nothing_moves_before_activate() {
+    let Some(py) = common::python("rclpy, lifecycle_msgs.srv, sensor_msgs.msg") else {
+        return;
+    };
+    let dir = common::scratch("managed-base-hw");
+    let writes_log = dir.join("writes.csv");
+    let script = format!(
+        r#"
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+d={dir}
+# Found as after a power-on: position mode (3), torque off.
+$TAUT hw emulate dynamixel --link $d/ttyDXL --ids 11,12 --position 1000 --writes-log {log} > $d/dxl.out 2> $d/dxl.err &
+dxl=$!
+$TAUT hw emulate loadcell --link $d/ttyLC --raw 2500,2500 --noise 20 > $d/lc.out 2> $d/lc.err &
+lc=$!
+sleep 0.5
+$TAUT base --ros-args -r __ns:=/base_1 -p robot:=params/robots/mcdpr_4base_8cable.yaml -p base_id:=1 \
+  -p managed:=true -p hardware:=dynamixel -p dynamixel.port:=$d/ttyDXL -p dynamixel.ids:=[11,12] \
+  -p dynamixel.torque_off_at_exit:=true -p loadcell.port:=$d/ttyLC -p loadcell.offset:=[0.0,0.0] \
+  -p loadcell.gain:=[1000.0,1000.0] -p safety.tension_trips:=false > $d/base.out 2> $d/base.err &
+base=$!
+$PY tests/interop/ros2_peer.py lifecycle /base_1/base /base_1/winch/joint_states
+echo "{{\"peer_exit\": $?}}"
+kill -INT $base; wait $base
+echo "{{\"base_exit\": $?}}"
+kill -INT $dxl $lc; wait $dxl $lc
+cat $d/base.err >&2
+"#,
+        dir = dir.display(),
+        log = writes_log.display(),
+    );
+    let Some((docs, err)) = run(&py, &script, &["peer_exit", "base_exit"]) else {
+        return;
+    };
+    // The base runs at 100 Hz while active.
+    let Walk { steps, .. } = walked(&docs, &err, 50);
+    let at = |k: usize| steps[k].4;
+    let (activate, deactivate, cleanup) = (at(3), at(4), at(5));
+    let writes: Vec<(f64, u8, String, i64)> = common::csv_rows(&writes_log)
+        .into_iter()
+        .map(|v| {
+            let (t, id, value) = (v[0].parse(), v[1].parse(), v[3].parse());
+            (t.unwrap(), id.unwrap(), v[2].clone(), value.unwrap())
+        })
+        .collect();
+    // Nothing is written before activate: configure read and checked.
+    let before: Vec<_> = writes.iter().filter(|w| w.0 < activate).collect();
+    assert!(before.is_empty(), "written before activate: {before:?}");
+    let of = |from: f64, to: f64, register: &str| -> Vec<(u8, i64)> {
+        writes
+            .iter()
+            .filter(|w| w.0 >= from && w.0 < to && w.2 == register)
+            .map(|w| (w.1, w.3))
+            .collect()
+    };
+    // Activate, each servo: torque off for the EEPROM, extended position
+    // mode (4), goal = present (1000), torque on.
+    let armed = of(activate, deactivate, "torque_enable");
+    assert_eq!(armed, [(11, 0), (11, 1), (12, 0), (12, 1)], "{writes:?}");
+    let modes = of(activate, deactivate, "operating_mode");
+    assert_eq!(modes, [(11, 4), (12, 4)], "{writes:?}");
+    let goals = of(activate, deactivate, "goal_position");
+    assert_eq!(goals[..2], [(11, 1000), (12, 1000)], "{writes:?}");
+    // Active and holding, without a master: each period's goal is where
+    // the servos are (within a count of the loop's rounding).
+    assert!(goals.len() > 50, "{} goals while active", goals.len());
+    assert!(goals.iter().all(|g| (g.1 - 1000).abs() <= 1), "{goals:?}");
+    // Deactivated: the goals stop (the hook's goal = present, and none
+    // after the last period); the torque stays on.
+    let held = of(deactivate + 0.2, cleanup, "goal_position");
+    assert!(held.is_empty(), "goals while inactive: {held:?}");
+    assert!(of(deactivate, cleanup, "torque_enable").is_empty());
+    // Cleanup closes the bus holding, torque off (torque_off_at_exit).
+    let off = of(cleanup, f64::INFINITY, "torque_enable");
+    assert_eq!(off, [(11, 0), (12, 0)], "{writes:?}");
+    let after = of(cleanup + 0.2, f64::INFINITY, "goal_position");
+    assert!(after.is_empty(), "goals after cleanup: {after:?}");
 }

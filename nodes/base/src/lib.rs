@@ -42,8 +42,10 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         e => RosError::Params(cfg.params.error(e.field(), e.to_string())),
     })?;
     // The hardware opens first: a wrong port, baud, id or model stops the
-    // node here, naming the parameter, before anything moves.
-    let winches = open_hardware(&core, &robot, &cfg.params)?;
+    // node here, naming the parameter, before anything moves. A managed
+    // base opens it at configure and arms it at activate.
+    let managed = taut_core::params::Reader::new(&cfg.params).bool("managed", false)?;
+    let winches = open_hardware(&core, &robot, &cfg.params, managed)?;
     let name = cfg.fqn();
     let live = LiveParameters::new(BaseParams::LIVE, BaseParams::from_params);
     let ros = RosNode::with_live(cfg, Some(live))?;
@@ -75,18 +77,24 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
 }
 
 /// The Dynamixel servos and load cells of `hardware: dynamixel` (None: the
-/// simulator's topics).
+/// simulator's topics), open and armed, or closed for a managed base.
 fn open_hardware(
     core: &BaseCore,
     robot: &Robot,
     params: &Parameters,
+    managed: bool,
 ) -> Result<Option<Box<dyn WinchInterface>>, RosError> {
     let Hardware::Dynamixel { bus, load_cells } = &core.params().hardware else {
         return Ok(None);
     };
     let winch = robot.winch.as_ref().expect("checked by BaseCore::new");
-    let hw = Winches::open(bus, load_cells, winch, core.params().reading_timeout)
-        .map_err(|e| RosError::Params(params.error(e.field, e.message)))?;
+    let max_age = core.params().reading_timeout;
+    let hw = if managed {
+        Winches::closed(bus, load_cells, winch, max_age)
+    } else {
+        Winches::open(bus, load_cells, winch, max_age)
+            .map_err(|e| RosError::Params(params.error(e.field, e.message)))?
+    };
     Ok(Some(Box::new(hw)))
 }
 

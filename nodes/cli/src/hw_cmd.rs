@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use clap::Subcommand;
-use taut_core::hw::dynamixel::{self, Bus, Device, Fault};
+use taut_core::hw::dynamixel::{self, Bus, Device, Fault, reg};
 use taut_core::hw::loadcell::Calibration;
 use taut_core::params::Parameters;
 use taut_hw::emulator::{LoadCellBoard, Serving, serve_dynamixel, serve_loadcell};
@@ -53,9 +53,14 @@ pub enum EmulateCommand {
         /// Faults: `ID:silent`, `ID:bad_crc` or `ID:hardware=BITS`.
         #[arg(long)]
         fault: Vec<String>,
-        /// Each goal position written, as CSV `unix_time,id,goal`.
+        /// Each change of a goal position, as CSV `unix_time,id,goal`.
         #[arg(long)]
         goals_log: Option<PathBuf>,
+        /// Every register write the servos took, as CSV
+        /// `unix_time,id,register,value` (register: goal_position,
+        /// torque_enable, operating_mode or the address).
+        #[arg(long)]
+        writes_log: Option<PathBuf>,
     },
     /// A load-cell board sending `$TLC` frames (docs/LOADCELL_PROTOCOL.md).
     Loadcell {
@@ -123,7 +128,11 @@ pub fn run(cmd: HwCommand) -> Result<(), Failure> {
             position,
             fault,
             goals_log,
-        }) => emulate_dynamixel(&link, &ids, &model, position, &fault, goals_log.as_deref()),
+            writes_log,
+        }) => {
+            let logs = [goals_log.as_deref(), writes_log.as_deref()];
+            emulate_dynamixel(&link, &ids, &model, position, &fault, logs)
+        }
         HwCommand::Emulate(EmulateCommand::Loadcell {
             link,
             raw,
@@ -231,7 +240,7 @@ fn emulate_dynamixel(
     model: &str,
     position: i32,
     faults: &[String],
-    goals_log: Option<&Path>,
+    [goals_log, writes_log]: [Option<&Path>; 2],
 ) -> Result<(), Failure> {
     let names = || {
         dynamixel::MODELS
@@ -271,15 +280,8 @@ fn emulate_dynamixel(
             .ok_or_else(|| Failure::Input(format!("--fault {f}: no servo {id} in --ids")))?
             .fault = fault;
     }
-    let mut log = match goals_log {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
-            |e| Failure::Input(format!("--goals-log {}: {e}", p.display())),
-        )?)),
-        None => None,
-    };
-    if let Some(l) = &mut log {
-        writeln!(l, "unix_time,id,goal").map_err(io)?;
-    }
+    let mut log = csv_log(goals_log, "--goals-log", "unix_time,id,goal")?;
+    let mut writes = csv_log(writes_log, "--writes-log", "unix_time,id,register,value")?;
     let pty = open_pty(link)?;
     let stop = stop_flag()?;
     let unplugged = Arc::new(AtomicBool::new(false));
@@ -299,12 +301,26 @@ fn emulate_dynamixel(
     }
     let mut on_goal = |id: u8, goal: i32| {
         if let Some(l) = &mut log {
-            let t = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .unwrap_or(Duration::ZERO)
-                .as_secs_f64();
             // Flushed per line: a test reads it while we run.
-            let _ = writeln!(l, "{t:.6},{id},{goal}").and_then(|_| l.flush());
+            let _ = writeln!(l, "{:.6},{id},{goal}", unix_time()).and_then(|_| l.flush());
+        }
+    };
+    let mut on_write = |id: u8, address: u16, value: u32| {
+        if let Some(l) = &mut writes {
+            let register = match address {
+                a if a == reg::GOAL_POSITION.0 => "goal_position".to_string(),
+                a if a == reg::TORQUE_ENABLE.0 => "torque_enable".to_string(),
+                a if a == reg::OPERATING_MODE.0 => "operating_mode".to_string(),
+                a => a.to_string(),
+            };
+            // A goal is signed (multi-turn counts).
+            let value = if address == reg::GOAL_POSITION.0 {
+                (value as i32).to_string()
+            } else {
+                value.to_string()
+            };
+            let t = unix_time();
+            let _ = writeln!(l, "{t:.6},{id},{register},{value}").and_then(|_| l.flush());
         }
     };
     let served = serve_dynamixel(
@@ -314,6 +330,7 @@ fn emulate_dynamixel(
             stop: &stop,
             unplugged: &unplugged,
             on_goal: &mut on_goal,
+            on_write: &mut on_write,
         },
     )
     .map_err(io)?;
@@ -325,6 +342,31 @@ fn emulate_dynamixel(
         toggles.load(Ordering::Relaxed).div_ceil(2)
     );
     Ok(())
+}
+
+/// A CSV log with its header (None: not asked for).
+fn csv_log(
+    path: Option<&Path>,
+    flag: &str,
+    header: &str,
+) -> Result<Option<std::io::BufWriter<std::fs::File>>, Failure> {
+    let Some(p) = path else {
+        return Ok(None);
+    };
+    let file = std::fs::File::create(p)
+        .map_err(|e| Failure::Input(format!("{flag} {}: {e}", p.display())))?;
+    let mut l = std::io::BufWriter::new(file);
+    writeln!(l, "{header}")
+        .and_then(|_| l.flush())
+        .map_err(io)?;
+    Ok(Some(l))
+}
+
+fn unix_time() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO)
+        .as_secs_f64()
 }
 
 fn collect(port: &PortArgs) -> Result<Vec<taut_core::hw::loadcell::Frame>, Failure> {

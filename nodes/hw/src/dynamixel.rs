@@ -1,8 +1,10 @@
 //! The winches' Dynamixel bus on the host (Protocol 2.0).
 //!
-//! Start-up goes through the `dynamixel2` crate's transactions: ping (model
-//! check), the hardware error status, an optional reboot, the operating
-//! mode, the goal set to the present position, torque on. Each control
+//! Start-up goes through the `dynamixel2` crate's transactions, in two
+//! stages (a managed base's configure and activate): the check writes
+//! nothing (ping and model, the hardware error status, an optional reboot,
+//! the present positions); arming sets the operating mode, the goal to the
+//! present position, torque on. Each control
 //! period then sends one sync write of goal positions and one sync read of
 //! present current, velocity and position (126..136), encoded and parsed by
 //! `taut_core::hw::dynamixel`: dynamixel2 0.9.1 pairs sync-read replies by
@@ -135,10 +137,10 @@ fn is_timeout(e: &dynamixel2::TransferError) -> bool {
 }
 
 impl Servos {
-    /// Opens the bus and brings every servo up holding where it is: ping
-    /// and model check, hardware errors (a reboot only with
-    /// `reboot_on_error`), torque off, operating mode, goal = present
-    /// position, torque on. Returns the servos and their positions.
+    /// Opens the bus and checks every servo, writing nothing (the torque
+    /// stays as found; a reboot only with `reboot_on_error`): ping and
+    /// model, hardware errors, present positions. Returns the servos and
+    /// their positions; [`Servos::hold`] then arms them.
     pub fn open(params: &DynamixelParams) -> Result<(Self, Vec<i32>), BusError> {
         let port = SerialPort::open(Path::new(&params.port), params.baud).map_err(|source| {
             BusError::Open {
@@ -153,7 +155,7 @@ impl Servos {
             stats: BusStats::default(),
         };
         servos.port.set_read_timeout(Duration::from_millis(1))?;
-        let positions = servos.start()?;
+        let positions = servos.check()?;
         Ok((servos, positions))
     }
 
@@ -163,7 +165,7 @@ impl Servos {
         Bus::new(clone).map_err(|e| BusError::Io(std::io::Error::other(e.to_string())))
     }
 
-    fn start(&mut self) -> Result<Vec<i32>, BusError> {
+    fn check(&mut self) -> Result<Vec<i32>, BusError> {
         let p = self.params.clone();
         let mut bus = self.transactions()?;
         // Ping every id first: none answering is a port or baud problem.
@@ -232,12 +234,20 @@ impl Servos {
                 }
             }
         }
-        self.hold_all(&mut bus)
+        p.ids
+            .iter()
+            .map(|&id| {
+                let r = bus.read_u32(id, reg::PRESENT_POSITION.0);
+                Ok(r.map_err(|e| transfer_error(id, e))?.data as i32)
+            })
+            .collect()
     }
 
-    /// Torque off, the operating mode, goal = present, torque on: the
-    /// winches hold where they are. Returns the positions.
-    fn hold_all(&mut self, bus: &mut Bus<Vec<u8>, Vec<u8>>) -> Result<Vec<i32>, BusError> {
+    /// Arms the servos holding where they are: the operating mode (with the
+    /// torque off: an EEPROM write), goal = present, torque on. Returns the
+    /// positions.
+    pub fn hold(&mut self) -> Result<Vec<i32>, BusError> {
+        let mut bus = self.transactions()?;
         let p = &self.params;
         let mut positions = Vec::new();
         for &id in &p.ids {
@@ -378,16 +388,26 @@ impl Servos {
         Ok(out)
     }
 
+    /// Goal = present, the torque as it is: the winches stop where they
+    /// are (a managed base's deactivate).
+    pub fn stop_here(&mut self) -> Result<(), BusError> {
+        self.stop_and(false)
+    }
+
     /// At exit: the goals stay where the servos are; torque off only if
     /// `torque_off_at_exit` (the EE would drop).
     pub fn shut_down(&mut self) -> Result<(), BusError> {
+        self.stop_and(self.params.torque_off_at_exit)
+    }
+
+    fn stop_and(&mut self, torque_off: bool) -> Result<(), BusError> {
         let mut bus = self.transactions()?;
         for &id in &self.params.ids.clone() {
             let e = |e| transfer_error(id, e);
             let present = bus.read_u32(id, reg::PRESENT_POSITION.0).map_err(e)?.data;
             bus.write_u32(id, reg::GOAL_POSITION.0, present)
                 .map_err(e)?;
-            if self.params.torque_off_at_exit {
+            if torque_off {
                 bus.write_u8(id, reg::TORQUE_ENABLE.0, 0).map_err(e)?;
             }
         }

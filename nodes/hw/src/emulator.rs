@@ -23,12 +23,14 @@ pub struct Served {
 
 /// How `serve_dynamixel` runs: until `stop`; while `unplugged`, every
 /// byte is dropped unanswered (a pulled cable: the servos keep their goal
-/// and keep moving to it); each goal position written goes to `on_goal`
-/// (id, goal).
+/// and keep moving to it); each change of a goal position goes to
+/// `on_goal` (id, goal), and every register write to `on_write` (id,
+/// address, value).
 pub struct Serving<'a> {
     pub stop: &'a AtomicBool,
     pub unplugged: &'a AtomicBool,
     pub on_goal: &'a mut dyn FnMut(u8, i32),
+    pub on_write: &'a mut dyn FnMut(u8, u16, u32),
 }
 
 /// Serves `bus` on `pty`; the servos move by the wall clock.
@@ -53,7 +55,10 @@ pub fn serve_dynamixel(pty: &Pty, bus: &mut Bus, serving: Serving<'_>) -> std::i
         served.bytes_in += n as u64;
         let before = goals(bus);
         let reply = bus.feed(&buf[..n]);
-        for (d, was) in bus.devices.iter().zip(before) {
+        for (d, was) in bus.devices.iter_mut().zip(before) {
+            for (address, value) in d.written.drain(..) {
+                (serving.on_write)(d.id, address, value);
+            }
             let goal = d.get(reg::GOAL_POSITION);
             if goal != was {
                 (serving.on_goal)(d.id, goal as i32);

@@ -42,10 +42,12 @@ pub enum WinchEvent {
 pub struct Winches {
     servos: Option<Servos>,
     params: DynamixelParams,
-    load_cells: LoadCells,
+    cell_params: LoadCellParams,
+    /// The load cells' line (None: closed, before configure).
+    load_cells: Option<LoadCells>,
     calibration: Calibration,
     counts_per_metre: f64,
-    /// Counts at start, per servo.
+    /// Counts at the first configure, per servo (empty: never configured).
     zero: Vec<i32>,
     /// The latest positions read [counts].
     last: Vec<i32>,
@@ -73,35 +75,58 @@ pub struct OpenError {
     pub message: String,
 }
 
+impl std::fmt::Display for OpenError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+fn bus_error(e: BusError) -> OpenError {
+    OpenError {
+        field: e.field(),
+        message: e.to_string(),
+    }
+}
+
+/// How long configure waits for the load cells' first good frame.
+const FIRST_FRAME: std::time::Duration = std::time::Duration::from_secs(1);
+
 impl Winches {
-    /// Opens both ports; the servos come up holding where they are.
+    /// Opens both ports, checks them and arms the servos holding where
+    /// they are: an unmanaged base's start ([`Winches::configure`] then
+    /// [`Winches::activate`]).
     pub fn open(
         bus: &DynamixelParams,
         load_cells: &LoadCellParams,
         winch: &Winch,
         max_age: Span,
     ) -> Result<Self, OpenError> {
-        let (servos, zero) = Servos::open(bus).map_err(|e| OpenError {
-            field: e.field(),
-            message: e.to_string(),
-        })?;
-        let lc = LoadCells::open(std::path::Path::new(&load_cells.port), load_cells.baud).map_err(
-            |e| OpenError {
-                field: "loadcell.port",
-                message: format!("cannot open {}: {e}", load_cells.port),
-            },
-        )?;
-        Ok(Self {
-            servos: Some(servos),
+        let mut w = Self::closed(bus, load_cells, winch, max_age);
+        w.configure()?;
+        w.activate()?;
+        Ok(w)
+    }
+
+    /// The winches with both ports closed: a managed base's, until
+    /// configure.
+    pub fn closed(
+        bus: &DynamixelParams,
+        load_cells: &LoadCellParams,
+        winch: &Winch,
+        max_age: Span,
+    ) -> Self {
+        Self {
+            servos: None,
             params: bus.clone(),
-            load_cells: lc,
+            cell_params: load_cells.clone(),
+            load_cells: None,
             calibration: Calibration {
                 offset: load_cells.offset.clone(),
                 gain: load_cells.gain.clone(),
             },
             counts_per_metre: winch.counts_per_metre(),
-            last: zero.clone(),
-            zero,
+            last: Vec::new(),
+            zero: Vec::new(),
             lost: None,
             silent_since: None,
             retry_at: None,
@@ -110,7 +135,99 @@ impl Winches {
             max_age,
             write_failed: None,
             cells_failing: false,
-        })
+        }
+    }
+
+    /// Opens both ports and checks them, writing nothing to the servos (the
+    /// torque stays as found): ping, model, error bits, present positions,
+    /// and a good frame of every load cell within a second. The lengths
+    /// count from the first configure's positions; a later one (after a
+    /// cleanup) that finds them half a drum turn away refuses (the servos
+    /// lost power: their multi-turn count restarted).
+    pub fn configure(&mut self) -> Result<(), OpenError> {
+        let (servos, positions) = Servos::open(&self.params).map_err(bus_error)?;
+        let port = &self.cell_params.port;
+        let mut cells = LoadCells::open(std::path::Path::new(port), self.cell_params.baud)
+            .map_err(|e| OpenError {
+                field: "loadcell.port",
+                message: format!("cannot open {port}: {e}"),
+            })?;
+        let start = std::time::Instant::now();
+        let at =
+            |s: std::time::Instant| Stamp::ZERO + Span::from_nanos(s.elapsed().as_nanos() as i64);
+        while cells
+            .tensions(&self.calibration, self.max_age, at(start))
+            .is_none()
+        {
+            if start.elapsed() > FIRST_FRAME {
+                return Err(OpenError {
+                    field: "loadcell.port",
+                    message: format!(
+                        "no good frame of {} load cells on {port} in {} s{}: check the board, its baud rate and loadcell.offset's size",
+                        self.calibration.offset.len(),
+                        FIRST_FRAME.as_secs_f64(),
+                        cells
+                            .last_refusal
+                            .as_ref()
+                            .map_or(String::new(), |r| format!(" (last line refused: {r})"))
+                    ),
+                });
+            }
+            cells.poll(at(start)).map_err(|e| OpenError {
+                field: "loadcell.port",
+                message: format!("reading {port}: {e}"),
+            })?;
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        // The frames were stamped on configure's clock: the base's reads
+        // start afresh.
+        cells.latest = None;
+        if self.zero.is_empty() {
+            self.zero.clone_from(&positions);
+        } else if jumped(&positions, &self.last) {
+            return Err(OpenError {
+                field: "dynamixel.port",
+                message: format!(
+                    "the servos are at other positions ({positions:?}, were {:?}): they lost power; restart the base node",
+                    self.last
+                ),
+            });
+        }
+        self.last = positions;
+        self.servos = Some(servos);
+        self.load_cells = Some(cells);
+        self.lost = None;
+        Ok(())
+    }
+
+    /// Arms the servos holding where they are (the operating mode, goal =
+    /// present, torque on).
+    pub fn activate(&mut self) -> Result<(), OpenError> {
+        let servos = self.servos.as_mut().ok_or_else(|| OpenError {
+            field: "dynamixel.port",
+            message: "not configured".into(),
+        })?;
+        self.last = servos.hold().map_err(bus_error)?;
+        self.silent_since = None;
+        self.health_at = None;
+        Ok(())
+    }
+
+    /// Stops the winches where they are (goal = present, torque on).
+    pub fn deactivate(&mut self) -> Result<(), String> {
+        match self.servos.as_mut() {
+            Some(s) => s.stop_here().map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
+    }
+
+    /// Holds (torque as `dynamixel.torque_off_at_exit`) and closes both
+    /// ports.
+    pub fn close(&mut self) -> Result<(), String> {
+        let held = self.shut_down();
+        self.servos = None;
+        self.load_cells = None;
+        held
     }
 
     fn lose(&mut self, why: String, now: Stamp, events: &mut Vec<WinchEvent>) {
@@ -129,7 +246,11 @@ impl Winches {
         let mut events = Vec::new();
         // A failing load-cell port is reported once (its tensions go stale:
         // the base holds), and again after it recovered and failed anew.
-        match self.load_cells.poll(now) {
+        let Some(cells) = self.load_cells.as_mut() else {
+            // Closed: not configured (a managed base reads only when active).
+            return (None, events);
+        };
+        match cells.poll(now) {
             Err(e) if !self.cells_failing => {
                 self.cells_failing = true;
                 events.push(WinchEvent::LoadCells {
@@ -194,7 +315,8 @@ impl Winches {
             .collect();
         let effort = self
             .load_cells
-            .tensions(&self.calibration, self.max_age, now)
+            .as_ref()
+            .and_then(|c| c.tensions(&self.calibration, self.max_age, now))
             // No fresh frame: not a number, which the base refuses (its
             // loop holds) and counts.
             .unwrap_or_else(|| vec![f64::NAN; self.zero.len()]);
@@ -218,28 +340,29 @@ impl Winches {
             )),
             Err(e) => self.lose(e.to_string(), now, events),
         }
-        let counts = self.load_cells.stats();
+        let Some(cells) = self.load_cells.as_ref() else {
+            return;
+        };
+        let counts = cells.stats();
         let (f, r, l) = self.reported;
         if counts.1 > r || counts.2 > l {
             events.push(WinchEvent::LoadCells {
                 frames: counts.0 - f,
                 refused: counts.1 - r,
                 lost: counts.2 - l,
-                last_refusal: self.load_cells.last_refusal.as_ref().map(|r| r.to_string()),
+                last_refusal: cells.last_refusal.as_ref().map(|r| r.to_string()),
             });
         }
         self.reported = counts;
     }
 
     fn try_reconnect(&mut self, now: Stamp, events: &mut Vec<WinchEvent>) {
-        let s = match Servos::open(&self.params) {
+        let s = match Servos::open(&self.params).and_then(|(mut s, positions)| {
+            s.hold()?;
+            Ok((s, positions))
+        }) {
             Ok((s, positions)) => {
-                // A jump of half a drum turn: the servos lost their count.
-                let jumped = positions
-                    .iter()
-                    .zip(&self.last)
-                    .any(|(p, l)| (p - l).abs() > 2048);
-                if jumped {
+                if jumped(&positions, &self.last) {
                     self.lost = Some(format!(
                         "the servos came back at other positions ({positions:?}, were {:?}): they lost power; restart the base node",
                         self.last
@@ -289,6 +412,14 @@ impl Winches {
             None => Ok(()),
         }
     }
+}
+
+/// A jump of half a drum turn: the servos lost their count.
+fn jumped(positions: &[i32], last: &[i32]) -> bool {
+    positions
+        .iter()
+        .zip(last)
+        .any(|(p, l)| (p - l).abs() > 2048)
 }
 
 impl WinchEvent {
@@ -384,5 +515,21 @@ impl WinchInterface for Winches {
 
     fn shut_down(&mut self) -> Result<(), String> {
         Winches::shut_down(self)
+    }
+
+    fn configure(&mut self) -> Result<(), String> {
+        Winches::configure(self).map_err(|e| e.to_string())
+    }
+
+    fn activate(&mut self) -> Result<(), String> {
+        Winches::activate(self).map_err(|e| e.to_string())
+    }
+
+    fn deactivate(&mut self) -> Result<(), String> {
+        Winches::deactivate(self)
+    }
+
+    fn cleanup(&mut self) -> Result<(), String> {
+        self.close()
     }
 }

@@ -23,6 +23,8 @@ struct Emulated {
     stop: Arc<AtomicBool>,
     unplugged: Arc<AtomicBool>,
     goals: Arc<Mutex<Vec<(u8, i32)>>>,
+    /// Every register write (id, address, value).
+    writes: Arc<Mutex<Vec<(u8, u16, u32)>>>,
     thread: Option<JoinHandle<Bus>>,
 }
 
@@ -33,10 +35,17 @@ impl Emulated {
         let stop = Arc::new(AtomicBool::new(false));
         let unplugged = Arc::new(AtomicBool::new(false));
         let goals = Arc::new(Mutex::new(Vec::new()));
-        let (s, u, g) = (stop.clone(), unplugged.clone(), goals.clone());
+        let writes = Arc::new(Mutex::new(Vec::new()));
+        let (s, u, g, w) = (
+            stop.clone(),
+            unplugged.clone(),
+            goals.clone(),
+            writes.clone(),
+        );
         let thread = std::thread::spawn(move || {
             let mut bus = Bus::new(devices);
             let mut on_goal = |id, goal| g.lock().unwrap().push((id, goal));
+            let mut on_write = |id, address, value| w.lock().unwrap().push((id, address, value));
             serve_dynamixel(
                 &pty,
                 &mut bus,
@@ -44,6 +53,7 @@ impl Emulated {
                     stop: &s,
                     unplugged: &u,
                     on_goal: &mut on_goal,
+                    on_write: &mut on_write,
                 },
             )
             .expect("served");
@@ -54,6 +64,7 @@ impl Emulated {
             stop,
             unplugged,
             goals,
+            writes,
             thread: Some(thread),
         }
     }
@@ -97,13 +108,28 @@ fn start_up_holds_where_the_servos_are_then_one_sync_write_and_read_per_period()
     let emu = Emulated::new(devices);
     let (mut servos, zero) = Servos::open(&params(&emu.path, &[1, 2])).expect("opens");
     assert_eq!(zero, vec![1000, -5000]);
-    // Nothing moved at start: no goal other than the present positions.
-    assert!(
-        emu.goals
-            .lock()
-            .unwrap()
-            .iter()
-            .all(|g| *g == (1, 1000) || *g == (2, -5000))
+    // The check writes nothing: the torque stays as found.
+    assert_eq!(*emu.writes.lock().unwrap(), []);
+    // Armed: the mode (torque off first: EEPROM), goal = present, torque on.
+    assert_eq!(servos.hold().unwrap(), vec![1000, -5000]);
+    let (mode, goal, torque) = (
+        reg::OPERATING_MODE.0,
+        reg::GOAL_POSITION.0,
+        reg::TORQUE_ENABLE.0,
+    );
+    let x = Mode::ExtendedPosition as u32;
+    assert_eq!(
+        *emu.writes.lock().unwrap(),
+        [
+            (1, torque, 0),
+            (1, mode, x),
+            (1, goal, 1000),
+            (1, torque, 1),
+            (2, torque, 0),
+            (2, mode, x),
+            (2, goal, -5000i32 as u32),
+            (2, torque, 1)
+        ]
     );
 
     servos.write_goals(&[1100, -5100]).unwrap();
@@ -331,27 +357,135 @@ fn the_winches_read_lengths_and_tensions_hold_on_a_pulled_bus_and_come_back() {
     assert!(board.join().unwrap() > 0);
 }
 
-#[test]
-fn stale_load_cells_give_no_tension() {
-    let emu = Emulated::new(vec![Device::new(1, xm430(), 0)]);
-    // A board that sends nothing.
+/// A load-cell board on a pty, sending until its flag.
+struct Board {
+    path: String,
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<u64>,
+}
+
+fn board(channels: usize) -> Board {
     let cells = Pty::open(None).unwrap();
-    let lc = LoadCellParams {
-        port: cells.path.display().to_string(),
+    let path = cells.path.display().to_string();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let thread = std::thread::spawn(move || {
+        let board = LoadCellBoard {
+            raw: vec![2000; channels],
+            noise: 0,
+            rate: 200.0,
+            garble_every: 0,
+        };
+        serve_loadcell(&cells, &board, &s).unwrap()
+    });
+    Board { path, stop, thread }
+}
+
+fn cells(port: &str, channels: usize) -> LoadCellParams {
+    LoadCellParams {
+        port: port.to_string(),
         baud: 115_200,
-        offset: vec![0.0],
-        gain: vec![1.0],
-    };
-    let mut winches = Winches::open(
-        &params(&emu.path, &[1]),
-        &lc,
-        &winch(),
-        Span::from_millis(100),
-    )
-    .unwrap();
+        offset: vec![0.0; channels],
+        gain: vec![1000.0; channels],
+    }
+}
+
+#[test]
+fn stale_load_cells_give_no_tension_and_a_silent_board_refuses_configure() {
+    let emu = Emulated::new(vec![Device::new(1, xm430(), 0)]);
+    // A board that sends nothing: configure names the load cells' port.
+    let silent = Pty::open(None).unwrap();
+    let max_age = Span::from_millis(100);
+    let bus = params(&emu.path, &[1]);
+    let lc = cells(&silent.path.display().to_string(), 1);
+    let e = Winches::open(&bus, &lc, &winch(), max_age).err().unwrap();
+    assert_eq!(e.field, "loadcell.port", "{e}");
+    assert!(e.message.contains("no good frame of 1 load cells"), "{e}");
+    assert_eq!(*emu.writes.lock().unwrap(), [], "nothing was written");
+
+    // A board that stops: its last frame goes stale after max_age.
+    let b = board(1);
+    let mut winches = Winches::open(&bus, &cells(&b.path, 1), &winch(), max_age).unwrap();
+    // A frame on the base's clock (configure's were on its own).
+    std::thread::sleep(Duration::from_millis(20));
     let (s, _) = winches.read_events(Stamp::ZERO);
-    let s = s.expect("the servo answers");
-    assert_eq!(s.position, vec![0.0]);
-    assert!(s.effort[0].is_nan(), "no frame: no tension");
+    assert!(s.expect("the servo answers").effort[0].is_finite());
+    b.stop.store(true, Ordering::Relaxed);
+    b.thread.join().unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let (s, _) = winches.read_events(Stamp::ZERO + Span::from_millis(10));
+    let (s2, _) = winches.read_events(Stamp::ZERO + Span::from_millis(200));
+    assert_eq!(s.as_ref().unwrap().position, vec![0.0]);
+    assert!(
+        s2.expect("the servo answers").effort[0].is_nan(),
+        "stale: no tension"
+    );
+    emu.finish();
+}
+
+/// A managed base's stages on the servos' side: configure reads and
+/// writes nothing (the torque as found: here on, as a base left it),
+/// activate arms (goal = present, torque on), deactivate stops them where
+/// they are (goal = present only), cleanup holds and, with
+/// torque_off_at_exit, turns the torque off; a second configure counts
+/// from the first one's zero.
+#[test]
+fn the_winches_configure_writing_nothing_then_arm_stop_and_close() {
+    let mut devices = vec![Device::new(1, xm430(), 700), Device::new(2, xm430(), -300)];
+    for d in &mut devices {
+        d.set(reg::OPERATING_MODE, Mode::ExtendedPosition as u32);
+        d.set(reg::TORQUE_ENABLE, 1);
+    }
+    let emu = Emulated::new(devices);
+    let b = board(2);
+    let mut bus = params(&emu.path, &[1, 2]);
+    bus.torque_off_at_exit = true;
+    let (goal, torque) = (reg::GOAL_POSITION.0, reg::TORQUE_ENABLE.0);
+    let taken = || std::mem::take(&mut *emu.writes.lock().unwrap());
+    let mut w = Winches::closed(&bus, &cells(&b.path, 2), &winch(), Span::from_millis(100));
+    let (s, _) = w.read_events(Stamp::ZERO);
+    assert!(s.is_none(), "closed: nothing read");
+    w.configure().unwrap();
+    assert_eq!(taken(), [], "configure writes nothing");
+    w.activate().unwrap();
+    let want = [
+        (1, goal, 700),
+        (1, torque, 1),
+        (2, goal, -300i32 as u32),
+        (2, torque, 1),
+    ];
+    assert_eq!(taken(), want);
+    w.write_goals(&[0.001, 0.0]);
+    std::thread::sleep(Duration::from_millis(200));
+    let (s, _) = w.read_events(Stamp::ZERO);
+    let moved = s.expect("a state").position[0];
+    assert!(moved > 0.0009, "{moved}");
+    taken();
+    w.deactivate().unwrap();
+    let here = taken();
+    assert_eq!(here.len(), 2, "{here:?}");
+    assert!(
+        here.iter().all(|&(_, a, _)| a == goal),
+        "goals only: {here:?}"
+    );
+    w.close().unwrap();
+    let closed = taken();
+    assert_eq!(
+        closed
+            .iter()
+            .filter(|&&(_, a, v)| a == torque && v == 0)
+            .count(),
+        2,
+        "{closed:?}"
+    );
+    // Configured again: the lengths still count from the first zero.
+    w.configure().unwrap();
+    assert_eq!(taken(), []);
+    w.activate().unwrap();
+    let (s, _) = w.read_events(Stamp::ZERO);
+    assert!((s.expect("a state").position[0] - moved).abs() < 1e-4);
+    w.close().unwrap();
+    b.stop.store(true, Ordering::Relaxed);
+    b.thread.join().unwrap();
     emu.finish();
 }

@@ -7,7 +7,7 @@
 
 use ros2_client::{Server, ServiceMapping, ServiceTypeName};
 use taut_core::node::exec::{Executor, Node};
-use taut_core::node::lifecycle::{self, GRAPH, STATES};
+use taut_core::node::lifecycle::{self, GRAPH, Outcome, STATES};
 use taut_core::time::Stamp;
 use taut_msgs::{
     ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetAvailableStatesResponse,
@@ -72,11 +72,18 @@ impl LifecycleServer {
         while let Ok(Some((id, req))) = self.change.receive_request() {
             let t = &req.transition;
             let success = match exec.change_state(slot, node, t.id, &t.label, now) {
-                Ok((ok, changes)) => {
+                Ok((outcome, changes)) => {
                     for c in &changes {
                         let _ = self.events.publish(lifecycle::event(c, now.nanos() as u64));
                     }
-                    ok
+                    let state = lifecycle::state_label(changes.last().map_or(0, |c| c.to));
+                    let asked = changes.first().map_or("", |c| c.label);
+                    match &outcome {
+                        Outcome::Success => log::info!("{asked}: {state}"),
+                        Outcome::Failure(why) => log::warn!("{asked} failed ({why}): {state}"),
+                        Outcome::Error(why) => log::error!("{asked} failed ({why}): {state}"),
+                    }
+                    outcome == Outcome::Success
                 }
                 Err(refused) => {
                     log::warn!("{refused}");

@@ -153,6 +153,12 @@ impl Supervisor {
         None
     }
 
+    /// Forgets since when each cable is out of its band (a managed base's
+    /// activation after a pause: those times are not the cables' now).
+    pub fn rearm(&mut self) {
+        self.out_since.iter_mut().for_each(|o| *o = None);
+    }
+
     /// The load cells' readings [N]; true when they stopped the base now.
     pub fn tensions(&mut self, tensions: &[f64], now: Stamp) -> bool {
         let p = &self.params;

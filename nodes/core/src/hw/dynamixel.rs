@@ -322,6 +322,10 @@ pub struct Device {
     pub model: &'static Model,
     pub table: [u8; 256],
     pub fault: Fault,
+    /// The writes taken since the emulator's server last drained them
+    /// (address, value little-endian): what the host did, read on the
+    /// servos' side.
+    pub written: Vec<(u16, u32)>,
     /// Position as a real number of counts (the table holds it rounded).
     position: f64,
 }
@@ -333,6 +337,7 @@ impl Device {
             model,
             table: [0; 256],
             fault: Fault::None,
+            written: Vec::new(),
             position: position as f64,
         };
         d.set(reg::MODEL_NUMBER, model.number as u32);
@@ -440,6 +445,10 @@ impl Device {
             return Err(ERR_ACCESS);
         }
         self.table[a..a + data.len()].copy_from_slice(data);
+        let mut v = [0u8; 4];
+        let n = data.len().min(4);
+        v[..n].copy_from_slice(&data[..n]);
+        self.written.push((address, u32::from_le_bytes(v)));
         Ok(())
     }
 

@@ -29,6 +29,25 @@ pub trait WinchInterface {
     fn shut_down(&mut self) -> Result<(), String> {
         Ok(())
     }
+    /// A managed base's stages (ROS 2's lifecycle; an unmanaged base's
+    /// hardware comes up configured and active). Configure opens and
+    /// checks, writing nothing (the torque as found); an error names the
+    /// parameter to check.
+    fn configure(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+    /// Arms the winches holding where they are (torque on, goal = present).
+    fn activate(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+    /// Stops them where they are (goal = present, the torque on).
+    fn deactivate(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+    /// Holds as [`WinchInterface::shut_down`] does and closes.
+    fn cleanup(&mut self) -> Result<(), String> {
+        self.shut_down()
+    }
 }
 
 /// One [`WinchInterface::read`].

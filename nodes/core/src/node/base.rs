@@ -915,6 +915,16 @@ impl BaseCore {
         }
     }
 
+    /// A managed base's activation: the supervisor watches afresh (a time
+    /// out of band before the pause is not one now), the loop's first
+    /// period is a nominal one, and it controls from the next winch state,
+    /// not from one read before the pause.
+    pub fn arm(&mut self) {
+        self.supervisor.rearm();
+        self.last_now = None;
+        self.measured = None;
+    }
+
     /// One control period at `now`.
     pub fn step(&mut self, inputs: BaseInputs, now: Stamp) -> &BaseOutputs {
         self.out = BaseOutputs::default();

@@ -18,6 +18,7 @@ use super::exec::{
     BaseNode, EstopSchedule, Executor, InProcess, MasterNode, Node, Route, Schedule, SimNode,
     StepError,
 };
+use super::lifecycle::Outcome;
 use super::master::{MasterCore, MasterParams, MasterSummary};
 use super::sim::{SimCore, SimNodeParams, SimSummary};
 use super::task_run::{TaskRefusal, TaskUpdate};
@@ -349,9 +350,9 @@ fn bring_up(fleet: &mut Fleet, exec: &mut Executor<InProcess>) -> Result<(), Fle
                 &mut fleet.bases[k - 2]
             };
             match exec.change_state(k, node, 0, transition, Stamp::ZERO) {
-                Ok((true, _)) => {}
-                Ok((false, _)) => {
-                    let what = format!("{} failed to {transition}", node.name());
+                Ok((Outcome::Success, _)) => {}
+                Ok((Outcome::Failure(why) | Outcome::Error(why), _)) => {
+                    let what = format!("{} failed to {transition}: {why}", node.name());
                     return Err(FleetError::Lifecycle(what));
                 }
                 Err(refused) => return Err(FleetError::Lifecycle(refused.to_string())),

@@ -223,14 +223,14 @@ impl Lifecycle {
     /// Runs transition `id` (or, with id 0, the one labelled `label`, as
     /// rclcpp's change_state takes either): into its transition state, the
     /// hook, out by its outcome, through errorprocessing on an error. The
-    /// edges taken in order (for `~/transition_event`); `Ok(true)` when
-    /// the hook succeeded.
+    /// edges taken in order (for `~/transition_event`), after the
+    /// transition's hook's outcome (its reason when it did not succeed).
     pub fn change(
         &mut self,
         id: u8,
         label: &str,
         mut hook: impl FnMut(Hook) -> Outcome,
-    ) -> Result<(bool, Vec<Edge>), Refused> {
+    ) -> Result<(Outcome, Vec<Edge>), Refused> {
         let start = self
             .available()
             .find(|e| {
@@ -251,11 +251,10 @@ impl Lifecycle {
             })?;
         let mut changes = vec![start];
         self.state = start.to;
-        let mut succeeded = None;
+        let mut first = None;
         // At most twice: the transition's hook, then errorprocessing's.
         while !matches!(self.state, UNCONFIGURED | INACTIVE | ACTIVE | FINALIZED) {
             let outcome = hook(Hook::of(self.state));
-            succeeded.get_or_insert(outcome == Outcome::Success);
             let label = match outcome {
                 Outcome::Success => SUCCESS,
                 Outcome::Failure(_) => FAILURE,
@@ -267,8 +266,9 @@ impl Lifecycle {
                 .expect("every transition state has its three outcomes");
             changes.push(out);
             self.state = out.to;
+            first.get_or_insert(outcome);
         }
-        Ok((succeeded.unwrap_or(false), changes))
+        Ok((first.expect("a transition state runs its hook"), changes))
     }
 }
 
@@ -328,7 +328,7 @@ mod tests {
                     Outcome::Success
                 })
                 .unwrap();
-            assert!(done);
+            assert_eq!(done, Outcome::Success);
             assert_eq!(n.state(), state);
             // The request into its transition state, then its success.
             assert_eq!(changes.len(), 2);
@@ -379,7 +379,7 @@ mod tests {
         let (done, _) = n
             .change(1, "", |_| Outcome::Failure("no bus".into()))
             .unwrap();
-        assert!(!done);
+        assert_eq!(done, Outcome::Failure("no bus".into()));
         assert_eq!(n.state(), UNCONFIGURED);
         n.change(1, "", ok).unwrap();
         // An error while activating; errorprocessing recovers: unconfigured.
@@ -389,7 +389,7 @@ mod tests {
                 _ => Outcome::Success,
             })
             .unwrap();
-        assert!(!done);
+        assert_eq!(done, Outcome::Error("torque refused".into()));
         let path: Vec<u8> = c.iter().map(|c| c.to).collect();
         assert_eq!(path, [ACTIVATING, ERRORPROCESSING, UNCONFIGURED]);
         // Errorprocessing that cannot recover: finalized.

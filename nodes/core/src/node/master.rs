@@ -479,6 +479,8 @@ pub struct MasterCore {
     /// Time the trajectory stood still (lost bases).
     paused: Span,
     frozen_since: Option<Stamp>,
+    /// Deactivated (a managed master): the trajectory's time stands still.
+    held: bool,
     motion: Option<Move>,
     /// The running /follow_path task; it takes over from `motion`.
     task: Option<TaskRun>,
@@ -567,6 +569,7 @@ impl MasterCore {
             started: None,
             paused: Span::ZERO,
             frozen_since: None,
+            held: false,
             motion: None,
             task: None,
             task_feedback: None,
@@ -629,6 +632,8 @@ impl MasterCore {
         };
         let motion = if self.emergency_stop {
             Diagnostic::new(Level::Error, "emergency stop: holding")
+        } else if self.held {
+            Diagnostic::new(Level::Ok, "deactivated: holding")
         } else if !self.pretensioned {
             Diagnostic::new(Level::Ok, "pretensioning")
         } else if self.task.is_some() {
@@ -643,6 +648,20 @@ impl MasterCore {
 
     pub fn outputs(&self) -> &MasterOutputs {
         &self.out
+    }
+
+    /// A managed master's deactivation at `now`: the trajectory's time
+    /// stops here (the next step commands where the EE is due now, again
+    /// and again: the bases hold), until [`MasterCore::activate`].
+    pub fn deactivate(&mut self, now: Stamp) {
+        self.held = true;
+        self.frozen_since.get_or_insert(now);
+    }
+
+    /// Activated again: the trajectory goes on from where it stopped (once
+    /// the bases are heard again, as after a lost base).
+    pub fn activate(&mut self) {
+        self.held = false;
     }
 
     pub fn params(&self) -> &MasterParams {
@@ -1107,7 +1126,8 @@ impl MasterCore {
         // it resumes where the bases hold).
         let frozen = self.tracks.iter().any(|t| self.silent(t, now))
             || self.emergency_stop
-            || !self.pretensioned;
+            || !self.pretensioned
+            || self.held;
         if frozen {
             self.frozen_since.get_or_insert(now);
         } else if let Some(f) = self.frozen_since.take() {
@@ -1565,6 +1585,49 @@ mod tests {
         let s = m.summary();
         assert_eq!(s.bases_lost.len(), 1, "{:?}", s.bases_lost);
         assert_eq!(s.bases_lost[0].base, robot.bases[3].id);
+    }
+
+    /// A managed master deactivated mid-circle: its last command is where
+    /// the EE is due then, and after a pause the circle goes on from there,
+    /// not from where the pause would have put it.
+    #[test]
+    fn a_deactivated_master_holds_its_reference_and_resumes_where_it_stopped() {
+        let robot = robot();
+        let circle = [
+            ("hold_time", ParamValue::Double(0.0)),
+            ("circle.radius", ParamValue::Double(0.05)),
+            ("circle.period", ParamValue::Double(4.0)),
+        ];
+        let mut m = MasterCore::new(params(&circle).unwrap(), robot.clone()).unwrap();
+        let run = |m: &mut MasterCore, from: usize, to: usize| {
+            let mut last = None;
+            for k in from..to {
+                let t = k as f64 * 0.01;
+                let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+                last = step(m, &all, t).reference;
+            }
+            last.unwrap()
+        };
+        let before = run(&mut m, 0, 300);
+        m.deactivate(stamp_at(3.0));
+        let held = m.step(MasterInputs::default(), stamp_at(3.0)).unwrap();
+        let held_reference = held.reference.unwrap();
+        let dist = |a: &[f64; 6], b: &[f64; 6]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        // On the circle (0.05 m at 4 s a turn: 0.8 mm a period), one period on.
+        assert!(dist(&held_reference, &before) < 1e-3, "{held_reference:?}");
+        assert!(dist(&held_reference, &before) > 0.0);
+        let status = m.status(stamp_at(3.0));
+        assert!(status[2].message.contains("deactivated"), "{status:?}");
+        // Two seconds inactive (no steps), then activated: the reference
+        // moves on from the held one by a period's worth, not half a turn.
+        m.activate();
+        let after = run(&mut m, 500, 501);
+        assert!(
+            dist(&after, &held_reference) < 1e-3,
+            "{after:?} {held_reference:?}"
+        );
+        let status = m.status(stamp_at(5.01));
+        assert!(status[2].message.contains("following"), "{status:?}");
     }
 
     #[test]

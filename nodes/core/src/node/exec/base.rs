@@ -15,8 +15,9 @@ use crate::model::{PlanarPose, Robot};
 use crate::node::base::{BaseCore, BaseInputs, BaseOutputs, ImuIn, OdometryOut, WheelOdometry};
 use crate::node::codec;
 use crate::node::frames::{self, BaseFrames, Frame};
+use crate::node::lifecycle::{Hook, Outcome};
 use crate::node::ports::{Direction, Ports};
-use crate::node::{Heartbeat, scene};
+use crate::node::{Diagnostic, Heartbeat, Level, scene};
 use crate::time::{Span, Stamp};
 
 /// Port indices (None: not in this base's table).
@@ -316,5 +317,53 @@ impl Node for BaseNode {
             out.publish(self.at.diagnostics, msg);
         }
         Ok(())
+    }
+
+    /// A managed base's stages: configure opens and checks the hardware
+    /// (the torque as found); activate arms it holding where it is, and
+    /// the supervisor, and takes commands; deactivate stops the drive and
+    /// holds the winches; cleanup and shutdown hold and close the bus (the
+    /// torque as `dynamixel.torque_off_at_exit`); errorprocessing closes it
+    /// too, so that a configure can try again. A failure is an error
+    /// (errorprocessing, as ROS 2 has it) and goes to /diagnostics.
+    fn transition(&mut self, hook: Hook, now: Stamp, out: &mut Outbox) -> Outcome {
+        // The drive stops: a deactivated base must not roll on its last twist.
+        let cmd_vel = self.at.cmd_vel;
+        let stop_drive = |out: &mut Outbox| out.publish(cmd_vel, Twist::default());
+        let mut hw = self.winches.as_deref_mut();
+        let done = match hook {
+            Hook::Configure => hw.map_or(Ok(()), |w| w.configure()),
+            Hook::Activate => hw.map_or(Ok(()), |w| w.activate()).map(|()| {
+                self.core.arm();
+            }),
+            Hook::Deactivate => {
+                stop_drive(out);
+                hw.map_or(Ok(()), |w| w.deactivate())
+            }
+            Hook::Cleanup | Hook::Shutdown => {
+                stop_drive(out);
+                hw.map_or(Ok(()), |w| w.cleanup())
+            }
+            Hook::Error => {
+                stop_drive(out);
+                if let Some(w) = hw.as_mut() {
+                    // Whatever it says, the ports are closed now.
+                    let _ = w.cleanup();
+                }
+                Ok(())
+            }
+        };
+        match done {
+            Ok(()) => Outcome::Success,
+            Err(why) => {
+                let d = Diagnostic::new(Level::Error, format!("{hook:?} failed: {why}"))
+                    .of("supervisor");
+                out.publish(
+                    self.at.diagnostics,
+                    codec::diagnostics(&self.prefix, now, &[d]),
+                );
+                Outcome::Error(why)
+            }
+        }
     }
 }

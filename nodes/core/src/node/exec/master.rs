@@ -8,6 +8,7 @@ use taut_msgs::{Bool, Odometry, PoseStamped, StdString};
 use super::{Inbox, Node, Outbox, StepError};
 use crate::model::Robot;
 use crate::node::codec;
+use crate::node::lifecycle::{Hook, Outcome};
 use crate::node::master::{
     CableStateIn, EstimateIn, MasterCore, MasterInputs, MasterOutputs, OdometryIn,
 };
@@ -235,5 +236,29 @@ impl Node for MasterNode {
             );
         }
         Ok(())
+    }
+
+    /// A managed master: the robot was read and checked at start, and
+    /// activation's pretensioning waits for every base's cables (within
+    /// `pretension_timeout`); deactivate freezes the trajectory and sends
+    /// the bases one last command where the EE is due now, which they hold
+    /// (an inactive node publishes nothing more); activate resumes it once
+    /// the bases are heard again.
+    fn transition(&mut self, hook: Hook, now: Stamp, out: &mut Outbox) -> Outcome {
+        match hook {
+            Hook::Deactivate => {
+                self.core.deactivate(now);
+                let mut inbox = Inbox::new(self.table.0.len());
+                if let Err(e) = self.step(now, &mut inbox, out) {
+                    return Outcome::Error(e.to_string());
+                }
+            }
+            Hook::Activate => self.core.activate(),
+            // Shut down from any state: the bases hold on their own once
+            // the commands stop (their command timeout).
+            Hook::Shutdown => self.core.deactivate(now),
+            Hook::Configure | Hook::Cleanup | Hook::Error => {}
+        }
+        Outcome::Success
     }
 }

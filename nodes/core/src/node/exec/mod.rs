@@ -210,9 +210,10 @@ pub trait Node {
     fn start(&mut self, _now: Stamp, _out: &mut Outbox) {}
     /// One period at `now`: its inputs in, its outputs out.
     fn step(&mut self, now: Stamp, inbox: &mut Inbox, out: &mut Outbox) -> Result<(), StepError>;
-    /// A managed node's work in a lifecycle transition ([`lifecycle`]):
+    /// A managed node's work in a lifecycle transition ([`lifecycle`]),
+    /// and what it publishes then (a deactivating base's stopped drive):
     /// by default nothing to do, a success.
-    fn transition(&mut self, _hook: Hook, _now: Stamp) -> Outcome {
+    fn transition(&mut self, _hook: Hook, _now: Stamp, _out: &mut Outbox) -> Outcome {
         Outcome::Success
     }
 }
@@ -328,8 +329,9 @@ impl<T: Transport> Executor<T> {
     }
 
     /// Runs lifecycle transition `id` (or `label`) of managed `node`, its
-    /// hooks on this thread; the changes for `~/transition_event`. Its
-    /// start publishes go out at its first activation.
+    /// hooks on this thread: the hook's outcome and the changes for
+    /// `~/transition_event`. What the hooks publish goes out now; its start
+    /// publishes at its first activation.
     pub fn change_state(
         &mut self,
         slot: usize,
@@ -337,8 +339,8 @@ impl<T: Transport> Executor<T> {
         id: u8,
         label: &str,
         now: Stamp,
-    ) -> Result<(bool, Vec<Edge>), Refused> {
-        let Some(lifecycle) = self.slots[slot].lifecycle.as_mut() else {
+    ) -> Result<(Outcome, Vec<Edge>), Refused> {
+        if self.slots[slot].lifecycle.is_none() {
             return Err(Refused {
                 transition: if id != 0 {
                     id.to_string()
@@ -347,9 +349,15 @@ impl<T: Transport> Executor<T> {
                 },
                 state: "unmanaged",
             });
-        };
-        let result = lifecycle.change(id, label, |hook| node.transition(hook, now))?;
-        if lifecycle.state() == lifecycle::ACTIVE && !self.slots[slot].started {
+        }
+        self.prepare(slot, node.ports());
+        let s = &mut self.slots[slot];
+        let lifecycle = s.lifecycle.as_mut().expect("managed");
+        let result = lifecycle.change(id, label, |hook| node.transition(hook, now, &mut s.out));
+        self.flush(slot, now);
+        let result = result?;
+        let s = &self.slots[slot];
+        if s.lifecycle.is_some_and(|l| l.state() == lifecycle::ACTIVE) && !s.started {
             self.start(slot, node, now);
         }
         Ok(result)

@@ -175,6 +175,15 @@ fn the_schedule_steps_each_node_at_its_period_in_ticks() {
     assert_eq!(resolve("/base_1", "/tf"), "/tf");
 }
 
+/// Base 1 of the fixtures' robot on `hw`, with the default parameters.
+fn base_1(hw: Box<dyn crate::hw::WinchInterface>) -> BaseNode {
+    use crate::node::base::{BaseCore, BaseParams};
+    let robot = crate::node::fixtures::mcdpr();
+    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
+    let core = BaseCore::new(p, &robot).unwrap();
+    BaseNode::new(core, &robot, Some(hw))
+}
+
 /// Winches whose bus stops answering at `lost_at` [s].
 struct Bus {
     lost_at: Stamp,
@@ -195,11 +204,7 @@ impl crate::hw::WinchInterface for Bus {
 /// it say `false` once, and nothing else is said.
 #[test]
 fn a_base_node_says_its_own_trip_on_the_fleet_stop_once_and_takes_it_back_at_the_release() {
-    use crate::node::base::{BaseCore, BaseParams};
-    let robot = crate::node::fixtures::mcdpr();
-    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
-    let core = BaseCore::new(p, &robot).unwrap();
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Bus { lost_at: at(0.1) })));
+    let mut base = base_1(Box::new(Bus { lost_at: at(0.1) }));
     let mut operator = EstopSchedule::new(vec![(at(0.5), false)], Span::from_millis(10));
     let mut listener = Listener {
         table: Ports::default().input("/emergency_stop", types::BOOL, Qos::Latched),
@@ -275,12 +280,8 @@ impl Node for Drums {
 /// = tension x radius, named as the URDF names them.
 #[test]
 fn a_base_node_shows_its_drums_as_joints_at_50_hz() {
-    use crate::node::base::{BaseCore, BaseParams};
-    let robot = crate::node::fixtures::mcdpr();
-    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
-    let core = BaseCore::new(p, &robot).unwrap();
-    assert_eq!(core.drum_radius(), Some(0.01));
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)));
+    let mut base = base_1(Box::new(Still));
+    assert_eq!(base.core().drum_radius(), Some(0.01));
     let mut rsp = Drums {
         table: Ports::default().input("/joint_states", types::JOINT_STATE, Qos::Command),
         got: Vec::new(),
@@ -344,11 +345,7 @@ impl Node for Statuses {
 /// nothing happening; the master silent is a WARN, the winches OK.
 #[test]
 fn a_base_node_reports_its_status_once_a_second() {
-    use crate::node::base::{BaseCore, BaseParams};
-    let robot = crate::node::fixtures::mcdpr();
-    let p = BaseParams::from_params(&crate::node::fixtures::given(&[], "/base_1/base")).unwrap();
-    let core = BaseCore::new(p, &robot).unwrap();
-    let mut base = BaseNode::new(core, &robot, Some(Box::new(Still)));
+    let mut base = base_1(Box::new(Still));
     let mut agg = Statuses {
         table: Ports::default().input("/diagnostics", types::DIAGNOSTICS, Qos::Command),
         got: Vec::new(),
@@ -420,6 +417,7 @@ impl Node for Managed {
         &mut self,
         hook: crate::node::lifecycle::Hook,
         _: Stamp,
+        _: &mut Outbox,
     ) -> crate::node::lifecycle::Outcome {
         self.hooks.push(hook);
         crate::node::lifecycle::Outcome::Success
@@ -456,7 +454,7 @@ fn a_managed_node_runs_only_while_active() {
     assert_eq!(node.steps, 0);
     assert!(exec.change_state(n, &mut node, 3, "", at(0.1)).is_err());
     let (ok, changes) = exec.change_state(n, &mut node, 1, "", at(0.1)).unwrap();
-    assert!(ok && changes.len() == 2);
+    assert!(ok == crate::node::lifecycle::Outcome::Success && changes.len() == 2);
     assert_eq!(exec.lifecycle(n).unwrap().state(), INACTIVE);
     run(&mut exec, &mut node, 10);
     assert_eq!(node.steps, 0, "inactive: no step");
@@ -477,4 +475,149 @@ fn a_managed_node_runs_only_while_active() {
     // The start publish: once, at activation (0.2 s), none before.
     assert_eq!(listener.got.len(), 1, "{:?}", listener.got);
     assert!(listener.got[0].0 >= 0.2);
+}
+
+/// Winches that read as [`Still`] and record what the base asked of them.
+struct Staged {
+    calls: std::rc::Rc<std::cell::RefCell<Vec<&'static str>>>,
+    /// Configure fails the first time (a servo with the wrong model).
+    refuse_once: bool,
+}
+
+impl crate::hw::WinchInterface for Staged {
+    fn read(&mut self, now: Stamp) -> crate::hw::WinchRead {
+        self.calls.borrow_mut().push("read");
+        Still.read(now)
+    }
+    fn write(&mut self, _: &[f64], _: Stamp) {
+        self.calls.borrow_mut().push("write");
+    }
+    fn configure(&mut self) -> Result<(), String> {
+        self.calls.borrow_mut().push("configure");
+        if std::mem::take(&mut self.refuse_once) {
+            return Err("dynamixel.model: id 11 is a XM540-W270, not a XM430-W350".into());
+        }
+        Ok(())
+    }
+    fn activate(&mut self) -> Result<(), String> {
+        self.calls.borrow_mut().push("activate");
+        Ok(())
+    }
+    fn deactivate(&mut self) -> Result<(), String> {
+        self.calls.borrow_mut().push("deactivate");
+        Ok(())
+    }
+    fn cleanup(&mut self) -> Result<(), String> {
+        self.calls.borrow_mut().push("cleanup");
+        Ok(())
+    }
+}
+
+/// A managed base on hardware: a configure that fails goes through
+/// errorprocessing (the bus closed) to unconfigured, saying why on
+/// /diagnostics; nothing is read or written before activate; activate
+/// arms the winches before the first write; deactivate stops the drive
+/// (a zero twist) and the winches, and nothing more is written.
+#[test]
+fn a_managed_base_reaches_its_hardware_only_through_its_transitions() {
+    use crate::node::lifecycle::{ACTIVE, INACTIVE, Outcome, UNCONFIGURED};
+    use taut_msgs::{DiagnosticArray, Twist};
+    let calls = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    let hw = Staged {
+        calls: calls.clone(),
+        refuse_once: true,
+    };
+    let mut base = base_1(Box::new(hw));
+    let mut exec = Executor::new(InProcess::local());
+    let Ok(b) = exec.add(&mut base);
+    let mut drive = Twists {
+        table: Ports::default()
+            .input("/base_1/cmd_vel", types::TWIST, Qos::Command)
+            .input("/diagnostics", types::DIAGNOSTICS, Qos::Command),
+        twists: Vec::new(),
+        said: Vec::new(),
+    };
+    let Ok(d) = exec.add(&mut drive);
+    exec.manage(b);
+    let mut t = 0.0;
+    let mut run = |exec: &mut Executor<InProcess>, base: &mut BaseNode, drive: &mut Twists| {
+        for _ in 0..20 {
+            t += 0.01;
+            exec.step(b, base, at(t)).unwrap();
+            exec.step(d, drive, at(t)).unwrap();
+        }
+        t
+    };
+    let state = |exec: &Executor<InProcess>| exec.lifecycle(b).unwrap().state();
+    let now = run(&mut exec, &mut base, &mut drive);
+    let (outcome, _) = exec.change_state(b, &mut base, 1, "", at(now)).unwrap();
+    assert!(matches!(outcome, Outcome::Error(ref why) if why.contains("dynamixel.model")));
+    assert_eq!(state(&exec), UNCONFIGURED);
+    run(&mut exec, &mut base, &mut drive);
+    assert!(
+        drive
+            .said
+            .iter()
+            .any(|m| m.contains("Configure failed: dynamixel.model")),
+        "{:?}",
+        drive.said
+    );
+    assert_eq!(*calls.borrow(), ["configure", "cleanup"]);
+    calls.borrow_mut().clear();
+    let now = run(&mut exec, &mut base, &mut drive);
+    exec.change_state(b, &mut base, 1, "", at(now)).unwrap();
+    assert_eq!(state(&exec), INACTIVE);
+    let now = run(&mut exec, &mut base, &mut drive);
+    assert_eq!(
+        *calls.borrow(),
+        ["configure"],
+        "inactive: nothing read or written"
+    );
+    exec.change_state(b, &mut base, 3, "", at(now)).unwrap();
+    assert_eq!(state(&exec), ACTIVE);
+    let now = run(&mut exec, &mut base, &mut drive);
+    let c = calls.borrow().clone();
+    assert_eq!(c[..3], ["configure", "activate", "read"], "{c:?}");
+    assert!(c.iter().filter(|&&c| c == "write").count() >= 19, "{c:?}");
+    let twists = drive.twists.len();
+    exec.change_state(b, &mut base, 4, "", at(now)).unwrap();
+    calls.borrow_mut().clear();
+    run(&mut exec, &mut base, &mut drive);
+    assert_eq!(
+        *calls.borrow(),
+        [] as [&str; 0],
+        "deactivated: nothing more"
+    );
+    let last = drive.twists.last().unwrap();
+    assert_eq!((last.linear.x, last.angular.z), (0.0, 0.0));
+    assert_eq!(drive.twists.len(), twists + 1, "one twist at deactivate");
+    exec.change_state(b, &mut base, 2, "", at(now)).unwrap();
+    assert_eq!(*calls.borrow(), ["cleanup"]);
+
+    /// The drive's twists and the words of /diagnostics.
+    struct Twists {
+        table: Ports,
+        twists: Vec<Twist>,
+        said: Vec<String>,
+    }
+    impl Node for Twists {
+        fn name(&self) -> &str {
+            "drive"
+        }
+        fn namespace(&self) -> &str {
+            "/"
+        }
+        fn ports(&self) -> &Ports {
+            &self.table
+        }
+        fn period(&self) -> Span {
+            Span::from_millis(10)
+        }
+        fn step(&mut self, _: Stamp, inbox: &mut Inbox, _: &mut Outbox) -> Result<(), StepError> {
+            self.twists.extend(inbox.take::<Twist>(0));
+            let said = inbox.take::<DiagnosticArray>(1).flat_map(|a| a.status);
+            self.said.extend(said.map(|s| s.message));
+            Ok(())
+        }
+    }
 }
