@@ -175,42 +175,7 @@ pub fn run(cmd: HwCommand) -> Result<(), Failure> {
             port,
             known_mass,
             channel,
-        }) => {
-            if !(known_mass.is_finite() && known_mass > 0.0) {
-                return Err(Failure::Input(format!(
-                    "--known-mass {known_mass}: must be > 0"
-                )));
-            }
-            let frames = collect(&port)?;
-            let n = frames[0].raw.len();
-            if channel >= n {
-                return Err(Failure::Input(format!(
-                    "--channel {channel}: the board sends {n} channels"
-                )));
-            }
-            let (offset, mut gain) = overlay(&port.out, &port.node, n)?;
-            let offset = offset.ok_or_else(|| {
-                Failure::Input(format!(
-                    "{}: no loadcell.offset for {}: run `taut hw loadcell tare` first",
-                    port.out.display(),
-                    port.node
-                ))
-            })?;
-            let g = Calibration::gain(&frames, channel, offset[channel], known_mass * G)
-                .ok_or_else(|| {
-                    Failure::Compute(format!(
-                        "channel {channel} reads its tare with {known_mass} kg on it: is the mass on that cable?"
-                    ))
-                })?;
-            gain[channel] = g;
-            write_overlay(&port.out, &port.node, &offset, &gain)?;
-            println!(
-                "channel {channel}: gain {g:.3} counts/N from {} frames; wrote {}",
-                frames.len(),
-                port.out.display()
-            );
-            Ok(())
-        }
+        }) => calibrate(&port, known_mass, channel),
     }
 }
 
@@ -234,14 +199,47 @@ fn stop_flag() -> Result<Arc<AtomicBool>, Failure> {
     Ok(flag)
 }
 
-fn emulate_dynamixel(
-    link: &Path,
-    ids: &[u8],
-    model: &str,
-    position: i32,
-    faults: &[String],
-    [goals_log, writes_log]: [Option<&Path>; 2],
-) -> Result<(), Failure> {
+/// `taut hw loadcell calibrate`: channel `channel`'s gain from a known
+/// mass hanging on it, into the overlay beside its tare.
+fn calibrate(port: &PortArgs, known_mass: f64, channel: usize) -> Result<(), Failure> {
+    if !(known_mass.is_finite() && known_mass > 0.0) {
+        return Err(Failure::Input(format!(
+            "--known-mass {known_mass}: must be > 0"
+        )));
+    }
+    let frames = collect(port)?;
+    let n = frames[0].raw.len();
+    if channel >= n {
+        return Err(Failure::Input(format!(
+            "--channel {channel}: the board sends {n} channels"
+        )));
+    }
+    let (offset, mut gain) = overlay(&port.out, &port.node, n)?;
+    let offset = offset.ok_or_else(|| {
+        Failure::Input(format!(
+            "{}: no loadcell.offset for {}: run `taut hw loadcell tare` first",
+            port.out.display(),
+            port.node
+        ))
+    })?;
+    let g = Calibration::gain(&frames, channel, offset[channel], known_mass * G)
+            .ok_or_else(|| {
+                Failure::Compute(format!(
+                    "channel {channel} reads its tare with {known_mass} kg on it: is the mass on that cable?"
+                ))
+            })?;
+    gain[channel] = g;
+    write_overlay(&port.out, &port.node, &offset, &gain)?;
+    println!(
+        "channel {channel}: gain {g:.3} counts/N from {} frames; wrote {}",
+        frames.len(),
+        port.out.display()
+    );
+    Ok(())
+}
+
+/// The servos of `--ids` (`--model`, at `--position`) with `--fault`s.
+fn emulated_bus(ids: &[u8], model: &str, position: i32, faults: &[String]) -> Result<Bus, Failure> {
     let names = || {
         dynamixel::MODELS
             .iter()
@@ -280,6 +278,18 @@ fn emulate_dynamixel(
             .ok_or_else(|| Failure::Input(format!("--fault {f}: no servo {id} in --ids")))?
             .fault = fault;
     }
+    Ok(bus)
+}
+
+fn emulate_dynamixel(
+    link: &Path,
+    ids: &[u8],
+    model: &str,
+    position: i32,
+    faults: &[String],
+    [goals_log, writes_log]: [Option<&Path>; 2],
+) -> Result<(), Failure> {
+    let mut bus = emulated_bus(ids, model, position, faults)?;
     let mut log = csv_log(goals_log, "--goals-log", "unix_time,id,goal")?;
     let mut writes = csv_log(writes_log, "--writes-log", "unix_time,id,register,value")?;
     let pty = open_pty(link)?;
@@ -307,20 +317,8 @@ fn emulate_dynamixel(
     };
     let mut on_write = |id: u8, address: u16, value: u32| {
         if let Some(l) = &mut writes {
-            let register = match address {
-                a if a == reg::GOAL_POSITION.0 => "goal_position".to_string(),
-                a if a == reg::TORQUE_ENABLE.0 => "torque_enable".to_string(),
-                a if a == reg::OPERATING_MODE.0 => "operating_mode".to_string(),
-                a => a.to_string(),
-            };
-            // A goal is signed (multi-turn counts).
-            let value = if address == reg::GOAL_POSITION.0 {
-                (value as i32).to_string()
-            } else {
-                value.to_string()
-            };
-            let t = unix_time();
-            let _ = writeln!(l, "{t:.6},{id},{register},{value}").and_then(|_| l.flush());
+            let (t, write) = (unix_time(), register_write(address, value));
+            let _ = writeln!(l, "{t:.6},{id},{write}").and_then(|_| l.flush());
         }
     };
     let served = serve_dynamixel(
@@ -342,6 +340,17 @@ fn emulate_dynamixel(
         toggles.load(Ordering::Relaxed).div_ceil(2)
     );
     Ok(())
+}
+
+/// `register,value` of a write for `--writes-log`: the registers a base
+/// writes by name, a goal signed (multi-turn counts).
+fn register_write(address: u16, value: u32) -> String {
+    match address {
+        a if a == reg::GOAL_POSITION.0 => format!("goal_position,{}", value as i32),
+        a if a == reg::TORQUE_ENABLE.0 => format!("torque_enable,{value}"),
+        a if a == reg::OPERATING_MODE.0 => format!("operating_mode,{value}"),
+        a => format!("{a},{value}"),
+    }
 }
 
 /// A CSV log with its header (None: not asked for).

@@ -244,24 +244,9 @@ impl Winches {
     /// stamp), or None while the bus is lost; and what to report.
     pub fn read_events(&mut self, now: Stamp) -> (Option<WinchState>, Vec<WinchEvent>) {
         let mut events = Vec::new();
-        // A failing load-cell port is reported once (its tensions go stale:
-        // the base holds), and again after it recovered and failed anew.
-        let Some(cells) = self.load_cells.as_mut() else {
+        if !self.poll_cells(now, &mut events) {
             // Closed: not configured (a managed base reads only when active).
             return (None, events);
-        };
-        match cells.poll(now) {
-            Err(e) if !self.cells_failing => {
-                self.cells_failing = true;
-                events.push(WinchEvent::LoadCells {
-                    frames: 0,
-                    refused: 0,
-                    lost: 0,
-                    last_refusal: Some(format!("load-cell port: {e}")),
-                });
-            }
-            Err(_) => {}
-            Ok(_) => self.cells_failing = false,
         }
         if let Some(why) = self.write_failed.take() {
             self.lose(why, now, &mut events);
@@ -328,6 +313,29 @@ impl Winches {
             }),
             events,
         )
+    }
+
+    /// What the load cells sent by `now`; false while their port is closed.
+    /// A failing port is reported once (its tensions go stale: the base
+    /// holds), and again after it recovered and failed anew.
+    fn poll_cells(&mut self, now: Stamp, events: &mut Vec<WinchEvent>) -> bool {
+        let Some(cells) = self.load_cells.as_mut() else {
+            return false;
+        };
+        match cells.poll(now) {
+            Err(e) if !self.cells_failing => {
+                self.cells_failing = true;
+                events.push(WinchEvent::LoadCells {
+                    frames: 0,
+                    refused: 0,
+                    lost: 0,
+                    last_refusal: Some(format!("load-cell port: {e}")),
+                });
+            }
+            Err(_) => {}
+            Ok(_) => self.cells_failing = false,
+        }
+        true
     }
 
     fn report_health(&mut self, now: Stamp, events: &mut Vec<WinchEvent>) {

@@ -17,9 +17,9 @@ use ros2_client::parameters::raw;
 use ros2_client::rcl_interfaces::*;
 use ros2_client::{Message, Name, ServiceMapping, ServiceTypeName};
 
+use crate::RosError;
 use crate::params::{ParamValue, Parameters};
 use crate::runtime::{ParamsCheck, from_ros_value, to_ros_value};
-use crate::{QosProfile, RosError};
 
 /// rcl_interfaces/msg/ParameterType of a value.
 fn type_code(v: &ParamValue) -> u8 {
@@ -200,6 +200,148 @@ fn describe(store: &Store, name: &str) -> raw::ParameterDescriptor {
     }
 }
 
+type Srv<Req, Resp> = ros2_client::Server<Req, Resp>;
+
+/// Says on /parameter_events what a set took.
+type Announce<'a> = &'a dyn Fn(&[(String, ParamValue)]);
+
+/// The six rcl_interfaces parameter services of one node.
+struct Servers {
+    list: Srv<ListParametersRequest, ListParametersResponse>,
+    get: Srv<GetParametersRequest, GetParametersResponse>,
+    types: Srv<GetParameterTypesRequest, GetParameterTypesResponse>,
+    describe: Srv<DescribeParametersRequest, DescribeParametersResponse>,
+    set: Srv<SetParametersRequest, SetParametersResponse>,
+    set_atomically: Srv<SetParametersRequest, SetParametersAtomicallyResponse>,
+}
+
+fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    node: &mut ros2_client::Node,
+    fqn: &str,
+    service: &str,
+    ty: &str,
+) -> Result<Srv<Req, Resp>, RosError> {
+    let qos = crate::runtime::service_qos();
+    let (full, name) = parameter_service(fqn, service)?;
+    node.create_server::<Req, Resp>(
+        ServiceMapping::Enhanced,
+        &name,
+        &ServiceTypeName::new("rcl_interfaces", ty),
+        qos.clone(),
+        qos,
+    )
+    .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+}
+
+/// A parameter of a set request as ours (an unset value is refused).
+fn plain(p: &raw::Parameter) -> Result<(String, ParamValue), String> {
+    let v: ros2_client::ParameterValue = p.value.clone().into();
+    from_ros_value(&v)
+        .map(|v| (p.name.clone(), v))
+        .ok_or_else(|| format!("`{}`: no value", p.name))
+}
+
+impl Servers {
+    fn open(node: &mut ros2_client::Node, fqn: &str) -> Result<Self, RosError> {
+        Ok(Self {
+            list: server(node, fqn, "list_parameters", "ListParameters")?,
+            get: server(node, fqn, "get_parameters", "GetParameters")?,
+            types: server(node, fqn, "get_parameter_types", "GetParameterTypes")?,
+            describe: server(node, fqn, "describe_parameters", "DescribeParameters")?,
+            set: server(node, fqn, "set_parameters", "SetParameters")?,
+            set_atomically: server(
+                node,
+                fqn,
+                "set_parameters_atomically",
+                "SetParametersAtomically",
+            )?,
+        })
+    }
+
+    /// Answers every request that came (the reads); true if any did.
+    fn answer_reads(&self, store: &Mutex<Store>) -> bool {
+        let lock = || store.lock().unwrap_or_else(|e| e.into_inner());
+        let mut busy = false;
+        while let Ok(Some((id, req))) = self.list.receive_request() {
+            let result = lock().list(&req.prefixes, req.depth);
+            let _ = self
+                .list
+                .send_response(id, ListParametersResponse { result });
+            busy = true;
+        }
+        while let Ok(Some((id, req))) = self.get.receive_request() {
+            let s = lock();
+            let values = req.names.iter().map(|n| raw_value(s.get(n))).collect();
+            let _ = self.get.send_response(id, GetParametersResponse { values });
+            busy = true;
+        }
+        while let Ok(Some((id, req))) = self.types.receive_request() {
+            let s = lock();
+            let values = (req.names.iter())
+                .map(|n| s.get(n).as_ref().map_or(0, type_code))
+                .collect();
+            let _ = self
+                .types
+                .send_response(id, GetParameterTypesResponse { values });
+            busy = true;
+        }
+        while let Ok(Some((id, req))) = self.describe.receive_request() {
+            let s = lock();
+            let values = req.names.iter().map(|n| describe(&s, n)).collect();
+            let _ = self
+                .describe
+                .send_response(id, DescribeParametersResponse { values });
+            busy = true;
+        }
+        busy
+    }
+
+    /// Answers every set that came, announcing what was taken; true if
+    /// any came.
+    fn answer_sets(&self, store: &Mutex<Store>, announce: Announce<'_>) -> bool {
+        let lock = || store.lock().unwrap_or_else(|e| e.into_inner());
+        let mut busy = false;
+        while let Ok(Some((id, req))) = self.set.receive_request() {
+            let mut taken = Vec::new();
+            let results = (req.parameter.iter())
+                .map(|p| {
+                    let r = plain(p).and_then(|(n, v)| {
+                        lock().set(&n, v.clone())?;
+                        taken.push((n, v));
+                        Ok(())
+                    });
+                    raw::SetParametersResult {
+                        successful: r.is_ok(),
+                        reason: r.err().unwrap_or_default(),
+                    }
+                })
+                .collect();
+            let _ = self
+                .set
+                .send_response(id, SetParametersResponse { results });
+            if !taken.is_empty() {
+                announce(&taken);
+            }
+            busy = true;
+        }
+        while let Ok(Some((id, req))) = self.set_atomically.receive_request() {
+            let all: Result<Vec<_>, String> = req.parameter.iter().map(plain).collect();
+            let r = all.and_then(|all| lock().set_all(&all).map(|()| all));
+            let result = raw::SetParametersResult {
+                successful: r.is_ok(),
+                reason: r.as_ref().err().cloned().unwrap_or_default(),
+            };
+            let _ =
+                (self.set_atomically).send_response(id, SetParametersAtomicallyResponse { result });
+            if let Ok(all) = r {
+                announce(&all);
+            }
+            busy = true;
+        }
+        busy
+    }
+}
+
 /// Serves node `fqn`'s parameter services from `store` on a thread until
 /// `stop`; `clock` stamps the events.
 pub fn serve(
@@ -210,76 +352,11 @@ pub fn serve(
     stop: Arc<AtomicBool>,
     clock: crate::logging::Clock,
 ) -> Result<(), RosError> {
-    let qos = crate::runtime::service_qos();
-    fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
-        node: &mut ros2_client::Node,
-        fqn: &str,
-        service: &str,
-        ty: &str,
-        qos: &QosProfile,
-    ) -> Result<ros2_client::Server<Req, Resp>, RosError> {
-        let (full, name) = parameter_service(fqn, service)?;
-        node.create_server::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &name,
-            &ServiceTypeName::new("rcl_interfaces", ty),
-            qos.clone(),
-            qos.clone(),
-        )
-        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
-    }
-    let list = server::<ListParametersRequest, ListParametersResponse>(
-        node,
-        fqn,
-        "list_parameters",
-        "ListParameters",
-        &qos,
-    )?;
-    let get = server::<GetParametersRequest, GetParametersResponse>(
-        node,
-        fqn,
-        "get_parameters",
-        "GetParameters",
-        &qos,
-    )?;
-    let types = server::<GetParameterTypesRequest, GetParameterTypesResponse>(
-        node,
-        fqn,
-        "get_parameter_types",
-        "GetParameterTypes",
-        &qos,
-    )?;
-    let describe_srv = server::<DescribeParametersRequest, DescribeParametersResponse>(
-        node,
-        fqn,
-        "describe_parameters",
-        "DescribeParameters",
-        &qos,
-    )?;
-    let set = server::<SetParametersRequest, SetParametersResponse>(
-        node,
-        fqn,
-        "set_parameters",
-        "SetParameters",
-        &qos,
-    )?;
-    let set_atomically = server::<SetParametersRequest, SetParametersAtomicallyResponse>(
-        node,
-        fqn,
-        "set_parameters_atomically",
-        "SetParametersAtomically",
-        &qos,
-    )?;
+    let servers = Servers::open(node, fqn)?;
     let events = node
         .create_publisher::<raw::ParameterEvent>(&context.get_parameter_events_topic(), None)
         .map_err(|e| RosError::Dds(format!("/parameter_events: {e}")))?;
     let fqn = fqn.to_string();
-    let plain = |p: &raw::Parameter| {
-        let v: ros2_client::ParameterValue = p.value.clone().into();
-        from_ros_value(&v)
-            .map(|v| (p.name.clone(), v))
-            .ok_or_else(|| format!("`{}`: no value", p.name))
-    };
     let announce = move |changed: &[(String, ParamValue)]| {
         let _ = events.publish(raw::ParameterEvent {
             stamp: ros2_client::builtin_interfaces::Time::from_nanos((clock() * 1e9) as i64),
@@ -299,75 +376,8 @@ pub fn serve(
         .name("ros-parameters".into())
         .spawn(move || {
             while !stop.load(Ordering::Relaxed) {
-                let mut busy = false;
-                let lock = || store.lock().unwrap_or_else(|e| e.into_inner());
-                while let Ok(Some((id, req))) = list.receive_request() {
-                    let result = lock().list(&req.prefixes, req.depth);
-                    let _ = list.send_response(id, ListParametersResponse { result });
-                    busy = true;
-                }
-                while let Ok(Some((id, req))) = get.receive_request() {
-                    let s = lock();
-                    let values = req.names.iter().map(|n| raw_value(s.get(n))).collect();
-                    let _ = get.send_response(id, GetParametersResponse { values });
-                    busy = true;
-                }
-                while let Ok(Some((id, req))) = types.receive_request() {
-                    let s = lock();
-                    let values = req
-                        .names
-                        .iter()
-                        .map(|n| s.get(n).as_ref().map_or(0, type_code))
-                        .collect();
-                    let _ = types.send_response(id, GetParameterTypesResponse { values });
-                    busy = true;
-                }
-                while let Ok(Some((id, req))) = describe_srv.receive_request() {
-                    let s = lock();
-                    let values = req.names.iter().map(|n| describe(&s, n)).collect();
-                    let _ = describe_srv.send_response(id, DescribeParametersResponse { values });
-                    busy = true;
-                }
-                while let Ok(Some((id, req))) = set.receive_request() {
-                    let mut taken = Vec::new();
-                    let results = req
-                        .parameter
-                        .iter()
-                        .map(|p| {
-                            let r = plain(p).and_then(|(n, v)| {
-                                lock().set(&n, v.clone())?;
-                                taken.push((n, v));
-                                Ok(())
-                            });
-                            raw::SetParametersResult {
-                                successful: r.is_ok(),
-                                reason: r.err().unwrap_or_default(),
-                            }
-                        })
-                        .collect();
-                    let _ = set.send_response(id, SetParametersResponse { results });
-                    if !taken.is_empty() {
-                        announce(&taken);
-                    }
-                    busy = true;
-                }
-                while let Ok(Some((id, req))) = set_atomically.receive_request() {
-                    let all: Result<Vec<_>, String> = req.parameter.iter().map(plain).collect();
-                    let r = all.and_then(|all: Vec<(String, ParamValue)>| {
-                        lock().set_all(&all).map(|()| all)
-                    });
-                    let result = raw::SetParametersResult {
-                        successful: r.is_ok(),
-                        reason: r.as_ref().err().cloned().unwrap_or_default(),
-                    };
-                    let _ = set_atomically
-                        .send_response(id, SetParametersAtomicallyResponse { result });
-                    if let Ok(all) = r {
-                        announce(&all);
-                    }
-                    busy = true;
-                }
-                if !busy {
+                let read = servers.answer_reads(&store);
+                if !(servers.answer_sets(&store, &announce) || read) {
                     std::thread::sleep(Duration::from_millis(10));
                 }
             }
