@@ -165,6 +165,9 @@ pub struct FollowPathGoal {
     pub accel: f64,
     pub angular_speed: f64,
     pub angular_accel: f64,
+    pub reconfigure: bool,
+    pub floor: Vec<f64>,
+    pub obstacles: Vec<f64>,
 }
 
 /// Result of `action/FollowPath.action`.

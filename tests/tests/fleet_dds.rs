@@ -138,21 +138,12 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
 /// (docs/TASKS.md: in process 1.09 / 1.69 mm, DDS 0.84 / 1.30 mm).
 #[test]
 fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
-    let _one = serial();
-    let Some(out) = in_netns(
+    let Some(run) = fleet_task(
         "$TAUT fleet run --scenario params/scenarios/mcdpr_exact_geometry.yaml \
          --task params/tasks/square.yaml --duration 60",
-        &[],
     ) else {
         return;
     };
-    let docs = json_lines(&out);
-    assert!(
-        out.status.success(),
-        "{docs:?}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let run = docs.last().expect("a summary");
     let task = &run["task"];
     assert_eq!(task["result"], "succeeded", "{task}");
     assert!((f(&task["duration"]) - 20.1).abs() < 0.1, "{task}");
@@ -166,6 +157,43 @@ fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
     assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
     assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
     assert!(f(&m["mean_abs_tension_error"]) < 0.03, "{m}");
+}
+
+/// A `reconfigure: true` task over DDS: the master plans the bases' paths,
+/// sends them on /base_<i>/plan, and the fleet carries the EE 2 m along x,
+/// beyond the parked workspace (docs/TASKS.md, "Reconfiguration": here
+/// 10.7 / 28.4 mm with HTLCA, 12.3 mm at the end).
+#[test]
+fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
+    let Some(run) = fleet_task(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_reconfigure.yaml \
+         --task params/tasks/carry_2m.yaml --duration 90",
+    ) else {
+        return;
+    };
+    let task = &run["task"];
+    assert_eq!(task["result"], "succeeded", "{task}");
+    assert!((f(&task["duration"]) - 48.5).abs() < 0.1, "{task}");
+    assert!((f(&task["final_pose"][0]) - 2.0).abs() < 0.03, "{task}");
+    let m = &run["metrics"];
+    assert!(f(&m["ee_tracking_error"]["mean"]) < 0.02, "{m}");
+    assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
+    assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
+    assert_eq!(f(&m["slack_time"]), 0.0, "{m}");
+    assert_eq!(m["tipping_events"], 0, "{m}");
+}
+
+/// `taut fleet run --task ...`'s summary, the run having succeeded.
+fn fleet_task(command: &str) -> Option<Value> {
+    let _one = serial();
+    let out = in_netns(command, &[])?;
+    let docs = json_lines(&out);
+    assert!(
+        out.status.success(),
+        "{docs:?}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(docs.last().expect("a summary").clone())
 }
 
 /// Every true tension of the simulator's summary stayed in the robot's

@@ -120,6 +120,9 @@ fn follow_path(
             p.iter().map(|q| pose(&q.1)).collect(),
         ),
     };
+    let (floor, obstacles) = (t.reconfigure.as_ref())
+        .map(taut_core::node::follow_path::site_fields)
+        .unwrap_or_default();
     let goal = FollowPathGoal {
         frame_id: taut_core::task::file::FRAME.into(),
         poses,
@@ -129,6 +132,9 @@ fn follow_path(
         accel: t.limits.accel,
         angular_speed: t.limits.angular_speed,
         angular_accel: t.limits.angular_accel,
+        reconfigure: t.reconfigure.is_some(),
+        floor,
+        obstacles,
     };
     let started = Instant::now();
     let (mut count, mut last) = (0u64, FollowPathFeedback::default());

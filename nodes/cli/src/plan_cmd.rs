@@ -6,9 +6,13 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 use serde_json::json;
+use taut_core::control::path::Drive;
 use taut_core::model::PlanarPose;
+use taut_core::model::Robot;
+use taut_core::task::reconfigure::{self, NoPlan, Reconfigured};
+use taut_core::task::site::Site;
 use taut_core::task::workspace::{Workspace, axis};
-use taut_core::task::{Outcome, parse_task, plan};
+use taut_core::task::{Outcome, Task, parse_task, plan};
 
 use crate::Failure;
 use crate::model_cmd::load_robot;
@@ -25,6 +29,28 @@ pub enum PlanCommand {
     /// margin [N]: how far the best tensions can stay inside their
     /// bounds), `area` or `volume`, `feasible`, `time_s`.
     Workspace(WorkspaceArgs),
+    /// Plans the bases' motion with the task (taut_core::task::reconfigure:
+    /// parked, or carrying the workspace as one formation, the cheaper
+    /// feasible plan): `feasible`, `kind`, `duration`, `plan_time_s`,
+    /// `base_paths` (per base [[t, x, y, yaw], ...]), `ee_path` ([[t, x, y,
+    /// z, roll, pitch, yaw], ...] every 0.1 s), `min_margin`,
+    /// `min_tipping_margin`, `min_floor_margin`, `base_travel`, `cost`,
+    /// `refusal`.
+    Path(PathArgs),
+}
+
+#[derive(Args)]
+pub struct PathArgs {
+    #[command(flatten)]
+    task: CheckArgs,
+    /// The bases' drive: top speed [m/s], turn rate [rad/s], acceleration
+    /// [m/s^2] (the base node's `drive.*` defaults).
+    #[arg(long, default_value_t = 0.1)]
+    drive_max_speed: f64,
+    #[arg(long, default_value_t = 1.0)]
+    drive_max_turn_rate: f64,
+    #[arg(long, default_value_t = 0.5)]
+    drive_max_accel: f64,
 }
 
 #[derive(Args)]
@@ -58,6 +84,7 @@ pub fn run(cmd: PlanCommand) -> Result<(), Failure> {
     match cmd {
         PlanCommand::Check(args) => check(&args),
         PlanCommand::Workspace(args) => workspace(&args),
+        PlanCommand::Path(args) => plan_path(&args),
     }
 }
 
@@ -202,7 +229,11 @@ pub fn read_task(path: &Path) -> Result<taut_core::task::Task, Failure> {
     parse_task(&text, &path.display().to_string()).map_err(|e| Failure::Input(e.to_string()))
 }
 
-fn check(args: &CheckArgs) -> Result<(), Failure> {
+/// The robot, the task, the bases and the EE's start of `plan check` and
+/// `plan path`, checked.
+type Inputs = (Robot, Task, Vec<PlanarPose>, [f64; 6]);
+
+fn inputs(args: &CheckArgs) -> Result<Inputs, Failure> {
     let robot = load_robot(&args.robot)?;
     let task = read_task(&args.task)?;
     let bases = match &args.base_poses {
@@ -227,6 +258,11 @@ fn check(args: &CheckArgs) -> Result<(), Failure> {
             args.step
         )));
     }
+    Ok((robot, task, bases, start))
+}
+
+fn check(args: &CheckArgs) -> Result<(), Failure> {
+    let (robot, task, bases, start) = inputs(args)?;
     let clock = std::time::Instant::now();
     let (outcome, _) = plan(&task, &robot, &bases, &start, args.step);
     let check_time = clock.elapsed().as_secs_f64();
@@ -262,4 +298,92 @@ fn print(o: &Outcome, check_time: f64, as_json: bool) {
         o.report.samples,
         check_time * 1e3
     );
+}
+
+fn plan_path(args: &PathArgs) -> Result<(), Failure> {
+    let (robot, task, bases, start) = inputs(&args.task)?;
+    let drive = Drive {
+        max_speed: args.drive_max_speed,
+        max_turn_rate: args.drive_max_turn_rate,
+        max_accel: args.drive_max_accel,
+        rate: 50.0,
+    };
+    if ![drive.max_speed, drive.max_turn_rate, drive.max_accel]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0)
+    {
+        return Err(Failure::Input("--drive-*: must be > 0".into()));
+    }
+    let site = task.reconfigure.clone().unwrap_or_else(Site::default);
+    let clock = std::time::Instant::now();
+    let planned = reconfigure::plan(&reconfigure::Request {
+        task: &task,
+        site: &site,
+        robot: &robot,
+        bases: &bases,
+        drive: &drive,
+        start: &start,
+        step: args.task.step,
+    });
+    let plan_time = clock.elapsed().as_secs_f64();
+    if let Some(out) = &args.task.out {
+        let name = args.task.task.display().to_string();
+        let html = crate::plan_page::reconfigure_page(&name, &robot, &bases, &site, &planned);
+        write_page(out, &html)?;
+    }
+    let doc = path_json(&planned, plan_time);
+    if args.task.json {
+        println!("{doc}");
+    } else {
+        match &planned {
+            Ok(p) => println!(
+                "feasible ({}): {:.2} s, the bases drive {:.2} m, least tension margin {:.3} N, least tipping margin {:.3} m, planned in {:.1} ms",
+                p.kind,
+                p.report.duration,
+                p.report.base_travel,
+                p.report.min_margin,
+                p.report.min_tipping_margin,
+                plan_time * 1e3
+            ),
+            Err(e) => println!("refused: {e}"),
+        }
+    }
+    match planned {
+        Ok(_) => Ok(()),
+        Err(e) => Err(Failure::Compute(format!("refused: {e}"))),
+    }
+}
+
+/// `plan path`'s JSON.
+fn path_json(planned: &Result<Reconfigured, NoPlan>, plan_time: f64) -> serde_json::Value {
+    match planned {
+        Ok(p) => {
+            let r = &p.report;
+            let n = (r.duration / 0.1).ceil() as usize;
+            let ee: Vec<Vec<f64>> = (0..=n)
+                .map(|k| {
+                    let t = (k as f64 * 0.1).min(r.duration);
+                    let z = reconfigure::state_at(&p.planned, t)
+                        .pose
+                        .zeta(taut_core::model::EulerConvention::Xyz);
+                    std::iter::once(t).chain(z).collect()
+                })
+                .collect();
+            let paths: Vec<Vec<[f64; 4]>> = (p.base_paths.iter())
+                .map(|w| w.iter().map(|w| [w.t, w.x, w.y, w.yaw]).collect())
+                .collect();
+            json!({
+                "feasible": true, "kind": p.kind, "duration": r.duration,
+                "plan_time_s": plan_time, "base_paths": paths, "ee_path": ee,
+                "min_margin": r.min_margin, "min_tipping_margin": r.min_tipping_margin,
+                "min_floor_margin": r.min_floor_margin, "base_travel": r.base_travel,
+                "cost": r.cost, "samples": r.samples, "refusal": null,
+            })
+        }
+        Err(e) => json!({
+            "feasible": false, "plan_time_s": plan_time,
+            "refusal": {"reason": e.to_string(), "parked": e.parked, "carried": e.carried,
+                        "first": e.refusal},
+        }),
+    }
 }

@@ -5,6 +5,8 @@
 use std::fmt::Write;
 
 use taut_core::model::{EulerConvention, PlanarPose, Robot};
+use taut_core::task::reconfigure::{NoPlan, Reconfigured, state_at};
+use taut_core::task::site::Site;
 use taut_core::task::workspace::Point;
 use taut_core::task::{Checker, Outcome, Task, Zeta, bounds, timed_parts};
 
@@ -308,4 +310,135 @@ pub fn workspace_page(
         let _ = write!(body, "<p>(the first 12 of {} heights)</p>", heights.len());
     }
     page(&format!("taut plan workspace: {}", robot.name), &body)
+}
+
+/// The page of `taut plan path --out`: a top view of the bases' and the
+/// EE's paths with the floor and the obstacles (the bases drawn at the
+/// start and at the end), and the plan's figures, or the refusal.
+pub fn reconfigure_page(
+    name: &str,
+    robot: &Robot,
+    bases: &[PlanarPose],
+    site: &Site,
+    planned: &Result<Reconfigured, NoPlan>,
+) -> String {
+    let title = format!("taut plan path: {name}");
+    let p = match planned {
+        Ok(p) => p,
+        Err(e) => {
+            return page(
+                &title,
+                &format!("<p>refused: {}</p>", escape(&e.to_string())),
+            );
+        }
+    };
+    let r = &p.report;
+    let body = format!(
+        "<p>{kind}: {d:.2} s, the bases drive {t:.2} m, least tension margin {m:.3} N, least tipping margin {tip:.3} m, cost {c:.1}</p>\
+         <p>Top view, x right, y up: the EE's path (black), each base's (colour), the bases at the start and at the end; obstacles grey, the floor dashed green.</p>{svg}",
+        kind = p.kind,
+        d = r.duration,
+        t = r.base_travel,
+        m = r.min_margin,
+        tip = r.min_tipping_margin,
+        c = r.cost,
+        svg = top_view(robot, bases, site, p),
+    );
+    page(&title, &body)
+}
+
+/// A picture's scale: world (x, y) to SVG coordinates over a box.
+struct View {
+    x0: f64,
+    y1: f64,
+    scale: f64,
+}
+
+impl View {
+    /// A view 700 px across of everything in `points`, 0.3 m around.
+    fn around(points: &[[f64; 2]]) -> (Self, f64, f64) {
+        let lo = points
+            .iter()
+            .fold([f64::INFINITY; 2], |a, p| [a[0].min(p[0]), a[1].min(p[1])]);
+        let hi = (points.iter()).fold([f64::NEG_INFINITY; 2], |a, p| {
+            [a[0].max(p[0]), a[1].max(p[1])]
+        });
+        let (x0, y0, x1, y1) = (lo[0] - 0.3, lo[1] - 0.3, hi[0] + 0.3, hi[1] + 0.3);
+        let scale = 700.0 / (x1 - x0).max(y1 - y0);
+        let view = Self { x0, y1, scale };
+        (view, (x1 - x0) * scale, (y1 - y0) * scale)
+    }
+
+    fn at(&self, x: f64, y: f64) -> (f64, f64) {
+        ((x - self.x0) * self.scale, (self.y1 - y) * self.scale)
+    }
+
+    /// SVG points of a polyline or polygon.
+    fn points(&self, ps: impl Iterator<Item = (f64, f64)>) -> String {
+        ps.map(|(x, y)| {
+            let (u, v) = self.at(x, y);
+            format!("{u:.1},{v:.1}")
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+    }
+}
+
+/// The plan from above: floor, obstacles, the bases' and the EE's paths,
+/// the bases at both ends.
+fn top_view(robot: &Robot, bases: &[PlanarPose], site: &Site, p: &Reconfigured) -> String {
+    let mut xs: Vec<[f64; 2]> = bases.iter().map(|b| [b.x, b.y]).collect();
+    xs.extend(p.base_paths.iter().flatten().map(|w| [w.x, w.y]));
+    xs.extend(site.floor.iter().flat_map(|f| [f.min, f.max]));
+    xs.extend(
+        site.obstacles
+            .iter()
+            .flat_map(|o| o.polygon.iter().copied()),
+    );
+    let (view, w, h) = View::around(&xs);
+    let mut svg = format!(
+        r##"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" font-family="sans-serif" font-size="11"><rect width="{w:.0}" height="{h:.0}" fill="#fafafa" stroke="#ccc"/>"##
+    );
+    if let Some(f) = &site.floor {
+        let (u, v) = view.at(f.min[0], f.max[1]);
+        let (fw, fh) = (
+            (f.max[0] - f.min[0]) * view.scale,
+            (f.max[1] - f.min[1]) * view.scale,
+        );
+        let _ = write!(
+            svg,
+            r##"<rect x="{u:.1}" y="{v:.1}" width="{fw:.1}" height="{fh:.1}" fill="none" stroke="#2ca02c" stroke-dasharray="6 3"/>"##
+        );
+    }
+    for o in &site.obstacles {
+        let pts = view.points(o.polygon.iter().map(|c| (c[0], c[1])));
+        let _ = write!(
+            svg,
+            r##"<polygon points="{pts}" fill="#999" fill-opacity="0.6"/>"##
+        );
+    }
+    for (k, (path, b)) in p.base_paths.iter().zip(bases).enumerate() {
+        let pts = view.points(std::iter::once((b.x, b.y)).chain(path.iter().map(|w| (w.x, w.y))));
+        let colour = PALETTE[2 * k % PALETTE.len()];
+        let _ = write!(
+            svg,
+            r##"<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="2"/>"##
+        );
+    }
+    let n = (p.report.duration / PAGE_STEP).ceil() as usize;
+    let ee = view.points((0..=n).map(|k| {
+        let z = state_at(&p.planned, (k as f64 * PAGE_STEP).min(p.report.duration)).pose;
+        (z.position.x, z.position.y)
+    }));
+    let _ = write!(
+        svg,
+        r##"<polyline points="{ee}" fill="none" stroke="#000" stroke-width="2.5"/>"##
+    );
+    let end: Vec<PlanarPose> = (p.base_paths.iter().zip(bases))
+        .map(|(w, b)| w.last().map_or(*b, |w| PlanarPose::new(w.x, w.y, w.yaw)))
+        .collect();
+    let at = |x, y| view.at(x, y);
+    draw_bases(&mut svg, robot, bases, &robot.world_pulleys(bases), &at);
+    draw_bases(&mut svg, robot, &end, &robot.world_pulleys(&end), &at);
+    svg + "</svg>"
 }

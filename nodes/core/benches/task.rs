@@ -5,6 +5,8 @@
 //! core. And a 100 x 100 slice of the workspace with each point's
 //! capacity margin, against a QP per feasibility test.
 //!
+//! And the reconfiguration planner on two of its tasks.
+//!
 //!   cargo bench -p taut_core --bench task
 
 use std::time::Duration;
@@ -43,6 +45,7 @@ fn task() -> Task {
         margin: 0.2,
         limits: Limits::default(),
         poses: Poses::Untimed(poses),
+        reconfigure: None,
     }
 }
 
@@ -118,5 +121,46 @@ fn workspace(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, workspace);
+/// The reconfiguration planner (taut_core::task::reconfigure) on the
+/// issue's tasks: the parked plan tried and refused, the carried one
+/// built and checked every 10 ms (tasks in params/tasks).
+fn reconfigure(c: &mut Criterion) {
+    use taut_core::control::path::Drive;
+    let robot = robot();
+    let bases = robot.nominal_base_poses();
+    let drive = Drive {
+        max_speed: 0.1,
+        max_turn_rate: 1.0,
+        max_accel: 0.5,
+        rate: 50.0,
+    };
+    let mut g = c.benchmark_group("reconfigure");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    for (name, text) in [
+        (
+            "carry_2m",
+            include_str!("../../../params/tasks/carry_2m.yaml"),
+        ),
+        ("l_path", include_str!("../../../params/tasks/l_path.yaml")),
+    ] {
+        let task = taut_core::task::parse_task(text, name).unwrap();
+        let site = task.reconfigure.clone().unwrap();
+        let start = *task.poses.first().unwrap();
+        let request = taut_core::task::reconfigure::Request {
+            task: &task,
+            site: &site,
+            robot: &robot,
+            bases: &bases,
+            drive: &drive,
+            start: &start,
+            step: 0.01,
+        };
+        let run = || taut_core::task::reconfigure::plan(&request);
+        assert_eq!(run().expect("feasible").kind, "carried");
+        g.bench_function(name, |b| b.iter(run));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, workspace, reconfigure);
 criterion_main!(benches);

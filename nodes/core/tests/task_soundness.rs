@@ -57,6 +57,7 @@ fn random_task(rng: &mut Pcg64) -> Task {
         margin,
         limits,
         poses,
+        reconfigure: None,
     }
 }
 

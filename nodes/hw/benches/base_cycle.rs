@@ -133,6 +133,7 @@ fn main() {
                     imu: &[],
                     emergency_stop: None,
                     bus_lost: None,
+                    plan: None,
                 },
                 now,
             );

@@ -338,6 +338,8 @@ pub struct BaseInputs<'a> {
     pub emergency_stop: Option<bool>,
     /// The hardware backend lost its bus this step (why).
     pub bus_lost: Option<&'a str>,
+    /// A plan from the master (`plan`: nav_msgs/Path), decoded or refused.
+    pub plan: Option<&'a Result<Vec<crate::control::path::Waypoint>, String>>,
 }
 
 /// The cables as the base sees them: geometric length (paid-out length
@@ -396,6 +398,14 @@ pub enum BaseEvent {
     CommandsIgnored {
         count: u64,
     },
+    /// A plan from the master replaced the path (its waypoints), or was
+    /// refused (why: the path stays).
+    PlanTaken {
+        waypoints: usize,
+    },
+    PlanRefused {
+        why: String,
+    },
     /// Once a second.
     Heartbeat {
         master_lost: bool,
@@ -439,6 +449,14 @@ impl BaseEvent {
                 format!("stopped: {cause}: winches hold, drive stopped, until released"),
             ),
             Self::Released => Diagnostic::new(Level::Ok, "released: the stop is lifted"),
+            Self::PlanTaken { waypoints } => Diagnostic::new(
+                Level::Ok,
+                format!("plan of {waypoints} waypoints taken: driven from the master's drive_from"),
+            ),
+            Self::PlanRefused { why } => Diagnostic::new(
+                Level::Error,
+                format!("plan refused: {why}; the path stays as it was"),
+            ),
             Self::CommandsIgnored { count } => Diagnostic::new(
                 Level::Warn,
                 format!("{count} commands ignored while stopped"),
@@ -776,6 +794,7 @@ impl BaseCore {
             .input("wheel_odom", ODOMETRY, Qos::Sensor)
             .input("imu", IMU, Qos::Sensor)
             .input("/emergency_stop", BOOL, Qos::Latched)
+            .input("plan", PATH, Qos::Latched)
             .output("/emergency_stop", BOOL, Qos::Latched)
             .output("cable_state", JOINT_STATE, Qos::Sensor);
         if self.params.friction_estimate {
@@ -937,6 +956,18 @@ impl BaseCore {
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now.secs());
         self.take_winch_states(inputs.winch, now);
+        match inputs.plan {
+            Some(Ok(path)) => {
+                self.params.path.clone_from(path);
+                let waypoints = path.len();
+                self.out.events.push(BaseEvent::PlanTaken { waypoints });
+            }
+            Some(Err(why)) => {
+                let why = why.clone();
+                self.out.events.push(BaseEvent::PlanRefused { why });
+            }
+            None => {}
+        }
         self.supervise(&inputs, now);
         if self.supervisor.stopped().is_some() {
             self.summary.commands_ignored += inputs.commands.len() as u64;

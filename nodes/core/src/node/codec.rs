@@ -74,6 +74,52 @@ pub fn path(poses: &[[f64; 6]], t: Stamp, frame: &str) -> taut_msgs::NavPath {
     }
 }
 
+/// A base's plan (nav_msgs/Path on `/base_<i>/plan`): its waypoints on the
+/// ground, each pose stamped with its time [s from the commands'
+/// `drive_from`].
+pub fn base_plan(path: &[crate::control::path::Waypoint], frame: &str) -> taut_msgs::NavPath {
+    taut_msgs::NavPath {
+        header: header(Stamp::ZERO, frame),
+        poses: (path.iter())
+            .map(|w| {
+                let p = PoseQ {
+                    position: [w.x, w.y, 0.0],
+                    orientation: super::yaw_quaternion(w.yaw),
+                };
+                pose_stamped(&p, Stamp::from_secs(w.t), frame)
+            })
+            .collect(),
+    }
+}
+
+/// The waypoints of a base's plan; the reason it is refused (not finite,
+/// times not increasing).
+pub fn plan_waypoints(
+    m: &taut_msgs::NavPath,
+) -> Result<Vec<crate::control::path::Waypoint>, String> {
+    let path: Vec<crate::control::path::Waypoint> = (m.poses.iter())
+        .map(|p| {
+            let q = &p.pose.orientation;
+            crate::control::path::Waypoint {
+                t: stamp(&p.header.stamp).secs(),
+                x: p.pose.position.x,
+                y: p.pose.position.y,
+                yaw: super::yaw_of([q.x, q.y, q.z, q.w]),
+            }
+        })
+        .collect();
+    if !path
+        .iter()
+        .all(|w| [w.t, w.x, w.y, w.yaw].iter().all(|v| v.is_finite()))
+    {
+        return Err("a pose is not finite".into());
+    }
+    if !path.windows(2).all(|w| w[1].t > w[0].t) {
+        return Err("its times do not increase".into());
+    }
+    Ok(path)
+}
+
 /// One transform parent -> child.
 pub fn transform(p: &PoseQ, t: Stamp, parent: &str, child: &str) -> TransformStamped {
     let [x, y, z] = p.position;

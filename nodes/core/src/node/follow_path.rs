@@ -7,6 +7,7 @@ use taut_msgs::{FollowPathFeedback, FollowPathGoal, FollowPathResult};
 use super::codec::pose_q;
 use super::task_run::{TaskRefusal, TaskUpdate};
 use crate::task::file::FRAME;
+use crate::task::site::{Floor, Obstacle, Site, counter_clockwise};
 use crate::task::{Limits, Poses, Task, Zeta};
 
 /// The goal as a task: its frame (empty or the master's), every pose
@@ -38,7 +39,64 @@ pub fn task(goal: &FollowPathGoal) -> Result<Task, String> {
             angular_accel: or(goal.angular_accel, d.angular_accel),
         },
         poses,
+        reconfigure: goal.reconfigure.then(|| site(goal)).transpose()?,
     })
+}
+
+/// The goal's floor and obstacles (`reconfigure`).
+fn site(goal: &FollowPathGoal) -> Result<Site, String> {
+    let floor = match goal.floor[..] {
+        [] => None,
+        [x0, y0, x1, y1] if x0 < x1 && y0 < y1 => Some(Floor {
+            min: [x0, y0],
+            max: [x1, y1],
+        }),
+        _ => {
+            return Err(format!(
+                "floor {:?}: x_min, y_min, x_max, y_max",
+                goal.floor
+            ));
+        }
+    };
+    let mut obstacles = Vec::new();
+    let mut rest = &goal.obstacles[..];
+    while let [height, n, tail @ ..] = rest {
+        let n = *n as usize;
+        if !(height.is_finite() && *height > 0.0) || tail.len() < 2 * n {
+            return Err(format!(
+                "obstacle {}: height, n, then n x, y pairs",
+                obstacles.len()
+            ));
+        }
+        let corners: Vec<[f64; 2]> = tail[..2 * n].chunks(2).map(|c| [c[0], c[1]]).collect();
+        let polygon = counter_clockwise(&corners).ok_or(format!(
+            "obstacle {}: not a convex polygon",
+            obstacles.len()
+        ))?;
+        obstacles.push(Obstacle {
+            polygon,
+            height: *height,
+        });
+        rest = &tail[2 * n..];
+    }
+    if !rest.is_empty() {
+        return Err("obstacles: height, n, then n x, y pairs, per obstacle".into());
+    }
+    Ok(Site { floor, obstacles })
+}
+
+/// The flat form of a site for a goal (inverse of `site`): floor, obstacles.
+pub fn site_fields(site: &Site) -> (Vec<f64>, Vec<f64>) {
+    let floor = site
+        .floor
+        .map_or(Vec::new(), |f| vec![f.min[0], f.min[1], f.max[0], f.max[1]]);
+    let obstacles = (site.obstacles.iter())
+        .flat_map(|o| {
+            let head = [o.height, o.polygon.len() as f64];
+            head.into_iter().chain(o.polygon.iter().flatten().copied())
+        })
+        .collect();
+    (floor, obstacles)
 }
 
 /// The result of a refused goal: the reason, and the check's where and
@@ -156,6 +214,23 @@ mod tests {
         goal.frame_id = "world".into();
         goal.poses[1].position.y = f64::NAN;
         assert_eq!(task(&goal).unwrap_err(), "pose 1 is not finite");
+        goal.poses[1].position.y = 0.0;
+        // A reconfiguring goal's site, there and back.
+        let site = Site {
+            floor: Some(Floor {
+                min: [-3.0, -3.0],
+                max: [5.0, 3.0],
+            }),
+            obstacles: vec![Obstacle {
+                polygon: vec![[1.0, 0.0], [2.0, 0.0], [2.0, 1.0]],
+                height: 2.0,
+            }],
+        };
+        (goal.floor, goal.obstacles) = site_fields(&site);
+        goal.reconfigure = true;
+        assert_eq!(task(&goal).unwrap().reconfigure, Some(site));
+        goal.obstacles.pop();
+        assert!(task(&goal).unwrap_err().contains("obstacle"));
     }
 
     #[test]

@@ -380,6 +380,9 @@ pub struct MasterOutputs {
     pub task_update: Option<TaskUpdate>,
     /// An accepted task's path (/ee_path), sampled along its time.
     pub path: Option<Vec<[f64; 6]>>,
+    /// New paths for bases (index, waypoints in time from `drive_from`),
+    /// for `/base_<i>/plan`.
+    pub plans: Vec<(usize, Vec<Waypoint>)>,
 }
 
 /// A base's silence [s, the master's clock].
@@ -488,6 +491,9 @@ pub struct MasterCore {
     task_feedback: Option<Stamp>,
     /// An accepted task's path, out with the next step.
     pending_path: Option<Vec<[f64; 6]>>,
+    /// A carried task's base paths (base index, waypoints), out with the
+    /// next step on `/base_<i>/plan`.
+    pending_plans: Vec<(usize, Vec<Waypoint>)>,
     /// Live changes of the circle still fading in, oldest first, from
     /// `faded_from`; the last one's circle is `params.circle`.
     fades: Vec<Fade>,
@@ -574,6 +580,7 @@ impl MasterCore {
             task: None,
             task_feedback: None,
             pending_path: None,
+            pending_plans: Vec::new(),
             fades: Vec::new(),
             faded_from,
             start_tensions: vec![None; n_cables],
@@ -915,10 +922,20 @@ impl MasterCore {
         if let Some(at) = self.bases_along(now, t0 - tt) {
             checker = checker.with_moving_bases(at);
         }
-        let (outcome, planned) = crate::task::plan_with(checker, task, &self.robot, &start, step);
-        let Some(planned) = planned else {
-            let refusal = outcome.refusal.expect("a refused plan says why");
-            return refused(self, TaskRefusal::Plan(refusal));
+        let (outcome, planned) = match &task.reconfigure {
+            Some(site) => match self.reconfigured(task, site, &bases, &start, now, t0 - tt) {
+                Ok(done) => done,
+                Err(why) => return refused(self, why),
+            },
+            None => {
+                let (outcome, planned) =
+                    crate::task::plan_with(checker, task, &self.robot, &start, step);
+                let Some(planned) = planned else {
+                    let refusal = outcome.refusal.expect("a refused plan says why");
+                    return refused(self, TaskRefusal::Plan(refusal));
+                };
+                (outcome, planned)
+            }
         };
         self.summary.tasks_accepted += 1;
         let run = TaskRun::new(task, &self.robot, planned, t0);
@@ -928,18 +945,76 @@ impl MasterCore {
         Ok(outcome)
     }
 
+    /// A `reconfigure: true` task planned with the bases where they are
+    /// ([`crate::task::reconfigure`]); a carried plan's paths become the
+    /// bases' (sent on `/base_<i>/plan` with the next step, predicted
+    /// here), in their time from `drive_from` for a task `lead` [s] of
+    /// trajectory time from now.
+    fn reconfigured(
+        &mut self,
+        task: &Task,
+        site: &crate::task::site::Site,
+        bases: &[PlanarPose],
+        start: &[f64; 6],
+        now: Stamp,
+        lead: f64,
+    ) -> Result<(crate::task::Outcome, crate::task::Planned), TaskRefusal> {
+        let step = 1.0 / self.params.rate;
+        let drive = self.params.drive;
+        let request = crate::task::reconfigure::Request {
+            task,
+            site,
+            robot: &self.robot,
+            bases,
+            drive: &drive,
+            start,
+            step,
+        };
+        let r = crate::task::reconfigure::plan(&request)
+            .map_err(|no| TaskRefusal::BadGoal(no.to_string()))?;
+        if r.kind == "carried" {
+            let shift = self.path_shift(now, lead);
+            for (b, path) in r.base_paths.iter().enumerate() {
+                let shifted: Vec<Waypoint> = (path.iter())
+                    .map(|w| Waypoint {
+                        t: w.t + shift,
+                        ..*w
+                    })
+                    .collect();
+                self.paths[b].clone_from(&shifted);
+                self.pending_plans.push((b, shifted));
+            }
+        }
+        let outcome = crate::task::Outcome {
+            feasible: true,
+            duration: r.report.duration,
+            refusal: None,
+            report: crate::task::Report {
+                samples: r.report.samples,
+                min_margin: r.report.min_margin,
+                ..Default::default()
+            },
+        };
+        Ok((outcome, r.planned))
+    }
+
+    /// The bases' paths' time [s from `drive_from`] when a task starts
+    /// `lead` [s] of trajectory time from now: before pretensioning the
+    /// trajectory's clock stands, and the bases drive from
+    /// `drive_settle_time` after it resumes.
+    fn path_shift(&self, now: Stamp, lead: f64) -> f64 {
+        match self.drive_from {
+            Some(from) => (now - from).secs() + lead,
+            None => lead - self.params.drive_settle_time.secs(),
+        }
+    }
+
     /// Where the bases will be along a task that starts `lead` [s] of
     /// trajectory time from now, for its check: a base with a path where
     /// the path puts it then (its follower tracks it), the others where
     /// they are. None when no base has a path.
     fn bases_along(&self, now: Stamp, lead: f64) -> Option<BasesAt> {
-        // The paths' time when the task starts. Before pretensioning the
-        // trajectory's clock stands, and the bases drive from
-        // `drive_settle_time` after it resumes.
-        let shift = match self.drive_from {
-            Some(from) => (now - from).secs() + lead,
-            None => lead - self.params.drive_settle_time.secs(),
-        };
+        let shift = self.path_shift(now, lead);
         let parked: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
         let paths: Vec<(usize, Vec<Waypoint>)> = (self.params.base_paths.iter())
             .filter_map(|(id, path)| {
@@ -1058,7 +1133,8 @@ impl MasterCore {
                 .output(format!("{ns}/cable_command"), CABLE_COMMAND, Qos::Command)
                 .input(format!("{ns}/odom"), ODOMETRY, Qos::Sensor)
                 .input(format!("{ns}/cable_state"), JOINT_STATE, Qos::Sensor)
-                .input(format!("{ns}/tension_estimate"), JOINT_STATE, Qos::Sensor);
+                .input(format!("{ns}/tension_estimate"), JOINT_STATE, Qos::Sensor)
+                .output(format!("{ns}/plan"), PATH, Qos::Latched);
         }
         ports
             .input("/ee_target", POSE_STAMPED, Qos::Command)
@@ -1077,6 +1153,7 @@ impl MasterCore {
         self.out = MasterOutputs {
             events: std::mem::take(&mut self.pending),
             path: self.pending_path.take(),
+            plans: std::mem::take(&mut self.pending_plans),
             ..Default::default()
         };
         let started = *self.started.get_or_insert(now);
@@ -1733,6 +1810,7 @@ mod tests {
             margin: 0.2,
             limits: crate::task::Limits::default(),
             poses: crate::task::Poses::Untimed(poses.to_vec()),
+            reconfigure: None,
         }
     }
 
@@ -1793,6 +1871,7 @@ mod tests {
             margin: 0.2,
             limits: crate::task::Limits::default(),
             poses: crate::task::Poses::Timed(vec![(0.0, home), (3.0, home)]),
+            reconfigure: None,
         };
         let master = |paths: bool, secs: f64| {
             let mut given = vec![

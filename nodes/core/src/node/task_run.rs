@@ -364,6 +364,7 @@ mod tests {
                 [0.05, 0.0, z, 0.0, 0.0, 0.0],
                 [0.05, 0.05, z, 0.0, 0.0, 0.0],
             ]),
+            reconfigure: None,
         }
     }
 
@@ -432,6 +433,7 @@ mod tests {
                 [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
                 [0.0, 0.0, 0.5, 0.0, 0.0, 0.06],
             ]),
+            reconfigure: None,
         };
         let (outcome, planned) = plan(&task, &robot, &bases, &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0], 0.01);
         assert!(outcome.feasible, "{:?}", outcome.refusal);

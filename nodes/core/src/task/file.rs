@@ -89,6 +89,10 @@ pub struct Task {
     pub margin: f64,
     pub limits: Limits,
     pub poses: Poses,
+    /// `reconfigure: true`: the bases may move the workspace with the task,
+    /// on this floor, around these obstacles (`task::reconfigure`); None:
+    /// they stay where they are.
+    pub reconfigure: Option<super::site::Site>,
 }
 
 /// The only frame a task may be given in (the master's fixed frame).
@@ -101,7 +105,15 @@ pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
         return parse_csv(text, origin);
     }
     let doc = Document::parse(text, origin)?;
-    let root = doc.root().map_of(&["frame", "margin", "limits", "poses"])?;
+    let root = doc.root().map_of(&[
+        "frame",
+        "margin",
+        "limits",
+        "poses",
+        "reconfigure",
+        "floor",
+        "obstacles",
+    ])?;
     if let Some(f) = root.opt("frame")
         && f.str()? != FRAME
     {
@@ -125,7 +137,54 @@ pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
         margin,
         limits,
         poses,
+        reconfigure: parse_site(&root)?,
     })
+}
+
+/// `reconfigure`, `floor` and `obstacles` (the last two only with the
+/// first true).
+fn parse_site(root: &crate::yaml::Map) -> Result<Option<super::site::Site>, ParamsError> {
+    use super::site::{Floor, Obstacle, Site, counter_clockwise};
+    let on = match root.opt("reconfigure") {
+        Some(r) => r.bool()?,
+        None => false,
+    };
+    if !on {
+        if let Some(n) = root.opt("floor").or_else(|| root.opt("obstacles")) {
+            return Err(n.error("a floor and obstacles are for `reconfigure: true`"));
+        }
+        return Ok(None);
+    }
+    let floor = match root.opt("floor") {
+        Some(f) => {
+            let m = f.map_of(&["min", "max"])?;
+            let (min, max) = (
+                m.req("min")?.f64_array::<2>()?,
+                m.req("max")?.f64_array::<2>()?,
+            );
+            if !(min[0] < max[0] && min[1] < max[1]) {
+                return Err(f.error(format!("min {min:?} must be below max {max:?}")));
+            }
+            Some(Floor { min, max })
+        }
+        None => None,
+    };
+    let mut obstacles = Vec::new();
+    if let Some(list) = root.opt("obstacles") {
+        for o in list.seq()? {
+            let m = o.map_of(&["polygon", "height"])?;
+            let corners = m.req("polygon")?;
+            let polygon: Vec<[f64; 2]> = (corners.seq()?.iter())
+                .map(|c| c.f64_array::<2>())
+                .collect::<Result<_, _>>()?;
+            let polygon = counter_clockwise(&polygon).ok_or_else(|| {
+                corners.error("an obstacle's polygon: at least 3 corners, convex, in order")
+            })?;
+            let height = m.req("height")?.positive_f64()?;
+            obstacles.push(Obstacle { polygon, height });
+        }
+    }
+    Ok(Some(Site { floor, obstacles }))
 }
 
 fn parse_limits(node: &Node) -> Result<Limits, ParamsError> {
@@ -251,6 +310,7 @@ fn parse_csv(text: &str, origin: &str) -> Result<Task, ParamsError> {
         margin: 0.0,
         limits: Limits::default(),
         poses,
+        reconfigure: None,
     })
 }
 
@@ -325,5 +385,23 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.message.contains("times must increase"), "{e}");
+    }
+
+    #[test]
+    fn a_site_comes_with_reconfigure_and_its_errors_are_located() {
+        let text = "reconfigure: true\nfloor: {min: [-3, -3], max: [5, 3]}\nobstacles:\n  - {polygon: [[1, -0.2], [1, 0.2], [1.4, 0.2], [1.4, -0.2]], height: 2}\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [1, 0, 0.5, 0, 0, 0]\n";
+        let site = parse_task(text, "t.yaml").unwrap().reconfigure.unwrap();
+        assert_eq!(site.floor.unwrap().max, [5.0, 3.0]);
+        // Clockwise as given: stored counter-clockwise.
+        assert_eq!(site.obstacles[0].polygon[..2], [[1.4, -0.2], [1.4, 0.2]]);
+        let plain = text.replace("reconfigure: true\n", "");
+        let e = parse_task(&plain, "t.yaml").unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (1, "floor"), "{e}");
+        let dented = text.replace("[1.4, 0.2], [1.4, -0.2]", "[1.1, 0.0], [1.4, -0.2]");
+        let e = parse_task(&dented, "t.yaml").unwrap_err();
+        assert!(e.message.contains("convex"), "{e}");
+        assert_eq!(e.line, 4, "{e}");
+        let upside = text.replace("min: [-3, -3], max: [5, 3]", "min: [5, -3], max: [-3, 3]");
+        assert!(parse_task(&upside, "t.yaml").is_err());
     }
 }

@@ -12,6 +12,8 @@
 
 pub mod check;
 pub mod file;
+pub mod reconfigure;
+pub mod site;
 pub mod timing;
 pub mod workspace;
 

@@ -6,7 +6,7 @@
 //! ([`WinchInterface`], read and written each period with `now`) whose
 //! state the node shows on `winch/joint_states`.
 
-use taut_msgs::{Bool, CableCommand, Imu, JointState, Odometry, Twist};
+use taut_msgs::{Bool, CableCommand, Imu, JointState, NavPath, Odometry, Twist};
 
 use super::{Inbox, Node, Outbox, StepError};
 use crate::control::cable_loop::Command;
@@ -30,6 +30,7 @@ struct Indices {
     imu: usize,
     stop_in: usize,
     stop_out: usize,
+    plan: usize,
     cable_state: usize,
     estimate: Option<usize>,
     odom: usize,
@@ -52,6 +53,7 @@ impl Indices {
             wheel: at("wheel_odom", In),
             imu: at("imu", In),
             stop_in: at("/emergency_stop", In),
+            plan: at("plan", In),
             stop_out: at("/emergency_stop", Out),
             cable_state: at("cable_state", Out),
             estimate: find("tension_estimate", Out),
@@ -71,6 +73,7 @@ struct Taken {
     wheel: Vec<WheelOdometry>,
     imu: Vec<ImuIn>,
     emergency_stop: Option<bool>,
+    plan: Option<Result<Vec<crate::control::path::Waypoint>, String>>,
 }
 
 pub struct BaseNode {
@@ -180,6 +183,7 @@ impl BaseNode {
         t.imu
             .extend(inbox.take::<Imu>(self.at.imu).map(|m| codec::imu(&m)));
         t.emergency_stop = inbox.newest::<Bool>(self.at.stop_in).map(|m| m.data);
+        t.plan = (inbox.newest::<NavPath>(self.at.plan)).map(|m| codec::plan_waypoints(&m));
         self.read = match (&mut self.winches, self.at.winch_in) {
             (Some(hw), _) => hw.read(now),
             (None, Some(port)) => WinchRead {
@@ -303,6 +307,7 @@ impl Node for BaseNode {
             imu: &t.imu,
             emergency_stop: t.emergency_stop,
             bus_lost: self.read.bus_lost.as_deref(),
+            plan: t.plan.as_ref(),
         };
         let events = self.core.step(inputs, now).events.iter();
         let mut d: Vec<_> = events.map(|e| e.diagnostic()).collect();

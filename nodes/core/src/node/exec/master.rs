@@ -25,6 +25,7 @@ struct BasePorts {
     odom: usize,
     cable_state: usize,
     estimate: usize,
+    plan: usize,
 }
 
 /// Port indices of the master's own topics.
@@ -81,6 +82,7 @@ impl MasterNode {
                     odom: at(&format!("{ns}/odom"), In),
                     cable_state: at(&format!("{ns}/cable_state"), In),
                     estimate: at(&format!("{ns}/tension_estimate"), In),
+                    plan: at(&format!("{ns}/plan"), Out),
                 }
             })
             .collect();
@@ -175,6 +177,9 @@ impl MasterNode {
         }
         if let Some(path) = &out.path {
             to.publish(self.own.path, codec::path(path, now, world));
+        }
+        for (b, plan) in &out.plans {
+            to.publish(self.bases[*b].plan, codec::base_plan(plan, world));
         }
         if !d.is_empty() {
             to.publish(

@@ -1,0 +1,74 @@
+//! The bases carry the workspace: a `reconfigure: true` task through the
+//! in-process fleet of the nodes' cores. The master plans the bases' paths
+//! (taut_core::task::reconfigure), sends them on `/base_<i>/plan`, predicts
+//! the bases along them and runs the task; the simulator drives the bases
+//! by their own followers' twists.
+
+mod common;
+
+use taut_core::node::fleet::{FleetOptions, fleet_params, run_with};
+use taut_core::sim::parse_scenario;
+use taut_core::task::parse_task;
+
+fn carry(htlca: bool) -> taut_core::node::fleet::FleetRun {
+    let root = common::repo_root();
+    let path = root.join("params/scenarios/mcdpr_reconfigure.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sc = parse_scenario(&text, &path.display().to_string()).unwrap();
+    let task_path = root.join("params/tasks/carry_2m.yaml");
+    let task = parse_task(
+        &std::fs::read_to_string(&task_path).unwrap(),
+        "carry_2m.yaml",
+    )
+    .unwrap();
+    let robot = common::robot("mcdpr_4base_8cable");
+    let opts = FleetOptions {
+        htlca,
+        radius: Some(0.0),
+        paths: true,
+        ..Default::default()
+    };
+    let params = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
+    run_with(&sc, &robot, &params, 0, Some(&task)).unwrap()
+}
+
+/// 2 m along x, beyond the parked workspace (0.5 m): the task succeeds with
+/// every cable in bounds, none slack, no base tipping, and the EE ends
+/// where the task does; each base took its plan and drove 2 m.
+#[test]
+fn the_fleet_carries_the_ee_2_m_with_its_bases() {
+    for htlca in [false, true] {
+        let run = carry(htlca);
+        let task = run.task.as_ref().unwrap();
+        let m = &run.metrics;
+        eprintln!(
+            "htlca {htlca}: {} final {:?} m, EE error mean {:.4} max {:.4} m, true tensions {:.2}-{:.2} N, mean error {:.3} N",
+            task.result,
+            task.final_error,
+            m.ee_tracking_error.mean,
+            m.ee_tracking_error.max,
+            m.min_true_tension,
+            m.max_true_tension,
+            m.mean_abs_tension_error
+        );
+        assert_eq!(task.result, "succeeded", "{task:?}");
+        assert!(
+            m.min_true_tension > 0.5 && m.max_true_tension < 5.0,
+            "{m:?}"
+        );
+        assert_eq!((m.slack_time, m.tipping_events), (0.0, 0), "{m:?}");
+        let end = task.final_pose.unwrap();
+        assert!((end[0] - 2.0).abs() < 0.02, "{end:?}");
+        // Length control holds the EE on the plan (0.3 mm mean here);
+        // HTLCA's tension loop moves it by its tension errors (docs/TASKS.md).
+        let (mean, max) = (m.ee_tracking_error.mean, m.ee_tracking_error.max);
+        if htlca {
+            assert!(mean < 0.02 && max < 0.05, "{mean} {max}");
+        } else {
+            assert!(mean < 1e-3 && max < 3e-3, "{mean} {max}");
+        }
+        for b in &run.bases {
+            assert!(b.commands_rejected == 0, "{b:?}");
+        }
+    }
+}
