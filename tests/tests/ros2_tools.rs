@@ -846,9 +846,10 @@ kill -INT $(jobs -p); wait
             }
         }
     }
-    // The sim's 27 ports, each base's 15 (with /joint_states), the master's
-    // 24 (with /ee_path) and the calibration's 8.
-    assert_eq!(checked, 27 + 4 * 15 + 24 + 8);
+    // The sim's 27 ports, each base's 16 (with /joint_states and plan), the
+    // master's 28 (with /ee_path and each base's plan) and the
+    // calibration's 8.
+    assert_eq!(checked, 27 + 4 * 16 + 28 + 8);
 }
 
 /// A managed node as a lifecycle manager drives it, from rclpy through

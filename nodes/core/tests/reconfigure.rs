@@ -7,14 +7,20 @@
 mod common;
 
 use taut_core::node::fleet::{FleetOptions, fleet_params, run_with};
-use taut_core::sim::parse_scenario;
+use taut_core::sim::{Stall, parse_scenario};
 use taut_core::task::parse_task;
 
 fn carry(htlca: bool) -> taut_core::node::fleet::FleetRun {
+    carry_with(htlca, &[])
+}
+
+/// The carry with these bases' drives blocked (the simulator's stalls).
+fn carry_with(htlca: bool, stalls: &[Stall]) -> taut_core::node::fleet::FleetRun {
     let root = common::repo_root();
     let path = root.join("params/scenarios/mcdpr_reconfigure.yaml");
     let text = std::fs::read_to_string(&path).unwrap();
-    let sc = parse_scenario(&text, &path.display().to_string()).unwrap();
+    let mut sc = parse_scenario(&text, &path.display().to_string()).unwrap();
+    sc.params.bases.stalls = stalls.to_vec();
     let task_path = root.join("params/tasks/carry_2m.yaml");
     let task = parse_task(
         &std::fs::read_to_string(&task_path).unwrap(),
@@ -71,4 +77,38 @@ fn the_fleet_carries_the_ee_2_m_with_its_bases() {
             assert!(b.commands_rejected == 0, "{b:?}");
         }
     }
+}
+
+/// Base 1's drive blocked for 1 s in the middle of the carry (length-only
+/// loops): it falls behind its plan, the master holds the fleet (the
+/// trajectory's clock slows to a stop and every base's path waits with
+/// it), and once base 1 is back on its plan the task resumes and succeeds,
+/// later than without the stall. Not asserted, because not met: the
+/// cables in bounds through the stall (the master's lengths for base 1 come
+/// from its prediction, a period or two ahead of a base that stopped at
+/// once, and after it base 1 catches up at its top speed; docs/TASKS.md has
+/// the figures).
+#[test]
+fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
+    let free = carry_with(false, &[]);
+    let stall = Stall {
+        base_id: 1,
+        at: 25.0,
+        duration: 1.0,
+    };
+    let held = carry_with(false, &[stall]);
+    let (task, m) = (held.task.as_ref().unwrap(), &held.metrics);
+    eprintln!(
+        "stalled: {} final {:?}, tensions {:.2}-{:.2} N, end {:.2} s against {:.2} s",
+        task.result,
+        task.final_error,
+        m.min_true_tension,
+        m.max_true_tension,
+        m.end,
+        free.metrics.end
+    );
+    assert_eq!(task.result, "succeeded", "{task:?}");
+    let later = m.end - free.metrics.end;
+    assert!(later > 1.0 && later < 5.0, "{later}");
+    assert!(task.final_error.unwrap() < 3e-3, "{task:?}");
 }

@@ -28,6 +28,15 @@ use crate::params::{Parameters, Reader};
 use crate::task::{BasesAt, Checker, Task, position_distance};
 use crate::time::{Span, Stamp};
 
+/// A driving base farther than this from its plan holds the fleet [m]
+/// (its follower trails the plan by about a waypoint's step, 1 cm at 5
+/// cm/s).
+pub const PLAN_TOLERANCE: f64 = 0.02;
+
+/// A soft hold slows the trajectory's clock from full speed to a stop, and
+/// back, over this long [s].
+const SOFT_STOP: f64 = 0.5;
+
 /// /ee_path's poses are this far apart in the task's time [s].
 pub const PATH_STEP: f64 = 0.1;
 
@@ -313,6 +322,10 @@ pub enum MasterEvent {
     EmergencyStop {
         engaged: bool,
     },
+    /// These driving bases are off their plans (none: all back on them).
+    BehindPlan {
+        ids: Vec<u32>,
+    },
 }
 
 impl MasterEvent {
@@ -346,6 +359,15 @@ impl MasterEvent {
             Self::EmergencyStop { engaged: true } => Diagnostic::new(
                 Level::Error,
                 "emergency stop: the trajectory waits until it is released",
+            ),
+            Self::BehindPlan { ids } if ids.is_empty() => {
+                Diagnostic::new(Level::Ok, "every base on its plan: the trajectory resumes")
+            }
+            Self::BehindPlan { ids } => Diagnostic::new(
+                Level::Warn,
+                format!(
+                    "bases {ids:?} are more than {PLAN_TOLERANCE} m off their plans: the fleet holds"
+                ),
             ),
             Self::EmergencyStop { engaged: false } => {
                 Diagnostic::new(Level::Ok, "emergency stop released: the trajectory resumes")
@@ -511,8 +533,22 @@ pub struct MasterCore {
     /// When pretensioning began (every cable heard, or none in time).
     ramp_start: Option<Stamp>,
     pretensioned: bool,
-    /// When the bases may drive their paths (`MasterParams::drive_settle_time`).
+    /// When the bases may drive their paths (`MasterParams::drive_settle_time`),
+    /// moved on by every time the trajectory stood since (the paths wait
+    /// with it: a fleet on hold holds its bases too).
     drive_from: Option<Stamp>,
+    /// The first `drive_from`, and how long the trajectory had stood when
+    /// it ran again after it.
+    drive_origin: Option<Stamp>,
+    stood_at_origin: Option<Span>,
+    /// The driving bases off their plans (ids), as last reported.
+    behind: Vec<u32>,
+    /// The running task's bases drive the paths of its carried plan.
+    carried: bool,
+    /// How fast the trajectory's clock runs (1; down to 0 in a soft hold),
+    /// and the last step's time.
+    clock_rate: f64,
+    last_step: Option<Stamp>,
     emergency_stop: bool,
     last_reference: [f64; 6],
     last_plan: Option<Plan>,
@@ -591,6 +627,12 @@ impl MasterCore {
             estimating: vec![false; nb],
             pretensioned: false,
             drive_from: None,
+            drive_origin: None,
+            stood_at_origin: None,
+            behind: Vec::new(),
+            carried: false,
+            clock_rate: 1.0,
+            last_step: None,
             emergency_stop: false,
             last_reference,
             last_plan: None,
@@ -754,6 +796,46 @@ impl MasterCore {
                 }
                 (r, None)
             }
+        }
+    }
+
+    /// The trajectory's clock at `now`: it stands while a base is lost, the
+    /// stop is engaged, pretensioning goes on or the master is deactivated;
+    /// it slows down and up in a soft hold; the bases' `drive_from` moves
+    /// on with it.
+    fn run_clock(&mut self, now: Stamp) {
+        // While bases are lost, the fleet is stopped or the cables are not
+        // tensioned yet, time stands still for the trajectory (on release
+        // it resumes where the bases hold).
+        let frozen = self.tracks.iter().any(|t| self.silent(t, now))
+            || self.emergency_stop
+            || !self.pretensioned
+            || self.held;
+        if frozen {
+            self.frozen_since.get_or_insert(now);
+        } else if let Some(f) = self.frozen_since.take() {
+            self.paused += now - f;
+        }
+        // A carrying fleet whose base fell behind, or a cable out of its
+        // bounds, holds smoothly: the trajectory's clock slows to a stop
+        // over SOFT_STOP and starts again the same way (a stop within a
+        // period asks the winches for more than they give).
+        let behind = !self.behind_plan().is_empty();
+        let hold = behind || (self.carrying() && self.live_margin() <= 0.0);
+        let dt = self.last_step.map_or(0.0, |l| (now - l).secs().max(0.0));
+        self.last_step = Some(now);
+        let slew = dt / SOFT_STOP;
+        self.clock_rate = match hold {
+            true => (self.clock_rate - slew).max(0.0),
+            false => (self.clock_rate + slew).min(1.0),
+        };
+        if !frozen {
+            self.paused += Span::from_secs(dt * (1.0 - self.clock_rate));
+        }
+        if let Some(origin) = self.drive_origin {
+            let stood = self.paused + self.frozen_since.map_or(Span::ZERO, |f| now - f);
+            let before = *self.stood_at_origin.get_or_insert(stood);
+            self.drive_from = Some(origin + (stood - before));
         }
     }
 
@@ -928,6 +1010,7 @@ impl MasterCore {
                 Err(why) => return refused(self, why),
             },
             None => {
+                self.carried = false;
                 let (outcome, planned) =
                     crate::task::plan_with(checker, task, &self.robot, &start, step);
                 let Some(planned) = planned else {
@@ -972,7 +1055,8 @@ impl MasterCore {
         };
         let r = crate::task::reconfigure::plan(&request)
             .map_err(|no| TaskRefusal::BadGoal(no.to_string()))?;
-        if r.kind == "carried" {
+        self.carried = r.kind == "carried";
+        if self.carried {
             let shift = self.path_shift(now, lead);
             for (b, path) in r.base_paths.iter().enumerate() {
                 let shifted: Vec<Waypoint> = (path.iter())
@@ -1191,6 +1275,7 @@ impl MasterCore {
             if in_band || unheard || now - started >= self.params.pretension_timeout {
                 self.pretensioned = true;
                 self.drive_from = Some(now + self.params.drive_settle_time);
+                self.drive_origin = Some(now + self.params.drive_settle_time);
                 self.summary.pretensioned_after = Some((now - started).secs());
                 self.out.events.push(MasterEvent::Pretensioned {
                     after: (now - started).secs(),
@@ -1198,18 +1283,7 @@ impl MasterCore {
                 });
             }
         }
-        // While bases are lost, the fleet is stopped or the cables are not
-        // tensioned yet, time stands still for the trajectory (on release
-        // it resumes where the bases hold).
-        let frozen = self.tracks.iter().any(|t| self.silent(t, now))
-            || self.emergency_stop
-            || !self.pretensioned
-            || self.held;
-        if frozen {
-            self.frozen_since.get_or_insert(now);
-        } else if let Some(f) = self.frozen_since.take() {
-            self.paused += now - f;
-        }
+        self.run_clock(now);
         let tt = self.trajectory_time(now);
         self.drop_faded(tt);
         // Commanded: the reference due when this command's control time
@@ -1353,6 +1427,47 @@ impl MasterCore {
     }
 
     /// Every cable heard and within its bounds.
+    /// The driving bases farther than [`PLAN_TOLERANCE`] from where their
+    /// plans put them by now (their odometry against the path's pose at its
+    /// stamp); a change of the set is reported.
+    fn behind_plan(&mut self) -> Vec<u32> {
+        let Some(from) = self.drive_from.filter(|_| self.carrying()) else {
+            return Vec::new();
+        };
+        let behind: Vec<u32> = (self.tracks.iter().zip(&self.paths).enumerate())
+            .filter(|(_, (t, path))| {
+                let Some(stamp) = t.stamp.filter(|_| !path.is_empty()) else {
+                    return false;
+                };
+                planned_pose(path, (stamp - from).secs())
+                    .is_some_and(|p| (p.x - t.pose.x).hypot(p.y - t.pose.y) > PLAN_TOLERANCE)
+            })
+            .map(|(b, _)| self.robot.bases[b].id)
+            .collect();
+        if behind != self.behind {
+            self.out.events.push(MasterEvent::BehindPlan {
+                ids: behind.clone(),
+            });
+            self.behind.clone_from(&behind);
+        }
+        behind
+    }
+
+    /// A task whose bases carry the workspace runs (its plan's paths were
+    /// sent): the fleet holds when a base falls behind or a tension leaves
+    /// its bounds.
+    fn carrying(&self) -> bool {
+        self.carried && self.task.is_some()
+    }
+
+    /// The least margin of the tensions last heard to [T_min, T_max] [N]
+    /// (infinite before any).
+    fn live_margin(&self) -> f64 {
+        (self.robot.cables.iter().zip(&self.tensions))
+            .filter_map(|(c, t)| t.map(|t| (t - c.tension_min).min(c.tension_max - t)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     fn in_band(&self) -> bool {
         self.robot
             .cables

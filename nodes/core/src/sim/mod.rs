@@ -24,7 +24,7 @@ use crate::model::{
     CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, structure_matrix,
 };
 use crate::tda::{Method, Problem, TdaSolver};
-pub use params::{PulleyModel, Scenario, SimParams, WinchMode, parse_scenario};
+pub use params::{PulleyModel, Scenario, SimParams, Stall, WinchMode, parse_scenario};
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
@@ -741,8 +741,15 @@ impl Simulator {
                 pull[b].1 -= c.unit.y * t;
             }
         }
+        let time = self.time();
         for (i, b) in self.bases.iter_mut().enumerate() {
-            let (v_cmd, w_cmd) = self.base_commands[i];
+            let id = self.robot.bases[i].id;
+            let stalled = (bp.stalls.iter())
+                .any(|s| s.base_id == id && time >= s.at && time < s.at + s.duration);
+            let (v_cmd, w_cmd) = match stalled {
+                true => (0.0, 0.0),
+                false => self.base_commands[i],
+            };
             let moving = v_cmd != 0.0 || w_cmd != 0.0;
             // The wheels creep toward the cables' pull: a base loses its slip
             // share of the distance driving against the pull and gains it

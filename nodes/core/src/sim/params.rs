@@ -191,6 +191,18 @@ pub struct BaseParams {
     pub max_accel: f64,
     /// Height of the base's centre of mass above the floor [m].
     pub com_height: f64,
+    /// Drives blocked for a while (`stalls: [[base_id, at, duration], ...]`,
+    /// seconds of simulated time): the wheels stand, and their encoders
+    /// with them.
+    pub stalls: Vec<Stall>,
+}
+
+/// A base's drive blocked from `at` for `duration` [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stall {
+    pub base_id: u32,
+    pub at: f64,
+    pub duration: f64,
 }
 
 impl Default for BaseParams {
@@ -204,6 +216,7 @@ impl Default for BaseParams {
             max_turn_rate: 1.0,
             max_accel: 0.5,
             com_height: 0.1,
+            stalls: Vec::new(),
         }
     }
 }
@@ -583,6 +596,21 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         b.max_turn_rate = opt_f64(&m, "max_turn_rate", b.max_turn_rate, Node::positive_f64)?;
         b.max_accel = opt_f64(&m, "max_accel", b.max_accel, Node::positive_f64)?;
         b.com_height = opt_f64(&m, "com_height", b.com_height, Node::non_negative_f64)?;
+        if let Some(stalls) = m.opt("stalls") {
+            for stall in stalls.seq()? {
+                let [id, at, duration] = stall.f64_array::<3>()?;
+                if !(id >= 0.0 && id.fract() == 0.0 && at >= 0.0 && duration > 0.0) {
+                    return Err(
+                        stall.error("a stall is [base_id, at, duration], at >= 0, duration > 0")
+                    );
+                }
+                b.stalls.push(Stall {
+                    base_id: id as u32,
+                    at,
+                    duration,
+                });
+            }
+        }
         if let Some(paths) = m.opt("paths") {
             for path in paths.seq()? {
                 let mut wps = Vec::new();
@@ -659,6 +687,24 @@ link: {delay: 0.01, jitter: 0.002, loss: 0.05}
 
     fn err(text: &str) -> ParamsError {
         parse_scenario(text, "s.yaml").expect_err("must be rejected")
+    }
+
+    #[test]
+    fn a_stall_is_a_base_id_a_time_and_a_duration() {
+        let s = parse_scenario(
+            &format!("{GOOD}bases: {{stalls: [[1, 20.0, 1.5]]}}\n"),
+            "s.yaml",
+        )
+        .unwrap();
+        let want = Stall {
+            base_id: 1,
+            at: 20.0,
+            duration: 1.5,
+        };
+        assert_eq!(s.params.bases.stalls, [want]);
+        let e = err(&format!("{GOOD}bases: {{stalls: [[1, 20.0, 0.0]]}}\n"));
+        assert!(e.message.contains("duration > 0"), "{e}");
+        assert_eq!(e.line, 10, "{e}");
     }
 
     #[test]
