@@ -159,6 +159,26 @@ fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
     assert!(f(&m["mean_abs_tension_error"]) < 0.03, "{m}");
 }
 
+/// The 3-D spiral over DDS with the tasks' tension-loop setting
+/// (`--htlca-tau 0.25`, docs/TASKS.md): within a millimetre on average,
+/// 3 mm at most, the loop at the load cells' noise floor.
+#[test]
+fn the_fleet_over_dds_tracks_the_spiral_within_a_millimetre() {
+    let Some(run) = fleet_task(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_exact_geometry.yaml \
+         --task params/tasks/spiral.yaml --duration 80 --htlca-tau 0.25",
+    ) else {
+        return;
+    };
+    assert_eq!(run["task"]["result"], "succeeded", "{}", run["task"]);
+    let m = &run["metrics"];
+    assert!(f(&m["ee_tracking_error"]["mean"]) <= 1e-3, "{m}");
+    assert!(f(&m["ee_tracking_error"]["max"]) <= 3e-3, "{m}");
+    assert!(f(&m["mean_abs_tension_error"]) <= 0.03, "{m}");
+    assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
+    assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
+}
+
 /// A `reconfigure: true` task over DDS: the master plans the bases' paths,
 /// sends them on /base_<i>/plan, and the fleet carries the EE 2 m along x,
 /// beyond the parked workspace (docs/TASKS.md, "Reconfiguration": here

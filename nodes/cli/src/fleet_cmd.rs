@@ -65,6 +65,10 @@ pub struct RunArgs {
     /// Length-only cable loops (the paper's "W/O HTLCA").
     #[arg(long)]
     no_htlca: bool,
+    /// HTLCA's integral time constant [s] on every base (the base's
+    /// default: 0.05; docs/TASKS.md has what a slower one gives a task).
+    #[arg(long)]
+    htlca_tau: Option<f64>,
     /// Directory for each node's stderr log.
     #[arg(long)]
     logs: Option<PathBuf>,
@@ -498,6 +502,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         hold_time,
         control_time,
         no_htlca,
+        htlca_tau,
         task,
         ..
     } = cmd;
@@ -524,6 +529,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         period: *period,
         hold_time: *hold_time,
         control_time: *control_time,
+        htlca_tau: *htlca_tau,
         // The nodes run on the wall clock: the bases stay parked.
         paths: false,
         ..Default::default()
