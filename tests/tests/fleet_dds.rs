@@ -181,22 +181,22 @@ fn the_fleet_over_dds_tracks_the_spiral_within_a_millimetre() {
 
 /// A `reconfigure: true` task over DDS: the master plans the bases' paths,
 /// sends them on /base_<i>/plan, and the fleet carries the EE 2 m along x,
-/// beyond the parked workspace (docs/TASKS.md, "Reconfiguration": here
-/// 10.7 / 28.4 mm with HTLCA, 12.3 mm at the end).
+/// beyond the parked workspace, HTLCA at 1 s (docs/TASKS.md,
+/// "Reconfiguration": here 1.97 / 4.38 mm, 3.7 mm at the end).
 #[test]
 fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
     let Some(run) = fleet_task(
         "$TAUT fleet run --scenario params/scenarios/mcdpr_reconfigure.yaml \
-         --task params/tasks/carry_2m.yaml --duration 90",
+         --task params/tasks/carry_2m.yaml --duration 90 --htlca-tau 1.0",
     ) else {
         return;
     };
     let task = &run["task"];
     assert_eq!(task["result"], "succeeded", "{task}");
     assert!((f(&task["duration"]) - 48.5).abs() < 0.1, "{task}");
-    assert!((f(&task["final_pose"][0]) - 2.0).abs() < 0.03, "{task}");
+    assert!((f(&task["final_pose"][0]) - 2.0).abs() < 0.01, "{task}");
     let m = &run["metrics"];
-    assert!(f(&m["ee_tracking_error"]["mean"]) < 0.02, "{m}");
+    assert!(f(&m["ee_tracking_error"]["max"]) <= 5e-3, "{m}");
     assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
     assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
     assert_eq!(f(&m["slack_time"]), 0.0, "{m}");

@@ -14,6 +14,10 @@ fn carry(htlca: bool) -> taut_core::node::fleet::FleetRun {
     carry_with(htlca, &[])
 }
 
+/// HTLCA's time constant for a carry: 1 s (docs/TASKS.md: the default
+/// 0.05 s regulates the tensions tighter and lets the EE wander 12 mm).
+const CARRY_TAU: f64 = 1.0;
+
 /// The carry with these bases' drives blocked (the simulator's stalls).
 fn carry_with(htlca: bool, stalls: &[Stall]) -> taut_core::node::fleet::FleetRun {
     let root = common::repo_root();
@@ -30,6 +34,7 @@ fn carry_with(htlca: bool, stalls: &[Stall]) -> taut_core::node::fleet::FleetRun
     let robot = common::robot("mcdpr_4base_8cable");
     let opts = FleetOptions {
         htlca,
+        htlca_tau: htlca.then_some(CARRY_TAU),
         radius: Some(0.0),
         paths: true,
         ..Default::default()
@@ -65,11 +70,14 @@ fn the_fleet_carries_the_ee_2_m_with_its_bases() {
         assert_eq!((m.slack_time, m.tipping_events), (0.0, 0), "{m:?}");
         let end = task.final_pose.unwrap();
         assert!((end[0] - 2.0).abs() < 0.02, "{end:?}");
-        // Length control holds the EE on the plan (0.3 mm mean here);
-        // HTLCA's tension loop moves it by its tension errors (docs/TASKS.md).
+        // Length control holds the EE on the plan (0.3 / 2.1 mm here),
+        // HTLCA at 1 s within 5 mm (1.8 / 4.3 mm), its tension error 0.03 N.
         let (mean, max) = (m.ee_tracking_error.mean, m.ee_tracking_error.max);
         if htlca {
-            assert!(mean < 0.02 && max < 0.05, "{mean} {max}");
+            assert!(
+                max <= 5e-3 && m.mean_abs_tension_error < 0.035,
+                "{mean} {max} {m:?}"
+            );
         } else {
             assert!(mean < 1e-3 && max < 3e-3, "{mean} {max}");
         }
