@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use ros2_client::{Client, Message, ServiceMapping, ServiceTypeName};
+use ros2_client::{Client, Message};
 use taut_msgs::{
     ChangeStateRequest, ChangeStateResponse, EmptyRequest, GetStateResponse, State, Transition,
 };
@@ -23,17 +23,7 @@ fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
     service: &str,
     ty: &str,
 ) -> Result<Client<Req, Resp>, RosError> {
-    let qos = crate::runtime::service_qos();
-    let (full, name) = crate::param_server::parameter_service(target, service)?;
-    node.inner()
-        .create_client::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &name,
-            &ServiceTypeName::new("lifecycle_msgs", ty),
-            qos.clone(),
-            qos,
-        )
-        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+    crate::runtime::node_client(node.inner(), target, (service, "lifecycle_msgs", ty))
 }
 
 impl LifecycleClient {

@@ -5,7 +5,7 @@
 //! transitions' hooks run where the node steps (the executor's
 //! [`Executor::change_state`]).
 
-use ros2_client::{Server, ServiceMapping, ServiceTypeName};
+use ros2_client::Server;
 use taut_core::node::exec::{Executor, Node};
 use taut_core::node::lifecycle::{self, GRAPH, Outcome, STATES};
 use taut_core::time::Stamp;
@@ -14,7 +14,6 @@ use taut_msgs::{
     GetAvailableTransitionsResponse, GetStateResponse, TransitionEvent,
 };
 
-use crate::param_server::parameter_service;
 use crate::runtime::{Publisher, RosError, RosNode, service_qos};
 use crate::transport::Dds;
 
@@ -33,17 +32,7 @@ fn server<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Messag
     service: &str,
     ty: &str,
 ) -> Result<Server<Req, Resp>, RosError> {
-    let qos = service_qos();
-    let (full, name) = parameter_service(fqn, service)?;
-    ros.inner()
-        .create_server::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &name,
-            &ServiceTypeName::new("lifecycle_msgs", ty),
-            qos.clone(),
-            qos,
-        )
-        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+    crate::runtime::node_server(ros.inner(), fqn, (service, "lifecycle_msgs", ty))
 }
 
 impl LifecycleServer {

@@ -9,11 +9,14 @@ use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
     SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{Client, Message, ServiceMapping, ServiceTypeName};
+use ros2_client::{Client, Message};
 
 use crate::params::ParamValue;
-use crate::runtime::{from_ros_value, to_ros_value};
-use crate::{QosProfile, RosError, RosNode};
+use crate::runtime::{from_ros_value, node_client, to_ros_value};
+
+/// The parameter services' package.
+const RCL: &str = "rcl_interfaces";
+use crate::{RosError, RosNode};
 
 pub struct ParamClient {
     target: String,
@@ -25,30 +28,12 @@ pub struct ParamClient {
 impl ParamClient {
     /// Clients of node `target`'s (`/ns/name`) parameter services.
     pub fn new(node: &mut RosNode, target: &str) -> Result<Self, RosError> {
-        let qos = crate::runtime::service_qos();
         let target = target.trim_end_matches('/').to_string();
-        fn client<Req: Message + Clone + 'static, Resp: Message + 'static>(
-            node: &mut RosNode,
-            target: &str,
-            service: &str,
-            ty: &str,
-            qos: &QosProfile,
-        ) -> Result<Client<Req, Resp>, RosError> {
-            let (full, name) = crate::param_server::parameter_service(target, service)?;
-            node.inner()
-                .create_client::<Req, Resp>(
-                    ServiceMapping::Enhanced,
-                    &name,
-                    &ServiceTypeName::new("rcl_interfaces", ty),
-                    qos.clone(),
-                    qos.clone(),
-                )
-                .map_err(|e| RosError::Dds(format!("{full}: {e}")))
-        }
+        let t = &target;
         Ok(Self {
-            list: client(node, &target, "list_parameters", "ListParameters", &qos)?,
-            get: client(node, &target, "get_parameters", "GetParameters", &qos)?,
-            set: client(node, &target, "set_parameters", "SetParameters", &qos)?,
+            list: node_client(node.inner(), t, ("list_parameters", RCL, "ListParameters"))?,
+            get: node_client(node.inner(), t, ("get_parameters", RCL, "GetParameters"))?,
+            set: node_client(node.inner(), t, ("set_parameters", RCL, "SetParameters"))?,
             target,
         })
     }

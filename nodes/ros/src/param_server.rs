@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use ros2_client::parameters::raw;
 use ros2_client::rcl_interfaces::*;
-use ros2_client::{Message, Name, ServiceMapping, ServiceTypeName};
+use ros2_client::{Message, Name};
 
 use crate::RosError;
 use crate::params::{ParamValue, Parameters};
@@ -221,16 +221,7 @@ fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
     service: &str,
     ty: &str,
 ) -> Result<Srv<Req, Resp>, RosError> {
-    let qos = crate::runtime::service_qos();
-    let (full, name) = parameter_service(fqn, service)?;
-    node.create_server::<Req, Resp>(
-        ServiceMapping::Enhanced,
-        &name,
-        &ServiceTypeName::new("rcl_interfaces", ty),
-        qos.clone(),
-        qos,
-    )
-    .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+    crate::runtime::node_server(node, fqn, (service, "rcl_interfaces", ty))
 }
 
 /// A parameter of a set request as ours (an unset value is refused).

@@ -19,6 +19,36 @@ pub fn gravity_wrench(robot: &Robot, rotation: &Matrix3<f64>) -> Vector6<f64> {
     Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
 }
 
+/// A mobile base's tipping margin [m] and the floor's normal force on it
+/// [N]: the centre of pressure under its weight (at `com_height`) and its
+/// cables' pull (each cable's state and tension: it pulls the base at its
+/// exit toward the anchor), from its footprint's nearest edge (negative:
+/// outside, the base tips; -1 when the cables lift it).
+pub fn tipping_margin<'a>(
+    base: &super::Base,
+    pose: &super::PlanarPose,
+    gravity: f64,
+    com_height: f64,
+    cables: impl Iterator<Item = (&'a CableState, f64)>,
+) -> (f64, f64) {
+    let rot_t = pose.rotation().transpose();
+    let origin = Vector3::new(pose.x, pose.y, 0.0);
+    let mut force = Vector3::new(0.0, 0.0, -base.mass * gravity);
+    let mut moment = Vector3::new(0.0, 0.0, com_height).cross(&force);
+    for (c, t) in cables {
+        let f = rot_t * (-c.unit * t);
+        force += f;
+        moment += (rot_t * (c.exit - origin)).cross(&f);
+    }
+    let normal = -force.z;
+    if normal <= 0.0 {
+        return (-1.0, normal);
+    }
+    let (xc, yc) = (moment.y / normal, -moment.x / normal);
+    let margin = (base.footprint[0] - xc.abs()).min(base.footprint[1] - yc.abs());
+    (margin, normal)
+}
+
 /// D = blkdiag(I, H(euler)): maps zeta rates to the EE twist [v; omega].
 fn twist_map(euler: &Vector3<f64>, conv: EulerConvention) -> Matrix6<f64> {
     let mut d = Matrix6::identity();

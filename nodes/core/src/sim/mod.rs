@@ -805,35 +805,18 @@ impl Simulator {
 
     /// Centre of pressure of each base under its weight and cable forces.
     fn update_tipping(&mut self) {
-        let g = self.robot.gravity;
         for (bi, (b, spec)) in self.bases.iter_mut().zip(&self.robot.bases).enumerate() {
-            let rot_t = b.pose.rotation().transpose();
-            let origin = Vector3::new(b.pose.x, b.pose.y, 0.0);
-            let mut force = Vector3::new(0.0, 0.0, -spec.mass * g);
-            let mut moment = Vector3::new(0.0, 0.0, self.params.bases.com_height).cross(&force);
-            for ((cab, c), &t) in self
+            let mine = (self
                 .robot
                 .cables
                 .iter()
                 .zip(&self.cables)
-                .zip(&self.tension)
-            {
-                if cab.base == Some(bi) {
-                    // The cable pulls the base at B toward the anchor.
-                    let f = rot_t * (-c.unit * t);
-                    let r = rot_t * (c.exit - origin);
-                    force += f;
-                    moment += r.cross(&f);
-                }
-            }
-            let normal = -force.z;
-            b.normal_force = normal;
-            b.tipping_margin = if normal <= 0.0 {
-                -1.0
-            } else {
-                let (xc, yc) = (moment.y / normal, -moment.x / normal);
-                (spec.footprint[0] - xc.abs()).min(spec.footprint[1] - yc.abs())
-            };
+                .zip(&self.tension))
+            .filter(|((cab, _), _)| cab.base == Some(bi))
+            .map(|((_, c), &t)| (c, t));
+            let (g, h) = (self.robot.gravity, self.params.bases.com_height);
+            (b.tipping_margin, b.normal_force) =
+                crate::model::statics::tipping_margin(spec, &b.pose, g, h, mine);
         }
     }
 

@@ -26,7 +26,6 @@
 //! drive's turn rate (what the winches' limits are checked against; the
 //! EE holds, so where the base is along its turn is what matters, not when).
 
-use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::check::{Checker, Refusal, Rig};
@@ -34,7 +33,7 @@ use super::site::{self, Site};
 use super::timing::{Path, Profile, Segment, State};
 use super::{Planned, Task, Zeta, bounds, far};
 use crate::control::path::{Drive, Waypoint};
-use crate::model::{EulerConvention, PlanarPose, Pose, Robot, wrap_angle};
+use crate::model::{EulerConvention, PlanarPose, Pose, Robot, statics, wrap_angle};
 
 /// Cost of a metre of base travel, in seconds of task.
 pub const TRAVEL_COST: f64 = 10.0;
@@ -682,30 +681,16 @@ fn cables_off(
     None
 }
 
-/// The least tipping margin over the bases and whose it is: each base's
-/// centre of pressure under its weight (at [`COM_HEIGHT`]) and its cables'
-/// pull, from its footprint's edge [m] (negative: it tips).
+/// The least tipping margin over the bases and whose it is
+/// ([`crate::model::statics::tipping_margin`], the weight at
+/// [`COM_HEIGHT`]).
 fn tipping(robot: &Robot, bases: &[PlanarPose], rig: &Rig, tensions: &[f64]) -> (usize, f64) {
     let mut worst = (0, f64::INFINITY);
     for (b, (p, spec)) in bases.iter().zip(&robot.bases).enumerate() {
-        let rot_t = p.rotation().transpose();
-        let origin = Vector3::new(p.x, p.y, 0.0);
-        let mut force = Vector3::new(0.0, 0.0, -spec.mass * robot.gravity);
-        let mut moment = Vector3::new(0.0, 0.0, COM_HEIGHT).cross(&force);
-        for (c, s) in rig.cables.iter().enumerate() {
-            if robot.cables[c].base == Some(b) {
-                let f = rot_t * (-s.unit * tensions[c]);
-                force += f;
-                moment += (rot_t * (s.exit - origin)).cross(&f);
-            }
-        }
-        let normal = -force.z;
-        let margin = if normal <= 0.0 {
-            -1.0
-        } else {
-            let (xc, yc) = (moment.y / normal, -moment.x / normal);
-            (spec.footprint[0] - xc.abs()).min(spec.footprint[1] - yc.abs())
-        };
+        let mine = (rig.cables.iter().zip(tensions).enumerate())
+            .filter(|(c, _)| robot.cables[*c].base == Some(b))
+            .map(|(_, (s, &t))| (s, t));
+        let (margin, _) = statics::tipping_margin(spec, p, robot.gravity, COM_HEIGHT, mine);
         if margin < worst.1 {
             worst = (b, margin);
         }
