@@ -14,8 +14,10 @@ platform:
   inertia: [0.0005, 0.0005, 0.0005]
 tension: {min: 0.5, max: 5.0}
 # The winches (for hardware backends): a 20 mm drum on an XM430's horn, 4096
-# counts per revolution, so 15 um of cable per count.
-winch: {drum_radius: 0.01, counts_per_rev: 4096}
+# counts per revolution, so 15 um of cable per count; reeling at up to
+# 0.2 m/s and 2 m/s^2 (the simulated winches' limits, what a path is
+# checked and a carry's legs are timed against).
+winch: {drum_radius: 0.01, counts_per_rev: 4096, max_speed: 0.2, max_accel: 2.0}
 bases:
   # Parked on the corners of a 1.6 m square, facing its centre (yaw toward the
   # origin). Mass and footprint of a small differential-drive robot with a

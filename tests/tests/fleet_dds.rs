@@ -106,7 +106,7 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
         .collect();
     let keys = |v: &Value| {
         let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
-        k.retain(|k| !["scenario", "htlca", "safety"].contains(&k.as_str()));
+        k.retain(|k| !["scenario", "htlca", "safety", "site"].contains(&k.as_str()));
         k.sort();
         k
     };
@@ -183,22 +183,54 @@ fn the_fleet_over_dds_tracks_the_spiral_within_a_millimetre() {
 /// sends them on /base_<i>/plan, and the fleet carries the EE 2 m along x,
 /// beyond the parked workspace, HTLCA at 1 s, every cable in bounds. The
 /// EE's error over DDS varies with how far the bases' estimates drift from
-/// the truth there (docs/TASKS.md, "Reconfiguration": 4.4 and 22.8 mm at
-/// most in two runs, the estimates 9 and 40 mm off).
+/// the truth there (docs/TASKS.md, "Reconfiguration": 3.2 mm at most, the
+/// estimates 1.0 mm off, since the bases track their plan's pose; 4.4 and
+/// 22.8 mm before, the estimates 9 and 40 mm off); asserted within 15 mm.
 #[test]
 fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
-    let Some(run) = fleet_task(
-        "$TAUT fleet run --scenario params/scenarios/mcdpr_reconfigure.yaml \
-         --task params/tasks/carry_2m.yaml --duration 90 --htlca-tau 1.0",
-    ) else {
+    let Some(run) = carried("carry_2m.yaml", 90) else {
         return;
     };
     let task = &run["task"];
-    assert_eq!(task["result"], "succeeded", "{task}");
     assert!((f(&task["duration"]) - 48.5).abs() < 0.1, "{task}");
     assert!((f(&task["final_pose"][0]) - 2.0).abs() < 0.05, "{task}");
-    let m = &run["metrics"];
-    assert!(f(&m["ee_tracking_error"]["max"]) <= 0.05, "{m}");
+    assert_carried_safely(&run["metrics"], 0.015);
+}
+
+/// The EE's yaw turned 90 degrees in place over DDS (turn_90.yaml): the
+/// bases zigzag the formation round, HTLCA at 1 s, every cable in bounds,
+/// none slack, no base tipping, the EE on its last pose within 2 cm
+/// (docs/TASKS.md, "Reconfiguration": 9.0 mm, the bases' estimates 9 mm
+/// off after 15 m of zigzags; 0.9 mm in process).
+#[test]
+fn the_fleet_over_dds_turns_the_ee_90_degrees_in_place() {
+    let Some(run) = carried("turn_90.yaml", 100) else {
+        return;
+    };
+    let task = &run["task"];
+    assert!(
+        (f(&task["final_pose"][5]) - std::f64::consts::FRAC_PI_2).abs() < 0.02,
+        "{task}"
+    );
+    assert!(f(&task["final_error"]) <= 0.02, "{task}");
+    assert_carried_safely(&run["metrics"], 0.02);
+}
+
+/// params/tasks/`file` over DDS on the reconfiguration scenario, HTLCA at
+/// 1 s, for `duration` s: its summary, the task having succeeded.
+fn carried(file: &str, duration: u32) -> Option<Value> {
+    let run = fleet_task(&format!(
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_reconfigure.yaml \
+         --task params/tasks/{file} --duration {duration} --htlca-tau 1.0"
+    ))?;
+    assert_eq!(run["task"]["result"], "succeeded", "{}", run["task"]);
+    Some(run)
+}
+
+/// A carried task's run metrics: the EE within `max_error` [m] of its plan,
+/// every true tension in [0.5, 5] N, none slack, no base tipping.
+fn assert_carried_safely(m: &Value, max_error: f64) {
+    assert!(f(&m["ee_tracking_error"]["max"]) <= max_error, "{m}");
     assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
     assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
     assert_eq!(f(&m["slack_time"]), 0.0, "{m}");

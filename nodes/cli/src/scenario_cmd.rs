@@ -680,6 +680,11 @@ pub fn run(cmd: ScenarioCommand) -> Result<(), Failure> {
                 "commands_ignored": run.bases.iter().map(|b| b.commands_ignored).sum::<u64>(),
                 "emergency_stops": run.master.emergency_stops,
             });
+            // What ran into the scenario's site (its floor and obstacles).
+            v["site"] = json!({
+                "bases_blocked": run.sim.bases_blocked,
+                "cables_through_obstacles": run.sim.cables_through_obstacles,
+            });
             if std::env::var_os("TAUT_SCENARIO_NODES").is_some() {
                 v["bases"] = serde_json::to_value(&run.bases).unwrap_or_default();
             }

@@ -142,6 +142,10 @@ fn reconfigure(c: &mut Criterion) {
             include_str!("../../../params/tasks/carry_2m.yaml"),
         ),
         ("l_path", include_str!("../../../params/tasks/l_path.yaml")),
+        (
+            "turn_90",
+            include_str!("../../../params/tasks/turn_90.yaml"),
+        ),
     ] {
         let task = taut_core::task::parse_task(text, name).unwrap();
         let site = task.reconfigure.clone().unwrap();

@@ -415,3 +415,69 @@ fn wheel_odometry_misses_the_slip_toward_the_pull() {
     assert!(crept.iter().all(|&c| c > 0.0), "{crept:?}");
     assert!(crept.iter().any(|&c| c > 1e-3), "{crept:?}");
 }
+
+/// The site (`site: {floor, obstacles}`): a base driving into an obstacle
+/// stops at it, wheels and all, and says what blocked it; a cable through
+/// an obstacle is reported, cable by cable.
+#[test]
+fn a_base_stops_at_an_obstacle_and_a_cable_through_one_is_reported() {
+    use taut_core::task::site::{Block, Obstacle, Site};
+    let robot = common::robot("mcdpr_4base_8cable");
+    let mut params = SimParams::default();
+    params.cable.ea = 2.0e4;
+    params.cable.damping = 50.0;
+    (
+        params.bases.placement_error,
+        params.bases.placement_yaw_error,
+    ) = (0.0, 0.0);
+    (params.bases.slip, params.bases.odometry_noise) = (0.0, 0.0);
+    let square = |x0: f64, y0: f64, side: f64, height: f64| Obstacle {
+        polygon: vec![
+            [x0, y0],
+            [x0 + side, y0],
+            [x0 + side, y0 + side],
+            [x0, y0 + side],
+        ],
+        height,
+    };
+    // Behind base 1 (at (0.8, -0.8), facing the centre): its footprint's
+    // back edge is 0.15 m from its centre along the diagonal, the box's
+    // corner 0.283 m: 0.133 m to go.
+    params.site = Site {
+        floor: None,
+        obstacles: vec![square(1.0, -1.2, 0.2, 0.5)],
+    };
+    let init = Initial::at_rest([0.0, 0.0, 0.5, 0.0, 0.0, 0.0], XYZ, Start::Equilibrium);
+    let mut sim = Simulator::new(&robot, params.clone(), &init).unwrap();
+    sim.command_base(0, -0.05, 0.0).unwrap();
+    run(&mut sim, 4.0);
+    let b = sim.bases()[0];
+    let start = robot.bases[0].pose;
+    let driven = (b.pose.x - start.x).hypot(b.pose.y - start.y);
+    assert!((driven - 0.133).abs() < 0.003, "{driven}");
+    assert_eq!(b.blocked, Some(Block::Obstacle(0)), "{b:?}");
+    assert_eq!((b.speed, b.wheel_speed), (0.0, 0.0));
+    let counted = (b.odometry.x - start.x).hypot(b.odometry.y - start.y);
+    assert!(
+        (counted - driven).abs() < 1e-3,
+        "{counted} against {driven}"
+    );
+    // Driving away again is free.
+    sim.command_base(0, 0.05, 0.0).unwrap();
+    run(&mut sim, 0.5);
+    assert_eq!(sim.bases()[0].blocked, None);
+    // A tall box between base 1 and the EE: base 1's two cables run
+    // through it, the others not.
+    params.site.obstacles = vec![square(0.3, -0.6, 0.3, 1.5)];
+    let mut sim = Simulator::new(&robot, params, &init).unwrap();
+    assert!(sim.cable_obstacles().iter().all(|c| c.is_none()));
+    sim.step().unwrap();
+    let through: Vec<usize> = (sim.cable_obstacles().iter().enumerate())
+        .filter_map(|(c, o)| o.map(|k| (c, k)))
+        .map(|(c, k)| {
+            assert_eq!(k, 0);
+            c
+        })
+        .collect();
+    assert_eq!(through, vec![0, 1]);
+}

@@ -98,41 +98,112 @@ impl Drive {
         period * since.ticks(period)
     }
 
-    /// The twist toward the next waypoint of `path` at `t` [s along the
-    /// path] from `est`, its speed within a tick's `max_accel` of the last
-    /// one's (`last_speed`).
+    /// The twist along `path` at `t` [s along the path] from `est`, the
+    /// path's time running at `rate` (1 driving, toward 0 as the master's
+    /// clock slows to hold), its speed within a tick's `max_accel` of the
+    /// last one's (`last_speed`).
     pub fn follow(
         &self,
         path: &[Waypoint],
         t: f64,
+        rate: f64,
         est: &PlanarPose,
         last_speed: f64,
     ) -> (f64, f64) {
-        let (v, w) = follow(path, t, est, self.max_speed, self.max_turn_rate);
+        let limits = (self.max_speed, self.max_turn_rate);
+        let (v, w) = follow(path, t, rate, est, limits);
         let dv = self.max_accel / self.rate;
         (v.clamp(last_speed - dv, last_speed + dv), w)
     }
 }
 
-/// Velocity command toward the next waypoint, from the base's own estimate.
+/// Feedback gains of the tracking law in [`follow`] (Kanayama et al. 1990,
+/// "A stable tracking control method for an autonomous mobile robot",
+/// ICRA, eq. 4): along-track [1/s]; lateral [1/m^2] and heading [1/m], per
+/// metre driven, critically damped (K_THETA = 2 sqrt(K_Y): a lateral error
+/// decays over ~5 cm of travel); heading when the reference stands [1/s].
+const K_X: f64 = 3.0;
+const K_Y: f64 = 400.0;
+const K_THETA: f64 = 40.0;
+const K_TURN: f64 = 2.0;
+
+/// Velocity command that drives a base along `path` at `t` from its own
+/// estimate. Before the first waypoint it drives straight to it, arriving
+/// by its time; from there it tracks the pose [`planned_pose`] gives at
+/// `t`, with the path's own speed (times `rate`, the path time's pace)
+/// fed forward, so that it is where the plan has it along a leg and turns
+/// when the plan turns (where steering toward the next waypoint ran
+/// ahead, overshot a stop and only turned once back on the point: 30 mm
+/// and 4 s late on a zigzag). `limits`: (max speed, max turn rate).
 pub fn follow(
     path: &[Waypoint],
     t: f64,
+    rate: f64,
     est: &PlanarPose,
-    max_speed: f64,
-    max_turn: f64,
+    limits: (f64, f64),
 ) -> (f64, f64) {
-    let Some(wp) = path.iter().find(|w| w.t > t).or(path.last()) else {
+    let (max_speed, max_turn) = limits;
+    let Some(first) = path.first() else {
         return (0.0, 0.0);
     };
+    if t < first.t {
+        return approach(first, t, est, max_speed, max_turn);
+    }
+    let (r, vx, vy, w_r) = reference(path, t);
+    // Moving, the reference heading is the way it travels (or the reverse,
+    // whichever is nearer the waypoints' yaw): a unicycle cannot drive
+    // sideways, whatever a waypoint's yaw says.
+    let speed = vx.hypot(vy);
+    let mut yaw_r = r.yaw;
+    if speed > 1e-6 {
+        let travel = vy.atan2(vx);
+        yaw_r = if wrap_angle(travel - r.yaw).abs() <= std::f64::consts::FRAC_PI_2 {
+            travel
+        } else {
+            travel + std::f64::consts::PI
+        };
+    }
+    let rate = rate.clamp(0.0, 1.0);
+    let (v_r, w_r) = (rate * (vx * yaw_r.cos() + vy * yaw_r.sin()), rate * w_r);
+    let (c, s) = (est.yaw.cos(), est.yaw.sin());
+    let (dx, dy) = (r.x - est.x, r.y - est.y);
+    let (ex, ey) = (c * dx + s * dy, -s * dx + c * dy);
+    let e_yaw = wrap_angle(yaw_r - est.yaw);
+    let v = v_r * e_yaw.cos() + K_X * ex;
+    // |v_r| on the heading term: driving backwards (v_r < 0) it still
+    // damps (the linearised lateral error obeys s^2 + |v_r| K_THETA s +
+    // v_r^2 K_Y = 0, where v_r K_THETA would make it grow).
+    let w = w_r + v_r * K_Y * ey + (v_r.abs() * K_THETA + K_TURN) * e_yaw.sin();
+    (v.clamp(-max_speed, max_speed), w.clamp(-max_turn, max_turn))
+}
+
+/// The planned pose at `t` and its rate: the velocity [m/s] of the leg
+/// it is on and its yaw rate [rad/s] (zero before the first waypoint and
+/// after the last).
+fn reference(path: &[Waypoint], t: f64) -> (PlanarPose, f64, f64, f64) {
+    let pose = planned_pose(path, t).expect("a path with waypoints");
+    match path.iter().position(|w| w.t > t) {
+        Some(k) if k > 0 => {
+            let (a, b) = (&path[k - 1], &path[k]);
+            let dt = b.t - a.t;
+            let w = wrap_angle(b.yaw - a.yaw) / dt;
+            (pose, (b.x - a.x) / dt, (b.y - a.y) / dt, w)
+        }
+        _ => (pose, 0.0, 0.0, 0.0),
+    }
+}
+
+/// Toward the first waypoint from wherever the base starts: straight
+/// (forwards or backwards, whichever keeps the heading closer), at the
+/// speed that arrives by its time; on it, a turn to its yaw.
+fn approach(wp: &Waypoint, t: f64, est: &PlanarPose, max_speed: f64, max_turn: f64) -> (f64, f64) {
     let (dx, dy) = (wp.x - est.x, wp.y - est.y);
     let dist = dx.hypot(dy);
     if dist < 1e-3 {
         let turn = wrap_angle(wp.yaw - est.yaw);
-        return (0.0, (2.0 * turn).clamp(-max_turn, max_turn));
+        return (0.0, (K_TURN * turn).clamp(-max_turn, max_turn));
     }
     let remaining = (wp.t - t).max(0.05);
-    // Drive forwards or backwards, whichever keeps the heading closer.
     let heading = dy.atan2(dx);
     let mut err = wrap_angle(heading - est.yaw);
     let mut dir = 1.0;
@@ -196,7 +267,7 @@ mod tests {
         let mut speeds = Vec::new();
         for k in 0..400 {
             let tick = drive.tick(Span::from_millis(20) * k);
-            let (v, w) = drive.follow(&path, tick.secs(), &pose, speed);
+            let (v, w) = drive.follow(&path, tick.secs(), 1.0, &pose, speed);
             assert!(
                 (v - speed).abs() <= 0.5 / 50.0 + 1e-12,
                 "tick {k}: {speed} -> {v}"

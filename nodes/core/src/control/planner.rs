@@ -51,6 +51,10 @@ pub struct Planner {
     solution: Solution,
     t_min: Vec<f64>,
     t_max: Vec<f64>,
+    /// Tension margin [N] planned inside the bounds when it can be (a task's).
+    margin: f64,
+    t_min_inner: Vec<f64>,
+    t_max_inner: Vec<f64>,
 }
 
 impl Planner {
@@ -66,7 +70,28 @@ impl Planner {
             solution: Solution::empty(Method::Exact),
             t_min: robot.tension_min(),
             t_max: robot.tension_max(),
+            margin: 0.0,
+            t_min_inner: robot.tension_min(),
+            t_max_inner: robot.tension_max(),
             robot,
+        }
+    }
+
+    /// Plan tensions inside [T_min + m, T_max - m] where that is feasible
+    /// (the margin a task was checked with: a distribution at T_min exactly
+    /// leaves the load cells' noise to decide whether a cable is slack),
+    /// else inside the full bounds. `m` <= 0 (or not finite): full bounds.
+    pub fn set_margin(&mut self, m: f64) {
+        let m = if m.is_finite() { m.max(0.0) } else { 0.0 };
+        if m == self.margin {
+            return;
+        }
+        self.margin = m;
+        for (i, (lo, hi)) in self.t_min.iter().zip(&self.t_max).enumerate() {
+            // Never cross: at most half the band each side.
+            let m = m.min(0.5 * (hi - lo));
+            self.t_min_inner[i] = lo + m;
+            self.t_max_inner[i] = hi - m;
         }
     }
 
@@ -103,16 +128,7 @@ impl Planner {
         }
         structure_matrix_into(&self.cables, &mut self.w);
         let wrench = gravity_wrench(&self.robot, &pose.rotation);
-        let problem = Problem {
-            structure: &self.w,
-            wrench: &wrench,
-            t_min: &self.t_min,
-            t_max: &self.t_max,
-        };
-        if let Err(e) = self
-            .tda
-            .solve_into(&problem, Method::Exact, &mut self.solution)
-        {
+        if let Err(e) = self.distribute(&wrench) {
             return Ok(Err(Refusal::Unreachable(e.to_string())));
         }
         if !self.solution.feasible {
@@ -124,6 +140,33 @@ impl Planner {
             lengths: self.cables.iter().map(|c| c.length).collect(),
             tensions: self.solution.tensions.clone(),
         }))
+    }
+
+    /// The exact TDA of `wrench` on the structure matrix set, inside the
+    /// margin's bounds where that is feasible, else the full ones.
+    fn distribute(&mut self, wrench: &nalgebra::Vector6<f64>) -> Result<(), crate::error::Error> {
+        let bounds: &[(&[f64], &[f64])] = if self.margin > 0.0 {
+            &[
+                (&self.t_min_inner, &self.t_max_inner),
+                (&self.t_min, &self.t_max),
+            ]
+        } else {
+            &[(&self.t_min, &self.t_max)]
+        };
+        for (t_min, t_max) in bounds {
+            let problem = Problem {
+                structure: &self.w,
+                wrench,
+                t_min,
+                t_max,
+            };
+            self.tda
+                .solve_into(&problem, Method::Exact, &mut self.solution)?;
+            if self.solution.feasible {
+                break;
+            }
+        }
+        Ok(())
     }
 
     /// Indices of the cables of base `b` (in the robot file's order).

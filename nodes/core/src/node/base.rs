@@ -601,6 +601,9 @@ pub struct BaseCore {
     next_drive: Stamp,
     /// The drive's last commanded speed [m/s] (its ramp's start).
     last_speed: f64,
+    /// The last tick's (now, path time): the pace of the path's time
+    /// (the master's clock slows it to hold the fleet).
+    path_clock: Option<(Stamp, Span)>,
     next_heartbeat: Stamp,
     bad_reading: Throttle,
     stale: Throttle,
@@ -752,6 +755,7 @@ impl BaseCore {
             drive_from: None,
             next_drive: Stamp::MIN,
             last_speed: 0.0,
+            path_clock: None,
             next_heartbeat: Stamp::MIN,
             bad_reading: Throttle::default(),
             stale: Throttle::default(),
@@ -1262,13 +1266,21 @@ impl BaseCore {
             Some(from) if !p.path.is_empty() => {
                 let tick = p.drive.tick(now - from);
                 let pose = crate::model::PlanarPose::new(x, y, yaw);
+                let rate = match self.path_clock.replace((now, now - from)) {
+                    Some((then, t)) if now > then => {
+                        ((now - from) - t).secs() / (now - then).secs()
+                    }
+                    _ => 1.0,
+                };
                 (
-                    p.drive.follow(&p.path, tick.secs(), &pose, self.last_speed),
+                    p.drive
+                        .follow(&p.path, tick.secs(), rate, &pose, self.last_speed),
                     from + tick + p.drive.period(),
                 )
             }
             // Parked: the next tick, or drive_from's if it comes first.
             _ => {
+                self.path_clock = None;
                 let next = now + p.drive.period();
                 let first = self.drive_from.filter(|&t| t > now).unwrap_or(next);
                 ((0.0, 0.0), next.min(first))

@@ -863,6 +863,8 @@ impl MasterCore {
                 // The base's own follower on its drive ticks, in time from
                 // when the bases may drive (the paths' time zero).
                 let drive = &self.params.drive;
+                // The paths' time runs at the trajectory clock's pace.
+                let rate = self.clock_rate;
                 let mut pose = t.pose;
                 let Some(from) = self.drive_from else {
                     return pose;
@@ -896,7 +898,7 @@ impl MasterCore {
                     let next = (tick + period).min(end);
                     let (v, w) = carried
                         .take()
-                        .unwrap_or_else(|| drive.follow(path, tick.secs(), &pose, speed));
+                        .unwrap_or_else(|| drive.follow(path, tick.secs(), rate, &pose, speed));
                     ramp.push((index(tick), v, w));
                     pose = pose.advanced(v, w, (next - at).secs());
                     speed = v;
@@ -1291,6 +1293,8 @@ impl MasterCore {
         let (reference, _) = self.reference_at(tt + self.params.control_time);
         let (reference_now, progress) = self.reference_at(tt);
         let predicted = self.predicted(now);
+        self.planner
+            .set_margin(self.task.as_ref().map_or(0.0, |run| run.margin));
         match self.planner.plan(&reference, &predicted)? {
             Ok(plan) => {
                 self.last_plan = Some(plan);
@@ -1668,7 +1672,7 @@ mod tests {
         let truth: Vec<(PlanarPose, f64)> = (0..=150)
             .scan((start, 0.0), |(pose, speed), k| {
                 let now = (*pose, *speed);
-                let (v, w) = drive.follow(&path, k as f64 * dt, pose, *speed);
+                let (v, w) = drive.follow(&path, k as f64 * dt, 1.0, pose, *speed);
                 *pose = pose.advanced(v, w, dt);
                 *speed = v;
                 Some(now)
@@ -1704,7 +1708,7 @@ mod tests {
         let mut m = MasterCore::new(m.params.clone(), robot.clone()).unwrap();
         let at = |k: usize, half: bool| {
             let (pose, _) = truth[k];
-            let twist = drive.follow(&path, k as f64 * dt, &pose, truth[k].1);
+            let twist = drive.follow(&path, k as f64 * dt, 1.0, &pose, truth[k].1);
             if half {
                 pose.advanced(twist.0, twist.1, dt / 2.0)
             } else {

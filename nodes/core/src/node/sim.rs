@@ -24,6 +24,7 @@ use crate::error::ParamsError;
 use crate::model::{PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
 use crate::sim::{Scenario, SimError, Simulator, WinchCommand};
+use crate::task::site::Block;
 use crate::time::{Span, Stamp};
 
 /// The sim node's parameters (the world itself is the scenario file).
@@ -134,9 +135,27 @@ pub struct TruthOut {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum SimEvent {
-    StaleCommand { base: usize, age: f64 },
-    RejectedWinchCommand { base: usize, positions: Vec<f64> },
-    RejectedTensionCommand { efforts: Vec<f64> },
+    StaleCommand {
+        base: usize,
+        age: f64,
+    },
+    RejectedWinchCommand {
+        base: usize,
+        positions: Vec<f64>,
+    },
+    RejectedTensionCommand {
+        efforts: Vec<f64>,
+    },
+    /// A driving base stopped at the floor's edge or an obstacle.
+    BaseBlocked {
+        base: usize,
+        by: Block,
+    },
+    /// A cable passes through an obstacle.
+    CableThroughObstacle {
+        cable: u32,
+        obstacle: usize,
+    },
 }
 
 impl SimEvent {
@@ -155,6 +174,14 @@ impl SimEvent {
             Self::RejectedTensionCommand { efforts } => {
                 Diagnostic::new(Level::Error, "rejected tension command")
                     .with("efforts", format!("{efforts:?}"))
+            }
+            Self::BaseBlocked { by, .. } => Diagnostic::new(Level::Error, "base blocked")
+                .with("base", group_name)
+                .with("by", by.to_string()),
+            Self::CableThroughObstacle { cable, obstacle } => {
+                Diagnostic::new(Level::Error, "cable through an obstacle")
+                    .with("cable", format!("cable_{cable}"))
+                    .with("obstacle", obstacle.to_string())
             }
         }
     }
@@ -208,9 +235,29 @@ pub struct SimSummary {
     pub winch_command_age: TrackingStats,
     /// The EE's true pose at the last truth [x, y, z, roll, pitch, yaw].
     pub final_ee_pose: Option<[f64; 6]>,
+    /// When a driving base ran into the site (the first 20 times).
+    pub bases_blocked: Vec<SiteEvent>,
+    /// When a cable went through an obstacle (the first 20 times).
+    pub cables_through_obstacles: Vec<SiteEvent>,
+}
+
+/// A base or a cable running into the site: whose (`base_<id>`,
+/// `cable_<id>`), when by the node's clock [s], and what (`obstacle <k>`,
+/// `the floor's edge`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SiteEvent {
+    pub who: String,
+    pub at: f64,
+    pub what: String,
 }
 
 const SLACK_INTERVALS_KEPT: usize = 20;
+
+fn push_kept(events: &mut Vec<SiteEvent>, e: SiteEvent) {
+    if events.len() < SLACK_INTERVALS_KEPT {
+        events.push(e);
+    }
+}
 
 pub struct SimCore {
     params: SimNodeParams,
@@ -223,6 +270,11 @@ pub struct SimCore {
     step: u64,
     stale: Throttle,
     was_slack: Vec<bool>,
+    /// The bases' and the cables' ids, and whether each was blocked or
+    /// through an obstacle at the last step (events on the change).
+    ids: (Vec<u32>, Vec<u32>),
+    was_blocked: Vec<bool>,
+    was_through: Vec<bool>,
     /// The EE's true position at the last second's truth ticks, and the
     /// references not yet compared: the tracking error takes the EE where
     /// it was at each reference's stamp, not when the reference arrived
@@ -280,6 +332,12 @@ impl SimCore {
             step: 0,
             stale: Throttle::default(),
             was_slack: vec![false; n],
+            ids: (
+                robot.bases.iter().map(|b| b.id).collect(),
+                robot.cables.iter().map(|c| c.id).collect(),
+            ),
+            was_blocked: vec![false; robot.bases.len()],
+            was_through: vec![false; n],
             ee_history: VecDeque::new(),
             references: VecDeque::new(),
             last_reference: Stamp::MIN,
@@ -296,6 +354,8 @@ impl SimCore {
                 stale_commands: 0,
                 winch_command_age: TrackingStats::default(),
                 final_ee_pose: None,
+                bases_blocked: Vec::new(),
+                cables_through_obstacles: Vec::new(),
             },
         })
     }
@@ -392,6 +452,43 @@ impl SimCore {
         Ok(&self.out)
     }
 
+    /// A base newly blocked or a cable newly through an obstacle: an
+    /// event, and the first 20 of each in the summary.
+    fn site_events(&mut self, now: Stamp) {
+        for (b, truth) in self.sim.bases().iter().enumerate() {
+            let blocked = truth.blocked.is_some();
+            if let Some(by) = truth.blocked.filter(|_| !self.was_blocked[b]) {
+                self.out.events.push(SimEvent::BaseBlocked { base: b, by });
+                push_kept(
+                    &mut self.summary.bases_blocked,
+                    SiteEvent {
+                        who: format!("base_{}", self.ids.0[b]),
+                        at: now.secs(),
+                        what: by.to_string(),
+                    },
+                );
+            }
+            self.was_blocked[b] = blocked;
+        }
+        for (c, hit) in self.sim.cable_obstacles().iter().enumerate() {
+            if let Some(k) = hit.filter(|_| !self.was_through[c]) {
+                let cable = self.ids.1[c];
+                self.out
+                    .events
+                    .push(SimEvent::CableThroughObstacle { cable, obstacle: k });
+                push_kept(
+                    &mut self.summary.cables_through_obstacles,
+                    SiteEvent {
+                        who: format!("cable_{cable}"),
+                        at: now.secs(),
+                        what: Block::Obstacle(k).to_string(),
+                    },
+                );
+            }
+            self.was_through[c] = hit.is_some();
+        }
+    }
+
     fn take_winch_command(&mut self, cmd: &WinchCommandIn, now: Stamp) -> Result<(), SimError> {
         let age = now - cmd.stamp;
         if age.abs() > self.params.command_timeout {
@@ -478,6 +575,7 @@ impl SimCore {
             self.last_reference = stamp;
             self.references.push_back((stamp, r));
         }
+        self.site_events(now);
         let s = &mut self.summary;
         for (c, &t) in self.sim.tensions().iter().enumerate() {
             let slack = t < self.t_min[c];

@@ -23,6 +23,7 @@ use crate::model::statics::{gravity_wrench, inverse_geometrico_static};
 use crate::model::{
     CableState, EulerConvention, Geometry, PlanarPose, Pose, Robot, structure_matrix,
 };
+use crate::task::site::Block;
 use crate::tda::{Method, Problem, TdaSolver};
 pub use params::{PulleyModel, Scenario, SimParams, Stall, WinchMode, parse_scenario};
 
@@ -204,6 +205,8 @@ pub struct BaseTruth {
     pub tipping_margin: f64,
     /// Normal force of the ground [N] (<= 0: lifted).
     pub normal_force: f64,
+    /// What stopped it this step, driving (the site's floor or an obstacle).
+    pub blocked: Option<Block>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -267,6 +270,8 @@ pub struct Simulator {
     winches: Vec<Winch>,
     bases: Vec<BaseTruth>,
     base_commands: Vec<(f64, f64)>,
+    /// Per cable: the obstacle it passes through this step, if any.
+    cable_obstacles: Vec<Option<usize>>,
     base_slip: Vec<f64>,
     substeps: usize,
     step: u64,
@@ -331,6 +336,7 @@ impl Simulator {
                     wheel_turn_rate: 0.0,
                     tipping_margin: 0.0,
                     normal_force: 0.0,
+                    blocked: None,
                 }
             })
             .collect();
@@ -445,6 +451,7 @@ impl Simulator {
             winches,
             bases,
             base_commands: vec![(0.0, 0.0); nb],
+            cable_obstacles: vec![None; n],
             base_slip,
             substeps: 1,
             step: 0,
@@ -725,14 +732,10 @@ impl Simulator {
         }
     }
 
-    fn update_bases(&mut self, dt: f64) {
-        let bp = &self.params.bases;
-        // Horizontal pull of each base's cables (world frame).
+    /// Horizontal pull of each base's cables (world frame) [N].
+    fn cable_pull(&self) -> Vec<(f64, f64)> {
         let mut pull = vec![(0.0f64, 0.0f64); self.bases.len()];
-        for ((cab, c), &t) in self
-            .robot
-            .cables
-            .iter()
+        for ((cab, c), &t) in (self.robot.cables.iter())
             .zip(&self.cables)
             .zip(&self.tension)
         {
@@ -741,9 +744,17 @@ impl Simulator {
                 pull[b].1 -= c.unit.y * t;
             }
         }
+        pull
+    }
+
+    fn update_bases(&mut self, dt: f64) {
+        let pull = self.cable_pull();
+        let bp = &self.params.bases;
         let time = self.time();
+        let site = &self.params.site;
         for (i, b) in self.bases.iter_mut().enumerate() {
             let id = self.robot.bases[i].id;
+            let half = self.robot.bases[i].footprint;
             let stalled = (bp.stalls.iter())
                 .any(|s| s.base_id == id && time >= s.at && time < s.at + s.duration);
             let (v_cmd, w_cmd) = match stalled {
@@ -779,7 +790,22 @@ impl Simulator {
                 p.y += v * mid.sin() * dt;
                 p.yaw += w * dt;
             };
-            integrate(&mut b.pose, v, w);
+            // A base that would drive off the floor or into an obstacle
+            // stops where it is, its wheels with it (one that starts there
+            // may drive out).
+            let mut next = b.pose;
+            integrate(&mut next, v, w);
+            b.blocked = match moving {
+                true => site
+                    .blocks(half, &next)
+                    .filter(|_| site.blocks(half, &b.pose).is_none()),
+                false => None,
+            };
+            if b.blocked.is_some() {
+                (b.speed, b.turn_rate, b.wheel_speed, b.wheel_turn_rate) = (0.0, 0.0, 0.0, 0.0);
+                continue;
+            }
+            b.pose = next;
             // Wheel encoders see the commanded wheel motion (slip is invisible), with noise.
             let (vm, wm) = if moving {
                 (
@@ -804,6 +830,25 @@ impl Simulator {
     }
 
     /// Centre of pressure of each base under its weight and cable forces.
+    /// Which obstacle each cable passes through, from its anchor to just
+    /// short of its exit (where it leaves its own base).
+    fn update_cable_obstacles(&mut self) {
+        if self.params.site.obstacles.is_empty() {
+            return;
+        }
+        let position = self.pose().position;
+        for (c, s) in self.cables.iter().enumerate() {
+            let anchor = position + s.arm;
+            let exit = anchor + (s.exit - anchor) * (1.0 - 1e-6);
+            self.cable_obstacles[c] = self.params.site.obstacle_on(&anchor, &exit);
+        }
+    }
+
+    /// Per cable: the obstacle (its index in the site) it passes through.
+    pub fn cable_obstacles(&self) -> &[Option<usize>] {
+        &self.cable_obstacles
+    }
+
     fn update_tipping(&mut self) {
         for (bi, (b, spec)) in self.bases.iter_mut().zip(&self.robot.bases).enumerate() {
             let mine = (self
@@ -841,6 +886,7 @@ impl Simulator {
         }
         self.step += 1;
         self.update_tipping();
+        self.update_cable_obstacles();
         self.sample_sensors(false);
         Ok(&self.readings)
     }

@@ -286,6 +286,10 @@ pub struct SimParams {
     pub bases: BaseParams,
     pub unmodelled: Unmodelled,
     pub link: LinkParams,
+    /// The floor and the obstacles (`site: {floor, obstacles}`, as a task
+    /// file's): a base driving off the floor or into an obstacle stops
+    /// there, a cable through an obstacle is reported.
+    pub site: crate::task::site::Site,
 }
 
 impl Default for SimParams {
@@ -300,6 +304,7 @@ impl Default for SimParams {
             bases: BaseParams::default(),
             unmodelled: Unmodelled::default(),
             link: LinkParams::default(),
+            site: crate::task::site::Site::default(),
         }
     }
 }
@@ -385,6 +390,9 @@ pub fn parse_scenario(text: &str, origin: &str) -> Result<Scenario, ParamsError>
         None => p.seed,
     };
     p.time_step = opt_f64(&root, "time_step", p.time_step, Node::positive_f64)?;
+    if let Some(n) = root.opt("site") {
+        p.site = crate::task::file::site_from(&n.map_of(&["floor", "obstacles"])?)?;
+    }
     if let Some(n) = root.opt("substeps") {
         let s = n.u32()?;
         if s == 0 {
@@ -687,6 +695,23 @@ link: {delay: 0.01, jitter: 0.002, loss: 0.05}
 
     fn err(text: &str) -> ParamsError {
         parse_scenario(text, "s.yaml").expect_err("must be rejected")
+    }
+
+    #[test]
+    fn a_site_is_a_floor_and_obstacles_and_its_errors_are_located() {
+        let site = "site:\n  floor: {min: [-2, -2], max: [3, 2]}\n  obstacles:\n    - {polygon: [[1, 0], [1.2, 0], [1.2, 0.2]], height: 0.3}\n";
+        let s = parse_scenario(&format!("{GOOD}{site}"), "s.yaml").unwrap();
+        assert_eq!(s.params.site.floor.unwrap().max, [3.0, 2.0]);
+        assert_eq!(s.params.site.obstacles[0].height, 0.3);
+        // Two corners are no prism; an unknown key is named.
+        let e = err(&format!("{GOOD}{}", site.replace(", [1.2, 0.2]]", "]")));
+        assert_eq!(
+            (e.line, e.field.as_str()),
+            (13, "site.obstacles[0].polygon"),
+            "{e}"
+        );
+        let e = err(&format!("{GOOD}site: {{walls: []}}\n"));
+        assert!(e.to_string().contains("walls"), "{e}");
     }
 
     #[test]

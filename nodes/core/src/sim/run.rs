@@ -65,7 +65,7 @@ pub fn run_scenario(robot: &Robot, scenario: &Scenario) -> Result<RunSummary, Si
         for (b, path) in scenario.base_paths.iter().enumerate().take(nb) {
             if !path.is_empty() {
                 let est = sim.bases()[b].odometry;
-                let (v, w) = follow(path, t, &est, bp.max_speed, bp.max_turn_rate);
+                let (v, w) = follow(path, t, 1.0, &est, (bp.max_speed, bp.max_turn_rate));
                 sim.command_base(b, v, w)?;
             }
         }

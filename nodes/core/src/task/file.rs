@@ -144,7 +144,6 @@ pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
 /// `reconfigure`, `floor` and `obstacles` (the last two only with the
 /// first true).
 fn parse_site(root: &crate::yaml::Map) -> Result<Option<super::site::Site>, ParamsError> {
-    use super::site::{Floor, Obstacle, Site, counter_clockwise};
     let on = match root.opt("reconfigure") {
         Some(r) => r.bool()?,
         None => false,
@@ -155,6 +154,13 @@ fn parse_site(root: &crate::yaml::Map) -> Result<Option<super::site::Site>, Para
         }
         return Ok(None);
     }
+    site_from(root).map(Some)
+}
+
+/// `floor` and `obstacles` of `root` (a task file's, or a scenario's
+/// `site`, which the simulator keeps its bases and cables off).
+pub fn site_from(root: &crate::yaml::Map) -> Result<super::site::Site, ParamsError> {
+    use super::site::{Floor, Obstacle, Site, counter_clockwise};
     let floor = match root.opt("floor") {
         Some(f) => {
             let m = f.map_of(&["min", "max"])?;
@@ -184,7 +190,7 @@ fn parse_site(root: &crate::yaml::Map) -> Result<Option<super::site::Site>, Para
             obstacles.push(Obstacle { polygon, height });
         }
     }
-    Ok(Some(Site { floor, obstacles }))
+    Ok(Site { floor, obstacles })
 }
 
 fn parse_limits(node: &Node) -> Result<Limits, ParamsError> {

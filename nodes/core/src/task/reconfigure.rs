@@ -10,10 +10,18 @@
 //!   the start. A differential-drive base moves only along its heading, so
 //!   each segment of the task is, for the bases, a turn in place to the
 //!   heading of their motion (forward or backward, whichever is the smaller
-//!   turn; the EE holds), then the carry (a translation, or a rotation
-//!   about the EE's vertical for a segment that turns its yaw in place),
-//!   and at the end a turn back to the formation's headings. A segment that
-//!   both moves and turns the EE's yaw is refused: split it.
+//!   turn; the EE holds), then the carry, and at the end a turn back to the
+//!   formation's headings. A segment that turns the EE's yaw in place turns
+//!   the formation about the EE's vertical; its bases would have to drive
+//!   along their circle, across the heading they face, and a base turned
+//!   90 degrees there crosses or slackens its own cables. So they zigzag
+//!   instead ([`Former::zigzag`]): legs that run an angle off their
+//!   way to the centre, in and out, each carrying the EE's yaw by the
+//!   angle it advances the base round the circle; of the [`ZIGS`] tried,
+//!   the cheapest whose least tension margin is near the best one's is
+//!   kept, and a leg reels the cables within [`WINCH_SHARE`] of the
+//!   winches' limits. A segment that both moves and turns the EE's yaw is
+//!   refused: split it.
 //!
 //! Both are checked along their whole timed path with the bases where the
 //! plan puts them: the task check ([`super::Checker`]: tensions inside the
@@ -42,6 +50,13 @@ pub const TRAVEL_COST: f64 = 10.0;
 /// headroom to catch up).
 const DRIVE_SHARE: f64 = 0.8;
 
+/// The share of the winches' limits a zigzag's leg plans with: a leg
+/// reels the cables in and out as the bases come and go, and a winch that
+/// lags its base by a tick at speed v is v / 50 Hz off, 1.3 N at 0.1 m/s
+/// on a 1.5 m cable of EA 1000 N (at the full 0.2 m/s the cables of
+/// turn_90.yaml went slack).
+const WINCH_SHARE: f64 = 0.5;
+
 /// After a turn, the bases hold this long for their follower to settle on
 /// the new heading (it approaches it at twice the error per second) [s].
 const TURN_SETTLE: f64 = 2.0;
@@ -51,6 +66,41 @@ const TURN_SETTLE: f64 = 2.0;
 /// winches pay out the difference.
 const TURN_SHARE: f64 = 0.5;
 const TURN_ACCEL: f64 = 1.0;
+
+/// A turn of the EE's yaw in place is carried in zigzags (an inward and an
+/// outward leg each) of at most `step` [rad] of yaw, legs `angle` [rad] off
+/// the line to the centre: the bases come in by about half the zig's arc
+/// (0.11 m at 0.2 rad on this robot's 1.13 m circle), their headings that
+/// far off the formation's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Zig {
+    step: f64,
+    angle: f64,
+}
+
+/// The zigzags tried (0.3 rad of yaw each, legs 30, 20 and 15 degrees off
+/// the centre line): of those whose least tension margin is within
+/// [`ZIG_MARGIN_SHARE`] of the best one's, the cheapest. The margin left at
+/// a leg's end is what the bases' tracking and the winches' lag eat: on
+/// turn_90.yaml the least margin is 0.94 N at 30 degrees, 1.30 N at 20 and
+/// 1.38 N at 15, where 45 degrees left 0.23 N and the cables went slack
+/// (docs/TASKS.md, "Reconfiguration").
+const ZIGS: [Zig; 3] = [
+    Zig {
+        step: 0.3,
+        angle: 30.0 * DEG,
+    },
+    Zig {
+        step: 0.3,
+        angle: 20.0 * DEG,
+    },
+    Zig {
+        step: 0.3,
+        angle: 15.0 * DEG,
+    },
+];
+const ZIG_MARGIN_SHARE: f64 = 0.9;
+const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// A carry's waypoints are this far apart in time [s].
 const WAYPOINT_STEP: f64 = 0.2;
@@ -134,13 +184,19 @@ enum Motion {
     /// Turning in place to these yaws, all by the share `s` of the profile
     /// (rest to rest within [`TURN_SHARE`] of the turn rate and
     /// [`TURN_ACCEL`]).
-    Turn { to: Vec<f64>, profile: Profile },
+    Turn {
+        to: Vec<f64>,
+        profile: Profile,
+    },
     /// Carried by the EE's segment (its time scaling): translated by `d`,
-    /// or rotated by `angle` about `centre`.
-    Translate { d: [f64; 2], segment: usize },
-    Rotate {
-        centre: [f64; 2],
-        angle: f64,
+    /// or each base straight along its heading to its point in `to` (a
+    /// zigzag's leg).
+    Translate {
+        d: [f64; 2],
+        segment: usize,
+    },
+    Leg {
+        to: Vec<[f64; 2]>,
         segment: usize,
     },
 }
@@ -200,17 +256,52 @@ fn parked(r: &Request) -> Result<Reconfigured, String> {
 }
 
 fn carried(r: &Request) -> Result<Reconfigured, (String, Option<Box<Refusal>>)> {
-    let (task, robot, bases, start, step) = (r.task, r.robot, r.bases, r.start, r.step);
-    let super::Poses::Untimed(poses) = &task.poses else {
+    let super::Poses::Untimed(poses) = &r.task.poses else {
         let why = "the carried plan times the path itself: give the task untimed poses";
         return Err((why.into(), None));
     };
     let mut through = Vec::with_capacity(poses.len() + 1);
-    if far(start, &poses[0], EulerConvention::Xyz) {
-        through.push(*start);
+    if far(r.start, &poses[0], EulerConvention::Xyz) {
+        through.push(*r.start);
     }
     through.extend_from_slice(poses);
-    let (segments, phases) = formation(&through, bases, r.drive, task).map_err(|e| (e, None))?;
+    let turns = through
+        .windows(2)
+        .any(|w| wrap_angle(w[1][5] - w[0][5]).abs() > 1e-6);
+    let zigs = if turns { &ZIGS[..] } else { &ZIGS[..1] };
+    let plans: Vec<_> = zigs.iter().map(|z| carried_with(r, &through, *z)).collect();
+    let best = (plans.iter().flatten())
+        .map(|p| p.report.min_margin)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut first_refusal = None;
+    let mut chosen: Option<Reconfigured> = None;
+    for plan in plans {
+        match plan {
+            Ok(p) if p.report.min_margin >= ZIG_MARGIN_SHARE * best => {
+                if chosen
+                    .as_ref()
+                    .is_none_or(|c| p.report.cost < c.report.cost)
+                {
+                    chosen = Some(p);
+                }
+            }
+            Ok(_) => {}
+            Err(e) => {
+                first_refusal.get_or_insert(e);
+            }
+        }
+    }
+    chosen.ok_or_else(|| first_refusal.expect("a plan or its refusal"))
+}
+
+fn carried_with(
+    r: &Request,
+    through: &[Zeta],
+    zig: Zig,
+) -> Result<Reconfigured, (String, Option<Box<Refusal>>)> {
+    let (task, robot, bases, step) = (r.task, r.robot, r.bases, r.step);
+    let (segments, phases) =
+        formation(through, bases, (r.drive, robot), task, zig).map_err(|e| (e, None))?;
     let path = Path::Segments(segments);
     let duration = path.span().1;
     let at = {
@@ -248,8 +339,9 @@ fn carried(r: &Request) -> Result<Reconfigured, (String, Option<Box<Refusal>>)> 
 fn formation(
     poses: &[Zeta],
     bases: &[PlanarPose],
-    drive: &Drive,
+    (drive, robot): (&Drive, &Robot),
     task: &Task,
+    zig: Zig,
 ) -> Result<(Vec<Segment>, Vec<Phase>), String> {
     let mut f = Former {
         segments: Vec::new(),
@@ -258,6 +350,7 @@ fn formation(
         now: bases.to_vec(),
         home: bases.iter().map(|p| p.yaw).collect(),
         drive,
+        robot,
     };
     for (k, w) in poses.windows(2).enumerate() {
         let (a, b) = (&w[0], &w[1]);
@@ -269,23 +362,16 @@ fn formation(
                 "segment {k} moves the EE {planar:.3} m and turns its yaw {yaw:.3} rad at once: split it into a move and a turn"
             ));
         }
-        let motion = if planar > 1e-6 {
+        let segment = Segment::new(a, b, EulerConvention::Xyz);
+        if planar > 1e-6 {
             let heading = d[1].atan2(d[0]);
-            f.turn_to(|_| heading, a);
-            Motion::Translate { d, segment: 0 }
+            f.turn_to(&vec![heading; bases.len()], a);
+            f.carry(segment, Motion::Translate { d, segment: 0 }, task);
         } else if yaw.abs() > 1e-6 {
-            let centre = [a[0], a[1]];
-            let side = yaw.signum() * std::f64::consts::FRAC_PI_2;
-            f.turn_to(|p| (p.y - centre[1]).atan2(p.x - centre[0]) + side, a);
-            Motion::Rotate {
-                centre,
-                angle: yaw,
-                segment: 0,
-            }
+            f.zigzag(&segment, yaw, task, zig);
         } else {
-            Motion::Hold
-        };
-        f.carry(Segment::new(a, b, EulerConvention::Xyz), motion, task);
+            f.carry(segment, Motion::Hold, task);
+        }
     }
     // Back to the formation's headings, turned with the EE.
     let last = poses[poses.len() - 1];
@@ -307,6 +393,7 @@ struct Former<'a> {
     now: Vec<PlanarPose>,
     home: Vec<f64>,
     drive: &'a Drive,
+    robot: &'a Robot,
 }
 
 impl Former<'_> {
@@ -327,13 +414,51 @@ impl Former<'_> {
         self.t += d;
     }
 
-    /// The bases turn to move along `direction(base)` (or against it), the
+    /// The bases turn to move along `directions` (or against them), the
     /// EE holding at `at`.
-    fn turn_to(&mut self, direction: impl Fn(&PlanarPose) -> f64, at: &Zeta) {
-        let to: Vec<f64> = (self.now.iter().zip(&self.home))
-            .map(|(p, home)| closest(p.yaw, *home, direction(p)))
+    fn turn_to(&mut self, directions: &[f64], at: &Zeta) {
+        let to: Vec<f64> = (self.now.iter().zip(&self.home).zip(directions))
+            .map(|((p, home), d)| closest(p.yaw, *home, *d))
             .collect();
         self.turn(to, at);
+    }
+
+    /// The EE's `segment` turns its yaw by `angle` in place, the bases
+    /// turning the formation with it about the EE's vertical in zigzags of
+    /// at most `zig.step`: per half, each base turns to and drives a leg
+    /// `zig.angle` off its line to the centre (inward, then back out to
+    /// its circle), which advances it round by the half's angle while the
+    /// EE turns by the same. A leg of a base at radius r in by the half
+    /// angle h ends, by the sine rule in the triangle of the centre, the
+    /// base and the leg's end, at r sin(zig.angle) / sin(zig.angle + |h|).
+    fn zigzag(&mut self, segment: &Segment, angle: f64, task: &Task, zig: Zig) {
+        let halves = 2 * (angle.abs() / zig.step).ceil().max(1.0) as usize;
+        let h = angle / halves as f64;
+        let centre = segment.p0;
+        let shrink = zig.angle.sin() / (zig.angle + h.abs()).sin();
+        let at = |k: usize| {
+            segment
+                .pose_at(k as f64 / halves as f64)
+                .zeta(EulerConvention::Xyz)
+        };
+        for k in 0..halves {
+            let scale = if k % 2 == 0 { shrink } else { 1.0 / shrink };
+            let (s, c) = h.sin_cos();
+            let to: Vec<[f64; 2]> = (self.now.iter())
+                .map(|p| {
+                    let (x, y) = ((p.x - centre.x) * scale, (p.y - centre.y) * scale);
+                    [centre.x + c * x - s * y, centre.y + s * x + c * y]
+                })
+                .collect();
+            let directions: Vec<f64> = (self.now.iter().zip(&to))
+                .map(|(p, e)| (e[1] - p.y).atan2(e[0] - p.x))
+                .collect();
+            let (from, next) = (at(k), at(k + 1));
+            self.turn_to(&directions, &from);
+            let leg = Segment::new(&from, &next, EulerConvention::Xyz);
+            self.carry(leg, Motion::Leg { to, segment: 0 }, task);
+            self.home.iter_mut().for_each(|yaw| *yaw += h);
+        }
     }
 
     /// The bases turn in place to the yaws `to`, then settle.
@@ -357,17 +482,13 @@ impl Former<'_> {
     /// The EE's segment `seg`, the bases doing `motion` with it, timed
     /// within the task's and the drives' limits.
     fn carry(&mut self, mut seg: Segment, motion: Motion, task: &Task) {
-        let (v, a) = carry_limits(&motion, &self.now, self.drive, task, &seg);
+        let (v, a) = carry_limits(&motion, &self.now, (self.drive, self.robot), task, &seg);
         seg.profile = trapezoid(v, a);
         let duration = seg.profile.duration();
         let segment = self.segments.len();
         let motion = match motion {
             Motion::Translate { d, .. } => Motion::Translate { d, segment },
-            Motion::Rotate { centre, angle, .. } => Motion::Rotate {
-                centre,
-                angle,
-                segment,
-            },
+            Motion::Leg { to, .. } => Motion::Leg { to, segment },
             m => m,
         };
         self.segments.push(seg);
@@ -379,9 +500,6 @@ impl Former<'_> {
         });
         self.t += duration;
         self.now = moved(&self.now, &motion, 1.0);
-        if let Motion::Rotate { angle, .. } = motion {
-            self.home.iter_mut().for_each(|h| *h += angle);
-        }
     }
 }
 
@@ -405,7 +523,7 @@ fn closest(yaw: f64, home: f64, direction: f64) -> f64 {
 fn carry_limits(
     motion: &Motion,
     bases: &[PlanarPose],
-    drive: &Drive,
+    (drive, robot): (&Drive, &Robot),
     task: &Task,
     seg: &Segment,
 ) -> (f64, f64) {
@@ -427,18 +545,40 @@ fn carry_limits(
             v = v.min(DRIVE_SHARE * drive.max_speed / planar);
             a = a.min(DRIVE_SHARE * drive.max_accel / planar);
         }
-        Motion::Rotate { centre, angle, .. } => {
-            let r = bases
-                .iter()
-                .map(|p| (p.x - centre[0]).hypot(p.y - centre[1]))
-                .fold(0.0, f64::max);
-            let w = DRIVE_SHARE * (drive.max_speed / r.max(1e-9)).min(drive.max_turn_rate);
-            v = v.min(w / angle.abs());
-            a = a.min(DRIVE_SHARE * drive.max_accel / (r.max(1e-9) * angle.abs()));
+        Motion::Leg { to, .. } => {
+            let planar = (bases.iter().zip(to))
+                .map(|(p, e)| (e[0] - p.x).hypot(e[1] - p.y))
+                .fold(1e-9, f64::max);
+            v = v.min(DRIVE_SHARE * drive.max_speed / planar);
+            a = a.min(DRIVE_SHARE * drive.max_accel / planar);
+            // The cables' change over the leg, reeled within the winches'.
+            let reel = leg_reel(robot, bases, &moved(bases, motion, 1.0), seg);
+            let w = &robot.winch_limits;
+            v = v.min(WINCH_SHARE * w.max_speed / reel);
+            a = a.min(WINCH_SHARE * w.max_accel / reel);
         }
         _ => {}
     }
     (v, a)
+}
+
+/// The most any cable's length changes over a leg from bases `from` to
+/// `to` while the EE does `seg` [m] (1 mm at least; the IK of a checked
+/// formation does not fail, and an unreachable end is the check's to
+/// refuse).
+fn leg_reel(robot: &Robot, from: &[PlanarPose], to: &[PlanarPose], seg: &Segment) -> f64 {
+    let lengths = |bases: &[PlanarPose], s: f64| {
+        let mut rig = Rig::new(robot, bases);
+        let set = rig.set(&seg.pose_at(s));
+        (rig.cables.iter())
+            .map(|c| if set { c.length } else { f64::NAN })
+            .collect::<Vec<f64>>()
+    };
+    let (a, b) = (lengths(from, 0.0), lengths(to, 1.0));
+    (a.iter().zip(&b))
+        .map(|(a, b)| (b - a).abs())
+        .filter(|d| d.is_finite())
+        .fold(1e-3, f64::max)
 }
 
 /// Rest to rest over s in [0, 1] at speed `v` and acceleration `a`
@@ -468,19 +608,12 @@ fn moved(from: &[PlanarPose], motion: &Motion, share: f64) -> Vec<PlanarPose> {
             .iter()
             .map(|p| PlanarPose::new(p.x + d[0] * share, p.y + d[1] * share, p.yaw))
             .collect(),
-        Motion::Rotate { centre, angle, .. } => {
-            let (s, c) = (angle * share).sin_cos();
-            from.iter()
-                .map(|p| {
-                    let (x, y) = (p.x - centre[0], p.y - centre[1]);
-                    PlanarPose::new(
-                        centre[0] + c * x - s * y,
-                        centre[1] + s * x + c * y,
-                        p.yaw + angle * share,
-                    )
-                })
-                .collect()
-        }
+        Motion::Leg { to, .. } => (from.iter().zip(to))
+            .map(|(p, e)| {
+                let (x, y) = (p.x + (e[0] - p.x) * share, p.y + (e[1] - p.y) * share);
+                PlanarPose::new(x, y, p.yaw)
+            })
+            .collect(),
         _ => from.to_vec(),
     }
 }
@@ -498,7 +631,7 @@ fn bases_at(phases: &[Phase], path: &Path, t: f64, out: &mut Vec<PlanarPose>) {
                 .map(|(b, h)| PlanarPose::new(b.x, b.y, b.yaw + (h - b.yaw) * s))
                 .collect()
         }
-        Motion::Translate { segment, .. } | Motion::Rotate { segment, .. } => {
+        Motion::Translate { segment, .. } | Motion::Leg { segment, .. } => {
             let Path::Segments(segments) = path else {
                 unreachable!("a carried plan is segments")
             };
@@ -528,7 +661,7 @@ fn waypoints(phases: &[Phase], path: &Path, n: usize) -> Vec<Vec<Waypoint>> {
     };
     for p in phases {
         let end = p.t0 + p.duration;
-        if let Motion::Translate { .. } | Motion::Rotate { .. } = p.motion {
+        if let Motion::Translate { .. } | Motion::Leg { .. } = p.motion {
             let steps = (p.duration / WAYPOINT_STEP).ceil().max(1.0) as usize;
             for k in 1..=steps {
                 let t = p.t0 + p.duration * k as f64 / steps as f64;
@@ -785,7 +918,7 @@ mod tests {
 
     /// No plan: each candidate says why, the first failing sample named.
     #[test]
-    fn a_floor_too_small_an_obstacle_in_the_way_or_a_turn_the_bases_cannot_carry_is_refused() {
+    fn a_floor_too_small_an_obstacle_in_the_way_or_a_move_that_also_turns_is_refused() {
         let refused = |text: &str| run(text).0.expect_err("refused");
         let small = refused(&CARRY.replace("3.5, 1.5", "2.0, 1.5"));
         assert!(
@@ -811,16 +944,63 @@ mod tests {
                 .0
                 .is_ok()
         );
-        // Turning the EE's yaw 90 degrees in place: the bases must turn to
-        // their circle's tangent, 90 degrees from where they face, and a
-        // base's two cables then meet or slacken.
-        let turn = refused(
-            "margin: 0.2\nreconfigure: true\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0, 0, 0.5, 0, 0, 1.5707963]\n",
-        );
-        assert!(turn.carried.contains("the task check"), "{turn}");
         let mixed = refused(
             "reconfigure: true\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [2, 0, 0.5, 0, 0, 0.5]\n",
         );
         assert!(mixed.carried.contains("split it"), "{mixed}");
+    }
+
+    /// The EE's yaw 90 degrees in place (parked, 0.2 rad is out of reach):
+    /// carried in zigzags, the formation turned with the EE, so every base
+    /// ends where the next one started, facing as it did; the zigzag kept
+    /// is the cheapest of those within 90 % of the best least margin,
+    /// above 1 N here (45-degree legs left 0.23 N).
+    #[test]
+    fn a_yaw_turn_in_place_is_carried_in_zigzags_that_turn_the_formation() {
+        let (plan, robot) = run(
+            "margin: 0.2\nreconfigure: true\nposes:\n  - [0, 0, 0.5, 0, 0, 0]\n  - [0, 0, 0.5, 0, 0, 1.5707963267948966]\n",
+        );
+        let p = plan.unwrap();
+        assert_eq!(p.kind, "carried");
+        let r = &p.report;
+        assert!(r.min_margin > 1.0 && r.min_tipping_margin > 0.0, "{r:?}");
+        let start = robot.nominal_base_poses();
+        for (i, path) in p.base_paths.iter().enumerate() {
+            let (end, next) = (path.last().unwrap(), start[(i + 1) % start.len()]);
+            let off = (end.x - next.x).hypot(end.y - next.y);
+            assert!(off < 1e-6, "base {i} ends {off} m off");
+            assert!(wrap_angle(end.yaw - next.yaw).abs() < 1e-6, "{end:?}");
+        }
+        let last = p.planned.path.state(p.planned.duration).pose;
+        let yaw = last.zeta(EulerConvention::Xyz)[5];
+        assert!((yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{yaw}");
+        // The cables reel within the share of the winches' speed a leg
+        // plans with (by the bases' waypoints, 0.2 s apart, and the EE's
+        // path at the same times; 10 % for the difference quotient).
+        let lengths = |t: f64| {
+            let bases: Vec<PlanarPose> = (p.base_paths.iter())
+                .map(|w| crate::control::path::planned_pose(w, t).unwrap())
+                .collect();
+            let mut rig = Rig::new(&robot, &bases);
+            assert!(rig.set(&p.planned.path.state(t).pose));
+            rig.cables.iter().map(|c| c.length).collect::<Vec<f64>>()
+        };
+        let times: Vec<f64> = p.base_paths[0].iter().map(|w| w.t).collect();
+        let fastest = (times.windows(2))
+            .map(|w| {
+                let (a, b) = (lengths(w[0]), lengths(w[1]));
+                let reel = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(a, b)| (b - a).abs())
+                    .fold(0.0, f64::max);
+                reel / (w[1] - w[0])
+            })
+            .fold(0.0, f64::max);
+        let share = WINCH_SHARE * robot.winch_limits.max_speed;
+        assert!(
+            fastest > 0.5 * share && fastest < 1.1 * share,
+            "{fastest} m/s"
+        );
     }
 }

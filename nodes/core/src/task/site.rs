@@ -38,6 +38,43 @@ pub fn footprint(half: [f64; 2], pose: &PlanarPose) -> [[f64; 2]; 4] {
     })
 }
 
+/// What a base's footprint runs into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Block {
+    /// It would leave the floor.
+    Floor,
+    /// It would enter this obstacle (its index in the site's list).
+    Obstacle(usize),
+}
+
+impl std::fmt::Display for Block {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Floor => write!(f, "the floor's edge"),
+            Self::Obstacle(k) => write!(f, "obstacle {k}"),
+        }
+    }
+}
+
+impl Site {
+    /// What the footprint of half-sizes `half` at `pose` runs into, if
+    /// anything: off the floor, or into an obstacle.
+    pub fn blocks(&self, half: [f64; 2], pose: &PlanarPose) -> Option<Block> {
+        let print = footprint(half, pose);
+        if self.floor.is_some_and(|f| f.inside(&print) < 0.0) {
+            return Some(Block::Floor);
+        }
+        (self.obstacles.iter())
+            .position(|o| overlap(&print, &o.polygon))
+            .map(Block::Obstacle)
+    }
+
+    /// The first obstacle the segment from `a` to `b` passes through.
+    pub fn obstacle_on(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> Option<usize> {
+        (self.obstacles.iter()).position(|o| segment_hits_prism(a, b, &o.polygon, o.height))
+    }
+}
+
 impl Floor {
     /// How far `points` stay inside (negative: out by that much).
     pub fn inside(&self, points: &[[f64; 2]]) -> f64 {
