@@ -103,10 +103,11 @@ fn the_fleet_carries_the_ee_2_m_with_its_bases() {
 /// loops): it falls behind its plan, the master holds the fleet (the
 /// trajectory's clock slows to a stop and every base's path waits with
 /// it), and once base 1 is back on its plan the task resumes and succeeds,
-/// later than without the stall. Not asserted, because not met: the
-/// cables in bounds through the stall (0.00-3.93 N: the master's lengths
-/// for base 1 come from its prediction, a period or two ahead of a base
-/// that stopped at once; docs/TASKS.md has the figures).
+/// later than without the stall; the master predicts base 1 where it
+/// stands once it stands off its plan, and no cable slackens for longer
+/// than 0.1 s in all. Not asserted, because not met: the cables in bounds
+/// through the stall (0.41-5.68 N, 0.04 s slack: the stall is seen three
+/// ticks late; docs/TASKS.md has the figures).
 #[test]
 fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
     let free = carry_with(false, &[]);
@@ -131,9 +132,10 @@ fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
     assert_eq!(task.result, "succeeded", "{task:?}");
     let later = m.end - free.metrics.end;
     // Later by more than the clock's soft stop, by less than the stall
-    // (0.84 s: the base falls behind only 20 mm in and catches up at its
+    // (0.76 s: the base falls behind only 20 mm in and catches up at its
     // top speed while the fleet holds).
     assert!(later > 0.5 && later < 5.0, "{later}");
+    assert!(m.slack_time < 0.1 && m.tipping_events == 0, "{m:?}");
     assert!(task.final_error.unwrap() < 3e-3, "{task:?}");
 }
 

@@ -19,7 +19,7 @@ use super::frames::frame_name;
 use super::ports::{Ports, Qos};
 use super::task_run::{TaskRefusal, TaskRun, TaskUpdate, pose_from_lengths, validate};
 use super::{Diagnostic, Level, PoseQ};
-use crate::control::path::{Drive, Waypoint, planned_pose, waypoints_from_flat};
+use crate::control::path::{Drive, Waypoint, follow, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
@@ -32,6 +32,31 @@ use crate::time::{Span, Stamp};
 /// (its follower trails the plan by about a waypoint's step, 1 cm at 5
 /// cm/s).
 pub const PLAN_TOLERANCE: f64 = 0.02;
+
+/// A base this far off its plan [m], standing (its speed under a tick's
+/// change) for this many of its drive's ticks where its follower wants it
+/// driving, is predicted stalled (where it stands): a base reversing
+/// passes through that speed band in two ticks at most.
+const STALL_OFF_PLAN: f64 = 0.002;
+const STALL_TICKS: f64 = 2.5;
+
+/// A base (its track `t`, at `at` s along `path`) standing off its plan
+/// where its follower wants it driving (its drive blocked): it will stay
+/// where it stands, not be where it would had it driven on (a stopped
+/// base predicted 6 mm on is 5 N on these cables). At a leg's start a
+/// base is on its plan.
+fn stalled(drive: &Drive, path: &[Waypoint], at: f64, rate: f64, t: &Track) -> bool {
+    let standing =
+        (t.stood.zip(t.stamp)).is_some_and(|(s, now)| (now - s).secs() * drive.rate >= STALL_TICKS);
+    if !standing {
+        return false;
+    }
+    let dv = drive.max_accel / drive.rate;
+    let limits = (drive.max_speed, drive.max_turn_rate);
+    let (wanted, _) = follow(path, at, rate, &t.pose, limits);
+    let off = planned_pose(path, at).map_or(0.0, |p| (p.x - t.pose.x).hypot(p.y - t.pose.y));
+    wanted.abs() > 3.0 * dv && off > STALL_OFF_PLAN
+}
 
 /// A soft hold slows the trajectory's clock from full speed to a stop, and
 /// back, over this long [s].
@@ -454,6 +479,8 @@ struct Track {
     /// for one timeout from the first step).
     heard: Option<Stamp>,
     lost_since: Option<Stamp>,
+    /// Since when its odometry says it stands (under a tick's speed change).
+    stood: Option<Stamp>,
 }
 
 /// A live change of the circle, faded in with a quintic over `duration`
@@ -595,6 +622,7 @@ impl MasterCore {
                 stamp: None,
                 heard: None,
                 lost_since: None,
+                stood: None,
             })
             .collect();
         let last_reference = params.circle.pose(0.0);
@@ -870,6 +898,10 @@ impl MasterCore {
                     return pose;
                 };
                 let (mut at, end) = ((stamp - from).max(Span::ZERO), stamp + lead - from);
+                if stalled(drive, path, at.secs(), rate, t) {
+                    ramp.clear();
+                    return t.pose;
+                }
                 let period = drive.period();
                 let index = |tick: Span| tick.ticks(period);
                 // What the last prediction gave a tick, unless the odometry
@@ -1489,6 +1521,11 @@ impl MasterCore {
             if [o.x, o.y, yaw, o.v, o.w].iter().all(|q| q.is_finite()) {
                 track.pose = PlanarPose::new(o.x, o.y, yaw);
                 (track.v, track.w, track.stamp) = (o.v, o.w, Some(o.stamp));
+                let drive = &self.params.drive;
+                track.stood = match o.v.abs() < drive.max_accel / drive.rate {
+                    true => track.stood.or(Some(o.stamp)),
+                    false => None,
+                };
                 track.heard = Some(now);
             } else {
                 self.summary.odometry_refused += 1;
