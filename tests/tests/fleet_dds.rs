@@ -200,8 +200,8 @@ fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
 /// The EE's yaw turned 90 degrees in place over DDS (turn_90.yaml): the
 /// bases zigzag the formation round, HTLCA at 1 s, every cable in bounds,
 /// none slack, no base tipping, the EE on its last pose within 2 cm
-/// (docs/TASKS.md, "Reconfiguration": 9.0 mm, the bases' estimates 9 mm
-/// off after 15 m of zigzags; 0.9 mm in process).
+/// (docs/TASKS.md, "Reconfiguration": 9.0 and 11.9 mm in two runs, the
+/// EE moved by HTLCA's corrections; 0.9 mm in process).
 #[test]
 fn the_fleet_over_dds_turns_the_ee_90_degrees_in_place() {
     let Some(run) = carried("turn_90.yaml", 100) else {

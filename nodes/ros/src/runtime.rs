@@ -816,55 +816,56 @@ pub fn service_qos() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
-/// The server of node `fqn`'s service `~/service` of type `package/ty`
-/// (a parameter or lifecycle service), as rclcpp serves it.
+/// Node `fqn`'s service `~/service` of type `package/ty` (a parameter or
+/// lifecycle service), as rclcpp names and serves it: its full name for
+/// errors, its DDS name, type and QoS.
+fn node_service(
+    fqn: &str,
+    (service, package, ty): (&str, &str, &str),
+) -> Result<
+    (
+        String,
+        ros2_client::Name,
+        ros2_client::ServiceTypeName,
+        QosProfile,
+    ),
+    RosError,
+> {
+    let (full, name) = crate::param_server::parameter_service(fqn, service)?;
+    let ty = ros2_client::ServiceTypeName::new(package, ty);
+    Ok((full, name, ty, service_qos()))
+}
+
+/// The server of node `fqn`'s service `spec` ([`node_service`]).
 pub(crate) fn node_server<Req, Resp>(
     node: &mut ros2_client::Node,
     fqn: &str,
-    (service, package, ty): (&str, &str, &str),
+    spec: (&str, &str, &str),
 ) -> Result<ros2_client::Server<Req, Resp>, RosError>
 where
     Req: ros2_client::Message + Clone + 'static,
     Resp: ros2_client::Message + 'static,
 {
-    let (full, name) = crate::param_server::parameter_service(fqn, service)?;
-    let (ty, qos) = (
-        ros2_client::ServiceTypeName::new(package, ty),
-        service_qos(),
-    );
-    node.create_server::<Req, Resp>(
-        ros2_client::ServiceMapping::Enhanced,
-        &name,
-        &ty,
-        qos.clone(),
-        qos,
-    )
-    .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+    let (full, name, ty, qos) = node_service(fqn, spec)?;
+    let mapping = ros2_client::ServiceMapping::Enhanced;
+    node.create_server::<Req, Resp>(mapping, &name, &ty, qos.clone(), qos)
+        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
 }
 
-/// A client of node `fqn`'s service `~/service` of type `package/ty`.
+/// A client of node `fqn`'s service `spec` ([`node_service`]).
 pub(crate) fn node_client<Req, Resp>(
     node: &mut ros2_client::Node,
     fqn: &str,
-    (service, package, ty): (&str, &str, &str),
+    spec: (&str, &str, &str),
 ) -> Result<ros2_client::Client<Req, Resp>, RosError>
 where
     Req: ros2_client::Message + Clone + 'static,
     Resp: ros2_client::Message + 'static,
 {
-    let (full, name) = crate::param_server::parameter_service(fqn, service)?;
-    let (ty, qos) = (
-        ros2_client::ServiceTypeName::new(package, ty),
-        service_qos(),
-    );
-    node.create_client::<Req, Resp>(
-        ros2_client::ServiceMapping::Enhanced,
-        &name,
-        &ty,
-        qos.clone(),
-        qos,
-    )
-    .map_err(|e| RosError::Dds(format!("{full}: {e}")))
+    let (full, name, ty, qos) = node_service(fqn, spec)?;
+    let mapping = ros2_client::ServiceMapping::Enhanced;
+    node.create_client::<Req, Resp>(mapping, &name, &ty, qos.clone(), qos)
+        .map_err(|e| RosError::Dds(format!("{full}: {e}")))
 }
 
 /// Action QoS as ROS 2 clients expect it (status transient-local).

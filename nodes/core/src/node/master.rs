@@ -1326,7 +1326,7 @@ impl MasterCore {
         let (reference_now, progress) = self.reference_at(tt);
         let predicted = self.predicted(now);
         self.planner
-            .set_margin(self.task.as_ref().map_or(0.0, |run| run.margin));
+            .set_margin(self.task.as_ref().map_or(0.0, |run| run.bounds.margin));
         match self.planner.plan(&reference, &predicted)? {
             Ok(plan) => {
                 self.last_plan = Some(plan);

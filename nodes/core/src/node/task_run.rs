@@ -157,8 +157,6 @@ pub struct TaskRun {
     pub last_pose: Zeta,
     /// Least tension margin of the plans so far [N].
     pub min_margin: f64,
-    /// The task's margin [N]: the runtime TDA plans inside it where it can.
-    pub margin: f64,
 }
 
 /// A cancel's stop: from trajectory time `at` (task time `tau`) over `duration`.
@@ -216,7 +214,6 @@ impl TaskRun {
             stop: None,
             last_pose,
             min_margin: f64::INFINITY,
-            margin: task.margin,
         }
     }
 
