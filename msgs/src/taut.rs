@@ -168,6 +168,7 @@ pub struct FollowPathGoal {
     pub reconfigure: bool,
     pub floor: Vec<f64>,
     pub obstacles: Vec<f64>,
+    pub hold_timeout: f64,
 }
 
 /// Result of `action/FollowPath.action`.

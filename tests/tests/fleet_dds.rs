@@ -183,9 +183,10 @@ fn the_fleet_over_dds_tracks_the_spiral_within_a_millimetre() {
 /// sends them on /base_<i>/plan, and the fleet carries the EE 2 m along x,
 /// beyond the parked workspace, HTLCA at 1 s, every cable in bounds. The
 /// EE's error over DDS varies with how far the bases' estimates drift from
-/// the truth there (docs/TASKS.md, "Reconfiguration": 3.2 mm at most, the
-/// estimates 1.0 mm off, since the bases track their plan's pose; 4.4 and
-/// 22.8 mm before, the estimates 9 and 40 mm off); asserted within 15 mm.
+/// the truth there, and it drifted with a friction estimate identified on
+/// frictionless pulleys (docs/TASKS.md, "Reconfiguration": 2.6 and 3.3 mm
+/// at most now; 5.9-13.3 mm with the estimate on); asserted within the
+/// issue's 5 mm.
 #[test]
 fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
     let Some(run) = carried("carry_2m.yaml", 90) else {
@@ -194,14 +195,16 @@ fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
     let task = &run["task"];
     assert!((f(&task["duration"]) - 48.5).abs() < 0.1, "{task}");
     assert!((f(&task["final_pose"][0]) - 2.0).abs() < 0.05, "{task}");
-    assert_carried_safely(&run["metrics"], 0.015);
+    assert_carried_safely(&run["metrics"], 0.005);
 }
 
 /// The EE's yaw turned 90 degrees in place over DDS (turn_90.yaml): the
 /// bases zigzag the formation round, HTLCA at 1 s, every cable in bounds,
-/// none slack, no base tipping, the EE on its last pose within 2 cm
-/// (docs/TASKS.md, "Reconfiguration": 9.0 and 11.9 mm in two runs, the
-/// EE moved by HTLCA's corrections; 0.9 mm in process).
+/// none slack, no base tipping, the EE within the issue's 5 mm of its plan
+/// and of its last pose (docs/TASKS.md, "Reconfiguration": 1.6 and 2.5 mm
+/// at most in two runs; 8-13 mm before the bases fused their late twists
+/// against the commands they had not seen and ran without a friction
+/// estimate on frictionless pulleys).
 #[test]
 fn the_fleet_over_dds_turns_the_ee_90_degrees_in_place() {
     let Some(run) = carried("turn_90.yaml", 100) else {
@@ -212,18 +215,27 @@ fn the_fleet_over_dds_turns_the_ee_90_degrees_in_place() {
         (f(&task["final_pose"][5]) - std::f64::consts::FRAC_PI_2).abs() < 0.02,
         "{task}"
     );
-    assert!(f(&task["final_error"]) <= 0.02, "{task}");
-    assert_carried_safely(&run["metrics"], 0.02);
+    assert!(f(&task["final_error"]) <= 0.005, "{task}");
+    assert_carried_safely(&run["metrics"], 0.005);
 }
 
 /// params/tasks/`file` over DDS on the reconfiguration scenario, HTLCA at
-/// 1 s, for `duration` s: its summary, the task having succeeded.
+/// 1 s, for `duration` s: its summary, the task having succeeded, no base
+/// having lost the master (the task is planned off its control loop).
 fn carried(file: &str, duration: u32) -> Option<Value> {
     let run = fleet_task(&format!(
         "$TAUT fleet run --scenario params/scenarios/mcdpr_reconfigure.yaml \
          --task params/tasks/{file} --duration {duration} --htlca-tau 1.0"
     ))?;
     assert_eq!(run["task"]["result"], "succeeded", "{}", run["task"]);
+    for b in 1..=4 {
+        let base = &run["nodes"][format!("base_{b}")];
+        assert_eq!(
+            base["master_lost_intervals"],
+            serde_json::json!([]),
+            "{base}"
+        );
+    }
     Some(run)
 }
 

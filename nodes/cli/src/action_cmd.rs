@@ -135,6 +135,7 @@ fn follow_path(
         reconfigure: t.reconfigure.is_some(),
         floor,
         obstacles,
+        hold_timeout: t.hold_timeout.unwrap_or(0.0),
     };
     let started = Instant::now();
     let (mut count, mut last) = (0u64, FollowPathFeedback::default());

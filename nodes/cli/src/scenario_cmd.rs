@@ -420,10 +420,12 @@ pub fn task_json(t: &TaskResult) -> serde_json::Value {
     json!({
         "result": t.result,
         "refusal": refusal,
+        "message": t.aborted,
         "duration": t.duration,
         "min_margin": t.min_margin,
         "final_pose": t.final_pose,
         "final_error": t.final_error,
+        "final_base_poses": t.final_bases.iter().map(|b| [b.x, b.y, b.yaw]).collect::<Vec<_>>(),
         "master_final_error": t.master_final_error,
     })
 }

@@ -46,6 +46,7 @@ fn task() -> Task {
         limits: Limits::default(),
         poses: Poses::Untimed(poses),
         reconfigure: None,
+        hold_timeout: None,
     }
 }
 

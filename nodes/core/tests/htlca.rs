@@ -241,7 +241,16 @@ fn the_friction_estimate_is_safe_where_its_model_is_wrong() {
     let parked = scenario("mcdpr_parked_hold");
     let mut frictionless = parked.clone();
     frictionless.params.cable.pulley_friction = 0.0;
-    let with = run_closed_loop(&frictionless, true);
+    // The estimate on where a lab would leave it off (the fleet's default
+    // for pulleys without friction).
+    let with = run_with(
+        &frictionless,
+        FleetOptions {
+            htlca: true,
+            friction_estimate: Some(true),
+            ..Default::default()
+        },
+    );
     let without = run_with(
         &frictionless,
         FleetOptions {

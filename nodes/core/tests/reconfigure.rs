@@ -36,6 +36,23 @@ fn run_text(
     htlca: bool,
     stalls: &[Stall],
 ) -> taut_core::node::fleet::FleetRun {
+    run_settled(
+        text,
+        file,
+        htlca,
+        stalls,
+        taut_core::node::fleet::TASK_SETTLE,
+    )
+}
+
+/// [`run_text`], the run going on `settle` [s] after the task's result.
+fn run_settled(
+    text: &str,
+    file: &str,
+    htlca: bool,
+    stalls: &[Stall],
+    settle: f64,
+) -> taut_core::node::fleet::FleetRun {
     let root = common::repo_root();
     let path = root.join("params/scenarios/mcdpr_reconfigure.yaml");
     let scenario = std::fs::read_to_string(&path).unwrap();
@@ -50,7 +67,8 @@ fn run_text(
         paths: true,
         ..Default::default()
     };
-    let params = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
+    let mut params = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);
+    params.task_settle = settle;
     run_with(&sc, &robot, &params, 0, Some(&task)).unwrap()
 }
 
@@ -137,6 +155,62 @@ fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
     assert!(later > 0.5 && later < 5.0, "{later}");
     assert!(m.slack_time < 0.1 && m.tipping_events == 0, "{m:?}");
     assert!(task.final_error.unwrap() < 3e-3, "{task:?}");
+}
+
+/// The carry asking to abort after a 1 s hold (`hold_timeout`), base 1's
+/// drive blocked for 3 s: the fleet holds, the task aborts naming base 1,
+/// and every base stands where it is; released, base 1 does not drive on
+/// after its old plan (it stays behind the others by what it lost), no
+/// cable slackens for longer than the stall's 0.1 s, no base tips.
+#[test]
+fn a_task_held_past_its_hold_timeout_aborts_and_the_fleet_stands() {
+    let text = std::fs::read_to_string(common::repo_root().join("params/tasks/carry_2m.yaml"))
+        .unwrap()
+        + "hold_timeout: 1.0\n";
+    let stall = Stall {
+        base_id: 1,
+        at: 25.0,
+        duration: 3.0,
+    };
+    let run = run_settled(&text, "carry_2m.yaml", false, &[stall], 4.0);
+    let (task, m) = (run.task.as_ref().unwrap(), &run.metrics);
+    let robot = common::robot("mcdpr_4base_8cable");
+    let start = robot.nominal_base_poses();
+    let moved: Vec<f64> = (run.task.as_ref().unwrap().final_bases.iter())
+        .zip(&start)
+        .map(|(end, start)| end.x - start.x)
+        .collect();
+    eprintln!(
+        "held: {} {:?} at {:.2} s; bases moved {moved:?} m; tensions {:.2}-{:.2} N, slack {:.2} s, final EE {:?}",
+        task.result,
+        task.aborted,
+        m.end,
+        m.min_true_tension,
+        m.max_true_tension,
+        m.slack_time,
+        task.final_pose
+    );
+    assert_eq!(task.result, "aborted", "{task:?}");
+    assert!(
+        task.aborted.as_ref().unwrap().contains("bases [1]"),
+        "{task:?}"
+    );
+    assert_eq!(run.master.tasks_aborted, 1);
+    // The run went on 4 s past the abort, 1 s past the stall's end: base 1
+    // stands 2 cm or more behind the others, who stand together.
+    let others = &moved[1..];
+    let (lo, hi) = others
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    assert!(hi - lo < 3e-3, "{moved:?}");
+    assert!(moved[0] < lo - 0.015 && moved[0] > 0.5, "{moved:?}");
+    assert!(m.slack_time < 0.1 && m.tipping_events == 0, "{m:?}");
+    // The EE stands where the hold left it, on the way (the task's end is
+    // at x = 2 m).
+    let end = task.final_pose.unwrap();
+    assert!(end[0] > 0.5 && end[0] < 1.9, "{end:?}");
 }
 
 /// The EE's yaw turned 90 degrees in place (turn_90.yaml), then the L with

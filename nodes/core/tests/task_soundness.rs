@@ -58,6 +58,7 @@ fn random_task(rng: &mut Pcg64) -> Task {
         limits,
         poses,
         reconfigure: None,
+        hold_timeout: None,
     }
 }
 

@@ -14,7 +14,7 @@ use std::time::Duration;
 use taut_core::node::exec::MasterNode;
 use taut_core::node::follow_path;
 use taut_core::node::master::{MasterCore, MasterParams, MoveUpdate};
-use taut_core::node::task_run::TaskRefusal;
+use taut_core::node::task_run::{PlannedTask, TaskRefusal};
 use taut_msgs::{FollowPath, MoveTo, MoveToFeedback, MoveToResult};
 use taut_ros::convert::{self, load_robot, pose_q};
 use taut_ros::transport::{Extras, spin};
@@ -44,6 +44,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
         move_to: ros.action_server("/move_to")?,
         follow_path: ros.action_server("/follow_path")?,
         task_duration: 0.0,
+        planning: None,
     };
     let mut node = MasterNode::new(core, robot);
     let p = node.core().params();
@@ -67,27 +68,77 @@ struct Process {
     follow_path: ActionServer<FollowPath>,
     /// The running task's checked duration [s].
     task_duration: f64,
+    /// The accepted /follow_path goal's planning, on its own thread (the
+    /// control loop goes on meanwhile).
+    planning: Option<Planning>,
 }
 
+struct Planning {
+    worker: std::thread::JoinHandle<Result<PlannedTask, TaskRefusal>>,
+    /// A cancel came while it was planned: it ends canceled, nothing runs.
+    canceled: bool,
+}
+
+/// How far ahead of the first reference not yet sent a task is planned to
+/// start [s]: the planning's target time (a carried L plans in 0.33 s
+/// here); pulled in at acceptance when the reference holds.
+const PLAN_LEAD: f64 = 1.0;
+
 impl Process {
-    /// /follow_path goals and cancels. A goal refused while a task runs is
-    /// rejected (accepting would end the running one's goal); else it is
-    /// accepted and, if refused, ended at once with the refusal as its
-    /// result (a rejection carries no reason).
+    /// /follow_path goals and cancels. A goal that is a task the master can
+    /// take now is accepted at once and planned off the control loop; its
+    /// plan, or its refusal (the goal then aborted with it as the result),
+    /// comes when the planning is done. A goal that comes while another is
+    /// planned or runs is rejected (accepting would end the other's goal);
+    /// refused at once with none running, it is accepted and aborted with
+    /// the refusal (a rejection carries no reason).
     fn tasks(&mut self, core: &mut MasterCore, t: taut_core::time::Stamp) {
+        let cancel = self.follow_path.cancel_requested();
+        if let Some(p) = self.planning.as_mut() {
+            p.canceled |= cancel;
+        } else if cancel && core.cancel_task(t) {
+            log::info!("task canceled: stopping along its path");
+        }
+        if self
+            .planning
+            .as_ref()
+            .is_some_and(|p| p.worker.is_finished())
+        {
+            let Planning { worker, canceled } = self.planning.take().expect("checked");
+            let planned = worker
+                .join()
+                .unwrap_or_else(|_| Err(TaskRefusal::BadGoal("its planning panicked".into())));
+            if canceled {
+                log::info!("task canceled before it started");
+                self.follow_path
+                    .canceled(follow_path::canceled_before_start());
+            } else {
+                match core.accept_task(planned, t) {
+                    Ok(outcome) => self.started(&outcome),
+                    Err(r) => {
+                        log::warn!("/follow_path goal refused: {r}");
+                        self.follow_path.abort(follow_path::refused(&r));
+                    }
+                }
+            }
+        }
         while let Some(request) = self.follow_path.next_goal() {
+            if self.planning.is_some() {
+                log::warn!("/follow_path goal rejected: another is being planned");
+                self.follow_path.reject(request);
+                continue;
+            }
             let asked = follow_path::task(&request.goal)
                 .map_err(TaskRefusal::BadGoal)
-                .and_then(|task| core.request_task(&task, t));
+                .and_then(|task| core.prepare_task(&task, t, PLAN_LEAD));
             match asked {
-                Ok(outcome) => {
-                    log::info!(
-                        "task accepted: {:.2} s, least margin {:.3} N",
-                        outcome.duration,
-                        outcome.report.min_margin
-                    );
-                    self.task_duration = outcome.duration;
+                Ok(prepared) => {
                     self.follow_path.accept(request);
+                    let worker = std::thread::spawn(move || prepared.plan());
+                    self.planning = Some(Planning {
+                        worker,
+                        canceled: false,
+                    });
                 }
                 Err(r) if self.follow_path.is_active() => {
                     log::warn!("/follow_path goal rejected: {r}");
@@ -100,9 +151,15 @@ impl Process {
                 }
             }
         }
-        if self.follow_path.cancel_requested() && core.cancel_task(t) {
-            log::info!("task canceled: stopping along its path");
-        }
+    }
+
+    fn started(&mut self, outcome: &taut_core::task::Outcome) {
+        log::info!(
+            "task accepted: {:.2} s, least margin {:.3} N",
+            outcome.duration,
+            outcome.report.min_margin
+        );
+        self.task_duration = outcome.duration;
     }
 }
 

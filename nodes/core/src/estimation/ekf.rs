@@ -141,6 +141,17 @@ impl PlanarEkf {
     /// Wheel odometry twist (v, w); exactly zero is a standstill.
     /// Non-finite values are ignored (false).
     pub fn update_odometry(&mut self, v: f64, w: f64) -> bool {
+        self.update_odometry_late(v, w, (0.0, 0.0))
+    }
+
+    /// [`Self::update_odometry`] with a twist measured before the last
+    /// commands reached the drive: `unseen` is their sum of changes (dv,
+    /// dw), which the velocity states already hold. Compared with the
+    /// states less those, a stale twist is no innovation; taken as it is,
+    /// the twist of before a turn pulled w back and, through w's
+    /// covariance with the yaw, kicked the yaw: 18 mrad at a 1 rad/s turn's
+    /// start over DDS, 59 mm off after the L (docs/TASKS.md).
+    pub fn update_odometry_late(&mut self, v: f64, w: f64, unseen: (f64, f64)) -> bool {
         if !(v.is_finite() && w.is_finite()) {
             return false;
         }
@@ -154,13 +165,21 @@ impl PlanarEkf {
         } else {
             self.params.odom_twist_variance
         };
-        self.update(h, Vector2::new(v, w), Matrix2::new(rv, 0.0, 0.0, rw));
+        let z = Vector2::new(v + unseen.0, w + unseen.1);
+        self.update(h, z, Matrix2::new(rv, 0.0, 0.0, rw));
         true
     }
 
     /// Gyro yaw rate. Non-finite values are ignored (false), and a
     /// standing base's are not fused.
     pub fn update_gyro(&mut self, w: f64) -> bool {
+        self.update_gyro_late(w, 0.0)
+    }
+
+    /// [`Self::update_gyro`] with a rate measured before the last commands
+    /// reached the drive (`unseen`: their change of w; see
+    /// [`Self::update_odometry_late`]).
+    pub fn update_gyro_late(&mut self, w: f64, unseen: f64) -> bool {
         if !w.is_finite() {
             return false;
         }
@@ -170,7 +189,7 @@ impl PlanarEkf {
         let h = RowVector5::new(0.0, 0.0, 0.0, 0.0, 1.0);
         self.update(
             h,
-            SMatrix::<f64, 1, 1>::new(w),
+            SMatrix::<f64, 1, 1>::new(w + unseen),
             SMatrix::<f64, 1, 1>::new(self.params.gyro_variance),
         );
         true
@@ -245,6 +264,39 @@ mod tests {
         // By the odometry alone: 18 ms at -v, then the filter's catch-up:
         // 0.64 mm short.
         assert!(truth - run(false) > 5e-4, "{}", run(false));
+    }
+
+    #[test]
+    fn a_twist_measured_before_a_command_does_not_kick_the_yaw() {
+        // A standing base commanded to turn at 1 rad/s; its first wheel
+        // twist and gyro rate after the command were measured before the
+        // drive had it (zero), the next ones after (1 rad/s).
+        let dt = 0.002;
+        let run = |late: bool| {
+            let mut e = PlanarEkf::new(EkfParams::default(), 0.0, 0.0, 0.0);
+            for _ in 0..50 {
+                e.predict(dt);
+                e.update_odometry(0.0, 0.0);
+            }
+            e.command(0.0, 1.0);
+            for k in 1..=50 {
+                e.predict(dt);
+                let (w, unseen) = if k == 1 { (0.0, 1.0) } else { (1.0, 0.0) };
+                if late {
+                    e.update_gyro_late(w, unseen);
+                    e.update_odometry_late(0.0, w, (0.0, unseen));
+                } else {
+                    e.update_gyro(w);
+                    e.update_odometry(0.0, w);
+                }
+            }
+            e.pose().2
+        };
+        let truth = 50.0 * dt;
+        assert!((run(true) - truth).abs() < 1e-6, "{}", run(true));
+        // Taken as current, the stale zero pulls w back and, through its
+        // covariance with the yaw, moves the yaw too.
+        assert!((run(false) - truth).abs() > 1e-3, "{}", run(false));
     }
 
     #[test]

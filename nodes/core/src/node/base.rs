@@ -592,6 +592,10 @@ pub struct BaseCore {
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
+    /// The twist last given to the EKF, and its changes of the last second
+    /// (when, dv, dw).
+    drive_commanded: (f64, f64),
+    drive_changes: Vec<(Stamp, f64, f64)>,
     /// A winch state has come: the loop holds the measured lengths.
     winches_known: bool,
     last_now: Option<Stamp>,
@@ -750,6 +754,8 @@ impl BaseCore {
             ignored_since: 0,
             ekf,
             measured: None,
+            drive_commanded: (0.0, 0.0),
+            drive_changes: Vec::new(),
             winches_known: false,
             last_now: None,
             drive_from: None,
@@ -990,10 +996,12 @@ impl BaseCore {
         }
         self.ekf.predict(dt);
         for imu in inputs.imu {
-            self.ekf.update_gyro(imu.gyro_z);
+            let unseen = self.unseen_commands(imu.stamp);
+            self.ekf.update_gyro_late(imu.gyro_z, unseen.1);
         }
         for wheel in inputs.wheel {
-            self.ekf.update_odometry(wheel.v, wheel.w);
+            let unseen = self.unseen_commands(wheel.stamp);
+            self.ekf.update_odometry_late(wheel.v, wheel.w, unseen);
             self.dead_reckon(wheel);
             if wheel.v.is_finite() {
                 self.wheel_speed = Some((wheel.v.abs(), now));
@@ -1026,7 +1034,7 @@ impl BaseCore {
             }
             self.out.drive = Some((0.0, 0.0));
             self.last_speed = 0.0;
-            self.ekf.command(0.0, 0.0);
+            self.command_drive((0.0, 0.0), now);
             self.report_state();
         } else {
             self.control(dt, now);
@@ -1288,8 +1296,31 @@ impl BaseCore {
         };
         self.next_drive = next;
         self.last_speed = twist.0;
-        self.ekf.command(twist.0, twist.1);
+        self.command_drive(twist, now);
         self.out.drive = Some(twist);
+    }
+
+    /// The drive's twist into the EKF, the change remembered with its time
+    /// (for the measurements taken before it: [`Self::unseen_commands`]).
+    fn command_drive(&mut self, twist: (f64, f64), now: Stamp) {
+        let (v0, w0) = self.drive_commanded;
+        let change = (twist.0 - v0, twist.1 - w0);
+        if self.ekf.command(twist.0, twist.1) && change != (0.0, 0.0) {
+            self.drive_commanded = twist;
+            let old = self
+                .drive_changes
+                .partition_point(|c| now - c.0 > Span::from_secs(1.0));
+            self.drive_changes.drain(..old);
+            self.drive_changes.push((now, change.0, change.1));
+        }
+    }
+
+    /// The sum of the twist changes commanded after `stamp`: what a
+    /// measurement stamped then had not seen.
+    fn unseen_commands(&self, stamp: Stamp) -> (f64, f64) {
+        (self.drive_changes.iter())
+            .filter(|c| c.0 > stamp)
+            .fold((0.0, 0.0), |(v, w), c| (v + c.1, w + c.2))
     }
 
     fn watch_master(&mut self, now: Stamp) {

@@ -71,6 +71,8 @@ pub struct FleetParams {
     /// The bases and the master as managed (lifecycle) nodes, brought up at
     /// t = 0 as `taut fleet run --managed` does over DDS.
     pub managed: bool,
+    /// How long a run on a task goes on after its result [s].
+    pub task_settle: f64,
 }
 
 fn double(name: &str, v: f64) -> (String, ParamValue) {
@@ -142,7 +144,20 @@ pub fn fleet_params(
             if let Some(path) = path.filter(|p| !p.is_empty()) {
                 v.push(doubles("path", &flat(path)));
             }
-            if let Some(on) = opts.friction_estimate {
+            // What the lab knows of its pulleys: the scenario's friction,
+            // unless the run starts the estimate from another value; a lab
+            // whose pulleys have none runs without the estimate (nothing to
+            // take out, and its identification reads the cables' damping
+            // at reversals as friction: mu 0.002-0.011 on the frictionless
+            // pulleys of mcdpr_reconfigure.yaml, which over DDS drifted the
+            // EE by up to 13 mm; docs/TASKS.md).
+            let mu = if p.unmodelled.pulley_friction {
+                p.cable.pulley_friction
+            } else {
+                0.0
+            };
+            let estimate = opts.friction_estimate.or((mu == 0.0).then_some(false));
+            if let Some(on) = estimate {
                 v.push(("friction.estimate".to_string(), ParamValue::Bool(on)));
             }
             // The length-only baseline runs as the paper's, without the
@@ -151,13 +166,6 @@ pub fn fleet_params(
             if !opts.htlca {
                 v.push(("safety.tension_trips".to_string(), ParamValue::Bool(false)));
             }
-            // What the lab knows of its pulleys: the scenario's friction,
-            // unless the run starts the estimate from another value.
-            let mu = if p.unmodelled.pulley_friction {
-                p.cable.pulley_friction
-            } else {
-                0.0
-            };
             let optional = [
                 ("htlca_tau", opts.htlca_tau),
                 ("htlca_max_correction", opts.htlca_max_correction),
@@ -176,6 +184,7 @@ pub fn fleet_params(
         sim: vec![string("scenario", scenario_path)],
         emergency_stop: opts.emergency_stop.clone(),
         managed: false,
+        task_settle: TASK_SETTLE,
     }
 }
 
@@ -251,8 +260,12 @@ pub struct TaskResult {
     /// task's last pose [m].
     pub final_pose: Option<[f64; 6]>,
     pub final_error: Option<f64>,
+    /// The simulator's true base poses at the end.
+    pub final_bases: Vec<crate::model::PlanarPose>,
     /// The master's own figure: the pose its cables' lengths give.
     pub master_final_error: Option<f64>,
+    /// Why the master aborted it.
+    pub aborted: Option<String>,
 }
 
 impl FleetParams {
@@ -488,7 +501,7 @@ pub fn run(
     run_with(scenario, robot, params, trace_every, None)
 }
 
-/// How long a run on a task goes on after the task's result [s].
+/// How long a run on a task goes on after the task's result, by default [s].
 pub const TASK_SETTLE: f64 = 1.0;
 
 /// A task given to the master as its first goal (as `/follow_path`).
@@ -517,8 +530,9 @@ impl TaskWatch {
                 self.result.min_margin = *min_margin;
                 self.over = Some(tick);
             }
-            Some(TaskUpdate::Aborted(_)) => {
+            Some(TaskUpdate::Aborted(why)) => {
                 self.result.result = "aborted";
+                self.result.aborted = Some(why.clone());
                 self.over = Some(tick);
             }
             _ => {}
@@ -527,9 +541,9 @@ impl TaskWatch {
 }
 
 /// [`run`], with `task` as the master's first goal: the run goes on until
-/// [`TASK_SETTLE`] after its result (at most its duration, the hold and the
-/// pretension timeout, and 10 s); a refused task's fleet holds for
-/// [`TASK_SETTLE`].
+/// `params.task_settle` after its result (at most its duration, the hold
+/// and the pretension timeout, and 10 s); a refused task's fleet holds for
+/// as long.
 pub fn run_with(
     scenario: &Scenario,
     robot: &Robot,
@@ -564,12 +578,12 @@ pub fn run_with(
         let p = fleet.master.core().params();
         let most = w.result.duration + p.hold_time + p.pretension_timeout.secs() + 10.0;
         steps = if w.result.result == "refused" {
-            (TASK_SETTLE / dt).round() as u64
+            (params.task_settle / dt).round() as u64
         } else {
             (most / dt).round() as u64
         };
     }
-    let settle = (TASK_SETTLE / dt).round() as u64;
+    let settle = (params.task_settle / dt).round() as u64;
     let mut tick = 0;
     while tick < steps {
         let t = schedule.time(tick);
@@ -591,6 +605,7 @@ pub fn run_with(
             w.result.final_error = Some(crate::task::position_distance(&ee, &w.last));
             w.result.final_pose = Some(ee);
         }
+        w.result.final_bases = truth.map_or(Vec::new(), |t| t.bases.clone());
         w.result
     });
     let base_summaries: Vec<BaseSummary> =
@@ -619,7 +634,9 @@ fn watch(fleet: &mut Fleet, task: &Task) -> TaskWatch {
         min_margin: f64::NAN,
         final_pose: None,
         final_error: None,
+        final_bases: Vec::new(),
         master_final_error: None,
+        aborted: None,
     };
     match fleet.master.core_mut().request_task(task, Stamp::ZERO) {
         Ok(outcome) => result.duration = outcome.duration,

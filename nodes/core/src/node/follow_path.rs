@@ -28,6 +28,11 @@ pub fn task(goal: &FollowPathGoal) -> Result<Task, String> {
         n if n == poses.len() => Poses::Timed(goal.times.iter().copied().zip(poses).collect()),
         n => return Err(format!("{n} times for {} poses", poses.len())),
     };
+    let hold_timeout = match goal.hold_timeout {
+        0.0 => None,
+        h if h.is_finite() && h > 0.0 => Some(h),
+        h => return Err(format!("hold_timeout {h}: a time > 0 [s], or 0 to wait")),
+    };
     let d = Limits::default();
     let or = |v: f64, default: f64| if v == 0.0 { default } else { v };
     Ok(Task {
@@ -40,6 +45,7 @@ pub fn task(goal: &FollowPathGoal) -> Result<Task, String> {
         },
         poses,
         reconfigure: goal.reconfigure.then(|| site(goal)).transpose()?,
+        hold_timeout,
     })
 }
 
@@ -118,6 +124,17 @@ pub fn refused(r: &TaskRefusal) -> FollowPathResult {
         out.refusal_limit = p.limit;
     }
     out
+}
+
+/// The result of a goal canceled while it was planned: nothing moved.
+pub fn canceled_before_start() -> FollowPathResult {
+    FollowPathResult {
+        result: "canceled".into(),
+        message: "canceled before it started: nothing moved".into(),
+        final_error: f64::NAN,
+        min_margin: f64::NAN,
+        ..Default::default()
+    }
 }
 
 pub fn feedback(u: &TaskUpdate) -> Option<FollowPathFeedback> {
@@ -215,6 +232,12 @@ mod tests {
         goal.poses[1].position.y = f64::NAN;
         assert_eq!(task(&goal).unwrap_err(), "pose 1 is not finite");
         goal.poses[1].position.y = 0.0;
+        goal.hold_timeout = -1.0;
+        assert!(task(&goal).unwrap_err().contains("hold_timeout -1"));
+        goal.hold_timeout = 3.0;
+        assert_eq!(task(&goal).unwrap().hold_timeout, Some(3.0));
+        goal.hold_timeout = 0.0;
+        assert_eq!(task(&goal).unwrap().hold_timeout, None);
         // A reconfiguring goal's site, there and back.
         let site = Site {
             floor: Some(Floor {

@@ -17,7 +17,9 @@ use serde::Serialize;
 
 use super::frames::frame_name;
 use super::ports::{Ports, Qos};
-use super::task_run::{TaskRefusal, TaskRun, TaskUpdate, pose_from_lengths, validate};
+use super::task_run::{
+    PlannedTask, TaskRefusal, TaskRequest, TaskRun, TaskUpdate, pose_from_lengths, validate,
+};
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::path::{Drive, Waypoint, follow, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
@@ -25,7 +27,7 @@ use crate::control::trajectory::{Circle, quintic};
 use crate::error::{Error, ParamsError};
 use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
-use crate::task::{BasesAt, Checker, Task, position_distance};
+use crate::task::{BasesAt, Task, position_distance};
 use crate::time::{Span, Stamp};
 
 /// A driving base farther than this from its plan holds the fleet [m]
@@ -454,6 +456,8 @@ pub struct MasterSummary {
     pub tasks_refused: u64,
     pub tasks_succeeded: u64,
     pub tasks_canceled: u64,
+    /// Tasks held longer than their `hold_timeout`.
+    pub tasks_aborted: u64,
     pub final_reference: [f64; 6],
     pub bases_lost: Vec<LostInterval>,
     pub bases_lost_at_end: Vec<u32>,
@@ -992,107 +996,77 @@ impl MasterCore {
 
     /// A /follow_path goal: checked along its whole timed path (from where
     /// the reference will be when it starts, bases where they are), then
-    /// run after the hold; or refused with the reason, nothing moving.
+    /// run after the hold; or refused with the reason, nothing moving. The
+    /// planning within this call: [`Self::prepare_task`],
+    /// [`TaskRequest::plan`] and [`Self::accept_task`] in one.
     pub fn request_task(
         &mut self,
         task: &Task,
         now: Stamp,
     ) -> Result<crate::task::Outcome, TaskRefusal> {
-        let refused = |s: &mut Self, r: TaskRefusal| {
-            s.summary.tasks_refused += 1;
-            s.pending.push(MasterEvent::TaskRefused(r.clone()));
-            Err(r)
-        };
-        if let Err(why) = validate(task) {
-            return refused(self, TaskRefusal::BadGoal(why));
-        }
-        if self.emergency_stop {
-            return refused(self, TaskRefusal::EmergencyStop);
-        }
-        let lost: Vec<u32> = (self.tracks.iter().enumerate())
-            .filter(|(_, t)| self.silent(t, now))
-            .map(|(b, _)| self.robot.bases[b].id)
-            .collect();
-        if !lost.is_empty() {
-            return refused(self, TaskRefusal::BasesLost(lost));
-        }
-        let tt = self.trajectory_time(now);
-        if self.task.is_some() {
-            return refused(self, TaskRefusal::Busy("another task"));
-        }
-        // A move under way (a /move_to goal or an /ee_target), not the
-        // hold a finished task leaves (from and to the same).
-        if let Some(m) = self.motion
-            && m.from != m.to
-            && tt < m.t0 + m.duration
-        {
-            return refused(self, TaskRefusal::Busy("a move"));
-        }
-        // The bases are commanded `control_time` ahead of today: the task
-        // starts at the first reference not yet sent.
-        let t0 = (tt + self.params.control_time).max(self.params.hold_time);
-        let start = self.reference_at(t0).0;
-        let bases: Vec<PlanarPose> = self.tracks.iter().map(|t| t.pose).collect();
-        let step = 1.0 / self.params.rate;
-        let mut checker = Checker::new(&self.robot, &bases, EulerConvention::Xyz, task.margin);
-        if let Some(at) = self.bases_along(now, t0 - tt) {
-            checker = checker.with_moving_bases(at);
-        }
-        let (outcome, planned) = match &task.reconfigure {
-            Some(site) => match self.reconfigured(task, site, &bases, &start, now, t0 - tt) {
-                Ok(done) => done,
-                Err(why) => return refused(self, why),
-            },
-            None => {
-                self.carried = false;
-                let (outcome, planned) =
-                    crate::task::plan_with(checker, task, &self.robot, &start, step);
-                let Some(planned) = planned else {
-                    let refusal = outcome.refusal.expect("a refused plan says why");
-                    return refused(self, TaskRefusal::Plan(refusal));
-                };
-                (outcome, planned)
-            }
-        };
-        self.summary.tasks_accepted += 1;
-        let run = TaskRun::new(task, &self.robot, planned, t0);
-        self.pending_path = Some(run.samples(PATH_STEP));
-        self.task = Some(run);
-        self.task_feedback = None;
-        Ok(outcome)
+        let request = self.prepare_task(task, now, 0.0)?;
+        self.accept_task(request.plan(), now)
     }
 
-    /// A `reconfigure: true` task planned with the bases where they are
-    /// ([`crate::task::reconfigure`]); a carried plan's paths become the
-    /// bases' (sent on `/base_<i>/plan` with the next step, predicted
-    /// here), in their time from `drive_from` for a task `lead` [s] of
-    /// trajectory time from now.
-    fn reconfigured(
+    /// A goal taken in for planning: refused at once if it is no task, the
+    /// stop is engaged, a base is silent or a task or a move runs; else
+    /// what its planning needs, the task to start `lead` [s] after the
+    /// first reference not yet sent (the planning's time, where it runs
+    /// off the control loop; the start is pulled in if the reference holds
+    /// when it is accepted).
+    pub fn prepare_task(
         &mut self,
         task: &Task,
-        site: &crate::task::site::Site,
-        bases: &[PlanarPose],
-        start: &[f64; 6],
         now: Stamp,
         lead: f64,
-    ) -> Result<(crate::task::Outcome, crate::task::Planned), TaskRefusal> {
-        let step = 1.0 / self.params.rate;
-        let drive = self.params.drive;
-        let request = crate::task::reconfigure::Request {
-            task,
-            site,
-            robot: &self.robot,
-            bases,
-            drive: &drive,
-            start,
-            step,
+    ) -> Result<TaskRequest, TaskRefusal> {
+        if let Err(why) = validate(task) {
+            return self.refuse_task(TaskRefusal::BadGoal(why));
+        }
+        self.can_take_task(now)?;
+        let tt = self.trajectory_time(now);
+        // The bases are commanded `control_time` ahead of today: the task
+        // starts at the first reference not yet sent.
+        let t0 = (tt + self.params.control_time + lead).max(self.params.hold_time);
+        Ok(TaskRequest {
+            task: task.clone(),
+            robot: self.robot.clone(),
+            bases: self.tracks.iter().map(|t| t.pose).collect(),
+            moving: self.bases_along(now, t0 - tt),
+            start: self.reference_at(t0).0,
+            step: 1.0 / self.params.rate,
+            drive: self.params.drive,
+            t0,
+        })
+    }
+
+    /// A task's planning's result, taken at `now`: refused if it was (or if
+    /// since the stop was engaged, a base fell silent, or the reference
+    /// left the task's start); else the task runs from its start (earlier,
+    /// if the reference holds till then and no base drives), a carried
+    /// plan's paths sent to the bases on the next step.
+    pub fn accept_task(
+        &mut self,
+        planned: Result<PlannedTask, TaskRefusal>,
+        now: Stamp,
+    ) -> Result<crate::task::Outcome, TaskRefusal> {
+        let p = match planned {
+            Ok(p) => p,
+            Err(r) => return self.refuse_task(r),
         };
-        let r = crate::task::reconfigure::plan(&request)
-            .map_err(|no| TaskRefusal::BadGoal(no.to_string()))?;
-        self.carried = r.kind == "carried";
-        if self.carried {
-            let shift = self.path_shift(now, lead);
-            for (b, path) in r.base_paths.iter().enumerate() {
+        self.can_take_task(now)?;
+        let tt = self.trajectory_time(now);
+        let earliest = (tt + self.params.control_time).max(self.params.hold_time);
+        let holds = !p.moving && self.reference_holds(earliest, p.t0.max(earliest), &p.start);
+        let t0 = match (holds, p.t0 >= earliest) {
+            (true, _) => earliest,
+            (false, true) => p.t0,
+            (false, false) => return self.refuse_task(TaskRefusal::Late(earliest - p.t0)),
+        };
+        self.carried = p.base_paths.is_some();
+        if let Some(paths) = &p.base_paths {
+            let shift = self.path_shift(now, t0 - tt);
+            for (b, path) in paths.iter().enumerate() {
                 let shifted: Vec<Waypoint> = (path.iter())
                     .map(|w| Waypoint {
                         t: w.t + shift,
@@ -1103,17 +1077,53 @@ impl MasterCore {
                 self.pending_plans.push((b, shifted));
             }
         }
-        let outcome = crate::task::Outcome {
-            feasible: true,
-            duration: r.report.duration,
-            refusal: None,
-            report: crate::task::Report {
-                samples: r.report.samples,
-                min_margin: r.report.min_margin,
-                ..Default::default()
-            },
-        };
-        Ok((outcome, r.planned))
+        self.summary.tasks_accepted += 1;
+        let run = TaskRun::new(&p.task, &self.robot, p.planned, t0);
+        self.pending_path = Some(run.samples(PATH_STEP));
+        self.task = Some(run);
+        self.task_feedback = None;
+        Ok(p.outcome)
+    }
+
+    /// A refusal, counted and reported.
+    fn refuse_task<T>(&mut self, r: TaskRefusal) -> Result<T, TaskRefusal> {
+        self.summary.tasks_refused += 1;
+        self.pending.push(MasterEvent::TaskRefused(r.clone()));
+        Err(r)
+    }
+
+    /// Whether a task may start now: no stop, no base silent, no task and
+    /// no move running (the hold a finished task leaves is none).
+    fn can_take_task(&mut self, now: Stamp) -> Result<(), TaskRefusal> {
+        if self.emergency_stop {
+            return self.refuse_task(TaskRefusal::EmergencyStop);
+        }
+        let lost: Vec<u32> = (self.tracks.iter().enumerate())
+            .filter(|(_, t)| self.silent(t, now))
+            .map(|(b, _)| self.robot.bases[b].id)
+            .collect();
+        if !lost.is_empty() {
+            return self.refuse_task(TaskRefusal::BasesLost(lost));
+        }
+        if self.task.is_some() {
+            return self.refuse_task(TaskRefusal::Busy("another task"));
+        }
+        let tt = self.trajectory_time(now);
+        if let Some(m) = self.motion
+            && m.from != m.to
+            && tt < m.t0 + m.duration
+        {
+            return self.refuse_task(TaskRefusal::Busy("a move"));
+        }
+        Ok(())
+    }
+
+    /// The reference stands at `at` over trajectory times [a, b] (sampled
+    /// at the control period).
+    fn reference_holds(&self, a: f64, b: f64, at: &[f64; 6]) -> bool {
+        let step = 1.0 / self.params.rate;
+        let n = ((b - a) / step).ceil() as usize;
+        (0..=n).all(|k| self.reference_at((a + k as f64 * step).min(b)).0 == *at)
     }
 
     /// The bases' paths' time [s from `drive_from`] when a task starts
@@ -1227,6 +1237,59 @@ impl MasterCore {
                 tracking_error,
             });
         }
+    }
+
+    /// A running task whose clock has stood (a soft hold at its stop, or
+    /// frozen) for its `hold_timeout` aborts: the reference holds where it
+    /// stands and every base with a path gets a plan that stands where the
+    /// base is (else, released, it would drive on without the EE).
+    fn abort_if_held(&mut self, tt: f64, now: Stamp) {
+        let stands = self.frozen_since.is_some() || self.clock_rate == 0.0;
+        let Some(task) = self
+            .task
+            .as_mut()
+            .filter(|t| tt >= t.t0 && t.stop.is_none())
+        else {
+            return;
+        };
+        let Some(timeout) = task.hold_timeout else {
+            return;
+        };
+        let since = match (stands, task.held_since) {
+            (false, _) => {
+                task.held_since = None;
+                return;
+            }
+            (true, since) => *task.held_since.get_or_insert(since.unwrap_or(now)),
+        };
+        if (now - since).secs() < timeout {
+            return;
+        }
+        let why = match (self.behind.is_empty(), self.live_margin() <= 0.0) {
+            (false, _) => format!("bases {:?} behind their plans", self.behind),
+            (true, true) => "a cable at its tension bound".to_string(),
+            (true, false) => "the fleet stopped".to_string(),
+        };
+        self.out.task_update = Some(TaskUpdate::Aborted(format!(
+            "aborted: held {:.1} s ({why}); the EE and the bases stand where they are",
+            (now - since).secs()
+        )));
+        self.summary.tasks_aborted += 1;
+        for (b, track) in self.tracks.iter().enumerate() {
+            if self.paths[b].is_empty() {
+                continue;
+            }
+            let p = track.pose;
+            let stand = vec![Waypoint {
+                t: 0.0,
+                x: p.x,
+                y: p.y,
+                yaw: p.yaw,
+            }];
+            self.paths[b].clone_from(&stand);
+            self.out.plans.push((b, stand));
+        }
+        self.hold(self.last_reference, tt);
     }
 
     /// Ends the task: the reference holds `at` from trajectory time `tt`.
@@ -1353,6 +1416,7 @@ impl MasterCore {
             Err(refusal) => {
                 self.summary.references_refused += 1;
                 if self.task.is_some() {
+                    self.summary.tasks_aborted += 1;
                     self.out.task_update = Some(TaskUpdate::Aborted(format!("aborted: {refusal}")));
                     self.hold(self.last_reference, tt);
                 }
@@ -1363,6 +1427,7 @@ impl MasterCore {
                 self.out.events.push(MasterEvent::ReferenceRefused(refusal));
             }
         }
+        self.abort_if_held(tt, now);
         self.follow_task(tt, now);
         if let Some(plan) = self
             .last_plan
@@ -1967,6 +2032,7 @@ mod tests {
             limits: crate::task::Limits::default(),
             poses: crate::task::Poses::Untimed(poses.to_vec()),
             reconfigure: None,
+            hold_timeout: None,
         }
     }
 
@@ -2028,6 +2094,7 @@ mod tests {
             limits: crate::task::Limits::default(),
             poses: crate::task::Poses::Timed(vec![(0.0, home), (3.0, home)]),
             reconfigure: None,
+            hold_timeout: None,
         };
         let master = |paths: bool, secs: f64| {
             let mut given = vec![

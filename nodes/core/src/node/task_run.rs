@@ -27,6 +27,9 @@ pub enum TaskRefusal {
     BasesLost(Vec<u32>),
     /// Another task or a move is running.
     Busy(&'static str),
+    /// Planned from a reference that moved on while it was planned (the
+    /// planning's time over its lead) [s].
+    Late(f64),
     /// The check found a bound broken along the path.
     Plan(crate::task::Refusal),
 }
@@ -38,8 +41,112 @@ impl std::fmt::Display for TaskRefusal {
             Self::EmergencyStop => write!(f, "the emergency stop is engaged"),
             Self::BasesLost(ids) => write!(f, "bases {ids:?} are silent"),
             Self::Busy(what) => write!(f, "{what} is running"),
+            Self::Late(by) => write!(
+                f,
+                "planned {by:.2} s too late: the reference had left the task's start"
+            ),
             Self::Plan(r) => write!(f, "refused by the check: {r}"),
         }
+    }
+}
+
+/// A task the master took in, with everything its planning needs, owned:
+/// [`TaskRequest::plan`] may run off the master's control loop (a carried
+/// task plans in 0.03-0.3 s here, longer than the bases' command
+/// timeout), and [`super::master::MasterCore::accept_task`] takes the
+/// result.
+pub struct TaskRequest {
+    pub task: Task,
+    pub robot: Robot,
+    /// Where the bases are, and where their start-up paths (if any) put
+    /// them along the task from `t0`.
+    pub bases: Vec<PlanarPose>,
+    pub moving: Option<crate::task::BasesAt>,
+    /// The reference at `t0`: where the task starts.
+    pub start: Zeta,
+    /// The check's sampling step (the control period) [s].
+    pub step: f64,
+    pub drive: crate::control::path::Drive,
+    /// The trajectory time the task is planned to start at.
+    pub t0: f64,
+}
+
+/// A task planned: the run, and for a carried task the bases' paths (in
+/// time from the task's start).
+pub struct PlannedTask {
+    pub task: Task,
+    pub t0: f64,
+    pub start: Zeta,
+    pub outcome: crate::task::Outcome,
+    pub planned: Planned,
+    pub base_paths: Option<Vec<Vec<crate::control::path::Waypoint>>>,
+    /// The bases drove start-up paths during the check (the plan is for
+    /// `t0`, not later).
+    pub moving: bool,
+}
+
+impl TaskRequest {
+    /// The check and timing ([`crate::task::plan_with`]), or the
+    /// reconfiguration planner's plan ([`crate::task::reconfigure`]) for a
+    /// `reconfigure: true` task. Pure.
+    pub fn plan(self) -> Result<PlannedTask, TaskRefusal> {
+        let moving = self.moving.is_some();
+        let (outcome, planned, base_paths) = match &self.task.reconfigure {
+            Some(site) => {
+                let request = crate::task::reconfigure::Request {
+                    task: &self.task,
+                    site,
+                    robot: &self.robot,
+                    bases: &self.bases,
+                    drive: &self.drive,
+                    start: &self.start,
+                    step: self.step,
+                };
+                let r = crate::task::reconfigure::plan(&request)
+                    .map_err(|no| TaskRefusal::BadGoal(no.to_string()))?;
+                let outcome = crate::task::Outcome {
+                    feasible: true,
+                    duration: r.report.duration,
+                    refusal: None,
+                    report: crate::task::Report {
+                        samples: r.report.samples,
+                        min_margin: r.report.min_margin,
+                        ..Default::default()
+                    },
+                };
+                let paths = (r.kind == "carried").then_some(r.base_paths);
+                (outcome, r.planned, paths)
+            }
+            None => {
+                let margin = self.task.margin;
+                let mut checker =
+                    Checker::new(&self.robot, &self.bases, EulerConvention::Xyz, margin);
+                if let Some(at) = self.moving {
+                    checker = checker.with_moving_bases(at);
+                }
+                let (outcome, planned) = crate::task::plan_with(
+                    checker,
+                    &self.task,
+                    &self.robot,
+                    &self.start,
+                    self.step,
+                );
+                let Some(planned) = planned else {
+                    let refusal = outcome.refusal.expect("a refused plan says why");
+                    return Err(TaskRefusal::Plan(refusal));
+                };
+                (outcome, planned, None)
+            }
+        };
+        Ok(PlannedTask {
+            task: self.task,
+            t0: self.t0,
+            start: self.start,
+            outcome,
+            planned,
+            base_paths,
+            moving,
+        })
     }
 }
 
@@ -157,6 +264,10 @@ pub struct TaskRun {
     pub last_pose: Zeta,
     /// Least tension margin of the plans so far [N].
     pub min_margin: f64,
+    /// Held this long [s], the task aborts (None: it waits).
+    pub hold_timeout: Option<f64>,
+    /// Since when the task's clock has stood (held, frozen), if it does.
+    pub held_since: Option<crate::time::Stamp>,
 }
 
 /// A cancel's stop: from trajectory time `at` (task time `tau`) over `duration`.
@@ -214,6 +325,8 @@ impl TaskRun {
             stop: None,
             last_pose,
             min_margin: f64::INFINITY,
+            hold_timeout: task.hold_timeout,
+            held_since: None,
         }
     }
 
@@ -365,6 +478,7 @@ mod tests {
                 [0.05, 0.05, z, 0.0, 0.0, 0.0],
             ]),
             reconfigure: None,
+            hold_timeout: None,
         }
     }
 
@@ -434,6 +548,7 @@ mod tests {
                 [0.0, 0.0, 0.5, 0.0, 0.0, 0.06],
             ]),
             reconfigure: None,
+            hold_timeout: None,
         };
         let (outcome, planned) = plan(&task, &robot, &bases, &[0.0, 0.0, 0.5, 0.0, 0.0, 0.0], 0.01);
         assert!(outcome.feasible, "{:?}", outcome.refusal);

@@ -93,6 +93,9 @@ pub struct Task {
     /// on this floor, around these obstacles (`task::reconfigure`); None:
     /// they stay where they are.
     pub reconfigure: Option<super::site::Site>,
+    /// A task whose fleet stands held longer than this [s] aborts: the EE
+    /// and the bases stop where they stand (None: it waits and resumes).
+    pub hold_timeout: Option<f64>,
 }
 
 /// The only frame a task may be given in (the master's fixed frame).
@@ -113,6 +116,7 @@ pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
         "reconfigure",
         "floor",
         "obstacles",
+        "hold_timeout",
     ])?;
     if let Some(f) = root.opt("frame")
         && f.str()? != FRAME
@@ -133,11 +137,17 @@ pub fn parse_task(text: &str, origin: &str) -> Result<Task, ParamsError> {
     let poses_node = root.req("poses")?;
     let poses = parse_poses(&poses_node)?;
     check_poses(&poses, |k| poses_node.error(k))?;
+    let hold_timeout = match root.opt("hold_timeout") {
+        Some(h) if h.non_negative_f64()? > 0.0 => Some(h.non_negative_f64()?),
+        Some(h) => return Err(h.error("a hold timeout is a positive time [s]")),
+        None => None,
+    };
     Ok(Task {
         margin,
         limits,
         poses,
         reconfigure: parse_site(&root)?,
+        hold_timeout,
     })
 }
 
@@ -317,6 +327,7 @@ fn parse_csv(text: &str, origin: &str) -> Result<Task, ParamsError> {
         limits: Limits::default(),
         poses,
         reconfigure: None,
+        hold_timeout: None,
     })
 }
 
@@ -377,6 +388,11 @@ mod tests {
         assert!(e.message.contains("expected 6 numbers"), "{e}");
         let e = bad("limits: {speed: -1}\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
         assert!(e.message.contains("positive"), "{e}");
+        let e = bad("hold_timeout: 0\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
+        assert!(e.message.contains("positive time"), "{e}");
+        assert_eq!((e.line, e.field.as_str()), (1, "hold_timeout"));
+        let ok = "hold_timeout: 2.5\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n";
+        assert_eq!(parse_task(ok, "t.yaml").unwrap().hold_timeout, Some(2.5));
         let e = bad("speed: 1\nposes: [[0,0,0.5,0,0,0],[0,0,0.5,0,0,0]]\n");
         assert!(e.message.contains("unknown key `speed`"), "{e}");
         let e = parse_task(
