@@ -74,6 +74,11 @@ impl PlanarEkf {
         (self.x[0], self.x[1], self.x[2])
     }
 
+    /// The last twist command given (`command`).
+    pub fn commanded(&self) -> (f64, f64) {
+        self.commanded
+    }
+
     pub fn twist(&self) -> (f64, f64) {
         (self.x[3], self.x[4])
     }

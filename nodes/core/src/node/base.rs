@@ -592,9 +592,8 @@ pub struct BaseCore {
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
-    /// The twist last given to the EKF, and its changes of the last second
+    /// The changes of the twist given to the EKF over the last second
     /// (when, dv, dw).
-    drive_commanded: (f64, f64),
     drive_changes: Vec<(Stamp, f64, f64)>,
     /// A winch state has come: the loop holds the measured lengths.
     winches_known: bool,
@@ -754,7 +753,6 @@ impl BaseCore {
             ignored_since: 0,
             ekf,
             measured: None,
-            drive_commanded: (0.0, 0.0),
             drive_changes: Vec::new(),
             winches_known: false,
             last_now: None,
@@ -960,9 +958,8 @@ impl BaseCore {
         let nominal = 1.0 / self.params.rate;
         // The time since the last step, as the loop actually ran (bounded:
         // a long stall is not integrated at once).
-        let dt = self
-            .last_now
-            .map_or(nominal, |t| (now - t).secs().clamp(0.0, 5.0 * nominal));
+        let elapsed = self.last_now.map_or(nominal, |t| (now - t).secs().max(0.0));
+        let dt = elapsed.min(5.0 * nominal);
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now.secs());
         self.take_winch_states(inputs.winch, now);
@@ -994,7 +991,10 @@ impl BaseCore {
         } else {
             self.take_commands(inputs.commands, now);
         }
-        self.ekf.predict(dt);
+        // The pose moves on through a stall of the loop (bounded at 1 s):
+        // over the clamped dt the estimate would lose a driving base's
+        // travel beyond five periods.
+        self.ekf.predict(elapsed.min(1.0));
         for imu in inputs.imu {
             let unseen = self.unseen_commands(imu.stamp);
             self.ekf.update_gyro_late(imu.gyro_z, unseen.1);
@@ -1303,10 +1303,9 @@ impl BaseCore {
     /// The drive's twist into the EKF, the change remembered with its time
     /// (for the measurements taken before it: [`Self::unseen_commands`]).
     fn command_drive(&mut self, twist: (f64, f64), now: Stamp) {
-        let (v0, w0) = self.drive_commanded;
+        let (v0, w0) = self.ekf.commanded();
         let change = (twist.0 - v0, twist.1 - w0);
         if self.ekf.command(twist.0, twist.1) && change != (0.0, 0.0) {
-            self.drive_commanded = twist;
             let old = self
                 .drive_changes
                 .partition_point(|c| now - c.0 > Span::from_secs(1.0));

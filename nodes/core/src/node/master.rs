@@ -456,7 +456,8 @@ pub struct MasterSummary {
     pub tasks_refused: u64,
     pub tasks_succeeded: u64,
     pub tasks_canceled: u64,
-    /// Tasks held longer than their `hold_timeout`.
+    /// Tasks aborted: held longer than their `hold_timeout`, or a
+    /// reference on the way refused.
     pub tasks_aborted: u64,
     pub final_reference: [f64; 6],
     pub bases_lost: Vec<LostInterval>,
@@ -1240,9 +1241,7 @@ impl MasterCore {
     }
 
     /// A running task whose clock has stood (a soft hold at its stop, or
-    /// frozen) for its `hold_timeout` aborts: the reference holds where it
-    /// stands and every base with a path gets a plan that stands where the
-    /// base is (else, released, it would drive on without the EE).
+    /// frozen) for its `hold_timeout` aborts.
     fn abort_if_held(&mut self, tt: f64, now: Stamp) {
         let stands = self.frozen_since.is_some() || self.clock_rate == 0.0;
         let Some(task) = self
@@ -1255,14 +1254,12 @@ impl MasterCore {
         let Some(timeout) = task.hold_timeout else {
             return;
         };
-        let since = match (stands, task.held_since) {
-            (false, _) => {
-                task.held_since = None;
-                return;
-            }
-            (true, since) => *task.held_since.get_or_insert(since.unwrap_or(now)),
-        };
-        if (now - since).secs() < timeout {
+        if !stands {
+            task.held_since = None;
+            return;
+        }
+        let held = (now - *task.held_since.get_or_insert(now)).secs();
+        if held < timeout {
             return;
         }
         let why = match (self.behind.is_empty(), self.live_margin() <= 0.0) {
@@ -1270,25 +1267,33 @@ impl MasterCore {
             (true, true) => "a cable at its tension bound".to_string(),
             (true, false) => "the fleet stopped".to_string(),
         };
-        self.out.task_update = Some(TaskUpdate::Aborted(format!(
-            "aborted: held {:.1} s ({why}); the EE and the bases stand where they are",
-            (now - since).secs()
-        )));
+        self.abort_task(format!("aborted: held {held:.1} s ({why})"), tt);
+    }
+
+    /// Ends the running task as aborted: the reference holds the last one
+    /// sent, and a carried task's bases get a plan that stands where each
+    /// is (else, released, they would drive on after it without the EE).
+    fn abort_task(&mut self, why: String, tt: f64) {
         self.summary.tasks_aborted += 1;
-        for (b, track) in self.tracks.iter().enumerate() {
-            if self.paths[b].is_empty() {
-                continue;
+        if self.carrying() {
+            for (track, path) in self.tracks.iter().zip(&mut self.paths) {
+                let p = track.pose;
+                *path = vec![Waypoint {
+                    t: 0.0,
+                    x: p.x,
+                    y: p.y,
+                    yaw: p.yaw,
+                }];
             }
-            let p = track.pose;
-            let stand = vec![Waypoint {
-                t: 0.0,
-                x: p.x,
-                y: p.y,
-                yaw: p.yaw,
-            }];
-            self.paths[b].clone_from(&stand);
-            self.out.plans.push((b, stand));
+            self.out
+                .plans
+                .extend(self.paths.iter().cloned().enumerate());
         }
+        let why = match self.carrying() {
+            true => format!("{why}; the EE and the bases stand where they are"),
+            false => why,
+        };
+        self.out.task_update = Some(TaskUpdate::Aborted(why));
         self.hold(self.last_reference, tt);
     }
 
@@ -1416,9 +1421,7 @@ impl MasterCore {
             Err(refusal) => {
                 self.summary.references_refused += 1;
                 if self.task.is_some() {
-                    self.summary.tasks_aborted += 1;
-                    self.out.task_update = Some(TaskUpdate::Aborted(format!("aborted: {refusal}")));
-                    self.hold(self.last_reference, tt);
+                    self.abort_task(format!("aborted: {refusal}"), tt);
                 }
                 if self.motion.is_some_and(|m| m.goal) {
                     self.out.move_update = Some(MoveUpdate::Aborted(format!("aborted: {refusal}")));
