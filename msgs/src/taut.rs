@@ -15,6 +15,8 @@ pub struct CableCommand {
     pub target_tensions: Vec<f64>,
     pub control_time: Duration,
     pub drive_from: Time,
+    pub base_pose: Vec<f64>,
+    pub length_gradient: Vec<f64>,
 }
 ros_message!(
     CableCommand,

@@ -201,8 +201,8 @@ fn the_fleet_over_dds_carries_the_ee_2_m_with_its_bases() {
 /// The EE's yaw turned 90 degrees in place over DDS (turn_90.yaml): the
 /// bases zigzag the formation round, HTLCA at 1 s, every cable in bounds,
 /// none slack, no base tipping, the EE within the 5 mm of its plan
-/// and of its last pose (docs/TASKS.md, "Reconfiguration": 1.6 and 2.5 mm
-/// at most in two runs; 8-13 mm before the bases fused their late twists
+/// and of its last pose (docs/TASKS.md, "Reconfiguration": 1.1 mm at most
+/// in session 25; 8-13 mm before the bases fused their late twists
 /// against the commands they had not seen and ran without a friction
 /// estimate on frictionless pulleys).
 #[test]
@@ -240,9 +240,14 @@ fn carried(file: &str, duration: u32) -> Option<Value> {
 }
 
 /// A carried task's run metrics: the EE within `max_error` [m] of its plan,
-/// every true tension in [0.5, 5] N, none slack, no base tipping.
+/// the bases' estimates within 4.5 mm of the truth of the nearest
+/// simulator step (they fuse the drive's integrated pose: 1.0-3.2 mm, a
+/// step's travel of a driving base among it; 5.0-6.5 mm on the turn and
+/// 6-15 mm on the L by their twists: docs/TASKS.md), every true tension
+/// in [0.5, 5] N, none slack, no base tipping.
 fn assert_carried_safely(m: &Value, max_error: f64) {
     assert!(f(&m["ee_tracking_error"]["max"]) <= max_error, "{m}");
+    assert!(f(&m["localization_error_max"]) <= 0.0045, "{m}");
     assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
     assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
     assert_eq!(f(&m["slack_time"]), 0.0, "{m}");

@@ -122,10 +122,11 @@ fn the_fleet_carries_the_ee_2_m_with_its_bases() {
 /// trajectory's clock slows to a stop and every base's path waits with
 /// it), and once base 1 is back on its plan the task resumes and succeeds,
 /// later than without the stall; the master predicts base 1 where it
-/// stands once it stands off its plan, and no cable slackens for longer
-/// than 0.1 s in all. Not asserted, because not met: the cables in bounds
-/// through the stall (0.41-5.68 N, 0.04 s slack: the stall is seen three
-/// ticks late; docs/TASKS.md has the figures).
+/// stands once it stands off its plan, and every cable stays in its bounds
+/// [0.5, 5] N through the stall, none slack: base 1 moves its lengths by
+/// where it stands against where the commands had it (1.43-4.29 N; the
+/// commands' lengths alone, until the master saw it stand: 0.25-5.67 N and
+/// 0.12 s slack; docs/TASKS.md).
 #[test]
 fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
     let free = carry_with(false, &[]);
@@ -153,7 +154,11 @@ fn a_base_that_stalls_holds_the_fleet_and_the_task_resumes() {
     // (0.76 s: the base falls behind only 20 mm in and catches up at its
     // top speed while the fleet holds).
     assert!(later > 0.5 && later < 5.0, "{later}");
-    assert!(m.slack_time < 0.1 && m.tipping_events == 0, "{m:?}");
+    assert!(m.slack_time == 0.0 && m.tipping_events == 0, "{m:?}");
+    assert!(
+        m.min_true_tension >= 0.5 && m.max_true_tension <= 5.0,
+        "{m:?}"
+    );
     assert!(task.final_error.unwrap() < 3e-3, "{task:?}");
 }
 

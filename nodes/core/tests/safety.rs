@@ -173,6 +173,7 @@ fn command(core: &BaseCore, t: f64, sequence: u64, offset: f64) -> Command {
         tensions: vec![2.0, 2.0],
         control_time: 0.1,
         drive_from: None,
+        assumed: None,
     }
 }
 

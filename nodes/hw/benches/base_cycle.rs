@@ -124,6 +124,7 @@ fn main() {
                 tensions: vec![2.5, 2.6],
                 control_time: 0.1,
                 drive_from: None,
+                assumed: None,
             }];
             let out = core.step(
                 BaseInputs {

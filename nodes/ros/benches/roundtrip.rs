@@ -32,6 +32,8 @@ fn command(seq: u64) -> CableCommand {
         target_tensions: vec![3.38, 2.21],
         control_time: taut_msgs::Duration::from_seconds(0.02),
         drive_from: taut_msgs::Time::default(),
+        base_pose: Vec::new(),
+        length_gradient: Vec::new(),
     }
 }
 

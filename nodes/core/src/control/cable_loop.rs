@@ -9,6 +9,7 @@
 
 use std::collections::VecDeque;
 
+use super::assumed_pose::{Assumed, AssumedPoses};
 use super::htlca::{Htlca, HtlcaGains};
 use crate::time::{Span, Stamp};
 
@@ -23,6 +24,9 @@ pub struct Command {
     /// The master's time from which a base drives its path (None: not
     /// yet; see `MasterParams::drive_settle_time`).
     pub drive_from: Option<Stamp>,
+    /// Where the master had the base for these lengths, and their
+    /// gradients there (None: a parked base's).
+    pub assumed: Option<Assumed>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +62,8 @@ pub enum Rejection {
         last: u64,
     },
     BadControlTime(f64),
+    /// The assumed base pose or gradients: not finite, or not one per cable.
+    BadAssumedPose,
 }
 
 impl std::fmt::Display for Rejection {
@@ -101,6 +107,10 @@ impl std::fmt::Display for Rejection {
                 write!(f, "command {sequence} arrived after {last}")
             }
             Self::BadControlTime(t) => write!(f, "control time {t} s is not finite or below 1 ms"),
+            Self::BadAssumedPose => write!(
+                f,
+                "base_pose is not 3 finite values or length_gradient not 3 per cable"
+            ),
         }
     }
 }
@@ -181,6 +191,9 @@ pub struct CableLoop {
     corrections: Vec<f64>,
     /// The base's wheel speed [m/s], for HTLCA's drive feed-forward.
     drive_speed: f64,
+    /// The targets' assumed base poses: the set-points move by where the
+    /// base is against them.
+    assumed: AssumedPoses,
     /// Tension readings refused so far (the loop then held its lengths).
     pub refused_readings: u64,
 }
@@ -220,6 +233,7 @@ impl CableLoop {
             max_reading: f64::INFINITY,
             corrections: vec![0.0; n],
             drive_speed: 0.0,
+            assumed: AssumedPoses::default(),
             refused_readings: 0,
         }
     }
@@ -276,6 +290,13 @@ impl CableLoop {
         }
         self.from = (self.clock, paid_out.to_vec());
         self.pending.clear();
+        self.assumed.clear(self.clock);
+    }
+
+    /// The base's estimate now (pose, v [m/s], w [rad/s]): the set-points
+    /// move by where it is against where the master had it.
+    pub fn set_base(&mut self, pose: crate::model::PlanarPose, v: f64, w: f64) {
+        self.assumed.set_base(pose, v, w);
     }
 
     /// The base's wheel speed [m/s] from now on (0: parked or unknown).
@@ -323,6 +344,12 @@ impl CableLoop {
         }
         if !(cmd.control_time.is_finite() && cmd.control_time >= MIN_CONTROL_TIME) {
             return Err(Rejection::BadControlTime(cmd.control_time));
+        }
+        if cmd.assumed.as_ref().is_some_and(|a| {
+            a.gradient.len() != n
+                || !(a.pose.iter().chain(a.gradient.iter().flatten())).all(|v| v.is_finite())
+        }) {
+            return Err(Rejection::BadAssumedPose);
         }
         // Too old, or from the future (a clock off by more than the timeout).
         let age = now - cmd.stamp;
@@ -409,7 +436,7 @@ impl CableLoop {
                 false
             }
         };
-        self.last_stamp = Some(cmd.stamp);
+        let previous_stamp = self.last_stamp.replace(cmd.stamp);
         // Due at stamp + control time: a command delayed by the link is
         // reached sooner, one already late is followed at its rate from
         // where it should be by now. Without a rate (the first command, or
@@ -425,14 +452,17 @@ impl CableLoop {
         // a first command, or one after every target has passed (a
         // silence), starts from where the set-point is now.
         let due = self.clock + reach_in;
+        let gap = streaming.then(|| (cmd.stamp - previous_stamp.expect("streaming")).secs());
         while self.pending.back().is_some_and(|(t, _)| *t >= due) {
             self.pending.pop_back();
         }
-        if !streaming || self.pending.is_empty() {
+        let restart = !streaming || self.pending.is_empty();
+        if restart {
             self.pending.clear();
             self.from = (self.clock, self.nominal.clone());
         }
         self.pending.push_back((due, target));
+        (self.assumed).command(due, cmd.assumed.as_ref(), restart, gap, self.clock);
         self.target_tensions.clone_from(&cmd.tensions);
         self.elapsed = 0.0;
         // [HTLCA Eq. 13] scales the correction by the remaining share of the control
@@ -482,6 +512,7 @@ impl CableLoop {
         while self.pending.front().is_some_and(|(t, _)| *t <= look) {
             self.from = self.pending.pop_front().expect("a pending target");
         }
+        self.assumed.pass(look);
         let (t0, from) = (self.from.0, &self.from.1);
         let past_due = (look - t0).clamp(0.0, MAX_EXTRAPOLATION);
         // Never faster than the winch: a command already late on arrival
@@ -499,7 +530,7 @@ impl CableLoop {
                 }
                 Some((_, to)) => to[c],
                 None => from[c] + self.rate[c] * past_due,
-            };
+            } + self.assumed.shift(c, look, look - self.clock, past_due);
             let now = self.nominal[c];
             let wanted = if tau > 0.0 && dt > 0.0 {
                 now + (wanted - now) * (dt / tau).min(1.0)
@@ -601,6 +632,7 @@ mod tests {
             tensions: vec![3.0],
             control_time,
             drive_from: None,
+            assumed: None,
         }
     }
 
@@ -613,7 +645,72 @@ mod tests {
             tensions: vec![2.0; n],
             control_time: 0.1,
             drive_from: None,
+            assumed: None,
         }
+    }
+
+    /// A base driving away from its cable's anchor at 50 mm/s (the length
+    /// grows as it does, dL/dx = 1), blocked at 1 s: the master, not yet
+    /// aware, streams the lengths of a base that drives on. With the
+    /// assumed poses the set-point stays where the base stands (within
+    /// 0.3 mm from 40 ms after the stall); without, it runs 10 mm on by
+    /// 1.2 s.
+    #[test]
+    fn a_blocked_base_keeps_its_lengths_where_it_stands() {
+        let (speed, dt) = (0.05, 0.002);
+        let run = |assumed: bool| {
+            let mut l = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5)).with_smoothing(0.02);
+            let (mut worst, mut at_end) = (0.0f64, 0.0);
+            for k in 0..600 {
+                let t = k as f64 * dt;
+                let (x, v) = if t < 1.0 {
+                    (speed * t, speed)
+                } else {
+                    (speed, 0.0)
+                };
+                l.set_base(crate::model::PlanarPose::new(x, 0.0, 0.0), v, 0.0);
+                if k % 5 == 0 {
+                    let due = speed * (t + 0.1);
+                    let c = Command {
+                        stamp: at(t),
+                        sequence: k as u64 / 5 + 1,
+                        lengths: vec![1.0 + due],
+                        tensions: vec![0.0],
+                        control_time: 0.1,
+                        drive_from: None,
+                        assumed: assumed.then(|| Assumed {
+                            pose: [due, 0.0, 0.0],
+                            gradient: vec![[1.0, 0.0, 0.0]],
+                        }),
+                    };
+                    l.command(&c, at(t)).unwrap();
+                }
+                let sp = l.step(dt)[0];
+                if t > 1.04 {
+                    worst = worst.max((sp - (1.0 + x)).abs());
+                }
+                at_end = sp;
+            }
+            (worst, at_end)
+        };
+        let (with, end) = run(true);
+        assert!(with < 3e-4, "{with}");
+        assert!((end - 1.05).abs() < 1e-4, "{end}");
+        let (without, _) = run(false);
+        assert!(without > 9e-3, "{without}");
+        // A gradient for another number of cables, or not finite, is refused.
+        let mut l = CableLoop::new(vec![1.0], 0.0, Span::from_secs(0.5));
+        let mut bad = one(1, 0.0, 1.0, 0.1);
+        bad.assumed = Some(Assumed {
+            pose: [0.0, f64::NAN, 0.0],
+            gradient: vec![[1.0, 0.0, 0.0]],
+        });
+        assert_eq!(l.command(&bad, at(0.0)), Err(Rejection::BadAssumedPose));
+        bad.assumed = Some(Assumed {
+            pose: [0.0; 3],
+            gradient: vec![],
+        });
+        assert_eq!(l.command(&bad, at(0.0)), Err(Rejection::BadAssumedPose));
     }
 
     #[test]
@@ -647,6 +744,7 @@ mod tests {
                         tensions: vec![0.0],
                         control_time: 0.1,
                         drive_from: None,
+                        assumed: None,
                     };
                     l.command(&c, at(t)).unwrap();
                 }

@@ -2,6 +2,7 @@
 //! a clock: the master's planner (trajectory -> IK + TDA -> per-base
 //! commands) and the base's cable loop (commands -> winch set-points).
 
+pub mod assumed_pose;
 pub mod cable_loop;
 pub mod friction;
 pub mod htlca;

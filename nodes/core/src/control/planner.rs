@@ -142,6 +142,49 @@ impl Planner {
         }))
     }
 
+    /// Each cable's length gradient with respect to its base's pose, d L /
+    /// d[x, y, yaw], at `zeta` with the bases at `base_poses` (central
+    /// differences; zeros for a cable on no base). None where the pose is
+    /// out of reach. Uses the planner's scratch: `plan` recomputes it.
+    pub fn length_gradients(
+        &mut self,
+        zeta: &[f64; 6],
+        base_poses: &[PlanarPose],
+    ) -> Option<Vec<[f64; 3]>> {
+        const STEP: f64 = 1e-6;
+        let pose = Pose::from_zeta(zeta, self.conv);
+        let ids: Vec<u32> = self.robot.cables.iter().map(|c| c.id).collect();
+        let mut out = vec![[0.0; 3]; ids.len()];
+        let mut poses = base_poses.to_vec();
+        let mut lengths = [vec![0.0; ids.len()], vec![0.0; ids.len()]];
+        for b in 0..poses.len() {
+            for axis in 0..3 {
+                for (k, sign) in [1.0, -1.0].into_iter().enumerate() {
+                    let p = &mut poses[b];
+                    *p = base_poses[b];
+                    *[&mut p.x, &mut p.y, &mut p.yaw][axis] += sign * STEP;
+                    self.robot.world_pulleys_into(&poses, &mut self.pulleys);
+                    crate::model::kinematics::inverse_kinematics_into(
+                        &self.pulleys,
+                        &self.anchors,
+                        |i| ids[i],
+                        &pose,
+                        &mut self.cables,
+                    )
+                    .ok()?;
+                    (lengths[k].iter_mut().zip(&self.cables)).for_each(|(l, c)| *l = c.length);
+                }
+                poses[b] = base_poses[b];
+                for (i, c) in self.robot.cables.iter().enumerate() {
+                    if c.base == Some(b) {
+                        out[i][axis] = (lengths[0][i] - lengths[1][i]) / (2.0 * STEP);
+                    }
+                }
+            }
+        }
+        Some(out)
+    }
+
     /// The exact TDA of `wrench` on the structure matrix set, inside the
     /// margin's bounds where that is feasible, else the full ones.
     fn distribute(&mut self, wrench: &nalgebra::Vector6<f64>) -> Result<(), crate::error::Error> {

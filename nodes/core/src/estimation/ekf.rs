@@ -143,6 +143,15 @@ impl PlanarEkf {
         true
     }
 
+    /// Moves the pose by (dx, dy, dyaw): the wheels' increments fused
+    /// (`estimation::wheel_pose`). The covariance stays: the correction
+    /// is of when the pose integrated its twist, not of what it knew.
+    pub fn shift(&mut self, d: [f64; 3]) {
+        self.x[0] += d[0];
+        self.x[1] += d[1];
+        self.x[2] = wrap(self.x[2] + d[2]);
+    }
+
     /// Wheel odometry twist (v, w); exactly zero is a standstill.
     /// Non-finite values are ignored (false).
     pub fn update_odometry(&mut self, v: f64, w: f64) -> bool {

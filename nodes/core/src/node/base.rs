@@ -25,8 +25,9 @@ use crate::control::planner::{Planner, Refusal};
 use crate::control::supervisor::{Stop, StopCause, Supervisor, SupervisorParams};
 use crate::error::{Error, ParamsError};
 use crate::estimation::ekf::{EkfParams, PlanarEkf};
+use crate::estimation::wheel_pose::WheelPoseFusion;
 use crate::hw::Hardware;
-use crate::model::{EulerConvention, Robot};
+use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
 use crate::time::{Span, Stamp};
 
@@ -71,6 +72,10 @@ pub struct BaseParams {
     /// Winch states older than this are not used (the loop holds) [s].
     pub reading_timeout: Span,
     pub ekf: EkfParams,
+    /// Fuse the drive's integrated pose by its increments between stamps
+    /// (`ekf.wheel_pose`; `estimation::wheel_pose`), not its twists alone:
+    /// a drive that publishes no pose is found out and left to its twists.
+    pub wheel_pose: bool,
     /// The base's planned path (empty: parked) and its drive's limits.
     pub path: Vec<Waypoint>,
     pub drive: Drive,
@@ -209,6 +214,7 @@ impl BaseParams {
             max_winch_speed: r.positive("max_winch_speed", 0.5)?,
             reading_timeout: r.span_in("reading_timeout", 0.1, 1e-3, 10.0)?,
             ekf,
+            wheel_pose: r.bool("ekf.wheel_pose", true)?,
             path,
             drive: super::drive_params(&r)?,
             friction_estimate: false,
@@ -311,10 +317,12 @@ pub struct WinchState {
     pub effort: Vec<f64>,
 }
 
-/// The drive's wheel odometry twist.
+/// The drive's wheel odometry: the pose it integrated (in its own frame)
+/// and its twist.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WheelOdometry {
     pub stamp: Stamp,
+    pub pose: PlanarPose,
     pub v: f64,
     pub w: f64,
 }
@@ -589,6 +597,7 @@ pub struct BaseCore {
     /// The latest wheel speed [m/s] and when it came.
     wheel_speed: Option<(f64, Stamp)>,
     ekf: PlanarEkf,
+    wheel_pose: Option<WheelPoseFusion>,
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
@@ -735,6 +744,10 @@ impl BaseCore {
             t_min: t_min.clone(),
             t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
         });
+        let wheel_pose = (params.wheel_pose).then(|| {
+            let e = &params.ekf;
+            WheelPoseFusion::new(e.odom_twist_variance[1], e.gyro_variance)
+        });
         Ok(Self {
             t_max: mine.iter().map(|&c| robot.cables[c].tension_max).collect(),
             t_min,
@@ -751,6 +764,7 @@ impl BaseCore {
             wheel_track: None,
             wheel_speed: None,
             ignored_since: 0,
+            wheel_pose,
             ekf,
             measured: None,
             drive_changes: Vec::new(),
@@ -991,22 +1005,9 @@ impl BaseCore {
         } else {
             self.take_commands(inputs.commands, now);
         }
-        // The pose moves on through a stall of the loop (bounded at 1 s):
-        // over the clamped dt the estimate would lose a driving base's
-        // travel beyond five periods.
-        self.ekf.predict(elapsed.min(1.0));
-        for imu in inputs.imu {
-            let unseen = self.unseen_commands(imu.stamp);
-            self.ekf.update_gyro_late(imu.gyro_z, unseen.1);
-        }
-        for wheel in inputs.wheel {
-            let unseen = self.unseen_commands(wheel.stamp);
-            self.ekf.update_odometry_late(wheel.v, wheel.w, unseen);
-            self.dead_reckon(wheel);
-            if wheel.v.is_finite() {
-                self.wheel_speed = Some((wheel.v.abs(), now));
-            }
-        }
+        self.localize(&inputs, elapsed, now);
+        let ((x, y, yaw), (v, w)) = (self.ekf.pose(), self.ekf.twist());
+        (self.cable_loop).set_base(PlanarPose::new(x, y, yaw), v, w);
         // HTLCA's drive feed-forward takes the wheels' speed while it is
         // fresh; without odometry the base counts as parked.
         let speed = self
@@ -1237,6 +1238,40 @@ impl BaseCore {
             .collect()
     }
 
+    /// The EKF over the time since the last step, with the gyro, the wheels'
+    /// twists and their integrated pose (`estimation::wheel_pose`).
+    fn localize(&mut self, inputs: &BaseInputs, elapsed: f64, now: Stamp) {
+        // The pose moves on through a stall of the loop (bounded at 1 s):
+        // over the clamped dt the estimate would lose a driving base's
+        // travel beyond five periods.
+        self.ekf.predict(elapsed.min(1.0));
+        if let Some(f) = &mut self.wheel_pose {
+            let (x, y, yaw) = self.ekf.pose();
+            f.record(now, PlanarPose::new(x, y, yaw));
+        }
+        for imu in inputs.imu {
+            let unseen = self.unseen_commands(imu.stamp);
+            self.ekf.update_gyro_late(imu.gyro_z, unseen.1);
+            if let Some(f) = &mut self.wheel_pose {
+                f.gyro(imu.stamp, imu.gyro_z);
+            }
+        }
+        for wheel in inputs.wheel {
+            let unseen = self.unseen_commands(wheel.stamp);
+            self.ekf.update_odometry_late(wheel.v, wheel.w, unseen);
+            if let Some(f) = &mut self.wheel_pose {
+                f.wheel(wheel.stamp, wheel.pose, (wheel.v, wheel.w));
+            }
+            self.dead_reckon(wheel);
+            if wheel.v.is_finite() {
+                self.wheel_speed = Some((wheel.v.abs(), now));
+            }
+        }
+        if let Some(c) = self.wheel_pose.as_mut().and_then(|f| f.correction(now)) {
+            self.ekf.shift(c);
+        }
+    }
+
     /// A parked base integrates its wheel odometry alone (x, y, yaw from
     /// the start): what the drive's encoders say of a base that was told
     /// not to move.
@@ -1420,6 +1455,7 @@ mod tests {
             tensions: vec![2.0, 2.0],
             control_time: 0.02,
             drive_from: None,
+            assumed: None,
         };
         let s = [state(0.004, vec![0.01, -0.02], vec![2.0, 2.0])];
         let out = b.step(
@@ -1483,6 +1519,7 @@ mod tests {
             tensions: vec![2.0, 2.0],
             control_time: 0.1,
             drive_from: None,
+            assumed: None,
         };
         let early = [cmd(40, 0.0)];
         let out = b.step(
@@ -1540,6 +1577,7 @@ mod tests {
             tensions: vec![2.0, 2.0],
             control_time: 0.1,
             drive_from: drive_from.map(at),
+            assumed: None,
         };
         let mut speed = |c: &Command, now: f64| {
             let winch = [state(now, vec![0.0, 0.0], vec![2.0, 2.0])];

@@ -11,6 +11,7 @@ use taut_msgs::{
 use super::base::{ImuIn, WheelOdometry, WinchState};
 use super::master::{BaseCommand, OdometryIn};
 use super::{Diagnostic, Level, PoseQ};
+use crate::control::assumed_pose::Assumed;
 use crate::control::cable_loop::Command;
 use crate::time::Stamp;
 
@@ -183,7 +184,27 @@ pub fn command(m: &CableCommand) -> Command {
         control_time: m.control_time.seconds(),
         // Zero (unset): not yet.
         drive_from: Some(stamp(&m.drive_from)).filter(|&t| t > Stamp::ZERO),
+        assumed: assumed_pose(&m.base_pose, &m.length_gradient),
     }
+}
+
+/// `base_pose` and `length_gradient`: none when both are empty; a shape
+/// other than 3 and 3 per cable comes as a pose that is not finite, which
+/// the cable loop refuses.
+fn assumed_pose(pose: &[f64], gradient: &[f64]) -> Option<Assumed> {
+    if pose.is_empty() && gradient.is_empty() {
+        return None;
+    }
+    let shaped = pose.len() == 3 && gradient.len().is_multiple_of(3);
+    Some(Assumed {
+        pose: match shaped {
+            true => [pose[0], pose[1], pose[2]],
+            false => [f64::NAN; 3],
+        },
+        gradient: (gradient.chunks_exact(3))
+            .map(|g| [g[0], g[1], g[2]])
+            .collect(),
+    })
 }
 
 /// The master's command to one base -> taut_msgs/CableCommand.
@@ -196,6 +217,13 @@ pub fn cable_command(c: &BaseCommand, world: &str) -> CableCommand {
         target_tensions: c.tensions.clone(),
         control_time: taut_msgs::Duration::from_seconds(c.control_time),
         drive_from: c.drive_from.map(time).unwrap_or_default(),
+        base_pose: c
+            .assumed
+            .as_ref()
+            .map_or_else(Vec::new, |a| a.pose.to_vec()),
+        length_gradient: (c.assumed.iter())
+            .flat_map(|a| a.gradient.iter().flatten().copied())
+            .collect(),
     }
 }
 
@@ -224,8 +252,10 @@ pub fn winch_state(m: JointState) -> WinchState {
 
 /// nav_msgs/Odometry (the drive's) -> the base's wheel odometry.
 pub fn wheel_odometry(m: &Odometry) -> WheelOdometry {
+    let (p, q) = (&m.pose.pose.position, &m.pose.pose.orientation);
     WheelOdometry {
         stamp: stamp(&m.header.stamp),
+        pose: crate::model::PlanarPose::new(p.x, p.y, super::yaw_of([q.x, q.y, q.z, q.w])),
         v: m.twist.twist.linear.x,
         w: m.twist.twist.angular.z,
     }
@@ -351,7 +381,14 @@ mod tests {
     #[test]
     fn a_cable_command_goes_through_its_message_and_back() {
         let at = Stamp::from_nanos;
-        for drive_from in [None, Some(at(1_798_000_000_250_000_001))] {
+        let assumed = Assumed {
+            pose: [0.8, -0.8, 2.4],
+            gradient: vec![[0.5, -0.5, 0.1], [0.25, 0.75, -0.2]],
+        };
+        for (drive_from, assumed) in [
+            (None, None),
+            (Some(at(1_798_000_000_250_000_001)), Some(assumed)),
+        ] {
             let sent = BaseCommand {
                 base: 2,
                 stamp: at(1_798_000_000_123_456_789),
@@ -361,6 +398,7 @@ mod tests {
                 tensions: vec![2.5, 2.75],
                 control_time: 0.1,
                 drive_from,
+                assumed: assumed.clone(),
             };
             let msg = cable_command(&sent, "world");
             assert_eq!(msg.header.frame_id, "world");
@@ -370,7 +408,11 @@ mod tests {
             assert_eq!((got.lengths, got.tensions), (sent.lengths, sent.tensions));
             assert!((got.control_time - 0.1).abs() < 1e-9);
             assert_eq!(got.drive_from, drive_from);
+            assert_eq!(got.assumed, assumed);
         }
+        // A pose of 2 values is taken as one the loop refuses.
+        let odd = assumed_pose(&[1.0, 2.0], &[0.0; 3]).unwrap();
+        assert!(odd.pose.iter().all(|v| v.is_nan()));
     }
 
     #[test]

@@ -160,6 +160,14 @@ pub fn fleet_params(
             if let Some(on) = estimate {
                 v.push(("friction.estimate".to_string(), ParamValue::Bool(on)));
             }
+            // What the lab knows of its drive: wheels that neither slip nor
+            // read noise (mcdpr_reconfigure.yaml's) are trusted over the
+            // gyro, whose samples' timing is then all its error (their
+            // integral walked 6 mrad from the wheels' exact yaw over the L
+            // over DDS; docs/TASKS.md).
+            if p.bases.slip == 0.0 && p.bases.odometry_noise == 0.0 {
+                v.push(doubles("ekf.odom_twist_variance", &[1e-8, 1e-8]));
+            }
             // The length-only baseline runs as the paper's, without the
             // supervisor's tension trips (its placement errors overload
             // cables: a deployment would stop there).

@@ -21,6 +21,7 @@ use super::task_run::{
     PlannedTask, TaskRefusal, TaskRequest, TaskRun, TaskUpdate, pose_from_lengths, validate,
 };
 use super::{Diagnostic, Level, PoseQ};
+use crate::control::assumed_pose::Assumed;
 use crate::control::path::{Drive, Waypoint, follow, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
@@ -285,6 +286,10 @@ pub struct BaseCommand {
     pub control_time: f64,
     /// Bases with a path drive it from this time on (None: hold).
     pub drive_from: Option<Stamp>,
+    /// A base on a path: where the plan had it at the due time, and its
+    /// lengths' gradients there (`CableCommand.base_pose`,
+    /// `length_gradient`).
+    pub assumed: Option<Assumed>,
 }
 
 /// What became of the running move (the /move_to goal).
@@ -584,6 +589,9 @@ pub struct MasterCore {
     emergency_stop: bool,
     last_reference: [f64; 6],
     last_plan: Option<Plan>,
+    /// Per base, where `last_plan` had it and its lengths' gradients there
+    /// (bases on a path; None for the others).
+    last_assumed: Vec<Option<Assumed>>,
     sequence: u64,
     out: MasterOutputs,
     /// Events between steps (refused moves), out with the next step.
@@ -669,6 +677,7 @@ impl MasterCore {
             emergency_stop: false,
             last_reference,
             last_plan: None,
+            last_assumed: Vec::new(),
             sequence: 0,
             out: MasterOutputs::default(),
             pending: Vec::new(),
@@ -946,6 +955,28 @@ impl MasterCore {
             .collect();
         self.ramps = ramps;
         poses
+    }
+
+    /// For each base on a path, where `predicted` has it and its cables'
+    /// gradients at `reference`: the base moves its lengths by where it is
+    /// against that (its drive blocked, or off the prediction;
+    /// `control::assumed_pose`). Parked bases get none.
+    fn assumed(&mut self, reference: &[f64; 6], predicted: &[PlanarPose]) -> Vec<Option<Assumed>> {
+        if self.paths.iter().all(|p| p.is_empty()) {
+            return Vec::new();
+        }
+        let Some(gradients) = self.planner.length_gradients(reference, predicted) else {
+            return Vec::new();
+        };
+        (self.groups.iter().enumerate())
+            .map(|(b, cables)| {
+                let p = predicted[b];
+                (!self.paths[b].is_empty()).then(|| Assumed {
+                    pose: [p.x, p.y, p.yaw],
+                    gradient: cables.iter().map(|&c| gradients[c]).collect(),
+                })
+            })
+            .collect()
     }
 
     fn silent(&self, t: &Track, now: Stamp) -> bool {
@@ -1398,6 +1429,7 @@ impl MasterCore {
         match self.planner.plan(&reference, &predicted)? {
             Ok(plan) => {
                 self.last_plan = Some(plan);
+                self.last_assumed = self.assumed(&reference, &predicted);
                 self.last_reference = reference;
                 self.out.reference = Some(reference_now);
                 if let Some(Progress {
@@ -1472,6 +1504,7 @@ impl MasterCore {
                     tensions: cables.iter().map(|&c| tension(c)).collect(),
                     control_time: self.params.control_time,
                     drive_from: self.drive_from,
+                    assumed: self.last_assumed.get(b).cloned().flatten(),
                 });
             }
             self.summary.commands_sent += self.groups.len() as u64;

@@ -641,9 +641,13 @@ fn bases_at(phases: &[Phase], path: &Path, t: f64, out: &mut Vec<PlanarPose>) {
     };
 }
 
-/// Each base's waypoints for its follower: a turn's end (where it stands,
-/// the new heading) after its settle, and a carry every
-/// [`WAYPOINT_STEP`].
+/// Each base's waypoints for its follower: where it starts, at the plan's
+/// time zero (before it, and until then, it stands: a base that only knew
+/// its first turn's end turned to it at once at its full rate, on
+/// receiving the plan, while the cable commands already sent had it
+/// standing: 20 mm of EE bounce over DDS); a turn and a carry every
+/// [`WAYPOINT_STEP`] along their profiles, rest to rest as planned; a
+/// hold's end.
 fn waypoints(phases: &[Phase], path: &Path, n: usize) -> Vec<Vec<Waypoint>> {
     let mut out = vec![Vec::new(); n];
     let mut poses = Vec::new();
@@ -659,9 +663,12 @@ fn waypoints(phases: &[Phase], path: &Path, n: usize) -> Vec<Vec<Waypoint>> {
             }
         }
     };
+    if let Some(first) = phases.first() {
+        push(first.t0, &first.start);
+    }
     for p in phases {
         let end = p.t0 + p.duration;
-        if let Motion::Translate { .. } | Motion::Leg { .. } = p.motion {
+        if let Motion::Translate { .. } | Motion::Leg { .. } | Motion::Turn { .. } = p.motion {
             let steps = (p.duration / WAYPOINT_STEP).ceil().max(1.0) as usize;
             for k in 1..=steps {
                 let t = p.t0 + p.duration * k as f64 / steps as f64;
