@@ -2,7 +2,8 @@
 //! (../shared/data/uacdpr-irma4u, imported with params/import/irma4u_csv.yaml),
 //! k = 128 kinematic samples: fixed weights (the anchor) against weights
 //! estimated from the data, and with the agreement test of its parts,
-//! guess and solve, on one core.
+//! then with the encoders' latency or the drum scales estimated too (the
+//! options of issue 29), guess and solve, on one core.
 //!
 //!   cargo bench -p taut_calibration_node --bench real_logs
 
@@ -48,17 +49,22 @@ fn bench(c: &mut Criterion) {
         )
         .unwrap();
         let _ = std::fs::remove_dir_all(&dir);
-        // The agreement test (issue 29) against the same solve without it.
-        for (weighting, agreement) in [
-            (Weighting::Fixed, false),
-            (Weighting::estimated(), false),
-            (Weighting::estimated(), true),
+        // The agreement test (issue 29) against the same solve without it;
+        // the options beside it.
+        for (weighting, agreement, option) in [
+            (Weighting::Fixed, false, ""),
+            (Weighting::estimated(), false, ""),
+            (Weighting::estimated(), true, ""),
+            (Weighting::estimated(), true, "_latency"),
+            (Weighting::estimated(), true, "_drum_scale"),
         ] {
             let pipeline = Pipeline {
                 set: SensorSet::Unified,
                 kinematic_samples: 128,
                 weighting: Some(weighting),
                 agreement,
+                estimate_latency: option == "_latency",
+                estimate_drum_scale: option == "_drum_scale",
                 ..Pipeline::default()
             };
             let r = pipeline.run(&robot, &all).unwrap();
@@ -72,7 +78,7 @@ fn bench(c: &mut Criterion) {
             group.bench_with_input(
                 BenchmarkId::new(
                     format!(
-                        "unified_{}{}",
+                        "unified_{}{}{option}",
                         weighting.name(),
                         if agreement { "_agreement" } else { "" }
                     ),

@@ -48,6 +48,9 @@ pub struct InitialPoseParams {
     pub estimate_yaw_drift: bool,
     pub estimate_creep: bool,
     pub estimate_stretch: bool,
+    pub estimate_drum_scale: bool,
+    pub estimate_ahrs_bias: bool,
+    pub estimate_latency: bool,
     /// Where unified's parts disagree: keep unified, or take the static part.
     pub on_disagreement: OnDisagreement,
     /// None (`auto`): the sensor set's default.
@@ -102,6 +105,9 @@ impl InitialPoseParams {
             estimate_yaw_drift: r.bool("estimate_yaw_drift", false)?,
             estimate_creep: r.bool("estimate_creep", false)?,
             estimate_stretch: r.bool("estimate_stretch", false)?,
+            estimate_drum_scale: r.bool("estimate_drum_scale", false)?,
+            estimate_ahrs_bias: r.bool("estimate_ahrs_bias", false)?,
+            estimate_latency: r.bool("estimate_latency", false)?,
             on_disagreement: r.choice(
                 "on_disagreement",
                 "keep",

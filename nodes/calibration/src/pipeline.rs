@@ -28,6 +28,13 @@ pub struct Pipeline {
     pub estimate_creep: bool,
     /// Estimate each cable's compliance (stretch with tension) too.
     pub estimate_stretch: bool,
+    /// Estimate each encoder's scale error (a drum radius error) too.
+    pub estimate_drum_scale: bool,
+    /// Estimate the AHRS's roll and pitch bias too (tlse and unified).
+    pub estimate_ahrs_bias: bool,
+    /// Estimate the motor and the swivel encoders' latency too (lse and
+    /// unified).
+    pub estimate_latency: bool,
     /// For unified: also solve its static and kinematic parts alone and
     /// test whether they agree (`agreement`), a disagreement in `warnings`.
     pub agreement: bool,
@@ -51,6 +58,9 @@ impl Default for Pipeline {
             estimate_yaw_drift: false,
             estimate_creep: false,
             estimate_stretch: false,
+            estimate_drum_scale: false,
+            estimate_ahrs_bias: false,
+            estimate_latency: false,
             agreement: true,
             on_disagreement: OnDisagreement::Keep,
             weighting: None,
@@ -100,8 +110,19 @@ impl Pipeline {
                 self.equilibrium.min_samples
             )));
         };
+        // Each stream's rate at a sample: central differences over the log
+        // (one-sided at its ends), what a late stream is off by per second.
+        let rate = |i: usize, read: fn(&Sample) -> &Vec<f64>| -> Vec<f64> {
+            let (a, b) = (&all[i.saturating_sub(1)], &all[(i + 1).min(all.len() - 1)]);
+            let dt = b.t - a.t;
+            (read(a).iter().zip(read(b)))
+                .map(|(x, y)| if dt > 0.0 { (y - x) / dt } else { 0.0 })
+                .collect()
+        };
         let mark = |i: usize, eq_flag: bool| Sample {
             equilibrium: eq_flag,
+            length_rates: rate(i, |s| &s.lengths),
+            swivel_rates: rate(i, |s| &s.swivels),
             ..all[i].clone()
         };
         let mut picked: Vec<(usize, bool)> = match self.set {
@@ -143,6 +164,9 @@ impl Pipeline {
             estimate_yaw_drift: self.estimate_yaw_drift,
             estimate_creep: self.estimate_creep,
             estimate_stretch: self.estimate_stretch,
+            estimate_drum_scale: self.estimate_drum_scale,
+            estimate_ahrs_bias: self.estimate_ahrs_bias,
+            estimate_latency: self.estimate_latency,
             weighting: self.weighting(),
         };
         let started = Instant::now();
@@ -212,6 +236,10 @@ impl Pipeline {
             estimate_yaw_drift: self.estimate_yaw_drift,
             estimate_creep: self.estimate_creep,
             estimate_stretch: self.estimate_stretch,
+            estimate_drum_scale: self.estimate_drum_scale,
+            estimate_ahrs_bias: self.estimate_ahrs_bias,
+            // Equilibria only: no motion to see a latency by.
+            estimate_latency: false,
             weighting: Weighting::Fixed,
         };
         let mut e = calibrate(&problem, SolveOptions::default())?;
@@ -249,6 +277,9 @@ impl PipelineResult {
             "yaw_drift_rad_s": e.yaw_drift,
             "creep_m_per_n_s": e.creep,
             "compliance_m_per_n": e.stretch,
+            "drum_scale": e.drum_scale,
+            "ahrs_bias_rad": e.ahrs_bias,
+            "latency_s": e.latency,
             "equilibria_detected": self.equilibria,
             "weights": e.weighting.name(),
             "reweightings": e.reweightings,

@@ -164,6 +164,8 @@ impl Assembler {
                     yaw,
                     tensions,
                     equilibrium: false,
+                    length_rates: Vec::new(),
+                    swivel_rates: Vec::new(),
                 })
             })
             .collect()

@@ -123,17 +123,25 @@ fn run_with(
     samples: usize,
     weighting: Option<taut_core::calibration::Weighting>,
 ) -> Option<Errors> {
-    let (bag, csv) = import(log)?;
-    let robot = robot();
-    let opened = taut_bag::Bag::open(&bag).unwrap();
-    let (all, rejected) = from_bag(&opened, &Topics::default(), &robot).unwrap();
-    assert!(rejected.is_empty(), "{rejected:?}");
     let pipeline = Pipeline {
         set,
         kinematic_samples: samples,
         weighting,
         ..Pipeline::default()
     };
+    run_pipeline(log, pipeline).map(|(e, _)| e)
+}
+
+fn run_pipeline(
+    log: &str,
+    pipeline: Pipeline,
+) -> Option<(Errors, taut_calibration_node::PipelineResult)> {
+    let set = pipeline.set;
+    let (bag, csv) = import(log)?;
+    let robot = robot();
+    let opened = taut_bag::Bag::open(&bag).unwrap();
+    let (all, rejected) = from_bag(&opened, &Topics::default(), &robot).unwrap();
+    assert!(rejected.is_empty(), "{rejected:?}");
     let result = pipeline.run(&robot, &all).unwrap();
     let est = result.estimate.zeta0;
     let truth = ground_truth(&robot, &csv, result.t0, &est);
@@ -180,7 +188,7 @@ fn run_with(
         }
     }
     let _ = std::fs::remove_dir_all(Path::new(&bag).parent().unwrap());
-    Some(e)
+    Some((e, result))
 }
 
 #[test]
@@ -273,4 +281,44 @@ fn unified_is_never_worse_than_its_best_part_on_the_real_logs() {
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// The options for errors a lab suspects, on the real logs (figures in
+/// docs/CALIBRATION.md): the drum scales come out alike on both logs of
+/// the one robot, 0.5-1.2 % per drum, and take sc_8's unified estimate from
+/// 10.8 to 4.4 mm (sc_27: 8.1 to 9.2 mm, its rotation 0.17 to 0.02 deg);
+/// the latencies are small on sc_8 and move no estimate by more than a mm.
+#[test]
+fn the_latency_and_drum_scale_options_on_the_real_logs() {
+    let mut scales = Vec::new();
+    for (log, scaled_within) in [("sc_8_medium_a", 6.0), ("sc_27_medium_a", 10.0)] {
+        let unified = |latency: bool, scale: bool| Pipeline {
+            set: SensorSet::Unified,
+            kinematic_samples: 128,
+            estimate_latency: latency,
+            estimate_drum_scale: scale,
+            ..Pipeline::default()
+        };
+        let Some((plain, _)) = run_pipeline(log, unified(false, false)) else {
+            return;
+        };
+        let (late, r) = run_pipeline(log, unified(true, false)).unwrap();
+        let d = r.estimate.latency;
+        eprintln!("{log}: latency {d:?} s, {:.1} mm", late.position_mm);
+        assert!(d.iter().all(|d| d.abs() < 0.5), "{d:?}");
+        assert!((late.position_mm - plain.position_mm).abs() < 1.0);
+        let (scaled, r) = run_pipeline(log, unified(false, true)).unwrap();
+        let s = r.estimate.drum_scale.clone();
+        eprintln!("{log}: drum scale {s:?}, {:.1} mm", scaled.position_mm);
+        assert!(s.iter().all(|s| (0.0..0.02).contains(s)), "{s:?}");
+        assert!(
+            scaled.position_mm < scaled_within,
+            "{log}: {:.1} mm",
+            scaled.position_mm
+        );
+        scales.push(s);
+    }
+    for (a, b) in scales[0].iter().zip(&scales[1]) {
+        assert!((a - b).abs() < 0.004, "{scales:?}");
+    }
 }

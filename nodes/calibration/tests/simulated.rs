@@ -299,19 +299,81 @@ fn unified_keeps_up_with_its_best_part_as_unmodelled_sensor_errors_grow() {
     assert!(better > 0, "unified better than both parts nowhere");
 }
 
-/// The hypotheses for the pattern of the held-out real trials (issue 29:
-/// unified follows lse, ends at about 2x tlse's error, small residuals):
-/// each disturbance of the 3x3x3 acquisition at growing levels. Only cable
-/// stretch unseen by the encoders reproduces it, and the agreement test of
-/// the two parts sees it; estimated (`estimate_stretch`), it is gone.
-#[test]
-fn which_unmodelled_error_makes_unified_follow_lse() {
+/// What an estimated row of the sweep must show: the error's value found
+/// and the estimates (`tp`, `lp`, `up`: tlse's, lse's and unified's
+/// position errors [m]) freed of it.
+fn assert_estimated(
+    (what, level, model): (&str, f64, &str),
+    r: &taut_calibration_node::PipelineResult,
+    (tp, lp, up): (f64, f64, f64),
+) {
+    let deg = 1f64.to_radians();
+    if model == "stretch" {
+        // The simulator's own elastic cables add ~7e-6 m/N (EA 3e5 N on
+        // ~2 m) to the disturbance's.
+        println!("  compliance {:?}", r.estimate.stretch);
+        for c in &r.estimate.stretch {
+            assert!((c - level).abs() < 1e-5, "{what} {level}: {c}");
+        }
+        for e in [tp, lp, up] {
+            assert!(e < 2e-3, "{what} {level}: {:.2} mm", e * 1e3);
+        }
+    }
+    if model == "drum scale" {
+        println!("  drum scale {:?}", r.estimate.drum_scale);
+        for e in &r.estimate.drum_scale {
+            assert!((e - level).abs() < 1e-3, "{what} {level}: {e}");
+        }
+        for e in [tp, lp, up] {
+            assert!(e < 2e-3, "{what} {level}: {:.2} mm", e * 1e3);
+        }
+    }
+    if model == "latency" {
+        let d = r.estimate.latency;
+        println!("  latency {d:?} s");
+        let want = if what.starts_with("motor") {
+            [level, 0.0]
+        } else {
+            [0.0, level]
+        };
+        // What the motion determines is the streams' skew, motor less
+        // swivel (their common delay against the AHRS is weak).
+        let skew = (d[0] - d[1]) - (want[0] - want[1]);
+        assert!(skew.abs() < 0.03, "{what} {level}: {d:?}");
+        for e in [lp, up] {
+            assert!(e < 2e-3, "{what} {level}: {:.2} mm", e * 1e3);
+        }
+    }
+    if model == "AHRS bias" {
+        // Unified's, within 0.4 deg: it takes the tilt the simulated
+        // robot's own model errors give the statics as well (-0.34 and
+        // +0.36 deg at every level, on an AHRS with white noise only);
+        // tlse, with the equilibria alone, keeps more of the bias.
+        let b = r.estimate.ahrs_bias;
+        println!("  AHRS bias {:?} deg", b.map(f64::to_degrees));
+        assert!(
+            (0.5 * (b[0] + b[1]) - level * deg).abs() < 0.1 * deg,
+            "{what} {level}: {b:?}"
+        );
+        for b in b {
+            assert!((b - level * deg).abs() < 0.5 * deg, "{what} {level}: {b}");
+        }
+        assert!(up < 2e-3, "{what} {level}: {:.2} mm", up * 1e3);
+        assert!(tp < 4e-3, "{what} {level}: {:.2} mm", tp * 1e3);
+    }
+}
+
+/// A row of the sweep: what, its level, the disturbance, and what is
+/// estimated ("", "stretch", "latency", "drum scale" or "AHRS bias").
+type Level = (&'static str, f64, Disturbances, &'static str);
+
+/// The disturbances of `which_unmodelled_error_makes_unified_follow_lse`,
+/// each at growing levels, unestimated and estimated.
+fn sweep() -> Vec<Level> {
     use taut_core::calibration::simulated::StreamDelays;
-    let s = setup();
-    let run = acquire_27(&s);
     let deg = 1f64.to_radians();
     let none = Disturbances::default();
-    let mut levels: Vec<(&str, f64, Disturbances, bool)> = vec![("none", 0.0, none, false)];
+    let mut levels: Vec<Level> = vec![("none", 0.0, none, "")];
     for d in [0.1, 0.2, 0.5] {
         for (name, delay) in [
             (
@@ -336,53 +398,92 @@ fn which_unmodelled_error_makes_unified_follow_lse() {
                 },
             ),
         ] {
-            levels.push((name, d, Disturbances { delay, ..none }, false));
+            levels.push((name, d, Disturbances { delay, ..none }, ""));
         }
     }
+    for d in [0.1, 0.2, 0.5] {
+        for (name, delay) in [
+            (
+                "motor encoders late [s], estimated",
+                StreamDelays {
+                    motor: d,
+                    ..Default::default()
+                },
+            ),
+            (
+                "swivel encoders late [s], estimated",
+                StreamDelays {
+                    swivel: d,
+                    ..Default::default()
+                },
+            ),
+        ] {
+            levels.push((name, d, Disturbances { delay, ..none }, "latency"));
+        }
+    }
+    let drum = |e| Disturbances {
+        drum_scale: e,
+        ..none
+    };
+    let tilt = |b: f64| Disturbances {
+        ahrs_bias: b * deg,
+        ..none
+    };
     for e in [0.005, 0.01, 0.02, -0.01] {
-        levels.push((
-            "drum scale",
-            e,
-            Disturbances {
-                drum_scale: e,
-                ..none
-            },
-            false,
-        ));
+        levels.push(("drum scale", e, drum(e), ""));
+    }
+    for e in [0.01, 0.02, -0.01] {
+        levels.push(("drum scale, estimated", e, drum(e), "drum scale"));
     }
     for b in [0.5, 1.0, 2.0] {
-        levels.push((
-            "AHRS bias [deg]",
-            b,
-            Disturbances {
-                ahrs_bias: b * deg,
-                ..none
-            },
-            false,
-        ));
+        levels.push(("AHRS bias [deg]", b, tilt(b), ""));
     }
-    for model in [false, true] {
+    for b in [1.0, 2.0] {
+        levels.push(("AHRS bias [deg], estimated", b, tilt(b), "AHRS bias"));
+    }
+    for model in ["", "stretch"] {
         for c in [1e-4, 1.5e-4, 3e-4] {
-            let what = if model {
-                "stretch [m/N], estimated"
-            } else {
+            let what = if model.is_empty() {
                 "stretch [m/N]"
+            } else {
+                "stretch [m/N], estimated"
             };
             levels.push((what, c, Disturbances { stretch: c, ..none }, model));
         }
     }
+    levels
+}
+
+/// The hypotheses for the pattern of the held-out real trials (issue 29:
+/// unified follows lse, ends at about 2x tlse's error, small residuals):
+/// each disturbance of the 3x3x3 acquisition at growing levels. Only cable
+/// stretch unseen by the encoders reproduces it, and the agreement test of
+/// the two parts sees it; estimated (`estimate_stretch`), it is gone. The
+/// drum scale and the AHRS bias, estimated (`estimate_drum_scale`,
+/// `estimate_ahrs_bias`), are recovered and leave no bias either.
+#[test]
+fn which_unmodelled_error_makes_unified_follow_lse() {
+    let s = setup();
+    let run = acquire_27(&s);
+    let deg = 1f64.to_radians();
+    let levels = sweep();
     println!(
         "| error | level | tlse | lse | unified | unified RMS: lengths static / moving [mm], swivels [deg] | agreement chi2 (dof) |"
     );
     println!("|---|---|---|---|---|---|---|");
     for (what, level, d, model) in levels {
         let logged = disturb(run, &d, EulerConvention::Xyz);
-        let at = |set| {
+        let at = |set: SensorSet| {
             let pipeline = Pipeline {
                 set,
                 kinematic_samples: 128,
                 estimate_yaw_drift: true,
-                estimate_stretch: model,
+                estimate_stretch: model == "stretch",
+                estimate_drum_scale: model == "drum scale",
+                // lse cannot see it (it refuses).
+                estimate_ahrs_bias: model == "AHRS bias" && set != SensorSet::Lse,
+                // tlse cannot (it refuses).
+                estimate_latency: model == "latency" && set != SensorSet::Tlse,
                 ..Pipeline::default()
             };
             let r = pipeline.clone().run(&s.robot, &logged).unwrap();
@@ -426,17 +527,7 @@ fn which_unmodelled_error_makes_unified_follow_lse() {
             if a.agree() { "" } else { " disagree" }
         );
         let stretch = what.starts_with("stretch");
-        if model {
-            // The simulator's own elastic cables add ~7e-6 m/N (EA 3e5 N on
-            // ~2 m) to the disturbance's.
-            println!("  compliance {:?}", r.estimate.stretch);
-            for c in &r.estimate.stretch {
-                assert!((c - level).abs() < 1e-5, "{what} {level}: {c}");
-            }
-            for e in [tp, lp, up] {
-                assert!(e < 2e-3, "{what} {level}: {:.2} mm", e * 1e3);
-            }
-        }
+        assert_estimated((what, level, model), &r, (tp, lp, up));
         // Every measurement equilibrium held out once, by all three.
         let folds = [c.unified.folds, c.static_part.folds, c.kinematic_part.folds];
         assert!(
@@ -463,8 +554,12 @@ fn which_unmodelled_error_makes_unified_follow_lse() {
             assert!(sp <= 1.1 * tp.min(lp) && sr <= 1.1 * tr.min(lr));
         }
         // No false alarm: only the unseen stretch makes the parts disagree.
-        assert_eq!(a.agree(), !stretch || model, "{what} {level}: {a:?}");
-        if stretch && !model && level == 1.5e-4 {
+        assert_eq!(
+            a.agree(),
+            !stretch || !model.is_empty(),
+            "{what} {level}: {a:?}"
+        );
+        if stretch && model.is_empty() && level == 1.5e-4 {
             // The held-out trials' pattern: unified with lse, at 1.3x and
             // more of tlse's error, and residuals as small as theirs.
             assert!((up - lp).abs() < 0.1 * lp, "unified {up} lse {lp}");

@@ -44,6 +44,16 @@ pub struct InitialPoseArgs {
     /// unseen by the encoder).
     #[arg(long)]
     pub estimate_stretch: bool,
+    /// Also estimate each encoder's scale error (a drum radius off).
+    #[arg(long)]
+    pub estimate_drum_scale: bool,
+    /// Also estimate the AHRS's roll and pitch bias (tlse, unified).
+    #[arg(long)]
+    pub estimate_ahrs_bias: bool,
+    /// Also estimate the motor and the swivel encoders' latency (lse,
+    /// unified).
+    #[arg(long)]
+    pub estimate_latency: bool,
     /// unified, where its static and kinematic parts disagree: keep (the
     /// unified estimate, the default) or static (the static part's).
     #[arg(long, default_value = "keep")]
@@ -129,6 +139,9 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         estimate_yaw_drift,
         estimate_creep,
         estimate_stretch,
+        estimate_drum_scale,
+        estimate_ahrs_bias,
+        estimate_latency,
         on_disagreement,
         weights,
         json,
@@ -186,6 +199,9 @@ fn initial_pose(args: InitialPoseArgs) -> Result<(), Failure> {
         estimate_yaw_drift,
         estimate_creep,
         estimate_stretch,
+        estimate_drum_scale,
+        estimate_ahrs_bias,
+        estimate_latency,
         on_disagreement,
         weighting,
         ..Pipeline::default()

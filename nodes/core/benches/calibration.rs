@@ -66,6 +66,8 @@ fn samples(robot: &Robot, g: &Geometry, k: usize) -> Vec<Sample> {
                 .map(|t| t + nt.sample(&mut rng))
                 .collect(),
             equilibrium: true,
+            length_rates: Vec::new(),
+            swivel_rates: Vec::new(),
         });
     }
     out
@@ -92,6 +94,9 @@ fn bench(c: &mut Criterion) {
                 estimate_yaw_drift: false,
                 estimate_creep: false,
                 estimate_stretch: false,
+                estimate_drum_scale: false,
+                estimate_ahrs_bias: false,
+                estimate_latency: false,
                 weighting: Weighting::Fixed,
             };
             let est = calibrate(&problem, SolveOptions::default()).unwrap();

@@ -174,8 +174,18 @@ fn agreement(
         weighting: Weighting::Fixed,
         ..*p
     };
-    let stat = solve_part(&fixed(SensorSet::Tlse, &equilibria), opts, ripple)?;
-    let kin = solve_part(&fixed(SensorSet::Lse, p.samples), opts, ripple)?;
+    // The static part cannot see a latency, the kinematic part an AHRS
+    // bias (see `Problem::check`).
+    let stationary = Problem {
+        estimate_latency: false,
+        ..fixed(SensorSet::Tlse, &equilibria)
+    };
+    let stat = solve_part(&stationary, opts, ripple)?;
+    let kinematic = Problem {
+        estimate_ahrs_bias: false,
+        ..fixed(SensorSet::Lse, p.samples)
+    };
+    let kin = solve_part(&kinematic, opts, ripple)?;
     // The shared rows: an equilibrium's lengths, swivels and AHRS (rows n..
     // of the static part's sample, every row of the kinematic part's).
     let mut cross = Matrix6::zeros();

@@ -103,6 +103,11 @@ pub struct Sample {
     pub tensions: Vec<f64>,
     /// A static equilibrium: the model tensions [UACDPR Eq. 10] hold here.
     pub equilibrium: bool,
+    /// Per cable, the rate of its length and swivel readings at t [m/s,
+    /// rad/s] (differences over the log's neighbouring samples; empty where
+    /// not known): what a stream read late is off by, per second of delay.
+    pub length_rates: Vec<f64>,
+    pub swivel_rates: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -155,6 +160,17 @@ pub struct Estimate {
     /// Each cable's compliance [m per N]: it stretches by this times its
     /// tension's change from t0, unseen by its encoder (0 unless estimated).
     pub stretch: Vec<f64>,
+    /// Each encoder's scale error: it reads its cable's paid-out length
+    /// times 1 + this (a drum radius off by this fraction; 0 unless
+    /// estimated).
+    pub drum_scale: Vec<f64>,
+    /// The AHRS's roll and pitch bias [rad]: it reads the true angle plus
+    /// this (0 unless estimated).
+    pub ahrs_bias: [f64; 2],
+    /// The motor and the swivel encoders' latency against the load cells
+    /// and the AHRS [s]: each reads at t what it measured at t minus this
+    /// (0 unless estimated).
+    pub latency: [f64; 2],
     /// How the residuals were weighted.
     pub weighting: Weighting,
     /// Per sensor group: rows, redundancy, a-priori and used sigma, RMS.
@@ -189,6 +205,17 @@ pub struct Problem<'a> {
     /// c * integral of tau dt from t0 (otherwise c is held at 0). Needs the
     /// tensions of every sample.
     pub estimate_creep: bool,
+    /// Estimate each encoder's scale error s: it reads the paid-out length
+    /// times 1 + s (a drum radius error; otherwise s is held at 0).
+    pub estimate_drum_scale: bool,
+    /// Estimate the AHRS's roll and pitch bias (a gravity reference off
+    /// level; otherwise held at 0). Needs the tension rows: lengths and
+    /// swivels alone barely see the EE's tilt.
+    pub estimate_ahrs_bias: bool,
+    /// Estimate the motor and the swivel encoders' latency (each stream
+    /// read late by a constant delay; otherwise held at 0). Needs moving
+    /// samples with their rates (`Sample::length_rates`, `swivel_rates`).
+    pub estimate_latency: bool,
     /// `weights` as they are, or as the start of their estimation.
     pub weighting: Weighting,
 }
@@ -283,22 +310,54 @@ impl<'a> Problem<'a> {
         self.geometry.len()
     }
 
-    /// Global unknowns: zeta_0, the yaw drift, the creeps, the compliances.
-    /// (The creeps and compliances only when estimated: held ones would
-    /// cost a column each.)
-    fn globals(&self) -> usize {
-        7 + self.n() * (usize::from(self.estimate_creep) + usize::from(self.estimate_stretch))
+    /// The blocks of unknowns beside zeta_0 and the yaw drift, in the
+    /// order of the rates after the drift: (estimated, size, name).
+    fn rate_blocks(&self) -> [(bool, usize, &'static str); 5] {
+        let n = self.n();
+        [
+            (self.estimate_creep, n, "creep"),
+            (self.estimate_stretch, n, "compliance"),
+            (self.estimate_drum_scale, n, "drum scale"),
+            (self.estimate_ahrs_bias, 2, "AHRS bias"),
+            (self.estimate_latency, 2, "latency"),
+        ]
     }
 
-    /// Index among the rates (yaw drift first) of cable 0's creep and of
-    /// its compliance, where estimated.
+    /// Global unknowns: zeta_0, the yaw drift, then the creeps, the
+    /// compliances, the drum scales, the AHRS bias and the encoders'
+    /// latencies, each block only when estimated (held ones would cost a
+    /// column each).
+    fn globals(&self) -> usize {
+        let blocks = self.rate_blocks();
+        7 + blocks.iter().filter(|b| b.0).map(|b| b.1).sum::<usize>()
+    }
+
+    /// Index among the rates (yaw drift first) of the first unknown of
+    /// block `which` of `rate_blocks`, where estimated.
+    fn block_at(&self, which: usize) -> Option<usize> {
+        let blocks = self.rate_blocks();
+        let before: usize = blocks[..which].iter().filter(|b| b.0).map(|b| b.1).sum();
+        blocks[which].0.then_some(1 + before)
+    }
+
     fn creep_at(&self) -> Option<usize> {
-        self.estimate_creep.then_some(1)
+        self.block_at(0)
     }
 
     fn stretch_at(&self) -> Option<usize> {
-        self.estimate_stretch
-            .then(|| 1 + if self.estimate_creep { self.n() } else { 0 })
+        self.block_at(1)
+    }
+
+    fn scale_at(&self) -> Option<usize> {
+        self.block_at(2)
+    }
+
+    fn bias_at(&self) -> Option<usize> {
+        self.block_at(3)
+    }
+
+    fn latency_at(&self) -> Option<usize> {
+        self.block_at(4)
     }
 
     /// The name of global unknown `i`.
@@ -308,10 +367,24 @@ impl<'a> Problem<'a> {
             return name.to_string();
         }
         let rate = i - 6;
-        match self.stretch_at() {
-            Some(at) if rate >= at => format!("cable {} compliance", rate - at + 1),
-            _ => format!("cable {} creep", rate),
+        for (which, (_, _, name)) in self.rate_blocks().iter().enumerate().rev() {
+            match self.block_at(which) {
+                Some(at) if rate >= at && which == 3 => {
+                    return format!("AHRS {} bias", ["roll", "pitch"][rate - at]);
+                }
+                Some(at) if rate >= at && which == 4 => {
+                    return format!("{} encoders' latency", ["motor", "swivel"][rate - at]);
+                }
+                Some(at) if rate >= at => return format!("cable {} {name}", rate - at + 1),
+                _ => {}
+            }
         }
+        format!("rate {rate}")
+    }
+
+    /// The values of rate block `at` (zeros where not estimated).
+    fn block_values(rates: &[f64], at: Option<usize>, len: usize) -> Vec<f64> {
+        at.map_or_else(|| vec![0.0; len], |at| rates[at..at + len].to_vec())
     }
 
     /// The drift rates at 0: the yaw's, then the creeps if estimated.
@@ -363,6 +436,20 @@ impl<'a> Problem<'a> {
     /// Rows per sample and unknowns: refuses data that cannot determine X.
     pub fn check(&self) -> Result<(), Error> {
         let n = self.n();
+        if self.estimate_latency && self.set == SensorSet::Tlse {
+            return Err(Error::NotEnoughData(
+                "the encoders' latency is estimated from moving samples (lse or unified): \
+                 tlse has only equilibria"
+                    .into(),
+            ));
+        }
+        if self.estimate_ahrs_bias && self.set == SensorSet::Lse {
+            return Err(Error::NotEnoughData(
+                "the AHRS bias is estimated against the tension rows (tlse or unified): in lse \
+                 the tilt of every pose rests on the AHRS itself"
+                    .into(),
+            ));
+        }
         for s in std::iter::once(self.initial).chain(self.samples) {
             let bad = |what: &'static str, got: usize| Error::SampleSize {
                 t: s.t,
@@ -375,6 +462,12 @@ impl<'a> Problem<'a> {
             }
             if s.swivels.len() != n {
                 return Err(bad("swivel angles", s.swivels.len()));
+            }
+            if self.estimate_latency && s.length_rates.len() != n {
+                return Err(bad("cable length rates", s.length_rates.len()));
+            }
+            if self.estimate_latency && s.swivel_rates.len() != n {
+                return Err(bad("swivel rates", s.swivel_rates.len()));
             }
             let tensions = self.estimate_creep || self.estimate_stretch;
             if (self.has_tension_rows(s) || tensions) && s.tensions.len() != n {
@@ -431,21 +524,24 @@ impl<'a> Problem<'a> {
             .chain(std::iter::repeat_n(kinds[2], 3))
     }
 
-    /// Weighted residuals ([UACDPR Eq. 13], divided by the errors of
-    /// [UACDPR Eq. 17], row by row as `rw` says) and their Jacobians,
-    /// sample by sample.
-    fn blocks(
+    /// Two rates from `at` on (an AHRS bias, the latencies), 0 if held.
+    fn pair(rates: &[f64], at: Option<usize>) -> [f64; 2] {
+        at.map_or([0.0; 2], |at| [rates[at], rates[at + 1]])
+    }
+
+    /// The global unknowns' own rows: the initial sample's (its tensions
+    /// and roll/pitch, with `initial_residuals`) and the rates' priors.
+    fn global_rows(
         &self,
-        x: &[[f64; 6]],
+        zeta0: &[f64; 6],
+        m0: &PoseModel,
         rates: &[f64],
         jacobians: bool,
         rw: &RowWeights,
-    ) -> Result<Blocks, Error> {
-        let n = self.n();
-        let mut cables = Vec::with_capacity(n);
-        let ini = self.initial;
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let (n, ini) = (self.n(), self.initial);
         let t0_rows = self.initial_residuals && self.set != SensorSet::Lse;
-        let m0 = self.model(&x[0], t0_rows, &mut cables)?;
+        let bias = Self::pair(rates, self.bias_at());
         let own = if self.initial_residuals {
             2 + if t0_rows { n } else { 0 }
         } else {
@@ -457,17 +553,23 @@ impl<'a> Problem<'a> {
         let mut j00 = DMatrix::zeros(if jacobians { rows0 } else { 0 }, globals);
         // The rates are held at 0 unless estimated (a stiff prior keeps one
         // code path); estimated, a prior of 1 rad/s or 1 m/s (no
-        // information) keeps N definite.
+        // information) keeps N definite; the drum scales, the AHRS bias and
+        // the latencies, whose columns are of the order of the rows' own
+        // errors, 1e3 (1 would pull them).
+        let weak = [self.scale_at(), self.bias_at(), self.latency_at()];
+        let weak_from = weak.into_iter().flatten().min();
         for (q, rate) in rates.iter().enumerate() {
             let estimated = q > 0 || self.estimate_yaw_drift;
-            let sd = if estimated { 1.0 } else { 1e-12 };
+            let sd = match weak_from {
+                Some(at) if q >= at => 1e3,
+                _ if estimated => 1.0,
+                _ => 1e-12,
+            };
             r0[own + q] = rate / sd;
             if jacobians {
                 j00[(own + q, 6 + q)] = 1.0 / sd;
             }
         }
-        let drift = rates[0];
-        let impulses = self.tension_impulses();
         if self.initial_residuals {
             let mut row = 0;
             if let Some((tau, dtau)) = &m0.tensions {
@@ -483,13 +585,57 @@ impl<'a> Problem<'a> {
                 }
             }
             let f = 1.0 / rw.sigma(Group::StaticAhrs);
-            r0[row] = wrap(x[0][3] - ini.roll) * f;
-            r0[row + 1] = wrap(x[0][4] - ini.pitch) * f;
+            r0[row] = wrap(zeta0[3] - ini.roll + bias[0]) * f;
+            r0[row + 1] = wrap(zeta0[4] - ini.pitch + bias[1]) * f;
             if jacobians {
                 j00[(row, 3)] = f;
                 j00[(row + 1, 4)] = f;
+                if let Some(at) = self.bias_at() {
+                    j00[(row, 6 + at)] = f;
+                    j00[(row + 1, 6 + at + 1)] = f;
+                }
             }
         }
+        (r0, j00)
+    }
+
+    /// Weighted residuals ([UACDPR Eq. 13], divided by the errors of
+    /// [UACDPR Eq. 17], row by row as `rw` says) and their Jacobians,
+    /// sample by sample.
+    fn blocks(
+        &self,
+        x: &[[f64; 6]],
+        rates: &[f64],
+        jacobians: bool,
+        rw: &RowWeights,
+    ) -> Result<Blocks, Error> {
+        let n = self.n();
+        let mut cables = Vec::with_capacity(n);
+        let ini = self.initial;
+        let t0_rows = self.initial_residuals && self.set != SensorSet::Lse;
+        let m0 = self.model(&x[0], t0_rows, &mut cables)?;
+        let (r0, j00) = self.global_rows(&x[0], &m0, rates, jacobians, rw);
+        // Where each block of rates sits, once (not per row).
+        let (stretch_at, scale_at, bias_at, latency_at) = (
+            self.stretch_at(),
+            self.scale_at(),
+            self.bias_at(),
+            self.latency_at(),
+        );
+        let drift = rates[0];
+        // The AHRS reads the true roll and pitch plus its bias.
+        let bias = Self::pair(rates, bias_at);
+        // The encoders read late: true reading at t = read + latency * rate.
+        let latency = Self::pair(rates, latency_at);
+        let late = |s: &Sample, c: usize, swivel: bool| -> f64 {
+            let (now, then) = if swivel {
+                (&s.swivel_rates, &ini.swivel_rates)
+            } else {
+                (&s.length_rates, &ini.length_rates)
+            };
+            now.get(c).unwrap_or(&0.0) - then.get(c).unwrap_or(&0.0)
+        };
+        let impulses = self.tension_impulses();
         let mut out = Blocks {
             r0,
             j00,
@@ -505,7 +651,7 @@ impl<'a> Problem<'a> {
             let rows = 2 * n + 3 + if with_t { n } else { 0 };
             let mut r = DVector::zeros(rows);
             let mut jii = DMatrix::zeros(if jacobians { rows } else { 0 }, 6);
-            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, globals);
+            let mut j0i = DMatrix::zeros(if jacobians { rows } else { 0 }, self.globals());
             let dt = s.t - ini.t;
             let impulse = impulses.get(i);
             let mut row = 0;
@@ -527,8 +673,11 @@ impl<'a> Problem<'a> {
                 let creep = impulse.map_or(0.0, |e| rates[1 + c] * e[c]);
                 // And the stretch: + compliance * (tension - tension at t0).
                 let pull = s.tensions.get(c).map_or(0.0, |t| t - ini.tensions[c]);
-                let stretch = self.stretch_at().map_or(0.0, |at| rates[at + c] * pull);
-                let dl = s.lengths[c] - ini.lengths[c] + creep + stretch;
+                let stretch = stretch_at.map_or(0.0, |at| rates[at + c] * pull);
+                // The drum pays out the read increment over 1 + its scale error.
+                let read = s.lengths[c] - ini.lengths[c] + latency[0] * late(s, c, false);
+                let scale = 1.0 + scale_at.map_or(0.0, |at| rates[at + c]);
+                let dl = read / scale + creep + stretch;
                 r[row] = (mi.lengths[c] - m0.lengths[c] - dl) * f;
                 if jacobians {
                     for q in 0..6 {
@@ -538,27 +687,36 @@ impl<'a> Problem<'a> {
                     if let Some(e) = impulse {
                         j0i[(row, 7 + c)] = -e[c] * f;
                     }
-                    if let Some(at) = self.stretch_at() {
+                    if let Some(at) = stretch_at {
                         j0i[(row, 6 + at + c)] = -pull * f;
+                    }
+                    if let Some(at) = scale_at {
+                        j0i[(row, 6 + at + c)] = read / (scale * scale) * f;
+                    }
+                    if let Some(at) = latency_at {
+                        j0i[(row, 6 + at)] = -late(s, c, false) / scale * f;
                     }
                 }
                 row += 1;
             }
             for c in 0..n {
                 let f = rw.factor(i, row, g_swivel);
-                let ds = s.swivels[c] - ini.swivels[c];
+                let ds = s.swivels[c] - ini.swivels[c] + latency[1] * late(s, c, true);
                 r[row] = wrap(mi.sigma[c] - m0.sigma[c] - ds) * f;
                 if jacobians {
                     for q in 0..6 {
                         jii[(row, q)] = mi.dsigma[(c, q)] * f;
                         j0i[(row, q)] = -m0.dsigma[(c, q)] * f;
                     }
+                    if let Some(at) = latency_at {
+                        j0i[(row, 6 + at + 1)] = -late(s, c, true) * f;
+                    }
                 }
                 row += 1;
             }
             let f: [f64; 3] = std::array::from_fn(|a| rw.factor(i, row + a, g_ahrs));
-            r[row] = wrap(z[3] - s.roll) * f[0];
-            r[row + 1] = wrap(z[4] - s.pitch) * f[1];
+            r[row] = wrap(z[3] - s.roll + bias[0]) * f[0];
+            r[row + 1] = wrap(z[4] - s.pitch + bias[1]) * f[1];
             // The AHRS yaw increment drifts: true increment = measured - drift dt.
             r[row + 2] = wrap(z[5] - x[0][5] - (s.yaw - ini.yaw) + drift * dt) * f[2];
             if jacobians {
@@ -567,6 +725,10 @@ impl<'a> Problem<'a> {
                 jii[(row + 2, 5)] = f[2];
                 j0i[(row + 2, 5)] = -f[2];
                 j0i[(row + 2, 6)] = dt * f[2];
+                if let Some(at) = bias_at {
+                    j0i[(row, 6 + at)] = f[0];
+                    j0i[(row + 1, 6 + at + 1)] = f[1];
+                }
             }
             out.r.push(r);
             if jacobians {
@@ -842,14 +1004,17 @@ impl<'a> Problem<'a> {
             iterations: fit.iterations,
             rms,
             yaw_drift: fit.rates[0],
-            creep: self.creep_at().map_or_else(
-                || vec![0.0; self.n()],
-                |at| fit.rates[at..at + self.n()].to_vec(),
-            ),
-            stretch: self.stretch_at().map_or_else(
-                || vec![0.0; self.n()],
-                |at| fit.rates[at..at + self.n()].to_vec(),
-            ),
+            creep: Self::block_values(&fit.rates, self.creep_at(), self.n()),
+            stretch: Self::block_values(&fit.rates, self.stretch_at(), self.n()),
+            drum_scale: Self::block_values(&fit.rates, self.scale_at(), self.n()),
+            ahrs_bias: {
+                let b = Self::block_values(&fit.rates, self.bias_at(), 2);
+                [b[0], b[1]]
+            },
+            latency: {
+                let d = Self::block_values(&fit.rates, self.latency_at(), 2);
+                [d[0], d[1]]
+            },
             weighting: self.weighting,
             groups: variance::group_fits(
                 self,

@@ -111,6 +111,8 @@ pub fn simulated_acquisition(
                 yaw,
                 tensions: r.load_cells.value.clone(),
                 equilibrium: false,
+                length_rates: Vec::new(),
+                swivel_rates: Vec::new(),
             });
             out.truth.push(sim.pose().zeta(conv));
         }

@@ -24,7 +24,25 @@ fn measure(robot: &Robot, g: &Geometry, conv: EulerConvention, truth: &[[f64; 6]
                 yaw: z[5] - truth[0][5] + 0.05,
                 tensions: m.tensions.unwrap().0.iter().copied().collect(),
                 equilibrium: true,
+                length_rates: Vec::new(),
+                swivel_rates: Vec::new(),
             }
+        })
+        .collect()
+}
+
+/// The samples with made-up reading rates (as if each moved through its
+/// pose), for the latency's columns.
+fn with_rates(samples: &[Sample]) -> Vec<Sample> {
+    (samples.iter().enumerate())
+        .map(|(i, s)| Sample {
+            length_rates: (0..s.lengths.len())
+                .map(|c| 0.02 * ((i + 2 * c) as f64).sin())
+                .collect(),
+            swivel_rates: (0..s.swivels.len())
+                .map(|c| 0.1 * ((3 * i + c) as f64).cos())
+                .collect(),
+            ..s.clone()
         })
         .collect()
 }
@@ -70,6 +88,9 @@ fn problem<'a>(
         estimate_yaw_drift: false,
         estimate_creep: false,
         estimate_stretch: false,
+        estimate_drum_scale: false,
+        estimate_ahrs_bias: false,
+        estimate_latency: false,
         weighting: Weighting::Fixed,
     }
 }
@@ -106,18 +127,29 @@ fn block_jacobians_match_central_differences() {
             let h = 1e-6;
             for q in 0..6 {
                 // The drift rates' columns: yaw (global unknown 7), then
-                // each cable's length.
+                // each cable's creep, compliance and drum scale, then the
+                // AHRS bias (on the initial sample's own rows too), then
+                // the encoders' latencies (the samples given rates).
                 {
+                    let moving = with_rates(&samples);
                     let p = Problem {
                         estimate_yaw_drift: true,
                         estimate_creep: true,
                         estimate_stretch: true,
+                        estimate_drum_scale: true,
+                        estimate_ahrs_bias: true,
+                        estimate_latency: true,
+                        initial_residuals: true,
                         weighting: Weighting::Fixed,
-                        ..problem(&robot, &g, conv, set, &samples)
+                        ..problem(&robot, &g, conv, set, &moving)
                     };
                     let rw = RowWeights::prior(&p.weights);
-                    // Yaw drift, 4 creeps, 4 compliances.
-                    let rates = [1e-3, 2e-4, -1e-4, 3e-4, 5e-5, 1e-4, -2e-4, 5e-5, 3e-4];
+                    // Yaw drift, 4 creeps, 4 compliances, 4 scales, 2
+                    // biases, 2 latencies.
+                    let rates = [
+                        1e-3, 2e-4, -1e-4, 3e-4, 5e-5, 1e-4, -2e-4, 5e-5, 3e-4, 0.01, -0.02, 0.005,
+                        0.0, 0.003, -0.004, 0.1, -0.05,
+                    ];
                     let b = p.blocks(&x, &rates, true, &rw).unwrap();
                     for q in 0..rates.len() {
                         let (mut up, mut down) = (rates, rates);
@@ -126,6 +158,12 @@ fn block_jacobians_match_central_differences() {
                         let (bp, bm) = (
                             p.blocks(&x, &up, false, &rw).unwrap(),
                             p.blocks(&x, &down, false, &rw).unwrap(),
+                        );
+                        let fd = (&bp.r0 - &bm.r0) / (2.0 * h);
+                        let err = (&fd - b.j00.column(6 + q)).amax();
+                        assert!(
+                            err < 1e-4 * (1.0 + fd.amax()),
+                            "{conv:?} {set:?} r0 d/d rate {q}"
                         );
                         for i in 0..b.r.len() {
                             let fd = (&bp.r[i] - &bm.r[i]) / (2.0 * h);
@@ -288,6 +326,104 @@ fn exact_data_recovers_the_initial_pose_from_the_automatic_guess() {
             eprintln!("{conv:?} {set:?}: sd {sd:?} iterations {}", est.iterations);
             assert!(sd[0] < 0.05, "{sd:?}");
         }
+    }
+}
+
+#[test]
+fn exact_data_recovers_the_drum_scales_and_the_ahrs_bias() {
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    for conv in [EulerConvention::Xyz, EulerConvention::Zyx] {
+        let truth = grid();
+        // Drums off scale and a tilted AHRS: each encoder reads its paid-out
+        // length times 1 + s, the AHRS roll and pitch plus a bias;
+        // estimated, both are recovered with the pose (the bias against the
+        // tension rows: lse refuses it).
+        let (scale, bias) = (
+            [0.01, -0.005, 0.02, 0.0],
+            [0.5f64.to_radians(), -0.3f64.to_radians()],
+        );
+        let mut scaled = measure(&robot, &g, conv, &truth);
+        let l_0 = scaled[0].lengths.clone();
+        for s in scaled.iter_mut() {
+            for c in 0..4 {
+                s.lengths[c] = l_0[c] + (1.0 + scale[c]) * (s.lengths[c] - l_0[c]);
+            }
+            s.roll += bias[0];
+            s.pitch += bias[1];
+        }
+        for (set, initial_residuals) in [
+            (SensorSet::Tlse, false),
+            (SensorSet::Tlse, true),
+            (SensorSet::Unified, false),
+        ] {
+            let p = Problem {
+                estimate_drum_scale: true,
+                estimate_ahrs_bias: true,
+                initial_residuals,
+                ..problem(&robot, &g, conv, set, &scaled)
+            };
+            let est = calibrate(&p, SolveOptions::default()).unwrap();
+            for (got, want) in est.drum_scale.iter().zip(scale) {
+                assert!((got - want).abs() < 1e-9, "{set:?}: {:?}", est.drum_scale);
+            }
+            for (got, want) in est.ahrs_bias.iter().zip(bias) {
+                assert!((got - want).abs() < 1e-9, "{set:?}: {:?}", est.ahrs_bias);
+            }
+            for (got, want) in est.zeta0.iter().zip(truth[0]) {
+                assert!((got - want).abs() < 1e-6, "{set:?}: {:?}", est.zeta0);
+            }
+        }
+        let lse = Problem {
+            estimate_ahrs_bias: true,
+            ..problem(&robot, &g, conv, SensorSet::Lse, &scaled)
+        };
+        let refused = calibrate(&lse, SolveOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("AHRS bias"), "{refused}");
+    }
+}
+
+#[test]
+fn exact_data_recovers_the_encoders_latencies() {
+    let robot = irma();
+    let g = Geometry::nominal(&robot);
+    for conv in [EulerConvention::Xyz, EulerConvention::Zyx] {
+        let truth = grid();
+        // Encoders read late: each reads at t what it measured at t - d,
+        // off by d times its rate; estimated, both delays are recovered
+        // (from motion: tlse, equilibria only, refuses).
+        let delay = [0.12, 0.05];
+        let mut late = with_rates(&measure(&robot, &g, conv, &truth));
+        let (l_0, s_0) = (late[0].length_rates.clone(), late[0].swivel_rates.clone());
+        for s in late.iter_mut() {
+            for c in 0..4 {
+                s.lengths[c] -= delay[0] * (s.length_rates[c] - l_0[c]);
+                s.swivels[c] -= delay[1] * (s.swivel_rates[c] - s_0[c]);
+            }
+        }
+        for set in [SensorSet::Lse, SensorSet::Unified] {
+            let p = Problem {
+                estimate_latency: true,
+                ..problem(&robot, &g, conv, set, &late)
+            };
+            let est = calibrate(&p, SolveOptions::default()).unwrap();
+            for (got, want) in est.latency.iter().zip(delay) {
+                assert!((got - want).abs() < 1e-8, "{set:?}: {:?}", est.latency);
+            }
+            for (got, want) in est.zeta0.iter().zip(truth[0]) {
+                assert!((got - want).abs() < 1e-6, "{set:?}: {:?}", est.zeta0);
+            }
+        }
+        let tlse = Problem {
+            estimate_latency: true,
+            ..problem(&robot, &g, conv, SensorSet::Tlse, &late)
+        };
+        let refused = calibrate(&tlse, SolveOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("latency"), "{refused}");
     }
 }
 
