@@ -209,8 +209,8 @@ pub struct Problem<'a> {
     /// times 1 + s (a drum radius error; otherwise s is held at 0).
     pub estimate_drum_scale: bool,
     /// Estimate the AHRS's roll and pitch bias (a gravity reference off
-    /// level; otherwise held at 0). Needs the tension rows: lengths and
-    /// swivels alone barely see the EE's tilt.
+    /// level; otherwise held at 0). Needs the tension rows (tlse or
+    /// unified; lse refuses it).
     pub estimate_ahrs_bias: bool,
     /// Estimate the motor and the swivel encoders' latency (each stream
     /// read late by a constant delay; otherwise held at 0). Needs moving
@@ -1007,14 +1007,8 @@ impl<'a> Problem<'a> {
             creep: Self::block_values(&fit.rates, self.creep_at(), self.n()),
             stretch: Self::block_values(&fit.rates, self.stretch_at(), self.n()),
             drum_scale: Self::block_values(&fit.rates, self.scale_at(), self.n()),
-            ahrs_bias: {
-                let b = Self::block_values(&fit.rates, self.bias_at(), 2);
-                [b[0], b[1]]
-            },
-            latency: {
-                let d = Self::block_values(&fit.rates, self.latency_at(), 2);
-                [d[0], d[1]]
-            },
+            ahrs_bias: Self::pair(&fit.rates, self.bias_at()),
+            latency: Self::pair(&fit.rates, self.latency_at()),
             weighting: self.weighting,
             groups: variance::group_fits(
                 self,

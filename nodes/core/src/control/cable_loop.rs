@@ -419,7 +419,8 @@ impl CableLoop {
         }
         // The master's targets move at this rate (stamps of consecutive
         // commands; none across a silence).
-        let streaming = match self.last_stamp.filter(|_| !new_session) {
+        // The time since the command before, while streaming.
+        let gap = match self.last_stamp.filter(|_| !new_session) {
             Some(stamp)
                 if (cmd.stamp - stamp).secs() >= MIN_CONTROL_TIME
                     && cmd.stamp - stamp <= self.timeout =>
@@ -429,14 +430,15 @@ impl CableLoop {
                 for ((rate, new), old) in self.rate.iter_mut().zip(&target).zip(last) {
                     *rate = ((new - old) / gap).clamp(-max, max);
                 }
-                true
+                Some(gap)
             }
             _ => {
                 self.rate.iter_mut().for_each(|r| *r = 0.0);
-                false
+                None
             }
         };
-        let previous_stamp = self.last_stamp.replace(cmd.stamp);
+        let streaming = gap.is_some();
+        self.last_stamp = Some(cmd.stamp);
         // Due at stamp + control time: a command delayed by the link is
         // reached sooner, one already late is followed at its rate from
         // where it should be by now. Without a rate (the first command, or
@@ -452,7 +454,6 @@ impl CableLoop {
         // a first command, or one after every target has passed (a
         // silence), starts from where the set-point is now.
         let due = self.clock + reach_in;
-        let gap = streaming.then(|| (cmd.stamp - previous_stamp.expect("streaming")).secs());
         while self.pending.back().is_some_and(|(t, _)| *t >= due) {
             self.pending.pop_back();
         }
