@@ -3,7 +3,7 @@
 //! `/base_<i>`, on its Jetson/PC). In: the master's `cable_command`
 //! (taut_msgs/CableCommand), the winches' `winch/joint_states`, the drive's
 //! `wheel_odom` and the `imu`. Out: `winch/command` (JointState positions =
-//! paid-out lengths), `cable_state` (JointState: length [m] as position,
+//! paid-out lengths at the stamp, velocity = their rates), `cable_state` (JointState: length [m] as position,
 //! load cell [N] as effort), `tension_estimate` (JointState effort: the EE
 //! side's tension the loop regulates, with `friction.estimate`), `odom`
 //! (nav_msgs/Odometry of the EKF in the world frame, with covariance),

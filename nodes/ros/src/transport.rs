@@ -6,7 +6,7 @@
 use crate::lifecycle_server::LifecycleServer;
 use taut_core::node::exec::{Endpoint, Executor, Inbox, Msg, Node, Payload, StepError, Transport};
 use taut_core::node::ports::{Direction, Ports};
-use taut_core::time::Stamp;
+use taut_core::time::{Span, Stamp};
 
 use crate::runtime::{Publisher, RosError, RosNode, Subscription, should_stop, shutdown_flag};
 
@@ -161,6 +161,11 @@ impl<N> Extras<N> for Plain {}
 /// How a node process waits for its next period.
 pub trait Pace {
     fn sleep(&mut self);
+    /// How far the loop runs behind its schedule: a period it catches up
+    /// is stamped with the time it stands for.
+    fn behind(&self) -> std::time::Duration {
+        std::time::Duration::ZERO
+    }
 }
 
 impl Pace for crate::util::Rate {
@@ -172,6 +177,9 @@ impl Pace for crate::util::Rate {
 impl Pace for crate::util::RealTime {
     fn sleep(&mut self) {
         crate::util::RealTime::sleep(self)
+    }
+    fn behind(&self) -> std::time::Duration {
+        crate::util::RealTime::behind(self)
     }
 }
 
@@ -202,7 +210,8 @@ pub fn spin<N: Node>(
     let t = exec.transport().ros().now();
     exec.start(slot, node, t);
     while !should_stop(&stop) {
-        let t = exec.transport().ros().now();
+        let behind = Span::from_secs(pace.behind().as_secs_f64());
+        let t = exec.transport().ros().now() - behind;
         if let Some(server) = &mut lifecycle {
             server.poll(&mut exec, slot, node, t);
         }

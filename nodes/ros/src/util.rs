@@ -50,7 +50,9 @@ impl Rate {
 pub struct RealTime {
     period: std::time::Duration,
     max_lag: std::time::Duration,
-    next: std::time::Instant,
+    /// The current period's start (None: the loop has not slept yet, its
+    /// first period starts when it runs).
+    next: Option<std::time::Instant>,
     /// The longest the loop ran behind the wall clock.
     pub lag_max: std::time::Duration,
     /// How often the lag passed `max_lag` and time was given up.
@@ -62,24 +64,36 @@ impl RealTime {
         Self {
             period,
             max_lag,
-            next: std::time::Instant::now(),
+            next: None,
             lag_max: std::time::Duration::ZERO,
             resyncs: 0,
         }
     }
 
+    /// How far the current period's start is behind the wall clock: the
+    /// time a period done late stands for is its schedule's, and a
+    /// simulator stamps what it simulates then (a burst of steps stamped
+    /// at once made a driving base's truth and sensors millimetres late,
+    /// and its winch goals a step ahead of it).
+    pub fn behind(&self) -> std::time::Duration {
+        self.next.map_or(std::time::Duration::ZERO, |next| {
+            std::time::Instant::now().saturating_duration_since(next)
+        })
+    }
+
     /// Waits for the next period, or returns at once while behind.
     pub fn sleep(&mut self) {
-        self.next += self.period;
         let now = std::time::Instant::now();
-        if self.next >= now {
-            sleep_until(self.next);
+        let next = self.next.unwrap_or(now) + self.period;
+        self.next = Some(next);
+        if next >= now {
+            sleep_until(next);
             return;
         }
-        let lag = now - self.next;
+        let lag = now - next;
         self.lag_max = self.lag_max.max(lag);
         if lag > self.max_lag {
-            self.next = now;
+            self.next = Some(now);
             self.resyncs += 1;
         }
     }

@@ -2,7 +2,8 @@
 //! its core, port table and codecs) over DDS, standing in for the hardware
 //! in real time. Per base (`/base_<i>`; a fixed-frame robot is
 //! `/winches`): takes `winch/command` (JointState positions = paid-out
-//! lengths) and `cmd_vel` (geometry_msgs/Twist), publishes
+//! lengths, velocity = their rates: the goal is played on at them until
+//! the next) and `cmd_vel` (geometry_msgs/Twist), publishes
 //! `winch/joint_states` (position = paid-out length since power-on [m],
 //! effort = load cell [N]), `wheel_odom` (nav_msgs/Odometry) and `imu`
 //! (sensor_msgs/Imu, gyro z). A fixed-frame robot (e.g. IRMA 4U) also
@@ -18,7 +19,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use taut_core::node::exec::SimNode;
-use taut_core::node::sim::{SimCore, SimNodeParams};
+use taut_core::node::sim::{MAX_CATCH_UP, SimCore, SimNodeParams};
 use taut_core::sim::parse_scenario;
 use taut_ros::convert::{self, load_robot};
 use taut_ros::transport::{Plain, spin};
@@ -52,7 +53,7 @@ pub fn run(argv: &[String]) -> Result<(), RosError> {
     // master's plan (the bases' and winches' motion would part).
     let mut rate = RealTime::new(
         Duration::from_secs_f64(dt / rtf),
-        Duration::from_millis(500),
+        Duration::from_nanos(MAX_CATCH_UP.nanos() as u64),
     );
     let exec = spin(ros, &mut node, &mut Plain, &mut rate)?;
     let mut summary = convert::summary("sim", &node.core().summary());

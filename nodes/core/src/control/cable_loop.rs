@@ -148,6 +148,11 @@ pub struct CableLoop {
     /// and never fed back into it.
     nominal: Vec<f64>,
     setpoint: Vec<f64>,
+    /// The set-points before the last step, and their rate over it [m/s]:
+    /// a winch driver that plays its goal on between commands
+    /// (`setpoint_rates`).
+    before: Vec<f64>,
+    setpoint_rate: Vec<f64>,
     /// The loop's own time (the sum of its steps' dt) [s].
     clock: f64,
     /// Where the set-point's current segment starts (clock time, lengths):
@@ -220,7 +225,9 @@ impl CableLoop {
             smoothing: 0.0,
             lead: 0.0,
             nominal: initial.clone(),
+            before: initial.clone(),
             setpoint: initial,
+            setpoint_rate: vec![0.0; n],
             elapsed: 0.0,
             rate: vec![0.0; n],
             last_stamp: None,
@@ -285,9 +292,10 @@ impl CableLoop {
         if self.last_sequence.is_some() || paid_out.len() != self.setpoint.len() {
             return;
         }
-        for v in [&mut self.nominal, &mut self.setpoint] {
+        for v in [&mut self.nominal, &mut self.setpoint, &mut self.before] {
             v.copy_from_slice(paid_out);
         }
+        self.setpoint_rate.iter_mut().for_each(|r| *r = 0.0);
         self.from = (self.clock, paid_out.to_vec());
         self.pending.clear();
         self.assumed.clear(self.clock);
@@ -492,11 +500,36 @@ impl CableLoop {
     pub fn step(&mut self, dt: f64) -> &[f64] {
         self.advance(dt);
         self.setpoint.clone_from(&self.nominal);
+        self.note_rate(dt);
         &self.setpoint
+    }
+
+    /// The set-points' rate over the last step [m/s], at most the winch
+    /// speed: what a driver plays the goal on by until the next command
+    /// comes (zero while holding).
+    pub fn setpoint_rates(&self) -> &[f64] {
+        &self.setpoint_rate
+    }
+
+    fn note_rate(&mut self, dt: f64) {
+        let max = self.max_speed;
+        for ((r, s), b) in self
+            .setpoint_rate
+            .iter_mut()
+            .zip(&self.setpoint)
+            .zip(&self.before)
+        {
+            *r = if dt > 0.0 {
+                ((s - b) / dt).clamp(-max, max)
+            } else {
+                0.0
+            };
+        }
     }
 
     /// Advances the nominal set-point.
     fn advance(&mut self, dt: f64) {
+        self.before.clone_from(&self.setpoint);
         if dt.is_finite() && dt > 0.0 {
             self.elapsed += dt;
             self.clock += dt;
@@ -549,6 +582,7 @@ impl CableLoop {
         for c in 0..self.setpoint.len() {
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }
+        self.note_rate(dt);
         &self.setpoint
     }
 
@@ -559,6 +593,12 @@ impl CableLoop {
     /// above the load cell's range or clearly negative freezes the correction
     /// (the cables hold where they are) and is returned for a diagnostic.
     pub fn step_with_tensions(&mut self, dt: f64, measured: &[f64]) -> Result<&[f64], BadReading> {
+        let stepped = self.correct(dt, measured);
+        self.note_rate(dt);
+        stepped.map(|()| &self.setpoint[..])
+    }
+
+    fn correct(&mut self, dt: f64, measured: &[f64]) -> Result<(), BadReading> {
         self.advance(dt);
         let n = self.setpoint.len();
         let max = self.max_reading;
@@ -566,7 +606,7 @@ impl CableLoop {
         let commanded = self.last_sequence.is_some();
         let Some(htlca) = self.htlca.as_mut().filter(|_| commanded) else {
             self.setpoint.clone_from(&self.nominal);
-            return Ok(&self.setpoint);
+            return Ok(());
         };
         if let Some(c) = (0..n).find(|&c| {
             measured
@@ -597,7 +637,7 @@ impl CableLoop {
             }
             self.setpoint[c] = self.nominal[c] + self.corrections[c];
         }
-        Ok(&self.setpoint)
+        Ok(())
     }
 
     pub fn setpoints(&self) -> &[f64] {
@@ -712,6 +752,30 @@ mod tests {
             gradient: vec![],
         });
         assert_eq!(l.command(&bad, at(0.0)), Err(Rejection::BadAssumedPose));
+    }
+
+    /// The set-points' rate over each step: the move's 1 m/s and -1 m/s
+    /// (0.1 m over 0.1 s), zero once there and after `hold_at`.
+    #[test]
+    fn the_set_points_rate_is_their_move_over_the_step() {
+        let mut l = CableLoop::new(vec![1.0, 1.0], 0.0, Span::from_secs(0.5));
+        l.command(&cmd(1, 0.0, vec![1.1, 0.9]), at(0.0)).unwrap();
+        assert_eq!(l.setpoint_rates(), &[0.0, 0.0]);
+        l.step(0.01);
+        let r = l.setpoint_rates().to_vec();
+        assert!(
+            (r[0] - 1.0).abs() < 1e-9 && (r[1] + 1.0).abs() < 1e-9,
+            "{r:?}"
+        );
+        l.step(0.2);
+        l.step(0.01);
+        assert_eq!(l.setpoint_rates(), &[0.0, 0.0]);
+        let mut fresh = CableLoop::new(vec![1.0, 1.0], 0.0, Span::from_secs(0.5));
+        fresh.step(0.01);
+        fresh.hold_at(&[1.2, 0.8]);
+        assert_eq!(fresh.setpoint_rates(), &[0.0, 0.0]);
+        fresh.step(0.01);
+        assert_eq!(fresh.setpoint_rates(), &[0.0, 0.0]);
     }
 
     #[test]

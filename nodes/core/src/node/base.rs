@@ -494,11 +494,29 @@ impl BaseEvent {
     }
 }
 
+/// Winch goals at the step's time and their rates: a late or stalled
+/// loop's winches go on with the drive, which goes on at its twist,
+/// instead of standing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WinchGoal {
+    /// Paid-out lengths since power-on [m]. The set-points lead by the
+    /// step a holding winch waits for the next one; a goal played on at
+    /// its rate does not wait, so it is the set-point one step back (one
+    /// step more lead made the turn's mean true tension error 0.116 N in
+    /// process against 0.069 N: docs/TASKS.md).
+    pub positions: Vec<f64>,
+    /// [m/s] (`CableLoop::setpoint_rates`; zero while stopped).
+    pub rates: Vec<f64>,
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct BaseOutputs {
     /// Winch set-points: paid-out lengths since power-on, as the winch
     /// state counts them [m] (none before the winches' state is known).
     pub winch: Option<Vec<f64>>,
+    /// With them, for a driver that plays its goal on between commands
+    /// (the simulator's): the goal at this step and its rate.
+    pub winch_goal: Option<WinchGoal>,
     pub cable_state: Option<CableStateOut>,
     /// After each step with new wheel odometry.
     pub odometry: Option<OdometryOut>,
@@ -1031,7 +1049,7 @@ impl BaseCore {
             // The winches hold the loop's set-points (not stepped while
             // stopped), the drive stops at once (a ramp is for driving).
             if self.measured.is_some() {
-                self.out.winch = Some(self.since_power_on(self.cable_loop.setpoints()));
+                self.hold_winches();
             }
             self.out.drive = Some((0.0, 0.0));
             self.last_speed = 0.0;
@@ -1071,6 +1089,16 @@ impl BaseCore {
             self.out.events.push(BaseEvent::Stopped(cause.clone()));
         }
         self.out.raised_stop = self.raised_stop;
+    }
+
+    /// The winches held at the loop's set-points, their goal standing.
+    fn hold_winches(&mut self) {
+        let held = self.since_power_on(self.cable_loop.setpoints());
+        self.out.winch_goal = Some(WinchGoal {
+            positions: held.clone(),
+            rates: vec![0.0; held.len()],
+        });
+        self.out.winch = Some(held);
     }
 
     /// While stopped: the cable state still goes out (no control).
@@ -1200,7 +1228,13 @@ impl BaseCore {
             }
             self.cable_loop.step_holding(dt).to_vec()
         };
-        self.out.winch = Some(self.since_power_on(&setpoints));
+        let winch = self.since_power_on(&setpoints);
+        let rates = self.cable_loop.setpoint_rates().to_vec();
+        self.out.winch_goal = Some(WinchGoal {
+            positions: winch.iter().zip(&rates).map(|(p, r)| p - r * dt).collect(),
+            rates,
+        });
+        self.out.winch = Some(winch);
         if fresh {
             let commanded = self.cable_loop.last_sequence().is_some();
             if commanded {

@@ -27,6 +27,11 @@ use crate::sim::{Scenario, SimError, Simulator, WinchCommand};
 use crate::task::site::Block;
 use crate::time::{Span, Stamp};
 
+/// How far behind the wall clock the simulator catches up a stall, step by
+/// step, each stamped with the time it stands for; beyond this it gives
+/// the time up (the sim node's pacing).
+pub const MAX_CATCH_UP: Span = Span::from_millis(500);
+
 /// The sim node's parameters (the world itself is the scenario file).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimNodeParams {
@@ -59,13 +64,29 @@ impl SimNodeParams {
     }
 }
 
-/// Winch set-points of one base: paid-out lengths [m].
+/// Winch set-points of one base: paid-out lengths [m], and their rates
+/// [m/s] (JointState velocity; empty: none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct WinchCommandIn {
     /// Group (base) index.
     pub base: usize,
     pub stamp: Stamp,
     pub positions: Vec<f64>,
+    pub rates: Vec<f64>,
+}
+
+/// A group's latest winch goal, played on at its rates: the winches' goal
+/// at `now` is positions + rates x (now - stamp), the age bounded by the
+/// command timeout, as a driver interpolates a trajectory between its
+/// points. A goal that stood between commands trailed a driving base by
+/// its speed x the commands' delivery jitter: at 0.12 m/s, 10 ms late is
+/// 1.2 mm, a newton on these cables (docs/TASKS.md).
+#[derive(Debug, Clone, PartialEq)]
+struct Goal {
+    stamp: Stamp,
+    /// Absolute paid-out lengths [m].
+    lengths: Vec<f64>,
+    rates: Vec<f64>,
 }
 
 /// Joint-space force control of a fixed-frame robot: a tension per cable.
@@ -264,6 +285,9 @@ pub struct SimCore {
     sim: Simulator,
     t_min: Vec<f64>,
     groups: Vec<Vec<usize>>,
+    /// Per group, the goal its winches play (None: none yet, or force
+    /// control).
+    goals: Vec<Option<Goal>>,
     counts_per_metre: f64,
     zero: Vec<i64>,
     truth_every: u64,
@@ -327,6 +351,7 @@ impl SimCore {
             t_min: robot.cables.iter().map(|c| c.tension_min).collect(),
             params,
             sim,
+            goals: vec![None; groups.len()],
             groups,
             truth_every,
             step: 0,
@@ -439,7 +464,9 @@ impl SimCore {
             for (c, &t) in cmd.efforts.iter().enumerate() {
                 self.sim.command_winch(c, WinchCommand::Tension(t))?;
             }
+            self.goals.iter_mut().for_each(|g| *g = None);
         }
+        self.play_goals(now)?;
         for d in inputs.drive {
             if d.base < self.sim.bases().len() {
                 self.sim.command_base(d.base, d.v, d.w)?;
@@ -490,8 +517,12 @@ impl SimCore {
     }
 
     fn take_winch_command(&mut self, cmd: &WinchCommandIn, now: Stamp) -> Result<(), SimError> {
+        // Stale: older than the timeout. A command stamped after the step
+        // is fresh (the simulator catching up a stall), unless beyond
+        // what it catches up (a wrong clock).
         let age = now - cmd.stamp;
-        if age.abs() > self.params.command_timeout {
+        let timeout = self.params.command_timeout;
+        if age > timeout || age < Span::ZERO - timeout - MAX_CATCH_UP {
             self.summary.stale_commands += 1;
             // One diagnostic a second at most: a burst is one event.
             if self.stale.hit(now) {
@@ -507,7 +538,10 @@ impl SimCore {
         };
         // Positions count from power-on, as the winch state's do (and as a
         // servo's goal counts from its start).
+        let rates_ok = cmd.rates.is_empty()
+            || (cmd.rates.len() == group.len() && cmd.rates.iter().all(|r| r.is_finite()));
         if cmd.positions.len() != group.len()
+            || !rates_ok
             || group
                 .iter()
                 .zip(&cmd.positions)
@@ -521,9 +555,35 @@ impl SimCore {
             return Ok(());
         }
         self.summary.winch_command_age.add(age.secs());
-        for (k, &c) in group.iter().enumerate() {
-            let length = self.sim.power_on_length(c) + cmd.positions[k];
-            self.sim.command_winch(c, WinchCommand::Length(length))?;
+        let lengths = (group.iter().zip(&cmd.positions))
+            .map(|(&c, v)| self.sim.power_on_length(c) + v)
+            .collect();
+        let rates = if cmd.rates.is_empty() {
+            vec![0.0; group.len()]
+        } else {
+            cmd.rates.clone()
+        };
+        self.goals[cmd.base] = Some(Goal {
+            stamp: cmd.stamp,
+            lengths,
+            rates,
+        });
+        Ok(())
+    }
+
+    /// Each group's goal at `now` to its winches (`Goal`).
+    fn play_goals(&mut self, now: Stamp) -> Result<(), SimError> {
+        // Ahead of the goal by the timeout at most (then it holds), behind
+        // it (catching up) by as much as is caught up.
+        let ahead = self.params.command_timeout.secs();
+        let behind = ahead + MAX_CATCH_UP.secs();
+        for (group, goal) in self.groups.iter().zip(&self.goals) {
+            let Some(g) = goal else { continue };
+            let age = (now - g.stamp).secs().clamp(-behind, ahead);
+            for (k, &c) in group.iter().enumerate() {
+                let length = (g.lengths[k] + g.rates[k] * age).max(1e-3);
+                self.sim.command_winch(c, WinchCommand::Length(length))?;
+            }
         }
         Ok(())
     }
@@ -731,6 +791,7 @@ mod tests {
             base: 0,
             stamp: stamp_at(0.0),
             positions: vec![1.0, 1.0],
+            rates: vec![],
         };
         let out = s
             .step(
@@ -749,6 +810,7 @@ mod tests {
             base: 1,
             stamp: stamp_at(0.5),
             positions: vec![f64::NAN, 1.0],
+            rates: vec![],
         };
         let out = s
             .step(
@@ -770,6 +832,7 @@ mod tests {
                 base: 2,
                 stamp: stamp_at(stamp),
                 positions: vec![0.0, 0.0],
+                rates: vec![],
             };
             let winch = std::slice::from_ref(&ok);
             let out = s.step(
@@ -789,6 +852,73 @@ mod tests {
             (age.mean - 0.002).abs() < 1e-9 && (age.max - 0.003).abs() < 1e-9,
             "{age:?}"
         );
+    }
+
+    /// A goal with rates is played on at them from its stamp for the
+    /// command timeout (0.1 s) at most, backwards too (a step the
+    /// simulator catches up, stamped before the newest command) for as
+    /// long as it catches up; bad rates and commands stamped beyond that
+    /// are refused.
+    #[test]
+    fn winch_goals_play_on_at_their_rates_within_the_command_timeout() {
+        let mut s = core();
+        let goal = |s: &SimCore, k: usize| match s.sim.winch_command(s.groups[2][k]) {
+            Some(WinchCommand::Length(l)) => l - s.sim.power_on_length(s.groups[2][k]),
+            other => panic!("{other:?}"),
+        };
+        let cmd = |stamp: f64, rates: Vec<f64>| WinchCommandIn {
+            base: 2,
+            stamp: stamp_at(stamp),
+            positions: vec![0.01, 0.02],
+            rates,
+        };
+        let ramp = cmd(0.5, vec![0.01, -0.02]);
+        let step = |s: &mut SimCore, winch: &[WinchCommandIn], now: f64| {
+            let inputs = SimInputs {
+                winch,
+                ..Default::default()
+            };
+            assert!(s.step(inputs, stamp_at(now)).unwrap().events.is_empty());
+        };
+        for (now, by) in [(0.5, 0.0), (0.55, 0.05), (0.2, -0.3), (0.9, 0.1)] {
+            let winch = if now == 0.5 {
+                std::slice::from_ref(&ramp)
+            } else {
+                &[]
+            };
+            step(&mut s, winch, now);
+            assert!((goal(&s, 0) - (0.01 + 0.01 * by)).abs() < 1e-12, "{now}");
+            assert!((goal(&s, 1) - (0.02 - 0.02 * by)).abs() < 1e-12, "{now}");
+        }
+        // Without rates a goal stands where it is.
+        step(&mut s, &[cmd(0.9, vec![])], 0.9);
+        step(&mut s, &[], 0.95);
+        assert!((goal(&s, 0) - 0.01).abs() < 1e-12 && (goal(&s, 1) - 0.02).abs() < 1e-12);
+        for bad in [vec![f64::NAN, 0.0], vec![0.01]] {
+            let out = s.step(
+                SimInputs {
+                    winch: &[cmd(0.95, bad)],
+                    ..Default::default()
+                },
+                stamp_at(0.95),
+            );
+            assert!(matches!(
+                out.unwrap().events[..],
+                [SimEvent::RejectedWinchCommand { base: 2, .. }]
+            ));
+        }
+        assert_eq!(s.summary().rejected_commands, 2);
+        let out = s.step(
+            SimInputs {
+                winch: &[cmd(1.66, vec![])],
+                ..Default::default()
+            },
+            stamp_at(0.95),
+        );
+        assert!(matches!(
+            out.unwrap().events[..],
+            [SimEvent::StaleCommand { base: 2, .. }]
+        ));
     }
 
     #[test]

@@ -574,6 +574,11 @@ impl Simulator {
         self.l0_power_on[winch]
     }
 
+    /// What winch `winch` is commanded to (None: no such winch).
+    pub fn winch_command(&self, winch: usize) -> Option<WinchCommand> {
+        self.winches.get(winch).map(|w| w.command)
+    }
+
     pub fn command_winch(&mut self, winch: usize, cmd: WinchCommand) -> Result<(), SimError> {
         let n = self.winches.len();
         let w = self.winches.get_mut(winch).ok_or(SimError::WrongSize {

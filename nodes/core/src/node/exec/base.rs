@@ -203,12 +203,21 @@ impl BaseNode {
 
     fn publish(&mut self, now: Stamp, out: &mut Outbox) {
         let o: &BaseOutputs = self.core.outputs();
-        if let Some(sp) = &o.winch {
-            match (&mut self.winches, self.at.winch_command) {
-                (Some(hw), _) => hw.write(sp, now),
-                (None, Some(port)) => out.publish(port, self.joints(now, sp, &[])),
-                (None, None) => {}
+        // Hardware holds each set-point until the next; the simulator's
+        // winches play the goal on at its rate (JointState velocity).
+        match (
+            &mut self.winches,
+            self.at.winch_command,
+            &o.winch,
+            &o.winch_goal,
+        ) {
+            (Some(hw), _, Some(sp), _) => hw.write(sp, now),
+            (None, Some(port), _, Some(goal)) => {
+                let mut msg = self.joints(now, &goal.positions, &[]);
+                msg.velocity.clone_from(&goal.rates);
+                out.publish(port, msg)
             }
+            _ => {}
         }
         if let (Some(port), Some(s)) = (self.at.winch_echo, self.read.states.last()) {
             out.publish(port, self.joints(now, &s.position, &s.effort));

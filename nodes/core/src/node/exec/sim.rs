@@ -152,6 +152,7 @@ impl SimNode {
                     base: b,
                     stamp: codec::stamp(&m.header.stamp),
                     positions: m.position,
+                    rates: m.velocity,
                 }));
             t.drive
                 .extend(inbox.take::<Twist>(g.cmd_vel).map(|m| DriveIn {
