@@ -449,6 +449,29 @@ fn bad_parameters_stop_a_node_with_file_line_and_field() {
     );
 }
 
+/// A node stopped and resumed (SIGSTOP, SIGCONT: a debugger attaching)
+/// loses rustdds's threads (their poll fails with EINTR) and with them
+/// DDS for good: it exits within 2 s naming them, to be restarted, instead
+/// of running on deaf and mute (docs/TASKS.md).
+#[test]
+fn a_node_whose_dds_threads_ended_exits_to_be_restarted() {
+    let _one = serial();
+    let script = "$TAUT sim --ros-args -p scenario:=params/scenarios/mcdpr_parked_hold.yaml > /dev/null &\n\
+                  pid=$!; sleep 3; kill -STOP $pid; sleep 0.1; kill -CONT $pid\n\
+                  for i in $(seq 20); do kill -0 $pid 2> /dev/null || break; sleep 0.1; done\n\
+                  kill -INT $pid 2> /dev/null; wait $pid; echo \"exit=$?\"";
+    let Some(out) = in_netns(script, &[]) else {
+        return;
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("exit=1"),
+        "{}\n{err}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(err.contains("RustDDS") && err.contains("ended"), "{err}");
+}
+
 /// The master's circle is checked as a path before it is drawn: one
 /// leaving the workspace stops the node naming its parameter, and a live
 /// set to one is refused with the reason while a good one is taken.

@@ -5,6 +5,7 @@
 pub mod action;
 pub mod args;
 pub mod convert;
+pub mod dds_threads;
 pub mod lifecycle_client;
 pub mod lifecycle_server;
 pub mod logging;

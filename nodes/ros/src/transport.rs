@@ -209,7 +209,14 @@ pub fn spin<N: Node>(
     }
     let t = exec.transport().ros().now();
     exec.start(slot, node, t);
+    let mut dds = crate::dds_threads::DdsThreads::new();
     while !should_stop(&stop) {
+        // Ctrl-C's handler may interrupt one of those threads' poll too.
+        if let Err(e) = dds.check()
+            && !should_stop(&stop)
+        {
+            return Err(e);
+        }
         let behind = Span::from_secs(pace.behind().as_secs_f64());
         let t = exec.transport().ros().now() - behind;
         if let Some(server) = &mut lifecycle {
