@@ -242,11 +242,10 @@ fn carried(file: &str, duration: u32) -> Option<Value> {
 }
 
 /// A carried task's run metrics: the EE within `max_error` [m] of its plan,
-/// the bases' estimates within `max_localization` [m] of the truth of the
-/// nearest simulator step (they fuse the drive's integrated pose: 1.0-3.6
-/// mm, a step's travel of a driving base among it; 5.0-6.5 mm on the turn
-/// and 6-15 mm on the L by their twists alone: docs/TASKS.md), every true
-/// tension in [0.5, 5] N, none slack, no base tipping.
+/// the bases' estimates within `max_localization` [m] of the truth at
+/// their stamps (they fuse the drive's integrated pose; before, 5.0-6.5 mm
+/// on the turn and 6-15 mm on the L by their twists alone: docs/TASKS.md),
+/// every true tension in [0.5, 5] N, none slack, no base tipping.
 fn assert_carried_safely(m: &Value, max_error: f64, max_localization: f64) {
     assert!(f(&m["ee_tracking_error"]["max"]) <= max_error, "{m}");
     assert!(f(&m["localization_error_max"]) <= max_localization, "{m}");

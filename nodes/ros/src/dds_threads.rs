@@ -14,22 +14,27 @@ use crate::runtime::RosError;
 /// How often the threads are counted.
 const EVERY: Duration = Duration::from_secs(1);
 
-/// The names (`comm`, 15 bytes) of this process's threads that rustdds
-/// started, from /proc/self/task (empty where there is no /proc).
-fn dds_threads() -> Vec<String> {
+/// rustdds names its threads "RustDDS Participant ...", "RustDDS
+/// discovery ...".
+const RUSTDDS: &str = "RustDDS";
+
+/// The names (`comm`, 15 bytes) of this process's threads whose names
+/// start with `prefix`, from /proc/self/task (empty where there is none).
+fn threads(prefix: &str) -> Vec<String> {
     let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
         return Vec::new();
     };
     let mut names: Vec<String> = tasks
         .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
         .map(|n| n.trim_end().to_string())
-        .filter(|n| n.starts_with("RustDDS"))
+        .filter(|n| n.starts_with(prefix))
         .collect();
     names.sort();
     names
 }
 
 pub struct DdsThreads {
+    prefix: &'static str,
     /// Those running when the watch started.
     expected: Vec<String>,
     next: Instant,
@@ -38,8 +43,13 @@ pub struct DdsThreads {
 impl DdsThreads {
     /// Takes the threads running now as the ones to keep.
     pub fn new() -> Self {
+        Self::of(RUSTDDS)
+    }
+
+    fn of(prefix: &'static str) -> Self {
         Self {
-            expected: dds_threads(),
+            prefix,
+            expected: threads(prefix),
             next: Instant::now() + EVERY,
         }
     }
@@ -51,7 +61,7 @@ impl DdsThreads {
             return Ok(());
         }
         self.next = now + EVERY;
-        let mut running = dds_threads();
+        let mut running = threads(self.prefix);
         let gone: Vec<&String> = (self.expected.iter())
             .filter(|name| match running.iter().position(|r| r == *name) {
                 Some(i) => {
@@ -81,34 +91,48 @@ impl Default for DdsThreads {
 mod tests {
     use super::*;
 
-    /// A thread named as rustdds's that ends is found out at the next
-    /// check; the threads that stay are not.
+    /// A thread of the watched names that ends is found out at the next
+    /// check; the threads that stay are not. (Names of this test's own:
+    /// other tests' DDS threads come and go in this process.)
     #[test]
-    fn a_dds_thread_that_ends_is_an_error() {
-        let (stop, stopped) = std::sync::mpsc::channel::<()>();
-        let keep = std::thread::Builder::new()
-            .name("RustDDS keep".into())
-            .spawn(move || stopped.recv().ok())
-            .unwrap();
-        let (go, gone) = std::sync::mpsc::channel::<()>();
-        let end = std::thread::Builder::new()
-            .name("RustDDS end".into())
-            .spawn(move || gone.recv().ok())
-            .unwrap();
-        let mut watch = DdsThreads::new();
-        assert!(
-            watch.expected.iter().any(|n| n == "RustDDS end"),
-            "{:?}",
-            watch.expected
-        );
+    fn a_watched_thread_that_ends_is_an_error() {
+        // Each thread names itself as it starts: it says when it runs.
+        let start = |name: &str| {
+            let (ready, started) = std::sync::mpsc::channel::<()>();
+            let (stop, stopped) = std::sync::mpsc::channel::<()>();
+            let handle = std::thread::Builder::new()
+                .name(name.into())
+                .spawn(move || {
+                    ready.send(()).unwrap();
+                    stopped.recv().ok()
+                })
+                .unwrap();
+            started.recv().unwrap();
+            (stop, handle)
+        };
+        let (stop_keep, keep) = start("TautWatch keep");
+        let (stop_end, end) = start("TautWatch end");
+        // A thread's name shows in /proc a moment after it is set (seen
+        // missing once in a suite run): wait for both, a second at most.
+        for _ in 0..100 {
+            if threads("TautWatch").len() == 2 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let mut watch = DdsThreads::of("TautWatch");
+        assert_eq!(watch.expected, ["TautWatch end", "TautWatch keep"]);
         watch.next = Instant::now();
         watch.check().unwrap();
-        go.send(()).unwrap();
+        stop_end.send(()).unwrap();
         end.join().unwrap();
         watch.next = Instant::now();
         let e = watch.check().unwrap_err().to_string();
-        assert!(e.contains("\"RustDDS end\"") && !e.contains("keep"), "{e}");
-        stop.send(()).unwrap();
+        assert!(
+            e.contains("\"TautWatch end\"") && !e.contains("keep"),
+            "{e}"
+        );
+        stop_keep.send(()).unwrap();
         keep.join().unwrap();
     }
 }
