@@ -583,11 +583,12 @@ fn a_bag_played_with_clock_runs_the_calibration_node_on_the_bags_time() {
                 && l["msg"].as_str().unwrap().starts_with("estimated:")
         })
         .unwrap_or_else(|| panic!("no estimate in /rosout: {seen}"));
-    // The bag's last /clock is at most one tick before its end: at --rate
-    // 25 a 100 Hz clock steps 0.25 s of bag time. Today is far from it.
+    // The player's clock stands at the bag's last message for its tail
+    // (a 100 Hz clock at --rate 25 otherwise steps 0.25 s of bag time, and
+    // best effort may lose the last ticks). Today is far from it.
     let stamp = f(&estimated["stamp"]);
     assert!(
-        stamp <= end + 1e-6 && stamp > end - 0.25 - 0.05,
+        (stamp - end).abs() < 1e-3,
         "stamped {stamp}, the bag ends at {end}"
     );
     let wall = std::time::SystemTime::now()

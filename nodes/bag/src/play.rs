@@ -222,6 +222,7 @@ pub fn play(
     sleep_unless_stopped(opts.delay, stop);
     let topics: Vec<&str> = writers.keys().map(String::as_str).collect();
     let mut published = 0u64;
+    let mut position = from;
     let mut loops = 0u64;
     let span = (until - from).max(1) as f64;
     'outer: loop {
@@ -258,12 +259,7 @@ pub fn play(
                     // Never past the message still to come (the sleep's
                     // step is up to 5 ms of wall time, x the rate of bag
                     // time): the last /clock is then the bag's end at most.
-                    let at = bag_now.min(m.log_time_ns);
-                    let stamp = Time {
-                        sec: (at / 1_000_000_000) as i32,
-                        nanosec: (at % 1_000_000_000) as u32,
-                    };
-                    writer.write(RawCdr(crate::cdr::encode(&Clock { clock: stamp })), None)?;
+                    write_clock(writer, bag_now.min(m.log_time_ns))?;
                 }
                 // Paused or between distant messages: the caller still
                 // hears every 100 ms (its status line, the pause services).
@@ -291,6 +287,7 @@ pub fn play(
                 std::thread::sleep(wait.min(Duration::from_millis(5)));
             }
             writers[&m.channel.topic].write(RawCdr(m.data), Some(m.publish_time_ns))?;
+            position = m.log_time_ns;
             published += 1;
             sent_this_loop += 1;
             if last_progress.elapsed() >= Duration::from_millis(100) {
@@ -316,9 +313,31 @@ pub fn play(
             break;
         }
     }
-    // Reliable readers get the tail before the writers go away.
-    sleep_unless_stopped(Duration::from_millis(300), stop);
+    // Reliable readers get the tail before the writers go away, and the
+    // clock stands at the last message meanwhile: /clock is best effort,
+    // so a lone last tick lost on a busy machine would leave its readers
+    // up to a few ticks behind the bag's end.
+    let tail = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < tail && !stop.load(Ordering::Relaxed) {
+        let step = match &clock {
+            Some((writer, period)) => {
+                write_clock(writer, position)?;
+                *period
+            }
+            None => Duration::from_millis(10),
+        };
+        std::thread::sleep(step.min(tail.saturating_duration_since(Instant::now())));
+    }
     Ok(published)
+}
+
+fn write_clock(writer: &RawWriter, at_ns: i64) -> Result<(), BagError> {
+    let clock = Time {
+        sec: (at_ns / 1_000_000_000) as i32,
+        nanosec: (at_ns % 1_000_000_000) as u32,
+    };
+    writer.write(RawCdr(crate::cdr::encode(&Clock { clock })), None)?;
+    Ok(())
 }
 
 fn sleep_unless_stopped(d: Duration, stop: &AtomicBool) {
