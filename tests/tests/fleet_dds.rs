@@ -134,12 +134,15 @@ fn the_fleet_over_dds_gives_the_in_process_figures() {
 }
 
 /// `taut fleet run --task`: the square over DDS through the master's
-/// /follow_path, to its last corner, with the in-process run's figures
-/// (docs/TASKS.md: in process 1.09 / 1.69 mm, DDS 0.84 / 1.30 mm).
+/// /follow_path, to its last corner, on the default scenario (its bases
+/// misplaced, unknown to the master) with every node's defaults: within
+/// the issue's 1 / 3 mm (docs/TASKS.md: in process 0.82 / 1.22 mm, DDS
+/// 0.50 / 0.84 mm; 3.14 / 4.70 mm over DDS without the master's pose
+/// feedback).
 #[test]
 fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
     let Some(run) = fleet_task(
-        "$TAUT fleet run --scenario params/scenarios/mcdpr_exact_geometry.yaml \
+        "$TAUT fleet run --scenario params/scenarios/mcdpr_parked_hold.yaml \
          --task params/tasks/square.yaml --duration 60",
     ) else {
         return;
@@ -152,8 +155,8 @@ fn the_fleet_over_dds_follows_a_task_to_its_last_pose() {
     let m = &run["metrics"];
     let span = f(&m["end"]) - f(&m["start"]);
     assert!(span > 20.0 && span < 30.0, "{m}");
-    assert!(f(&m["ee_tracking_error"]["mean"]) < 1.5e-3, "{m}");
-    assert!(f(&m["ee_tracking_error"]["max"]) < 3e-3, "{m}");
+    assert!(f(&m["ee_tracking_error"]["mean"]) <= 1e-3, "{m}");
+    assert!(f(&m["ee_tracking_error"]["max"]) <= 3e-3, "{m}");
     assert!(f(&m["min_true_tension"]) >= 0.5, "{m}");
     assert!(f(&m["max_true_tension"]) <= 5.0, "{m}");
     assert!(f(&m["mean_abs_tension_error"]) < 0.03, "{m}");

@@ -313,22 +313,31 @@ pub fn play(
             break;
         }
     }
-    // Reliable readers get the tail before the writers go away, and the
-    // clock stands at the last message meanwhile: /clock is best effort,
-    // so a lone last tick lost on a busy machine would leave its readers
-    // up to a few ticks behind the bag's end.
-    let tail = Instant::now() + Duration::from_millis(300);
-    while Instant::now() < tail && !stop.load(Ordering::Relaxed) {
-        let step = match &clock {
+    tail(clock.as_ref(), position, stop)?;
+    Ok(published)
+}
+
+/// Reliable readers get the tail before the writers go away, and the
+/// clock stands at the last message (`position`) meanwhile: /clock is best
+/// effort, so a lone last tick lost on a busy machine would leave its
+/// readers up to a few ticks behind the bag's end.
+fn tail(
+    clock: Option<&(RawWriter, Duration)>,
+    position: i64,
+    stop: &AtomicBool,
+) -> Result<(), BagError> {
+    let end = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < end && !stop.load(Ordering::Relaxed) {
+        let step = match clock {
             Some((writer, period)) => {
                 write_clock(writer, position)?;
                 *period
             }
             None => Duration::from_millis(10),
         };
-        std::thread::sleep(step.min(tail.saturating_duration_since(Instant::now())));
+        std::thread::sleep(step.min(end.saturating_duration_since(Instant::now())));
     }
-    Ok(published)
+    Ok(())
 }
 
 fn write_clock(writer: &RawWriter, at_ns: i64) -> Result<(), BagError> {

@@ -69,6 +69,10 @@ pub struct RunArgs {
     /// default: 0.05; docs/TASKS.md has what a slower one gives a task).
     #[arg(long)]
     htlca_tau: Option<f64>,
+    /// Time constant of the master's EE pose feedback from the cables'
+    /// lengths [s] (0: off; the master's default).
+    #[arg(long)]
+    ee_feedback_tau: Option<f64>,
     /// Directory for each node's stderr log.
     #[arg(long)]
     logs: Option<PathBuf>,
@@ -503,6 +507,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         control_time,
         no_htlca,
         htlca_tau,
+        ee_feedback_tau,
         task,
         ..
     } = cmd;
@@ -530,6 +535,7 @@ fn setup(cmd: &RunArgs) -> Result<(Robot, FleetParams), Failure> {
         hold_time: *hold_time,
         control_time: *control_time,
         htlca_tau: *htlca_tau,
+        ee_feedback_tau: *ee_feedback_tau,
         // The nodes run on the wall clock: the bases stay parked.
         paths: false,
         ..Default::default()

@@ -29,6 +29,10 @@ pub struct Overrides {
     /// Integral time constant of HTLCA [s] (the base's default: 0.05).
     #[arg(long)]
     htlca_tau: Option<f64>,
+    /// Time constant of the master's EE pose feedback from the cables'
+    /// lengths [s] (0: off; the master's default).
+    #[arg(long)]
+    ee_feedback_tau: Option<f64>,
     /// Bound of HTLCA's length correction [m].
     #[arg(long)]
     htlca_max_correction: Option<f64>,
@@ -240,6 +244,7 @@ fn simulate_traced(
         hold_time: o.hold_time,
         control_time: o.control_time,
         htlca_tau: o.htlca_tau,
+        ee_feedback_tau: o.ee_feedback_tau,
         htlca_max_correction: o.htlca_max_correction,
         htlca_ramp_time: o.htlca_ramp_time,
         htlca_drive_memory: o.htlca_drive_memory,

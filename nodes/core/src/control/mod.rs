@@ -4,6 +4,7 @@
 
 pub mod assumed_pose;
 pub mod cable_loop;
+pub mod ee_feedback;
 pub mod friction;
 pub mod htlca;
 pub mod path;

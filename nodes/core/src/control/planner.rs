@@ -4,11 +4,13 @@
 //! reachable or not wrench-feasible is refused, and the caller keeps sending
 //! the last good plan.
 
-use nalgebra::Matrix6xX;
+use nalgebra::{Matrix6xX, MatrixXx6, Vector3};
 
 use crate::error::Error;
 use crate::model::statics::gravity_wrench;
-use crate::model::{CableState, EulerConvention, PlanarPose, Pose, Robot, structure_matrix_into};
+use crate::model::{
+    CableState, EulerConvention, PlanarPose, Pose, Robot, euler_rate_matrix, structure_matrix_into,
+};
 use crate::tda::{Method, Problem, Solution, TdaSolver};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -210,6 +212,16 @@ impl Planner {
             }
         }
         Ok(())
+    }
+
+    /// The cables' length Jacobian dl/dzeta at the last pose planned (its
+    /// Euler angles `euler`), n x 6.
+    pub fn length_jacobian(&self, euler: [f64; 3]) -> MatrixXx6<f64> {
+        let h = euler_rate_matrix(&Vector3::from(euler), self.conv);
+        let mut dl = MatrixXx6::zeros(self.cables.len());
+        let mut dsigma = MatrixXx6::zeros(self.cables.len());
+        crate::model::kinematics::jacobians_into(&self.cables, &h, &mut dl, &mut dsigma);
+        dl
     }
 
     /// Indices of the cables of base `b` (in the robot file's order).

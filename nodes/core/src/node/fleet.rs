@@ -43,6 +43,8 @@ pub struct FleetOptions {
     pub hold_time: Option<f64>,
     pub control_time: Option<f64>,
     pub htlca_tau: Option<f64>,
+    /// The master's EE pose feedback time constant (0: off).
+    pub ee_feedback_tau: Option<f64>,
     pub htlca_max_correction: Option<f64>,
     pub htlca_ramp_time: Option<f64>,
     pub htlca_drive_memory: Option<f64>,
@@ -111,6 +113,7 @@ pub fn fleet_params(
         ("circle.period", opts.period),
         ("hold_time", opts.hold_time),
         ("control_time", opts.control_time),
+        ("ee_feedback_tau", opts.ee_feedback_tau),
     ];
     master.extend(optional.iter().filter_map(|(k, v)| v.map(|v| double(k, v))));
     let p = &scenario.params;

@@ -22,6 +22,7 @@ use super::task_run::{
 };
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::assumed_pose::Assumed;
+use crate::control::ee_feedback::EeFeedback;
 use crate::control::path::{Drive, Waypoint, follow, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
@@ -115,6 +116,10 @@ pub struct MasterParams {
     /// TF: the fixed frame and the EE's (`frames.world`, `frames.ee`).
     pub frame_world: String,
     pub frame_ee: String,
+    /// Time constant [s] of the EE's pose feedback from the cables'
+    /// lengths (`control::ee_feedback`; 0: off): the plans' pose moves
+    /// until the lengths put the EE at its reference.
+    pub ee_feedback_tau: f64,
 }
 
 impl MasterParams {
@@ -207,6 +212,7 @@ impl MasterParams {
         let drive = super::drive_params(&r)?;
         let frame_world = frame_name(&r, "frames.world", "world")?;
         let frame_ee = frame_name(&r, "frames.ee", "ee")?;
+        let ee_feedback_tau = r.f64_in("ee_feedback_tau", 1.0, 0.0, 1e3)?;
         r.finish()?;
         Ok(Self {
             robot,
@@ -224,6 +230,7 @@ impl MasterParams {
             drive,
             frame_world,
             frame_ee,
+            ee_feedback_tau,
         })
     }
 }
@@ -248,6 +255,8 @@ pub struct OdometryIn {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CableStateIn {
     pub base: usize,
+    /// When the lengths were measured.
+    pub stamp: Stamp,
     pub tensions: Vec<f64>,
     pub lengths: Vec<f64>,
 }
@@ -567,6 +576,11 @@ pub struct MasterCore {
     start_lengths: Vec<Option<f64>>,
     /// Per cable: the geometric length last heard.
     lengths: Vec<Option<f64>>,
+    /// The EE's pose from those lengths against the reference, and the
+    /// plans' offset that takes it there.
+    feedback: EeFeedback,
+    /// The pose the last plan was made at (the reference and the offset).
+    last_planned: [f64; 6],
     /// When pretensioning began (every cable heard, or none in time).
     ramp_start: Option<Stamp>,
     pretensioned: bool,
@@ -640,6 +654,7 @@ impl MasterCore {
             .collect();
         let last_reference = params.circle.pose(0.0);
         let faded_from = params.circle;
+        let feedback = EeFeedback::new(n_cables, params.ee_feedback_tau);
         Ok(Self {
             params,
             robot,
@@ -663,6 +678,8 @@ impl MasterCore {
             start_tensions: vec![None; n_cables],
             start_lengths: vec![None; n_cables],
             lengths: vec![None; n_cables],
+            feedback,
+            last_planned: last_reference,
             ramp_start: None,
             tensions: vec![None; n_cables],
             estimating: vec![false; nb],
@@ -1211,6 +1228,16 @@ impl MasterCore {
         }
     }
 
+    /// Where the EE is, near `reference`: by the pose feedback's error
+    /// (the lengths' change since the start) while it runs, else fitted to
+    /// the lengths (off by the geometry's error: 5 mm on misplaced bases).
+    fn ee_estimate(&self, reference: &[f64; 6]) -> Option<[f64; 6]> {
+        match self.feedback.error() {
+            Some(d) => Some(std::array::from_fn(|k| reference[k] + d[k])),
+            None => self.estimated_pose(reference),
+        }
+    }
+
     /// The EE's pose from the cables' lengths last heard (None: not all
     /// heard, or no fit).
     fn estimated_pose(&self, guess: &[f64; 6]) -> Option<[f64; 6]> {
@@ -1241,7 +1268,7 @@ impl MasterCore {
         );
         let pose_index = task.pose_index(time);
         if done {
-            let pose = self.estimated_pose(&reference).unwrap_or(reference);
+            let pose = self.ee_estimate(&reference).unwrap_or(reference);
             self.out.task_update = Some(TaskUpdate::Finished {
                 canceled,
                 time,
@@ -1260,7 +1287,7 @@ impl MasterCore {
         {
             self.task_feedback = Some(now);
             let tracking_error = self
-                .estimated_pose(&reference)
+                .ee_estimate(&reference)
                 .map_or(f64::NAN, |e| position_distance(&e, &reference));
             self.out.task_update = Some(TaskUpdate::Feedback {
                 time,
@@ -1426,10 +1453,14 @@ impl MasterCore {
         let predicted = self.predicted(now);
         self.planner
             .set_margin(self.task.as_ref().map_or(0.0, |run| run.bounds.margin));
-        match self.planner.plan(&reference, &predicted)? {
+        let planned = self.with_feedback(&reference, now);
+        match self.planner.plan(&planned, &predicted)? {
             Ok(plan) => {
+                let due = now + Span::from_secs(self.params.control_time);
+                self.feedback.planned(due, &plan.lengths);
                 self.last_plan = Some(plan);
-                self.last_assumed = self.assumed(&reference, &predicted);
+                self.last_planned = planned;
+                self.last_assumed = self.assumed(&planned, &predicted);
                 self.last_reference = reference;
                 self.out.reference = Some(reference_now);
                 if let Some(Progress {
@@ -1512,6 +1543,32 @@ impl MasterCore {
         Ok(&self.out)
     }
 
+    /// The pose to plan `reference` at: moved by the EE's pose feedback
+    /// once the cables are tensioned and the trajectory runs (a stopped or
+    /// frozen fleet's winches do not follow the plans), while every base
+    /// stands where it stood at the start. A base that drives counts its
+    /// odometry's error into the lengths' change (mcdpr_moving's dead
+    /// reckoning, 7 cm: the EE 11.6 / 25.7 mm off with the feedback, 5.9 /
+    /// 9.2 mm without); from then on the offset stands.
+    fn with_feedback(&mut self, reference: &[f64; 6], now: Stamp) -> [f64; 6] {
+        if self.params.ee_feedback_tau <= 0.0 {
+            return *reference;
+        }
+        if self.paths.iter().any(|p| !p.is_empty()) {
+            self.feedback.stop();
+        }
+        let integrate = self.pretensioned && !self.emergency_stop && self.frozen_since.is_none();
+        let euler = [
+            self.last_planned[3],
+            self.last_planned[4],
+            self.last_planned[5],
+        ];
+        let jacobian = self.planner.length_jacobian(euler);
+        self.feedback.update(now, &jacobian, integrate);
+        let offset = self.feedback.offset();
+        std::array::from_fn(|k| reference[k] + offset[k])
+    }
+
     fn take_emergency_stop(&mut self, engaged: bool, now: Stamp) {
         if engaged == self.emergency_stop {
             return;
@@ -1544,6 +1601,7 @@ impl MasterCore {
             for (&c, &l) in self.groups[s.base].iter().zip(&s.lengths) {
                 if l.is_finite() && l > 0.0 {
                     self.lengths[c] = Some(l);
+                    self.feedback.hear(c, s.stamp, l);
                     if before {
                         self.start_lengths[c] = Some(l);
                     }
@@ -2340,6 +2398,77 @@ mod tests {
         assert!(!m.cancel_task(stamp_at(4.2)));
     }
 
+    /// Steps a master whose EE stands 3 mm off in x from where it plans it
+    /// from 1 s on (its tensions balance it there), the cables heard 10 ms
+    /// after their plan's due time; the master's planned x at 6 s and the
+    /// feedback's error then.
+    fn crept(extra: &[(&str, ParamValue)]) -> (f64, Option<[f64; 6]>) {
+        let robot = robot();
+        let mut g = vec![("circle.radius", ParamValue::Double(0.0))];
+        g.extend(extra.iter().cloned());
+        let mut m = MasterCore::new(params(&g).unwrap(), robot.clone()).unwrap();
+        let mut planned: Vec<(f64, Vec<f64>, [f64; 6])> = Vec::new();
+        for k in 0..600 {
+            let t = k as f64 * 0.01;
+            let all: Vec<OdometryIn> = (0..4).map(|b| odometry(b, t, &robot)).collect();
+            let heard_at = t - 0.01;
+            let states: Vec<CableStateIn> = match planned
+                .iter()
+                .find(|(due, _, _)| (due - heard_at).abs() < 1e-6)
+            {
+                None => Vec::new(),
+                Some((_, lengths, pose)) => {
+                    let creep = if t >= 1.0 { 0.003 } else { 0.0 };
+                    let j = m.planner.length_jacobian([pose[3], pose[4], pose[5]]);
+                    (m.groups.iter().enumerate())
+                        .map(|(b, cables)| CableStateIn {
+                            base: b,
+                            stamp: stamp_at(heard_at),
+                            tensions: vec![2.5; cables.len()],
+                            lengths: cables
+                                .iter()
+                                .map(|&c| lengths[c] + j[(c, 0)] * creep)
+                                .collect(),
+                        })
+                        .collect()
+                }
+            };
+            let inputs = MasterInputs {
+                odometry: &all,
+                cable_states: &states,
+                ..Default::default()
+            };
+            m.step(inputs, stamp_at(t)).unwrap();
+            let plan = m.last_plan.as_ref().unwrap();
+            planned.push((
+                t + m.params.control_time,
+                plan.lengths.clone(),
+                m.last_planned,
+            ));
+        }
+        (m.last_planned[0] - m.last_reference[0], m.feedback.error())
+    }
+
+    /// The lengths' change since the start says where the EE went: the
+    /// master plans 3 mm the other way within its time constant (1 s: 5 of
+    /// them), and the EE is back at its reference by its lengths; with a
+    /// base on a path the loop stays off (its odometry's error would pass
+    /// for the EE's).
+    #[test]
+    fn the_plan_moves_until_the_lengths_put_the_ee_at_its_reference() {
+        let (shift, error) = crept(&[]);
+        assert!((shift + 0.003).abs() < 1e-4, "{shift}");
+        assert!(
+            error.unwrap()[..3].iter().all(|v| v.abs() < 1e-4),
+            "{error:?}"
+        );
+        let (shift, _) = crept(&[("ee_feedback_tau", ParamValue::Double(0.0))]);
+        assert_eq!(shift, 0.0);
+        let path = ParamValue::DoubleArray(vec![0.0, 0.8, -0.8, 2.356, 100.0, 0.9, -0.8, 2.356]);
+        let (shift, error) = crept(&[("base_paths.base_1", path)]);
+        assert_eq!((shift, error), (0.0, None));
+    }
+
     #[test]
     fn pretensioning_ramps_from_the_measured_cables_and_waits_for_the_band() {
         for htlca in [false, true] {
@@ -2364,6 +2493,7 @@ mod tests {
             (0..4)
                 .map(|b| CableStateIn {
                     base: b,
+                    stamp: Stamp::from_secs(0.0),
                     tensions: vec![0.3, 0.3],
                     lengths: vec![t, t],
                 })
@@ -2417,6 +2547,7 @@ mod tests {
         let states: Vec<CableStateIn> = (0..4)
             .map(|b| CableStateIn {
                 base: b,
+                stamp: Stamp::from_secs(0.0),
                 tensions: vec![1.5, 1.5],
                 lengths: vec![1.0, 1.0],
             })
@@ -2474,6 +2605,7 @@ mod tests {
         let in_band: Vec<CableStateIn> = (0..4)
             .map(|b| CableStateIn {
                 base: b,
+                stamp: Stamp::from_secs(0.0),
                 tensions: vec![2.0, 2.0],
                 lengths: vec![1.0, 1.0],
             })

@@ -137,6 +137,7 @@ impl MasterNode {
             if let Some(m) = inbox.newest::<taut_msgs::JointState>(p.cable_state) {
                 t.cable_states.push(CableStateIn {
                     base: b,
+                    stamp: codec::stamp(&m.header.stamp),
                     tensions: m.effort,
                     lengths: m.position,
                 });

@@ -1,0 +1,300 @@
+//! The EE's pose feedback from the cables' lengths: the master plans at the
+//! reference plus an offset that integrates where the cables' lengths put
+//! the EE against the reference.
+//!
+//! Why: under the bases' tension loops the EE goes where the TDA's tensions
+//! balance it on the TRUE geometry, and the TDA is computed on the nominal
+//! one: bases misplaced by ~5 mm (the HTLCA paper's case) let the EE creep
+//! 3-6 mm off a task (docs/TASKS.md). The winches see it: their lengths
+//! count from the nominal lengths at the home pose (`WinchZero::Nominal`,
+//! homed against the model), so the lengths' least-squares pose change is
+//! the EE's, up to the model's error in the lengths' change along the way
+//! (the length Jacobian's, a percent of the distance from home).
+//!
+//! Each cable's geometric length (the base's `cable_state`, stretched by
+//! its tension) is compared with the length planned for the time it is
+//! stamped with (interpolated between the plans' due times), and the
+//! differences e give the EE's pose against its reference by least squares
+//! on the length Jacobian J (dl/dzeta, [HTLCA Eq. 1] differentiated):
+//! d = (J^T J)^-1 J^T e. The offset moves by -d dt / tau; at rest it
+//! stands where the TDA's tensions balance the EE at its reference.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DVector, MatrixXx6};
+
+use crate::time::{Span, Stamp};
+
+/// A length older than this is not used (a silent base: no feedback).
+const FRESH: Span = Span::from_millis(250);
+/// Plans are kept this long after their due time.
+const KEPT: Span = Span::from_millis(1000);
+/// The offset stays within this per axis [m] (a cable heard wrong must not
+/// carry the EE away: the loop corrects millimetres).
+pub const MAX_SHIFT: f64 = 0.02;
+
+#[derive(Debug, Clone)]
+struct Planned {
+    due: Stamp,
+    lengths: Vec<f64>,
+    /// The offset the lengths were planned with.
+    offset: [f64; 6],
+}
+
+#[derive(Debug, Clone)]
+pub struct EeFeedback {
+    /// Time constant of the loop [s].
+    tau: f64,
+    planned: VecDeque<Planned>,
+    /// Per cable: the geometric length last heard and its stamp.
+    heard: Vec<Option<(Stamp, f64)>>,
+    offset: [f64; 6],
+    last: Option<Stamp>,
+    /// The length differences first heard, where the EE stood at its
+    /// reference (the fleet powers on holding it at home): what the
+    /// lengths differ by there is the geometry's, not the EE's.
+    zero: Option<DVector<f64>>,
+    error: Option<[f64; 6]>,
+}
+
+impl EeFeedback {
+    pub fn new(cables: usize, tau: f64) -> Self {
+        Self {
+            tau,
+            planned: VecDeque::new(),
+            heard: vec![None; cables],
+            offset: [0.0; 6],
+            last: None,
+            zero: None,
+            error: None,
+        }
+    }
+
+    /// The loop stops for good, its offset standing (the bases drove: the
+    /// lengths' zero no longer holds).
+    pub fn stop(&mut self) {
+        self.tau = 0.0;
+    }
+
+    /// What the reference is moved by for the plan [m, rad] (zeta's order).
+    pub fn offset(&self) -> [f64; 6] {
+        self.offset
+    }
+
+    pub fn hear(&mut self, cable: usize, stamp: Stamp, length: f64) {
+        if let Some(h) = self.heard.get_mut(cable)
+            && length.is_finite()
+        {
+            *h = Some((stamp, length));
+        }
+    }
+
+    /// The plan sent for `due`, made with the current offset.
+    pub fn planned(&mut self, due: Stamp, lengths: &[f64]) {
+        if self.planned.back().is_some_and(|p| p.due >= due) {
+            self.planned.clear();
+        }
+        self.planned.push_back(Planned {
+            due,
+            lengths: lengths.to_vec(),
+            offset: self.offset,
+        });
+        while self.planned.front().is_some_and(|p| due - p.due > KEPT) {
+            self.planned.pop_front();
+        }
+    }
+
+    /// One step at `now` with `jacobian` (dl/dzeta at the reference): the
+    /// EE's pose against the reference where every cable was heard lately
+    /// and planned for, and, with `integrate`, the offset moved by it.
+    /// None (the offset stands): a cable not heard, stale, or out of the
+    /// plans' times, or the loop stopped.
+    pub fn update(
+        &mut self,
+        now: Stamp,
+        jacobian: &MatrixXx6<f64>,
+        integrate: bool,
+    ) -> Option<[f64; 6]> {
+        let dt = self.last.map_or(0.0, |l| (now - l).secs().clamp(0.0, 0.1));
+        self.last = Some(now);
+        self.error = None;
+        let n = self.heard.len();
+        if jacobian.nrows() != n || self.tau <= 0.0 {
+            return None;
+        }
+        let mut e = DVector::zeros(n);
+        for (c, h) in self.heard.iter().enumerate() {
+            let (stamp, length) = (*h)?;
+            if now - stamp > FRESH {
+                return None;
+            }
+            let (planned, offset) = self.planned_at(c, stamp)?;
+            // The length planned at the reference itself: the plan's, less
+            // the offset's share (linear: millimetres).
+            let shift: f64 = (0..6).map(|k| jacobian[(c, k)] * offset[k]).sum();
+            e[c] = length - (planned - shift);
+        }
+        let zero = self.zero.get_or_insert_with(|| e.clone());
+        e -= &*zero;
+        let d = jacobian.clone().svd(true, true).solve(&e, 1e-9).ok()?;
+        let d: [f64; 6] = std::array::from_fn(|k| d[k]);
+        self.error = Some(d);
+        if !integrate {
+            return Some(d);
+        }
+        let gain = dt / self.tau;
+        // The position only: the orientation is solved for (so that its
+        // error does not pass for the position's) but left to the plan,
+        // anchors a few centimetres apart determine it poorly (0.03 rad
+        // from millimetres of the lengths' model error on the square, the
+        // least true tension 1.57 N against 1.70 N without it).
+        for (o, d) in self.offset.iter_mut().zip(&d).take(3) {
+            *o = (*o - gain * d).clamp(-MAX_SHIFT, MAX_SHIFT);
+        }
+        Some(d)
+    }
+
+    /// The EE's pose against its reference by the last update's lengths
+    /// (None: that update had none).
+    pub fn error(&self) -> Option<[f64; 6]> {
+        self.error
+    }
+
+    /// Cable `c`'s planned length and the plan's offset at `at`,
+    /// interpolated between the plans due before and after it.
+    fn planned_at(&self, c: usize, at: Stamp) -> Option<(f64, [f64; 6])> {
+        let after = self.planned.iter().position(|p| p.due >= at)?;
+        let b = &self.planned[after];
+        if after == 0 {
+            return (b.due == at).then(|| (b.lengths[c], b.offset));
+        }
+        let a = &self.planned[after - 1];
+        let u = (at - a.due).secs() / (b.due - a.due).secs().max(1e-9);
+        let lerp = |x: f64, y: f64| x + (y - x) * u;
+        Some((
+            lerp(a.lengths[c], b.lengths[c]),
+            std::array::from_fn(|k| lerp(a.offset[k], b.offset[k])),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(s: f64) -> Stamp {
+        Stamp::from_secs(s)
+    }
+
+    /// Three cables along x, y, z and three more diagonal: a full-rank
+    /// Jacobian for the position; the orientation columns zero (the test
+    /// moves the position only).
+    fn jacobian() -> MatrixXx6<f64> {
+        let rows = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.6, 0.8, 0.0],
+            [0.0, 0.6, 0.8],
+            [0.8, 0.0, 0.6],
+        ];
+        let mut j = MatrixXx6::zeros(6);
+        for (r, row) in rows.iter().enumerate() {
+            for k in 0..3 {
+                j[(r, k)] = row[k];
+            }
+            // Orientation: distinct columns so that J has full rank.
+            j[(r, 3 + r % 3)] = 0.1 * (r + 1) as f64;
+        }
+        j
+    }
+
+    /// Lengths that differ from the plan's by the geometry's error (a
+    /// misplaced base's cables, 8 and 11 mm) from the start, and an EE
+    /// that creeps 3 mm off in x from where its lengths are planned (its
+    /// tensions balance it there): the offset goes to -3 mm with the
+    /// loop's time constant, the geometry's difference is not taken for
+    /// the EE's, and the orientation stands.
+    #[test]
+    fn the_offset_takes_the_ee_back_to_its_reference_at_the_loops_rate() {
+        let j = jacobian();
+        let home = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5];
+        let geometry = [0.0, 0.0, 0.0, 0.0, 0.008, 0.011];
+        let creep = [0.003, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut fb = EeFeedback::new(6, 1.0);
+        let dt = 0.01;
+        let mut first = None;
+        for k in 0..=301 {
+            let now = at(k as f64 * dt);
+            // Planned at the reference plus the offset; the EE stands at
+            // the planned pose, plus the creep once it is tensioned.
+            let off = fb.offset();
+            let planned: Vec<f64> = (0..6)
+                .map(|c| home[c] + (0..6).map(|q| j[(c, q)] * off[q]).sum::<f64>())
+                .collect();
+            fb.planned(now, &planned);
+            let creep = if k == 0 { [0.0; 6] } else { creep };
+            for c in 0..6 {
+                let l =
+                    planned[c] + geometry[c] + (0..6).map(|q| j[(c, q)] * creep[q]).sum::<f64>();
+                fb.hear(c, now, l);
+            }
+            let d = fb.update(now, &j, k > 0).unwrap();
+            assert_eq!(fb.error(), Some(d));
+            if k == 0 {
+                assert!(d.iter().all(|v| v.abs() < 1e-12), "{d:?}");
+            } else {
+                first.get_or_insert(d);
+            }
+        }
+        assert!((first.unwrap()[0] - 0.003).abs() < 1e-9, "{first:?}");
+        assert!(
+            first.unwrap()[1..].iter().all(|v| v.abs() < 1e-9),
+            "{first:?}"
+        );
+        // 3 s = 3 tau: e^-3 of the creep left.
+        let left = fb.offset()[0] + 0.003;
+        assert!((left - 0.003 * (-3.0f64).exp()).abs() < 2e-5, "{left}");
+        assert!(fb.offset()[1..].iter().all(|v| v.abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_stale_or_unplanned_length_stands_the_offset() {
+        let j = jacobian();
+        let mut fb = EeFeedback::new(6, 1.0);
+        fb.planned(at(1.0), &[1.0; 6]);
+        fb.planned(at(1.1), &[1.0; 6]);
+        for c in 0..6 {
+            fb.hear(c, at(1.05), 1.001);
+        }
+        assert!(fb.update(at(1.06), &j, true).is_some());
+        // Heard before the oldest plan: nothing to compare with.
+        fb.hear(2, at(0.5), 1.0);
+        assert!(fb.update(at(1.07), &j, true).is_none());
+        // Heard in time but long ago.
+        fb.hear(2, at(1.05), 1.0);
+        let before = fb.offset();
+        assert!(fb.update(at(1.5), &j, true).is_none());
+        assert_eq!(fb.offset(), before);
+    }
+
+    #[test]
+    fn the_offset_is_bounded() {
+        let j = jacobian();
+        let mut fb = EeFeedback::new(6, 0.01);
+        for k in 0..100 {
+            let now = at(k as f64 * 0.01);
+            fb.planned(now, &[1.0; 6]);
+            for c in 0..6 {
+                fb.hear(c, now, if k == 0 { 1.0 } else { 1.5 });
+            }
+            fb.update(now, &j, true);
+        }
+        let o = fb.offset();
+        assert!(
+            o[..3].iter().all(|v| (v.abs() - MAX_SHIFT).abs() < 1e-12),
+            "{o:?}"
+        );
+        assert!(o[3..].iter().all(|v| *v == 0.0), "{o:?}");
+    }
+}
