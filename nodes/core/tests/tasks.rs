@@ -26,12 +26,24 @@ fn the_fleet_tracks_the_square_and_the_spiral_within_a_millimetre() {
 fn the_fleet_tracks_the_tasks_on_misplaced_bases_with_its_defaults() {
     for (name, run) in runs("mcdpr_parked_hold", None, None) {
         meets_the_targets(name, &run);
+        // Nor tilted where the TDA's torques balance it on the true
+        // geometry (0.04-0.05 rad in roll and pitch without the feedback).
+        let end = run.task.as_ref().unwrap().final_pose.unwrap();
+        assert!(
+            end[3].abs() < 0.01 && end[4].abs() < 0.01,
+            "{name}: {end:?}"
+        );
     }
     for (name, run) in runs("mcdpr_parked_hold", None, Some(0.0)) {
         let e = &run.metrics.ee_tracking_error;
         assert!(
             e.mean > 2e-3 && e.max > 4e-3,
             "{name} without the feedback: {e:?}"
+        );
+        let end = run.task.as_ref().unwrap().final_pose.unwrap();
+        assert!(
+            end[3].abs() > 0.03 && end[4].abs() > 0.03,
+            "{name}: {end:?}"
         );
     }
 }

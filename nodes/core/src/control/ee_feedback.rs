@@ -16,8 +16,9 @@
 //! stamped with (interpolated between the plans' due times), and the
 //! differences e give the EE's pose against its reference by least squares
 //! on the length Jacobian J (dl/dzeta, [HTLCA Eq. 1] differentiated):
-//! d = (J^T J)^-1 J^T e. The offset moves by -d dt / tau; at rest it
-//! stands where the TDA's tensions balance the EE at its reference.
+//! d = (J^T J)^-1 J^T e, in zeta's coordinates (position, XYZ Euler
+//! angles). The offset moves by -d dt / tau; at rest it stands where the
+//! TDA's tensions balance the EE at its reference.
 
 use std::collections::VecDeque;
 
@@ -29,9 +30,10 @@ use crate::time::{Span, Stamp};
 const FRESH: Span = Span::from_millis(250);
 /// Plans are kept this long after their due time.
 const KEPT: Span = Span::from_millis(1000);
-/// The offset stays within this per axis [m] (a cable heard wrong must not
-/// carry the EE away: the loop corrects millimetres).
+/// The offset stays within these per axis [m], [rad] (a cable heard wrong
+/// must not carry the EE away: the loop corrects millimetres and degrees).
 pub const MAX_SHIFT: f64 = 0.02;
+pub const MAX_TURN: f64 = 0.1;
 
 #[derive(Debug, Clone)]
 struct Planned {
@@ -143,13 +145,12 @@ impl EeFeedback {
             return Some(d);
         }
         let gain = dt / self.tau;
-        // The position only: the orientation is solved for (so that its
-        // error does not pass for the position's) but left to the plan,
-        // anchors a few centimetres apart determine it poorly (0.03 rad
-        // from millimetres of the lengths' model error on the square, the
-        // least true tension 1.57 N against 1.70 N without it).
-        for (o, d) in self.offset.iter_mut().zip(&d).take(3) {
-            *o = (*o - gain * d).clamp(-MAX_SHIFT, MAX_SHIFT);
+        // The orientation too: the misplaced bases tilt the EE where the
+        // TDA's torques balance it (0.04-0.05 rad in roll and pitch at the
+        // tasks' ends, 0.002 rad with it corrected).
+        for (k, (o, d)) in self.offset.iter_mut().zip(&d).enumerate() {
+            let limit = if k < 3 { MAX_SHIFT } else { MAX_TURN };
+            *o = (*o - gain * d).clamp(-limit, limit);
         }
         Some(d)
     }
@@ -212,15 +213,15 @@ mod tests {
     /// Lengths that differ from the plan's by the geometry's error (a
     /// misplaced base's cables, 8 and 11 mm) from the start, and an EE
     /// that creeps 3 mm off in x from where its lengths are planned (its
-    /// tensions balance it there): the offset goes to -3 mm with the
-    /// loop's time constant, the geometry's difference is not taken for
-    /// the EE's, and the orientation stands.
+    /// tensions balance it there) and tilts 0.01 rad in roll: the offset
+    /// goes to -3 mm and -0.01 rad with the loop's time constant, and the
+    /// geometry's difference is not taken for the EE's.
     #[test]
     fn the_offset_takes_the_ee_back_to_its_reference_at_the_loops_rate() {
         let j = jacobian();
         let home = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5];
         let geometry = [0.0, 0.0, 0.0, 0.0, 0.008, 0.011];
-        let creep = [0.003, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let creep = [0.003, 0.0, 0.0, 0.01, 0.0, 0.0];
         let mut fb = EeFeedback::new(6, 1.0);
         let dt = 0.01;
         let mut first = None;
@@ -247,15 +248,22 @@ mod tests {
                 first.get_or_insert(d);
             }
         }
-        assert!((first.unwrap()[0] - 0.003).abs() < 1e-9, "{first:?}");
+        let first = first.unwrap();
         assert!(
-            first.unwrap()[1..].iter().all(|v| v.abs() < 1e-9),
+            (0..6).all(|k| (first[k] - creep[k]).abs() < 1e-9),
             "{first:?}"
         );
-        // 3 s = 3 tau: e^-3 of the creep left.
-        let left = fb.offset()[0] + 0.003;
-        assert!((left - 0.003 * (-3.0f64).exp()).abs() < 2e-5, "{left}");
-        assert!(fb.offset()[1..].iter().all(|v| v.abs() < 1e-9));
+        // 3 s = 3 tau: e^-3 of the creep left (1 % of it for the
+        // discrete steps).
+        let o = fb.offset();
+        for k in 0..6 {
+            let left = o[k] + creep[k];
+            let expected = creep[k] * (-3.0f64).exp();
+            assert!(
+                (left - expected).abs() <= 0.01 * creep[k].abs() + 1e-12,
+                "{o:?}"
+            );
+        }
     }
 
     #[test]
@@ -295,6 +303,9 @@ mod tests {
             o[..3].iter().all(|v| (v.abs() - MAX_SHIFT).abs() < 1e-12),
             "{o:?}"
         );
-        assert!(o[3..].iter().all(|v| *v == 0.0), "{o:?}");
+        assert!(
+            o[3..].iter().all(|v| (v.abs() - MAX_TURN).abs() < 1e-12),
+            "{o:?}"
+        );
     }
 }

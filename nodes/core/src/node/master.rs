@@ -1557,7 +1557,13 @@ impl MasterCore {
         if self.paths.iter().any(|p| !p.is_empty()) {
             self.feedback.stop();
         }
-        let integrate = self.pretensioned && !self.emergency_stop && self.frozen_since.is_none();
+        // A cable out of its bounds is a fault or a transient the lengths'
+        // change would pass for the EE's (a load cell reading 6 N high
+        // for 0.5 s: its base's loop pays the cable out).
+        let integrate = self.pretensioned
+            && !self.emergency_stop
+            && self.frozen_since.is_none()
+            && self.in_band();
         let euler = [
             self.last_planned[3],
             self.last_planned[4],
