@@ -43,6 +43,19 @@ struct Planned {
     offset: [f64; 6],
 }
 
+/// What an update may do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Step {
+    /// The zero may be taken at this update if it has not been: the EE
+    /// stands where the fleet powered on (before and while the start pose
+    /// is held; a zero taken later would take the EE's error then for the
+    /// geometry's).
+    pub may_zero: bool,
+    /// The offset moves (else the error is estimated, the offset stands:
+    /// before pretensioning, a stop, a fault).
+    pub integrate: bool,
+}
+
 #[derive(Debug, Clone)]
 pub struct EeFeedback {
     /// Time constant of the loop [s].
@@ -91,37 +104,37 @@ impl EeFeedback {
         }
     }
 
-    /// The plan sent for `due`, made with the current offset.
-    pub fn planned(&mut self, due: Stamp, lengths: &[f64]) {
+    /// The plan sent for `due`, made at the reference plus `offset`.
+    pub fn planned(&mut self, due: Stamp, lengths: &[f64], offset: [f64; 6]) {
         if self.planned.back().is_some_and(|p| p.due >= due) {
             self.planned.clear();
         }
         self.planned.push_back(Planned {
             due,
             lengths: lengths.to_vec(),
-            offset: self.offset,
+            offset,
         });
         while self.planned.front().is_some_and(|p| due - p.due > KEPT) {
             self.planned.pop_front();
         }
     }
 
-    /// One step at `now` with `jacobian` (dl/dzeta at the reference): the
+    /// One step at `now` with `jacobian` (dl/dzeta at the last plan): the
     /// EE's pose against the reference where every cable was heard lately
-    /// and planned for, and, with `integrate`, the offset moved by it.
+    /// and planned for, and, if `step` integrates, the offset moved by it.
     /// None (the offset stands): a cable not heard, stale, or out of the
-    /// plans' times, or the loop stopped.
+    /// plans' times, no zero taken while it may be, or the loop stopped.
     pub fn update(
         &mut self,
         now: Stamp,
         jacobian: &MatrixXx6<f64>,
-        integrate: bool,
+        step: Step,
     ) -> Option<[f64; 6]> {
         let dt = self.last.map_or(0.0, |l| (now - l).secs().clamp(0.0, 0.1));
         self.last = Some(now);
         self.error = None;
         let n = self.heard.len();
-        if jacobian.nrows() != n || self.tau <= 0.0 {
+        if jacobian.nrows() != n || self.tau <= 0.0 || (self.zero.is_none() && !step.may_zero) {
             return None;
         }
         let mut e = DVector::zeros(n);
@@ -141,7 +154,7 @@ impl EeFeedback {
         let d = jacobian.clone().svd(true, true).solve(&e, 1e-9).ok()?;
         let d: [f64; 6] = std::array::from_fn(|k| d[k]);
         self.error = Some(d);
-        if !integrate {
+        if !step.integrate {
             return Some(d);
         }
         let gain = dt / self.tau;
@@ -233,14 +246,18 @@ mod tests {
             let planned: Vec<f64> = (0..6)
                 .map(|c| home[c] + (0..6).map(|q| j[(c, q)] * off[q]).sum::<f64>())
                 .collect();
-            fb.planned(now, &planned);
+            fb.planned(now, &planned, off);
             let creep = if k == 0 { [0.0; 6] } else { creep };
             for c in 0..6 {
                 let l =
                     planned[c] + geometry[c] + (0..6).map(|q| j[(c, q)] * creep[q]).sum::<f64>();
                 fb.hear(c, now, l);
             }
-            let d = fb.update(now, &j, k > 0).unwrap();
+            let step = Step {
+                may_zero: k == 0,
+                integrate: k > 0,
+            };
+            let d = fb.update(now, &j, step).unwrap();
             assert_eq!(fb.error(), Some(d));
             if k == 0 {
                 assert!(d.iter().all(|v| v.abs() < 1e-12), "{d:?}");
@@ -267,22 +284,33 @@ mod tests {
     }
 
     #[test]
-    fn a_stale_or_unplanned_length_stands_the_offset() {
+    fn a_stale_or_unplanned_length_or_no_zero_stands_the_offset() {
         let j = jacobian();
         let mut fb = EeFeedback::new(6, 1.0);
-        fb.planned(at(1.0), &[1.0; 6]);
-        fb.planned(at(1.1), &[1.0; 6]);
+        fb.planned(at(1.0), &[1.0; 6], [0.0; 6]);
+        fb.planned(at(1.1), &[1.0; 6], [0.0; 6]);
         for c in 0..6 {
             fb.hear(c, at(1.05), 1.001);
         }
-        assert!(fb.update(at(1.06), &j, true).is_some());
+        let on = Step {
+            may_zero: false,
+            integrate: true,
+        };
+        // No zero taken while the EE stood at home: nothing to say.
+        assert!(fb.update(at(1.06), &j, on).is_none());
+        let zeroing = Step {
+            may_zero: true,
+            integrate: false,
+        };
+        assert!(fb.update(at(1.06), &j, zeroing).is_some());
+        assert!(fb.update(at(1.06), &j, on).is_some());
         // Heard before the oldest plan: nothing to compare with.
         fb.hear(2, at(0.5), 1.0);
-        assert!(fb.update(at(1.07), &j, true).is_none());
+        assert!(fb.update(at(1.07), &j, on).is_none());
         // Heard in time but long ago.
         fb.hear(2, at(1.05), 1.0);
         let before = fb.offset();
-        assert!(fb.update(at(1.5), &j, true).is_none());
+        assert!(fb.update(at(1.5), &j, on).is_none());
         assert_eq!(fb.offset(), before);
     }
 
@@ -292,11 +320,15 @@ mod tests {
         let mut fb = EeFeedback::new(6, 0.01);
         for k in 0..100 {
             let now = at(k as f64 * 0.01);
-            fb.planned(now, &[1.0; 6]);
+            fb.planned(now, &[1.0; 6], fb.offset());
             for c in 0..6 {
                 fb.hear(c, now, if k == 0 { 1.0 } else { 1.5 });
             }
-            fb.update(now, &j, true);
+            let step = Step {
+                may_zero: k == 0,
+                integrate: true,
+            };
+            fb.update(now, &j, step);
         }
         let o = fb.offset();
         assert!(

@@ -22,7 +22,7 @@ use super::task_run::{
 };
 use super::{Diagnostic, Level, PoseQ};
 use crate::control::assumed_pose::Assumed;
-use crate::control::ee_feedback::EeFeedback;
+use crate::control::ee_feedback::{EeFeedback, Step};
 use crate::control::path::{Drive, Waypoint, follow, planned_pose, waypoints_from_flat};
 use crate::control::planner::{Plan, Planner, Refusal};
 use crate::control::trajectory::{Circle, quintic};
@@ -31,6 +31,7 @@ use crate::model::{EulerConvention, PlanarPose, Robot};
 use crate::params::{Parameters, Reader};
 use crate::task::{BasesAt, Task, position_distance};
 use crate::time::{Span, Stamp};
+use nalgebra::MatrixXx6;
 
 /// A driving base farther than this from its plan holds the fleet [m]
 /// (its follower trails the plan by about a waypoint's step, 1 cm at 5
@@ -579,8 +580,10 @@ pub struct MasterCore {
     /// The EE's pose from those lengths against the reference, and the
     /// plans' offset that takes it there.
     feedback: EeFeedback,
-    /// The pose the last plan was made at (the reference and the offset).
+    /// The pose the last plan was made at (the reference and the offset),
+    /// and its lengths' Jacobian.
     last_planned: [f64; 6],
+    plan_jacobian: MatrixXx6<f64>,
     /// When pretensioning began (every cable heard, or none in time).
     ramp_start: Option<Stamp>,
     pretensioned: bool,
@@ -680,6 +683,7 @@ impl MasterCore {
             lengths: vec![None; n_cables],
             feedback,
             last_planned: last_reference,
+            plan_jacobian: MatrixXx6::zeros(0),
             ramp_start: None,
             tensions: vec![None; n_cables],
             estimating: vec![false; nb],
@@ -1453,11 +1457,23 @@ impl MasterCore {
         let predicted = self.predicted(now);
         self.planner
             .set_margin(self.task.as_ref().map_or(0.0, |run| run.bounds.margin));
-        let planned = self.with_feedback(&reference, now);
-        match self.planner.plan(&planned, &predicted)? {
+        let mut planned = self.with_feedback(&reference, tt, now);
+        let mut result = self.planner.plan(&planned, &predicted)?;
+        if result.is_err() && planned != reference {
+            // The offset must not refuse a reference that was checked (a
+            // task's path near the workspace's edge): plan it as it is.
+            planned = reference;
+            result = self.planner.plan(&planned, &predicted)?;
+        }
+        match result {
             Ok(plan) => {
                 let due = now + Span::from_secs(self.params.control_time);
-                self.feedback.planned(due, &plan.lengths);
+                let offset = std::array::from_fn(|k| planned[k] - reference[k]);
+                self.feedback.planned(due, &plan.lengths, offset);
+                // The planner's cables are scratch (a check overwrites
+                // them): the plan's Jacobian is kept with it.
+                let euler = [planned[3], planned[4], planned[5]];
+                self.plan_jacobian = self.planner.length_jacobian(euler);
                 self.last_plan = Some(plan);
                 self.last_planned = planned;
                 self.last_assumed = self.assumed(&planned, &predicted);
@@ -1550,7 +1566,7 @@ impl MasterCore {
     /// odometry's error into the lengths' change (mcdpr_moving's dead
     /// reckoning, 7 cm: the EE 11.6 / 25.7 mm off with the feedback, 5.9 /
     /// 9.2 mm without); from then on the offset stands.
-    fn with_feedback(&mut self, reference: &[f64; 6], now: Stamp) -> [f64; 6] {
+    fn with_feedback(&mut self, reference: &[f64; 6], tt: f64, now: Stamp) -> [f64; 6] {
         if self.params.ee_feedback_tau <= 0.0 {
             return *reference;
         }
@@ -1560,17 +1576,14 @@ impl MasterCore {
         // A cable out of its bounds is a fault or a transient the lengths'
         // change would pass for the EE's (a load cell reading 6 N high
         // for 0.5 s: its base's loop pays the cable out).
-        let integrate = self.pretensioned
-            && !self.emergency_stop
-            && self.frozen_since.is_none()
-            && self.in_band();
-        let euler = [
-            self.last_planned[3],
-            self.last_planned[4],
-            self.last_planned[5],
-        ];
-        let jacobian = self.planner.length_jacobian(euler);
-        self.feedback.update(now, &jacobian, integrate);
+        let step = Step {
+            may_zero: !self.pretensioned || tt < self.params.hold_time,
+            integrate: self.pretensioned
+                && !self.emergency_stop
+                && self.frozen_since.is_none()
+                && self.in_band(),
+        };
+        self.feedback.update(now, &self.plan_jacobian, step);
         let offset = self.feedback.offset();
         std::array::from_fn(|k| reference[k] + offset[k])
     }
