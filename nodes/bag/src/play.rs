@@ -225,6 +225,10 @@ pub fn play(
     let mut position = from;
     let mut loops = 0u64;
     let span = (until - from).max(1) as f64;
+    // When /clock went last: its writer keeps one sample (best effort), so
+    // two writes closer than its period can replace one before DDS sends
+    // it (a gap in its sequence numbers), at a loop's start or the tail.
+    let mut last_clock = Instant::now() - Duration::from_secs(1);
     'outer: loop {
         let mut bag_clock = BagClock {
             rate: opts.rate,
@@ -232,7 +236,6 @@ pub fn play(
             wall: Instant::now(),
             paused: control.paused.load(Ordering::Relaxed),
         };
-        let mut last_clock = Instant::now() - Duration::from_secs(1);
         let mut last_progress = Instant::now();
         let mut sent_this_loop = 0u64;
         let window = Selection {
@@ -313,7 +316,7 @@ pub fn play(
             break;
         }
     }
-    tail(clock.as_ref(), position, stop)?;
+    tail(clock.as_ref(), position, last_clock, stop)?;
     Ok(published)
 }
 
@@ -324,18 +327,19 @@ pub fn play(
 fn tail(
     clock: Option<&(RawWriter, Duration)>,
     position: i64,
+    mut last_clock: Instant,
     stop: &AtomicBool,
 ) -> Result<(), BagError> {
     let end = Instant::now() + Duration::from_millis(300);
     while Instant::now() < end && !stop.load(Ordering::Relaxed) {
-        let step = match clock {
-            Some((writer, period)) => {
-                write_clock(writer, position)?;
-                *period
-            }
-            None => Duration::from_millis(10),
-        };
-        std::thread::sleep(step.min(end.saturating_duration_since(Instant::now())));
+        if let Some((writer, period)) = clock
+            && last_clock.elapsed() >= *period
+        {
+            last_clock = Instant::now();
+            write_clock(writer, position)?;
+        }
+        let left = end.saturating_duration_since(Instant::now());
+        std::thread::sleep(Duration::from_millis(5).min(left));
     }
     Ok(())
 }

@@ -16,13 +16,14 @@
 //! stamped with (interpolated between the plans' due times), and the
 //! differences e give the EE's pose against its reference by least squares
 //! on the length Jacobian J (dl/dzeta, [HTLCA Eq. 1] differentiated):
-//! d = (J^T J)^-1 J^T e, in zeta's coordinates (position, XYZ Euler
-//! angles). The offset moves by -d dt / tau; at rest it stands where the
-//! TDA's tensions balance the EE at its reference.
+//! d = (J^T J)^-1 J^T e (normal equations, 6 x 6 on the stack), in zeta's
+//! coordinates (position, XYZ Euler angles). The offset moves by
+//! -d dt / tau; at rest it stands where the TDA's tensions balance the EE
+//! at its reference.
 
 use std::collections::VecDeque;
 
-use nalgebra::{DVector, MatrixXx6};
+use nalgebra::{Matrix6, MatrixXx6, Vector6};
 
 use crate::time::{Span, Stamp};
 
@@ -32,8 +33,8 @@ const FRESH: Span = Span::from_millis(250);
 const KEPT: Span = Span::from_millis(1000);
 /// The offset stays within these per axis [m], [rad] (a cable heard wrong
 /// must not carry the EE away: the loop corrects millimetres and degrees).
-pub const MAX_SHIFT: f64 = 0.02;
-pub const MAX_TURN: f64 = 0.1;
+const MAX_SHIFT: f64 = 0.02;
+const MAX_TURN: f64 = 0.1;
 
 #[derive(Debug, Clone)]
 struct Planned {
@@ -68,7 +69,9 @@ pub struct EeFeedback {
     /// The length differences first heard, where the EE stood at its
     /// reference (the fleet powers on holding it at home): what the
     /// lengths differ by there is the geometry's, not the EE's.
-    zero: Option<DVector<f64>>,
+    zero: Option<Vec<f64>>,
+    /// This update's differences, per cable (scratch).
+    e: Vec<f64>,
     error: Option<[f64; 6]>,
 }
 
@@ -81,6 +84,7 @@ impl EeFeedback {
             offset: [0.0; 6],
             last: None,
             zero: None,
+            e: vec![0.0; cables],
             error: None,
         }
     }
@@ -109,11 +113,22 @@ impl EeFeedback {
         if self.planned.back().is_some_and(|p| p.due >= due) {
             self.planned.clear();
         }
-        self.planned.push_back(Planned {
-            due,
-            lengths: lengths.to_vec(),
-            offset,
-        });
+        // The oldest plan's buffer serves again once it is past keeping
+        // (100 plans a second: no allocation once the second is full).
+        let expired = self.planned.front().is_some_and(|p| due - p.due > KEPT);
+        let mut entry = match expired {
+            true => self.planned.pop_front().unwrap(),
+            false => Planned {
+                due,
+                lengths: Vec::with_capacity(lengths.len()),
+                offset,
+            },
+        };
+        entry.due = due;
+        entry.offset = offset;
+        entry.lengths.clear();
+        entry.lengths.extend_from_slice(lengths);
+        self.planned.push_back(entry);
         while self.planned.front().is_some_and(|p| due - p.due > KEPT) {
             self.planned.pop_front();
         }
@@ -137,21 +152,25 @@ impl EeFeedback {
         if jacobian.nrows() != n || self.tau <= 0.0 || (self.zero.is_none() && !step.may_zero) {
             return None;
         }
-        let mut e = DVector::zeros(n);
         for (c, h) in self.heard.iter().enumerate() {
             let (stamp, length) = (*h)?;
             if now - stamp > FRESH {
                 return None;
             }
-            let (planned, offset) = self.planned_at(c, stamp)?;
+            let (planned, offset) = planned_at(&self.planned, c, stamp)?;
             // The length planned at the reference itself: the plan's, less
             // the offset's share (linear: millimetres).
-            let shift: f64 = (0..6).map(|k| jacobian[(c, k)] * offset[k]).sum();
-            e[c] = length - (planned - shift);
+            let shift = jacobian.row(c).transpose().dot(&Vector6::from(offset));
+            self.e[c] = length - (planned - shift);
         }
-        let zero = self.zero.get_or_insert_with(|| e.clone());
-        e -= &*zero;
-        let d = jacobian.clone().svd(true, true).solve(&e, 1e-9).ok()?;
+        let zero = self.zero.get_or_insert_with(|| self.e.clone());
+        let (mut jtj, mut jte) = (Matrix6::zeros(), Vector6::zeros());
+        for (c, (e, z)) in self.e.iter().zip(zero.iter()).enumerate() {
+            let row = jacobian.row(c).transpose();
+            jtj += row * row.transpose();
+            jte += row * (e - z);
+        }
+        let d = jtj.cholesky()?.solve(&jte);
         let d: [f64; 6] = std::array::from_fn(|k| d[k]);
         self.error = Some(d);
         if !step.integrate {
@@ -173,23 +192,23 @@ impl EeFeedback {
     pub fn error(&self) -> Option<[f64; 6]> {
         self.error
     }
+}
 
-    /// Cable `c`'s planned length and the plan's offset at `at`,
-    /// interpolated between the plans due before and after it.
-    fn planned_at(&self, c: usize, at: Stamp) -> Option<(f64, [f64; 6])> {
-        let after = self.planned.iter().position(|p| p.due >= at)?;
-        let b = &self.planned[after];
-        if after == 0 {
-            return (b.due == at).then(|| (b.lengths[c], b.offset));
-        }
-        let a = &self.planned[after - 1];
-        let u = (at - a.due).secs() / (b.due - a.due).secs().max(1e-9);
-        let lerp = |x: f64, y: f64| x + (y - x) * u;
-        Some((
-            lerp(a.lengths[c], b.lengths[c]),
-            std::array::from_fn(|k| lerp(a.offset[k], b.offset[k])),
-        ))
+/// Cable `c`'s planned length and the plan's offset at `at`, interpolated
+/// between the plans due before and after it.
+fn planned_at(planned: &VecDeque<Planned>, c: usize, at: Stamp) -> Option<(f64, [f64; 6])> {
+    let after = planned.iter().position(|p| p.due >= at)?;
+    let b = &planned[after];
+    if after == 0 {
+        return (b.due == at).then(|| (b.lengths[c], b.offset));
     }
+    let a = &planned[after - 1];
+    let u = (at - a.due).secs() / (b.due - a.due).secs().max(1e-9);
+    let lerp = |x: f64, y: f64| x + (y - x) * u;
+    Some((
+        lerp(a.lengths[c], b.lengths[c]),
+        std::array::from_fn(|k| lerp(a.offset[k], b.offset[k])),
+    ))
 }
 
 #[cfg(test)]

@@ -49,6 +49,8 @@ pub struct Planner {
     anchors: Vec<nalgebra::Vector3<f64>>,
     cables: Vec<CableState>,
     w: Matrix6xX<f64>,
+    /// Scratch of `length_jacobian_into` (the swivel angles' Jacobian).
+    dsigma: MatrixXx6<f64>,
     tda: TdaSolver,
     solution: Solution,
     t_min: Vec<f64>,
@@ -68,6 +70,7 @@ impl Planner {
             anchors: robot.cables.iter().map(|c| c.anchor).collect(),
             cables: Vec::with_capacity(n),
             w: Matrix6xX::zeros(n),
+            dsigma: MatrixXx6::zeros(n),
             tda: TdaSolver::new(),
             solution: Solution::empty(Method::Exact),
             t_min: robot.tension_min(),
@@ -215,13 +218,10 @@ impl Planner {
     }
 
     /// The cables' length Jacobian dl/dzeta at the last pose planned (its
-    /// Euler angles `euler`), n x 6.
-    pub fn length_jacobian(&self, euler: [f64; 3]) -> MatrixXx6<f64> {
+    /// Euler angles `euler`), n x 6, into `dl`.
+    pub fn length_jacobian_into(&mut self, euler: [f64; 3], dl: &mut MatrixXx6<f64>) {
         let h = euler_rate_matrix(&Vector3::from(euler), self.conv);
-        let mut dl = MatrixXx6::zeros(self.cables.len());
-        let mut dsigma = MatrixXx6::zeros(self.cables.len());
-        crate::model::kinematics::jacobians_into(&self.cables, &h, &mut dl, &mut dsigma);
-        dl
+        crate::model::kinematics::jacobians_into(&self.cables, &h, dl, &mut self.dsigma);
     }
 
     /// Indices of the cables of base `b` (in the robot file's order).

@@ -1473,7 +1473,7 @@ impl MasterCore {
                 // The planner's cables are scratch (a check overwrites
                 // them): the plan's Jacobian is kept with it.
                 let euler = [planned[3], planned[4], planned[5]];
-                self.plan_jacobian = self.planner.length_jacobian(euler);
+                (self.planner).length_jacobian_into(euler, &mut self.plan_jacobian);
                 self.last_plan = Some(plan);
                 self.last_planned = planned;
                 self.last_assumed = self.assumed(&planned, &predicted);
@@ -2438,7 +2438,8 @@ mod tests {
                 None => Vec::new(),
                 Some((_, lengths, pose)) => {
                     let creep = if t >= 1.0 { 0.003 } else { 0.0 };
-                    let j = m.planner.length_jacobian([pose[3], pose[4], pose[5]]);
+                    let mut j = MatrixXx6::zeros(0);
+                    (m.planner).length_jacobian_into([pose[3], pose[4], pose[5]], &mut j);
                     (m.groups.iter().enumerate())
                         .map(|(b, cables)| CableStateIn {
                             base: b,
