@@ -148,12 +148,16 @@ pub struct CableLoop {
     /// and never fed back into it.
     nominal: Vec<f64>,
     setpoint: Vec<f64>,
-    /// The set-points before the last step, and their rate over it [m/s]:
-    /// a winch driver that plays its goal on between commands
-    /// (`setpoint_rates`).
+    /// The nominal set-points before the last step, and their rate over it
+    /// [m/s]: what a winch driver plays its goal on by between commands
+    /// (`setpoint_rates`). The stream's rate, not the HTLCA correction's:
+    /// that one is the load cells' noise through the PI, and played on
+    /// through a 40 ms stall of the base it moved the winches by a tenth
+    /// of a millimetre, newtons on these cables.
     before: Vec<f64>,
     setpoint_rate: Vec<f64>,
-    /// The loop's own time (the sum of its steps' dt) [s].
+    /// The loop's own time (the sum of its steps' dt and the time passed
+    /// in stalls, `pass_time`) [s].
     clock: f64,
     /// Where the set-point's current segment starts (clock time, lengths):
     /// the last target passed at its due time, or where the cables were
@@ -504,9 +508,9 @@ impl CableLoop {
         &self.setpoint
     }
 
-    /// The set-points' rate over the last step [m/s], at most the winch
-    /// speed: what a driver plays the goal on by until the next command
-    /// comes (zero while holding).
+    /// The nominal set-points' rate over the last step [m/s], at most the
+    /// winch speed: what a driver plays the goal on by until the next
+    /// command comes (zero while holding; the HTLCA correction stands).
     pub fn setpoint_rates(&self) -> &[f64] {
         &self.setpoint_rate
     }
@@ -516,7 +520,7 @@ impl CableLoop {
         for ((r, s), b) in self
             .setpoint_rate
             .iter_mut()
-            .zip(&self.setpoint)
+            .zip(&self.nominal)
             .zip(&self.before)
         {
             *r = if dt > 0.0 {
@@ -527,9 +531,24 @@ impl CableLoop {
         }
     }
 
+    /// Lets `time` [s] pass on the loop's clock without a step: the part
+    /// of a stalled period its step's bounded dt leaves out (the base
+    /// process starved of CPU). The targets queued are due on the master's
+    /// clock, and the winches played the goal on through the stall: a
+    /// clock that lost the time stepped the set-point back by it and
+    /// trailed the stream for a control time after each stall (a base
+    /// starved 5-40 ms every 50-350 ms: the EE 2.5 / 4.4 mm off, 1.3 / 2.5
+    /// mm with the time passed; docs/TASKS.md).
+    pub fn pass_time(&mut self, time: f64) {
+        if time.is_finite() && time > 0.0 {
+            self.elapsed += time;
+            self.clock += time;
+        }
+    }
+
     /// Advances the nominal set-point.
     fn advance(&mut self, dt: f64) {
-        self.before.clone_from(&self.setpoint);
+        self.before.clone_from(&self.nominal);
         if dt.is_finite() && dt > 0.0 {
             self.elapsed += dt;
             self.clock += dt;
@@ -841,6 +860,90 @@ mod tests {
         assert!(corner < 0.4 * 0.04 * 0.06, "{corner}");
         let (_, ramp) = run(0.02, 0.01);
         assert!(ramp < 1e-6, "{ramp}");
+    }
+
+    /// A ramp streamed at 100 Hz to a loop stepped at 500 Hz that stalls
+    /// 40 ms every 0.2 s (its process starved of CPU), stepped then with
+    /// its dt bounded to 10 ms as the base does: with the rest of each
+    /// stall passed on its clock the set-point stays on the stream; without,
+    /// it steps back by the 30 ms lost and trails the queued targets by as
+    /// much for a control time.
+    #[test]
+    fn a_stalled_loop_stays_on_the_stream() {
+        let path = |t: f64| 1.0 + 0.02 * t;
+        let run = |pass: bool| {
+            let mut l = CableLoop::new(vec![path(0.1)], 0.0, Span::from_secs(0.5));
+            let (mut t, mut last, mut next_cmd, mut seq) = (0.0f64, 0.0, 0.0, 0);
+            let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
+            while t < 2.0 {
+                // Commands stamped when sent; a stalled base takes the
+                // newest on waking.
+                if t >= next_cmd {
+                    let stamp = (t * 100.0).floor() / 100.0;
+                    seq += 1;
+                    l.command(&one(seq, stamp, path(stamp + 0.1), 0.1), at(t))
+                        .unwrap();
+                    next_cmd = stamp + 0.01;
+                }
+                let elapsed: f64 = t - last;
+                let dt = elapsed.min(0.01);
+                if pass {
+                    l.pass_time(elapsed - dt);
+                }
+                let sp = l.step(dt)[0];
+                if t > 0.5 {
+                    let e = (sp - path(t + 0.002)).abs();
+                    worst = worst.max(e);
+                    sum += e;
+                    n += 1;
+                }
+                last = t;
+                let in_period = t % 0.2;
+                t += if (0.1..0.102).contains(&in_period) {
+                    0.04
+                } else {
+                    0.002
+                };
+            }
+            (worst, sum / n as f64)
+        };
+        // Off by the step's lead at most, but for the stall's own jump
+        // (20 mm/s x 40 ms): 0.11 mm on average.
+        let (worst, mean) = run(true);
+        assert!(
+            worst < 1e-6 + 0.02 * 0.04 && mean < 0.15e-3,
+            "{worst} {mean}"
+        );
+        // 30 ms lost, 0.6 mm behind after each stall: 0.36 mm on average.
+        let (_, mean) = run(false);
+        assert!(mean > 0.3e-3, "{mean}");
+    }
+
+    /// With HTLCA the set-points move by the correction too, but what a
+    /// driver plays the goal on by is the stream's rate: the correction is
+    /// the load cells' noise through the PI.
+    #[test]
+    fn the_rate_played_on_is_the_streams_not_the_corrections() {
+        let mut l = htlca_loop();
+        let mut noise = 0.0f64;
+        for k in 0..100u64 {
+            let t = k as f64 * 0.01;
+            l.command(&one(k + 1, t, 1.0 + 0.01 * (t + 0.1), 0.1), at(t))
+                .unwrap();
+            for j in 0..5 {
+                // Readings 0.3 N either side of the target, flipping.
+                noise = if (k * 5 + j) % 2 == 0 { 0.3 } else { -0.3 };
+                let before = l.setpoints()[0];
+                let sp = l.step_with_tensions(0.002, &[3.0 + noise]).unwrap()[0];
+                if k > 20 {
+                    let rate = l.setpoint_rates()[0];
+                    assert!((rate - 0.01).abs() < 1e-9, "{rate}");
+                    // The set-point itself does jitter with the correction.
+                    assert!(((sp - before) / 0.002 - 0.01).abs() > 1e-4);
+                }
+            }
+        }
+        assert!(noise != 0.0);
     }
 
     #[test]

@@ -57,6 +57,26 @@ pub struct Step {
     pub integrate: bool,
 }
 
+/// Why the last update estimated nothing (the offset stood).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Holding {
+    /// Stopped for good, or a time constant of 0.
+    Stopped,
+    /// No zero: the cables were not all heard and planned for while the
+    /// start pose was held, and cannot be any more.
+    NoZero,
+    /// This cable was not heard yet.
+    NotHeard { cable: usize },
+    /// This cable's last length is stamped `age` s before now (a silent
+    /// base, or its clock behind the master's).
+    Stale { cable: usize, age: f64 },
+    /// This cable's last length is stamped `ahead` s from now (negative:
+    /// before) outside the plans kept: its clock is off the master's.
+    Unplanned { cable: usize, ahead: f64 },
+    /// The lengths do not fix the pose (the Jacobian lost rank).
+    Singular,
+}
+
 #[derive(Debug, Clone)]
 pub struct EeFeedback {
     /// Time constant of the loop [s].
@@ -73,6 +93,7 @@ pub struct EeFeedback {
     /// This update's differences, per cable (scratch).
     e: Vec<f64>,
     error: Option<[f64; 6]>,
+    holding: Option<Holding>,
 }
 
 impl EeFeedback {
@@ -86,6 +107,7 @@ impl EeFeedback {
             zero: None,
             e: vec![0.0; cables],
             error: None,
+            holding: None,
         }
     }
 
@@ -148,16 +170,13 @@ impl EeFeedback {
         let dt = self.last.map_or(0.0, |l| (now - l).secs().clamp(0.0, 0.1));
         self.last = Some(now);
         self.error = None;
-        let n = self.heard.len();
-        if jacobian.nrows() != n || self.tau <= 0.0 || (self.zero.is_none() && !step.may_zero) {
+        self.holding = self.holds(now, jacobian.nrows(), step);
+        if self.holding.is_some() {
             return None;
         }
         for (c, h) in self.heard.iter().enumerate() {
-            let (stamp, length) = (*h)?;
-            if now - stamp > FRESH {
-                return None;
-            }
-            let (planned, offset) = planned_at(&self.planned, c, stamp)?;
+            let (stamp, length) = h.expect("checked by holds");
+            let (planned, offset) = planned_at(&self.planned, c, stamp).expect("checked");
             // The length planned at the reference itself: the plan's, less
             // the offset's share (linear: millimetres).
             let shift = jacobian.row(c).transpose().dot(&Vector6::from(offset));
@@ -170,7 +189,11 @@ impl EeFeedback {
             jtj += row * row.transpose();
             jte += row * (e - z);
         }
-        let d = jtj.cholesky()?.solve(&jte);
+        let Some(cholesky) = jtj.cholesky() else {
+            self.holding = Some(Holding::Singular);
+            return None;
+        };
+        let d = cholesky.solve(&jte);
         let d: [f64; 6] = std::array::from_fn(|k| d[k]);
         self.error = Some(d);
         if !step.integrate {
@@ -191,6 +214,34 @@ impl EeFeedback {
     /// (None: that update had none).
     pub fn error(&self) -> Option<[f64; 6]> {
         self.error
+    }
+
+    /// Why the last update had no estimate (None: it had one, or none ran).
+    pub fn holding(&self) -> Option<Holding> {
+        self.holding
+    }
+
+    /// Why an update at `now` cannot estimate, if it cannot: the checks
+    /// before the least squares.
+    fn holds(&self, now: Stamp, rows: usize, step: Step) -> Option<Holding> {
+        if self.tau <= 0.0 || rows != self.heard.len() {
+            return Some(Holding::Stopped);
+        }
+        // The cables first: stamps off the master's clock also keep the
+        // zero from being taken, and are what to fix.
+        for (cable, h) in self.heard.iter().enumerate() {
+            let Some((stamp, _)) = *h else {
+                return Some(Holding::NotHeard { cable });
+            };
+            let age = (now - stamp).secs();
+            if age > FRESH.secs() {
+                return Some(Holding::Stale { cable, age });
+            }
+            if planned_at(&self.planned, cable, stamp).is_none() {
+                return Some(Holding::Unplanned { cable, ahead: -age });
+            }
+        }
+        (self.zero.is_none() && !step.may_zero).then_some(Holding::NoZero)
     }
 }
 
@@ -317,20 +368,49 @@ mod tests {
         };
         // No zero taken while the EE stood at home: nothing to say.
         assert!(fb.update(at(1.06), &j, on).is_none());
+        assert_eq!(fb.holding(), Some(Holding::NoZero));
         let zeroing = Step {
             may_zero: true,
             integrate: false,
         };
         assert!(fb.update(at(1.06), &j, zeroing).is_some());
         assert!(fb.update(at(1.06), &j, on).is_some());
-        // Heard before the oldest plan: nothing to compare with.
-        fb.hear(2, at(0.5), 1.0);
+        assert_eq!(fb.holding(), None);
+        // Stamped after the last plan's due time (its host's clock 0.13 s
+        // ahead of the master's): nothing to compare with.
+        fb.hear(2, at(1.2), 1.0);
         assert!(fb.update(at(1.07), &j, on).is_none());
+        let Some(Holding::Unplanned { cable: 2, ahead }) = fb.holding() else {
+            panic!("{:?}", fb.holding());
+        };
+        assert!((ahead - 0.13).abs() < 1e-9, "{ahead}");
         // Heard in time but long ago.
         fb.hear(2, at(1.05), 1.0);
         let before = fb.offset();
         assert!(fb.update(at(1.5), &j, on).is_none());
+        let Some(Holding::Stale { cable: 0, age }) = fb.holding() else {
+            panic!("{:?}", fb.holding());
+        };
+        assert!((age - 0.45).abs() < 1e-9, "{age}");
         assert_eq!(fb.offset(), before);
+        fb.stop();
+        assert!(fb.update(at(1.5), &j, on).is_none());
+        assert_eq!(fb.holding(), Some(Holding::Stopped));
+    }
+
+    #[test]
+    fn a_cable_not_heard_is_named() {
+        let mut fb = EeFeedback::new(6, 1.0);
+        fb.planned(at(1.0), &[1.0; 6], [0.0; 6]);
+        for c in [0, 1, 2, 4, 5] {
+            fb.hear(c, at(1.0), 1.0);
+        }
+        let zeroing = Step {
+            may_zero: true,
+            integrate: true,
+        };
+        assert!(fb.update(at(1.0), &jacobian(), zeroing).is_none());
+        assert_eq!(fb.holding(), Some(Holding::NotHeard { cable: 3 }));
     }
 
     #[test]

@@ -364,6 +364,8 @@ pub struct CableStateOut {
     pub targets: Vec<f64>,
     /// A command has been accepted (the targets are the master's).
     pub commanded: bool,
+    /// When the lengths and tensions were measured.
+    pub stamp: Stamp,
 }
 
 /// The fused estimate (nav_msgs/Odometry on `odom`).
@@ -619,6 +621,13 @@ pub struct BaseCore {
     /// The latest winch state: paid-out lengths [m], tensions [N], and when
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
+    /// When the latest winch state was measured, by its stamp (the
+    /// simulator's: the time its step stands for), never after it
+    /// arrived: the cable state's stamp. The master compares its lengths
+    /// with its plans at that time; stamped on arrival instead, a state
+    /// the network held 25 ms had the EE pose feedback lead the path by
+    /// as much (1 mm at 4 cm/s).
+    measured_stamp: Stamp,
     /// The changes of the twist given to the EKF over the last second
     /// (when, dv, dw).
     drive_changes: Vec<(Stamp, f64, f64)>,
@@ -785,6 +794,7 @@ impl BaseCore {
             wheel_pose,
             ekf,
             measured: None,
+            measured_stamp: Stamp::ZERO,
             drive_changes: Vec::new(),
             winches_known: false,
             last_now: None,
@@ -992,6 +1002,8 @@ impl BaseCore {
         // a long stall is not integrated at once).
         let elapsed = self.last_now.map_or(nominal, |t| (now - t).secs().max(0.0));
         let dt = elapsed.min(5.0 * nominal);
+        // The rest of the stall still passes for the stream's due times.
+        self.cable_loop.pass_time(elapsed - dt);
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now.secs());
         self.take_winch_states(inputs.winch, now);
@@ -1132,6 +1144,7 @@ impl BaseCore {
             },
             targets: self.cable_loop.target_tensions.clone(),
             commanded,
+            stamp: self.measured_stamp,
         }
     }
 
@@ -1192,6 +1205,7 @@ impl BaseCore {
                 self.winches_known = true;
             }
             self.measured = Some((lengths, s.effort.clone(), now));
+            self.measured_stamp = if s.stamp < now { s.stamp } else { now };
         }
     }
 
@@ -1534,6 +1548,25 @@ mod tests {
             }
         )));
         assert_eq!(b.summary(at(1.3)).bad_readings, 1);
+    }
+
+    /// The cable state is stamped when its winch state was measured (the
+    /// master compares its lengths with its plans then), never after the
+    /// base's step: a state that arrived 20 ms late keeps its stamp, one
+    /// stamped ahead of the base's clock takes the step's.
+    #[test]
+    fn the_cable_state_is_stamped_when_measured() {
+        let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
+        let mut stamped = |measured: f64, now: f64| {
+            let s = [state(measured, vec![0.01, -0.02], vec![2.0, 2.0])];
+            let inputs = BaseInputs {
+                winch: &s,
+                ..Default::default()
+            };
+            b.step(inputs, at(now)).cable_state.as_ref().unwrap().stamp
+        };
+        assert_eq!(stamped(0.98, 1.0), at(0.98));
+        assert_eq!(stamped(1.05, 1.002), at(1.002));
     }
 
     #[test]

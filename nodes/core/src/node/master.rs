@@ -755,7 +755,65 @@ impl MasterCore {
         } else {
             Diagnostic::new(Level::Ok, "following the reference")
         };
-        vec![bases.of("bases"), tda.of("tda"), motion.of("motion")]
+        vec![
+            bases.of("bases"),
+            tda.of("tda"),
+            motion.of("motion"),
+            self.feedback_status().of("ee_feedback"),
+        ]
+    }
+
+    /// The EE pose feedback: correcting (the EE's error by the lengths,
+    /// the offset), stopped, or waiting and for what. A cable's lengths
+    /// stamped off the master's clock (hosts' clocks not synchronised) or
+    /// a zero missed leave it off for good: WARN.
+    fn feedback_status(&self) -> Diagnostic {
+        use crate::control::ee_feedback::Holding;
+        let offset = self.feedback.offset();
+        let mm = |v: &[f64]| 1e3 * v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let cable = |c: usize| format!("cable_{}", self.robot.cables[c].id);
+        let (level, text) = match (self.feedback.error(), self.feedback.holding()) {
+            _ if self.params.ee_feedback_tau <= 0.0 => {
+                (Level::Ok, "off (ee_feedback_tau 0)".to_string())
+            }
+            (Some(d), _) => (
+                Level::Ok,
+                format!("EE {:.2} mm off its reference by the lengths", mm(&d[..3])),
+            ),
+            (None, None) => (Level::Ok, "not started".to_string()),
+            (None, Some(Holding::Stopped)) => (Level::Ok, "stopped: a base has a path".to_string()),
+            (None, Some(Holding::NoZero)) => (
+                Level::Warn,
+                "off: the cables' lengths were not all heard while the start pose was held"
+                    .to_string(),
+            ),
+            (None, Some(Holding::NotHeard { cable: c })) => {
+                (Level::Ok, format!("waiting for {}'s length", cable(c)))
+            }
+            (None, Some(Holding::Stale { cable: c, age })) => (
+                Level::Warn,
+                format!(
+                    "holding: {}'s length stamped {age:.3} s before the master's clock \
+                     (a silent base, or its host's clock behind)",
+                    cable(c)
+                ),
+            ),
+            (None, Some(Holding::Unplanned { cable: c, ahead })) => (
+                Level::Warn,
+                format!(
+                    "holding: {}'s length stamped {ahead:+.3} s from the master's clock, \
+                     outside the plans kept (synchronise the hosts' clocks)",
+                    cable(c)
+                ),
+            ),
+            (None, Some(Holding::Singular)) => (
+                Level::Warn,
+                "holding: the lengths do not fix the EE's pose".to_string(),
+            ),
+        };
+        Diagnostic::new(level, text)
+            .with("offset_mm", format!("{:.3}", mm(&offset[..3])))
+            .with("offset_rad", format!("{:.4}", mm(&offset[3..]) * 1e-3))
     }
 
     pub fn outputs(&self) -> &MasterOutputs {
@@ -2422,6 +2480,13 @@ mod tests {
     /// after their plan's due time; the master's planned x at 6 s and the
     /// feedback's error then.
     fn crept(extra: &[(&str, ParamValue)]) -> (f64, Option<[f64; 6]>) {
+        let (shift, error, _) = crept_on(extra, 0.0);
+        (shift, error)
+    }
+
+    /// [`crept`] with the bases' clocks `skew` [s] off the master's; also
+    /// the master's word on its feedback at the end.
+    fn crept_on(extra: &[(&str, ParamValue)], skew: f64) -> (f64, Option<[f64; 6]>, Diagnostic) {
         let robot = robot();
         let mut g = vec![("circle.radius", ParamValue::Double(0.0))];
         g.extend(extra.iter().cloned());
@@ -2443,7 +2508,7 @@ mod tests {
                     (m.groups.iter().enumerate())
                         .map(|(b, cables)| CableStateIn {
                             base: b,
-                            stamp: stamp_at(heard_at),
+                            stamp: stamp_at(heard_at + skew),
                             tensions: vec![2.5; cables.len()],
                             lengths: cables
                                 .iter()
@@ -2466,7 +2531,44 @@ mod tests {
                 m.last_planned,
             ));
         }
-        (m.last_planned[0] - m.last_reference[0], m.feedback.error())
+        let status = m.status(stamp_at(6.0));
+        let word = status.into_iter().find(|d| d.component == "ee_feedback");
+        let shift = m.last_planned[0] - m.last_reference[0];
+        (shift, m.feedback.error(), word.unwrap())
+    }
+
+    /// Cable states stamped on clocks off the master's: 0.5 s behind
+    /// (older than the 0.25 s a length is used for), or 0.2 s ahead (past
+    /// the plans, due 0.1 s on): the loop holds, and the master's
+    /// diagnostics say why, naming the cable and the offset.
+    #[test]
+    fn lengths_stamped_off_the_masters_clock_hold_the_feedback_and_say_so() {
+        let (shift, error, word) = crept_on(&[], 0.0);
+        assert!(shift < -0.0029 && error.is_some());
+        assert_eq!(word.level, Level::Ok, "{word:?}");
+        assert!(word.message.starts_with("EE 0.0"), "{word:?}");
+        let (shift, error, word) = crept_on(&[], -0.5);
+        assert_eq!((shift, error), (0.0, None));
+        assert_eq!(word.level, Level::Warn);
+        assert!(
+            word.message.contains("cable_1's length stamped 0.51")
+                && word.message.contains("before the master's clock"),
+            "{}",
+            word.message
+        );
+        let (shift, _, word) = crept_on(&[], 0.2);
+        assert_eq!(shift, 0.0);
+        assert_eq!(word.level, Level::Warn);
+        assert!(
+            word.message.contains("stamped +0.19") && word.message.contains("synchronise"),
+            "{}",
+            word.message
+        );
+        let (_, _, word) = crept_on(&[("ee_feedback_tau", ParamValue::Double(0.0))], 0.0);
+        assert_eq!(word.message, "off (ee_feedback_tau 0)");
+        let path = ParamValue::DoubleArray(vec![0.0, 0.8, -0.8, 2.356, 100.0, 0.9, -0.8, 2.356]);
+        let (_, _, word) = crept_on(&[("base_paths.base_1", path)], 0.0);
+        assert_eq!(word.message, "stopped: a base has a path");
     }
 
     /// The lengths' change since the start says where the EE went: the

@@ -238,12 +238,14 @@ impl BaseNode {
             out.publish(self.at.stop_out, Bool { data: self.said });
         }
         if let Some(s) = &o.cable_state {
+            // Stamped when measured (the master's pose feedback compares
+            // the lengths with its plans at that time).
             out.publish(
                 self.at.cable_state,
-                self.joints(now, &s.lengths, &s.tensions),
+                self.joints(s.stamp, &s.lengths, &s.tensions),
             );
             if let Some(port) = self.at.estimate {
-                out.publish(port, self.joints(now, &[], &s.estimates));
+                out.publish(port, self.joints(s.stamp, &[], &s.estimates));
             }
         }
         if let Some(odometry) = &o.odometry {
