@@ -221,6 +221,20 @@ fn the_fleet_in_process_follows_the_square_to_its_last_pose() {
     assert!(j["mean_abs_tension_error"].as_f64().unwrap() < 0.03, "{j}");
 }
 
+/// `--starve-base` names a base of the robot, else bad input (exit 2).
+#[test]
+fn starving_a_base_the_robot_has_not_is_bad_input() {
+    let scenario = repo().join("params/scenarios/mcdpr_parked_hold.yaml");
+    let scenario = scenario.display().to_string();
+    let out = taut(&["scenario", "run", &scenario, "--starve-base", "9", "--json"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--starve-base: the robot has no base 9"),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_task_the_master_refuses_exits_1_and_the_ee_stays_home() {
     let far = file(

@@ -9,7 +9,9 @@ use clap::{Args, Subcommand};
 use serde_json::json;
 use taut_core::metrics::{Metrics, Trace, kde_curve};
 use taut_core::model::Robot;
-use taut_core::node::fleet::{self, FleetError, FleetOptions, FleetRun, TaskResult, fleet_params};
+use taut_core::node::fleet::{
+    self, FleetError, FleetOptions, FleetRun, Starvation, TaskResult, fleet_params,
+};
 use taut_core::node::task_run::TaskRefusal;
 use taut_core::sim::{PulleyModel, Scenario, parse_scenario};
 use taut_core::task::Task;
@@ -53,6 +55,10 @@ pub struct Overrides {
     /// Its release at this time [s] (as `taut estop --release`).
     #[arg(long, requires = "estop_at")]
     estop_release_at: Option<f64>,
+    /// Starve this base (its id) of CPU: it misses its steps for 5-40 ms
+    /// every 50-350 ms, as on a busy host (docs/TASKS.md).
+    #[arg(long)]
+    starve_base: Option<u32>,
     /// Seconds the master holds home after its first command before the
     /// path; metrics start after them (the master's default: 2).
     #[arg(long, alias = "warmup")]
@@ -192,6 +198,20 @@ fn simulate(l: &Loaded, o: &Overrides, htlca: bool) -> Result<FleetRun, Failure>
 
 /// The in-process fleet with the nodes' own parameters for this scenario
 /// (as `taut fleet run` gives them), overridden by the flags.
+/// `--starve-base ID`: that base misses its steps for 5-40 ms every
+/// 50-350 ms (the scenario's seed draws them).
+fn starvation(l: &Loaded, base: Option<u32>, seed: u64) -> Result<Option<Starvation>, Failure> {
+    let Some(id) = base else { return Ok(None) };
+    let base = (l.robot.bases.iter().position(|b| b.id == id))
+        .ok_or_else(|| Failure::Input(format!("--starve-base: the robot has no base {id}")))?;
+    Ok(Some(Starvation {
+        base,
+        every: (0.05, 0.35),
+        stall: (0.005, 0.04),
+        seed,
+    }))
+}
+
 fn simulate_traced(
     l: &Loaded,
     o: &Overrides,
@@ -237,6 +257,7 @@ fn simulate_traced(
     }
     let opts = FleetOptions {
         htlca,
+        starved: starvation(l, o.starve_base, sc.params.seed)?,
         friction_estimate: o.no_friction_estimate.then_some(false),
         friction_mu: o.friction_mu,
         radius: o.radius.or(task.map(|_| 0.0)),

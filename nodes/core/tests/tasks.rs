@@ -7,13 +7,13 @@
 
 mod common;
 
-use taut_core::node::fleet::{FleetOptions, FleetRun, fleet_params, run_with};
+use taut_core::node::fleet::{FleetOptions, FleetRun, Starvation, fleet_params, run_with};
 use taut_core::sim::parse_scenario;
 use taut_core::task::parse_task;
 
 #[test]
 fn the_fleet_tracks_the_square_and_the_spiral_within_a_millimetre() {
-    for (name, run) in runs("mcdpr_exact_geometry", Some(0.25), None) {
+    for (name, run) in runs("mcdpr_exact_geometry", Some(0.25), None, None) {
         meets_the_targets(name, &run);
     }
 }
@@ -24,7 +24,7 @@ fn the_fleet_tracks_the_square_and_the_spiral_within_a_millimetre() {
 /// 28); with it (the default) within the targets.
 #[test]
 fn the_fleet_tracks_the_tasks_on_misplaced_bases_with_its_defaults() {
-    for (name, run) in runs("mcdpr_parked_hold", None, None) {
+    for (name, run) in runs("mcdpr_parked_hold", None, None, None) {
         meets_the_targets(name, &run);
         // Nor tilted where the TDA's torques balance it on the true
         // geometry (0.04-0.05 rad in roll and pitch without the feedback).
@@ -34,7 +34,7 @@ fn the_fleet_tracks_the_tasks_on_misplaced_bases_with_its_defaults() {
             "{name}: {end:?}"
         );
     }
-    for (name, run) in runs("mcdpr_parked_hold", None, Some(0.0)) {
+    for (name, run) in runs("mcdpr_parked_hold", None, Some(0.0), None) {
         let e = &run.metrics.ee_tracking_error;
         assert!(
             e.mean > 2e-3 && e.max > 4e-3,
@@ -45,6 +45,25 @@ fn the_fleet_tracks_the_tasks_on_misplaced_bases_with_its_defaults() {
             end[3].abs() > 0.03 && end[4].abs() > 0.03,
             "{name}: {end:?}"
         );
+    }
+}
+
+/// A base starved of CPU (docs/TASKS.md, "A fleet on a busy host"):
+/// base_1 misses its steps for 5-40 ms every 50-350 ms while the
+/// simulator goes on, and steps then with what came meanwhile. The fleet
+/// still meets the targets; before session 29's fixes the simulator
+/// played the stalled base's noisy set-point rate on, and the base's loop
+/// lost the stalls' time.
+#[test]
+fn a_starved_base_still_tracks_the_tasks() {
+    let starved = Starvation {
+        base: 0,
+        every: (0.05, 0.35),
+        stall: (0.005, 0.04),
+        seed: 1,
+    };
+    for (name, run) in runs("mcdpr_parked_hold", None, None, Some(starved)) {
+        meets_the_targets(name, &run);
     }
 }
 
@@ -66,6 +85,7 @@ fn runs(
     scenario: &str,
     htlca_tau: Option<f64>,
     ee_feedback_tau: Option<f64>,
+    starved: Option<Starvation>,
 ) -> Vec<(&'static str, FleetRun)> {
     let root = common::repo_root();
     let path = root.join(format!("params/scenarios/{scenario}.yaml"));
@@ -83,6 +103,7 @@ fn runs(
                 ee_feedback_tau,
                 radius: Some(0.0),
                 paths: true,
+                starved: starved.clone(),
                 ..Default::default()
             };
             let params = fleet_params("scenario.yaml", "robot.yaml", &sc, &robot, &opts);

@@ -151,9 +151,9 @@ pub struct CableLoop {
     /// The nominal set-points before the last step, and their rate over it
     /// [m/s]: what a winch driver plays its goal on by between commands
     /// (`setpoint_rates`). The stream's rate, not the HTLCA correction's:
-    /// that one is the load cells' noise through the PI, and played on
-    /// through a 40 ms stall of the base it moved the winches by a tenth
-    /// of a millimetre, newtons on these cables.
+    /// that one is the load cells' noise through the PI (5.5 mm/s rms
+    /// on the default scenario), and played on through a 40 ms stall of
+    /// the base it moved the winches by 0.2 mm, 0.2 N on those cables.
     before: Vec<f64>,
     setpoint_rate: Vec<f64>,
     /// The loop's own time (the sum of its steps' dt and the time passed

@@ -399,6 +399,12 @@ pub enum BaseEvent {
     NoWinchState {
         age: f64,
     },
+    /// A step came `gap` s after the last, more than five periods: the
+    /// process was starved of CPU (at most once a second; `count` so far).
+    Stalled {
+        gap: f64,
+        count: u64,
+    },
     MasterLost {
         timeout: f64,
     },
@@ -449,6 +455,14 @@ impl BaseEvent {
             Self::NoWinchState { age } => Diagnostic::new(
                 Level::Error,
                 format!("no winch state for {age:.3} s: holding"),
+            ),
+            Self::Stalled { gap, count } => Diagnostic::new(
+                Level::Warn,
+                format!(
+                    "step {:.0} ms after the last: the process is starved of CPU \
+                     (stalls so far: {count})",
+                    gap * 1e3
+                ),
             ),
             Self::MasterLost { timeout } => {
                 Diagnostic::new(Level::Warn, "master lost: holding cables")
@@ -589,6 +603,10 @@ pub struct BaseSummary {
     /// A parked base (no path, zero twist sent): how far its wheel odometry
     /// says it moved [m] and turned [rad] since the start.
     pub wheel_drift: Option<[f64; 2]>,
+    /// Steps that came more than five periods after the last (the process
+    /// starved of CPU), and the longest such gap [s].
+    pub stalls: u64,
+    pub longest_stall: f64,
 }
 
 pub struct BaseCore {
@@ -646,6 +664,7 @@ pub struct BaseCore {
     next_heartbeat: Stamp,
     bad_reading: Throttle,
     stale: Throttle,
+    stalled: Throttle,
     master_lost_reported: bool,
     lost_since: Option<Stamp>,
     errors: Vec<ErrorStats>,
@@ -761,6 +780,8 @@ impl BaseCore {
             commands_ignored: 0,
             commands_before_winch_state: 0,
             wheel_drift: None,
+            stalls: 0,
+            longest_stall: 0.0,
         };
         let t_min: Vec<f64> = mine.iter().map(|&c| robot.cables[c].tension_min).collect();
         let supervisor = Supervisor::new(SupervisorParams {
@@ -805,6 +826,7 @@ impl BaseCore {
             next_heartbeat: Stamp::MIN,
             bad_reading: Throttle::default(),
             stale: Throttle::default(),
+            stalled: Throttle::default(),
             master_lost_reported: false,
             lost_since: None,
             errors: vec![ErrorStats::default(); n],
@@ -1002,8 +1024,9 @@ impl BaseCore {
         // a long stall is not integrated at once).
         let elapsed = self.last_now.map_or(nominal, |t| (now - t).secs().max(0.0));
         let dt = elapsed.min(5.0 * nominal);
-        // The rest of the stall still passes for the stream's due times.
-        self.cable_loop.pass_time(elapsed - dt);
+        if elapsed > dt {
+            self.stall(elapsed, now);
+        }
         self.last_now = Some(now);
         self.summary.started_at.get_or_insert(now.secs());
         self.take_winch_states(inputs.winch, now);
@@ -1178,6 +1201,18 @@ impl BaseCore {
                     });
                 }
             }
+        }
+    }
+
+    /// A step `gap` s after the last, beyond the bounded dt: the rest of
+    /// the stall still passes for the stream's due times, and is said.
+    fn stall(&mut self, gap: f64, now: Stamp) {
+        self.cable_loop.pass_time(gap - 5.0 / self.params.rate);
+        self.summary.stalls += 1;
+        self.summary.longest_stall = self.summary.longest_stall.max(gap);
+        if self.stalled.hit(now) {
+            let count = self.summary.stalls;
+            self.out.events.push(BaseEvent::Stalled { gap, count });
         }
     }
 
@@ -1567,6 +1602,33 @@ mod tests {
         };
         assert_eq!(stamped(0.98, 1.0), at(0.98));
         assert_eq!(stamped(1.05, 1.002), at(1.002));
+    }
+
+    /// A step 48 ms after the last (more than five 2 ms periods: the
+    /// process starved of CPU) is said at WARN and counted; a step on time
+    /// is not.
+    #[test]
+    fn a_stalled_step_is_said_and_counted() {
+        let mut b = BaseCore::new(params(&[]).unwrap(), &robot()).unwrap();
+        let stalled = |out: &BaseOutputs| {
+            (out.events.iter()).find_map(|e| match e {
+                BaseEvent::Stalled { gap, count } => Some((*gap, *count)),
+                _ => None,
+            })
+        };
+        b.step(BaseInputs::default(), at(0.0));
+        assert_eq!(stalled(b.step(BaseInputs::default(), at(0.002))), None);
+        let (gap, count) = stalled(b.step(BaseInputs::default(), at(0.05))).unwrap();
+        assert!((gap - 0.048).abs() < 1e-9 && count == 1, "{gap} {count}");
+        let d = BaseEvent::Stalled { gap, count }.diagnostic();
+        assert_eq!(d.level, Level::Warn);
+        assert!(
+            d.message.starts_with("step 48 ms after the last"),
+            "{}",
+            d.message
+        );
+        let s = b.summary(at(0.05));
+        assert_eq!((s.stalls, s.longest_stall), (1, gap));
     }
 
     #[test]

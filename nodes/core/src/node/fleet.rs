@@ -59,6 +59,41 @@ pub struct FleetOptions {
     /// The fleet's emergency stop: (time [s], engaged), as `taut estop
     /// [--release]` would publish it.
     pub emergency_stop: Vec<(f64, bool)>,
+    /// A base starved of CPU.
+    pub starved: Option<Starvation>,
+}
+
+/// A base whose process is starved of CPU, as a host's other work or its
+/// hypervisor's steal starves one (docs/TASKS.md, "A fleet on a busy
+/// host"): it misses its steps for a time drawn from `stall`, every time
+/// drawn from `every` [s], then steps with what came meanwhile; the
+/// simulator, standing for the hardware, goes on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Starvation {
+    /// The base's index (robot file order).
+    pub base: usize,
+    pub every: (f64, f64),
+    pub stall: (f64, f64),
+    pub seed: u64,
+}
+
+impl Starvation {
+    /// The stalls up to `end` [s]: (from, to), in order.
+    fn stalls(&self, end: f64) -> Vec<(Stamp, Stamp)> {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(self.seed);
+        let mut draw = |(lo, hi): (f64, f64)| lo + (hi - lo) * rng.random::<f64>();
+        let (mut t, mut out) = (0.0, Vec::new());
+        loop {
+            t += draw(self.every);
+            if t >= end {
+                return out;
+            }
+            let stall = draw(self.stall);
+            out.push((Stamp::from_secs(t), Stamp::from_secs(t + stall)));
+            t += stall;
+        }
+    }
 }
 
 /// Every node's parameters for a scenario.
@@ -75,6 +110,8 @@ pub struct FleetParams {
     pub managed: bool,
     /// How long a run on a task goes on after its result [s].
     pub task_settle: f64,
+    /// A base starved of CPU (None: every node steps on time).
+    pub starved: Option<Starvation>,
 }
 
 fn double(name: &str, v: f64) -> (String, ParamValue) {
@@ -196,6 +233,7 @@ pub fn fleet_params(
         emergency_stop: opts.emergency_stop.clone(),
         managed: false,
         task_settle: TASK_SETTLE,
+        starved: opts.starved.clone(),
     }
 }
 
@@ -512,6 +550,32 @@ pub fn run(
     run_with(scenario, robot, params, trace_every, None)
 }
 
+/// A starved base's stalls, walked through in time.
+struct Stalls {
+    slot: Option<usize>,
+    stalls: Vec<(Stamp, Stamp)>,
+    next: usize,
+}
+
+impl Stalls {
+    fn new(starved: Option<&Starvation>, end: f64) -> Self {
+        Self {
+            slot: starved.map(|s| Fleet::base_slot(s.base)),
+            stalls: starved.map_or(Vec::new(), |s| s.stalls(end)),
+            next: 0,
+        }
+    }
+
+    /// The slot of the node that misses its step at `t` (times increasing).
+    fn at(&mut self, t: Stamp) -> Option<usize> {
+        while self.stalls.get(self.next).is_some_and(|w| w.1 <= t) {
+            self.next += 1;
+        }
+        let stalled = self.stalls.get(self.next).is_some_and(|w| w.0 <= t);
+        self.slot.filter(|_| stalled)
+    }
+}
+
 /// How long a run on a task goes on after the task's result, by default [s].
 pub const TASK_SETTLE: f64 = 1.0;
 
@@ -595,14 +659,17 @@ pub fn run_with(
         };
     }
     let settle = (params.task_settle / dt).round() as u64;
+    let mut stalls = Stalls::new(params.starved.as_ref(), steps as f64 * dt);
     let mut tick = 0;
     while tick < steps {
         let t = schedule.time(tick);
-        fleet.each(|k, node| match schedule.due(k, tick) {
+        let stalled = stalls.at(t);
+        let steps_now = |k: usize| schedule.due(k, tick) && Some(k) != stalled;
+        fleet.each(|k, node| match steps_now(k) {
             true => exec.step(k, node, t),
             false => Ok(()),
         })?;
-        monitor.observe(&fleet, t, |k| schedule.due(k, tick));
+        monitor.observe(&fleet, t, steps_now);
         if let Some(w) = watch.as_mut() {
             w.observe(fleet.master.core().outputs().task_update.as_ref(), tick);
             steps = w.over.map_or(steps, |o| steps.min(o + settle));
