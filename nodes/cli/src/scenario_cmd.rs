@@ -196,8 +196,6 @@ fn simulate(l: &Loaded, o: &Overrides, htlca: bool) -> Result<FleetRun, Failure>
     simulate_traced(l, o, htlca, 0, None)
 }
 
-/// The in-process fleet with the nodes' own parameters for this scenario
-/// (as `taut fleet run` gives them), overridden by the flags.
 /// `--starve-base ID`: that base misses its steps for 5-40 ms every
 /// 50-350 ms (the scenario's seed draws them).
 fn starvation(l: &Loaded, base: Option<u32>, seed: u64) -> Result<Option<Starvation>, Failure> {
@@ -212,6 +210,8 @@ fn starvation(l: &Loaded, base: Option<u32>, seed: u64) -> Result<Option<Starvat
     }))
 }
 
+/// The in-process fleet with the nodes' own parameters for this scenario
+/// (as `taut fleet run` gives them), overridden by the flags.
 fn simulate_traced(
     l: &Loaded,
     o: &Overrides,

@@ -156,6 +156,8 @@ pub struct CableLoop {
     /// the base it moved the winches by 0.2 mm, 0.2 N on those cables.
     before: Vec<f64>,
     setpoint_rate: Vec<f64>,
+    /// Time passed without a step since the last (`pass_time`) [s].
+    passed: f64,
     /// The loop's own time (the sum of its steps' dt and the time passed
     /// in stalls, `pass_time`) [s].
     clock: f64,
@@ -232,6 +234,7 @@ impl CableLoop {
             before: initial.clone(),
             setpoint: initial,
             setpoint_rate: vec![0.0; n],
+            passed: 0.0,
             elapsed: 0.0,
             rate: vec![0.0; n],
             last_stamp: None,
@@ -515,8 +518,12 @@ impl CableLoop {
         &self.setpoint_rate
     }
 
+    /// The nominal set-points' rate over the step and the time passed
+    /// before it (a stall's: the set-point moved over all of it, and the
+    /// goal's rate over the bounded dt alone would overshoot).
     fn note_rate(&mut self, dt: f64) {
         let max = self.max_speed;
+        let dt = dt + std::mem::take(&mut self.passed);
         for ((r, s), b) in self
             .setpoint_rate
             .iter_mut()
@@ -537,12 +544,14 @@ impl CableLoop {
     /// clock, and the winches played the goal on through the stall: a
     /// clock that lost the time stepped the set-point back by it and
     /// trailed the stream for a control time after each stall (a base
-    /// starved 5-40 ms every 50-350 ms: the EE 2.5 / 4.4 mm off, 1.3 / 2.5
-    /// mm with the time passed; docs/TASKS.md).
+    /// starved 5-40 ms every 50-350 ms, in process: the spiral's EE 1.08 /
+    /// 2.42 mm off, 0.93 / 1.80 mm with the time passed alone;
+    /// docs/TASKS.md).
     pub fn pass_time(&mut self, time: f64) {
         if time.is_finite() && time > 0.0 {
             self.elapsed += time;
             self.clock += time;
+            self.passed += time;
         }
     }
 

@@ -62,6 +62,8 @@ pub struct Step {
 pub enum Holding {
     /// Stopped for good, or a time constant of 0.
     Stopped,
+    /// No plan yet to compare the lengths with (no length Jacobian).
+    NoPlan,
     /// No zero: the cables were not all heard and planned for while the
     /// start pose was held, and cannot be any more.
     NoZero,
@@ -94,6 +96,8 @@ pub struct EeFeedback {
     e: Vec<f64>,
     error: Option<[f64; 6]>,
     holding: Option<Holding>,
+    /// Why the last update that could have taken the zero did not.
+    missed: Option<Holding>,
 }
 
 impl EeFeedback {
@@ -108,6 +112,7 @@ impl EeFeedback {
             e: vec![0.0; cables],
             error: None,
             holding: None,
+            missed: None,
         }
     }
 
@@ -172,6 +177,9 @@ impl EeFeedback {
         self.error = None;
         self.holding = self.holds(now, jacobian.nrows(), step);
         if self.holding.is_some() {
+            if self.zero.is_none() && step.may_zero {
+                self.missed = self.holding;
+            }
             return None;
         }
         for (c, h) in self.heard.iter().enumerate() {
@@ -224,11 +232,16 @@ impl EeFeedback {
     /// Why an update at `now` cannot estimate, if it cannot: the checks
     /// before the least squares.
     fn holds(&self, now: Stamp, rows: usize, step: Step) -> Option<Holding> {
-        if self.tau <= 0.0 || rows != self.heard.len() {
+        if self.tau <= 0.0 {
             return Some(Holding::Stopped);
         }
-        // The cables first: stamps off the master's clock also keep the
-        // zero from being taken, and are what to fix.
+        if rows != self.heard.len() {
+            return Some(Holding::NoPlan);
+        }
+        // For good: what kept the zero from being taken is `missed`.
+        if self.zero.is_none() && !step.may_zero {
+            return Some(Holding::NoZero);
+        }
         for (cable, h) in self.heard.iter().enumerate() {
             let Some((stamp, _)) = *h else {
                 return Some(Holding::NotHeard { cable });
@@ -241,7 +254,12 @@ impl EeFeedback {
                 return Some(Holding::Unplanned { cable, ahead: -age });
             }
         }
-        (self.zero.is_none() && !step.may_zero).then_some(Holding::NoZero)
+        None
+    }
+
+    /// Why the zero was not taken while it could be (with `NoZero`).
+    pub fn missed_zero(&self) -> Option<Holding> {
+        self.missed
     }
 }
 
@@ -411,6 +429,19 @@ mod tests {
         };
         assert!(fb.update(at(1.0), &jacobian(), zeroing).is_none());
         assert_eq!(fb.holding(), Some(Holding::NotHeard { cable: 3 }));
+        // The start pose's time over, the zero never taken: off for good,
+        // and why it was not taken is kept.
+        let on = Step {
+            may_zero: false,
+            integrate: true,
+        };
+        fb.hear(3, at(1.0), 1.0);
+        assert!(fb.update(at(1.0), &jacobian(), on).is_none());
+        assert_eq!(fb.holding(), Some(Holding::NoZero));
+        assert_eq!(fb.missed_zero(), Some(Holding::NotHeard { cable: 3 }));
+        // No plan yet: no Jacobian.
+        assert!(fb.update(at(1.0), &MatrixXx6::zeros(0), on).is_none());
+        assert_eq!(fb.holding(), Some(Holding::NoPlan));
     }
 
     #[test]

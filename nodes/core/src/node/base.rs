@@ -459,8 +459,8 @@ impl BaseEvent {
             Self::Stalled { gap, count } => Diagnostic::new(
                 Level::Warn,
                 format!(
-                    "step {:.0} ms after the last: the process is starved of CPU \
-                     (stalls so far: {count})",
+                    "step {:.0} ms after the last: the process is starved of CPU, \
+                     or its clock jumps (stalls so far: {count})",
                     gap * 1e3
                 ),
             ),
@@ -640,8 +640,9 @@ pub struct BaseCore {
     /// it arrived.
     measured: Option<(Vec<f64>, Vec<f64>, Stamp)>,
     /// When the latest winch state was measured, by its stamp (the
-    /// simulator's: the time its step stands for), never after it
-    /// arrived: the cable state's stamp. The master compares its lengths
+    /// simulator's: the time its step stands for; the driver's clock, which
+    /// must be the base's), never after it arrived nor before the reading
+    /// timeout: the cable state's stamp. The master compares its lengths
     /// with its plans at that time; stamped on arrival instead, a state
     /// the network held 25 ms had the EE pose feedback lead the path by
     /// as much (1 mm at 4 cm/s).
@@ -1240,7 +1241,14 @@ impl BaseCore {
                 self.winches_known = true;
             }
             self.measured = Some((lengths, s.effort.clone(), now));
-            self.measured_stamp = if s.stamp < now { s.stamp } else { now };
+            // A stamp later than now, older than the reading timeout, or
+            // none (zero: a driver that does not stamp) is not the
+            // measurement's: the arrival stands for it.
+            let fresh = now - s.stamp <= self.params.reading_timeout;
+            self.measured_stamp = match s.stamp > Stamp::ZERO && s.stamp < now && fresh {
+                true => s.stamp,
+                false => now,
+            };
         }
     }
 
@@ -1602,6 +1610,9 @@ mod tests {
         };
         assert_eq!(stamped(0.98, 1.0), at(0.98));
         assert_eq!(stamped(1.05, 1.002), at(1.002));
+        // Not stamped, or on another clock: the arrival's.
+        assert_eq!(stamped(0.0, 1.004), at(1.004));
+        assert_eq!(stamped(0.5, 1.006), at(1.006));
     }
 
     /// A step 48 ms after the last (more than five 2 ms periods: the

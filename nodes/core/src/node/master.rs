@@ -766,12 +766,10 @@ impl MasterCore {
     /// The EE pose feedback: correcting (the EE's error by the lengths,
     /// the offset), stopped, or waiting and for what. A cable's lengths
     /// stamped off the master's clock (hosts' clocks not synchronised) or
-    /// a zero missed leave it off for good: WARN.
+    /// a zero missed (off for good) are WARN.
     fn feedback_status(&self) -> Diagnostic {
-        use crate::control::ee_feedback::Holding;
         let offset = self.feedback.offset();
         let mm = |v: &[f64]| 1e3 * v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let cable = |c: usize| format!("cable_{}", self.robot.cables[c].id);
         let (level, text) = match (self.feedback.error(), self.feedback.holding()) {
             _ if self.params.ee_feedback_tau <= 0.0 => {
                 (Level::Ok, "off (ee_feedback_tau 0)".to_string())
@@ -781,16 +779,33 @@ impl MasterCore {
                 format!("EE {:.2} mm off its reference by the lengths", mm(&d[..3])),
             ),
             (None, None) => (Level::Ok, "not started".to_string()),
-            (None, Some(Holding::Stopped)) => (Level::Ok, "stopped: a base has a path".to_string()),
-            (None, Some(Holding::NoZero)) => (
-                Level::Warn,
-                "off: the cables' lengths were not all heard while the start pose was held"
-                    .to_string(),
-            ),
-            (None, Some(Holding::NotHeard { cable: c })) => {
+            (None, Some(h)) => self.holding_text(h),
+        };
+        Diagnostic::new(level, text)
+            .with("offset_mm", format!("{:.3}", mm(&offset[..3])))
+            .with("offset_rad", format!("{:.4}", mm(&offset[3..]) * 1e-3))
+    }
+
+    fn holding_text(&self, h: crate::control::ee_feedback::Holding) -> (Level, String) {
+        use crate::control::ee_feedback::Holding;
+        let cable = |c: usize| format!("cable_{}", self.robot.cables[c].id);
+        match h {
+            Holding::Stopped => (Level::Ok, "stopped: a base has a path".to_string()),
+            Holding::NoPlan => (Level::Ok, "waiting for a plan".to_string()),
+            Holding::NoZero => {
+                let why = (self.feedback.missed_zero())
+                    .filter(|m| *m != Holding::NoZero)
+                    .map_or(String::new(), |m| {
+                        format!(" (last: {})", self.holding_text(m).1)
+                    });
+                let text = "off: the cables' lengths were not all heard while the start \
+                            pose was held";
+                (Level::Warn, format!("{text}{why}"))
+            }
+            Holding::NotHeard { cable: c } => {
                 (Level::Ok, format!("waiting for {}'s length", cable(c)))
             }
-            (None, Some(Holding::Stale { cable: c, age })) => (
+            Holding::Stale { cable: c, age } => (
                 Level::Warn,
                 format!(
                     "holding: {}'s length stamped {age:.3} s before the master's clock \
@@ -798,22 +813,24 @@ impl MasterCore {
                     cable(c)
                 ),
             ),
-            (None, Some(Holding::Unplanned { cable: c, ahead })) => (
+            // Heard before the oldest plan kept: plans have just begun.
+            Holding::Unplanned { cable: c, ahead } if ahead <= 0.0 => (
+                Level::Ok,
+                format!("waiting for plans as old as {}'s length", cable(c)),
+            ),
+            Holding::Unplanned { cable: c, ahead } => (
                 Level::Warn,
                 format!(
                     "holding: {}'s length stamped {ahead:+.3} s from the master's clock, \
-                     outside the plans kept (synchronise the hosts' clocks)",
+                     after the plans sent (synchronise the hosts' clocks)",
                     cable(c)
                 ),
             ),
-            (None, Some(Holding::Singular)) => (
+            Holding::Singular => (
                 Level::Warn,
                 "holding: the lengths do not fix the EE's pose".to_string(),
             ),
-        };
-        Diagnostic::new(level, text)
-            .with("offset_mm", format!("{:.3}", mm(&offset[..3])))
-            .with("offset_rad", format!("{:.4}", mm(&offset[3..]) * 1e-3))
+        }
     }
 
     pub fn outputs(&self) -> &MasterOutputs {
@@ -2547,11 +2564,17 @@ mod tests {
         assert!(shift < -0.0029 && error.is_some());
         assert_eq!(word.level, Level::Ok, "{word:?}");
         assert!(word.message.starts_with("EE 0.0"), "{word:?}");
+        // Past the start pose's hold the zero can no longer be taken: off,
+        // and why it was not.
         let (shift, error, word) = crept_on(&[], -0.5);
         assert_eq!((shift, error), (0.0, None));
         assert_eq!(word.level, Level::Warn);
         assert!(
-            word.message.contains("cable_1's length stamped 0.51")
+            word.message
+                .starts_with("off: the cables' lengths were not all heard")
+                && word
+                    .message
+                    .contains("(last: holding: cable_1's length stamped 0.51")
                 && word.message.contains("before the master's clock"),
             "{}",
             word.message
