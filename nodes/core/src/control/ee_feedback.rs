@@ -175,20 +175,16 @@ impl EeFeedback {
         let dt = self.last.map_or(0.0, |l| (now - l).secs().clamp(0.0, 0.1));
         self.last = Some(now);
         self.error = None;
-        self.holding = self.holds(now, jacobian.nrows(), step);
-        if self.holding.is_some() {
+        let holding = match self.holds(jacobian.nrows(), step) {
+            None => self.differences(now, jacobian).err(),
+            why => why,
+        };
+        self.holding = holding;
+        if holding.is_some() {
             if self.zero.is_none() && step.may_zero {
-                self.missed = self.holding;
+                self.missed = holding;
             }
             return None;
-        }
-        for (c, h) in self.heard.iter().enumerate() {
-            let (stamp, length) = h.expect("checked by holds");
-            let (planned, offset) = planned_at(&self.planned, c, stamp).expect("checked");
-            // The length planned at the reference itself: the plan's, less
-            // the offset's share (linear: millimetres).
-            let shift = jacobian.row(c).transpose().dot(&Vector6::from(offset));
-            self.e[c] = length - (planned - shift);
         }
         let zero = self.zero.get_or_insert_with(|| self.e.clone());
         let (mut jtj, mut jte) = (Matrix6::zeros(), Vector6::zeros());
@@ -229,32 +225,38 @@ impl EeFeedback {
         self.holding
     }
 
-    /// Why an update at `now` cannot estimate, if it cannot: the checks
-    /// before the least squares.
-    fn holds(&self, now: Stamp, rows: usize, step: Step) -> Option<Holding> {
+    /// Why an update cannot estimate whatever the lengths: stopped, no
+    /// plan yet, or the zero missed for good (why: `missed`).
+    fn holds(&self, rows: usize, step: Step) -> Option<Holding> {
         if self.tau <= 0.0 {
             return Some(Holding::Stopped);
         }
         if rows != self.heard.len() {
             return Some(Holding::NoPlan);
         }
-        // For good: what kept the zero from being taken is `missed`.
-        if self.zero.is_none() && !step.may_zero {
-            return Some(Holding::NoZero);
-        }
+        (self.zero.is_none() && !step.may_zero).then_some(Holding::NoZero)
+    }
+
+    /// Each cable's length against the length planned for its stamp at the
+    /// reference itself (the plan's, less the offset's share: linear,
+    /// millimetres), into `e`; or the first cable not heard, stale, or
+    /// outside the plans kept.
+    fn differences(&mut self, now: Stamp, jacobian: &MatrixXx6<f64>) -> Result<(), Holding> {
         for (cable, h) in self.heard.iter().enumerate() {
-            let Some((stamp, _)) = *h else {
-                return Some(Holding::NotHeard { cable });
+            let Some((stamp, length)) = *h else {
+                return Err(Holding::NotHeard { cable });
             };
             let age = (now - stamp).secs();
             if age > FRESH.secs() {
-                return Some(Holding::Stale { cable, age });
+                return Err(Holding::Stale { cable, age });
             }
-            if planned_at(&self.planned, cable, stamp).is_none() {
-                return Some(Holding::Unplanned { cable, ahead: -age });
-            }
+            let Some((planned, offset)) = planned_at(&self.planned, cable, stamp) else {
+                return Err(Holding::Unplanned { cable, ahead: -age });
+            };
+            let shift = jacobian.row(cable).transpose().dot(&Vector6::from(offset));
+            self.e[cable] = length - (planned - shift);
         }
-        None
+        Ok(())
     }
 
     /// Why the zero was not taken while it could be (with `NoZero`).

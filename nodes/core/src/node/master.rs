@@ -769,21 +769,24 @@ impl MasterCore {
     /// a zero missed (off for good) are WARN.
     fn feedback_status(&self) -> Diagnostic {
         let offset = self.feedback.offset();
-        let mm = |v: &[f64]| 1e3 * v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let (level, text) = match (self.feedback.error(), self.feedback.holding()) {
             _ if self.params.ee_feedback_tau <= 0.0 => {
                 (Level::Ok, "off (ee_feedback_tau 0)".to_string())
             }
             (Some(d), _) => (
                 Level::Ok,
-                format!("EE {:.2} mm off its reference by the lengths", mm(&d[..3])),
+                format!(
+                    "EE {:.2} mm off its reference by the lengths",
+                    1e3 * norm(&d[..3])
+                ),
             ),
             (None, None) => (Level::Ok, "not started".to_string()),
             (None, Some(h)) => self.holding_text(h),
         };
         Diagnostic::new(level, text)
-            .with("offset_mm", format!("{:.3}", mm(&offset[..3])))
-            .with("offset_rad", format!("{:.4}", mm(&offset[3..]) * 1e-3))
+            .with("offset_mm", format!("{:.3}", 1e3 * norm(&offset[..3])))
+            .with("offset_rad", format!("{:.4}", norm(&offset[3..])))
     }
 
     fn holding_text(&self, h: crate::control::ee_feedback::Holding) -> (Level, String) {
